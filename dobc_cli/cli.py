@@ -1,0 +1,170 @@
+"""The ``dobc`` command line: thin typer commands over the library.
+
+Exit codes: 0 ok; 2 invalid input (scenario file, override, path, design); 3 a simulation
+diverged (results are still written and say so). Heavy modules (scipy, control, numba,
+matplotlib, h5py) are imported inside the commands, so ``dobc --help`` starts fast.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from . import __version__
+from .errors import DobcError
+
+EXIT_OK, EXIT_INVALID, EXIT_DIVERGED = 0, 2, 3
+
+app = typer.Typer(
+    name="dobc",
+    help="Disturbance-observer-based state-feedback control (DOBC) of quadrotors: "
+    "design, simulate, sweep and check scenarios.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+SetOpt = Annotated[
+    Optional[list[str]],
+    typer.Option("--set", "-s", metavar="KEY=VALUE",
+                 help="Override a scenario value before validation, e.g. plant.mass_scale=0.7 "
+                 "(repeatable; the value is read as YAML)."),
+]
+
+
+def _fail(err: Exception, code: int = EXIT_INVALID) -> typer.Exit:
+    typer.echo(f"error: {err}", err=True)
+    return typer.Exit(code)
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"dobc {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(
+    version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
+                                          help="Print the version and exit.")] = False,
+) -> None:
+    """dobc: an experiment runner for DOBC of quadrotors."""
+
+
+def _load(config: Path, overrides: Optional[list[str]]):
+    from .scenario import load_scenario
+
+    return load_scenario(config, overrides or ())
+
+
+@app.command()
+def validate(config: Annotated[Path, typer.Argument(help="Scenario YAML file.")],
+             set_: SetOpt = None) -> None:
+    """Validate a scenario file (and overrides) without running it."""
+    try:
+        sc = _load(config, set_)
+    except DobcError as e:
+        raise _fail(e) from None
+    typer.echo(f"{config}: valid ({sc.name}: {sc.trajectory.type} trajectory, "
+               f"{sc.plant.model} plant, {sc.design.n_steps} steps)")
+
+
+@app.command()
+def design(config: Annotated[Path, typer.Argument(help="Scenario YAML file.")],
+           set_: SetOpt = None) -> None:
+    """Compute and print the DOBC design: K, K_ob, eigenvalue magnitudes and ranks."""
+    import numpy as np
+
+    from .design import design_for
+
+    try:
+        sc = _load(config, set_)
+        d = design_for(sc)
+    except DobcError as e:
+        raise _fail(e) from None
+    with np.printoptions(precision=4, suppress=True, linewidth=160):
+        typer.echo(f"D(z^-1) coefficients: {np.round(d.D, 6).tolist()}   nx = {d.nx}")
+        typer.echo(f"K (4 x 12; the paper prints K^T):\n{d.K}")
+        typer.echo(f"K_ob ({d.nx} x 4):\n{d.Kob}")
+        typer.echo(f"|eig(An - Bn K)|  max {np.abs(d.eig_ctrl).max():.6f}:\n"
+                   f"{np.sort(np.abs(d.eig_ctrl))[::-1]}")
+        typer.echo(f"|eig(A - K_ob C)| max {np.abs(d.eig_obs).max():.6f}:\n"
+                   f"{np.sort(np.abs(d.eig_obs))[::-1]}")
+    typer.echo(f"controllability (An, Bn): PBH rank {d.ctrb_rank} of 12")
+    typer.echo(f"observability (A, C): PBH rank {d.obsv_rank} of {d.nx}")
+
+
+def _print_metrics(metrics: dict, runs: dict) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    ctrls = list(metrics)
+    table = Table(title="metrics", show_lines=False)
+    table.add_column("metric")
+    for c in ctrls:
+        table.add_column(c, justify="right")
+    keys = [k for k in next(iter(metrics.values()))]
+    for k in keys:
+        table.add_row(k, *[f"{metrics[c][k]:.6g}" for c in ctrls])
+    table.add_row("status", *[runs[c].status for c in ctrls])
+    Console(width=100).print(table)
+
+
+@app.command()
+def run(
+    config: Annotated[Path, typer.Argument(help="Scenario YAML file.")],
+    out: Annotated[Optional[Path], typer.Option("--out", "-o",
+                                                help="Output directory (default: the "
+                                                "scenario's output.directory or "
+                                                "results/<name>/).")] = None,
+    set_: SetOpt = None,
+    no_plots: Annotated[bool, typer.Option("--no-plots", help="Skip the PNG figures.")] = False,
+) -> None:
+    """Design, simulate and write HDF5 results, metrics.json and plots for one scenario."""
+    from .runner import run_scenario
+
+    try:
+        sc = _load(config, set_)
+        outcome = run_scenario(sc, out, plots=not no_plots)
+    except DobcError as e:
+        raise _fail(e) from None
+    _print_metrics(outcome.metrics, outcome.runs)
+    typer.echo(f"wrote {len(outcome.files)} files to {outcome.files[0].parent}")
+    for c, r in outcome.runs.items():
+        if r.status != "ok":
+            typer.echo(f"{c}: diverged at t = {r.diverged_at:.3f} s: {r.diverged_reason}",
+                       err=True)
+    if outcome.diverged:
+        raise typer.Exit(EXIT_DIVERGED)
+
+
+@app.command()
+def show(result: Annotated[Path, typer.Argument(help="A result.h5 written by dobc run.")]
+         ) -> None:
+    """Print the stored summary of a result file."""
+    from types import SimpleNamespace
+
+    from .results import read_summary
+
+    try:
+        s = read_summary(result)
+    except DobcError as e:
+        raise _fail(e) from None
+    typer.echo(f"{result}: scenario {s['name']!r}, dobc {s['dobc_version']}, "
+               f"created {s['created_utc']}, seed {s['seed']}")
+    runs = {c: SimpleNamespace(status=v["status"]) for c, v in s["runs"].items()}
+    _print_metrics({c: v["metrics"] for c, v in s["runs"].items()}, runs)
+    for c, v in s["runs"].items():
+        if v["status"] != "ok":
+            typer.echo(f"{c}: diverged at t = {v['diverged_at']:.3f} s: {v['diverged_reason']}")
+
+
+def main() -> None:
+    """Console-script entry point."""
+    try:
+        app()
+    except KeyboardInterrupt:  # pragma: no cover - interactive
+        sys.exit(130)

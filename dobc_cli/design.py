@@ -1,0 +1,188 @@
+"""The DOBC design: augmented model (eqs. 16-18), K and K_ob by dlqr, and its checks.
+
+``K = dlqr(An, Bn, Q, R)`` and ``K_ob = dlqr(A^T, C^T, Qo, Ro)^T`` (predictor-form observer,
+eq. 19), both from python-control. Before anything is simulated the design is checked:
+(An, Bn) controllable, (A, C) observable (PBH test at every eigenvalue, robust where a Kalman
+rank test is not: An is close to the identity at small Ts, so the powers in the Kalman matrix
+lose rank numerically), and every eigenvalue of ``An - Bn K`` and ``A - K_ob C`` strictly inside
+the unit circle. A failed check raises :class:`~dobc_cli.errors.DesignError` saying which.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from .disturbance import companion
+from .dynamics import linearise_hover, zoh
+from .errors import DesignError
+from .scenario import Scenario, Vehicle, matrix_from_spec
+
+#: Eigenvalue magnitudes at or above this count as not strictly inside the unit circle.
+STABILITY_MARGIN = 1.0 - 1e-9
+
+
+@dataclass(frozen=True)
+class Design:
+    """A checked DOBC design. Arrays are read-only.
+
+    Attributes
+    ----------
+    An, Bn, Cn : (12, 12), (12, 4), (4, 12) ndarray
+        ZOH-discretised nominal model at Ts.
+    A, B, C : (nx, nx), (nx, 4), (4, nx) ndarray
+        Augmented model, nx = 12 + 4 gamma.
+    K : (4, 12) ndarray
+        State-feedback gain.
+    Kob : (nx, 4) ndarray
+        Observer gain.
+    D : (gamma+1,) ndarray
+        Disturbance polynomial of the observer.
+    Ts : float
+        Sampling period [s].
+    eig_ctrl, eig_obs : ndarray
+        Eigenvalues of An - Bn K and A - Kob C.
+    ctrb_rank, obsv_rank : int
+        PBH ranks: the smallest rank of [A - lambda I, B] (resp. [A - lambda I; C]) over the
+        eigenvalues lambda; full rank means controllable (observable).
+    """
+
+    An: np.ndarray
+    Bn: np.ndarray
+    Cn: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    K: np.ndarray
+    Kob: np.ndarray
+    D: np.ndarray
+    Ts: float
+    eig_ctrl: np.ndarray
+    eig_obs: np.ndarray
+    ctrb_rank: int
+    obsv_rank: int
+
+    @property
+    def nx(self) -> int:
+        """Augmented state dimension."""
+        return self.A.shape[0]
+
+
+def pbh_rank(A: np.ndarray, M: np.ndarray, *, observe: bool) -> tuple[int, complex]:
+    """Smallest PBH rank over the eigenvalues of ``A`` and the eigenvalue where it occurs.
+
+    ``observe=True`` tests ``[A - lambda I; M]`` (M = C), otherwise ``[A - lambda I, M]`` (M = B).
+    The rank tolerance is relative to the norm of the stacked matrix.
+    """
+    n = A.shape[0]
+    worst, at = n, 0j
+    for lam in np.linalg.eigvals(A):
+        P = A - lam * np.eye(n)
+        S = np.vstack([P, M]) if observe else np.hstack([P, M])
+        sv = np.linalg.svd(S, compute_uv=False)
+        rank = int(np.sum(sv > 1e-9 * max(1.0, sv[0])))
+        if rank < worst:
+            worst, at = rank, lam
+    return worst, at
+
+
+def augment(An: np.ndarray, Bn: np.ndarray, Cn: np.ndarray, d: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Augmented model of eqs. 16-18: ``A = [[An, Bn Ceps], [0, Adis]]``, ``B = [Bn; 0]``,
+    ``C = [Cn, 0]``."""
+    m = Bn.shape[1]
+    Adis, _, Ceps = companion(d, m)
+    n, nh = An.shape[0], Adis.shape[0]
+    A = np.zeros((n + nh, n + nh))
+    A[:n, :n] = An
+    A[:n, n:] = Bn @ Ceps
+    A[n:, n:] = Adis
+    B = np.vstack([Bn, np.zeros((nh, m))])
+    C = np.hstack([Cn, np.zeros((Cn.shape[0], nh))])
+    return A, B, C
+
+
+def _readonly(*arrays: np.ndarray) -> None:
+    for a in arrays:
+        a.setflags(write=False)
+
+
+@lru_cache(maxsize=64)
+def compute_design(model: Vehicle, Ts: float, d: tuple[float, ...], Q: object, R: object,
+                   Qo: object, Ro: object) -> Design:
+    """Design the DOBC for a nominal model; cached per distinct design (all arguments hashable).
+
+    Parameters
+    ----------
+    model : Vehicle
+        Nominal (design) model.
+    Ts : float
+        Sampling period [s].
+    d : tuple of float
+        D(z^-1) coefficients ``(1, d1, ..., d_gamma)``.
+    Q, R, Qo, Ro : weight specs
+        See :func:`dobc_cli.scenario.matrix_from_spec`.
+
+    Raises
+    ------
+    DesignError
+        Uncontrollable, unobservable, dlqr failure, or an eigenvalue on/outside the unit circle.
+    """
+    import control
+
+    Ac, Bc, Cc, _ = linearise_hover(model.mass, model.g, model.inertia, model.drag)
+    An, Bn = zoh(Ac, Bc, Ts)
+    Cn = Cc
+    dvec = np.asarray(d, dtype=float)
+    A, B, C = augment(An, Bn, Cn, dvec)
+    nx = A.shape[0]
+
+    ctrb_rank, lam_c = pbh_rank(An, Bn, observe=False)
+    if ctrb_rank < 12:
+        raise DesignError(f"(An, Bn) is not controllable: PBH rank {ctrb_rank} < 12 at "
+                          f"eigenvalue {lam_c:.6g}")
+    obsv_rank, lam_o = pbh_rank(A, C, observe=True)
+    if obsv_rank < nx:
+        raise DesignError(
+            f"(A, C) of the augmented model is not observable: PBH rank {obsv_rank} < {nx} at "
+            f"eigenvalue {lam_o:.6g}; a zero of D(z^-1) = {list(np.round(dvec, 6))} coincides "
+            "with a zero of the plant (e.g. a D root at z = 1 together with a plant zero at 1), "
+            "or the plant itself is unobservable from x, y, z, psi")
+
+    Qm, Rm = matrix_from_spec(Q, 12), matrix_from_spec(R, 4)
+    Qom, Rom = matrix_from_spec(Qo, nx), matrix_from_spec(Ro, 4)
+    try:
+        K, _, eig_ctrl = control.dlqr(An, Bn, Qm, Rm)
+    except Exception as e:  # python-control raises several types (ControlArgument, ValueError)
+        raise DesignError(f"controller dlqr failed: {e}") from None
+    try:
+        L, _, _ = control.dlqr(A.T, C.T, Qom, Rom)
+    except Exception as e:
+        raise DesignError(f"observer dlqr failed (check design.Qo, design.Ro): {e}") from None
+    K = np.asarray(K, dtype=float)
+    Kob = np.ascontiguousarray(np.asarray(L, dtype=float).T)
+    eig_ctrl = np.linalg.eigvals(An - Bn @ K)
+    eig_obs = np.linalg.eigvals(A - Kob @ C)
+    for label, eig in (("An - Bn K", eig_ctrl), ("A - K_ob C", eig_obs)):
+        rho = float(np.max(np.abs(eig)))
+        if not rho < STABILITY_MARGIN:
+            raise DesignError(f"{label} has an eigenvalue of magnitude {rho:.9f}, not strictly "
+                              "inside the unit circle")
+    arrays = (An, Bn, Cn, A, B, C, K, Kob, dvec, eig_ctrl, eig_obs)
+    arrays = tuple(np.ascontiguousarray(a) for a in arrays)
+    _readonly(*arrays)
+    An, Bn, Cn, A, B, C, K, Kob, dvec, eig_ctrl, eig_obs = arrays
+    return Design(An=An, Bn=Bn, Cn=Cn, A=A, B=B, C=C, K=K, Kob=Kob, D=dvec, Ts=float(Ts),
+                  eig_ctrl=eig_ctrl, eig_obs=eig_obs, ctrb_rank=ctrb_rank, obsv_rank=obsv_rank)
+
+
+def design_for(scenario: Scenario) -> Design:
+    """The (cached) design of a scenario's controller on its nominal model."""
+    from .disturbance import d_coefficients
+
+    dsg = scenario.design
+    ctl = scenario.controller
+    d = tuple(float(c) for c in d_coefficients(ctl.disturbance_model, ctl.omega_d))
+    return compute_design(dsg.model, float(dsg.Ts), d, dsg.Q, dsg.R, dsg.Qo, dsg.Ro)

@@ -1,0 +1,27 @@
+"""The project's exceptions.
+
+Each subclasses a builtin so callers that do not know dobc can still catch them; the CLI maps
+them to exit codes (``ConfigError`` and ``DesignError`` -> 2).
+"""
+
+from __future__ import annotations
+
+
+class DobcError(Exception):
+    """Base class of every error dobc raises on purpose."""
+
+
+class ConfigError(DobcError, ValueError):
+    """A scenario file, override or path is invalid.
+
+    ``str(err)`` is one line that names the YAML path, the bad value, what is allowed and,
+    where known, ``file:line``.
+    """
+
+
+class DesignError(DobcError, ValueError):
+    """The DOBC design failed a check (controllability, observability, stability)."""
+
+
+class ResultError(DobcError, ValueError):
+    """A result file is missing, unreadable or not in dobc's layout."""

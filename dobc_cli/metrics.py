@@ -1,0 +1,91 @@
+"""Tracking-error metrics of one flight, computed from the stored arrays only.
+
+Errors are ``e = y - r`` per output (x, y, z [m], psi [rad]) and the 3-D position error norm
+``|e_xyz|`` [m]. Samples after a divergence are NaN and are left out (a diverged run's metrics
+describe the flight up to the divergence; its status says it diverged).
+
+Names (all floats): ``rmse_<a>``, ``max_<a>``, ``tail_rmse_<a>``, ``tail_max_<a>`` for
+a in x, y, z, psi, xyz; ``convergence_time`` [s] (the first sample time after which
+``|e_xyz|`` stays inside the band; ``inf`` when it never settles); ``rms_u_<c>`` per input
+channel; ``rmse_vhat_<c>``, the RMS disturbance-estimation error ``v - v_hat``; ``max_tilt``
+[rad], the largest |phi| or |theta|.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .scenario import INPUT_NAMES, OUTPUT_NAMES
+
+
+def _rms(a: np.ndarray) -> float:
+    a = a[np.isfinite(a)]
+    return float(np.sqrt(np.mean(a * a))) if a.size else math.nan
+
+
+def _max(a: np.ndarray) -> float:
+    a = a[np.isfinite(a)]
+    return float(np.max(np.abs(a))) if a.size else math.nan
+
+
+def compute_metrics(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, v: np.ndarray,
+                    v_hat: np.ndarray, x: np.ndarray, *, tail_start: float,
+                    convergence_band: float) -> dict[str, float]:
+    """Compute every metric of one flight.
+
+    Parameters
+    ----------
+    t : (N+1,) ndarray
+        Times [s].
+    r, y : (N+1, 4) ndarray
+        Reference and output.
+    u, v, v_hat : (N, 4) ndarray
+        Control, true and estimated input disturbance.
+    x : (N+1, 12) ndarray
+        True state (for the tilt).
+    tail_start : float
+        Start of the tail window [s].
+    convergence_band : float
+        Band on ``|e_xyz|`` [m].
+
+    Returns
+    -------
+    dict of str to float
+    """
+    e = y - r
+    exyz = np.sqrt(np.sum(e[:, :3] ** 2, axis=1))
+    cols = {name: e[:, k] for k, name in enumerate(OUTPUT_NAMES)}
+    cols["xyz"] = exyz
+    tail = t >= tail_start - 1e-12
+    out: dict[str, float] = {}
+    for name, col in cols.items():
+        out[f"rmse_{name}"] = _rms(col)
+        out[f"max_{name}"] = _max(col)
+        out[f"tail_rmse_{name}"] = _rms(col[tail])
+        out[f"tail_max_{name}"] = _max(col[tail])
+    finite = np.isfinite(exyz)
+    outside = ~(exyz <= convergence_band) | ~finite
+    if not finite.all():
+        out["convergence_time"] = math.inf
+    elif not outside.any():
+        out["convergence_time"] = float(t[0])
+    elif outside[-1]:
+        out["convergence_time"] = math.inf
+    else:
+        last = int(np.nonzero(outside)[0][-1])
+        out["convergence_time"] = float(t[last + 1])
+    for k, c in enumerate(INPUT_NAMES):
+        out[f"rms_u_{c}"] = _rms(u[:, k])
+    for k, c in enumerate(INPUT_NAMES):
+        out[f"rmse_vhat_{c}"] = _rms(v[:, k] - v_hat[:, k])
+    out["max_tilt"] = _max(x[:, 6:8].ravel())
+    return out
+
+
+def metrics_of(result, spec, duration: float) -> dict[str, float]:
+    """Metrics of a :class:`~dobc_cli.simulate.SimResult` under a ``MetricsSpec``."""
+    tail = spec.tail_start if spec.tail_start is not None else 0.5 * duration
+    return compute_metrics(result.t, result.r, result.y, result.u, result.v, result.v_hat,
+                           result.x, tail_start=tail, convergence_band=spec.convergence_band)

@@ -1,0 +1,126 @@
+"""Figures of one flight (matplotlib, Agg backend, PNG).
+
+Colours follow the paper's figures: reference in brown, response in blue. Each function takes
+arrays/SimResult objects and a path; none computes anything but what it draws.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+from .scenario import INPUT_NAMES, OUTPUT_NAMES
+
+REF_COLOUR = "#8B4513"  # brown, as in the paper
+RESP_COLOUR = "#1f4fd8"  # blue
+CTRL_COLOURS = {"dobc": RESP_COLOUR, "pid": "#2ca02c", "lqr": "#d62728"}
+DPI = 90
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: Path) -> None:
+    from .results import atomic_write
+
+    atomic_write(path, lambda p: fig.savefig(p, dpi=DPI, format="png"))
+
+
+def plot_all(runs: Mapping[str, object], out_dir: Path, title: str) -> list[Path]:
+    """Write every figure of a result; returns the paths written.
+
+    Parameters
+    ----------
+    runs : mapping of str to SimResult
+        One flight per controller (the reference is taken from the first).
+    out_dir : Path
+        Directory for the PNG files.
+    title : str
+        Figure title prefix (the scenario name).
+    """
+    plt = _plt()
+    out_dir = Path(out_dir)
+    first = next(iter(runs.values()))
+    t = first.t
+    paths = []
+    units = ("m", "m", "m", "rad")
+
+    fig, axes = plt.subplots(4, 1, figsize=(7, 8), sharex=True)
+    for k, ax in enumerate(axes):
+        ax.plot(t, first.r[:, k], color=REF_COLOUR, lw=1.6, label="reference")
+        for c, res in runs.items():
+            ax.plot(t, res.y[:, k], color=CTRL_COLOURS.get(c, None), lw=1.0, label=c)
+        ax.set_ylabel(f"{OUTPUT_NAMES[k]} [{units[k]}]")
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="best", fontsize=8)
+    axes[0].set_title(f"{title}: reference vs response")
+    axes[-1].set_xlabel("t [s]")
+    paths.append(out_dir / "tracking.png")
+    _save(fig, paths[-1])
+    plt.close(fig)
+
+    fig = plt.figure(figsize=(6, 5))
+    ax = fig.add_subplot(projection="3d")
+    ax.plot(first.r[:, 0], first.r[:, 1], first.r[:, 2], color=REF_COLOUR, lw=1.6,
+            label="reference")
+    for c, res in runs.items():
+        ax.plot(res.y[:, 0], res.y[:, 1], res.y[:, 2], color=CTRL_COLOURS.get(c), lw=1.0, label=c)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.legend(fontsize=8)
+    ax.set_title(f"{title}: 3-D path")
+    paths.append(out_dir / "path3d.png")
+    _save(fig, paths[-1])
+    plt.close(fig)
+
+    fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    for c, res in runs.items():
+        e = res.y - res.r
+        axes[0].plot(t, np.sqrt(np.sum(e[:, :3] ** 2, axis=1)), color=CTRL_COLOURS.get(c),
+                     label=c)
+        for k in range(3):
+            axes[1].plot(t, e[:, k], lw=0.9, label=f"{c} e_{OUTPUT_NAMES[k]}")
+    axes[0].set_ylabel("|e_xyz| [m]")
+    axes[0].set_yscale("log")
+    axes[1].set_ylabel("e [m]")
+    axes[1].set_xlabel("t [s]")
+    axes[0].set_title(f"{title}: tracking error")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    paths.append(out_dir / "error.png")
+    _save(fig, paths[-1])
+    plt.close(fig)
+
+    iu = ("N", "N m", "N m", "N m")
+    fig, axes = plt.subplots(4, 2, figsize=(10, 8), sharex=True)
+    for k in range(4):
+        for c, res in runs.items():
+            axes[k, 0].plot(t[:-1], res.u[:, k], color=CTRL_COLOURS.get(c), lw=0.9, label=c)
+        axes[k, 0].set_ylabel(f"u_{INPUT_NAMES[k]} [{iu[k]}]")
+        axes[k, 1].plot(t[:-1], first.v[:, k], color=REF_COLOUR, lw=1.4, label="v (true)")
+        axes[k, 1].plot(t[:-1], first.v_hat[:, k], color=RESP_COLOUR, lw=0.9, ls="--",
+                        label="v_hat")
+        axes[k, 1].set_ylabel(f"v_{INPUT_NAMES[k]} [{iu[k]}]")
+        for ax in axes[k]:
+            ax.grid(alpha=0.3)
+    axes[0, 0].set_title("control input (deviation from hover)")
+    axes[0, 1].set_title("input disturbance: true vs estimated")
+    axes[0, 0].legend(fontsize=7)
+    axes[0, 1].legend(fontsize=7)
+    axes[-1, 0].set_xlabel("t [s]")
+    axes[-1, 1].set_xlabel("t [s]")
+    fig.tight_layout()
+    paths.append(out_dir / "inputs.png")
+    _save(fig, paths[-1])
+    plt.close(fig)
+    return paths

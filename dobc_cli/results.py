@@ -1,0 +1,200 @@
+"""The result files: the HDF5 layout (a contract, see README), metrics.json, atomic writes.
+
+Layout::
+
+    /                  attrs: dobc_version, created_utc, config_yaml, seed, name
+    /design/           An Bn Cn A B C K Kob D   (+ eig_ctrl, eig_obs as |eigenvalue|)
+    /runs/<ctrl>/      t r y x x_hat u v v_hat wind
+                       attrs: status, diverged_at, diverged_reason
+    /runs/<ctrl>/metrics   attrs: one float per metric
+
+Every dataset carries a ``units`` attribute; ``x``, ``r``, ``y``, ``u``, ``v``, ``v_hat`` and
+``wind`` carry ``columns``. Files are written to a temporary name in the target directory and
+renamed into place, so a reader never sees a partial file and an interrupted run leaves the
+previous result intact.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable, Mapping
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .errors import ResultError
+from .scenario import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
+
+STATE_UNITS = "m, m, m, m/s, m/s, m/s, rad, rad, rad, rad/s, rad/s, rad/s"
+OUT_UNITS = "m, m, m, rad"
+IN_UNITS = "N, N m, N m, N m"
+
+
+def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
+    """Call ``write(tmp)`` on a temporary file beside ``path``, fsync, then rename to ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        write(tmp_path)
+        with open(tmp_path, "rb+") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp_path, path)
+    except BaseException:
+        tmp_path.unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write text atomically."""
+    atomic_write(path, lambda p: p.write_text(text, encoding="utf-8"))
+
+
+def _ds(group, name: str, data: np.ndarray, units: str, columns=None) -> None:
+    kw = {"compression": "gzip", "compression_opts": 4, "shuffle": True} if data.size > 64 else {}
+    d = group.create_dataset(name, data=data, **kw)
+    d.attrs["units"] = units
+    if columns is not None:
+        d.attrs["columns"] = ", ".join(columns)
+
+
+def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
+                 runs: Mapping[str, object], metrics: Mapping[str, Mapping[str, float]]) -> None:
+    """Write one scenario's result file atomically.
+
+    Parameters
+    ----------
+    path : Path
+        Target ``.h5`` file.
+    config_yaml : str
+        The resolved scenario (``Scenario.to_yaml()``).
+    seed : int
+        Disturbance seed.
+    name : str
+        Scenario name.
+    design : Design
+        The DOBC design.
+    runs : mapping of str to SimResult
+        One entry per controller.
+    metrics : mapping of str to dict
+        Metrics per controller.
+    """
+    import h5py
+
+    def write(tmp: Path) -> None:
+        with h5py.File(tmp, "w") as f:
+            f.attrs["dobc_version"] = __version__
+            f.attrs["created_utc"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
+            f.attrs["config_yaml"] = config_yaml
+            f.attrs["seed"] = seed
+            f.attrs["name"] = name
+            g = f.create_group("design")
+            nx = design.A.shape[0]
+            for key, units in (("An", "-"), ("Bn", "SI"), ("Cn", "-"), ("A", "-"), ("B", "SI"),
+                               ("C", "-"), ("K", "SI"), ("Kob", "SI"), ("D", "-")):
+                _ds(g, key, np.asarray(getattr(design, key)), units)
+            _ds(g, "eig_ctrl_abs", np.abs(design.eig_ctrl), "-")
+            _ds(g, "eig_obs_abs", np.abs(design.eig_obs), "-")
+            g.attrs["Ts"] = design.Ts
+            g.attrs["nx"] = nx
+            g.attrs["ctrb_rank"] = design.ctrb_rank
+            g.attrs["obsv_rank"] = design.obsv_rank
+            runs_g = f.create_group("runs")
+            for ctrl, res in runs.items():
+                rg = runs_g.create_group(ctrl)
+                _ds(rg, "t", res.t, "s")
+                _ds(rg, "r", res.r, OUT_UNITS, OUTPUT_NAMES)
+                _ds(rg, "y", res.y, OUT_UNITS, OUTPUT_NAMES)
+                _ds(rg, "x", res.x, STATE_UNITS, STATE_NAMES)
+                xh_cols = [*STATE_NAMES] + [f"h{k}_{c}" for k in range((nx - 12) // 4)
+                                            for c in INPUT_NAMES]
+                _ds(rg, "x_hat", res.x_hat, "error coordinates: " + STATE_UNITS + "; h: N, N m",
+                    xh_cols[: res.x_hat.shape[1]])
+                _ds(rg, "u", res.u, IN_UNITS, INPUT_NAMES)
+                _ds(rg, "v", res.v, IN_UNITS, INPUT_NAMES)
+                _ds(rg, "v_hat", res.v_hat, IN_UNITS, INPUT_NAMES)
+                _ds(rg, "wind", res.wind, "m/s", ("wx", "wy", "wz"))
+                rg.attrs["status"] = res.status
+                rg.attrs["diverged_at"] = res.diverged_at
+                rg.attrs["diverged_reason"] = res.diverged_reason
+                mg = rg.create_group("metrics")
+                for k, val in metrics[ctrl].items():
+                    mg.attrs[k] = float(val)
+
+    atomic_write(Path(path), write)
+
+
+def _json_safe(v: float) -> float | None:
+    return None if (isinstance(v, float) and (math.isnan(v) or math.isinf(v))) else v
+
+
+def metrics_json(name: str, runs: Mapping[str, object],
+                 metrics: Mapping[str, Mapping[str, float]]) -> str:
+    """``metrics.json`` text: per controller, status and metrics (non-finite values -> null)."""
+    doc = {
+        "scenario": name,
+        "dobc_version": __version__,
+        "controllers": {
+            c: {
+                "status": runs[c].status,
+                "diverged_at": _json_safe(runs[c].diverged_at),
+                "diverged_reason": runs[c].diverged_reason,
+                "metrics": {k: _json_safe(float(v)) for k, v in metrics[c].items()},
+            }
+            for c in runs
+        },
+    }
+    return json.dumps(doc, indent=2, allow_nan=False) + "\n"
+
+
+def read_summary(path: Path) -> dict:
+    """Read the summary of a result file: attrs, status and metrics per controller.
+
+    Raises
+    ------
+    ResultError
+        Missing file, not HDF5, or not dobc's layout.
+    """
+    import h5py
+
+    path = Path(path)
+    if not path.is_file():
+        raise ResultError(f"{path}: no such result file")
+    try:
+        with h5py.File(path, "r") as f:
+            if "runs" not in f or "config_yaml" not in f.attrs:
+                raise ResultError(f"{path}: not a dobc result file (no /runs or config_yaml)")
+            out = {
+                "name": str(f.attrs.get("name", "")),
+                "dobc_version": str(f.attrs["dobc_version"]),
+                "created_utc": str(f.attrs["created_utc"]),
+                "seed": int(f.attrs["seed"]),
+                "config_yaml": str(f.attrs["config_yaml"]),
+                "runs": {},
+            }
+            for c, g in f["runs"].items():
+                out["runs"][c] = {
+                    "status": str(g.attrs["status"]),
+                    "diverged_at": float(g.attrs["diverged_at"]),
+                    "diverged_reason": str(g.attrs["diverged_reason"]),
+                    "metrics": {k: float(v) for k, v in g["metrics"].attrs.items()},
+                }
+            return out
+    except OSError as e:
+        raise ResultError(f"{path}: not a readable HDF5 file ({e})") from None
+
+
+def read_run(path: Path, controller: str = "dobc") -> dict[str, np.ndarray]:
+    """Read every dataset of ``/runs/<controller>`` into memory."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        g = f["runs"][controller]
+        return {k: g[k][()] for k in g if isinstance(g[k], h5py.Dataset)}

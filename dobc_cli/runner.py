@@ -1,0 +1,87 @@
+"""One scenario end to end: design -> simulate -> metrics -> writers.
+
+The only module that joins the numerical core to the writers; the CLI calls it, and so can
+scripts and tests. Output is written only after the simulation has finished, file by file
+atomically, so a failure before that leaves nothing behind.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from .scenario import Scenario
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """What a run produced."""
+
+    scenario: Scenario
+    design: object
+    runs: dict
+    metrics: dict
+    files: tuple[Path, ...]
+
+    @property
+    def diverged(self) -> bool:
+        """True when any controller's flight diverged."""
+        return any(r.status != "ok" for r in self.runs.values())
+
+
+def check_output_dir(out_dir: Path) -> None:
+    """Fail early (before simulating) if results cannot be written to ``out_dir``."""
+    import os
+
+    from .errors import ConfigError
+
+    p = Path(out_dir)
+    if p.exists() and not p.is_dir():
+        raise ConfigError(f"output directory {p}: exists and is not a directory")
+    probe = p
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
+        raise ConfigError(f"output directory {p}: {probe} is not writable")
+
+
+def simulate_scenario(scenario: Scenario) -> tuple[object, dict, dict]:
+    """Design and simulate every controller of a scenario; no files.
+
+    Returns
+    -------
+    design, runs, metrics
+        ``runs`` and ``metrics`` are keyed by controller name.
+    """
+    from .design import design_for
+    from .metrics import metrics_of
+    from .simulate import simulate
+
+    design = design_for(scenario)
+    res = simulate(scenario, design)
+    runs = {"dobc": res}
+    metrics = {"dobc": metrics_of(res, scenario.metrics, scenario.duration)}
+    return design, runs, metrics
+
+
+def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, plots: bool = True
+                 ) -> RunOutcome:
+    """Run a scenario and write ``result.h5``, ``metrics.json``, ``config.yaml`` and PNGs."""
+    from .results import atomic_write_text, metrics_json, write_result
+
+    out = Path(out_dir) if out_dir is not None else scenario.output_dir()
+    check_output_dir(out)
+    design, runs, metrics = simulate_scenario(scenario)
+    out.mkdir(parents=True, exist_ok=True)
+    cfg = scenario.to_yaml()
+    files = [out / "result.h5", out / "metrics.json", out / "config.yaml"]
+    write_result(files[0], config_yaml=cfg, seed=scenario.disturbance.seed, name=scenario.name,
+                 design=design, runs=runs, metrics=metrics)
+    atomic_write_text(files[1], metrics_json(scenario.name, runs, metrics))
+    atomic_write_text(files[2], cfg)
+    if plots:
+        from .plots import plot_all
+
+        files += plot_all(runs, out, scenario.name)
+    return RunOutcome(scenario=scenario, design=design, runs=runs, metrics=metrics,
+                      files=tuple(files))

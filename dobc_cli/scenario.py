@@ -1,0 +1,737 @@
+"""Scenario files: the pydantic schema, YAML loading, ``--set`` overrides and error messages.
+
+Precedence, stated once and implemented in :func:`load_scenario`: built-in defaults (the paper's
+preset, ``../shared/paper/PARAMETERS.md``) < the YAML file < ``--set key=value`` overrides. The
+overrides are applied to the raw mapping *before* validation, so the validated, resolved
+:class:`Scenario` is the single source of truth and is what gets stored with the results.
+
+Every quantity is SI; units are written in each field's description. All models are frozen and
+forbid unknown keys; an error is one line: ``file:line: yaml.path: message (got value)``.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+import yaml
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+
+from .errors import ConfigError
+
+#: Output channels of the reference and measurement (columns of ``r`` and ``y``).
+OUTPUT_NAMES = ("x", "y", "z", "psi")
+#: Input channels (columns of ``u``, ``v``, ``v_hat``).
+INPUT_NAMES = ("T", "tau_phi", "tau_theta", "tau_psi")
+#: Design-model state order (PARAMETERS.md: angles before rates).
+STATE_NAMES = ("x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r")
+#: Controllers known to the tool. Baselines arrive in a later issue.
+CONTROLLERS = ("dobc",)
+
+MAX_STEPS = 10_000_000
+MAX_FILE_BYTES = 1_000_000
+MAX_YAML_NODES = 100_000
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(
+        extra="forbid", frozen=True, allow_inf_nan=False, validate_default=True
+    )
+
+
+PosFloat = Annotated[float, Field(gt=0)]
+NonNegFloat = Annotated[float, Field(ge=0)]
+Vec3 = tuple[float, float, float]
+Vec4 = tuple[float, float, float, float]
+Pos3 = tuple[PosFloat, PosFloat, PosFloat]
+
+# A weighting matrix: a scalar (times identity), a diagonal, or a full square matrix.
+MatrixSpec = Union[float, tuple[float, ...], tuple[tuple[float, ...], ...]]
+
+
+def matrix_from_spec(spec: MatrixSpec, n: int) -> Any:
+    """Expand a weighting-matrix spec to an ``(n, n)`` float array.
+
+    Parameters
+    ----------
+    spec : float or sequence of float or sequence of sequences
+        Scalar (``spec * I``), diagonal of length ``n``, or a full ``n x n`` matrix.
+    n : int
+        Dimension.
+
+    Raises
+    ------
+    ValueError
+        Wrong shape, with expected and found shapes.
+    """
+    import numpy as np
+
+    a = np.asarray(spec, dtype=float)
+    if a.ndim == 0:
+        return float(a) * np.eye(n)
+    if a.ndim == 1:
+        if a.shape != (n,):
+            raise ValueError(f"expected a scalar, {n} diagonal entries or an {n}x{n} matrix "
+                             f"but found {a.shape[0]} entries")
+        return np.diag(a)
+    if a.shape != (n, n):
+        raise ValueError(f"expected a scalar, {n} diagonal entries or an {n}x{n} matrix "
+                         f"but found shape {a.shape}")
+    return a
+
+
+def _check_weight(spec: MatrixSpec, n: int, definite: bool) -> MatrixSpec:
+    import numpy as np
+
+    m = matrix_from_spec(spec, n)
+    if not np.allclose(m, m.T, rtol=0, atol=1e-12 * max(1.0, float(np.abs(m).max()))):
+        raise ValueError("must be symmetric")
+    eig = np.linalg.eigvalsh(m)
+    tol = 1e-12 * max(1.0, float(np.abs(eig).max()))
+    if definite and eig.min() <= tol:
+        raise ValueError(f"must be positive definite (smallest eigenvalue {eig.min():.3g})")
+    if not definite and eig.min() < -tol:
+        raise ValueError(f"must be positive semidefinite (smallest eigenvalue {eig.min():.3g})")
+    return spec
+
+
+# --------------------------------------------------------------------------------------------
+# Physical parameters and the plant
+# --------------------------------------------------------------------------------------------
+
+
+class Vehicle(_Model):
+    """Rigid-body and drag parameters of a quadrotor (the paper's values by default)."""
+
+    mass: PosFloat = Field(0.5, description="Mass m [kg].")
+    g: PosFloat = Field(9.80122, description="Gravitational acceleration g [m/s^2].")
+    inertia: Pos3 = Field(
+        (0.0075, 0.0075, 0.013), description="Principal moments of inertia (Ix, Iy, Iz) [kg m^2]."
+    )
+    drag: tuple[NonNegFloat, NonNegFloat, NonNegFloat] = Field(
+        (0.25, 0.25, 0.25), description="Translational drag coefficients (kx, ky, kz) [N s/m]."
+    )
+
+
+class InitialState(_Model):
+    """Initial state of the true plant (world-frame position and velocity, Euler angles, body rates)."""
+
+    position: Vec3 = Field((0.0, 0.0, 0.0), description="Position (x, y, z) [m].")
+    velocity: Vec3 = Field((0.0, 0.0, 0.0), description="Velocity (vx, vy, vz) [m/s].")
+    attitude: Vec3 = Field((0.0, 0.0, 0.0), description="Euler angles (phi, theta, psi) [rad].")
+    rates: Vec3 = Field((0.0, 0.0, 0.0), description="Body rates (p, q, r) [rad/s].")
+
+    def vector(self) -> tuple[float, ...]:
+        """The 12-state vector in :data:`STATE_NAMES` order."""
+        return (*self.position, *self.velocity, *self.attitude, *self.rates)
+
+
+class Limits(_Model):
+    """Divergence detection: the run stops and is recorded as diverged past these limits."""
+
+    max_tilt: float = Field(
+        1.2, gt=0, le=math.pi / 2, description="Largest |phi| or |theta| [rad] (< pi/2)."
+    )
+    max_position_error: PosFloat = Field(
+        50.0, description="Largest 3-D distance from the reference [m]."
+    )
+
+
+class Plant(_Model):
+    """The *true* plant: its model and how it differs from the design model.
+
+    Each true parameter is the explicit value when given, otherwise the design model's value times
+    the scale factor.
+    """
+
+    model: Literal["linear", "nonlinear"] = Field(
+        "linear",
+        description="'linear': ZOH-discretised Jacobian linearisation at hover of the true "
+        "parameters (the paper's own simulation); 'nonlinear': the full 6-DOF eqs. 8-11 with RK4.",
+    )
+    mass: PosFloat | None = Field(None, description="True mass [kg]; overrides mass_scale.")
+    mass_scale: PosFloat = Field(1.0, description="True mass / design mass [-].")
+    inertia: Pos3 | None = Field(None, description="True (Ix, Iy, Iz) [kg m^2]; overrides "
+                                 "inertia_scale.")
+    inertia_scale: PosFloat = Field(1.0, description="True inertia / design inertia [-].")
+    drag: tuple[NonNegFloat, NonNegFloat, NonNegFloat] | None = Field(
+        None, description="True (kx, ky, kz) [N s/m]; overrides drag_scale."
+    )
+    drag_scale: NonNegFloat = Field(1.0, description="True drag / design drag [-].")
+    g: PosFloat | None = Field(None, description="True g [m/s^2]; default: the design model's.")
+    initial_state: InitialState = Field(default_factory=InitialState)
+    substeps: int = Field(10, ge=1, le=1000, description="RK4 substeps per Ts (nonlinear) [-].")
+    limits: Limits = Field(default_factory=Limits)
+
+    def true_vehicle(self, nominal: Vehicle) -> Vehicle:
+        """Resolve the true vehicle parameters against the design model ``nominal``."""
+        return Vehicle(
+            mass=self.mass if self.mass is not None else nominal.mass * self.mass_scale,
+            g=self.g if self.g is not None else nominal.g,
+            inertia=self.inertia
+            if self.inertia is not None
+            else tuple(i * self.inertia_scale for i in nominal.inertia),
+            drag=self.drag
+            if self.drag is not None
+            else tuple(k * self.drag_scale for k in nominal.drag),
+        )
+
+
+# --------------------------------------------------------------------------------------------
+# Design, controller, disturbance polynomial
+# --------------------------------------------------------------------------------------------
+
+
+class Design(_Model):
+    """The DOBC design: sampling, horizon, LQR weights and the nominal (design) model."""
+
+    Ts: float = Field(0.02, gt=0, le=10.0, description="Sampling period Ts [s].")
+    steps: int | None = Field(
+        None, ge=1, le=MAX_STEPS, description="Number of samples N [-] (default 900 = 18 s)."
+    )
+    duration: PosFloat | None = Field(
+        None, description="Flight duration [s]; alternative to steps (N = round(duration/Ts))."
+    )
+    model: Vehicle = Field(default_factory=Vehicle, description="Nominal design model.")
+    Q: MatrixSpec = Field(1.0, description="Controller state weight (12x12) [-].")
+    R: MatrixSpec = Field(1.0, description="Controller input weight (4x4) [-].")
+    Qo: MatrixSpec = Field(1.0, description="Observer weight on the augmented state (nx x nx).")
+    Ro: MatrixSpec = Field(1.0, description="Observer weight on the outputs (4x4) [-].")
+
+    @field_validator("Q")
+    @classmethod
+    def _q(cls, v: MatrixSpec) -> MatrixSpec:
+        return _check_weight(v, 12, definite=False)
+
+    @field_validator("R", "Ro")
+    @classmethod
+    def _r(cls, v: MatrixSpec) -> MatrixSpec:
+        return _check_weight(v, 4, definite=True)
+
+    @model_validator(mode="after")
+    def _horizon(self) -> Design:
+        if self.steps is not None and self.duration is not None:
+            raise ValueError("give steps or duration, not both")
+        if self.n_steps > MAX_STEPS:
+            raise ValueError(f"duration/Ts gives {self.n_steps} steps; at most {MAX_STEPS}")
+        return self
+
+    @property
+    def n_steps(self) -> int:
+        """Number of controller samples N [-]."""
+        if self.steps is not None:
+            return self.steps
+        if self.duration is not None:
+            return max(1, round(self.duration / self.Ts))
+        return 900
+
+
+DKind = Literal["integrator", "sinusoidal", "integrator_sinusoidal", "double_integrator"]
+#: A disturbance polynomial D(z^-1): a named kind or explicit coefficients [1, d1, ..., d_gamma].
+DSpec = Union[DKind, tuple[float, ...]]
+
+
+def _check_dspec(v: DSpec) -> DSpec:
+    if isinstance(v, tuple):
+        if len(v) < 2:
+            raise ValueError("coefficients [1, d1, ..., d_gamma] need gamma >= 1 (at least 2 "
+                             "entries)")
+        if v[0] != 1.0:
+            raise ValueError(f"D(z^-1) must be monic: the first coefficient must be 1, got {v[0]}")
+        if len(v) > 21:
+            raise ValueError("at most 20 coefficients after the leading 1")
+    return v
+
+
+class Controller(_Model):
+    """The disturbance-observer-based state-feedback controller (DOBC)."""
+
+    type: Literal["dobc"] = Field("dobc", description="Controller kind.")
+    disturbance_model: DSpec = Field(
+        "sinusoidal",
+        description="D(z^-1) of the observer: integrator (1 - z^-1), sinusoidal "
+        "(1 - 2 cos(omega_d) z^-1 + z^-2), integrator_sinusoidal (their product), "
+        "double_integrator ((1 - z^-1)^2), or coefficients [1, d1, ..., d_gamma].",
+    )
+    omega_d: float = Field(
+        0.05, gt=0, lt=math.pi, description="Disturbance frequency omega_d [rad/sample] "
+        "(0.05 rad/sample = 2.5 rad/s at Ts = 0.02 s)."
+    )
+
+    @field_validator("disturbance_model")
+    @classmethod
+    def _d(cls, v: DSpec) -> DSpec:
+        return _check_dspec(v)
+
+
+# --------------------------------------------------------------------------------------------
+# Trajectories (discriminated union on `type`)
+# --------------------------------------------------------------------------------------------
+
+
+class _Trajectory(_Model):
+    ramp_time: NonNegFloat = Field(
+        0.0, description="Smooth start [s]: the reference blends from its starting point with "
+        "a C2 quintic over this time (0: abrupt start, as in the paper)."
+    )
+    yaw: float = Field(0.0, description="Yaw reference at t = 0 [rad].")
+    yaw_rate: float = Field(0.0, description="Yaw reference rate [rad/s].")
+
+
+class Hover(_Trajectory):
+    """Hold a point."""
+
+    type: Literal["hover"]
+    position: Vec3 = Field((0.0, 0.0, 0.0), description="Hover point (x, y, z) [m].")
+
+
+class Line(_Trajectory):
+    """Straight line at constant velocity: p(t) = start + velocity t."""
+
+    type: Literal["line"]
+    start: Vec3 = Field((0.0, 0.0, 0.0), description="Start point [m].")
+    velocity: Vec3 = Field((0.1, 0.1, 0.1), description="Velocity [m/s].")
+
+
+class Spiral(_Trajectory):
+    """Cylindrical spiral: x = cx + R cos(w t), y = cy + R sin(w t), z = cz + climb t."""
+
+    type: Literal["spiral"]
+    radius: NonNegFloat = Field(0.5, description="Radius R [m].")
+    angular_rate: float = Field(2.5, description="Angular rate w [rad/s].")
+    climb_rate: float = Field(0.0, description="Climb rate [m/s].")
+    centre: Vec3 = Field((0.0, 0.0, 0.0), description="Centre at t = 0 (cx, cy, cz) [m].")
+
+
+class Conic(_Trajectory):
+    """Conic spiral: as the spiral, with radius R(t) = R0 + growth t."""
+
+    type: Literal["conic"]
+    initial_radius: NonNegFloat = Field(0.1, description="Radius at t = 0, R0 [m].")
+    growth_rate: float = Field(0.05, description="Radius growth rate [m/s].")
+    angular_rate: float = Field(2.5, description="Angular rate w [rad/s].")
+    climb_rate: float = Field(0.0, description="Climb rate [m/s].")
+    centre: Vec3 = Field((0.0, 0.0, 0.0), description="Centre at t = 0 (cx, cy, cz) [m].")
+
+
+Trajectory = Annotated[Union[Hover, Line, Spiral, Conic], Field(discriminator="type")]
+
+
+# --------------------------------------------------------------------------------------------
+# Input disturbance, metrics, expectations, output
+# --------------------------------------------------------------------------------------------
+
+
+class Step(_Model):
+    """A step added to the input disturbance from ``time`` on."""
+
+    time: NonNegFloat = Field(description="Step time [s].")
+    value: Vec4 = Field(description="Step size per input (T [N], tau_phi, tau_theta, tau_psi "
+                        "[N m]).")
+
+
+class Disturbance(_Model):
+    """The input disturbance v(i) of eq. 15: v(i+1) = -d1 v(i) - ... - d_gamma v(i-gamma+1) + eps(i).
+
+    Its polynomial may differ from the controller's (the paper's Fig. 4 experiment).
+    """
+
+    model: DSpec | None = Field(
+        None, description="D(z^-1) that generates v (default: the controller's)."
+    )
+    omega_d: float | None = Field(
+        None, gt=0, lt=math.pi, description="omega_d of the generating D [rad/sample] "
+        "(default: the controller's)."
+    )
+    intensity: tuple[NonNegFloat, NonNegFloat, NonNegFloat, NonNegFloat] = Field(
+        (0.0, 1e-5, 1e-5, 0.0),
+        description="Standard deviation of eps per input channel (T [N], tau_phi, tau_theta, "
+        "tau_psi [N m]) per sample.",
+    )
+    constant: Vec4 = Field((0.0, 0.0, 0.0, 0.0), description="Constant component [N, N m].")
+    step: Step | None = Field(None, description="Optional step component.")
+    seed: int = Field(0, ge=0, description="Seed of the disturbance generator [-].")
+
+    @field_validator("model")
+    @classmethod
+    def _d(cls, v: DSpec | None) -> DSpec | None:
+        return None if v is None else _check_dspec(v)
+
+
+class MetricsSpec(_Model):
+    """How the error metrics are computed."""
+
+    tail_start: NonNegFloat | None = Field(
+        None, description="Start of the tail window [s] (default: half the flight)."
+    )
+    convergence_band: PosFloat = Field(
+        0.05, description="Convergence band on the 3-D position error [m]."
+    )
+
+
+def metric_names() -> tuple[str, ...]:
+    """Every metric name dobc computes (the keys ``expect`` may bound)."""
+    axes = (*OUTPUT_NAMES, "xyz")
+    names = [f"{k}_{a}" for k in ("rmse", "max", "tail_rmse", "tail_max") for a in axes]
+    names.append("convergence_time")
+    names += [f"rms_u_{c}" for c in INPUT_NAMES]
+    names += [f"rmse_vhat_{c}" for c in INPUT_NAMES]
+    names.append("max_tilt")
+    return tuple(names)
+
+
+class Bound(_Model):
+    """Bounds on one metric: ``min <= value <= max`` (either may be omitted, not both)."""
+
+    min: float | None = Field(None, description="Lower bound (a 'this must fail' scenario).")
+    max: float | None = Field(None, description="Upper bound.")
+
+    @model_validator(mode="after")
+    def _some(self) -> Bound:
+        if self.min is None and self.max is None:
+            raise ValueError("give min, max or both")
+        if self.min is not None and self.max is not None and self.min > self.max:
+            raise ValueError(f"min {self.min} is greater than max {self.max}")
+        return self
+
+
+class Expect(_Model):
+    """Expected metric bounds per controller, read by ``dobc check``."""
+
+    dobc: dict[str, Bound] = Field(default_factory=dict, description="Bounds for DOBC.")
+
+    @field_validator("dobc")
+    @classmethod
+    def _names(cls, v: dict[str, Bound]) -> dict[str, Bound]:
+        known = metric_names()
+        for k in v:
+            if k not in known:
+                hint = difflib.get_close_matches(k, known, n=1)
+                extra = f"; did you mean '{hint[0]}'?" if hint else ""
+                raise ValueError(f"unknown metric '{k}'{extra} (known: {', '.join(known)})")
+        return v
+
+
+class Output(_Model):
+    """Where results go."""
+
+    directory: str | None = Field(
+        None, description="Output directory (default: results/<name>/ under the working dir)."
+    )
+
+
+class Scenario(_Model):
+    """A complete, validated scenario: the one object the rest of dobc reads."""
+
+    name: str = Field("scenario", min_length=1, max_length=100, pattern=r"^[A-Za-z0-9_.\-]+$",
+                      description="Scenario name (file stem by default).")
+    description: str = Field("", description="Free text.")
+    plant: Plant = Field(default_factory=Plant)
+    design: Design = Field(default_factory=Design)
+    controller: Controller = Field(default_factory=Controller)
+    trajectory: Trajectory = Field(default_factory=lambda: Conic(type="conic"))
+    disturbance: Disturbance = Field(default_factory=Disturbance)
+    metrics: MetricsSpec = Field(default_factory=MetricsSpec)
+    expect: Expect = Field(default_factory=Expect)
+    output: Output = Field(default_factory=Output)
+
+    @model_validator(mode="after")
+    def _tail(self) -> Scenario:
+        ts = self.metrics.tail_start
+        dur = self.duration
+        if ts is not None and ts >= dur:
+            raise ValueError(f"metrics.tail_start {ts} s must be before the end of the flight "
+                             f"({dur:g} s)")
+        return self
+
+    @property
+    def duration(self) -> float:
+        """Flight duration N Ts [s]."""
+        return self.design.n_steps * self.design.Ts
+
+    def true_vehicle(self) -> Vehicle:
+        """The true plant's parameters."""
+        return self.plant.true_vehicle(self.design.model)
+
+    def output_dir(self) -> Path:
+        """Resolved output directory."""
+        d = self.output.directory
+        return Path(d) if d is not None else Path("results") / self.name
+
+    def to_yaml(self) -> str:
+        """The resolved scenario as YAML (what is stored with the results)."""
+        return yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False)
+
+
+# --------------------------------------------------------------------------------------------
+# Loading, overrides and error messages
+# --------------------------------------------------------------------------------------------
+
+
+def _node_lines(node: yaml.Node, path: tuple = (), out: dict | None = None,
+                budget: list | None = None) -> dict:
+    """Map each YAML path (tuple of keys/indices) to its 1-based line, counting nodes."""
+    out = {} if out is None else out
+    budget = [0] if budget is None else budget
+    budget[0] += 1
+    if budget[0] > MAX_YAML_NODES:
+        raise ConfigError(f"the YAML document expands to more than {MAX_YAML_NODES} nodes "
+                          "(an alias bomb?)")
+    out.setdefault(path, node.start_mark.line + 1)
+    if isinstance(node, yaml.MappingNode):
+        for k, v in node.value:
+            key = k.value if isinstance(k, yaml.ScalarNode) else str(k.value)
+            out[(*path, key)] = k.start_mark.line + 1
+            _node_lines(v, (*path, key), out, budget)
+    elif isinstance(node, yaml.SequenceNode):
+        for i, v in enumerate(node.value):
+            _node_lines(v, (*path, i), out, budget)
+    return out
+
+
+def _read_yaml(path: Path) -> tuple[dict, dict]:
+    """Read a scenario file safely: size-limited, safe loader, alias-bomb guard."""
+    if not path.exists():
+        raise ConfigError(f"{path}: no such file")
+    if path.is_dir():
+        raise ConfigError(f"{path}: is a directory, expected a scenario file (.yaml)")
+    try:
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise ConfigError(f"{path}: {size} bytes; a scenario file is at most "
+                              f"{MAX_FILE_BYTES} bytes")
+        raw = path.read_bytes()
+    except OSError as e:
+        raise ConfigError(f"{path}: cannot read ({e.strerror})") from None
+    if b"\x00" in raw:
+        raise ConfigError(f"{path}: binary file, expected YAML text")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"{path}: not UTF-8 text (byte {e.start})") from None
+    try:
+        node = yaml.compose(text, Loader=yaml.SafeLoader)
+        lines = _node_lines(node) if node is not None else {}
+        data = yaml.safe_load(text)
+    except ConfigError as e:
+        raise ConfigError(f"{path}: {e}") from None
+    except yaml.MarkedYAMLError as e:
+        mark = e.problem_mark or e.context_mark
+        where = f"{path}:{mark.line + 1}" if mark else str(path)
+        problem = e.problem or e.context or "invalid YAML"
+        if isinstance(e, yaml.constructor.ConstructorError):
+            problem = f"{problem} (only plain YAML is allowed: no tags that build objects)"
+        raise ConfigError(f"{where}: YAML error: {problem}") from None
+    except yaml.YAMLError as e:
+        raise ConfigError(f"{path}: YAML error: {e}") from None
+    if data is None:
+        raise ConfigError(f"{path}: empty file; write at least 'name: <scenario>' (an almost "
+                          "empty file is the paper's preset)")
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: the top level must be a mapping of sections (plant, design, "
+                          f"controller, trajectory, ...), got a {type(data).__name__}")
+    return data, lines
+
+
+def parse_override(item: str) -> tuple[tuple[str, ...], Any]:
+    """Parse one ``--set dotted.key=value``; the value is read as YAML (``0.7``, ``[1, 2]``)."""
+    key, sep, value = item.partition("=")
+    key = key.strip()
+    if not sep or not key or any(not p for p in key.split(".")):
+        raise ConfigError(f"--set {item!r}: expected KEY=VALUE with a dotted key, e.g. "
+                          "--set plant.mass_scale=0.7")
+    try:
+        parsed = yaml.safe_load(value) if value.strip() else None
+    except yaml.YAMLError:
+        raise ConfigError(f"--set {item!r}: the value is not valid YAML") from None
+    return tuple(key.split(".")), parsed
+
+
+def apply_overrides(data: dict, overrides: Sequence[str]) -> dict:
+    """Return a copy of ``data`` with each ``--set`` override applied in order."""
+    import copy
+
+    out = copy.deepcopy(data)
+    for item in overrides:
+        keys, value = parse_override(item)
+        node = out
+        for i, k in enumerate(keys[:-1]):
+            nxt = node.get(k)
+            if nxt is None:
+                nxt = node[k] = {}
+            elif not isinstance(nxt, dict):
+                raise ConfigError(f"--set {item!r}: '{'.'.join(keys[: i + 1])}' is not a section")
+            node = nxt
+        node[keys[-1]] = value
+    return out
+
+
+def _model_at(loc: tuple) -> tuple[type[BaseModel] | None, tuple]:
+    """Walk the schema along a pydantic error location: (model owning the last key, YAML path).
+
+    Discriminated-union tags that pydantic inserts into ``loc`` are dropped from the YAML path.
+    """
+    model: Any = Scenario
+    ypath: list = []
+    i = 0
+    while i < len(loc):
+        part = loc[i]
+        ypath.append(part)
+        if not (isinstance(model, type) and issubclass(model, BaseModel)):
+            model = None
+            i += 1
+            continue
+        if i == len(loc) - 1:
+            break
+        field = model.model_fields.get(part)
+        if field is None:
+            return None, tuple(ypath) + tuple(loc[i + 1:])
+        ann = field.annotation
+        nxt: Any = None
+        if isinstance(ann, type) and issubclass(ann, BaseModel):
+            nxt = ann
+        elif part == "trajectory":
+            tags = {"hover": Hover, "line": Line, "spiral": Spiral, "conic": Conic}
+            if i + 1 < len(loc) and loc[i + 1] in tags:
+                nxt = tags[loc[i + 1]]
+                i += 1  # skip the tag
+        elif part == "expect" or part == "step":
+            nxt = None
+        else:
+            for arg in getattr(ann, "__args__", ()):
+                if isinstance(arg, type) and issubclass(arg, BaseModel):
+                    nxt = arg
+        model = nxt
+        i += 1
+    owner = model if isinstance(model, type) and issubclass(model, BaseModel) else None
+    return owner, tuple(ypath)
+
+
+def _parent_model(ypath: tuple) -> type[BaseModel] | None:
+    """Model that owns the key at ``ypath`` (for did-you-mean), given the YAML path."""
+    model: Any = Scenario
+    for part in ypath[:-1]:
+        if not (isinstance(model, type) and issubclass(model, BaseModel)):
+            return None
+        field = model.model_fields.get(part)
+        if field is None:
+            return None
+        ann = field.annotation
+        model = ann if isinstance(ann, type) and issubclass(ann, BaseModel) else next(
+            (a for a in getattr(ann, "__args__", ()) if isinstance(a, type)
+             and issubclass(a, BaseModel)), None)
+    return model if isinstance(model, type) and issubclass(model, BaseModel) else None
+
+
+def _fmt_value(v: Any) -> str:
+    s = repr(v)
+    return s if len(s) <= 60 else s[:57] + "..."
+
+
+def _format_error(err: Mapping, data: dict, lines: dict, source: str,
+                  overridden: set[tuple]) -> str:
+    loc = tuple(err["loc"])
+    # Drop pydantic's union-branch labels (e.g. 'float', 'tuple[float, ...]') and tags.
+    clean = []
+    for p in loc:
+        if isinstance(p, str) and ("[" in p or p in ("float", "int", "str", "literal['integrator',"
+                                                            " 'sinusoidal', 'integrator_sinusoidal',"
+                                                            " 'double_integrator']")
+                                   or p.startswith("literal[") or p.startswith("function-")):
+            continue
+        clean.append(p)
+    loc = tuple(clean)
+    _, ypath = _model_at(loc)
+    if ypath and ypath[0] == "trajectory" and len(ypath) > 1 and ypath[1] in (
+            "hover", "line", "spiral", "conic") and not (isinstance(data.get("trajectory"), dict)
+                                                         and ypath[1] in data["trajectory"]):
+        ypath = (ypath[0], *ypath[2:])
+    dotted = ".".join(str(p) for p in ypath) or "<top level>"
+    # Locate the line: the deepest prefix of the path that the file has.
+    where = source
+    if tuple(ypath[:len(ypath)]) in overridden or any(
+            ypath[: len(o)] == o for o in overridden):
+        where = f"{source} (--set)"
+    else:
+        for k in range(len(ypath), -1, -1):
+            if tuple(ypath[:k]) in lines:
+                where = f"{source}:{lines[tuple(ypath[:k])]}"
+                break
+    etype = err["type"]
+    msg = err["msg"]
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, "):]
+    if etype == "extra_forbidden":
+        owner = _parent_model(ypath)
+        allowed = sorted(owner.model_fields) if owner is not None else []
+        hint = difflib.get_close_matches(str(ypath[-1]), allowed, n=1) if allowed else []
+        msg = f"unknown key '{ypath[-1]}'"
+        if hint:
+            msg += f"; did you mean '{hint[0]}'?"
+        if allowed:
+            msg += f" (allowed: {', '.join(allowed)})"
+        return f"{where}: {dotted}: {msg}"
+    if etype == "union_tag_invalid":
+        return f"{where}: {dotted}.type: {msg}"
+    if etype == "missing" and ypath[-1:] == ("type",):
+        return f"{where}: {dotted}: missing; one of 'hover', 'line', 'spiral', 'conic'"
+    value = err.get("input")
+    shown = "" if etype == "missing" else f" (got {_fmt_value(value)})"
+    return f"{where}: {dotted}: {msg}{shown}"
+
+
+def validate_data(data: dict, *, source: str = "<scenario>", lines: dict | None = None,
+                  overridden: Sequence[tuple] = ()) -> Scenario:
+    """Validate a raw mapping into a :class:`Scenario`.
+
+    Raises
+    ------
+    ConfigError
+        One line naming the first problem (and how many more there are).
+    """
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as e:
+        errors = e.errors(include_url=False)
+        # Prefer the most informative of a union's branch errors: skip type noise when the
+        # same location also has a value error.
+        errors.sort(key=lambda er: (er["type"] in ("float_type", "tuple_type", "literal_error"
+                                                   , "list_type"), ))
+        first = _format_error(errors[0], data, lines or {}, source, set(overridden))
+        n = len({tuple(er["loc"][:2]) for er in errors})
+        more = f" [and {n - 1} more problem(s)]" if n > 1 else ""
+        raise ConfigError(first + more) from None
+
+
+def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
+    """Load, override and validate a scenario file.
+
+    Parameters
+    ----------
+    path : str or Path
+        YAML scenario file.
+    overrides : sequence of str
+        ``dotted.key=value`` items, applied in order after the file and before validation.
+
+    Returns
+    -------
+    Scenario
+        Frozen and resolved; ``name`` defaults to the file's stem.
+    """
+    path = Path(path)
+    data, lines = _read_yaml(path)
+    data = dict(data)
+    data.setdefault("name", path.stem)
+    data = apply_overrides(data, overrides)
+    overridden = [parse_override(o)[0] for o in overrides]
+    return validate_data(data, source=str(path), lines=lines, overridden=overridden)
