@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -28,7 +28,7 @@ app = typer.Typer(
 )
 
 SetOpt = Annotated[
-    Optional[list[str]],
+    list[str] | None,
     typer.Option("--set", "-s", metavar="KEY=VALUE",
                  help="Override a scenario value before validation, e.g. plant.mass_scale=0.7 "
                  "(repeatable; the value is read as YAML)."),
@@ -54,7 +54,7 @@ def _main(
     """dobc: an experiment runner for DOBC of quadrotors."""
 
 
-def _load(config: Path, overrides: Optional[list[str]]):
+def _load(config: Path, overrides: list[str] | None):
     from .scenario import load_scenario
 
     return load_scenario(config, overrides or ())
@@ -116,7 +116,7 @@ def _print_metrics(metrics: dict, runs: dict) -> None:
 @app.command()
 def run(
     config: Annotated[Path, typer.Argument(help="Scenario YAML file.")],
-    out: Annotated[Optional[Path], typer.Option("--out", "-o",
+    out: Annotated[Path | None, typer.Option("--out", "-o",
                                                 help="Output directory (default: the "
                                                 "scenario's output.directory or "
                                                 "results/<name>/).")] = None,

@@ -151,8 +151,16 @@ def compute_design(model: Vehicle, Ts: float, d: tuple[float, ...], Q: object, R
             "with a zero of the plant (e.g. a D root at z = 1 together with a plant zero at 1), "
             "or the plant itself is unobservable from x, y, z, psi")
 
-    Qm, Rm = matrix_from_spec(Q, 12), matrix_from_spec(R, 4)
-    Qom, Rom = matrix_from_spec(Qo, nx), matrix_from_spec(Ro, 4)
+    weights = []
+    for name, spec, dim in (("Q", Q, 12), ("R", R, 4), ("Qo", Qo, nx), ("Ro", Ro, 4)):
+        try:
+            weights.append(matrix_from_spec(spec, dim))
+        except ValueError as e:
+            raise DesignError(f"design.{name}: {e} (the augmented state has nx = {nx} "
+                              f"for D of degree {dvec.size - 1})") from None
+    Qm, Rm, Qom, Rom = weights
+    if np.linalg.eigvalsh((Qom + Qom.T) / 2).min() < -1e-12 * max(1.0, np.abs(Qom).max()):
+        raise DesignError("design.Qo: must be positive semidefinite")
     try:
         K, _, eig_ctrl = control.dlqr(An, Bn, Qm, Rm)
     except Exception as e:  # python-control raises several types (ControlArgument, ValueError)

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import difflib
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
@@ -81,11 +81,11 @@ def matrix_from_spec(spec: MatrixSpec, n: int) -> Any:
         return float(a) * np.eye(n)
     if a.ndim == 1:
         if a.shape != (n,):
-            raise ValueError(f"expected a scalar, {n} diagonal entries or an {n}x{n} matrix "
+            raise ValueError(f"expected a scalar, {n} diagonal entries or a {n}x{n} matrix "
                              f"but found {a.shape[0]} entries")
         return np.diag(a)
     if a.shape != (n, n):
-        raise ValueError(f"expected a scalar, {n} diagonal entries or an {n}x{n} matrix "
+        raise ValueError(f"expected a scalar, {n} diagonal entries or a {n}x{n} matrix "
                          f"but found shape {a.shape}")
     return a
 
@@ -124,7 +124,7 @@ class Vehicle(_Model):
 
 
 class InitialState(_Model):
-    """Initial state of the true plant (world-frame position and velocity, Euler angles, body rates)."""
+    """Initial state of the true plant (world position and velocity, Euler angles, body rates)."""
 
     position: Vec3 = Field((0.0, 0.0, 0.0), description="Position (x, y, z) [m].")
     velocity: Vec3 = Field((0.0, 0.0, 0.0), description="Velocity (vx, vy, vz) [m/s].")
@@ -324,7 +324,7 @@ class Conic(_Trajectory):
     centre: Vec3 = Field((0.0, 0.0, 0.0), description="Centre at t = 0 (cx, cy, cz) [m].")
 
 
-Trajectory = Annotated[Union[Hover, Line, Spiral, Conic], Field(discriminator="type")]
+Trajectory = Annotated[Hover | Line | Spiral | Conic, Field(discriminator="type")]
 
 
 # --------------------------------------------------------------------------------------------
@@ -341,7 +341,7 @@ class Step(_Model):
 
 
 class Disturbance(_Model):
-    """The input disturbance v(i) of eq. 15: v(i+1) = -d1 v(i) - ... - d_gamma v(i-gamma+1) + eps(i).
+    """The input disturbance v(i) of eq. 15, ``v(i+1) = -d1 v(i) - ... + eps(i)``.
 
     Its polynomial may differ from the controller's (the paper's Fig. 4 experiment).
     """
@@ -366,6 +366,55 @@ class Disturbance(_Model):
     @classmethod
     def _d(cls, v: DSpec | None) -> DSpec | None:
         return None if v is None else _check_dspec(v)
+
+    @field_validator("intensity", "constant", mode="before")
+    @classmethod
+    def _broadcast(cls, v: Any) -> Any:
+        # A single number applies to all four input channels.
+        return (v, v, v, v) if isinstance(v, (int, float)) and not isinstance(v, bool) else v
+
+
+class Wind(_Model):
+    """Dryden turbulence plus a mean wind; enters the plant through drag on the air-relative
+    velocity. Gust components (u, v, w) act along world (x, y, z).
+
+    Scale lengths and intensities are the explicit values when given, otherwise derived from
+    ``altitude`` and ``w20`` with the MIL low-altitude formulas (explicit values win).
+    """
+
+    enabled: bool = Field(False, description="Turn the wind on.")
+    form: Literal["mil-f-8785c", "mil-hdbk-1797"] = Field(
+        "mil-f-8785c", description="Which document's shaping filters.")
+    airspeed: PosFloat = Field(5.0, description="Airspeed V in the filters [m/s].")
+    scale_lengths: Pos3 | None = Field(None, description="(Lu, Lv, Lw) [m].")
+    intensities: tuple[NonNegFloat, NonNegFloat, NonNegFloat] | None = Field(
+        None, description="(sigma_u, sigma_v, sigma_w) [m/s].")
+    altitude: Annotated[float, Field(ge=3.048, le=304.8)] | None = Field(
+        None, description="Altitude h [m] for the low-altitude formulas (3.048-304.8 m, "
+        "i.e. 10-1000 ft).")
+    w20: NonNegFloat | None = Field(None, description="Wind speed at 20 ft, W20 [m/s].")
+    mean: Vec3 = Field((0.0, 0.0, 0.0), description="Mean wind velocity (world) [m/s].")
+    seed: int | None = Field(
+        None, ge=0, description="Seed of the gusts (default: derived from disturbance.seed).")
+
+    @model_validator(mode="after")
+    def _complete(self) -> Wind:
+        if self.enabled and (self.scale_lengths is None or self.intensities is None):
+            if self.altitude is None or self.w20 is None:
+                raise ValueError("wind needs scale_lengths and intensities, or altitude and w20 "
+                                 "to derive them")
+        return self
+
+    def resolved(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """(scale_lengths [m], intensities [m/s]) with explicit values winning."""
+        L, sig = self.scale_lengths, self.intensities
+        if L is None or sig is None:
+            from .dryden import low_altitude_params
+
+            L2, sig2 = low_altitude_params(self.altitude, self.w20, self.form)
+            L = L if L is not None else L2
+            sig = sig if sig is not None else sig2
+        return tuple(L), tuple(sig)
 
 
 class MetricsSpec(_Model):
@@ -441,6 +490,7 @@ class Scenario(_Model):
     controller: Controller = Field(default_factory=Controller)
     trajectory: Trajectory = Field(default_factory=lambda: Conic(type="conic"))
     disturbance: Disturbance = Field(default_factory=Disturbance)
+    wind: Wind = Field(default_factory=Wind)
     metrics: MetricsSpec = Field(default_factory=MetricsSpec)
     expect: Expect = Field(default_factory=Expect)
     output: Output = Field(default_factory=Output)
@@ -576,57 +626,59 @@ def apply_overrides(data: dict, overrides: Sequence[str]) -> dict:
     return out
 
 
-def _model_at(loc: tuple) -> tuple[type[BaseModel] | None, tuple]:
-    """Walk the schema along a pydantic error location: (model owning the last key, YAML path).
+_UNION_HINTS = {
+    "disturbance_model": "one of 'integrator', 'sinusoidal', 'integrator_sinusoidal', "
+    "'double_integrator', or coefficients [1, d1, ..., d_gamma]",
+    "model@disturbance": "one of 'integrator', 'sinusoidal', 'integrator_sinusoidal', "
+    "'double_integrator', or coefficients [1, d1, ..., d_gamma]",
+    "Q": "a number (times I), a list of 12 diagonal entries or a 12x12 matrix",
+    "R": "a number (times I), a list of 4 diagonal entries or a 4x4 matrix",
+    "Ro": "a number (times I), a list of 4 diagonal entries or a 4x4 matrix",
+    "Qo": "a number (times I), a list of nx diagonal entries or an nx x nx matrix",
+}
+_TYPE_ERRORS = ("float_type", "float_parsing", "int_type", "int_parsing", "tuple_type",
+                "list_type", "literal_error", "string_type", "bool_type", "bool_parsing",
+                "dict_type", "model_type", "model_attributes_type")
+_TAGS = {"hover": Hover, "line": Line, "spiral": Spiral, "conic": Conic}
 
-    Discriminated-union tags that pydantic inserts into ``loc`` are dropped from the YAML path.
-    """
-    model: Any = Scenario
-    ypath: list = []
-    i = 0
-    while i < len(loc):
-        part = loc[i]
-        ypath.append(part)
-        if not (isinstance(model, type) and issubclass(model, BaseModel)):
-            model = None
-            i += 1
+
+def _clean_loc(loc: tuple, data: Any) -> tuple:
+    """YAML path of a pydantic location: drop union-branch labels and discriminator tags."""
+    out: list = []
+    node = data
+    for p in loc:
+        if isinstance(p, str) and ("[" in p or p in ("float", "int", "str", "bool")
+                                   or p.startswith("function-")):
             continue
-        if i == len(loc) - 1:
-            break
-        field = model.model_fields.get(part)
-        if field is None:
-            return None, tuple(ypath) + tuple(loc[i + 1:])
-        ann = field.annotation
-        nxt: Any = None
-        if isinstance(ann, type) and issubclass(ann, BaseModel):
-            nxt = ann
-        elif part == "trajectory":
-            tags = {"hover": Hover, "line": Line, "spiral": Spiral, "conic": Conic}
-            if i + 1 < len(loc) and loc[i + 1] in tags:
-                nxt = tags[loc[i + 1]]
-                i += 1  # skip the tag
-        elif part == "expect" or part == "step":
-            nxt = None
+        if isinstance(p, str) and p in _TAGS and out == ["trajectory"] and not (
+                isinstance(node, dict) and p in node):
+            continue
+        out.append(p)
+        if isinstance(node, dict):
+            node = node.get(p)
+        elif isinstance(node, list) and isinstance(p, int) and p < len(node):
+            node = node[p]
         else:
-            for arg in getattr(ann, "__args__", ()):
-                if isinstance(arg, type) and issubclass(arg, BaseModel):
-                    nxt = arg
-        model = nxt
-        i += 1
-    owner = model if isinstance(model, type) and issubclass(model, BaseModel) else None
-    return owner, tuple(ypath)
+            node = None
+    return tuple(out)
 
 
-def _parent_model(ypath: tuple) -> type[BaseModel] | None:
-    """Model that owns the key at ``ypath`` (for did-you-mean), given the YAML path."""
+def _parent_model(ypath: tuple, data: Any) -> type[BaseModel] | None:
+    """Model that owns the key at ``ypath`` (for did-you-mean), following the data's tags."""
     model: Any = Scenario
+    node = data
     for part in ypath[:-1]:
         if not (isinstance(model, type) and issubclass(model, BaseModel)):
             return None
         field = model.model_fields.get(part)
         if field is None:
             return None
+        node = node.get(part) if isinstance(node, dict) else None
         ann = field.annotation
+        if part == "trajectory" and model is Scenario:
+            tag = node.get("type") if isinstance(node, dict) else None
+            model = _TAGS.get(tag) if isinstance(tag, str) else None
+            continue
         model = ann if isinstance(ann, type) and issubclass(ann, BaseModel) else next(
             (a for a in getattr(ann, "__args__", ()) if isinstance(a, type)
              and issubclass(a, BaseModel)), None)
@@ -638,41 +690,32 @@ def _fmt_value(v: Any) -> str:
     return s if len(s) <= 60 else s[:57] + "..."
 
 
-def _format_error(err: Mapping, data: dict, lines: dict, source: str,
+def _where(ypath: tuple, lines: dict, source: str, overridden: set[tuple]) -> str:
+    if any(ypath[: len(o)] == o or o[: len(ypath)] == ypath for o in overridden):
+        return f"{source} (--set)"
+    for k in range(len(ypath), -1, -1):
+        if tuple(ypath[:k]) in lines:
+            return f"{source}:{lines[tuple(ypath[:k])]}"
+    return source
+
+
+def _format_group(ypath: tuple, errs: list, data: dict, lines: dict, source: str,
                   overridden: set[tuple]) -> str:
-    loc = tuple(err["loc"])
-    # Drop pydantic's union-branch labels (e.g. 'float', 'tuple[float, ...]') and tags.
-    clean = []
-    for p in loc:
-        if isinstance(p, str) and ("[" in p or p in ("float", "int", "str", "literal['integrator',"
-                                                            " 'sinusoidal', 'integrator_sinusoidal',"
-                                                            " 'double_integrator']")
-                                   or p.startswith("literal[") or p.startswith("function-")):
-            continue
-        clean.append(p)
-    loc = tuple(clean)
-    _, ypath = _model_at(loc)
-    if ypath and ypath[0] == "trajectory" and len(ypath) > 1 and ypath[1] in (
-            "hover", "line", "spiral", "conic") and not (isinstance(data.get("trajectory"), dict)
-                                                         and ypath[1] in data["trajectory"]):
-        ypath = (ypath[0], *ypath[2:])
-    dotted = ".".join(str(p) for p in ypath) or "<top level>"
-    # Locate the line: the deepest prefix of the path that the file has.
-    where = source
-    if tuple(ypath[:len(ypath)]) in overridden or any(
-            ypath[: len(o)] == o for o in overridden):
-        where = f"{source} (--set)"
-    else:
-        for k in range(len(ypath), -1, -1):
-            if tuple(ypath[:k]) in lines:
-                where = f"{source}:{lines[tuple(ypath[:k])]}"
-                break
-    etype = err["type"]
-    msg = err["msg"]
+    # A value error beats the type errors of the other branches of a union.
+    informative = [e for e in errs if e["type"] not in _TYPE_ERRORS]
+    err = informative[0] if informative else errs[0]
+    etype, msg = err["type"], err["msg"]
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, "):]
+    if msg.startswith("unknown metric '"):
+        # Point at the offending key itself, not the mapping that holds it.
+        ypath = (*ypath, msg.split("'")[1])
+        dotted = ".".join(str(p) for p in ypath)
+        return f"{_where(ypath, lines, source, overridden)}: {dotted}: {msg}"
+    dotted = ".".join(str(p) for p in ypath) or "<top level>"
+    where = _where(ypath, lines, source, overridden)
     if etype == "extra_forbidden":
-        owner = _parent_model(ypath)
+        owner = _parent_model(ypath, data)
         allowed = sorted(owner.model_fields) if owner is not None else []
         hint = difflib.get_close_matches(str(ypath[-1]), allowed, n=1) if allowed else []
         msg = f"unknown key '{ypath[-1]}'"
@@ -682,9 +725,17 @@ def _format_error(err: Mapping, data: dict, lines: dict, source: str,
             msg += f" (allowed: {', '.join(allowed)})"
         return f"{where}: {dotted}: {msg}"
     if etype == "union_tag_invalid":
-        return f"{where}: {dotted}.type: {msg}"
-    if etype == "missing" and ypath[-1:] == ("type",):
-        return f"{where}: {dotted}: missing; one of 'hover', 'line', 'spiral', 'conic'"
+        where = _where((*ypath, "type"), lines, source, overridden)
+        return f"{where}: {dotted}.type: unknown trajectory type " \
+               f"{_fmt_value(err.get('ctx', {}).get('tag'))}; one of 'hover', 'line', " \
+               "'spiral', 'conic'"
+    if etype == "union_tag_not_found":
+        return f"{where}: {dotted}: missing 'type'; one of 'hover', 'line', 'spiral', 'conic'"
+    key = str(ypath[-1]) if ypath else ""
+    hint_key = f"{key}@{ypath[0]}" if len(ypath) == 2 and f"{key}@{ypath[0]}" in _UNION_HINTS \
+        else key
+    if not informative and len(errs) > 1 and hint_key in _UNION_HINTS:
+        msg = f"must be {_UNION_HINTS[hint_key]}"
     value = err.get("input")
     shown = "" if etype == "missing" else f" (got {_fmt_value(value)})"
     return f"{where}: {dotted}: {msg}{shown}"
@@ -702,14 +753,19 @@ def validate_data(data: dict, *, source: str = "<scenario>", lines: dict | None 
     try:
         return Scenario.model_validate(data)
     except ValidationError as e:
-        errors = e.errors(include_url=False)
-        # Prefer the most informative of a union's branch errors: skip type noise when the
-        # same location also has a value error.
-        errors.sort(key=lambda er: (er["type"] in ("float_type", "tuple_type", "literal_error"
-                                                   , "list_type"), ))
-        first = _format_error(errors[0], data, lines or {}, source, set(overridden))
-        n = len({tuple(er["loc"][:2]) for er in errors})
-        more = f" [and {n - 1} more problem(s)]" if n > 1 else ""
+        groups: dict[tuple, list] = {}
+        for er in e.errors(include_url=False):
+            ypath = _clean_loc(tuple(er["loc"]), data)
+            # Errors inside one element of a union collapse onto the union's own path.
+            key = ypath
+            for k in range(len(ypath)):
+                if str(ypath[k]) in _UNION_HINTS and k < len(ypath) - 1:
+                    key = ypath[: k + 1]
+                    break
+            groups.setdefault(key, []).append(er)
+        ypath, errs = next(iter(groups.items()))
+        first = _format_group(ypath, errs, data, lines or {}, source, set(overridden))
+        more = f" [and {len(groups) - 1} more problem(s)]" if len(groups) > 1 else ""
         raise ConfigError(first + more) from None
 
 

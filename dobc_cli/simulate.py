@@ -109,6 +109,26 @@ class LoopInputs:
     limits: np.ndarray
 
 
+def wind_samples(scenario: Scenario, n_samples: int, Ts: float) -> np.ndarray:
+    """Wind velocity at each sample [m/s], (n_samples, 3): mean plus Dryden gusts.
+
+    The gusts are held over each sample (like the inputs); their exact discretisation makes the
+    sampled statistics independent of Ts and of the RK4 substeps.
+    """
+    w = scenario.wind
+    out = np.tile(np.asarray(w.mean, dtype=float), (n_samples, 1))
+    if w.enabled:
+        from .dryden import DrydenParams, generate
+
+        L, sig = w.resolved()
+        seed = w.seed if w.seed is not None else np.random.SeedSequence(
+            [scenario.disturbance.seed, 0x57494E44])
+        out += generate(DrydenParams(form=w.form, airspeed=w.airspeed, scale_lengths=L,
+                                     intensities=sig), Ts, n_samples,
+                        np.random.default_rng(seed))
+    return np.ascontiguousarray(out)
+
+
 def _start(scenario: Scenario) -> np.ndarray:
     ini = scenario.plant.initial_state
     return np.array([*ini.position, ini.attitude[2]])
@@ -131,7 +151,7 @@ def prepare(scenario: Scenario, design: Design) -> LoopInputs:
     v = input_disturbance(dgen, np.array(dist.intensity), np.array(dist.constant), n, Ts, rng,
                           dist.step.time if dist.step else None,
                           np.array(dist.step.value) if dist.step else None)
-    wind = np.zeros((n + 1, 3))
+    wind = wind_samples(scenario, n + 1, Ts)
     lim = scenario.plant.limits
     c = np.ascontiguousarray
     return LoopInputs(

@@ -1,0 +1,128 @@
+"""The command line through typer's CliRunner: exit codes, messages, files written."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from dobc_cli import __version__
+from dobc_cli.cli import app
+
+ROOT = Path(__file__).resolve().parents[1]
+runner = CliRunner()
+
+
+def write(tmp_path, text, name="s.yaml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_version():
+    r = runner.invoke(app, ["--version"])
+    assert r.exit_code == 0 and __version__ in r.output
+
+
+def test_run_writes_everything(tmp_path):
+    cfg = write(tmp_path, "name: t\ntrajectory: {type: hover}\n")
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["run", str(cfg), "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    assert "rmse_xyz" in r.output
+    for f in ("result.h5", "metrics.json", "config.yaml", "tracking.png"):
+        assert (out / f).is_file(), f
+
+
+def test_run_no_plots_and_set(tmp_path):
+    cfg = write(tmp_path, "name: t\n")
+    out = tmp_path / "o"
+    r = runner.invoke(app, ["run", str(cfg), "--out", str(out), "--no-plots",
+                            "--set", "plant.mass_scale=0.7", "--set", "trajectory.type=hover"])
+    assert r.exit_code == 0, r.output
+    assert not list(out.glob("*.png"))
+    assert "mass_scale: 0.7" in (out / "config.yaml").read_text()
+
+
+def test_default_output_dir_is_results_name(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    cfg = write(tmp_path, "trajectory: {type: hover}\n", name="hov.yaml")
+    r = runner.invoke(app, ["run", str(cfg), "--no-plots"])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "results" / "hov" / "result.h5").is_file()
+
+
+def test_invalid_config_exit_2_nothing_written(tmp_path):
+    cfg = write(tmp_path, "plant:\n  mas_scale: 0.7\n")
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["run", str(cfg), "--out", str(out)])
+    assert r.exit_code == 2
+    assert "did you mean 'mass_scale'" in r.output
+    assert "Traceback" not in r.output
+    assert not out.exists()
+
+
+def test_design_error_exit_2(tmp_path):
+    cfg = write(tmp_path, "controller: {disturbance_model: [1, 1]}\n")
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["run", str(cfg), "--out", str(out)])
+    assert r.exit_code == 2
+    assert "not observable" in r.output
+    assert not out.exists()
+
+
+def test_output_path_clash_exit_2(tmp_path):
+    cfg = write(tmp_path, "name: t\n")
+    clash = tmp_path / "afile"
+    clash.write_text("x")
+    r = runner.invoke(app, ["run", str(cfg), "--out", str(clash)])
+    assert r.exit_code == 2
+    assert "not a directory" in r.output
+    assert clash.read_text() == "x"
+
+
+def test_diverged_exit_3_results_written(tmp_path):
+    cfg = write(tmp_path, "plant: {model: nonlinear}\n"
+                          "trajectory: {type: spiral, radius: 0.5, angular_rate: 2.5}\n")
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["run", str(cfg), "--out", str(out), "--no-plots"])
+    assert r.exit_code == 3
+    assert "diverged at t =" in r.output
+    from dobc_cli.results import read_summary
+
+    s = read_summary(out / "result.h5")
+    assert s["runs"]["dobc"]["status"] == "diverged"
+    assert "tilt" in s["runs"]["dobc"]["diverged_reason"]
+
+
+def test_validate_design_show(tmp_path):
+    cfg = write(tmp_path, "name: t\n")
+    r = runner.invoke(app, ["validate", str(cfg)])
+    assert r.exit_code == 0 and "valid" in r.output
+    r = runner.invoke(app, ["design", str(cfg)])
+    assert r.exit_code == 0, r.output
+    assert "275.4516" in r.output  # the paper's largest K_ob entry
+    assert "PBH rank 12 of 12" in r.output and "PBH rank 20 of 20" in r.output
+    out = tmp_path / "o"
+    assert runner.invoke(app, ["run", str(cfg), "-o", str(out), "--no-plots"]).exit_code == 0
+    r = runner.invoke(app, ["show", str(out / "result.h5")])
+    assert r.exit_code == 0 and "rmse_xyz" in r.output
+    r = runner.invoke(app, ["show", str(tmp_path / "missing.h5")])
+    assert r.exit_code == 2
+
+
+@pytest.mark.parametrize("cfg", sorted((ROOT / "configs").glob("*.yaml")), ids=lambda p: p.name)
+def test_shipped_configs_validate(cfg):
+    r = runner.invoke(app, ["validate", str(cfg)])
+    assert r.exit_code == 0, r.output
+
+
+def test_help_imports_no_heavy_modules():
+    code = ("import sys, dobc_cli.cli; heavy = [m for m in ('scipy', 'control', 'matplotlib', "
+            "'numba', 'h5py', 'dask') if m in sys.modules]; print(heavy)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.strip()
+    assert out == "[]"

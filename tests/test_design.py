@@ -1,0 +1,118 @@
+"""The DOBC design: the paper's printed gains, ranks, stability and the design checks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import make
+
+from dobc_cli.design import augment, compute_design, design_for, pbh_rank
+from dobc_cli.disturbance import companion, d_coefficients
+from dobc_cli.dynamics import linearise_hover, zoh
+from dobc_cli.errors import DesignError
+from dobc_cli.scenario import Vehicle
+
+# The paper prints K transposed (12 x 4) and K_ob (20 x 4) to 4 decimals.
+PAPER_K_T = np.array([
+    [0, 0, 0.3172, 0], [0, -0.3172, 0, 0], [0.9766, 0, 0, 0], [0, 0, 0.3841, 0],
+    [0, -0.3841, 0, 0], [1.1623, 0, 0, 0], [0, 1.6566, 0, 0], [0, 0, 1.6566, 0],
+    [0, 0, 0, 0.4875], [0, 0.3536, 0, 0], [0, 0, 0.3536, 0], [0, 0, 0, 0.5004],
+])
+PAPER_KOB = np.array([
+    [1.2350, 0, 0, 0], [0, 1.2350, 0, 0], [0, 0, 0.8012, 0], [25.0089, 0, 0, 0],
+    [0, 25.0089, 0, 0], [0, 0, 6.2022, 0], [0, -33.2883, 0, 0], [33.2883, 0, 0, 0],
+    [0, 0, 0, 1.3037], [0, -275.4516, 0, 0], [275.4516, 0, 0, 0], [0, 0, 0, 28.1125],
+    [0, 0, 14.1530, 0], [0, -10.4817, 0, 0], [10.4817, 0, 0, 0], [0, 0, 0, 4.9595],
+    [0, 0, 13.7672, 0], [0, -10.0984, 0, 0], [10.0984, 0, 0, 0], [0, 0, 0, 4.3870],
+])
+
+
+def test_paper_gains_reproduced(paper):
+    d = design_for(paper)
+    assert d.K.shape == (4, 12)
+    assert d.Kob.shape == (20, 4)
+    np.testing.assert_allclose(d.K.T, PAPER_K_T, atol=5e-5, rtol=0)
+    np.testing.assert_allclose(d.Kob, PAPER_KOB, atol=5e-5, rtol=0)
+
+
+def test_paper_design_ranks_and_stability(paper):
+    d = design_for(paper)
+    assert d.ctrb_rank == 12
+    assert d.obsv_rank == 20
+    assert np.abs(d.eig_ctrl).max() < 1
+    assert np.abs(d.eig_obs).max() < 1
+    # Recomputed from the returned matrices, not trusted from the design object.
+    assert np.abs(np.linalg.eigvals(d.An - d.Bn @ d.K)).max() < 1
+    assert np.abs(np.linalg.eigvals(d.A - d.Kob @ d.C)).max() < 1
+
+
+def test_zoh_matches_series_for_small_ts():
+    Ac, Bc, _, _ = linearise_hover(0.5, 9.80122, (0.0075, 0.0075, 0.013), (0.25, 0.25, 0.25))
+    Ts = 1e-4
+    An, Bn = zoh(Ac, Bc, Ts)
+    # Taylor series of expm to third order; the remainder is O(Ts^4 |A|^3 |B|) < 1e-13 here.
+    A2 = Ac @ Ac
+    np.testing.assert_allclose(An, np.eye(12) + Ac * Ts + A2 * Ts**2 / 2 + A2 @ Ac * Ts**3 / 6,
+                               atol=1e-13, rtol=0)
+    np.testing.assert_allclose(Bn, Bc * Ts + Ac @ Bc * Ts**2 / 2 + A2 @ Bc * Ts**3 / 6,
+                               atol=1e-13, rtol=0)
+
+
+@pytest.mark.parametrize("kind", ["integrator", "sinusoidal", "integrator_sinusoidal",
+                                  "double_integrator"])
+def test_companion_characteristic_polynomial(kind):
+    # eq. 18: det(z I - Adis) = (z^gamma D(z^-1))^n.
+    d = d_coefficients(kind, 0.05)
+    Adis, Beps, Ceps = companion(d, 4)
+    char = np.poly(Adis)
+    expect = np.array([1.0])
+    for _ in range(4):
+        expect = np.convolve(expect, d)
+    np.testing.assert_allclose(char, expect, atol=1e-9)
+    assert Beps.shape == (4 * (d.size - 1), 4) and Ceps.shape == (4, 4 * (d.size - 1))
+
+
+def test_augmented_structure():
+    d = d_coefficients("sinusoidal", 0.05)
+    An, Bn, Cn = np.eye(12), np.ones((12, 4)), np.zeros((4, 12))
+    A, B, C = augment(An, Bn, Cn, d)
+    assert A.shape == (20, 20) and B.shape == (20, 4) and C.shape == (4, 20)
+    np.testing.assert_array_equal(A[:12, 12:16], Bn)  # Bn Ceps
+    np.testing.assert_array_equal(A[12:, :12], 0)
+    np.testing.assert_array_equal(B[12:], 0)
+
+
+@pytest.mark.parametrize("kind", ["integrator", "integrator_sinusoidal", "double_integrator"])
+def test_other_d_kinds_design(kind):
+    d = design_for(make({"controller": {"disturbance_model": kind}}))
+    assert d.obsv_rank == d.nx == 12 + 4 * (d.D.size - 1)
+    assert np.abs(d.eig_obs).max() < 1
+
+
+def test_d_zero_on_plant_zero_is_unobservable():
+    # tau_psi -> psi is a double integrator; its ZOH has a sampling zero at exactly z = -1.
+    # D(z^-1) = 1 + z^-1 has its root there: the augmented pair (A, C) loses observability.
+    with pytest.raises(DesignError, match="not observable"):
+        design_for(make({"controller": {"disturbance_model": [1.0, 1.0]}}))
+
+
+def test_pbh_detects_uncontrollable():
+    A = np.diag([0.5, 0.9])
+    B = np.array([[1.0], [0.0]])
+    rank, lam = pbh_rank(A, B, observe=False)
+    assert rank == 1 and abs(lam - 0.9) < 1e-12
+
+
+def test_unstable_observer_weights_rejected():
+    # Qo of the wrong size for nx is a design-time error naming the problem.
+    v = Vehicle()
+    with pytest.raises(DesignError, match="Qo"):
+        compute_design(v, 0.02, (1.0, -1.0), 1.0, 1.0, (1.0,) * 3, 1.0)
+
+
+def test_design_cached_per_design_model():
+    a = design_for(make({"plant": {"mass_scale": 0.7}}))
+    b = design_for(make({"plant": {"mass_scale": 1.3}, "trajectory": {"type": "hover"}}))
+    assert a is b  # the true plant does not enter the design
+    c = design_for(make({"design": {"model": {"mass": 0.6}}}))
+    assert c is not a

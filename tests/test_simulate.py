@@ -1,0 +1,134 @@
+"""The closed loop against closed forms and invariants."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import make
+
+from dobc_cli.design import design_for
+from dobc_cli.simulate import simulate
+
+QUIET = {"intensity": [0, 0, 0, 0]}
+
+
+def run(data):
+    sc = make(data)
+    return simulate(sc, design_for(sc))
+
+
+@pytest.mark.parametrize("model", ["linear", "nonlinear"])
+def test_hover_is_an_equilibrium(model):
+    res = run({"plant": {"model": model}, "trajectory": {"type": "hover"},
+               "disturbance": QUIET})
+    assert res.status == "ok"
+    np.testing.assert_array_equal(res.x, 0.0)
+    np.testing.assert_array_equal(res.x_hat, 0.0)
+    np.testing.assert_array_equal(res.u, 0.0)
+
+
+def test_hover_equilibrium_away_from_origin_nonlinear():
+    p = [1.0, -2.0, 3.0]
+    res = run({"plant": {"model": "nonlinear", "initial_state": {"position": p}},
+               "trajectory": {"type": "hover", "position": p}, "disturbance": QUIET})
+    np.testing.assert_array_equal(res.x[:, :3], np.tile(p, (res.x.shape[0], 1)))
+
+
+def test_sinusoid_at_omega_d_tracked_exactly():
+    # Linear plant, sinusoidal D: a reference at omega_d is in the disturbance model, so the
+    # error vanishes (the eigenvalues of the loop are < 0.98, so 16 s leaves < 1e-6 m).
+    res = run({"plant": {"model": "linear"}, "controller": {"disturbance_model": "sinusoidal"},
+               "trajectory": {"type": "spiral", "radius": 0.5, "angular_rate": 2.5},
+               "disturbance": QUIET})
+    assert res.t[-1] == pytest.approx(18.0)
+    tail = res.t >= res.t[-1] - 2.0
+    err = np.abs(res.y[tail, :3] - res.r[tail, :3]).max()
+    assert err < 1e-6
+    # ...and it is not trivially zero: the transient was large.
+    assert np.abs(res.y[:, 0] - res.r[:, 0]).max() > 0.1
+
+
+def test_sinusoid_off_omega_d_is_not_tracked_exactly():
+    res = run({"controller": {"disturbance_model": "sinusoidal"},
+               "trajectory": {"type": "spiral", "radius": 0.5, "angular_rate": 1.5},
+               "disturbance": QUIET})
+    tail = res.t >= res.t[-1] - 2.0
+    assert np.abs(res.y[tail, :3] - res.r[tail, :3]).max() > 1e-3
+
+
+@pytest.mark.parametrize("model", ["linear", "nonlinear"])
+def test_constant_input_disturbance_estimated(model):
+    v = [0.05, 1e-3, -1e-3, 5e-4]
+    res = run({"plant": {"model": model}, "controller": {"disturbance_model": "integrator"},
+               "trajectory": {"type": "hover"},
+               "disturbance": {"intensity": [0, 0, 0, 0], "constant": v},
+               "design": {"duration": 30.0}})
+    assert res.status == "ok"
+    np.testing.assert_allclose(res.v_hat[-1], v, atol=1e-6, rtol=0)
+    # Compensated: the vehicle returns to the hover point.
+    assert np.abs(res.y[-1] - res.r[-1]).max() < 1e-6
+
+
+def test_mass_mismatch_is_a_constant_thrust_disturbance():
+    # The hover thrust comes from the design model, so the true plant sees an input deficit of
+    # (m_n - m) g on the thrust channel; the integrator D estimates exactly that.
+    res = run({"plant": {"model": "linear", "mass_scale": 1.2},
+               "controller": {"disturbance_model": "integrator"},
+               "trajectory": {"type": "hover"}, "disturbance": QUIET,
+               "design": {"duration": 30.0}})
+    m_n, g = 0.5, 9.80122
+    assert res.v_hat[-1, 0] == pytest.approx((m_n - 1.2 * m_n) * g, abs=1e-6)
+
+
+def test_linear_and_nonlinear_agree_to_first_order():
+    # A small smooth reference: the plants differ by O(amplitude^2).
+    def diff(a):
+        base = {"controller": {"disturbance_model": "integrator_sinusoidal"},
+                "trajectory": {"type": "spiral", "radius": a, "angular_rate": 2.5,
+                               "ramp_time": 2.0}, "disturbance": QUIET}
+        lin = run({**base, "plant": {"model": "linear"}})
+        non = run({**base, "plant": {"model": "nonlinear"}})
+        assert lin.status == non.status == "ok"
+        return np.abs(lin.y - non.y).max()
+
+    d1, d2 = diff(1e-3), diff(2e-3)
+    assert d1 < 1e-3 * 1e-2  # far below first order in the amplitude
+    assert 3.0 < d2 / d1 < 5.0  # quadratic scaling: doubling the amplitude gives ~4x
+
+
+def test_nonlinear_paper_spiral_diverges_and_is_recorded():
+    res = run({"plant": {"model": "nonlinear"},
+               "trajectory": {"type": "spiral", "radius": 0.5, "angular_rate": 2.5}})
+    assert res.status == "diverged"
+    assert "tilt" in res.diverged_reason
+    k = int(round(res.diverged_at / 0.02))
+    assert 0 < k < 900
+    assert np.isfinite(res.x[k]).all() and np.isnan(res.x[k + 1:]).all()
+    assert max(abs(res.x[k, 6]), abs(res.x[k, 7])) > 1.2
+
+
+def test_divergence_by_position_limit():
+    res = run({"plant": {"limits": {"max_position_error": 0.05}},
+               "trajectory": {"type": "hover", "position": [1.0, 0, 0]}})
+    assert res.status == "diverged"
+    assert "position error" in res.diverged_reason
+
+
+def test_same_seed_same_arrays_other_seed_differs():
+    base = {"disturbance": {"seed": 7}, "wind": {"enabled": True, "altitude": 10, "w20": 3}}
+    a, b = run(base), run(base)
+    for k in ("x", "u", "v", "wind"):
+        np.testing.assert_array_equal(getattr(a, k), getattr(b, k))
+    c = run({**base, "disturbance": {"seed": 8}})
+    assert not np.array_equal(a.v, c.v)
+    assert not np.array_equal(a.wind, c.wind)
+
+
+def test_wind_statistics_in_the_loop():
+    res = run({"trajectory": {"type": "hover"}, "design": {"duration": 600.0},
+               "wind": {"enabled": True, "scale_lengths": [5, 5, 5], "intensities": [1, 1, 1],
+                        "airspeed": 5.0, "mean": [2.0, 0, 0]}})
+    w = res.wind
+    assert w.shape == (res.t.size, 3)
+    assert w[:, 0].mean() == pytest.approx(2.0, abs=0.15)
+    np.testing.assert_allclose(w.std(axis=0), 1.0, rtol=0.1)
