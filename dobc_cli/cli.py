@@ -162,6 +162,68 @@ def show(result: Annotated[Path, typer.Argument(help="A result.h5 written by dob
             typer.echo(f"{c}: diverged at t = {v['diverged_at']:.3f} s: {v['diverged_reason']}")
 
 
+def _fmt(v) -> str:
+    return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+
+@app.command()
+def check(
+    paths: Annotated[list[Path], typer.Argument(help="Scenario files or directories.")],
+    junit: Annotated[Path | None, typer.Option("--junit", help="Write JUnit XML here.")
+                     ] = None,
+    jobs: Annotated[int, typer.Option("-j", "--jobs", min=1,
+                                      help="Scenarios run in parallel (processes).")] = 1,
+) -> None:
+    """Run scenarios and compare their metrics with their expect bounds (a CI gate).
+
+    Exit 0 when every bound holds, 1 when any is violated, 2 when a file is invalid.
+    """
+    from rich.console import Console
+    from rich.table import Table
+
+    from .check import check_files, exit_code, junit_xml, scenario_files
+    from .results import atomic_write_text
+
+    try:
+        files = scenario_files(paths)
+    except DobcError as e:
+        raise _fail(e) from None
+    if jobs > 1 and len(files) > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=min(jobs, len(files))) as ex:
+            reports = check_files(files, ex)
+    else:
+        reports = check_files(files)
+    table = Table(title=f"dobc check: {len(files)} scenario file(s)")
+    for col in ("scenario", "controller", "metric", "bound", "value", "result", "margin"):
+        table.add_column(col, justify="right" if col in ("bound", "value", "margin") else "left")
+    for rep in reports:
+        if rep.error:
+            table.add_row(rep.path, "-", "-", "-", "-", "[red]INVALID[/red]", "-")
+            continue
+        if not rep.rows or all(r.kind == "status" for r in rep.rows):
+            table.add_row(Path(rep.path).stem, "-", "(no bounds)", "-", "-", "[yellow]none"
+                          "[/yellow]", "-")
+        for r in rep.rows:
+            bound = r.bound if r.kind == "status" else f"{r.kind} {_fmt(r.bound)}"
+            res = "[green]pass[/green]" if r.passed else "[red]FAIL[/red]"
+            margin = "-" if r.kind == "status" else f"{r.margin:+.0%}"
+            table.add_row(r.scenario, r.controller, r.metric, bound, _fmt(r.value), res, margin)
+    Console(width=120).print(table)
+    for rep in reports:
+        if rep.error:
+            typer.echo(f"error: {rep.error}", err=True)
+    n_rows = sum(len(r.rows) for r in reports)
+    n_fail = sum(not row.passed for r in reports for row in r.rows)
+    n_bad = sum(bool(r.error) for r in reports)
+    typer.echo(f"dobc check: {n_rows - n_fail} of {n_rows} bounds held, {n_fail} violated, "
+               f"{n_bad} invalid file(s)")
+    if junit is not None:
+        atomic_write_text(junit, junit_xml(reports))
+    raise typer.Exit(exit_code(reports))
+
+
 def main() -> None:
     """Console-script entry point."""
     try:

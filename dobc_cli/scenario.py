@@ -458,6 +458,13 @@ class Expect(_Model):
     """Expected metric bounds per controller, read by ``dobc check``."""
 
     dobc: dict[str, Bound] = Field(default_factory=dict, description="Bounds for DOBC.")
+    status: dict[Literal["dobc"], Literal["ok", "diverged"]] = Field(
+        default_factory=dict, description="Expected run status per controller (default ok): "
+        "a run that diverges fails every check unless 'diverged' is expected here.")
+
+    def controllers(self) -> dict[str, dict[str, Bound]]:
+        """Bounds keyed by controller (only controllers with bounds)."""
+        return {c: getattr(self, c) for c in CONTROLLERS if getattr(self, c)}
 
     @field_validator("dobc")
     @classmethod

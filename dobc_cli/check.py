@@ -1,0 +1,156 @@
+"""``dobc check``: scenario ``expect`` bounds as a regression gate.
+
+Each scenario is simulated (no files written), its metrics compared with its bounds, and one
+row per (scenario, controller, bound) reported. A run whose status differs from the expected one
+(``ok`` unless ``expect.status`` says ``diverged``) fails; a scenario with no bounds is reported
+and counts as neither pass nor fail.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from concurrent.futures import Executor
+from dataclasses import dataclass
+from pathlib import Path
+
+from .errors import ConfigError, DesignError
+
+
+@dataclass(frozen=True)
+class Row:
+    """One compared bound. ``kind`` is ``"max"``, ``"min"`` or ``"status"``."""
+
+    scenario: str
+    controller: str
+    metric: str
+    kind: str
+    bound: float | str
+    value: float | str
+    passed: bool
+    margin: float  # relative distance to the bound, positive inside [-]
+    source: str
+
+
+@dataclass(frozen=True)
+class FileReport:
+    """Result of checking one scenario file."""
+
+    path: str
+    rows: tuple[Row, ...] = ()
+    error: str = ""  # non-empty: the file is invalid (exit 2)
+    seconds: float = 0.0
+
+
+def scenario_files(paths: Iterable[str | Path]) -> list[Path]:
+    """Expand files and directories (recursively: ``*.yaml``, ``*.yml``) in sorted order.
+
+    Raises
+    ------
+    ConfigError
+        A path that does not exist, or a directory without scenario files.
+    """
+    out: list[Path] = []
+    for p in map(Path, paths):
+        if p.is_dir():
+            found = sorted([*p.rglob("*.yaml"), *p.rglob("*.yml")])
+            if not found:
+                raise ConfigError(f"{p}: directory holds no scenario files (*.yaml)")
+            out += found
+        elif p.exists():
+            out.append(p)
+        else:
+            raise ConfigError(f"{p}: no such file or directory")
+    seen, unique = set(), []
+    for p in out:
+        if p.resolve() not in seen:
+            seen.add(p.resolve())
+            unique.append(p)
+    return unique
+
+
+def _margin(kind: str, bound: float, value: float) -> float:
+    if not math.isfinite(value):
+        return -math.inf
+    scale = abs(bound) if bound != 0 else 1.0
+    return (bound - value) / scale if kind == "max" else (value - bound) / scale
+
+
+def compare(scenario, metrics: dict, statuses: dict, source: str) -> list[Row]:
+    """Compare computed metrics and statuses with a scenario's ``expect`` block."""
+    rows: list[Row] = []
+    exp = scenario.expect
+    for ctrl, status in statuses.items():
+        want = exp.status.get(ctrl, "ok")
+        rows.append(Row(scenario.name, ctrl, "status", "status", want, status,
+                        status == want, 0.0 if status == want else -math.inf, source))
+    for ctrl, bounds in exp.controllers().items():
+        m = metrics.get(ctrl)
+        for name, b in bounds.items():
+            v = m[name] if m is not None else math.nan
+            for kind, bound in (("min", b.min), ("max", b.max)):
+                if bound is None:
+                    continue
+                ok = math.isfinite(v) and (v <= bound if kind == "max" else v >= bound)
+                # A diverged run fails its bounds unless divergence was expected.
+                if statuses.get(ctrl) != exp.status.get(ctrl, "ok"):
+                    ok = False
+                rows.append(Row(scenario.name, ctrl, name, kind, bound, v, ok,
+                                _margin(kind, bound, v), source))
+    return rows
+
+
+def check_file(path: str | Path) -> FileReport:
+    """Load, simulate and compare one scenario file (never raises for a bad file)."""
+    import time
+
+    from .runner import simulate_scenario
+    from .scenario import load_scenario
+
+    t0 = time.perf_counter()
+    try:
+        sc = load_scenario(path)
+        _, runs, metrics = simulate_scenario(sc)
+    except (ConfigError, DesignError) as e:
+        return FileReport(str(path), error=str(e), seconds=time.perf_counter() - t0)
+    rows = compare(sc, metrics, {c: r.status for c, r in runs.items()}, str(path))
+    return FileReport(str(path), tuple(rows), seconds=time.perf_counter() - t0)
+
+
+def check_files(paths: Sequence[Path], executor: Executor | None = None) -> list[FileReport]:
+    """Check every file, in order; in parallel when an executor is given."""
+    if executor is None:
+        return [check_file(p) for p in paths]
+    return list(executor.map(check_file, [str(p) for p in paths]))
+
+
+def exit_code(reports: Sequence[FileReport]) -> int:
+    """2 if any file is invalid, else 1 if any bound failed, else 0."""
+    if any(r.error for r in reports):
+        return 2
+    if any(not row.passed for r in reports for row in r.rows):
+        return 1
+    return 0
+
+
+def junit_xml(reports: Sequence[FileReport]) -> str:
+    """JUnit XML: one testsuite per file, one testcase per bound."""
+    from xml.etree import ElementTree as ET
+
+    root = ET.Element("testsuites", name="dobc check")
+    for rep in reports:
+        fails = sum(not r.passed for r in rep.rows)
+        suite = ET.SubElement(root, "testsuite", name=rep.path, tests=str(max(1, len(rep.rows))),
+                              failures=str(fails), errors=str(int(bool(rep.error))),
+                              time=f"{rep.seconds:.3f}")
+        if rep.error:
+            case = ET.SubElement(suite, "testcase", classname=rep.path, name="load")
+            ET.SubElement(case, "error", message=rep.error)
+            continue
+        for r in rep.rows:
+            case = ET.SubElement(suite, "testcase", classname=f"{r.scenario}.{r.controller}",
+                                 name=f"{r.metric} {r.kind} {r.bound}")
+            if not r.passed:
+                ET.SubElement(case, "failure",
+                              message=f"{r.metric} = {r.value} violates {r.kind} {r.bound}")
+    return ET.tostring(root, encoding="unicode", xml_declaration=True) + "\n"
