@@ -478,6 +478,108 @@ class Expect(_Model):
         return v
 
 
+class Range(_Model):
+    """Evenly spaced values, endpoints included (``numpy.linspace``)."""
+
+    start: float
+    stop: float
+    num: int = Field(ge=1, le=100_000)
+
+    def values(self) -> tuple[float, ...]:
+        """The values."""
+        if self.num == 1:
+            return (self.start,)
+        step = (self.stop - self.start) / (self.num - 1)
+        # Rounded to 12 decimals so 0.35 + k 0.05 prints (and hashes) as typed.
+        return tuple(round(self.start + k * step, 12) for k in range(self.num - 1)) + (
+            self.stop,)
+
+
+class SweepParameter(_Model):
+    """One swept scenario value, by dotted path (``plant.mass_scale``, ``trajectory.radius``)."""
+
+    path: str = Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)+$",
+                      description="Dotted path of a scenario value.")
+    values: tuple[Any, ...] | None = Field(None, min_length=1, description="Explicit values.")
+    range: Range | None = Field(None, description="Or evenly spaced values.")
+
+    @model_validator(mode="after")
+    def _one(self) -> SweepParameter:
+        if (self.values is None) == (self.range is None):
+            raise ValueError("give exactly one of values or range")
+        head = self.path.split(".")[0]
+        if head in ("sweep", "expect", "output", "name", "description"):
+            raise ValueError(f"'{self.path}' cannot be swept")
+        if head not in Scenario.model_fields:
+            hint = difflib.get_close_matches(head, list(Scenario.model_fields), n=1)
+            extra = f"; did you mean '{hint[0]}'?" if hint else ""
+            raise ValueError(f"unknown section '{head}' in path '{self.path}'{extra}")
+        return self
+
+    def resolved(self) -> tuple[Any, ...]:
+        """The values of this parameter."""
+        return self.values if self.values is not None else self.range.values()
+
+
+class Sweep(_Model):
+    """A parameter sweep / Monte Carlo study over this scenario (``dobc sweep``)."""
+
+    parameters: tuple[SweepParameter, ...] = Field(min_length=1)
+    mode: Literal["grid", "zip"] = Field("grid", description="Cartesian grid or zipped lists.")
+    seeds: int | tuple[int, ...] = Field(
+        1, description="Monte Carlo repetitions per point: a count (seeds 0..n-1 added to "
+        "disturbance.seed) or an explicit list of seeds.")
+    metrics: tuple[str, ...] = Field(("rmse_xyz", "tail_max_xyz"),
+                                     description="Metrics to map (heatmaps, statistics).")
+    plant: Literal["linear", "nonlinear"] | None = Field(
+        None, description="Plant model for every point (default: the scenario's).")
+    chunk_size: int | None = Field(None, ge=1, le=100_000,
+                                   description="Points per task (default: automatic).")
+
+    @field_validator("seeds")
+    @classmethod
+    def _seeds(cls, v: int | tuple[int, ...]) -> int | tuple[int, ...]:
+        if isinstance(v, int) and not 1 <= v <= 100_000:
+            raise ValueError("a seed count must be 1..100000")
+        if isinstance(v, tuple) and (not v or any(s < 0 for s in v)):
+            raise ValueError("seeds must be a non-empty list of non-negative integers")
+        return v
+
+    @field_validator("metrics")
+    @classmethod
+    def _metrics(cls, v: tuple[str, ...]) -> tuple[str, ...]:
+        known = metric_names()
+        for k in v:
+            if k not in known:
+                hint = difflib.get_close_matches(k, known, n=1)
+                extra = f"; did you mean '{hint[0]}'?" if hint else ""
+                raise ValueError(f"unknown metric '{k}'{extra}")
+        return v
+
+    @model_validator(mode="after")
+    def _zip(self) -> Sweep:
+        if self.mode == "zip":
+            lens = {len(p.resolved()) for p in self.parameters}
+            if len(lens) > 1:
+                raise ValueError(f"zip mode needs equally long value lists, got {sorted(lens)}")
+        n = self.n_points
+        if n > 10_000_000:
+            raise ValueError(f"{n} points; at most 10,000,000")
+        return self
+
+    def seed_list(self, base: int) -> tuple[int, ...]:
+        """Seeds of the Monte Carlo repetitions."""
+        return tuple(base + k for k in range(self.seeds)) if isinstance(self.seeds, int) \
+            else self.seeds
+
+    @property
+    def n_points(self) -> int:
+        """Grid points times seeds."""
+        sizes = [len(p.resolved()) for p in self.parameters]
+        n = sizes[0] if self.mode == "zip" else math.prod(sizes)
+        return n * (self.seeds if isinstance(self.seeds, int) else len(self.seeds))
+
+
 class Output(_Model):
     """Where results go."""
 
@@ -501,6 +603,7 @@ class Scenario(_Model):
     metrics: MetricsSpec = Field(default_factory=MetricsSpec)
     expect: Expect = Field(default_factory=Expect)
     output: Output = Field(default_factory=Output)
+    sweep: Sweep | None = Field(None, description="Parameter sweep for `dobc sweep`.")
 
     @model_validator(mode="after")
     def _tail(self) -> Scenario:
