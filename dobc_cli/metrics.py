@@ -6,7 +6,8 @@ describe the flight up to the divergence; its status says it diverged).
 
 Names (all floats): ``rmse_<a>``, ``max_<a>``, ``tail_rmse_<a>``, ``tail_max_<a>`` for
 a in x, y, z, psi, xyz; ``convergence_time`` [s] (the first sample time after which
-``|e_xyz|`` stays inside the band; ``inf`` when it never settles); ``rms_u_<c>`` per input
+``|e_xyz|`` stays inside the band; ``inf`` when it never settles) and ``convergence_time_<a>``
+for a in x, y, z (the same on ``|e_a|``); ``rms_u_<c>`` per input
 channel; ``rmse_vhat_<c>``, the RMS disturbance-estimation error ``v - v_hat``; ``max_tilt``
 [rad], the largest |phi| or |theta|.
 """
@@ -28,6 +29,26 @@ def _rms(a: np.ndarray) -> float:
 def _max(a: np.ndarray) -> float:
     a = a[np.isfinite(a)]
     return float(np.max(np.abs(a))) if a.size else math.nan
+
+
+def convergence_time(t: np.ndarray, err: np.ndarray, band: float) -> float:
+    """First sample time after which ``err`` stays ``<= band`` to the end; ``inf`` if never.
+
+    Parameters
+    ----------
+    t : (n,) ndarray
+        Times [s].
+    err : (n,) ndarray
+        Non-negative error [m]; NaN (after a divergence) counts as outside.
+    band : float
+        Band [m].
+    """
+    outside = ~(err <= band)
+    if not outside.any():
+        return float(t[0])
+    if outside[-1]:
+        return math.inf
+    return float(t[int(np.nonzero(outside)[0][-1]) + 1])
 
 
 def compute_metrics(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, v: np.ndarray,
@@ -65,17 +86,10 @@ def compute_metrics(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, 
         out[f"max_{name}"] = _max(col)
         out[f"tail_rmse_{name}"] = _rms(col[tail])
         out[f"tail_max_{name}"] = _max(col[tail])
-    finite = np.isfinite(exyz)
-    outside = ~(exyz <= convergence_band) | ~finite
-    if not finite.all():
-        out["convergence_time"] = math.inf
-    elif not outside.any():
-        out["convergence_time"] = float(t[0])
-    elif outside[-1]:
-        out["convergence_time"] = math.inf
-    else:
-        last = int(np.nonzero(outside)[0][-1])
-        out["convergence_time"] = float(t[last + 1])
+    out["convergence_time"] = convergence_time(t, exyz, convergence_band)
+    for name in OUTPUT_NAMES[:3]:
+        out[f"convergence_time_{name}"] = convergence_time(t, np.abs(cols[name]),
+                                                           convergence_band)
     for k, c in enumerate(INPUT_NAMES):
         out[f"rms_u_{c}"] = _rms(u[:, k])
     for k, c in enumerate(INPUT_NAMES):

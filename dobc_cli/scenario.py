@@ -433,6 +433,7 @@ def metric_names() -> tuple[str, ...]:
     axes = (*OUTPUT_NAMES, "xyz")
     names = [f"{k}_{a}" for k in ("rmse", "max", "tail_rmse", "tail_max") for a in axes]
     names.append("convergence_time")
+    names += [f"convergence_time_{a}" for a in OUTPUT_NAMES[:3]]
     names += [f"rms_u_{c}" for c in INPUT_NAMES]
     names += [f"rmse_vhat_{c}" for c in INPUT_NAMES]
     names.append("max_tilt")
