@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Optional
 
 import typer
 
 from . import __version__
-from .errors import DobcError
+from .errors import ConfigError, DobcError
 
 EXIT_OK, EXIT_INVALID, EXIT_DIVERGED = 0, 2, 3
 
@@ -160,6 +160,59 @@ def show(result: Annotated[Path, typer.Argument(help="A result.h5 written by dob
     for c, v in s["runs"].items():
         if v["status"] != "ok":
             typer.echo(f"{c}: diverged at t = {v['diverged_at']:.3f} s: {v['diverged_reason']}")
+
+
+@app.command()
+def robustness(
+    config: Annotated[Path, typer.Argument(help="Scenario YAML file (its design is used).")],
+    axis: Annotated[Optional[list[str]], typer.Option(
+        "--axis", "-a", metavar="PATH=START:STOP:NUM",
+        help="A grid axis over a scenario value (repeatable, 1 or 2 axes); default "
+        "plant.mass=0.35:1.5:24 and plant.inertia_scale=0.85:1.15:13.")] = None,
+    out: Annotated[Optional[Path], typer.Option("--out", "-o", help="Output directory "
+                                                "(default results/<name>_robustness/).")
+                   ] = None,
+    set_: SetOpt = None,
+) -> None:
+    """Spectral radius of the full closed loop (nominal design, perturbed true plant)."""
+    import numpy as np
+    from rich.console import Console
+    from rich.table import Table
+
+    from .robustness import parse_axis, plot_map, robustness_map, write_map
+    from .runner import check_output_dir
+
+    try:
+        sc = _load(config, set_)
+        specs = axis or ["plant.mass=0.35:1.5:24", "plant.inertia_scale=0.85:1.15:13"]
+        if len(specs) > 2:
+            raise ConfigError("--axis: at most two axes (a map)")
+        axes = dict(parse_axis(s) for s in specs)
+        out_dir = out if out is not None else Path("results") / f"{sc.name}_robustness"
+        check_output_dir(out_dir)
+        rmap = robustness_map(sc, axes)
+    except DobcError as e:
+        raise _fail(e) from None
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_map(out_dir / "robustness.h5", rmap, sc.to_yaml())
+    plot_map(out_dir / "robustness.png", rmap, sc.name)
+    table = Table(title=f"spectral radius over {' x '.join(rmap.paths)}")
+    rows, cols = rmap.axes[0], rmap.axes[1] if rmap.rho.ndim == 2 else None
+    table.add_column(rmap.paths[0] + (" \\ " + rmap.paths[1] if cols is not None else ""))
+    if cols is None:
+        table.add_column("rho", justify="right")
+        for v, r in zip(rows, rmap.rho, strict=True):
+            table.add_row(f"{v:.4g}", f"{r:.5f}")
+    else:
+        pick = np.unique(np.linspace(0, cols.size - 1, min(cols.size, 7)).round().astype(int))
+        for j in pick:
+            table.add_column(f"{cols[j]:.4g}", justify="right")
+        for i, v in enumerate(rows):
+            table.add_row(f"{v:.4g}", *[("[red]" if rmap.rho[i, j] >= 1 else "")
+                                        + f"{rmap.rho[i, j]:.4f}" for j in pick])
+    Console(width=120).print(table)
+    typer.echo(f"stable (rho < 1) at {rmap.stable_fraction:.1%} of {rmap.rho.size} points; "
+               f"max rho {rmap.rho.max():.5f}; wrote {out_dir}/robustness.h5 and .png")
 
 
 def _fmt(v) -> str:

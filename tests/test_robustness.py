@@ -1,0 +1,89 @@
+"""Robustness map: the full-loop spectral radius against simulation on the linear plant."""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pytest
+from conftest import make
+from typer.testing import CliRunner
+
+from dobc_cli.cli import app
+from dobc_cli.design import design_for
+from dobc_cli.errors import ConfigError
+from dobc_cli.robustness import loop_matrix, parse_axis, robustness_map, spectral_radius
+from dobc_cli.simulate import simulate
+
+
+def test_nominal_loop_is_the_separated_design():
+    # With the true plant equal to the design model, the loop's eigenvalues are those of
+    # An - Bn K together with A - K_ob C (separation principle).
+    sc = make()
+    d = design_for(sc)
+    eig = np.linalg.eigvals(loop_matrix(d, sc.true_vehicle()))
+    expect = np.concatenate([d.eig_ctrl, d.eig_obs])
+    assert np.max(np.abs(eig)) == pytest.approx(np.max(np.abs(expect)), abs=1e-9)
+    got = np.sort_complex(np.round(eig, 6))
+    np.testing.assert_allclose(np.sort(np.abs(got)), np.sort(np.abs(expect)), atol=1e-5)
+
+
+def _envelope_growth(inertia_scale: float) -> tuple[float, float]:
+    """(rho, measured per-step growth of the error envelope) on a long linear hover flight."""
+    data = {"plant": {"model": "linear", "inertia_scale": inertia_scale,
+                      "initial_state": {"position": [0.01, -0.01, 0.0]},
+                      "limits": {"max_position_error": 1e6}},
+            "trajectory": {"type": "hover"}, "disturbance": {"intensity": [0, 0, 0, 0]},
+            "design": {"duration": 40.0}}
+    sc = make(data)
+    d = design_for(sc)
+    res = simulate(sc, d)
+    # An unstable loop may reach the (huge) position limit: use the samples before it.
+    n = int(np.isfinite(res.x[:, 0]).sum())
+    assert res.status == "ok" or "position error" in res.diverged_reason
+    w = 200
+    assert n > 3 * w
+    a = np.abs(res.x[n - 2 * w:n - w]).max()
+    b = np.abs(res.x[n - w:n]).max()
+    return spectral_radius(d, sc.true_vehicle()), (b / a) ** (1.0 / w)
+
+
+@pytest.mark.parametrize("inertia_scale", [1.2, 1.4, 0.7])
+def test_spectral_radius_predicts_simulation(inertia_scale):
+    rho, growth = _envelope_growth(inertia_scale)
+    assert (rho < 1) == (growth < 1)
+    assert growth == pytest.approx(rho, abs=2e-3)
+
+
+def test_paper_range_is_stable_and_boundary_found():
+    m = robustness_map(make(), {"plant.mass": (0.35, 0.9, 1.5),
+                                "plant.inertia_scale": (0.85, 1.0, 1.15)})
+    assert m.rho.shape == (3, 3)
+    assert (m.rho < 1).all()
+    wide = robustness_map(make(), {"plant.inertia_scale": (0.7, 1.0, 1.4)})
+    assert wide.rho[0] > 1 and wide.rho[1] < 1 and wide.rho[2] > 1
+
+
+def test_parse_axis_forms_and_errors():
+    assert parse_axis("plant.mass=0.5:1.5:3") == ("plant.mass", (0.5, 1.0, 1.5))
+    assert parse_axis("plant.inertia_scale=0.9,1.1") == ("plant.inertia_scale", (0.9, 1.1))
+    for bad in ("plant.mass", "plant.mass=1:2", "plant.mass=a,b", "plant.mass=0:1:0"):
+        with pytest.raises(ConfigError, match="PATH=START:STOP:NUM"):
+            parse_axis(bad)
+
+
+def test_cli_writes_map(tmp_path):
+    cfg = tmp_path / "s.yaml"
+    cfg.write_text("name: s\n")
+    out = tmp_path / "rob"
+    r = CliRunner().invoke(app, ["robustness", str(cfg), "-o", str(out), "-a",
+                                 "plant.mass=0.4:0.6:3", "-a", "plant.inertia_scale=0.7,1.0"])
+    assert r.exit_code == 0, r.output
+    assert "stable (rho < 1) at 50.0% of 6 points" in r.output
+    with h5py.File(out / "robustness.h5", "r") as f:
+        assert f["rho"].shape == (3, 2)
+        assert (f["rho"][:, 0] > 1).all() and (f["rho"][:, 1] < 1).all()
+    assert (out / "robustness.png").read_bytes()[:4] == b"\x89PNG"
+    bad = CliRunner().invoke(app, ["robustness", str(cfg), "-o", str(tmp_path / "b"), "-a",
+                                   "plant.mass=-1:1:3"])
+    assert bad.exit_code == 2 and "plant.mass" in bad.output
+    assert not (tmp_path / "b").exists()
