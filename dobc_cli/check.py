@@ -111,8 +111,14 @@ def check_file(path: str | Path) -> FileReport:
     try:
         sc = load_scenario(path)
         _, runs, metrics = simulate_scenario(sc)
-    except (ConfigError, DesignError) as e:
+    except ConfigError as e:
         return FileReport(str(path), error=str(e), seconds=time.perf_counter() - t0)
+    except DesignError as e:
+        from .scenario import locate
+
+        where = locate(path, e.path) if e.path else str(path)
+        return FileReport(str(path), error=f"{where}: {e.path}: {e}",
+                          seconds=time.perf_counter() - t0)
     rows = compare(sc, metrics, {c: r.status for c, r in runs.items()}, str(path))
     return FileReport(str(path), tuple(rows), seconds=time.perf_counter() - t0)
 

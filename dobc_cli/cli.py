@@ -14,7 +14,7 @@ from typing import Annotated, Optional
 import typer
 
 from . import __version__
-from .errors import ConfigError, DobcError
+from .errors import ConfigError, DesignError, DobcError
 
 EXIT_OK, EXIT_INVALID, EXIT_DIVERGED = 0, 2, 3
 
@@ -54,6 +54,15 @@ def _main(
     """dobc: an experiment runner for DOBC of quadrotors."""
 
 
+def _design_fail(config: Path, err: DesignError) -> typer.Exit:
+    """A design error as one line that names the file, the line and the key it is due to."""
+    from .scenario import locate
+
+    where = locate(config, err.path) if err.path else str(config)
+    key = f" {err.path}:" if err.path else ""
+    return _fail(f"{where}:{key} {err}")
+
+
 def _load(config: Path, overrides: list[str] | None):
     from .scenario import load_scenario
 
@@ -83,6 +92,8 @@ def design(config: Annotated[Path, typer.Argument(help="Scenario YAML file.")],
     try:
         sc = _load(config, set_)
         d = design_for(sc)
+    except DesignError as e:
+        raise _design_fail(config, e) from None
     except DobcError as e:
         raise _fail(e) from None
     with np.printoptions(precision=4, suppress=True, linewidth=160):
@@ -129,6 +140,8 @@ def run(
     try:
         sc = _load(config, set_)
         outcome = run_scenario(sc, out, plots=not no_plots)
+    except DesignError as e:
+        raise _design_fail(config, e) from None
     except DobcError as e:
         raise _fail(e) from None
     _print_metrics(outcome.metrics, outcome.runs)
@@ -191,6 +204,8 @@ def robustness(
         out_dir = out if out is not None else Path("results") / f"{sc.name}_robustness"
         check_output_dir(out_dir)
         rmap = robustness_map(sc, axes)
+    except DesignError as e:
+        raise _design_fail(config, e) from None
     except DobcError as e:
         raise _fail(e) from None
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -142,33 +142,41 @@ def compute_design(model: Vehicle, Ts: float, d: tuple[float, ...], Q: object, R
     ctrb_rank, lam_c = pbh_rank(An, Bn, observe=False)
     if ctrb_rank < 12:
         raise DesignError(f"(An, Bn) is not controllable: PBH rank {ctrb_rank} < 12 at "
-                          f"eigenvalue {lam_c:.6g}")
+                          f"eigenvalue {lam_c:.6g}", path="design.model")
     obsv_rank, lam_o = pbh_rank(A, C, observe=True)
     if obsv_rank < nx:
-        raise DesignError(
-            f"(A, C) of the augmented model is not observable: PBH rank {obsv_rank} < {nx} at "
-            f"eigenvalue {lam_o:.6g}; a zero of D(z^-1) = {list(np.round(dvec, 6))} coincides "
-            "with a zero of the plant (e.g. a D root at z = 1 together with a plant zero at 1), "
-            "or the plant itself is unobservable from x, y, z, psi")
+        d_roots = np.roots(dvec)
+        coeffs = [float(c) for c in np.round(dvec, 6)]
+        if np.min(np.abs(d_roots - lam_o)) < 1e-6:
+            why = (f"the root z = {complex(lam_o).real:.6g}"
+                   + (f"{complex(lam_o).imag:+.6g}j" if abs(complex(lam_o).imag) > 1e-12 else "")
+                   + f" of D(z^-1) = {coeffs} is a zero of the plant (An, Bn, Cn), so a "
+                   "disturbance there never reaches the outputs; move the D root")
+            where = "controller.disturbance_model"
+        else:
+            why = "the plant is not observable from x, y, z, psi"
+            where = "design.model"
+        raise DesignError(f"(A, C) of the augmented model is not observable (PBH rank "
+                          f"{obsv_rank} < {nx}): {why}", path=where)
 
     weights = []
     for name, spec, dim in (("Q", Q, 12), ("R", R, 4), ("Qo", Qo, nx), ("Ro", Ro, 4)):
         try:
             weights.append(matrix_from_spec(spec, dim))
         except ValueError as e:
-            raise DesignError(f"design.{name}: {e} (the augmented state has nx = {nx} "
-                              f"for D of degree {dvec.size - 1})") from None
+            raise DesignError(f"{e} (the augmented state has nx = {nx} for D of degree "
+                              f"{dvec.size - 1})", path=f"design.{name}") from None
     Qm, Rm, Qom, Rom = weights
     if np.linalg.eigvalsh((Qom + Qom.T) / 2).min() < -1e-12 * max(1.0, np.abs(Qom).max()):
-        raise DesignError("design.Qo: must be positive semidefinite")
+        raise DesignError("must be positive semidefinite", path="design.Qo")
     try:
         K, _, eig_ctrl = control.dlqr(An, Bn, Qm, Rm)
     except Exception as e:  # python-control raises several types (ControlArgument, ValueError)
-        raise DesignError(f"controller dlqr failed: {e}") from None
+        raise DesignError(f"controller dlqr failed: {e}", path="design.Q") from None
     try:
         L, _, _ = control.dlqr(A.T, C.T, Qom, Rom)
     except Exception as e:
-        raise DesignError(f"observer dlqr failed (check design.Qo, design.Ro): {e}") from None
+        raise DesignError(f"observer dlqr failed: {e}", path="design.Qo") from None
     K = np.asarray(K, dtype=float)
     Kob = np.ascontiguousarray(np.asarray(L, dtype=float).T)
     eig_ctrl = np.linalg.eigvals(An - Bn @ K)
@@ -177,7 +185,8 @@ def compute_design(model: Vehicle, Ts: float, d: tuple[float, ...], Q: object, R
         rho = float(np.max(np.abs(eig)))
         if not rho < STABILITY_MARGIN:
             raise DesignError(f"{label} has an eigenvalue of magnitude {rho:.9f}, not strictly "
-                              "inside the unit circle")
+                              "inside the unit circle",
+                              path="design.Q" if label.startswith("An") else "design.Qo")
     arrays = (An, Bn, Cn, A, B, C, K, Kob, dvec, eig_ctrl, eig_obs)
     arrays = tuple(np.ascontiguousarray(a) for a in arrays)
     _readonly(*arrays)

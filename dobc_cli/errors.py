@@ -20,7 +20,14 @@ class ConfigError(DobcError, ValueError):
 
 
 class DesignError(DobcError, ValueError):
-    """The DOBC design failed a check (controllability, observability, stability)."""
+    """The DOBC design failed a check (controllability, observability, stability).
+
+    ``path`` is the dotted scenario key the failure is attributed to (for ``file:line``).
+    """
+
+    def __init__(self, message: str, path: str = "") -> None:
+        super().__init__(message)
+        self.path = path
 
 
 class ResultError(DobcError, ValueError):

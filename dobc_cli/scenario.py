@@ -880,6 +880,19 @@ def validate_data(data: dict, *, source: str = "<scenario>", lines: dict | None 
         raise ConfigError(first + more) from None
 
 
+def locate(path: str | Path, dotted: str) -> str:
+    """``file:line`` of a dotted key in a scenario file (the deepest part present), or ``file``."""
+    try:
+        _, lines = _read_yaml(Path(path))
+    except ConfigError:
+        return str(path)
+    keys = tuple(dotted.split(".")) if dotted else ()
+    for k in range(len(keys), 0, -1):
+        if keys[:k] in lines:
+            return f"{path}:{lines[keys[:k]]}"
+    return str(path)
+
+
 def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
     """Load, override and validate a scenario file.
 

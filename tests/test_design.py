@@ -106,8 +106,9 @@ def test_pbh_detects_uncontrollable():
 def test_unstable_observer_weights_rejected():
     # Qo of the wrong size for nx is a design-time error naming the problem.
     v = Vehicle()
-    with pytest.raises(DesignError, match="Qo"):
+    with pytest.raises(DesignError, match="nx = 16") as info:
         compute_design(v, 0.02, (1.0, -1.0), 1.0, 1.0, (1.0,) * 3, 1.0)
+    assert info.value.path == "design.Qo"
 
 
 def test_design_cached_per_design_model():

@@ -1,0 +1,4 @@
+# expect: give min, max or both
+expect:
+  dobc:
+    rmse_xyz: {}

@@ -1,0 +1,4 @@
+# expect: unknown key 'pid'
+expect:
+  pid:
+    rmse_xyz: {max: 1}

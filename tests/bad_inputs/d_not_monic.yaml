@@ -1,0 +1,3 @@
+# expect: must be monic
+controller:
+  disturbance_model: [2, 1]

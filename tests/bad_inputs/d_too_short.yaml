@@ -1,0 +1,3 @@
+# expect: gamma >= 1
+controller:
+  disturbance_model: [1]

@@ -1,0 +1,3 @@
+# expect: must be one of 'integrator'
+controller:
+  disturbance_model: sinusoid

@@ -1,0 +1,3 @@
+# expect: did you mean 'mass'
+plant:
+  Mass: 1

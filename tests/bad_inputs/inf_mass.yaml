@@ -1,0 +1,3 @@
+# expect: plant.mass: Input should be a finite number
+plant:
+  mass: .inf

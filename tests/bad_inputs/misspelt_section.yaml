@@ -1,0 +1,3 @@
+# expect: did you mean 'trajectory'
+trajectroy:
+  type: conic

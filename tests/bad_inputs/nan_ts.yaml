@@ -1,0 +1,3 @@
+# expect: design.Ts: Input should be a finite number
+design:
+  Ts: .nan

@@ -1,0 +1,2 @@
+# expect: no tags that build objects
+x: !!python/name:os.system

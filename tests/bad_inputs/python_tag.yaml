@@ -1,0 +1,2 @@
+# expect: no tags that build objects
+x: !!python/object/apply:os.system ['echo hi']

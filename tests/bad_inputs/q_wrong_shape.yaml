@@ -1,0 +1,3 @@
+# expect: 12 diagonal entries
+design:
+  Q: [1, 2]

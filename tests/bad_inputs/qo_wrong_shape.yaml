@@ -1,0 +1,3 @@
+# expect: design.Qo
+design:
+  Qo: [1, 1, 1]

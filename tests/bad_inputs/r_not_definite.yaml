@@ -1,0 +1,3 @@
+# expect: design.R: must be positive definite
+design:
+  R: -1

@@ -1,0 +1,5 @@
+# expect: did you mean 'plant'
+sweep:
+  parameters:
+    - path: plnt.mass
+      values: [1]

@@ -1,0 +1,3 @@
+# expect: before the end of the flight
+metrics:
+  tail_start: 30

@@ -1,0 +1,3 @@
+# expect: missing 'type'
+trajectory:
+  radius: 1

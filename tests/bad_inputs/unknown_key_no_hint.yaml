@@ -1,0 +1,3 @@
+# expect: unknown key 'zzzzzz'
+plant:
+  zzzzzz: 1

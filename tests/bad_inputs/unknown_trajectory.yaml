@@ -1,0 +1,3 @@
+# expect: unknown trajectory type 'circle'
+trajectory:
+  type: circle

@@ -1,0 +1,5 @@
+# expect: wind.altitude
+wind:
+  enabled: true
+  altitude: 1000
+  w20: 3

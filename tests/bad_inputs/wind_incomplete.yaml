@@ -1,0 +1,3 @@
+# expect: altitude and w20
+wind:
+  enabled: true

@@ -1,0 +1,3 @@
+# expect: plant.model: Input should be 'linear' or 'nonlinear'
+plant:
+  model: quadratic

@@ -1,0 +1,3 @@
+# expect: plant.mass: Input should be a valid number
+plant:
+  mass: heavy

@@ -1,0 +1,4 @@
+# expect: YAML error
+plant:
+  model: linear
+   mass: 1

@@ -1,0 +1,3 @@
+# expect: YAML error
+a: [1, 2
+b: 3

@@ -1,0 +1,3 @@
+# expect: plant.mass: Input should be greater than 0
+plant:
+  mass: 0
