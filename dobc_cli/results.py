@@ -19,8 +19,11 @@ from __future__ import annotations
 import json
 import math
 import os
+import signal
 import tempfile
-from collections.abc import Callable, Mapping
+import threading
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -35,17 +38,56 @@ OUT_UNITS = "m, m, m, rad"
 IN_UNITS = "N, N m, N m, N m"
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+@contextmanager
+def _sigint_deferred() -> Iterator[list]:
+    """Hold SIGINT while a file is written, then re-raise it as KeyboardInterrupt.
+
+    A KeyboardInterrupt raised at an arbitrary point inside h5py can land in a callback where
+    Python only prints "Exception ignored" -- the run would go on and the interrupt be lost.
+    Deferring it to a known point makes the interrupted write clean up reliably.
+    """
+    got: list = []
+    if threading.current_thread() is not threading.main_thread():
+        yield got
+        return
+    previous = signal.getsignal(signal.SIGINT)
+    if previous is signal.SIG_IGN:
+        yield got
+        return
+    signal.signal(signal.SIGINT, lambda signum, frame: got.append(signum))
+    try:
+        yield got
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
-    """Call ``write(tmp)`` on a temporary file beside ``path``, fsync, then rename to ``path``."""
+    """Call ``write(tmp)`` on a temporary file beside ``path``, fsync, then rename to ``path``.
+
+    An interrupt (SIGINT) during the write removes the temporary file and raises
+    KeyboardInterrupt; the previous file at ``path``, if any, is left untouched. After SIGKILL a
+    stale ``.<name>.*.tmp`` may remain beside it; it is never read.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
     tmp_path = Path(tmp)
     try:
-        write(tmp_path)
+        with _sigint_deferred() as interrupted:
+            write(tmp_path)
+        if interrupted:
+            raise KeyboardInterrupt
         with open(tmp_path, "rb+") as f:
             os.fsync(f.fileno())
+        # mkstemp creates 0600; results get the permissions any new file would get.
+        os.chmod(tmp_path, 0o666 & ~_umask())
         os.replace(tmp_path, path)
     except BaseException:
         tmp_path.unlink(missing_ok=True)
