@@ -35,8 +35,9 @@ OUTPUT_NAMES = ("x", "y", "z", "psi")
 INPUT_NAMES = ("T", "tau_phi", "tau_theta", "tau_psi")
 #: Design-model state order (PARAMETERS.md: angles before rates).
 STATE_NAMES = ("x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r")
-#: Controllers known to the tool. Baselines arrive in a later issue.
-CONTROLLERS = ("dobc",)
+#: Controllers known to the tool: DOBC and the two baselines.
+CONTROLLERS = ("dobc", "pid", "lqr")
+ControllerName = Literal["dobc", "pid", "lqr"]
 
 MAX_STEPS = 10_000_000
 MAX_FILE_BYTES = 1_000_000
@@ -147,6 +148,29 @@ class Limits(_Model):
     )
 
 
+class Rotors(_Model):
+    """Rotor mixing and speed limits (paper eq. 1), off by default as in the paper.
+
+    The commanded wrench (T, tau_phi, tau_theta, tau_psi) is mapped to squared rotor speeds,
+    clipped to [omega_min^2, omega_max^2] and mapped back to the wrench the plant receives.
+    """
+
+    enabled: bool = Field(False, description="Apply mixing and limits.")
+    b_t: PosFloat = Field(3.13e-5, description="Thrust coefficient b_t [N s^2].")
+    k_d: PosFloat = Field(7.5e-7, description="Drag-torque coefficient k_d [N m s^2].")
+    d_mm: PosFloat = Field(0.23, description="Arm length d_mm [m].")
+    omega_min: NonNegFloat = Field(0.0, description="Lowest rotor speed [rad/s].")
+    omega_max: PosFloat = Field(330.0, description="Highest rotor speed [rad/s] (330 rad/s: "
+                                "thrust-to-weight 2.8 at the paper's 0.5 kg).")
+
+    @model_validator(mode="after")
+    def _order(self) -> Rotors:
+        if self.omega_min >= self.omega_max:
+            raise ValueError(f"omega_min {self.omega_min} must be below omega_max "
+                             f"{self.omega_max}")
+        return self
+
+
 class Plant(_Model):
     """The *true* plant: its model and how it differs from the design model.
 
@@ -172,6 +196,7 @@ class Plant(_Model):
     initial_state: InitialState = Field(default_factory=InitialState)
     substeps: int = Field(10, ge=1, le=1000, description="RK4 substeps per Ts (nonlinear) [-].")
     limits: Limits = Field(default_factory=Limits)
+    rotors: Rotors = Field(default_factory=Rotors)
 
     def true_vehicle(self, nominal: Vehicle) -> Vehicle:
         """Resolve the true vehicle parameters against the design model ``nominal``."""
@@ -272,6 +297,28 @@ class Controller(_Model):
     @classmethod
     def _d(cls, v: DSpec) -> DSpec:
         return _check_dspec(v)
+
+
+class PIDGains(_Model):
+    """Cascade PID baseline: position -> attitude -> torque, thrust from z.
+
+    Defaults come from :func:`dobc_cli.baselines.pid_gains` (pole placement on the nominal
+    model: attitude loops at 10 rad/s, yaw 5 rad/s, position 1.5 rad/s, z 2 rad/s, zeta 0.8),
+    written out here as numbers so that the gains live in the configuration.
+    """
+
+    kp_xy: NonNegFloat = Field(5.85, description="x/y position gain [1/s^2].")
+    ki_xy: NonNegFloat = Field(3.375, description="x/y integral gain [1/s^3].")
+    kd_xy: NonNegFloat = Field(3.4, description="x/y velocity gain [1/s].")
+    kp_z: NonNegFloat = Field(10.4, description="z position gain [1/s^2].")
+    ki_z: NonNegFloat = Field(8.0, description="z integral gain [1/s^3].")
+    kd_z: NonNegFloat = Field(4.7, description="z velocity gain [1/s].")
+    kp_att: NonNegFloat = Field(100.0, description="roll/pitch angle gain [1/s^2].")
+    kd_att: NonNegFloat = Field(16.0, description="roll/pitch rate gain [1/s].")
+    kp_yaw: NonNegFloat = Field(25.0, description="yaw angle gain [1/s^2].")
+    kd_yaw: NonNegFloat = Field(8.0, description="yaw rate gain [1/s].")
+    max_tilt: float = Field(0.5, gt=0, lt=math.pi / 2,
+                            description="Largest commanded roll/pitch [rad].")
 
 
 # --------------------------------------------------------------------------------------------
@@ -459,7 +506,9 @@ class Expect(_Model):
     """Expected metric bounds per controller, read by ``dobc check``."""
 
     dobc: dict[str, Bound] = Field(default_factory=dict, description="Bounds for DOBC.")
-    status: dict[Literal["dobc"], Literal["ok", "diverged"]] = Field(
+    pid: dict[str, Bound] = Field(default_factory=dict, description="Bounds for the PID.")
+    lqr: dict[str, Bound] = Field(default_factory=dict, description="Bounds for the LQR.")
+    status: dict[ControllerName, Literal["ok", "diverged"]] = Field(
         default_factory=dict, description="Expected run status per controller (default ok): "
         "a run that diverges fails every check unless 'diverged' is expected here.")
 
@@ -467,7 +516,7 @@ class Expect(_Model):
         """Bounds keyed by controller (only controllers with bounds)."""
         return {c: getattr(self, c) for c in CONTROLLERS if getattr(self, c)}
 
-    @field_validator("dobc")
+    @field_validator("dobc", "pid", "lqr")
     @classmethod
     def _names(cls, v: dict[str, Bound]) -> dict[str, Bound]:
         known = metric_names()
@@ -598,6 +647,10 @@ class Scenario(_Model):
     plant: Plant = Field(default_factory=Plant)
     design: Design = Field(default_factory=Design)
     controller: Controller = Field(default_factory=Controller)
+    controllers: tuple[ControllerName, ...] = Field(
+        ("dobc",), min_length=1, description="Controllers run on the identical disturbance and "
+        "wind realisation: any of dobc, pid, lqr (the first is the primary one).")
+    pid: PIDGains = Field(default_factory=PIDGains, description="Gains of the PID baseline.")
     trajectory: Trajectory = Field(default_factory=lambda: Conic(type="conic"))
     disturbance: Disturbance = Field(default_factory=Disturbance)
     wind: Wind = Field(default_factory=Wind)
@@ -605,6 +658,13 @@ class Scenario(_Model):
     expect: Expect = Field(default_factory=Expect)
     output: Output = Field(default_factory=Output)
     sweep: Sweep | None = Field(None, description="Parameter sweep for `dobc sweep`.")
+
+    @field_validator("controllers")
+    @classmethod
+    def _unique(cls, v: tuple[str, ...]) -> tuple[str, ...]:
+        if len(set(v)) != len(v):
+            raise ValueError(f"each controller at most once, got {list(v)}")
+        return v
 
     @model_validator(mode="after")
     def _tail(self) -> Scenario:

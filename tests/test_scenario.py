@@ -93,7 +93,7 @@ BAD = [
     ("expect:\n  dobc:\n    rmse_xzy: {max: 1}\n", "did you mean 'rmse_xyz'", 3),
     ("expect:\n  dobc:\n    rmse_xyz: {}\n", "give min, max or both", 3),
     ("expect:\n  dobc:\n    rmse_xyz: {min: 2, max: 1}\n", "greater than max", 3),
-    ("expect:\n  pid:\n    rmse_xyz: {max: 1}\n", "unknown key 'pid'", 2),
+    ("expect:\n  mpc:\n    rmse_xyz: {max: 1}\n", "unknown key 'mpc'", 2),
     ("metrics:\n  tail_start: 30\n", "before the end of the flight", None),
     ("wind:\n  enabled: true\n", "altitude and w20", 1),
     ("wind:\n  enabled: true\n  altitude: 1000\n  w20: 3\n", "wind.altitude", 3),

@@ -1,4 +1,4 @@
-# expect: unknown key 'pid'
+# expect: unknown key 'mpc'
 expect:
-  pid:
+  mpc:
     rmse_xyz: {max: 1}

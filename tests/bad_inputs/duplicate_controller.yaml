@@ -1,0 +1,2 @@
+# expect: each controller at most once
+controllers: [dobc, pid, dobc]
