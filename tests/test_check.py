@@ -29,6 +29,10 @@ def test_shipped_scenarios_pass_and_every_one_has_bounds():
     assert exit_code(reports) == 0
 
 
+def _with_upper_bounds(reports) -> set[str]:
+    return {r.scenario for rep in reports for r in rep.rows if r.kind == "max"}
+
+
 def _broken(monkeypatch, mutate):
     real = design_mod.design_for
 
@@ -50,8 +54,9 @@ def test_gate_fails_without_disturbance_estimate(monkeypatch):
     reports = check_files(scenario_files([CONFIGS]))
     assert exit_code(reports) == 1
     failed = {r.scenario for rep in reports for r in rep.rows if not r.passed}
-    # Every shipped scenario notices that its disturbance estimate is gone.
-    assert failed == {rep.rows[0].scenario for rep in reports}
+    # Every shipped scenario with upper bounds notices that its disturbance estimate is gone
+    # (a "must fail" scenario with lower bounds only, like conic_mismatch, still fails).
+    assert failed == _with_upper_bounds(reports)
 
 
 def test_gate_fails_with_perturbed_observer_gain(monkeypatch):
@@ -65,7 +70,7 @@ def test_gate_fails_with_perturbed_observer_gain(monkeypatch):
     reports = check_files(scenario_files([CONFIGS]))
     assert exit_code(reports) == 1
     failed = {r.scenario for rep in reports for r in rep.rows if not r.passed}
-    assert failed == {rep.rows[0].scenario for rep in reports}
+    assert failed == _with_upper_bounds(reports)
 
 
 def test_cli_exit_codes_and_junit(tmp_path):
