@@ -5,17 +5,18 @@ p, q, r`` -- world-frame position [m] and velocity [m/s], ZYX Euler angles [rad]
 [rad/s]. Inputs: total thrust ``T`` [N] and body torques ``tau_phi, tau_theta, tau_psi`` [N m].
 Wind enters through the drag on the air-relative velocity, ``-k/m (v - v_wind)``.
 
-The scalar kernels (:func:`deriv`, :func:`rk4_step`) are written for numba: no allocation,
-no Python objects, parameters packed in one float array (:func:`pack_params`). They run as plain
-Python too (slowly), which is how their tests can step through them.
+The scalar kernels (:func:`rhs`, :func:`deriv`, :func:`rk4_substeps`, :func:`rk4_step`) are
+written for numba: no allocation, no Python objects, parameters packed in one float array
+(:func:`pack_params`). They run as plain Python too (slowly, e.g. under ``NUMBA_DISABLE_JIT=1``),
+which is how their tests can step through them.
 """
 
 from __future__ import annotations
 
 import math
 
-import numpy as np
 import numba
+import numpy as np
 
 #: Indices of the packed parameter vector used by the kernels.
 P_M, P_G, P_KX, P_KY, P_KZ, P_IX, P_IY, P_IZ = range(8)
@@ -94,50 +95,100 @@ def zoh(Ac: np.ndarray, Bc: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarr
     return E[:n, :n], E[:n, n:]
 
 
-@numba.njit(cache=True)
-def deriv(s, thrust, tphi, ttheta, tpsi, wx, wy, wz, p, out):  # pragma: no cover - jitted
-    """Right-hand side of eqs. 8-11 with drag on the air-relative velocity; writes ``out``."""
-    m = p[P_M]
-    phi, theta, psi = s[6], s[7], s[8]
-    pr, qr, rr = s[9], s[10], s[11]
+@numba.njit(cache=True, inline="always")
+def rhs(vx, vy, vz, phi, theta, psi, pr, qr, rr, thrust, tphi, ttheta, tpsi, wx, wy, wz,
+        m, g, kx, ky, kz, ix, iy, iz):  # pragma: no cover - jitted
+    """Eqs. 8-11 on scalars: returns the derivatives of (vx, vy, vz, phi, theta, psi, p, q, r).
+
+    The derivative of the position is the velocity. This is the one place the equations are
+    written; :func:`deriv` and :func:`rk4_substeps` call it (inlined into the caller by numba,
+    so the state, parameters and stage values stay in registers).
+    """
     sphi, cphi = math.sin(phi), math.cos(phi)
     sth, cth = math.sin(theta), math.cos(theta)
     sps, cps = math.sin(psi), math.cos(psi)
     tm = thrust / m
+    ax = -kx / m * (vx - wx) + tm * (sth * cps * cphi + sphi * sps)
+    ay = -ky / m * (vy - wy) + tm * (sth * sps * cphi - sphi * cps)
+    az = -kz / m * (vz - wz) + tm * cphi * cth - g
+    tth = sth / cth
+    dphi = pr + qr * tth * sphi + rr * tth * cphi
+    dtheta = qr * cphi - rr * sphi
+    dpsi = qr * sphi / cth + rr * cphi / cth
+    dp = tphi / ix + rr * qr * (iy - iz) / ix
+    dq = ttheta / iy + rr * pr * (iz - ix) / iy
+    dr = tpsi / iz + qr * pr * (ix - iy) / iz
+    return ax, ay, az, dphi, dtheta, dpsi, dp, dq, dr
+
+
+@numba.njit(cache=True)
+def deriv(s, thrust, tphi, ttheta, tpsi, wx, wy, wz, p, out):  # pragma: no cover - jitted
+    """Right-hand side of eqs. 8-11 with drag on the air-relative velocity; writes ``out``."""
     out[0] = s[3]
     out[1] = s[4]
     out[2] = s[5]
-    out[3] = -p[P_KX] / m * (s[3] - wx) + tm * (sth * cps * cphi + sphi * sps)
-    out[4] = -p[P_KY] / m * (s[4] - wy) + tm * (sth * sps * cphi - sphi * cps)
-    out[5] = -p[P_KZ] / m * (s[5] - wz) + tm * cphi * cth - p[P_G]
-    tth = sth / cth
-    out[6] = pr + qr * tth * sphi + rr * tth * cphi
-    out[7] = qr * cphi - rr * sphi
-    out[8] = qr * sphi / cth + rr * cphi / cth
+    (out[3], out[4], out[5], out[6], out[7], out[8], out[9], out[10], out[11]) = rhs(
+        s[3], s[4], s[5], s[6], s[7], s[8], s[9], s[10], s[11], thrust, tphi, ttheta, tpsi,
+        wx, wy, wz, p[P_M], p[P_G], p[P_KX], p[P_KY], p[P_KZ], p[P_IX], p[P_IY], p[P_IZ])
+
+
+@numba.njit(cache=True, inline="always")
+def rk4_substeps(s, wrench, wind, p, h, n, out):  # pragma: no cover - jitted
+    """``n`` classical RK4 steps of length ``h`` [s], wrench and wind held; writes ``out``.
+
+    ``out`` may alias ``s``. The state lives in scalars between the stages (no scratch arrays),
+    and the arithmetic is exactly that of :func:`rk4_step` repeated ``n`` times, operation for
+    operation, so the results are bit-identical to it.
+    """
+    m, g, kx, ky, kz = p[P_M], p[P_G], p[P_KX], p[P_KY], p[P_KZ]
     ix, iy, iz = p[P_IX], p[P_IY], p[P_IZ]
-    out[9] = tphi / ix + rr * qr * (iy - iz) / ix
-    out[10] = ttheta / iy + rr * pr * (iz - ix) / iy
-    out[11] = tpsi / iz + qr * pr * (ix - iy) / iz
+    T, t1, t2, t3 = wrench[0], wrench[1], wrench[2], wrench[3]
+    wx, wy, wz = wind[0], wind[1], wind[2]
+    x0, x1, x2, x3, x4, x5 = s[0], s[1], s[2], s[3], s[4], s[5]
+    x6, x7, x8, x9, x10, x11 = s[6], s[7], s[8], s[9], s[10], s[11]
+    hh = 0.5 * h
+    h6 = h / 6.0
+    for _ in range(n):
+        # k1 = f(x); the position rows of each k are the stage velocities (v_, w_, z_ below).
+        a3, a4, a5, a6, a7, a8, a9, a10, a11 = rhs(
+            x3, x4, x5, x6, x7, x8, x9, x10, x11, T, t1, t2, t3, wx, wy, wz,
+            m, g, kx, ky, kz, ix, iy, iz)
+        v3, v4, v5 = x3 + hh * a3, x4 + hh * a4, x5 + hh * a5
+        b3, b4, b5, b6, b7, b8, b9, b10, b11 = rhs(
+            v3, v4, v5, x6 + hh * a6, x7 + hh * a7, x8 + hh * a8,
+            x9 + hh * a9, x10 + hh * a10, x11 + hh * a11, T, t1, t2, t3, wx, wy, wz,
+            m, g, kx, ky, kz, ix, iy, iz)
+        w3, w4, w5 = x3 + hh * b3, x4 + hh * b4, x5 + hh * b5
+        c3, c4, c5, c6, c7, c8, c9, c10, c11 = rhs(
+            w3, w4, w5, x6 + hh * b6, x7 + hh * b7, x8 + hh * b8,
+            x9 + hh * b9, x10 + hh * b10, x11 + hh * b11, T, t1, t2, t3, wx, wy, wz,
+            m, g, kx, ky, kz, ix, iy, iz)
+        z3, z4, z5 = x3 + h * c3, x4 + h * c4, x5 + h * c5
+        d3, d4, d5, d6, d7, d8, d9, d10, d11 = rhs(
+            z3, z4, z5, x6 + h * c6, x7 + h * c7, x8 + h * c8,
+            x9 + h * c9, x10 + h * c10, x11 + h * c11, T, t1, t2, t3, wx, wy, wz,
+            m, g, kx, ky, kz, ix, iy, iz)
+        x0 = x0 + h6 * (x3 + 2.0 * v3 + 2.0 * w3 + z3)
+        x1 = x1 + h6 * (x4 + 2.0 * v4 + 2.0 * w4 + z4)
+        x2 = x2 + h6 * (x5 + 2.0 * v5 + 2.0 * w5 + z5)
+        x3 = x3 + h6 * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
+        x4 = x4 + h6 * (a4 + 2.0 * b4 + 2.0 * c4 + d4)
+        x5 = x5 + h6 * (a5 + 2.0 * b5 + 2.0 * c5 + d5)
+        x6 = x6 + h6 * (a6 + 2.0 * b6 + 2.0 * c6 + d6)
+        x7 = x7 + h6 * (a7 + 2.0 * b7 + 2.0 * c7 + d7)
+        x8 = x8 + h6 * (a8 + 2.0 * b8 + 2.0 * c8 + d8)
+        x9 = x9 + h6 * (a9 + 2.0 * b9 + 2.0 * c9 + d9)
+        x10 = x10 + h6 * (a10 + 2.0 * b10 + 2.0 * c10 + d10)
+        x11 = x11 + h6 * (a11 + 2.0 * b11 + 2.0 * c11 + d11)
+    out[0], out[1], out[2], out[3], out[4], out[5] = x0, x1, x2, x3, x4, x5
+    out[6], out[7], out[8], out[9], out[10], out[11] = x6, x7, x8, x9, x10, x11
 
 
 @numba.njit(cache=True)
 def rk4_step(s, wrench, wind, p, h, work, out):  # pragma: no cover - jitted
     """One classical RK4 step of length ``h`` [s] with the wrench and wind held constant.
 
-    ``work`` is a (5, 12) scratch array (k1..k4 and the stage state); ``out`` may alias ``s``.
+    ``work`` is a (5, 12) scratch array kept for compatibility (unused: the stages live in
+    scalars, see :func:`rk4_substeps`); ``out`` may alias ``s``.
     """
-    k1, k2, k3, k4, st = work[0], work[1], work[2], work[3], work[4]
-    T, t1, t2, t3 = wrench[0], wrench[1], wrench[2], wrench[3]
-    wx, wy, wz = wind[0], wind[1], wind[2]
-    deriv(s, T, t1, t2, t3, wx, wy, wz, p, k1)
-    for j in range(12):
-        st[j] = s[j] + 0.5 * h * k1[j]
-    deriv(st, T, t1, t2, t3, wx, wy, wz, p, k2)
-    for j in range(12):
-        st[j] = s[j] + 0.5 * h * k2[j]
-    deriv(st, T, t1, t2, t3, wx, wy, wz, p, k3)
-    for j in range(12):
-        st[j] = s[j] + h * k3[j]
-    deriv(st, T, t1, t2, t3, wx, wy, wz, p, k4)
-    for j in range(12):
-        out[j] = s[j] + h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+    rk4_substeps(s, wrench, wind, p, h, 1, out)

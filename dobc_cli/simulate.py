@@ -16,20 +16,29 @@ error past the limit) stops the run; samples after it are NaN and the status say
 This module prepares arrays (reference, disturbance, wind, matrices) with NumPy and runs the
 loop in one numba-compiled kernel (:func:`closed_loop`) that allocates nothing per step. It
 knows nothing of YAML, HDF5, plots or the CLI beyond the frozen :class:`Scenario` it is given.
+
+The parts of :func:`prepare` that are pure functions of frozen (hashable) scenario sections are
+memoised: the ZOH of the true plant per (vehicle, Ts), the wind per (wind section, seed, N, Ts),
+the input disturbance per (disturbance section, D, N, Ts) and the reference per (trajectory,
+start, N, Ts). A sweep over the plant parameters therefore pays for the gusts once. The cached
+arrays are read-only and :func:`prepare` hands out copies, so results are exactly those of the
+uncached computation and a caller cannot corrupt the cache. Flights longer than
+:data:`CACHE_MAX_STEPS` are not cached (memory).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numba
 import numpy as np
 
 from .design import Design
 from .disturbance import d_coefficients, input_disturbance
-from .dynamics import linearise_hover, pack_params, rk4_step, zoh
-from .scenario import Scenario
+from .dynamics import linearise_hover, pack_params, rk4_substeps, zoh
+from .scenario import Disturbance, Scenario, Vehicle, Wind
 from .trajectory import reference
 
 LINEAR, NONLINEAR = 0, 1
@@ -109,60 +118,132 @@ class LoopInputs:
     limits: np.ndarray
 
 
+#: Longest flight [samples] whose prepared arrays are memoised. An entry holds about 32 kB per
+#: 1000 samples; with :data:`_CACHE_SIZE` entries per cache the caches stay below ~60 MB.
+CACHE_MAX_STEPS = 20_000
+_CACHE_SIZE = 32
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a = np.ascontiguousarray(a)
+    a.setflags(write=False)
+    return a
+
+
+def _readonly_view(a: np.ndarray) -> np.ndarray:
+    v = np.ascontiguousarray(a).view()
+    v.setflags(write=False)
+    return v
+
+
 def wind_samples(scenario: Scenario, n_samples: int, Ts: float) -> np.ndarray:
     """Wind velocity at each sample [m/s], (n_samples, 3): mean plus Dryden gusts.
 
     The gusts are held over each sample (like the inputs); their exact discretisation makes the
-    sampled statistics independent of Ts and of the RK4 substeps.
+    sampled statistics independent of Ts and of the RK4 substeps. Returns a new writable array
+    (memoised underneath, see the module docstring).
     """
     w = scenario.wind
+    # The disturbance seed only matters when the gusts are on and have no seed of their own.
+    dseed = scenario.disturbance.seed if w.enabled and w.seed is None else None
+    n_samples, Ts = int(n_samples), float(Ts)
+    if n_samples > CACHE_MAX_STEPS:
+        return _wind(w, dseed, n_samples, Ts)
+    return _wind_cached(w, dseed, n_samples, Ts).copy()
+
+
+def _wind(w: Wind, dseed: int | None, n_samples: int, Ts: float) -> np.ndarray:
     out = np.tile(np.asarray(w.mean, dtype=float), (n_samples, 1))
     if w.enabled:
         from .dryden import DrydenParams, generate
 
         L, sig = w.resolved()
-        seed = w.seed if w.seed is not None else np.random.SeedSequence(
-            [scenario.disturbance.seed, 0x57494E44])
+        seed = w.seed if w.seed is not None else np.random.SeedSequence([dseed, 0x57494E44])
         out += generate(DrydenParams(form=w.form, airspeed=w.airspeed, scale_lengths=L,
                                      intensities=sig), Ts, n_samples,
                         np.random.default_rng(seed))
     return np.ascontiguousarray(out)
 
 
-def _start(scenario: Scenario) -> np.ndarray:
+@lru_cache(maxsize=_CACHE_SIZE)
+def _wind_cached(w: Wind, dseed: int | None, n_samples: int, Ts: float) -> np.ndarray:
+    return _readonly(_wind(w, dseed, n_samples, Ts))
+
+
+@lru_cache(maxsize=256)
+def _plant_zoh(true: Vehicle, Ts: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(Ad, Bd, Ed): ZOH at Ts of the hover linearisation of the true plant (read-only)."""
+    Ac, Bc, _, Ec = linearise_hover(true.mass, true.g, true.inertia, true.drag)
+    Ad, BdE = zoh(Ac, np.hstack([Bc, Ec]), Ts)
+    return _readonly(Ad), _readonly(BdE[:, :4]), _readonly(BdE[:, 4:])
+
+
+def _disturbance(dist: Disturbance, spec: object, omega_d: float, n: int, Ts: float
+                 ) -> np.ndarray:
+    dgen = d_coefficients(spec, omega_d)
+    rng = np.random.default_rng(dist.seed)
+    return input_disturbance(dgen, np.array(dist.intensity), np.array(dist.constant), n, Ts, rng,
+                             dist.step.time if dist.step else None,
+                             np.array(dist.step.value) if dist.step else None)
+
+
+@lru_cache(maxsize=_CACHE_SIZE)
+def _disturbance_cached(dist: Disturbance, spec: object, omega_d: float, n: int, Ts: float
+                        ) -> np.ndarray:
+    return _readonly(_disturbance(dist, spec, omega_d, n, Ts))
+
+
+def _reference(traj: object, start: tuple, n: int, Ts: float) -> np.ndarray:
+    t = np.arange(n + 1) * Ts
+    return np.ascontiguousarray(reference(traj, t, start=np.array(start)))
+
+
+@lru_cache(maxsize=_CACHE_SIZE)
+def _reference_cached(traj: object, start: tuple, n: int, Ts: float) -> np.ndarray:
+    return _readonly(_reference(traj, start, n, Ts))
+
+
+def _start(scenario: Scenario) -> tuple[float, float, float, float]:
     ini = scenario.plant.initial_state
-    return np.array([*ini.position, ini.attitude[2]])
+    return (*ini.position, ini.attitude[2])
 
 
 def prepare(scenario: Scenario, design: Design) -> LoopInputs:
-    """Resolve a scenario and its design into kernel inputs (reference, disturbance, matrices)."""
+    """Resolve a scenario and its design into kernel inputs (reference, disturbance, matrices).
+
+    Every array is freshly allocated, contiguous and writable except ``K, A, B, Kob``: read-only
+    views of the design's arrays. (Read-only whatever the design's own flags, e.g. after a
+    pickle round trip, which drops them: the kernel is compiled per array type, and a writable
+    variant would cost a second compilation.)
+    """
     dsg = scenario.design
     n, Ts = dsg.n_steps, float(dsg.Ts)
-    t = np.arange(n + 1) * Ts
     true = scenario.true_vehicle()
     nominal = dsg.model
-    Ac, Bc, _, Ec = linearise_hover(true.mass, true.g, true.inertia, true.drag)
-    Ad, BdE = zoh(Ac, np.hstack([Bc, Ec]), Ts)
+    Ad, Bd, Ed = _plant_zoh(true, Ts)
     dist = scenario.disturbance
     ctl = scenario.controller
-    dgen = d_coefficients(dist.model if dist.model is not None else ctl.disturbance_model,
-                          dist.omega_d if dist.omega_d is not None else ctl.omega_d)
-    rng = np.random.default_rng(dist.seed)
-    v = input_disturbance(dgen, np.array(dist.intensity), np.array(dist.constant), n, Ts, rng,
-                          dist.step.time if dist.step else None,
-                          np.array(dist.step.value) if dist.step else None)
+    spec = dist.model if dist.model is not None else ctl.disturbance_model
+    omega = dist.omega_d if dist.omega_d is not None else ctl.omega_d
+    start = _start(scenario)
+    if n <= CACHE_MAX_STEPS:
+        v = _disturbance_cached(dist, spec, omega, n, Ts).copy()
+        r = _reference_cached(scenario.trajectory, start, n, Ts).copy()
+    else:
+        v = _disturbance(dist, spec, omega, n, Ts)
+        r = _reference(scenario.trajectory, start, n, Ts)
     wind = wind_samples(scenario, n + 1, Ts)
     lim = scenario.plant.limits
-    c = np.ascontiguousarray
     return LoopInputs(
         plant_kind=LINEAR if scenario.plant.model == "linear" else NONLINEAR,
-        Ad=c(Ad), Bd=c(BdE[:, :4]), Ed=c(BdE[:, 4:]),
+        Ad=Ad.copy(), Bd=Bd.copy(), Ed=Ed.copy(),
         du0=np.array([(nominal.mass * nominal.g - true.mass * true.g), 0.0, 0.0, 0.0]),
         params=pack_params(true.mass, true.g, true.inertia, true.drag),
         hover_thrust=nominal.mass * nominal.g,
         substeps=scenario.plant.substeps, Ts=Ts,
-        K=c(design.K), A=c(design.A), B=c(design.B), Kob=c(design.Kob),
-        r=c(reference(scenario.trajectory, t, start=_start(scenario))), v=v, wind=wind,
+        K=_readonly_view(design.K), A=_readonly_view(design.A), B=_readonly_view(design.B),
+        Kob=_readonly_view(design.Kob),
+        r=r, v=v, wind=wind,
         x0=np.array(scenario.plant.initial_state.vector(), dtype=float),
         xhat0=np.zeros(design.nx),
         limits=np.array([lim.max_tilt, lim.max_position_error]),
@@ -176,13 +257,36 @@ def closed_loop(plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, substeps, Ts,
 
     Returns ``(status, step)``: status 0 ok, or the divergence reason code and the sample index
     at which the state left the limits.
+
+    The matrix-vector products run column by column over transposed copies made once per call
+    (so the compiler vectorises them across rows), and each row still sums its terms in the
+    order ``A[a, 0] x[0] + ... + A[a, n-1] x[n-1]`` then the input terms: the arithmetic per
+    entry is that of the plain row loop, operation for operation.
     """
     n = u.shape[0]
     nx = A.shape[0]
     e = np.empty(4)
     wr = np.empty(4)
-    work = np.empty((5, 12))
-    s = np.empty(12)
+    acc = np.empty(max(nx, 12))
+    AT = np.empty((nx, nx))
+    BT = np.empty((4, nx))
+    KobT = np.empty((4, nx))
+    for a in range(nx):
+        for b in range(nx):
+            AT[b, a] = A[a, b]
+        for c in range(4):
+            BT[c, a] = B[a, c]
+            KobT[c, a] = Kob[a, c]
+    AdT = np.empty((12, 12))
+    BdT = np.empty((4, 12))
+    EdT = np.empty((3, 12))
+    for a in range(12):
+        for b in range(12):
+            AdT[b, a] = Ad[a, b]
+        for c in range(4):
+            BdT[c, a] = Bd[a, c]
+        for c in range(3):
+            EdT[c, a] = Ed[a, c]
     h = Ts / substeps
     max_tilt, max_pos = limits[0], limits[1]
     for i in range(n):
@@ -191,45 +295,53 @@ def closed_loop(plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, substeps, Ts,
         xhi = xh[i]
         for c in range(4):
             vh[i, c] = xhi[12 + c]
-            acc = -xhi[12 + c]
+            s = -xhi[12 + c]
             for j in range(12):
-                acc -= K[c, j] * xhi[j]
-            u[i, c] = acc
+                s -= K[c, j] * xhi[j]
+            u[i, c] = s
         # Plant over one sample, input held (ZOH).
         if plant_kind == 0:
             for c in range(4):
                 wr[c] = u[i, c] + v[i, c] + du0[c]
             for a in range(12):
-                acc = 0.0
-                for b in range(12):
-                    acc += Ad[a, b] * xi[b]
-                for c in range(4):
-                    acc += Bd[a, c] * wr[c]
-                for c in range(3):
-                    acc += Ed[a, c] * wind[i, c]
-                x[i + 1, a] = acc
+                acc[a] = 0.0
+            for b in range(12):
+                xb = xi[b]
+                for a in range(12):
+                    acc[a] += AdT[b, a] * xb
+            for c in range(4):
+                wc = wr[c]
+                for a in range(12):
+                    acc[a] += BdT[c, a] * wc
+            for c in range(3):
+                wc = wind[i, c]
+                for a in range(12):
+                    acc[a] += EdT[c, a] * wc
+            for a in range(12):
+                x[i + 1, a] = acc[a]
         else:
             wr[0] = hover_thrust + u[i, 0] + v[i, 0]
             for c in range(1, 4):
                 wr[c] = u[i, c] + v[i, c]
-            for j in range(12):
-                s[j] = xi[j]
-            for _ in range(substeps):
-                rk4_step(s, wr, wind[i], params, h, work, s)
-            for j in range(12):
-                x[i + 1, j] = s[j]
+            rk4_substeps(xi, wr, wind[i], params, h, substeps, x[i + 1])
         # Observer (predictor form, driven by the tracking error).
         e[0] = y[i, 0] - r[i, 0] - xhi[0]
         e[1] = y[i, 1] - r[i, 1] - xhi[1]
         e[2] = y[i, 2] - r[i, 2] - xhi[2]
         e[3] = y[i, 3] - r[i, 3] - xhi[8]
         for a in range(nx):
-            acc = 0.0
-            for b in range(nx):
-                acc += A[a, b] * xhi[b]
-            for c in range(4):
-                acc += B[a, c] * u[i, c] + Kob[a, c] * e[c]
-            xh[i + 1, a] = acc
+            acc[a] = 0.0
+        for b in range(nx):
+            xb = xhi[b]
+            for a in range(nx):
+                acc[a] += AT[b, a] * xb
+        for c in range(4):
+            uc = u[i, c]
+            ec = e[c]
+            for a in range(nx):
+                acc[a] += BT[c, a] * uc + KobT[c, a] * ec
+        for a in range(nx):
+            xh[i + 1, a] = acc[a]
         # Divergence checks on the new state.
         xn = x[i + 1]
         for j in range(12):

@@ -1,0 +1,244 @@
+"""Reference implementation of the closed loop: a plain per-step NumPy loop.
+
+This is the oracle for the numba kernel :func:`dobc_cli.simulate.closed_loop` and the baseline
+of ``experiments/benchmark.py``. It is written independently of the kernel and of
+:mod:`dobc_cli.dynamics`' kernels: matrix products are ``@`` on whole vectors, and the
+nonlinear plant (paper eqs. 8-11) is written with its matrices,
+
+* translational: ``m v' = R(phi, theta, psi) [0, 0, T] - [0, 0, m g] - k (v - v_wind)`` with
+  ``R = Rz(psi) Ry(theta) Rx(phi)`` (ZYX Euler angles, body to world);
+* rotational kinematics (eq. 10): ``[phi', theta', psi'] = W(phi, theta) [p, q, r]``;
+* Euler's equations: ``I w' = tau - w x (I w)`` with ``I = diag(Ix, Iy, Iz)``;
+
+integrated with the classical RK4, ``substeps`` steps per Ts, input and wind held over Ts.
+
+It takes the same inputs (:class:`~dobc_cli.simulate.LoopInputs` from
+:func:`dobc_cli.simulate.prepare`) and gives the same outputs as
+:func:`dobc_cli.simulate.run_loop`, including where a divergence stops the run. It is slow
+(a Python loop of small NumPy operations: about a second for a 900-step nonlinear flight) and
+is meant for tests and benchmarks, not for experiments.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .design import Design
+from .scenario import Scenario
+from .simulate import (
+    LINEAR,
+    NONFINITE,
+    OK,
+    POSITION,
+    TILT,
+    LoopInputs,
+    SimResult,
+    _divergence_detail,
+    prepare,
+)
+
+#: Columns of the state that are measured: x, y, z, psi.
+MEASURED = np.array([0, 1, 2, 8])
+
+__all__ = ["MEASURED", "derivative", "euler_rate_matrix", "rk4", "rotation", "run_loop_reference",
+           "simulate_reference", "skew"]
+
+
+def rotation(phi: float, theta: float, psi: float) -> np.ndarray:
+    """Body-to-world rotation ``R = Rz(psi) Ry(theta) Rx(phi)`` (ZYX Euler angles).
+
+    Parameters
+    ----------
+    phi, theta, psi : float
+        Roll, pitch and yaw [rad].
+
+    Returns
+    -------
+    (3, 3) ndarray
+    """
+    c, s = math.cos, math.sin
+    Rx = np.array([[1.0, 0.0, 0.0], [0.0, c(phi), -s(phi)], [0.0, s(phi), c(phi)]])
+    Ry = np.array([[c(theta), 0.0, s(theta)], [0.0, 1.0, 0.0], [-s(theta), 0.0, c(theta)]])
+    Rz = np.array([[c(psi), -s(psi), 0.0], [s(psi), c(psi), 0.0], [0.0, 0.0, 1.0]])
+    return Rz @ Ry @ Rx
+
+
+def euler_rate_matrix(phi: float, theta: float) -> np.ndarray:
+    """Matrix ``W`` of eq. 10 mapping body rates (p, q, r) to ZYX Euler-angle rates.
+
+    Parameters
+    ----------
+    phi, theta : float
+        Roll and pitch [rad] (singular at ``|theta| = pi/2``).
+
+    Returns
+    -------
+    (3, 3) ndarray
+    """
+    sp, cp = math.sin(phi), math.cos(phi)
+    tt, ct = math.tan(theta), math.cos(theta)
+    return np.array([[1.0, sp * tt, cp * tt],
+                     [0.0, cp, -sp],
+                     [0.0, sp / ct, cp / ct]])
+
+
+def skew(w: np.ndarray) -> np.ndarray:
+    """Cross-product matrix: ``skew(w) @ v == np.cross(w, v)``."""
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def derivative(state: np.ndarray, wrench: np.ndarray, wind: np.ndarray, params: np.ndarray
+               ) -> np.ndarray:
+    """Time derivative of the 12-state of the nonlinear plant.
+
+    Parameters
+    ----------
+    state : (12,) ndarray
+        ``x, y, z, vx, vy, vz, phi, theta, psi, p, q, r`` [m, m/s, rad, rad/s].
+    wrench : (4,) ndarray
+        Total thrust T [N] and body torques [N m].
+    wind : (3,) ndarray
+        Wind velocity, world frame [m/s].
+    params : (8,) ndarray
+        ``m, g, kx, ky, kz, Ix, Iy, Iz`` as packed by :func:`dobc_cli.dynamics.pack_params`.
+
+    Returns
+    -------
+    (12,) ndarray
+    """
+    m, g = params[0], params[1]
+    drag, inertia = params[2:5], params[5:8]
+    vel, w = state[3:6], state[9:12]
+    phi, theta, psi = state[6], state[7], state[8]
+    out = np.empty(12)
+    out[0:3] = vel
+    thrust = np.array([0.0, 0.0, wrench[0]])
+    out[3:6] = (rotation(phi, theta, psi) @ thrust - drag * (vel - wind)) / m
+    out[5] -= g
+    out[6:9] = euler_rate_matrix(phi, theta) @ w
+    out[9:12] = (wrench[1:] - skew(w) @ (inertia * w)) / inertia
+    return out
+
+
+def rk4(state: np.ndarray, wrench: np.ndarray, wind: np.ndarray, params: np.ndarray, h: float,
+        n: int) -> np.ndarray:
+    """``n`` classical Runge-Kutta-4 steps of length ``h`` [s], wrench and wind held.
+
+    Returns
+    -------
+    (12,) ndarray
+        The state after ``n h`` seconds.
+    """
+    s = np.array(state, dtype=float)
+    for _ in range(n):
+        k1 = derivative(s, wrench, wind, params)
+        k2 = derivative(s + 0.5 * h * k1, wrench, wind, params)
+        k3 = derivative(s + 0.5 * h * k2, wrench, wind, params)
+        k4 = derivative(s + h * k3, wrench, wind, params)
+        s = s + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return s
+
+
+def run_loop_reference(inp: LoopInputs) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                                  np.ndarray, int, int]:
+    """Run the closed loop step by step; same contract as :func:`dobc_cli.simulate.run_loop`.
+
+    Per sample i: ``y = x[MEASURED]``, ``v_hat = h_hat`` (the first disturbance block of
+    ``x_hat``), ``u = -K x_hat[:12] - v_hat``, the plant over Ts with ``u + v`` held (plus the
+    nominal hover thrust on the nonlinear plant, the hover-thrust mismatch ``du0`` on the
+    linear one), and ``x_hat(i+1) = A x_hat + B u + K_ob (y - r - C x_hat)``. The run stops at
+    the first new sample with a non-finite state, a tilt past ``limits[0]`` (nonlinear plant
+    only) or a position error past ``limits[1]``.
+
+    Parameters
+    ----------
+    inp : LoopInputs
+        From :func:`dobc_cli.simulate.prepare`.
+
+    Returns
+    -------
+    x : (N+1, 12) ndarray
+        True state; NaN after the stop.
+    x_hat : (N+1, nx) ndarray
+        Observer state; NaN after the stop.
+    y : (N+1, 4) ndarray
+        Measured output; NaN from the stop on.
+    u, v_hat : (N, 4) ndarray
+        Control and disturbance estimate; NaN from the stop on.
+    status : int
+        :data:`~dobc_cli.simulate.OK` or the divergence reason code.
+    step : int
+        Sample index where the state left the limits, -1 when ok.
+    """
+    n, nx = inp.v.shape[0], inp.A.shape[0]
+    x = np.full((n + 1, 12), np.nan)
+    xh = np.full((n + 1, nx), np.nan)
+    y = np.full((n + 1, 4), np.nan)
+    u = np.full((n, 4), np.nan)
+    vh = np.full((n, 4), np.nan)
+    x[0], xh[0] = inp.x0, inp.xhat0
+    C = np.zeros((4, nx))
+    C[np.arange(4), MEASURED] = 1.0
+    h = inp.Ts / inp.substeps
+    hover = np.array([inp.hover_thrust, 0.0, 0.0, 0.0])
+    max_tilt, max_pos = inp.limits
+    # Like the kernel, a blow-up is a result (status), not a floating-point warning.
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        status, step = _loop(inp, n, C, h, hover, max_tilt, max_pos, x, xh, y, u, vh)
+    return x, xh, y, u, vh, status, step
+
+
+def _loop(inp, n, C, h, hover, max_tilt, max_pos, x, xh, y, u, vh) -> tuple[int, int]:
+    """The steps of :func:`run_loop_reference`, filling the outputs in place; (status, step)."""
+    for i in range(n):
+        y[i] = x[i, MEASURED]
+        vh[i] = xh[i, 12:16]
+        u[i] = -inp.K @ xh[i, :12] - vh[i]
+        if inp.plant_kind == LINEAR:
+            x[i + 1] = inp.Ad @ x[i] + inp.Bd @ (u[i] + inp.v[i] + inp.du0) + inp.Ed @ inp.wind[i]
+        else:
+            x[i + 1] = rk4(x[i], hover + u[i] + inp.v[i], inp.wind[i], inp.params, h,
+                           inp.substeps)
+        xh[i + 1] = inp.A @ xh[i] + inp.B @ u[i] + inp.Kob @ (y[i] - inp.r[i] - C @ xh[i])
+        if not (np.all(np.isfinite(x[i + 1])) and np.all(np.isfinite(xh[i + 1]))):
+            return NONFINITE, i + 1
+        if inp.plant_kind != LINEAR and np.max(np.abs(x[i + 1, 6:8])) > max_tilt:
+            return TILT, i + 1
+        if np.linalg.norm(x[i + 1, :3] - inp.r[i + 1, :3]) > max_pos:
+            return POSITION, i + 1
+    y[n] = x[n, MEASURED]
+    return OK, -1
+
+
+def simulate_reference(scenario: Scenario, design: Design) -> SimResult:
+    """One flight with the reference loop; mirrors :func:`dobc_cli.simulate.simulate`.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario (its inputs are prepared by :func:`dobc_cli.simulate.prepare`).
+    design : Design
+        Its DOBC design.
+
+    Returns
+    -------
+    SimResult
+        As from :func:`dobc_cli.simulate.simulate`: samples from a divergence on are NaN
+        (``x`` and ``y`` keep the divergent sample) and the status says when and why.
+    """
+    inp = prepare(scenario, design)
+    x, xh, y, u, vh, status, step = run_loop_reference(inp)
+    n = inp.v.shape[0]
+    t = np.arange(n + 1) * inp.Ts
+    common = dict(t=t, r=inp.r, y=y, x=x, x_hat=xh, u=u, v=inp.v.copy(), v_hat=vh,
+                  wind=inp.wind)
+    if status == OK:
+        return SimResult(**common)
+    x[step + 1:] = np.nan
+    y[step:] = np.nan
+    y[step] = x[step, MEASURED]
+    return SimResult(**common, status="diverged", diverged_at=float(step * inp.Ts),
+                     diverged_reason=_divergence_detail(status, step, x, inp.r, inp.Ts,
+                                                        inp.limits))

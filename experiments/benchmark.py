@@ -1,0 +1,433 @@
+"""Benchmark of the fast simulation core (issue 3): one flight, compile time, a sweep, the CLI.
+
+Usage::
+
+    python experiments/benchmark.py [--json FILE] [--quick]
+
+Everything is measured in one run and printed; ``--json`` also writes the figures to FILE.
+``--quick`` uses fewer repetitions and a smaller sweep (for a smoke test, not for the record).
+
+Figures (wall-clock, ``time.perf_counter``):
+
+* ``flight_ms``: one flight, simulation only (``prepare`` + kernel via ``run_loop``), median of
+  several runs after a warm-up (``min_ms`` has the minima). ``prepare`` memoises what does not
+  change between runs of the same scenario (ZOH of the true plant, gusts, disturbance,
+  reference), so this is the cost of a repeated flight; ``flight_fresh_seed_ms`` is the same
+  flight with a new disturbance seed each run (new gusts and disturbance: the price of a
+  Monte-Carlo over seeds). ``kernel_ms`` is ``run_loop`` on prepared inputs (output allocation
+  + the numba kernel), ``closed_loop_ms`` the bare kernel, ``prepare_ms`` the rest,
+  ``simulate_ms`` the whole of ``simulate`` (with the ``SimResult``).
+* ``reference_flight_ms``: the same flight with the per-step NumPy loop of
+  ``dobc_cli.reference`` (``prepare`` + ``run_loop_reference``); ``ratio`` = reference / fast.
+* ``compile_s``: first call of the kernel in a fresh interpreter (imports excluded), with the
+  on-disk numba cache (``cached``) and with an empty ``NUMBA_CACHE_DIR`` (``cold``, a compile).
+* ``sweep_vehicle_s_per_s_{1,2}w``: simulated vehicle-seconds per wall-second over a
+  mass x inertia grid of the flight scenario, run by a ``ProcessPoolExecutor`` of 1 and 2
+  workers, flights shipped in chunks, the design computed once per distinct design model (in
+  the parent, shipped to each worker once). The pool is started and warmed up before the clock
+  starts; its start-up is reported separately. Diverged flights count only the seconds flown.
+  Median of 3 runs, alternating 1 and 2 workers (``best`` in ``sweep_{1,2}w``).
+* ``help_s``: ``dobc --help`` (median of 5); ``run_s``: ``dobc run configs/conic.yaml --out DIR``
+  end to end with plots (median of 3); a temporary ``name: conic`` file stands in when
+  ``configs/conic.yaml`` does not exist (reported in ``run_config``).
+* ``machine`` (CPU, cores, versions, load average before and after, the shares of CPU time
+  stolen by the hypervisor and used by other processes during the run) and ``date``.
+
+The machine is shared: other processes inflate wall-clock times, so the load average is
+recorded with the figures. Parallelism is by processes, so each process gets one BLAS thread
+(``OPENBLAS_NUM_THREADS=1`` etc., set before NumPy is imported, unless already set): with the
+default, OpenBLAS' spinning helper threads oversubscribe the cores and two sweep workers are
+slower than one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from datetime import datetime, timezone
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: The flight of the per-flight figures: nonlinear plant, RK4 with the default 10 substeps,
+#: 900 steps, D = integrator x sinusoid, Dryden wind, a conic spiral with a smooth start.
+FLIGHT = {
+    "name": "benchmark",
+    "plant": {"model": "nonlinear"},
+    "design": {"steps": 900},
+    "controller": {"disturbance_model": "integrator_sinusoidal"},
+    "trajectory": {"type": "conic", "initial_radius": 0.1, "growth_rate": 0.05,
+                   "angular_rate": 1.0, "ramp_time": 3.0},
+    "wind": {"enabled": True, "altitude": 10, "w20": 3},
+}
+#: The sweep grid (true plant / design model); every point of it flies the conic without
+#: diverging.
+SWEEP_MASS = (0.9, 1.3)
+SWEEP_INERTIA = (0.9, 1.1)
+
+BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+TARGETS = {"flight_ms": 1.8, "sweep_vehicle_s_per_s_2w": 20_000.0, "help_s": 0.3, "run_s": 3.0}
+
+
+def flight_scenario(**plant: float):
+    """The benchmark scenario, optionally with plant overrides."""
+    from dobc_cli.scenario import Scenario
+
+    data = json.loads(json.dumps(FLIGHT))
+    data["plant"].update(plant)
+    return Scenario.model_validate(data)
+
+
+def timed(fn, repeat: int, warmup: int = 1) -> list[float]:
+    """Wall times [s] of ``repeat`` calls of ``fn`` after ``warmup`` untimed calls."""
+    for _ in range(warmup):
+        fn()
+    out = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t)
+    return out
+
+
+def ms(times: list[float]) -> float:
+    return 1e3 * statistics.median(times)
+
+
+# --------------------------------------------------------------------------------------------
+# One flight
+# --------------------------------------------------------------------------------------------
+
+
+def bench_flight(rounds: int, repeat: int, ref_repeat: int) -> dict:
+    """Per-flight figures [ms]: median (and minimum) over ``rounds`` x ``repeat`` calls.
+
+    The figures are measured round-robin (each round times every figure ``repeat`` times), so
+    that a burst of load from other processes inflates all of them alike.
+    """
+    import numpy as np
+
+    from dobc_cli.design import design_for
+    from dobc_cli.reference import run_loop_reference
+    from dobc_cli.simulate import closed_loop, prepare, run_loop, simulate
+
+    sc = flight_scenario()
+    design = design_for(sc)
+    res = simulate(sc, design)
+    print(f"flight scenario: nonlinear, substeps {sc.plant.substeps}, {sc.design.n_steps} steps,"
+          f" D = {sc.controller.disturbance_model}, wind on, {sc.trajectory.type} "
+          f"(ramp {sc.trajectory.ramp_time:g} s): status {res.status}"
+          + (f" ({res.diverged_reason})" if res.status != "ok" else ""))
+    if res.status != "ok":
+        raise SystemExit("the benchmark flight diverged; fix FLIGHT")
+    inp = prepare(sc, design)
+    # The bare kernel on preallocated outputs (rewritten in place each call).
+    n, nx = inp.v.shape[0], inp.A.shape[0]
+    bufs = [np.full((n + 1, 12), np.nan), np.full((n + 1, nx), np.nan),
+            np.full((n + 1, 4), np.nan), np.full((n, 4), np.nan), np.full((n, 4), np.nan)]
+    bufs[0][0], bufs[1][0] = inp.x0, inp.xhat0
+    args = (inp.plant_kind, inp.Ad, inp.Bd, inp.Ed, inp.du0, inp.params, inp.hover_thrust,
+            inp.substeps, inp.Ts, inp.K, inp.A, inp.B, inp.Kob, inp.r, inp.v, inp.wind,
+            inp.limits, *bufs)
+    # New gusts and disturbance each run: the memoised parts of prepare() miss.
+    seeds = iter(range(1000, 1_000_000))
+
+    def fresh() -> None:
+        s = sc.model_copy(update={"disturbance": sc.disturbance.model_copy(
+            update={"seed": next(seeds)})})
+        run_loop(prepare(s, design))
+
+    figures = {
+        "flight_ms": lambda: run_loop(prepare(sc, design)),
+        "prepare_ms": lambda: prepare(sc, design),
+        "kernel_ms": lambda: run_loop(inp),
+        "closed_loop_ms": lambda: closed_loop(*args),
+        "simulate_ms": lambda: simulate(sc, design),
+        "flight_fresh_seed_ms": fresh,
+    }
+    times: dict[str, list[float]] = {k: [] for k in figures}
+    for _ in range(rounds):
+        for name, fn in figures.items():
+            times[name] += timed(fn, repeat)
+    out: dict = {"flight_status": res.status}
+    for name, t in times.items():
+        out[name] = ms(t)
+    out["min_ms"] = {name: 1e3 * min(t) for name, t in times.items()}
+    out["reference_flight_ms"] = ms(timed(lambda: run_loop_reference(prepare(sc, design)),
+                                          ref_repeat, warmup=0))
+    out["ratio"] = out["reference_flight_ms"] / out["flight_ms"]
+    out["flight_repeats"] = rounds * repeat
+    out["reference_repeats"] = ref_repeat
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Compile / cache load in a fresh interpreter
+# --------------------------------------------------------------------------------------------
+
+_CHILD = r"""
+import json, sys, time
+t0 = time.perf_counter()
+from dobc_cli.design import design_for
+from dobc_cli.scenario import Scenario
+from dobc_cli.simulate import prepare, run_loop
+t1 = time.perf_counter()
+sc = Scenario.model_validate(json.loads(sys.argv[1]))
+inp = prepare(sc, design_for(sc))
+t2 = time.perf_counter()
+run_loop(inp)
+t3 = time.perf_counter()
+print(json.dumps({"import_s": t1 - t0, "first_call_s": t3 - t2}))
+"""
+
+
+def _child(env: dict) -> dict:
+    """Time the first kernel call in a fresh interpreter (the benchmark flight)."""
+    proc = subprocess.run([sys.executable, "-c", _CHILD, json.dumps(FLIGHT)], env=env,
+                          capture_output=True, text=True, check=True, cwd=ROOT)
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def bench_compile(repeat: int) -> dict:
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    _child(env)  # make sure the on-disk cache is there
+    cached = [_child(env) for _ in range(repeat)]
+    cold = []
+    for _ in range(max(1, repeat // 2)):
+        with tempfile.TemporaryDirectory() as d:
+            cold.append(_child({**env, "NUMBA_CACHE_DIR": d}))
+    return {
+        "compile_s": {
+            "cached": statistics.median(c["first_call_s"] for c in cached),
+            "cold": statistics.median(c["first_call_s"] for c in cold),
+        },
+        "import_simulate_s": statistics.median(c["import_s"] for c in cached),
+    }
+
+
+# --------------------------------------------------------------------------------------------
+# Sweep (a small local helper; the sweep module does not exist yet)
+# --------------------------------------------------------------------------------------------
+
+_WORKER: dict = {}
+
+
+def _design_key(sc) -> tuple:
+    """What the design depends on (design.compute_design's arguments)."""
+    from dobc_cli.disturbance import d_coefficients
+
+    dsg, ctl = sc.design, sc.controller
+    d = tuple(float(c) for c in d_coefficients(ctl.disturbance_model, ctl.omega_d))
+    return (dsg.model, float(dsg.Ts), d, dsg.Q, dsg.R, dsg.Qo, dsg.Ro)
+
+
+def _init_worker(base, designs: dict) -> None:
+    _WORKER["base"] = base
+    _WORKER["designs"] = designs
+
+
+def _run_chunk(chunk: tuple) -> list[tuple[str, float, float]]:
+    """Fly one chunk: (design key, [(mass_scale, inertia_scale), ...]) -> per-flight summary."""
+    import numpy as np
+
+    from dobc_cli.simulate import simulate
+
+    key, points = chunk
+    base, design = _WORKER["base"], _WORKER["designs"][key]
+    out = []
+    for mass, inertia in points:
+        plant = base.plant.model_copy(update={"mass_scale": mass, "inertia_scale": inertia})
+        res = simulate(base.model_copy(update={"plant": plant}), design)
+        flown = base.duration if res.status == "ok" else res.diverged_at
+        e = res.y[:, :3] - res.r[:, :3]
+        rmse = float(np.sqrt(np.nanmean(np.sum(e * e, axis=1))))
+        out.append((res.status, flown, rmse))
+    return out
+
+
+def sweep(workers: int, n_flights: int, chunk: int) -> dict:
+    import numpy as np
+
+    from dobc_cli.design import design_for
+
+    base = flight_scenario()
+    side = int(round(n_flights ** 0.5))
+    grid = [(float(m), float(i)) for m in np.linspace(*SWEEP_MASS, side)
+            for i in np.linspace(*SWEEP_INERTIA, side)]
+    # One design per distinct design model: here the grid varies the true plant only.
+    designs = {}
+    for m, i in grid[:1]:
+        sc = base.model_copy(update={"plant": base.plant.model_copy(
+            update={"mass_scale": m, "inertia_scale": i})})
+        designs.setdefault(_design_key(sc), design_for(sc))
+    key = next(iter(designs))
+    chunks = [(key, grid[k:k + chunk]) for k in range(0, len(grid), chunk)]
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=workers, initializer=_init_worker,
+                             initargs=(base, designs)) as pool:
+        # Start and warm every worker (imports, kernel load) before the clock starts.
+        list(pool.map(_run_chunk, [(key, grid[:3])] * (2 * workers)))
+        t1 = time.perf_counter()
+        results = [r for part in pool.map(_run_chunk, chunks) for r in part]
+        t2 = time.perf_counter()
+    flown = sum(r[1] for r in results)
+    return {
+        "workers": workers,
+        "flights": len(results),
+        "chunk": chunk,
+        "diverged": sum(r[0] != "ok" for r in results),
+        "vehicle_s": flown,
+        "wall_s": t2 - t1,
+        "pool_startup_s": t1 - t0,
+        "vehicle_s_per_s": flown / (t2 - t1),
+        "ms_per_flight_per_worker": 1e3 * (t2 - t1) * workers / len(results),
+        "designs": len(designs),
+    }
+
+
+# --------------------------------------------------------------------------------------------
+# The command line
+# --------------------------------------------------------------------------------------------
+
+
+def _dobc() -> str:
+    exe = Path(sys.executable).with_name("dobc")
+    return str(exe) if exe.exists() else (shutil.which("dobc") or "dobc")
+
+
+def bench_cli(help_repeat: int, run_repeat: int) -> dict:
+    dobc = _dobc()
+    help_times = []
+    for _ in range(help_repeat):
+        t = time.perf_counter()
+        subprocess.run([dobc, "--help"], check=True, capture_output=True, cwd=ROOT)
+        help_times.append(time.perf_counter() - t)
+    config = ROOT / "configs" / "conic.yaml"
+    run_times = []
+    with tempfile.TemporaryDirectory() as tmp:
+        note = str(config.relative_to(ROOT))
+        if not config.exists():
+            config = Path(tmp) / "conic.yaml"
+            config.write_text("name: conic\n")
+            note = "temporary file 'name: conic' (configs/conic.yaml does not exist)"
+        for k in range(run_repeat):
+            t = time.perf_counter()
+            proc = subprocess.run([dobc, "run", str(config), "--out", str(Path(tmp) / f"o{k}")],
+                                  capture_output=True, text=True, cwd=ROOT)
+            run_times.append(time.perf_counter() - t)
+            if proc.returncode not in (0, 3):
+                raise SystemExit(f"dobc run failed ({proc.returncode}): {proc.stderr}")
+    return {"help_s": statistics.median(help_times), "run_s": statistics.median(run_times),
+            "run_config": note, "help_repeats": help_repeat, "run_repeats": run_repeat}
+
+
+def _cpu_jiffies() -> list[int] | None:
+    """CPU time counters of /proc/stat: user nice system idle iowait irq softirq steal."""
+    try:
+        return [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:9]]
+    except (OSError, ValueError):
+        return None
+
+
+def machine() -> dict:
+    import numba
+    import numpy as np
+    import scipy
+
+    cpu = platform.processor() or ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    cores = os.cpu_count()
+    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else cores
+    return {"cpu": cpu, "cores": cores, "usable_cores": usable,
+            "python": platform.python_version(), "numpy": np.__version__,
+            "numba": numba.__version__, "scipy": scipy.__version__,
+            "platform": platform.platform()}
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", type=Path, help="also write the figures to this file")
+    ap.add_argument("--quick", action="store_true", help="fewer repetitions, smaller sweep")
+    a = ap.parse_args(argv)
+    if "numpy" not in sys.modules:
+        for var in BLAS_THREAD_VARS:
+            os.environ.setdefault(var, "1")
+    q = a.quick
+    load0, jiffies0 = os.getloadavg(), _cpu_jiffies()
+    t0 = os.times()
+    cpu0 = t0.user + t0.system + t0.children_user + t0.children_system
+    out: dict = {"date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                 "quick": q}
+    out.update(bench_flight(rounds=2 if q else 6, repeat=3 if q else 8,
+                            ref_repeat=1 if q else 3))
+    mins = out["min_ms"]
+    print(f"  flight (prepare + kernel) {out['flight_ms']:.3f} ms (min {mins['flight_ms']:.3f})"
+          f"   kernel {out['kernel_ms']:.3f} ms (bare closed_loop {out['closed_loop_ms']:.3f})"
+          f"   prepare {out['prepare_ms']:.3f} ms   simulate {out['simulate_ms']:.3f} ms"
+          f"   fresh seed {out['flight_fresh_seed_ms']:.3f} ms   [medians]")
+    print(f"  reference (NumPy loop) {out['reference_flight_ms']:.1f} ms   ratio "
+          f"{out['ratio']:.0f}x")
+    out.update(bench_compile(repeat=1 if q else 3))
+    print(f"  first call: cached {out['compile_s']['cached']:.2f} s, cold compile "
+          f"{out['compile_s']['cold']:.2f} s (import of dobc_cli.simulate "
+          f"{out['import_simulate_s']:.2f} s)")
+    n_flights = 100 if q else 400
+    runs: dict[int, list[dict]] = {1: [], 2: []}
+    for _ in range(1 if q else 3):  # alternate 1 and 2 workers: load bursts hit both alike
+        for w in runs:
+            runs[w].append(sweep(w, n_flights, chunk=10 if q else 20))
+    for w, rs in runs.items():
+        rates = [r["vehicle_s_per_s"] for r in rs]
+        s = rs[rates.index(statistics.median_low(rates))]
+        out[f"sweep_vehicle_s_per_s_{w}w"] = statistics.median(rates)
+        out[f"sweep_{w}w"] = {**s, "vehicle_s_per_s_runs": rates, "best": max(rates)}
+        print(f"  sweep {w} worker(s): {s['flights']} flights ({s['diverged']} diverged), "
+              f"{out[f'sweep_vehicle_s_per_s_{w}w']:,.0f} vehicle-s/s median of {len(rs)} "
+              f"(best {max(rates):,.0f}; {s['ms_per_flight_per_worker']:.2f} ms/flight/worker;"
+              f" pool start-up {s['pool_startup_s']:.2f} s not counted)")
+    out.update(bench_cli(help_repeat=3 if q else 5, run_repeat=1 if q else 3))
+    print(f"  dobc --help {out['help_s']:.3f} s   dobc run {out['run_s']:.2f} s "
+          f"({out['run_config']})")
+    out["machine"] = machine()
+    out["machine"]["loadavg_before"] = load0
+    out["machine"]["loadavg_after"] = os.getloadavg()
+    out["machine"]["blas_threads"] = {v: os.environ.get(v) for v in BLAS_THREAD_VARS}
+    jiffies1 = _cpu_jiffies()
+    if jiffies0 and jiffies1:
+        d = [b - a for a, b in zip(jiffies0, jiffies1, strict=True)]
+        total = max(1, sum(d))
+        # Share of CPU time the hypervisor gave to other guests while this ran (a VM's 'steal'),
+        # and the share used by processes other than this benchmark and its children.
+        out["machine"]["steal_fraction"] = d[7] / total
+        tick = os.sysconf("SC_CLK_TCK")
+        t = os.times()
+        ours = (t.user + t.system + t.children_user + t.children_system - cpu0) * tick
+        busy = total - d[3] - d[4] - d[7]
+        out["machine"]["other_processes_cpu_fraction"] = max(0.0, busy - ours) / total
+    out["targets"] = {k: {"target": v, "value": out[k],
+                          "met": out[k] >= v if k.startswith("sweep") else out[k] <= v}
+                      for k, v in TARGETS.items()}
+    print(json.dumps(out, indent=2))
+    if a.json:
+        a.json.write_text(json.dumps(out, indent=2) + "\n")
+    return out
+
+
+if __name__ == "__main__":
+    main()
