@@ -30,6 +30,7 @@ from .scenario import Scenario
 from .simulate import (
     LINEAR,
     NONFINITE,
+    OBSERVER,
     OK,
     POSITION,
     TILT,
@@ -42,8 +43,8 @@ from .simulate import (
 #: Columns of the state that are measured: x, y, z, psi.
 MEASURED = np.array([0, 1, 2, 8])
 
-__all__ = ["MEASURED", "derivative", "euler_rate_matrix", "rk4", "rotation", "run_loop_reference",
-           "simulate_reference", "skew"]
+__all__ = ["MEASURED", "derivative", "euler_rate_matrix", "mixing_matrix", "pid_reference", "rk4",
+           "rotation", "rotor_limits", "run_loop_reference", "simulate_reference", "skew"]
 
 
 def rotation(phi: float, theta: float, psi: float) -> np.ndarray:
@@ -141,6 +142,57 @@ def rk4(state: np.ndarray, wrench: np.ndarray, wind: np.ndarray, params: np.ndar
     return s
 
 
+def mixing_matrix(b_t: float, k_d: float, d_mm: float) -> np.ndarray:
+    """Eq. 1 as a matrix: ``(T, tau_phi, tau_theta, tau_psi) = M (w1, w2, w3, w4)``, w = omega^2."""
+    return np.array([[b_t, b_t, b_t, b_t],
+                     [0.0, -d_mm * b_t, 0.0, d_mm * b_t],
+                     [-d_mm * b_t, 0.0, d_mm * b_t, 0.0],
+                     [k_d, -k_d, k_d, -k_d]])
+
+
+def rotor_limits(wrench: np.ndarray, rotor: np.ndarray) -> tuple[np.ndarray, int]:
+    """Apply the rotor speed limits to a total wrench: ``(applied wrench, rotors clipped)``."""
+    M = mixing_matrix(rotor[1], rotor[2], rotor[3])
+    w = np.linalg.solve(M, wrench)
+    clipped = np.clip(w, rotor[4], rotor[5])
+    return M @ clipped, int(np.sum(clipped != w))
+
+
+def pid_reference(x: np.ndarray, r: np.ndarray, rdot: np.ndarray, integ: np.ndarray,
+                  gains: np.ndarray, nominal: np.ndarray) -> np.ndarray:
+    """The cascade PID of :mod:`dobc_cli.baselines` written with vectors: u (deviation).
+
+    Parameters
+    ----------
+    x : (12,) ndarray
+        True state.
+    r, rdot : (4,) ndarray
+        Reference and its time derivative.
+    integ : (3,) ndarray
+        Integrals of the position errors [m s].
+    gains : (11,) ndarray
+        :func:`dobc_cli.baselines.pid_vector`.
+    nominal : (8,) ndarray
+        ``m, g, Ix, Iy, Iz, kx, ky, kz`` of the design model.
+    """
+    kp = np.array([gains[0], gains[0], gains[3]])
+    ki = np.array([gains[1], gains[1], gains[4]])
+    kd = np.array([gains[2], gains[2], gains[5]])
+    kpa, kda, kpy, kdy, tilt = gains[6:11]
+    m, g = nominal[0], nominal[1]
+    inertia = nominal[2:5]
+    a = kp * (r[:3] - x[:3]) + ki * integ + kd * (rdot[:3] - x[3:6])
+    psi = x[8]
+    # Desired roll and pitch from the horizontal acceleration, in the yaw-rotated frame.
+    rot = np.array([[math.sin(psi), -math.cos(psi)], [math.cos(psi), math.sin(psi)]])
+    phi_d, theta_d = np.clip(rot @ a[:2] / g, -tilt, tilt)
+    thrust = max(m * (g + a[2]) / max(math.cos(x[6]) * math.cos(x[7]), 0.1), 0.0)
+    angle_cmd = np.array([kpa * (phi_d - x[6]) - kda * x[9],
+                          kpa * (theta_d - x[7]) - kda * x[10],
+                          kpy * (r[3] - x[8]) - kdy * x[11]])
+    return np.concatenate([[thrust - m * g], inertia * angle_cmd])
+
+
 def run_loop_reference(inp: LoopInputs) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                                   np.ndarray, int, int]:
     """Run the closed loop step by step; same contract as :func:`dobc_cli.simulate.run_loop`.
@@ -172,14 +224,15 @@ def run_loop_reference(inp: LoopInputs) -> tuple[np.ndarray, np.ndarray, np.ndar
     step : int
         Sample index where the state left the limits, -1 when ok.
     """
-    n, nx = inp.v.shape[0], inp.A.shape[0]
+    n = inp.v.shape[0]
+    nx = inp.A.shape[0] if inp.ctrl_kind == OBSERVER else 3
     x = np.full((n + 1, 12), np.nan)
     xh = np.full((n + 1, nx), np.nan)
     y = np.full((n + 1, 4), np.nan)
     u = np.full((n, 4), np.nan)
     vh = np.full((n, 4), np.nan)
     x[0], xh[0] = inp.x0, inp.xhat0
-    C = np.zeros((4, nx))
+    C = np.zeros((4, max(nx, 12)))
     C[np.arange(4), MEASURED] = 1.0
     h = inp.Ts / inp.substeps
     hover = np.array([inp.hover_thrust, 0.0, 0.0, 0.0])
@@ -194,14 +247,24 @@ def _loop(inp, n, C, h, hover, max_tilt, max_pos, x, xh, y, u, vh) -> tuple[int,
     """The steps of :func:`run_loop_reference`, filling the outputs in place; (status, step)."""
     for i in range(n):
         y[i] = x[i, MEASURED]
-        vh[i] = xh[i, 12:16]
-        u[i] = -inp.K @ xh[i, :12] - vh[i]
-        if inp.plant_kind == LINEAR:
-            x[i + 1] = inp.Ad @ x[i] + inp.Bd @ (u[i] + inp.v[i] + inp.du0) + inp.Ed @ inp.wind[i]
+        if inp.ctrl_kind == OBSERVER:
+            vh[i] = xh[i, 12:16] if inp.nv else 0.0
+            u[i] = -inp.K @ xh[i, :12] - vh[i]
         else:
-            x[i + 1] = rk4(x[i], hover + u[i] + inp.v[i], inp.wind[i], inp.params, h,
-                           inp.substeps)
-        xh[i + 1] = inp.A @ xh[i] + inp.B @ u[i] + inp.Kob @ (y[i] - inp.r[i] - C @ xh[i])
+            vh[i] = 0.0
+            u[i] = pid_reference(x[i], inp.r[i], inp.rdot[i], xh[i], inp.pid, inp.nominal)
+        if inp.rotor[0]:
+            applied, _ = rotor_limits(hover + u[i] + inp.v[i], inp.rotor)
+        if inp.plant_kind == LINEAR:
+            wr = applied - hover + inp.du0 if inp.rotor[0] else u[i] + inp.v[i] + inp.du0
+            x[i + 1] = inp.Ad @ x[i] + inp.Bd @ wr + inp.Ed @ inp.wind[i]
+        else:
+            wr = applied if inp.rotor[0] else hover + u[i] + inp.v[i]
+            x[i + 1] = rk4(x[i], wr, inp.wind[i], inp.params, h, inp.substeps)
+        if inp.ctrl_kind == OBSERVER:
+            xh[i + 1] = inp.A @ xh[i] + inp.B @ u[i] + inp.Kob @ (y[i] - inp.r[i] - C @ xh[i])
+        else:
+            xh[i + 1] = xh[i] + inp.Ts * (inp.r[i, :3] - x[i, :3])
         if not (np.all(np.isfinite(x[i + 1])) and np.all(np.isfinite(xh[i + 1]))):
             return NONFINITE, i + 1
         if inp.plant_kind != LINEAR and np.max(np.abs(x[i + 1, 6:8])) > max_tilt:
@@ -212,7 +275,8 @@ def _loop(inp, n, C, h, hover, max_tilt, max_pos, x, xh, y, u, vh) -> tuple[int,
     return OK, -1
 
 
-def simulate_reference(scenario: Scenario, design: Design) -> SimResult:
+def simulate_reference(scenario: Scenario, design: Design, controller: str = "dobc"
+                       ) -> SimResult:
     """One flight with the reference loop; mirrors :func:`dobc_cli.simulate.simulate`.
 
     Parameters
@@ -228,12 +292,12 @@ def simulate_reference(scenario: Scenario, design: Design) -> SimResult:
         As from :func:`dobc_cli.simulate.simulate`: samples from a divergence on are NaN
         (``x`` and ``y`` keep the divergent sample) and the status says when and why.
     """
-    inp = prepare(scenario, design)
+    inp = prepare(scenario, design, controller)
     x, xh, y, u, vh, status, step = run_loop_reference(inp)
     n = inp.v.shape[0]
     t = np.arange(n + 1) * inp.Ts
     common = dict(t=t, r=inp.r, y=y, x=x, x_hat=xh, u=u, v=inp.v.copy(), v_hat=vh,
-                  wind=inp.wind)
+                  wind=inp.wind, controller=controller)
     if status == OK:
         return SimResult(**common)
     x[step + 1:] = np.nan

@@ -4,8 +4,8 @@ Layout::
 
     /                  attrs: dobc_version, created_utc, config_yaml, seed, name
     /design/           An Bn Cn A B C K Kob D   (+ eig_ctrl, eig_obs as |eigenvalue|)
-    /runs/<ctrl>/      t r y x x_hat u v v_hat wind
-                       attrs: status, diverged_at, diverged_reason
+    /runs/<ctrl>/      t r y x x_hat u v v_hat wind   (+ saturated (N,) with rotor limits on)
+                       attrs: status, diverged_at, diverged_reason, controller
     /runs/<ctrl>/metrics   attrs: one float per metric
 
 Every dataset carries a ``units`` attribute; ``x``, ``r``, ``y``, ``u``, ``v``, ``v_hat`` and
@@ -155,14 +155,22 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
                 _ds(rg, "r", res.r, OUT_UNITS, OUTPUT_NAMES)
                 _ds(rg, "y", res.y, OUT_UNITS, OUTPUT_NAMES)
                 _ds(rg, "x", res.x, STATE_UNITS, STATE_NAMES)
-                xh_cols = [*STATE_NAMES] + [f"h{k}_{c}" for k in range((nx - 12) // 4)
-                                            for c in INPUT_NAMES]
-                _ds(rg, "x_hat", res.x_hat, "error coordinates: " + STATE_UNITS + "; h: N, N m",
-                    xh_cols[: res.x_hat.shape[1]])
+                if ctrl == "pid":
+                    # The PID has no observer: its internal state is the error integrals.
+                    _ds(rg, "x_hat", res.x_hat, "m s", ("int_ex", "int_ey", "int_ez"))
+                else:
+                    nh = res.x_hat.shape[1] - 12
+                    xh_cols = [*STATE_NAMES] + [f"h{k}_{c}" for k in range(nh // 4)
+                                                for c in INPUT_NAMES]
+                    _ds(rg, "x_hat", res.x_hat,
+                        "error coordinates: " + STATE_UNITS + "; h: N, N m", xh_cols)
                 _ds(rg, "u", res.u, IN_UNITS, INPUT_NAMES)
                 _ds(rg, "v", res.v, IN_UNITS, INPUT_NAMES)
                 _ds(rg, "v_hat", res.v_hat, IN_UNITS, INPUT_NAMES)
                 _ds(rg, "wind", res.wind, "m/s", ("wx", "wy", "wz"))
+                if res.saturated is not None:
+                    _ds(rg, "saturated", res.saturated.astype(np.int8), "rotors at a limit")
+                rg.attrs["controller"] = ctrl
                 rg.attrs["status"] = res.status
                 rg.attrs["diverged_at"] = res.diverged_at
                 rg.attrs["diverged_reason"] = res.diverged_reason

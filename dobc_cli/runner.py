@@ -58,9 +58,12 @@ def simulate_scenario(scenario: Scenario) -> tuple[object, dict, dict]:
     from .simulate import simulate
 
     design = design_for(scenario)
-    res = simulate(scenario, design)
-    runs = {"dobc": res}
-    metrics = {"dobc": metrics_of(res, scenario.metrics, scenario.duration)}
+    runs, metrics = {}, {}
+    # Every controller flies the identical reference, disturbance and wind realisation.
+    for ctrl in scenario.controllers:
+        res = simulate(scenario, design, ctrl)
+        runs[ctrl] = res
+        metrics[ctrl] = metrics_of(res, scenario.metrics, scenario.duration)
     return design, runs, metrics
 
 

@@ -303,20 +303,21 @@ class PIDGains(_Model):
     """Cascade PID baseline: position -> attitude -> torque, thrust from z.
 
     Defaults come from :func:`dobc_cli.baselines.pid_gains` (pole placement on the nominal
-    model: attitude loops at 10 rad/s, yaw 5 rad/s, position 1.5 rad/s, z 2 rad/s, zeta 0.8),
-    written out here as numbers so that the gains live in the configuration.
+    model: attitude loops at 15.7 rad/s, yaw 7.85 rad/s, x/y and z at 3.5 rad/s, zeta 0.8,
+    the bandwidths chosen by ``experiments/tune_pid.py``), written out here as numbers so that
+    the gains live in the configuration.
     """
 
-    kp_xy: NonNegFloat = Field(5.85, description="x/y position gain [1/s^2].")
-    ki_xy: NonNegFloat = Field(3.375, description="x/y integral gain [1/s^3].")
-    kd_xy: NonNegFloat = Field(3.4, description="x/y velocity gain [1/s].")
-    kp_z: NonNegFloat = Field(10.4, description="z position gain [1/s^2].")
-    ki_z: NonNegFloat = Field(8.0, description="z integral gain [1/s^3].")
-    kd_z: NonNegFloat = Field(4.7, description="z velocity gain [1/s].")
-    kp_att: NonNegFloat = Field(100.0, description="roll/pitch angle gain [1/s^2].")
-    kd_att: NonNegFloat = Field(16.0, description="roll/pitch rate gain [1/s].")
-    kp_yaw: NonNegFloat = Field(25.0, description="yaw angle gain [1/s^2].")
-    kd_yaw: NonNegFloat = Field(8.0, description="yaw rate gain [1/s].")
+    kp_xy: NonNegFloat = Field(31.85, description="x/y position gain [1/s^2].")
+    ki_xy: NonNegFloat = Field(42.875, description="x/y integral gain [1/s^3].")
+    kd_xy: NonNegFloat = Field(8.6, description="x/y velocity gain [1/s].")
+    kp_z: NonNegFloat = Field(31.85, description="z position gain [1/s^2].")
+    ki_z: NonNegFloat = Field(42.875, description="z integral gain [1/s^3].")
+    kd_z: NonNegFloat = Field(8.6, description="z velocity gain [1/s].")
+    kp_att: NonNegFloat = Field(246.49, description="roll/pitch angle gain [1/s^2].")
+    kd_att: NonNegFloat = Field(25.12, description="roll/pitch rate gain [1/s].")
+    kp_yaw: NonNegFloat = Field(61.6225, description="yaw angle gain [1/s^2].")
+    kd_yaw: NonNegFloat = Field(12.56, description="yaw rate gain [1/s].")
     max_tilt: float = Field(0.5, gt=0, lt=math.pi / 2,
                             description="Largest commanded roll/pitch [rad].")
 

@@ -42,6 +42,10 @@ from .scenario import Disturbance, Scenario, Vehicle, Wind
 from .trajectory import reference
 
 LINEAR, NONLINEAR = 0, 1
+#: Controller kinds of the kernels: observer-based state feedback (DOBC, and LQR with nv = 0),
+#: and the cascade PID.
+OBSERVER, PID = 0, 1
+PID_LEN = 11
 OK, NONFINITE, TILT, POSITION = 0, 1, 2, 3
 REASONS = {NONFINITE: "non-finite state", TILT: "tilt past limits.max_tilt",
            POSITION: "position error past limits.max_position_error"}
@@ -74,7 +78,9 @@ class SimResult:
     diverged_reason : str
         Empty when ok.
     controller : str
-        Controller name (``"dobc"``).
+        Controller name (``"dobc"``, ``"pid"``, ``"lqr"``).
+    saturated : (N,) ndarray or None
+        Number of rotors at a speed limit per sample (rotor limits on), else None.
     """
 
     t: np.ndarray
@@ -90,6 +96,7 @@ class SimResult:
     diverged_at: float = math.nan
     diverged_reason: str = ""
     controller: str = "dobc"
+    saturated: np.ndarray | None = None
     extra: dict = field(default_factory=dict)
 
 
@@ -116,6 +123,12 @@ class LoopInputs:
     x0: np.ndarray
     xhat0: np.ndarray
     limits: np.ndarray
+    ctrl_kind: int = 0
+    nv: int = 4
+    rotor: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    pid: np.ndarray = field(default_factory=lambda: np.zeros(PID_LEN))
+    nominal: np.ndarray = field(default_factory=lambda: np.zeros(8))
+    rdot: np.ndarray = field(default_factory=lambda: np.zeros((1, 4)))
 
 
 #: Longest flight [samples] whose prepared arrays are memoised. An entry holds about 32 kB per
@@ -208,8 +221,13 @@ def _start(scenario: Scenario) -> tuple[float, float, float, float]:
     return (*ini.position, ini.attitude[2])
 
 
-def prepare(scenario: Scenario, design: Design) -> LoopInputs:
+def prepare(scenario: Scenario, design: Design, controller: str = "dobc") -> LoopInputs:
     """Resolve a scenario and its design into kernel inputs (reference, disturbance, matrices).
+
+    ``controller`` is ``"dobc"``, ``"lqr"`` (the same K with a 12-state observer and no
+    disturbance states, v_hat = 0) or ``"pid"`` (the cascade PID of
+    :mod:`dobc_cli.baselines`). Every controller gets the identical reference, disturbance and
+    wind arrays.
 
     Every array is freshly allocated, contiguous and writable except ``K, A, B, Kob``: read-only
     views of the design's arrays. (Read-only whatever the design's own flags, e.g. after a
@@ -234,6 +252,30 @@ def prepare(scenario: Scenario, design: Design) -> LoopInputs:
         r = _reference(scenario.trajectory, start, n, Ts)
     wind = wind_samples(scenario, n + 1, Ts)
     lim = scenario.plant.limits
+    rot = scenario.plant.rotors
+    rotor = np.array([1.0 if rot.enabled else 0.0, rot.b_t, rot.k_d, rot.d_mm,
+                      rot.omega_min**2, rot.omega_max**2])
+    extra: dict = {"rotor": rotor}
+    K, A, B, Kob = (_readonly_view(design.K), _readonly_view(design.A),
+                    _readonly_view(design.B), _readonly_view(design.Kob))
+    xhat0 = np.zeros(design.nx)
+    if controller == "lqr":
+        from .baselines import lqr_observer
+
+        A, B = _readonly_view(design.An), _readonly_view(design.Bn)
+        Kob = _readonly_view(lqr_observer(design, dsg.Qo, dsg.Ro))
+        xhat0 = np.zeros(12)
+        extra["nv"] = 0
+    elif controller == "pid":
+        from .baselines import pid_vector
+
+        extra.update(ctrl_kind=PID, nv=0, pid=pid_vector(scenario.pid),
+                     nominal=np.array([nominal.mass, nominal.g, *nominal.inertia,
+                                       *nominal.drag]),
+                     rdot=np.ascontiguousarray(np.gradient(r, Ts, axis=0)))
+        xhat0 = np.zeros(3)
+    elif controller != "dobc":
+        raise ValueError(f"unknown controller {controller!r}; one of dobc, pid, lqr")
     return LoopInputs(
         plant_kind=LINEAR if scenario.plant.model == "linear" else NONLINEAR,
         Ad=Ad.copy(), Bd=Bd.copy(), Ed=Ed.copy(),
@@ -241,19 +283,131 @@ def prepare(scenario: Scenario, design: Design) -> LoopInputs:
         params=pack_params(true.mass, true.g, true.inertia, true.drag),
         hover_thrust=nominal.mass * nominal.g,
         substeps=scenario.plant.substeps, Ts=Ts,
-        K=_readonly_view(design.K), A=_readonly_view(design.A), B=_readonly_view(design.B),
-        Kob=_readonly_view(design.Kob),
+        K=K, A=A, B=B, Kob=Kob,
         r=r, v=v, wind=wind,
         x0=np.array(scenario.plant.initial_state.vector(), dtype=float),
-        xhat0=np.zeros(design.nx),
+        xhat0=xhat0,
         limits=np.array([lim.max_tilt, lim.max_position_error]),
+        **extra,
     )
 
 
 @numba.njit(cache=True)
+def mix_clip(tw, rotor):  # pragma: no cover - jitted
+    """Rotor mixing of eq. 1 with speed limits, in place on the total wrench ``tw``.
+
+    ``rotor = [enabled, b_t, k_d, d_mm, omega_min^2, omega_max^2]``. The wrench
+    (T, tau_phi, tau_theta, tau_psi) is inverted to squared speeds w_i, clipped, and mapped
+    back. Returns the number of rotors at a limit.
+    """
+    b, kd, d, lo, hi = rotor[1], rotor[2], rotor[3], rotor[4], rotor[5]
+    S = tw[0] / b
+    P = tw[1] / (d * b)
+    Q = tw[2] / (d * b)
+    R = tw[3] / kd
+    w13 = 0.5 * (S + R)
+    w24 = 0.5 * (S - R)
+    w = np.empty(4)
+    w[0] = 0.5 * (w13 - Q)
+    w[2] = 0.5 * (w13 + Q)
+    w[1] = 0.5 * (w24 - P)
+    w[3] = 0.5 * (w24 + P)
+    n = 0
+    for k in range(4):
+        if w[k] < lo:
+            w[k] = lo
+            n += 1
+        elif w[k] > hi:
+            w[k] = hi
+            n += 1
+    tw[0] = b * (w[0] + w[1] + w[2] + w[3])
+    tw[1] = d * b * (w[3] - w[1])
+    tw[2] = d * b * (w[2] - w[0])
+    tw[3] = kd * (w[0] + w[2] - w[1] - w[3])
+    return n
+
+
+@numba.njit(cache=True)
+def _transpose_plant(Ad, Bd, Ed):  # pragma: no cover - jitted
+    AdT = np.empty((12, 12))
+    BdT = np.empty((4, 12))
+    EdT = np.empty((3, 12))
+    for a in range(12):
+        for b in range(12):
+            AdT[b, a] = Ad[a, b]
+        for c in range(4):
+            BdT[c, a] = Bd[a, c]
+        for c in range(3):
+            EdT[c, a] = Ed[a, c]
+    return AdT, BdT, EdT
+
+
+@numba.njit(cache=True)
+def plant_step(plant_kind, xi, ui, vi, windi, AdT, BdT, EdT, du0, params, hover_thrust, h,
+               substeps, rotor, wr, acc, out):  # pragma: no cover - jitted
+    """Advance the true plant over one sample with ``u + v`` held; writes ``out``.
+
+    Returns the number of saturated rotors (0 when the rotor model is off).
+    """
+    nsat = 0
+    if rotor[0] != 0.0:
+        # The rotors see the total wrench: hover thrust of the design model + u + v.
+        wr[0] = hover_thrust + ui[0] + vi[0]
+        for c in range(1, 4):
+            wr[c] = ui[c] + vi[c]
+        nsat = mix_clip(wr, rotor)
+        if plant_kind == 0:
+            wr[0] = wr[0] - hover_thrust + du0[0]
+    elif plant_kind == 0:
+        for c in range(4):
+            wr[c] = ui[c] + vi[c] + du0[c]
+    else:
+        wr[0] = hover_thrust + ui[0] + vi[0]
+        for c in range(1, 4):
+            wr[c] = ui[c] + vi[c]
+    if plant_kind == 0:
+        for a in range(12):
+            acc[a] = 0.0
+        for b in range(12):
+            xb = xi[b]
+            for a in range(12):
+                acc[a] += AdT[b, a] * xb
+        for c in range(4):
+            wc = wr[c]
+            for a in range(12):
+                acc[a] += BdT[c, a] * wc
+        for c in range(3):
+            wc = windi[c]
+            for a in range(12):
+                acc[a] += EdT[c, a] * wc
+        for a in range(12):
+            out[a] = acc[a]
+    else:
+        rk4_substeps(xi, wr, windi, params, h, substeps, out)
+    return nsat
+
+
+@numba.njit(cache=True)
+def check_state(plant_kind, xn, r_next, max_tilt, max_pos):  # pragma: no cover - jitted
+    """Divergence code of a new state: 0 ok, 1 non-finite, 2 tilt, 3 position."""
+    for j in range(12):
+        if not math.isfinite(xn[j]):
+            return 1
+    # Tilt is a limit of the nonlinear model (eq. 11 is singular at |theta| = pi/2); the
+    # linear plant has no such limit and reports its largest angle as a metric instead.
+    if plant_kind == 1 and (abs(xn[6]) > max_tilt or abs(xn[7]) > max_tilt):
+        return 2
+    dx, dy, dz = xn[0] - r_next[0], xn[1] - r_next[1], xn[2] - r_next[2]
+    if dx * dx + dy * dy + dz * dz > max_pos * max_pos:
+        return 3
+    return 0
+
+
+@numba.njit(cache=True)
 def closed_loop(plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, substeps, Ts, K, A, B, Kob,
-                r, v, wind, limits, x, xh, y, u, vh):  # pragma: no cover - jitted
-    """Run the loop in place on preallocated outputs (``x[0]``, ``xh[0]`` set by the caller).
+                r, v, wind, limits, nv, rotor, x, xh, y, u, vh, sat):  # pragma: no cover
+    """Observer-based loop (DOBC; the LQR baseline with ``nv = 0``) in place on preallocated
+    outputs (``x[0]``, ``xh[0]`` set by the caller).
 
     Returns ``(status, step)``: status 0 ok, or the divergence reason code and the sample index
     at which the state left the limits.
@@ -277,16 +431,7 @@ def closed_loop(plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, substeps, Ts,
         for c in range(4):
             BT[c, a] = B[a, c]
             KobT[c, a] = Kob[a, c]
-    AdT = np.empty((12, 12))
-    BdT = np.empty((4, 12))
-    EdT = np.empty((3, 12))
-    for a in range(12):
-        for b in range(12):
-            AdT[b, a] = Ad[a, b]
-        for c in range(4):
-            BdT[c, a] = Bd[a, c]
-        for c in range(3):
-            EdT[c, a] = Ed[a, c]
+    AdT, BdT, EdT = _transpose_plant(Ad, Bd, Ed)
     h = Ts / substeps
     max_tilt, max_pos = limits[0], limits[1]
     for i in range(n):
@@ -294,36 +439,14 @@ def closed_loop(plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, substeps, Ts,
         y[i, 0], y[i, 1], y[i, 2], y[i, 3] = xi[0], xi[1], xi[2], xi[8]
         xhi = xh[i]
         for c in range(4):
-            vh[i, c] = xhi[12 + c]
-            s = -xhi[12 + c]
+            vhat = xhi[12 + c] if nv > 0 else 0.0
+            vh[i, c] = vhat
+            s = -vhat
             for j in range(12):
                 s -= K[c, j] * xhi[j]
             u[i, c] = s
-        # Plant over one sample, input held (ZOH).
-        if plant_kind == 0:
-            for c in range(4):
-                wr[c] = u[i, c] + v[i, c] + du0[c]
-            for a in range(12):
-                acc[a] = 0.0
-            for b in range(12):
-                xb = xi[b]
-                for a in range(12):
-                    acc[a] += AdT[b, a] * xb
-            for c in range(4):
-                wc = wr[c]
-                for a in range(12):
-                    acc[a] += BdT[c, a] * wc
-            for c in range(3):
-                wc = wind[i, c]
-                for a in range(12):
-                    acc[a] += EdT[c, a] * wc
-            for a in range(12):
-                x[i + 1, a] = acc[a]
-        else:
-            wr[0] = hover_thrust + u[i, 0] + v[i, 0]
-            for c in range(1, 4):
-                wr[c] = u[i, c] + v[i, c]
-            rk4_substeps(xi, wr, wind[i], params, h, substeps, x[i + 1])
+        sat[i] = plant_step(plant_kind, xi, u[i], v[i], wind[i], AdT, BdT, EdT, du0, params,
+                            hover_thrust, h, substeps, rotor, wr, acc, x[i + 1])
         # Observer (predictor form, driven by the tracking error).
         e[0] = y[i, 0] - r[i, 0] - xhi[0]
         e[1] = y[i, 1] - r[i, 1] - xhi[1]
@@ -343,40 +466,104 @@ def closed_loop(plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, substeps, Ts,
         for a in range(nx):
             xh[i + 1, a] = acc[a]
         # Divergence checks on the new state.
-        xn = x[i + 1]
-        for j in range(12):
-            if not math.isfinite(xn[j]):
-                return 1, i + 1
-        for j in range(nx):
-            if not math.isfinite(xh[i + 1, j]):
-                return 1, i + 1
-        # Tilt is a limit of the nonlinear model (eq. 11 is singular at |theta| = pi/2); the
-        # linear plant has no such limit and reports its largest angle as a metric instead.
-        if plant_kind == 1 and (abs(xn[6]) > max_tilt or abs(xn[7]) > max_tilt):
-            return 2, i + 1
-        dx, dy, dz = xn[0] - r[i + 1, 0], xn[1] - r[i + 1, 1], xn[2] - r[i + 1, 2]
-        if dx * dx + dy * dy + dz * dz > max_pos * max_pos:
-            return 3, i + 1
+        code = check_state(plant_kind, x[i + 1], r[i + 1], max_tilt, max_pos)
+        if code == 0:
+            for j in range(nx):
+                if not math.isfinite(xh[i + 1, j]):
+                    code = 1
+        if code != 0:
+            return code, i + 1
+    xn = x[n]
+    y[n, 0], y[n, 1], y[n, 2], y[n, 3] = xn[0], xn[1], xn[2], xn[8]
+    return 0, -1
+
+
+@numba.njit(cache=True)
+def pid_law(xi, ri, rdi, integ, gains, nominal, ui):  # pragma: no cover - jitted
+    """Cascade PID (see :mod:`dobc_cli.baselines`): writes ``ui`` (deviation from hover).
+
+    ``nominal = [m, g, Ix, Iy, Iz, ...]`` of the design model; ``integ`` holds the integrals of
+    the x, y, z position errors [m s].
+    """
+    kp, ki, kd = gains[0], gains[1], gains[2]
+    kpz, kiz, kdz = gains[3], gains[4], gains[5]
+    kpa, kda, kpy, kdy, tilt = gains[6], gains[7], gains[8], gains[9], gains[10]
+    m, g = nominal[0], nominal[1]
+    ax = kp * (ri[0] - xi[0]) + ki * integ[0] + kd * (rdi[0] - xi[3])
+    ay = kp * (ri[1] - xi[1]) + ki * integ[1] + kd * (rdi[1] - xi[4])
+    az = kpz * (ri[2] - xi[2]) + kiz * integ[2] + kdz * (rdi[2] - xi[5])
+    psi = xi[8]
+    cps, sps = math.cos(psi), math.sin(psi)
+    theta_d = min(max((ax * cps + ay * sps) / g, -tilt), tilt)
+    phi_d = min(max((ax * sps - ay * cps) / g, -tilt), tilt)
+    tilt_factor = math.cos(xi[6]) * math.cos(xi[7])
+    thrust = m * (g + az) / max(tilt_factor, 0.1)
+    ui[0] = max(thrust, 0.0) - m * g
+    ui[1] = nominal[2] * (kpa * (phi_d - xi[6]) - kda * xi[9])
+    ui[2] = nominal[3] * (kpa * (theta_d - xi[7]) - kda * xi[10])
+    ui[3] = nominal[4] * (kpy * (ri[3] - xi[8]) - kdy * xi[11])
+
+
+@numba.njit(cache=True)
+def closed_loop_pid(plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, substeps, Ts, gains,
+                    nominal, r, rdot, v, wind, limits, rotor, x, xh, y, u, vh, sat
+                    ):  # pragma: no cover - jitted
+    """The PID baseline's loop; ``xh`` holds its integrator states (x, y, z) [m s]."""
+    n = u.shape[0]
+    wr = np.empty(4)
+    acc = np.empty(12)
+    AdT, BdT, EdT = _transpose_plant(Ad, Bd, Ed)
+    h = Ts / substeps
+    max_tilt, max_pos = limits[0], limits[1]
+    for i in range(n):
+        xi = x[i]
+        y[i, 0], y[i, 1], y[i, 2], y[i, 3] = xi[0], xi[1], xi[2], xi[8]
+        pid_law(xi, r[i], rdot[i], xh[i], gains, nominal, u[i])
+        for c in range(4):
+            vh[i, c] = 0.0
+        sat[i] = plant_step(plant_kind, xi, u[i], v[i], wind[i], AdT, BdT, EdT, du0, params,
+                            hover_thrust, h, substeps, rotor, wr, acc, x[i + 1])
+        for c in range(3):
+            xh[i + 1, c] = xh[i, c] + Ts * (r[i, c] - xi[c])
+        code = check_state(plant_kind, x[i + 1], r[i + 1], max_tilt, max_pos)
+        if code != 0:
+            return code, i + 1
     xn = x[n]
     y[n, 0], y[n, 1], y[n, 2], y[n, 3] = xn[0], xn[1], xn[2], xn[8]
     return 0, -1
 
 
 def run_loop(inp: LoopInputs) -> tuple[np.ndarray, ...]:
-    """Allocate outputs, run the kernel; returns ``(x, x_hat, y, u, v_hat, status, step)``."""
+    """Allocate outputs, run the kernel; returns ``(x, x_hat, y, u, v_hat, status, step)``.
+
+    The saturation counts of the last call are returned by :func:`run_loop_full`.
+    """
+    return run_loop_full(inp)[:7]
+
+
+def run_loop_full(inp: LoopInputs) -> tuple[np.ndarray, ...]:
+    """As :func:`run_loop`, plus the per-sample count of saturated rotors ``(N,)``."""
     n = inp.v.shape[0]
-    nx = inp.A.shape[0]
+    nx = inp.A.shape[0] if inp.ctrl_kind == OBSERVER else 3
     x = np.full((n + 1, 12), np.nan)
     xh = np.full((n + 1, nx), np.nan)
     y = np.full((n + 1, 4), np.nan)
     u = np.full((n, 4), np.nan)
     vh = np.full((n, 4), np.nan)
+    sat = np.zeros(n, dtype=np.int64)
     x[0] = inp.x0
     xh[0] = inp.xhat0
-    status, step = closed_loop(inp.plant_kind, inp.Ad, inp.Bd, inp.Ed, inp.du0, inp.params,
-                               inp.hover_thrust, inp.substeps, inp.Ts, inp.K, inp.A, inp.B,
-                               inp.Kob, inp.r, inp.v, inp.wind, inp.limits, x, xh, y, u, vh)
-    return x, xh, y, u, vh, int(status), int(step)
+    if inp.ctrl_kind == OBSERVER:
+        status, step = closed_loop(inp.plant_kind, inp.Ad, inp.Bd, inp.Ed, inp.du0, inp.params,
+                                   inp.hover_thrust, inp.substeps, inp.Ts, inp.K, inp.A, inp.B,
+                                   inp.Kob, inp.r, inp.v, inp.wind, inp.limits, inp.nv,
+                                   inp.rotor, x, xh, y, u, vh, sat)
+    else:
+        status, step = closed_loop_pid(inp.plant_kind, inp.Ad, inp.Bd, inp.Ed, inp.du0,
+                                       inp.params, inp.hover_thrust, inp.substeps, inp.Ts,
+                                       inp.pid, inp.nominal, inp.r, inp.rdot, inp.v, inp.wind,
+                                       inp.limits, inp.rotor, x, xh, y, u, vh, sat)
+    return x, xh, y, u, vh, int(status), int(step), sat
 
 
 def _divergence_detail(status: int, step: int, x: np.ndarray, r: np.ndarray, Ts: float,
@@ -392,26 +579,36 @@ def _divergence_detail(status: int, step: int, x: np.ndarray, r: np.ndarray, Ts:
     return "non-finite state (overflow)"
 
 
-def simulate(scenario: Scenario, design: Design) -> SimResult:
+def simulate(scenario: Scenario, design: Design, controller: str = "dobc") -> SimResult:
     """Simulate one closed-loop flight of ``scenario`` with ``design``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    design : Design
+        The DOBC design (the LQR baseline reuses its K).
+    controller : str
+        ``"dobc"``, ``"lqr"`` or ``"pid"``.
 
     Returns
     -------
     SimResult
         Divergence is a result (``status="diverged"``), not an exception.
     """
-    inp = prepare(scenario, design)
-    x, xh, y, u, vh, status, step = run_loop(inp)
+    inp = prepare(scenario, design, controller)
+    x, xh, y, u, vh, status, step, sat = run_loop_full(inp)
     n = inp.v.shape[0]
     t = np.arange(n + 1) * inp.Ts
     v = inp.v.copy()
+    common = dict(t=t, r=inp.r, y=y, x=x, x_hat=xh, u=u, v=v, v_hat=vh, wind=inp.wind,
+                  controller=controller,
+                  saturated=sat if scenario.plant.rotors.enabled else None)
     if status != OK:
         # Invalidate everything from the divergent sample on (it is outside the limits).
         x[step + 1:] = np.nan
         y[step:] = np.nan
         y[step, :] = x[step, [0, 1, 2, 8]]
-        return SimResult(t=t, r=inp.r, y=y, x=x, x_hat=xh, u=u, v=v, v_hat=vh, wind=inp.wind,
-                         status="diverged", diverged_at=float(step * inp.Ts),
+        return SimResult(**common, status="diverged", diverged_at=float(step * inp.Ts),
                          diverged_reason=_divergence_detail(status, step, x, inp.r, inp.Ts,
                                                             inp.limits))
-    return SimResult(t=t, r=inp.r, y=y, x=x, x_hat=xh, u=u, v=v, v_hat=vh, wind=inp.wind)
+    return SimResult(**common)

@@ -238,3 +238,38 @@ def test_prepare_caches_are_exact_and_private() -> None:
     other = make({"model": "nonlinear"}, TRAJECTORIES["conic"], "integrator_sinusoidal",
                  disturbance={**DISTURBANCE, "seed": DISTURBANCE["seed"] + 1})
     assert not np.array_equal(fast.wind_samples(other, n + 1, Ts), expected["wind"])
+
+
+def compare_controller(scenario: Scenario, controller: str) -> tuple[dict, tuple, tuple]:
+    inp = fast.prepare(scenario, design_for(scenario), controller)
+    a = fast.run_loop(inp)
+    b = run_loop_reference(inp)
+    errors = {name: normwise(fa, rb) for name, fa, rb in zip(FIELDS, a[:5], b[:5], strict=True)}
+    return errors, a[5:7], b[5:7]
+
+
+ROTORS = {"enabled": True, "omega_max": 250.0}  # tight enough to saturate in the transient
+
+
+@pytest.mark.parametrize("controller", ["lqr", "pid"])
+@pytest.mark.parametrize("model,tol", [("linear", LINEAR_TOL), ("nonlinear", NONLINEAR_TOL)])
+@pytest.mark.parametrize("rotors", [False, True], ids=["free", "rotor-limits"])
+def test_baselines_and_rotor_limits(controller, model, tol, rotors):
+    plant = {"model": model, **({"rotors": ROTORS} if rotors else {})}
+    sc = make(plant, TRAJECTORIES["spiral"], "sinusoidal")
+    errors, fast_status, ref_status = compare_controller(sc, controller)
+    assert fast_status == ref_status
+    assert fast_status[0] == fast.OK
+    worst = max(errors, key=errors.get)
+    assert errors[worst] <= tol, f"{worst}: {errors[worst]:.3g} > {tol:g} ({errors})"
+
+
+@pytest.mark.parametrize("model,tol", [("linear", LINEAR_TOL), ("nonlinear", NONLINEAR_TOL)])
+def test_dobc_with_rotor_limits_saturating(model, tol):
+    sc = make({"model": model, "rotors": ROTORS}, TRAJECTORIES["conic"], "integrator_sinusoidal",
+              )
+    errors, fast_status, ref_status = compare_controller(sc, "dobc")
+    assert fast_status == ref_status
+    assert max(errors.values()) <= tol, errors
+    res = fast.simulate(sc, design_for(sc))
+    assert res.saturated is not None and res.saturated.max() > 0  # the limits were active
