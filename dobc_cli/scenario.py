@@ -430,7 +430,8 @@ class Wind(_Model):
     ``altitude`` and ``w20`` with the MIL low-altitude formulas (explicit values win).
     """
 
-    enabled: bool = Field(False, description="Turn the wind on.")
+    enabled: bool = Field(False, description="Turn the wind (mean and gusts) on; for a mean "
+                          "wind alone give intensities [0, 0, 0].")
     form: Literal["mil-f-8785c", "mil-hdbk-1797"] = Field(
         "mil-f-8785c", description="Which document's shaping filters.")
     airspeed: PosFloat = Field(5.0, description="Airspeed V in the filters [m/s].")
@@ -447,6 +448,8 @@ class Wind(_Model):
 
     @model_validator(mode="after")
     def _complete(self) -> Wind:
+        if self.enabled and self.intensities is not None and not any(self.intensities):
+            return self  # a mean wind without gusts needs no turbulence parameters
         if self.enabled and (self.scale_lengths is None or self.intensities is None):
             if self.altitude is None or self.w20 is None:
                 raise ValueError("wind needs scale_lengths and intensities, or altitude and w20 "
@@ -456,6 +459,8 @@ class Wind(_Model):
     def resolved(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
         """(scale_lengths [m], intensities [m/s]) with explicit values winning."""
         L, sig = self.scale_lengths, self.intensities
+        if sig is not None and not any(sig):
+            return (L if L is not None else (1.0, 1.0, 1.0)), tuple(sig)
         if L is None or sig is None:
             from .dryden import low_altitude_params
 

@@ -166,6 +166,8 @@ def wind_samples(scenario: Scenario, n_samples: int, Ts: float) -> np.ndarray:
 
 
 def _wind(w: Wind, dseed: int | None, n_samples: int, Ts: float) -> np.ndarray:
+    if not w.enabled:
+        return np.zeros((n_samples, 3))
     out = np.tile(np.asarray(w.mean, dtype=float), (n_samples, 1))
     if w.enabled:
         from .dryden import DrydenParams, generate

@@ -29,9 +29,10 @@ def _round(x: float, up: bool) -> float:
     return f(x / 10**e) * 10**e
 
 
-def suggest(metrics: dict, maxes: tuple[str, ...], mins: tuple[str, ...]) -> list[str]:
-    """YAML lines of an ``expect.dobc`` block for the given metrics."""
-    lines = ["expect:", "  dobc:"]
+def suggest(metrics: dict, maxes: tuple[str, ...], mins: tuple[str, ...],
+            controller: str = "dobc") -> list[str]:
+    """YAML lines of an ``expect.<controller>`` block for the given metrics."""
+    lines = ["expect:", f"  {controller}:"]
     for k in maxes:
         v = metrics[k]
         floor = 0.1 if k.startswith("convergence_time") else 1e-4
@@ -55,8 +56,11 @@ def main() -> None:
     for p in a.files:
         sc = load_scenario(p)
         _, runs, metrics = simulate_scenario(sc)
-        print(f"# {p}: status {runs['dobc'].status}")
-        print("\n".join(suggest(metrics["dobc"], maxes, mins)))
+        print(f"# {p}: status " + ", ".join(f"{c} {r.status}" for c, r in runs.items()))
+        print("expect:")
+        for c in runs:
+            if runs[c].status == "ok":
+                print("\n".join(suggest(metrics[c], maxes, mins, c)[1:]))
 
 
 if __name__ == "__main__":

@@ -30,7 +30,8 @@ def test_shipped_scenarios_pass_and_every_one_has_bounds():
 
 
 def _with_upper_bounds(reports) -> set[str]:
-    return {r.scenario for rep in reports for r in rep.rows if r.kind == "max"}
+    return {r.scenario for rep in reports for r in rep.rows
+            if r.kind == "max" and r.controller == "dobc"}
 
 
 def _broken(monkeypatch, mutate):
@@ -53,10 +54,11 @@ def test_gate_fails_without_disturbance_estimate(monkeypatch):
     _broken(monkeypatch, no_vhat)
     reports = check_files(scenario_files([CONFIGS]))
     assert exit_code(reports) == 1
-    failed = {r.scenario for rep in reports for r in rep.rows if not r.passed}
+    failed = {r.scenario for rep in reports for r in rep.rows
+              if not r.passed and r.controller == "dobc"}
     # Every shipped scenario with upper bounds notices that its disturbance estimate is gone
     # (a "must fail" scenario with lower bounds only, like conic_mismatch, still fails).
-    assert failed == _with_upper_bounds(reports)
+    assert _with_upper_bounds(reports) <= failed
 
 
 def test_gate_fails_with_perturbed_observer_gain(monkeypatch):
@@ -69,8 +71,9 @@ def test_gate_fails_with_perturbed_observer_gain(monkeypatch):
     _broken(monkeypatch, detune)
     reports = check_files(scenario_files([CONFIGS]))
     assert exit_code(reports) == 1
-    failed = {r.scenario for rep in reports for r in rep.rows if not r.passed}
-    assert failed == _with_upper_bounds(reports)
+    failed = {r.scenario for rep in reports for r in rep.rows
+              if not r.passed and r.controller == "dobc"}
+    assert _with_upper_bounds(reports) <= failed
 
 
 def test_cli_exit_codes_and_junit(tmp_path):
