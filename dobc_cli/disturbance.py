@@ -10,7 +10,28 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
+
+
+@numba.njit(cache=True)
+def _recursion(d, eps):  # pragma: no cover - jitted
+    """Eq. 15 literally: ``v(i+1) = -d1 v(i) - ... - d_gamma v(i-gamma+1) + eps(i)``, v(0) = 0.
+
+    (A compiled loop instead of ``scipy.signal.lfilter``: importing scipy.signal alone costs
+    ~0.6 s of every ``dobc run``.)
+    """
+    n, m = eps.shape
+    g = d.size - 1
+    v = np.zeros((n, m))
+    for i in range(n - 1):
+        for c in range(m):
+            acc = eps[i, c]
+            for k in range(1, g + 1):
+                if i - k + 1 >= 0:
+                    acc -= d[k] * v[i - k + 1, c]
+            v[i + 1, c] = acc
+    return v
 
 
 def d_coefficients(spec: str | tuple, omega_d: float) -> np.ndarray:
@@ -94,11 +115,8 @@ def input_disturbance(d: np.ndarray, intensity: np.ndarray, constant: np.ndarray
     -------
     (N, 4) ndarray
     """
-    from scipy.signal import lfilter
-
     eps = rng.standard_normal((n_steps, 4)) * np.asarray(intensity, dtype=float)
-    # v = z^-1 eps / D: numerator [0, 1].
-    v = lfilter(np.array([0.0, 1.0]), d, eps, axis=0)
+    v = _recursion(np.ascontiguousarray(d, dtype=float), eps)
     v += np.asarray(constant, dtype=float)
     if step_time is not None and step_value is not None:
         t = np.arange(n_steps) * Ts

@@ -114,9 +114,11 @@ def test_rotor_mixing_round_trip():
 
 
 def test_wind_scenario_contrast():
+    from pathlib import Path
+
     from dobc_cli.scenario import load_scenario
 
-    sc = load_scenario("configs/wind.yaml")
+    sc = load_scenario(Path(__file__).resolve().parents[1] / "configs" / "wind.yaml")
     _, runs, m = simulate_scenario(sc)
     assert all(r.status == "ok" for r in runs.values())
     assert m["dobc"]["tail_max_xyz"] < m["pid"]["tail_max_xyz"] < m["lqr"]["tail_max_xyz"]
