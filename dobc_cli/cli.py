@@ -292,6 +292,42 @@ def check(
     raise typer.Exit(exit_code(reports))
 
 
+@app.command()
+def sweep(
+    config: Annotated[Path, typer.Argument(help="Scenario YAML file with a sweep section.")],
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="Output directory (default: "
+                                             "output.directory or results/<name>_sweep/).")
+                   ] = None,
+    set_: SetOpt = None,
+    save_series: Annotated[bool, typer.Option("--save-series",
+                                              help="Store every point's time series.")] = False,
+    no_plots: Annotated[bool, typer.Option("--no-plots", help="Skip the PNG figures.")] = False,
+    workers: Annotated[int | None, typer.Option("--workers", "-w", min=1,
+                                                help="Local worker processes (default: all "
+                                                "cores).")] = None,
+    scheduler: Annotated[str | None, typer.Option("--scheduler", metavar="ADDR",
+                                                  help="Run on an existing Dask cluster, e.g. "
+                                                  "tcp://host:8786.")] = None,
+    fresh: Annotated[bool, typer.Option("--fresh", help="Discard an existing sweep in the "
+                                        "output directory instead of resuming it.")] = False,
+) -> None:
+    """Run a parameter sweep / Monte Carlo study in parallel; resumes an interrupted one.
+
+    Exit 0: every point finished (a diverged point is a result);
+    2: invalid input or another sweep in the output directory (nothing written);
+    3: some points failed (re-run to retry them); 130: interrupted (re-run to resume).
+    """
+    from .sweep import sweep_command
+
+    try:
+        code = sweep_command(config, overrides=set_ or (), out=out, workers=workers,
+                             scheduler=scheduler, save_series=save_series, plots=not no_plots,
+                             fresh=fresh)
+    except DobcError as e:
+        raise _fail(e) from None
+    raise typer.Exit(code)
+
+
 def main() -> None:
     """Console-script entry point."""
     try:

@@ -1,0 +1,514 @@
+"""``dobc sweep``: expansion, validation, determinism, divergence, resumption, worker deaths, Dask.
+
+The sweeps here are small and short (a few hundred samples per flight); the local pool forks,
+so each run costs little more than its flights. The Dask test is last: it leaves threads in the
+test process, after which the pool falls back to spawn.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pickle
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from dobc_cli.cli import app
+from dobc_cli.errors import ConfigError
+from dobc_cli.scenario import Scenario, load_scenario, metric_names
+from dobc_cli.sweep import (
+    CRASH_ENV,
+    DIVERGED,
+    FAILED,
+    OK,
+    auto_chunk_size,
+    expand,
+    point_scenario,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+runner = CliRunner()
+
+#: A short conic flight on the linear plant (about 1 ms per point).
+BASE = {
+    "name": "sw",
+    "design": {"steps": 200},
+    "trajectory": {"type": "conic"},
+    "disturbance": {"seed": 3},
+}
+
+
+def cfg(tmp_path: Path, sweep: dict, name: str = "s.yaml", **extra) -> Path:
+    data = {**BASE, **extra, "sweep": sweep}
+    p = tmp_path / name
+    p.write_text(yaml.safe_dump(data, sort_keys=False))
+    return p
+
+
+def sweep(*args: str | Path, env: dict | None = None):
+    return runner.invoke(app, ["sweep", *map(str, args)], env=env)
+
+
+def journal_records(out: Path) -> list[dict]:
+    lines = (out / "journal.jsonl").read_bytes().split(b"\n")
+    recs = []
+    for line in lines[1:]:
+        try:
+            recs.append(json.loads(line))
+        except ValueError:
+            pass
+    return recs
+
+
+def points(out: Path) -> dict[str, np.ndarray]:
+    with h5py.File(out / "sweep.h5", "r") as f:
+        return {k: f["points"][k][()] for k in f["points"]}
+
+
+GRID = {"parameters": [{"path": "plant.mass", "values": [0.45, 0.5, 0.55]},
+                       {"path": "plant.inertia_scale", "range": {"start": 0.9, "stop": 1.1,
+                                                                 "num": 2}}],
+        "seeds": 2, "chunk_size": 2}
+
+
+# --------------------------------------------------------------------------------------------
+# Expansion
+# --------------------------------------------------------------------------------------------
+
+
+def test_grid_expansion_c_order_and_seeds():
+    sc = Scenario.model_validate({**BASE, "sweep": GRID})
+    plan, n_max = expand(sc)
+    assert (plan.grid_shape, plan.n_grid, plan.n_points, n_max) == ((3, 2), 6, 12, 200)
+    assert plan.seeds == (3, 4)  # base disturbance.seed 3, two repetitions
+    got = [(plan.point_data(p)["plant"]["mass"], plan.point_data(p)["plant"]["inertia_scale"],
+            plan.point_data(p)["disturbance"]["seed"]) for p in range(plan.n_points)]
+    want = [(m, i, s) for m in (0.45, 0.5, 0.55) for i in (0.9, 1.1) for s in (3, 4)]
+    assert got == want
+    assert plan.point_data(0)["sweep"] is None
+
+
+def test_zip_expansion_explicit_seeds_and_plant_override():
+    sw = {"mode": "zip", "seeds": [7, 11], "plant": "nonlinear",
+          "parameters": [{"path": "plant.mass", "values": [0.4, 0.5, 0.6]},
+                         {"path": "trajectory.angular_rate", "values": [1.0, 2.0, 3.0]}]}
+    plan, _ = expand(Scenario.model_validate({**BASE, "sweep": sw}))
+    assert (plan.grid_shape, plan.n_points) == ((3,), 6)
+    d = plan.point_data(5)
+    assert (d["plant"]["mass"], d["trajectory"]["angular_rate"], d["disturbance"]["seed"],
+            d["plant"]["model"]) == (0.6, 3.0, 11, "nonlinear")
+
+
+def test_shipped_mass_inertia_sweep_expands():
+    sc = load_scenario(ROOT / "configs" / "mass_inertia_sweep.yaml")
+    plan, n_max = expand(sc)
+    assert plan.grid_shape == (24, 7) and plan.n_points == 336 and n_max == 900
+    assert plan.values[0][0] == 0.35 and plan.values[0][-1] == 1.5
+    assert plan.values[1] == (0.85, 0.9, 0.95, 1.0, 1.05, 1.1, 1.15)
+    assert sc.sweep.metrics == ("rmse_xyz", "tail_max_xyz", "tail_rmse_xyz")
+
+
+@pytest.mark.parametrize("sweep_", [
+    GRID,
+    {"parameters": [{"path": "trajectory.angular_rate", "values": [1, 2.5]},
+                    {"path": "design.Q", "values": [1.0, [1, 1, 2, 1, 1, 1, 1, 1, 1, 1, 1, 1]]},
+                    {"path": "wind.mean", "values": [[1, 0, 0]]}], "seeds": [0, 5]},
+    {"mode": "zip", "parameters": [{"path": "trajectory.radius", "values": [0.2, 0.3]},
+                                   {"path": "disturbance.intensity", "values": [0.0, 1e-4]}]},
+])
+def test_point_scenario_equals_full_validation(sweep_):
+    data = {**BASE, "sweep": sweep_}
+    if sweep_.get("mode") == "zip":
+        data["trajectory"] = {"type": "spiral"}
+    plan, _ = expand(Scenario.model_validate(data))
+    for p in range(plan.n_points):
+        sc = point_scenario(plan, p)
+        full = Scenario.model_validate(plan.point_data(p))
+        assert sc == full
+        for name in ("plant", "design", "trajectory", "disturbance", "wind"):
+            assert hash(getattr(sc, name)) == hash(getattr(full, name))
+
+
+def test_design_cache_hits_for_scenarios_sent_through_pickle():
+    from dobc_cli.design import compute_design, design_for
+
+    plan, _ = expand(Scenario.model_validate({**BASE, "sweep": GRID}))
+    d0 = design_for(point_scenario(plan, 0))
+    hits = compute_design.cache_info().hits
+    shipped = pickle.loads(pickle.dumps(point_scenario(plan, 7)))  # as a worker receives it
+    assert design_for(shipped) is d0  # one design model: a cache hit by value
+    assert compute_design.cache_info().hits == hits + 1
+
+
+def test_auto_chunk_size():
+    assert auto_chunk_size(336, 2) == 21
+    assert auto_chunk_size(5, 8) == 1
+    assert auto_chunk_size(10**7, 2) == 500
+    assert 20 <= auto_chunk_size(10**6, 2, n_steps=900, series=True) <= 40  # ~8 MB
+
+
+def test_set_blas_threads_sets_and_restores():
+    import scipy.linalg  # noqa: F401 - both OpenBLAS builds loaded
+
+    from dobc_cli.sweep import set_blas_threads
+
+    prev = set_blas_threads(1)
+    if not prev:
+        pytest.skip("no OpenBLAS found in /proc/self/maps")
+    try:
+        assert all(n == 1 for _, n in set_blas_threads(1))
+    finally:
+        for setter, n in prev:
+            setter(n)
+
+
+@pytest.mark.parametrize(("sweep_", "match"), [
+    ({"parameters": [{"path": "plant.mass", "values": [0.5, -1.0]}]},
+     r"sweep point plant.mass=-1.0: plant.mass: Input should be greater than 0 \(got -1.0\)"),
+    ({"parameters": [{"path": "plant.mas", "values": [0.5]}]},
+     r"plant.mas: unknown key 'mas'; did you mean 'mass'\?"),
+    ({"parameters": [{"path": "trajectory.radius", "values": [1.0]}]},
+     r"trajectory.radius=1.0: trajectory.conic.radius: unknown key|trajectory.radius"),
+    ({"parameters": [{"path": "plant.mass.x", "values": [1.0]}]}, r"'plant.mass' is not a section"),
+    ({"parameters": [{"path": "disturbance.seed", "values": [1, 2]}]}, r"set by sweep.seeds"),
+    ({"parameters": [{"path": "plant.mass", "values": [0.5]}], "metrics": ["rmse_xzy"]},
+     r"unknown metric 'rmse_xzy'"),
+    ({"parameters": [{"path": "design.Ts", "values": [0.02, 0.0]}]},
+     r"design.Ts=0.0: design.Ts: Input should be greater than 0"),
+])
+def test_bad_sweep_input_exit_2_nothing_written(tmp_path, sweep_, match):
+    import re
+
+    out = tmp_path / "out"
+    r = sweep(cfg(tmp_path, sweep_), "--out", out, "--workers", "1")
+    assert r.exit_code == 2, r.output
+    assert re.search(match, r.output), r.output
+    assert not out.exists()
+
+
+def test_no_sweep_section_exit_2(tmp_path):
+    p = tmp_path / "n.yaml"
+    p.write_text("name: n\n")
+    r = sweep(p, "--out", tmp_path / "o")
+    assert r.exit_code == 2 and "no 'sweep' section" in r.output
+    assert not (tmp_path / "o").exists()
+
+
+def test_expand_raises_config_error_naming_the_point():
+    sc = Scenario.model_validate({**BASE, "sweep": {"parameters": [
+        {"path": "plant.inertia_scale", "values": [1.0, -0.5]}]}})
+    with pytest.raises(ConfigError, match=r"inertia_scale=-0.5.*greater than 0"):
+        expand(sc, "x.yaml")
+
+
+# --------------------------------------------------------------------------------------------
+# Running
+# --------------------------------------------------------------------------------------------
+
+
+def test_workers_1_and_2_identical_tables_files_and_resume_noop(tmp_path):
+    c = cfg(tmp_path, GRID)
+    o1, o2 = tmp_path / "w1", tmp_path / "w2"
+    r1 = sweep(c, "--out", o1, "--workers", "1")
+    assert r1.exit_code == 0, r1.output
+    r2 = sweep(c, "--out", o2, "--workers", "2", "--no-plots")
+    assert r2.exit_code == 0, r2.output
+    p1, p2 = points(o1), points(o2)
+    assert p1.keys() == p2.keys()
+    assert set(metric_names()) <= set(p1)
+    for k in p1:
+        if p1[k].dtype.kind == "f":
+            np.testing.assert_array_equal(p1[k], p2[k])
+        else:
+            assert list(p1[k]) == list(p2[k]), k
+    assert (o1 / "summary.csv").read_bytes() == (o2 / "summary.csv").read_bytes()
+    np.testing.assert_array_equal(p1["point"], np.arange(12))
+    np.testing.assert_array_equal(p1["grid"], np.arange(12) // 2)
+    np.testing.assert_array_equal(p1["seed"], np.tile([3, 4], 6))
+    np.testing.assert_array_equal(p1["plant.mass"], np.repeat([0.45, 0.5, 0.55], 4))
+    assert np.all(p1["status"] == OK)
+    with h5py.File(o1 / "sweep.h5", "r") as f:
+        assert f.attrs["complete"] and f.attrs["n_ok"] == 12
+        assert "sweep:" in f.attrs["config_yaml"] and f.attrs["dobc_version"]
+        assert f.attrs["created_utc"]
+        assert list(f.attrs["grid_shape"]) == [3, 2]
+        mean = f["stats/mean/rmse_xyz"][()]
+        assert mean.shape == (6,)
+        np.testing.assert_allclose(mean, p1["rmse_xyz"].reshape(6, 2).mean(axis=1), rtol=1e-12)
+        np.testing.assert_array_equal(f["stats/max/tail_max_xyz"][()],
+                                      p1["tail_max_xyz"].reshape(6, 2).max(axis=1))
+        assert list(f["stats/n_ok"][()]) == [2] * 6
+        assert f["points/rmse_xyz"].maxshape == (None,)
+        assert f["points/rmse_xyz"].compression == "gzip"
+        assert "series" not in f
+    # the flights are those of the single-scenario runner
+    from dobc_cli.runner import simulate_scenario
+
+    plan, _ = expand(Scenario.model_validate({**BASE, "sweep": GRID}))
+    _, _, m = simulate_scenario(Scenario.model_validate(plan.point_data(9)))
+    assert p1["rmse_xyz"][9] == m["dobc"]["rmse_xyz"]
+    assert {p.name for p in o1.glob("*.png")} == {"heatmap_rmse_xyz.png",
+                                                  "heatmap_tail_max_xyz.png"}
+    assert not list(o2.glob("*.png"))
+    # re-running a finished sweep computes nothing
+    lines = (o1 / "journal.jsonl").read_bytes()
+    r3 = sweep(c, "--out", o1, "--workers", "2", "--no-plots")
+    assert r3.exit_code == 0 and "resumed 12 of 12 points" in r3.output
+    assert (o1 / "journal.jsonl").read_bytes() == lines
+
+
+def test_diverged_point_is_recorded_and_the_sweep_continues(tmp_path):
+    sw = {"parameters": [{"path": "trajectory.radius", "values": [0.05, 3.0, 0.1]}],
+          "chunk_size": 1, "metrics": ["rmse_xyz"]}
+    c = cfg(tmp_path, sw, plant={"model": "nonlinear"},
+            controller={"disturbance_model": "integrator_sinusoidal"},
+            trajectory={"type": "spiral", "radius": 0.1, "ramp_time": 1.0},
+            design={"steps": 300})
+    out = tmp_path / "o"
+    r = sweep(c, "--out", out, "--workers", "2")
+    assert r.exit_code == 0, r.output
+    p = points(out)
+    assert list(p["status"]) == [OK, DIVERGED, OK]
+    assert np.isnan(p["diverged_at"][0]) and 0 < p["diverged_at"][1] < 6.0
+    assert "tilt" in p["reason"][1].decode()
+    assert (out / "line_rmse_xyz.png").is_file()
+    with h5py.File(out / "sweep.h5", "r") as f:
+        assert f.attrs["n_diverged"] == 1
+        assert list(f["stats/n_diverged"][()]) == [0, 1, 0]
+    assert "diverged" in (out / "summary.csv").read_text().splitlines()[2]
+
+
+def test_changed_config_refused_unless_fresh(tmp_path):
+    c = cfg(tmp_path, {"parameters": [{"path": "plant.mass", "values": [0.5, 0.6]}]})
+    out = tmp_path / "o"
+    assert sweep(c, "--out", out, "--workers", "1", "--no-plots").exit_code == 0
+    before = {f.name: f.read_bytes() for f in out.iterdir()}
+    r = sweep(c, "--out", out, "--workers", "1", "--set", "trajectory.angular_rate=2.0")
+    assert r.exit_code == 2 and "different configuration" in r.output and "--fresh" in r.output
+    assert {f.name: f.read_bytes() for f in out.iterdir()} == before
+    r = sweep(c, "--out", out, "--workers", "1", "--no-plots", "--fresh",
+              "--set", "trajectory.angular_rate=2.0")
+    assert r.exit_code == 0, r.output
+    assert " of 2 points from" not in r.output and len(journal_records(out)) == 2
+    # metrics to plot and the chunk size do not change the numbers: still the same sweep
+    r = sweep(c, "--out", out, "--workers", "1", "--no-plots", "--set",
+              "trajectory.angular_rate=2.0", "--set", "sweep.chunk_size=1", "--set",
+              "sweep.metrics=[max_z]")
+    assert r.exit_code == 0 and "resumed 2 of 2" in r.output
+
+
+def test_save_series_matches_the_flights(tmp_path):
+    from dobc_cli.runner import simulate_scenario
+
+    c = cfg(tmp_path, {"parameters": [{"path": "plant.mass", "values": [0.45, 0.55]}],
+                       "seeds": 2})
+    out = tmp_path / "o"
+    r = sweep(c, "--out", out, "--workers", "2", "--no-plots", "--save-series")
+    assert r.exit_code == 0, r.output
+    plan, _ = expand(load_scenario(c))
+    with h5py.File(out / "sweep.h5", "r") as f:
+        s = f["series"]
+        assert s["y"].shape == (4, 201, 4) and s["u"].shape == (4, 200, 4)
+        assert s["x"].shape == (4, 201, 12) and s["y"].compression == "gzip"
+        assert list(s["n_steps"][()]) == [200] * 4 and s.attrs["n_saved"] == 4
+        _, runs, _ = simulate_scenario(Scenario.model_validate(plan.point_data(3)))
+        for k in ("r", "y", "x", "u", "v", "v_hat"):
+            np.testing.assert_array_equal(s[k][3], getattr(runs["dobc"], k))
+
+
+def test_worker_death_is_retried_once(tmp_path):
+    c = cfg(tmp_path, {"parameters": [{"path": "plant.mass", "values": [0.4, 0.45, 0.5, 0.55,
+                                                                      0.6, 0.65]}],
+                       "chunk_size": 2})
+    out = tmp_path / "o"
+    marker = tmp_path / "crashed-once"
+    r = sweep(c, "--out", out, "--workers", "2", "--no-plots",
+              env={CRASH_ENV: f"3:{marker}"})
+    assert r.exit_code == 0, r.output
+    assert marker.exists()  # the worker did die
+    assert "chunks retried" in r.output
+    p = points(out)
+    assert list(p["status"]) == [OK] * 6
+    recs = journal_records(out)
+    assert sorted(x["i"] for x in recs) == list(range(6))  # each point once
+
+
+def test_worker_that_keeps_dying_loses_only_its_chunk(tmp_path):
+    c = cfg(tmp_path, {"parameters": [{"path": "plant.mass", "values": [0.4, 0.45, 0.5, 0.55,
+                                                                      0.6, 0.65, 0.7, 0.75]}],
+                       "chunk_size": 2})
+    out = tmp_path / "o"
+    r = sweep(c, "--out", out, "--workers", "2", "--no-plots", env={CRASH_ENV: "3"})
+    assert r.exit_code == 3, r.output
+    p = points(out)
+    assert list(p["status"]) == [OK, OK, FAILED, FAILED, OK, OK, OK, OK]
+    assert "worker process died twice" in p["reason"][3].decode()
+    # the next run retries the failed points only
+    r = sweep(c, "--out", out, "--workers", "2", "--no-plots", env={CRASH_ENV: ""})
+    assert r.exit_code == 0, r.output
+    assert "resumed 6 of 8 points" in r.output
+    assert list(points(out)["status"]) == [OK] * 8
+    assert sorted(x["i"] for x in journal_records(out) if x["s"] != FAILED) == list(range(8))
+
+
+def test_submit_to_an_already_broken_pool_requeues_without_charging(tmp_path, monkeypatch):
+    from concurrent.futures import Executor, Future
+    from concurrent.futures.process import BrokenProcessPool
+
+    import dobc_cli.sweep as sw
+
+    made, refused = [], [0]
+
+    class InlineExecutor(Executor):
+        """Runs tasks in this process; the first pool refuses its second submit (broken)."""
+
+        def __init__(self):
+            self.n = 0
+            made.append(self)
+
+        def submit(self, fn, *args, **kwargs):
+            self.n += 1
+            if len(made) == 1 and self.n == 2:
+                refused[0] += 1
+                raise BrokenProcessPool("a worker died")
+            f = Future()
+            f.set_result(fn(*args, **kwargs))
+            return f
+
+    monkeypatch.setattr(sw, "_local_pool", lambda n: InlineExecutor())
+    c = cfg(tmp_path, {"parameters": [{"path": "plant.mass", "values": [0.4, 0.5, 0.6]}],
+                       "chunk_size": 1})
+    r = sweep(c, "--out", tmp_path / "o", "--workers", "2", "--no-plots")
+    assert r.exit_code == 0, r.output
+    assert refused == [1] and len(made) == 2  # the pool was rebuilt once
+    assert list(points(tmp_path / "o")["status"]) == [OK] * 3
+    assert sorted(x["i"] for x in journal_records(tmp_path / "o")) == [0, 1, 2]
+
+
+def test_resume_after_sigkill(tmp_path):
+    n = 800
+    c = cfg(tmp_path, {"parameters": [{"path": "plant.mass", "range": {"start": 0.4, "stop": 0.6,
+                                                                       "num": n}}],
+                       "chunk_size": 10})
+    out = tmp_path / "o"
+    args = ["sweep", str(c), "--out", str(out), "--workers", "1", "--no-plots"]
+    proc = subprocess.Popen([sys.executable, "-c", "from dobc_cli.cli import main; main()",
+                             *args], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    journal = out / "journal.jsonl"
+    deadline = time.monotonic() + 40
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            if journal.exists() and journal.read_bytes().count(b"\n") > 1 + 3 * 10:
+                break
+            time.sleep(0.01)
+        assert proc.poll() is None, "the sweep finished before it could be killed"
+        os.killpg(proc.pid, signal.SIGKILL)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    done = journal_records(out)
+    assert 30 <= len(done) < n
+    assert len({x["i"] for x in done}) == len(done)
+    with open(journal, "ab") as f:  # a torn last line, as a kill during a write leaves it
+        f.write(b'{"i": 799, "s": 0, "t": Na')
+    r = runner.invoke(app, args)
+    assert r.exit_code == 0, r.output
+    assert f"resumed {len(done)} of {n} points" in r.output
+    recs = journal_records(out)
+    assert sorted(x["i"] for x in recs) == list(range(n))  # every point exactly once
+    assert recs[: len(done)] == done  # the finished ones were kept, not recomputed
+    np.testing.assert_array_equal(points(out)["point"], np.arange(n))
+
+
+def test_periodic_rebuilds_are_partial_and_the_last_is_final(tmp_path, monkeypatch):
+    import dobc_cli.sweep as sw
+
+    monkeypatch.setattr(sw, "REBUILD_INTERVAL", 0.0)
+    calls = []
+    real = sw.build_outputs
+
+    def spy(*args, **kw):
+        calls.append(kw["final"])
+        return real(*args, **kw)
+
+    monkeypatch.setattr(sw, "build_outputs", spy)
+    c = cfg(tmp_path, {"parameters": [{"path": "plant.mass", "values": [0.4, 0.5, 0.6, 0.7]}],
+                       "chunk_size": 1})
+    r = sweep(c, "--out", tmp_path / "o", "--workers", "1", "--no-plots")
+    assert r.exit_code == 0, r.output
+    assert calls[0] is False and calls[-1] is True and calls.count(True) == 1
+    with h5py.File(tmp_path / "o" / "sweep.h5", "r") as f:
+        assert f.attrs["complete"] and f.attrs["n_missing"] == 0
+
+
+def test_ctrl_c_writes_partial_files_exit_130_and_resumes(tmp_path, monkeypatch):
+    import dobc_cli.sweep as sw
+
+    real, n_calls = sw.wait, [0]
+
+    def interrupted_wait(*args, **kw):
+        n_calls[0] += 1
+        if n_calls[0] == 4:
+            raise KeyboardInterrupt
+        return real(*args, **kw)
+
+    monkeypatch.setattr(sw, "wait", interrupted_wait)
+    c = cfg(tmp_path, {"parameters": [{"path": "plant.mass", "range": {"start": 0.4, "stop": 0.6,
+                                                                       "num": 40}}],
+                       "chunk_size": 1})
+    out = tmp_path / "o"
+    r = sweep(c, "--out", out, "--workers", "1", "--no-plots")
+    assert r.exit_code == 130, r.output
+    with h5py.File(out / "sweep.h5", "r") as f:
+        n_done = int(f.attrs["n_ok"])
+        assert not f.attrs["complete"] and n_done + f.attrs["n_missing"] == 40
+    monkeypatch.setattr(sw, "wait", real)
+    r = sweep(c, "--out", out, "--workers", "1", "--no-plots")
+    assert r.exit_code == 0 and f"resumed {n_done} of 40" in r.output
+    assert sorted(x["i"] for x in journal_records(out)) == list(range(40))
+
+
+def test_journal_torn_header_is_a_fresh_start(tmp_path):
+    c = cfg(tmp_path, {"parameters": [{"path": "plant.mass", "values": [0.5]}]})
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "journal.jsonl").write_bytes(b'{"dobc_sweep_journal": 1, "config_ha')
+    r = sweep(c, "--out", out, "--workers", "1", "--no-plots")
+    assert r.exit_code == 0, r.output
+    assert len(journal_records(out)) == 1
+    (out / "journal.jsonl").write_text("this is not a journal\n")
+    r = sweep(c, "--out", out, "--workers", "1", "--no-plots")
+    assert r.exit_code == 2 and "not a dobc sweep journal" in r.output
+
+
+def test_bad_scheduler_address_exit_2_nothing_written(tmp_path):
+    pytest.importorskip("distributed")
+    c = cfg(tmp_path, {"parameters": [{"path": "plant.mass", "values": [0.5]}]})
+    r = sweep(c, "--out", tmp_path / "o", "--scheduler", "nonsense://nowhere")
+    assert r.exit_code == 2 and "--scheduler nonsense://nowhere: cannot connect" in r.output
+    assert not (tmp_path / "o").exists()
+
+
+def test_dask_local_cluster_same_table(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    c = cfg(tmp_path, GRID)
+    ref, out = tmp_path / "ref", tmp_path / "dask"
+    assert sweep(c, "--out", ref, "--workers", "1", "--no-plots").exit_code == 0
+    with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
+                                  dashboard_address=None, host="127.0.0.1",
+                                  local_directory=str(tmp_path / "dask-scratch")) as cluster:
+        r = sweep(c, "--out", out, "--scheduler", cluster.scheduler_address, "--no-plots")
+    assert r.exit_code == 0, r.output
+    assert "dask" in r.output
+    assert (out / "summary.csv").read_bytes() == (ref / "summary.csv").read_bytes()
