@@ -468,14 +468,17 @@ def run_chunk(plan: SweepPlan, indices: Sequence[int], save_series: bool) -> Chu
         if hook is not None:
             hook(p)
         try:
-            _, runs, metrics = simulate_scenario(point_scenario(plan, p))
+            sc = point_scenario(plan, p)
+            # The sweep maps the primary controller (the first of `controllers`) only.
+            primary = sc.controllers[0]
+            _, runs, metrics = simulate_scenario(sc.model_copy(update={"controllers": (primary,)}))
         except Exception as e:  # a point that cannot be evaluated is a result, not a crash
             status[j] = FAILED
             reasons[j] = f"{type(e).__name__}: {e}"
             if series is not None:
                 series.append(b"")
             continue
-        res, m = runs["dobc"], metrics["dobc"]
+        res, m = runs[primary], metrics[primary]
         status[j] = OK if res.status == "ok" else DIVERGED
         dat[j] = res.diverged_at
         if res.diverged_reason:
