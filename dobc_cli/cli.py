@@ -315,7 +315,7 @@ def sweep(
 
     Exit 0: every point finished (a diverged point is a result);
     2: invalid input or another sweep in the output directory (nothing written);
-    3: some points failed (re-run to retry them); 130: interrupted (re-run to resume).
+    4: some points failed (re-run to retry them); 130: interrupted (re-run to resume).
     """
     from .sweep import sweep_command
 

@@ -1607,4 +1607,4 @@ def sweep_command(config: Path, *, overrides: Sequence[str] = (), out: Path | No
     if outcome.interrupted:
         Console(stderr=True).print("interrupted: re-run the same command to resume")
         return 130
-    return 3 if outcome.counts.get("failed", 0) else 0
+    return 4 if outcome.counts.get("failed", 0) else 0

@@ -348,7 +348,7 @@ def test_worker_that_keeps_dying_loses_only_its_chunk(tmp_path):
                        "chunk_size": 2})
     out = tmp_path / "o"
     r = sweep(c, "--out", out, "--workers", "2", "--no-plots", env={CRASH_ENV: "3"})
-    assert r.exit_code == 3, r.output
+    assert r.exit_code == 4, r.output
     p = points(out)
     assert list(p["status"]) == [OK, OK, FAILED, FAILED, OK, OK, OK, OK]
     assert "worker process died twice" in p["reason"][3].decode()
