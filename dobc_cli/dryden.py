@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 from numbers import Integral, Real
 
 import numpy as np
@@ -380,6 +381,13 @@ def discretise(params: DrydenParams, dt: float) -> DiscreteDryden:
     """
     params = _check_params(params)
     dt = _real("dt", dt, minimum=0.0, inclusive=False)
+    return _discretise(params, dt)
+
+
+@lru_cache(maxsize=64)
+def _discretise(params: DrydenParams, dt: float) -> DiscreteDryden:
+    # Memoised: a Monte Carlo sweep draws new gusts per seed from the same filters; the arrays
+    # are read-only, so sharing them is safe.
     q = WHITE_NOISE_INTENSITY
     phis, lqs, p0s, cs = [], [], [], []
     for a, b, c in shaping_filters(params):
