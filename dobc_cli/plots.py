@@ -102,25 +102,33 @@ def plot_all(runs: Mapping[str, object], out_dir: Path, title: str) -> list[Path
     plt.close(fig)
 
     iu = ("N", "N m", "N m", "N m")
-    fig, axes = plt.subplots(4, 2, figsize=(10, 8), sharex=True)
-    for k in range(4):
+    fig, axes = plt.subplots(4, 1, figsize=(7, 8), sharex=True)
+    for k, ax in enumerate(axes):
         for c, res in runs.items():
-            axes[k, 0].plot(t[:-1], res.u[:, k], color=CTRL_COLOURS.get(c), lw=0.9, label=c)
-        axes[k, 0].set_ylabel(f"u_{INPUT_NAMES[k]} [{iu[k]}]")
-        axes[k, 1].plot(t[:-1], first.v[:, k], color=REF_COLOUR, lw=1.4, label="v (true)")
-        axes[k, 1].plot(t[:-1], first.v_hat[:, k], color=RESP_COLOUR, lw=0.9, ls="--",
-                        label="v_hat")
-        axes[k, 1].set_ylabel(f"v_{INPUT_NAMES[k]} [{iu[k]}]")
-        for ax in axes[k]:
-            ax.grid(alpha=0.3)
-    axes[0, 0].set_title("control input (deviation from hover)")
-    axes[0, 1].set_title("input disturbance: true vs estimated")
-    axes[0, 0].legend(fontsize=7)
-    axes[0, 1].legend(fontsize=7)
-    axes[-1, 0].set_xlabel("t [s]")
-    axes[-1, 1].set_xlabel("t [s]")
+            ax.plot(t[:-1], res.u[:, k], color=CTRL_COLOURS.get(c), lw=0.9, label=c)
+        ax.set_ylabel(f"u_{INPUT_NAMES[k]} [{iu[k]}]")
+        ax.grid(alpha=0.3)
+    axes[0].set_title(f"{title}: control input (deviation from hover)")
+    axes[0].legend(fontsize=7)
+    axes[-1].set_xlabel("t [s]")
     fig.tight_layout()
-    paths.append(out_dir / "inputs.png")
+    paths.append(out_dir / "control.png")
+    _save(fig, paths[-1])
+    plt.close(fig)
+
+    # The disturbance estimate of the observer-based controller (the baselines have none).
+    est = runs.get("dobc", first)
+    fig, axes = plt.subplots(4, 1, figsize=(7, 8), sharex=True)
+    for k, ax in enumerate(axes):
+        ax.plot(t[:-1], est.v[:, k], color=REF_COLOUR, lw=1.4, label="v (true)")
+        ax.plot(t[:-1], est.v_hat[:, k], color=RESP_COLOUR, lw=0.9, ls="--", label="v_hat")
+        ax.set_ylabel(f"v_{INPUT_NAMES[k]} [{iu[k]}]")
+        ax.grid(alpha=0.3)
+    axes[0].set_title(f"{title}: input disturbance, true vs estimated ({est.controller})")
+    axes[0].legend(fontsize=7)
+    axes[-1].set_xlabel("t [s]")
+    fig.tight_layout()
+    paths.append(out_dir / "disturbance.png")
     _save(fig, paths[-1])
     plt.close(fig)
     return paths
