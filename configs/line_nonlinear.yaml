@@ -1,4 +1,4 @@
-# Fig. 1's line on the full nonlinear 6-DOF plant (eqs. 8-11, RK4, 10 substeps per Ts).
+# Fig. 1's line on the full nonlinear 6-DOF plant (eqs. 8-11, RK4, 4 substeps per Ts).
 # The paper's abrupt start flies here too (a 0.1 m/s line is gentle), but a 2 s smooth start
 # keeps the first-second tilt at 0.05 rad instead of 0.1 rad, so the run stays in the
 # small-angle regime the linear design assumes.
@@ -6,7 +6,7 @@ name: line_nonlinear
 description: Straight line, integrator D, random-walk disturbance, nonlinear plant.
 plant:
   model: nonlinear
-  substeps: 10
+  substeps: 4
 controller:
   disturbance_model: integrator
 trajectory:

@@ -194,7 +194,10 @@ class Plant(_Model):
     drag_scale: NonNegFloat = Field(1.0, description="True drag / design drag [-].")
     g: PosFloat | None = Field(None, description="True g [m/s^2]; default: the design model's.")
     initial_state: InitialState = Field(default_factory=InitialState)
-    substeps: int = Field(10, ge=1, le=1000, description="RK4 substeps per Ts (nonlinear) [-].")
+    substeps: int = Field(
+        4, ge=1, le=1000, description="RK4 substeps per Ts (nonlinear) [-]. 4 (h = 5 ms at "
+        "Ts = 0.02 s) keeps the integration error below 1e-7 m against 100 substeps on the "
+        "shipped nonlinear scenarios, wind included (README, tests/test_simulate.py).")
     limits: Limits = Field(default_factory=Limits)
     rotors: Rotors = Field(default_factory=Rotors)
 

@@ -58,7 +58,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
-#: The flight of the per-flight figures: nonlinear plant, RK4 with the default 10 substeps,
+#: The flight of the per-flight figures: nonlinear plant, RK4 with the default substeps (4),
 #: 900 steps, D = integrator x sinusoid, Dryden wind, a conic spiral with a smooth start.
 FLIGHT = {
     "name": "benchmark",
@@ -136,9 +136,10 @@ def bench_flight(rounds: int, repeat: int, ref_repeat: int) -> dict:
     bufs = [np.full((n + 1, 12), np.nan), np.full((n + 1, nx), np.nan),
             np.full((n + 1, 4), np.nan), np.full((n, 4), np.nan), np.full((n, 4), np.nan)]
     bufs[0][0], bufs[1][0] = inp.x0, inp.xhat0
+    sat = np.zeros(n, dtype=np.int64)
     args = (inp.plant_kind, inp.Ad, inp.Bd, inp.Ed, inp.du0, inp.params, inp.hover_thrust,
             inp.substeps, inp.Ts, inp.K, inp.A, inp.B, inp.Kob, inp.r, inp.v, inp.wind,
-            inp.limits, *bufs)
+            inp.limits, inp.nv, inp.rotor, *bufs, sat)
     # New gusts and disturbance each run: the memoised parts of prepare() miss.
     seeds = iter(range(1000, 1_000_000))
 

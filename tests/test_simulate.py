@@ -132,3 +132,16 @@ def test_wind_statistics_in_the_loop():
     assert w.shape == (res.t.size, 3)
     assert w[:, 0].mean() == pytest.approx(2.0, abs=0.15)
     np.testing.assert_allclose(w.std(axis=0), 1.0, rtol=0.1)
+
+
+def test_default_rk4_substeps_are_converged():
+    # The default substep count against 100 substeps, with Dryden gusts on: the integration
+    # error is far below any tracking error dobc reports (mm).
+    base = {"plant": {"model": "nonlinear"},
+            "controller": {"disturbance_model": "integrator_sinusoidal"},
+            "trajectory": {"type": "spiral", "radius": 0.3, "ramp_time": 3.0},
+            "wind": {"enabled": True, "altitude": 10, "w20": 3, "mean": [2.0, 0, 0]}}
+    default = run(base)
+    fine = run({**base, "plant": {"model": "nonlinear", "substeps": 100}})
+    assert default.status == fine.status == "ok"
+    assert np.abs(default.y - fine.y).max() < 1e-6
