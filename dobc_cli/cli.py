@@ -117,9 +117,14 @@ def _print_metrics(metrics: dict, runs: dict) -> None:
     table.add_column("metric")
     for c in ctrls:
         table.add_column(c, justify="right")
-    keys = [k for k in next(iter(metrics.values()))]
+    from .scenario import metric_names
+
+    # Documented order first (HDF5 attributes come back sorted), then anything else.
+    present = set().union(*(m.keys() for m in metrics.values())) if metrics else set()
+    keys = [k for k in metric_names() if k in present]
+    keys += sorted(present - set(keys))
     for k in keys:
-        table.add_row(k, *[f"{metrics[c][k]:.6g}" for c in ctrls])
+        table.add_row(k, *[f"{metrics[c].get(k, float('nan')):.6g}" for c in ctrls])
     table.add_row("status", *[runs[c].status for c in ctrls])
     Console(width=100).print(table)
 
@@ -200,7 +205,10 @@ def robustness(
         specs = axis or ["plant.mass=0.35:1.5:24", "plant.inertia_scale=0.85:1.15:13"]
         if len(specs) > 2:
             raise ConfigError("--axis: at most two axes (a map)")
-        axes = dict(parse_axis(s) for s in specs)
+        parsed = [parse_axis(s) for s in specs]
+        if len({p for p, _ in parsed}) != len(parsed):
+            raise ConfigError(f"--axis: each path at most once, got {[p for p, _ in parsed]}")
+        axes = dict(parsed)
         out_dir = out if out is not None else Path("results") / f"{sc.name}_robustness"
         check_output_dir(out_dir)
         rmap = robustness_map(sc, axes)
@@ -241,6 +249,9 @@ def check(
                      ] = None,
     jobs: Annotated[int, typer.Option("-j", "--jobs", min=1,
                                       help="Scenarios run in parallel (processes).")] = 1,
+    require_bounds: Annotated[bool, typer.Option(
+        "--require-bounds", help="A file without metric bounds fails (a gate that cannot "
+        "fail is no gate).")] = False,
 ) -> None:
     """Run scenarios and compare their metrics with their expect bounds (a CI gate).
 
@@ -254,6 +265,10 @@ def check(
 
     try:
         files = scenario_files(paths)
+        if junit is not None:
+            from .runner import check_output_dir
+
+            check_output_dir(junit.parent)  # fail before running anything
     except DobcError as e:
         raise _fail(e) from None
     if jobs > 1 and len(files) > 1:
@@ -276,12 +291,19 @@ def check(
         for r in rep.rows:
             bound = r.bound if r.kind == "status" else f"{r.kind} {_fmt(r.bound)}"
             res = "[green]pass[/green]" if r.passed else "[red]FAIL[/red]"
-            margin = "-" if r.kind == "status" else f"{r.margin:+.0%}"
+            margin = "-" if r.kind == "status" else (
+                f"{r.margin:+.0%}" if abs(r.margin) < 10 else ("< -999%" if r.margin < 0
+                                                               else "> +999%"))
             table.add_row(r.scenario, r.controller, r.metric, bound, _fmt(r.value), res, margin)
     Console(width=120).print(table)
     for rep in reports:
         if rep.error:
             typer.echo(f"error: {rep.error}", err=True)
+    unbounded = [r.path for r in reports
+                 if not r.error and all(row.kind == "status" for row in r.rows)]
+    if unbounded:
+        typer.echo(f"{len(unbounded)} file(s) without metric bounds: {', '.join(unbounded)}",
+                   err=True)
     n_rows = sum(len(r.rows) for r in reports)
     n_fail = sum(not row.passed for r in reports for row in r.rows)
     n_bad = sum(bool(r.error) for r in reports)
@@ -289,7 +311,8 @@ def check(
                f"{n_bad} invalid file(s)")
     if junit is not None:
         atomic_write_text(junit, junit_xml(reports))
-    raise typer.Exit(exit_code(reports))
+    code = exit_code(reports)
+    raise typer.Exit(1 if code == 0 and require_bounds and unbounded else code)
 
 
 @app.command()

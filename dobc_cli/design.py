@@ -141,8 +141,9 @@ def compute_design(model: Vehicle, Ts: float, d: tuple[float, ...], Q: object, R
 
     ctrb_rank, lam_c = pbh_rank(An, Bn, observe=False)
     if ctrb_rank < 12:
-        raise DesignError(f"(An, Bn) is not controllable: PBH rank {ctrb_rank} < 12 at "
-                          f"eigenvalue {lam_c:.6g}", path="design.model")
+        raise DesignError(f"(An, Bn) is not controllable, at least numerically: PBH rank "
+                          f"{ctrb_rank} < 12 at eigenvalue {lam_c:.6g} (relative tolerance "
+                          "1e-9; check design.model and design.Ts)", path="design.model")
     obsv_rank, lam_o = pbh_rank(A, C, observe=True)
     if obsv_rank < nx:
         d_roots = np.roots(dvec)
@@ -156,8 +157,9 @@ def compute_design(model: Vehicle, Ts: float, d: tuple[float, ...], Q: object, R
         else:
             why = "the plant is not observable from x, y, z, psi"
             where = "design.model"
-        raise DesignError(f"(A, C) of the augmented model is not observable (PBH rank "
-                          f"{obsv_rank} < {nx}): {why}", path=where)
+        raise DesignError(f"(A, C) of the augmented model is not observable, at least "
+                          f"numerically (PBH rank {obsv_rank} < {nx}, relative tolerance 1e-9; "
+                          f"at very small Ts the test is ill-conditioned): {why}", path=where)
 
     weights = []
     for name, spec, dim in (("Q", Q, 12), ("R", R, 4), ("Qo", Qo, nx), ("Ro", Ro, 4)):

@@ -201,8 +201,8 @@ def run_loop_reference(inp: LoopInputs) -> tuple[np.ndarray, np.ndarray, np.ndar
     ``x_hat``), ``u = -K x_hat[:12] - v_hat``, the plant over Ts with ``u + v`` held (plus the
     nominal hover thrust on the nonlinear plant, the hover-thrust mismatch ``du0`` on the
     linear one), and ``x_hat(i+1) = A x_hat + B u + K_ob (y - r - C x_hat)``. The run stops at
-    the first new sample with a non-finite state, a tilt past ``limits[0]`` (nonlinear plant
-    only) or a position error past ``limits[1]``.
+    the first new sample with a non-finite state, a tilt past ``limits[0]`` (inf on the
+    linear plant unless set) or a position error past ``limits[1]``.
 
     Parameters
     ----------
@@ -267,7 +267,7 @@ def _loop(inp, n, C, h, hover, max_tilt, max_pos, x, xh, y, u, vh) -> tuple[int,
             xh[i + 1] = xh[i] + inp.Ts * (inp.r[i, :3] - x[i, :3])
         if not (np.all(np.isfinite(x[i + 1])) and np.all(np.isfinite(xh[i + 1]))):
             return NONFINITE, i + 1
-        if inp.plant_kind != LINEAR and np.max(np.abs(x[i + 1, 6:8])) > max_tilt:
+        if np.max(np.abs(x[i + 1, 6:8])) > max_tilt:
             return TILT, i + 1
         if np.linalg.norm(x[i + 1, :3] - inp.r[i + 1, :3]) > max_pos:
             return POSITION, i + 1

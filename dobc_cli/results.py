@@ -219,8 +219,13 @@ def read_summary(path: Path) -> dict:
         raise ResultError(f"{path}: no such result file")
     try:
         with h5py.File(path, "r") as f:
-            if "runs" not in f or "config_yaml" not in f.attrs:
-                raise ResultError(f"{path}: not a dobc result file (no /runs or config_yaml)")
+            runs = f.get("runs")
+            missing = [k for k in ("dobc_version", "created_utc", "config_yaml", "seed")
+                       if k not in f.attrs]
+            if not isinstance(runs, h5py.Group) or missing or not len(runs):
+                raise ResultError(f"{path}: not a dobc result file (needs /runs with at least "
+                                  "one controller and the root attributes dobc_version, "
+                                  "created_utc, config_yaml, seed)")
             out = {
                 "name": str(f.attrs.get("name", "")),
                 "dobc_version": str(f.attrs["dobc_version"]),
@@ -229,7 +234,9 @@ def read_summary(path: Path) -> dict:
                 "config_yaml": str(f.attrs["config_yaml"]),
                 "runs": {},
             }
-            for c, g in f["runs"].items():
+            for c, g in runs.items():
+                if not isinstance(g, h5py.Group) or not isinstance(g.get("metrics"), h5py.Group):
+                    raise ResultError(f"{path}: /runs/{c} is not a dobc run (no metrics group)")
                 out["runs"][c] = {
                     "status": str(g.attrs["status"]),
                     "diverged_at": float(g.attrs["diverged_at"]),
@@ -237,6 +244,8 @@ def read_summary(path: Path) -> dict:
                     "metrics": {k: float(v) for k, v in g["metrics"].attrs.items()},
                 }
             return out
+    except (KeyError, TypeError, ValueError) as e:
+        raise ResultError(f"{path}: not in dobc's result layout ({e})") from None
     except OSError as e:
         raise ResultError(f"{path}: not a readable HDF5 file ({e})") from None
 

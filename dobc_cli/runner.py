@@ -30,19 +30,39 @@ class RunOutcome:
 
 
 def check_output_dir(out_dir: Path) -> None:
-    """Fail early (before simulating) if results cannot be written to ``out_dir``."""
-    import os
+    """Fail early (before simulating) if results cannot be written to ``out_dir``.
+
+    Probes by creating (and removing) a file where the results will go; permission bits alone
+    say nothing for root, and some file systems (``/proc``) refuse writes whatever they say.
+    Nothing is left behind: directories created for the probe are removed again.
+    """
+    import tempfile
 
     from .errors import ConfigError
 
     p = Path(out_dir)
     if p.exists() and not p.is_dir():
         raise ConfigError(f"output directory {p}: exists and is not a directory")
+    created = []
     probe = p
     while not probe.exists():
+        created.append(probe)
         probe = probe.parent
-    if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
-        raise ConfigError(f"output directory {p}: {probe} is not writable")
+    if not probe.is_dir():
+        raise ConfigError(f"output directory {p}: {probe} is not a directory (not writable)")
+    try:
+        for d in reversed(created):
+            d.mkdir()
+        with tempfile.NamedTemporaryFile(dir=p, prefix=".dobc-probe-"):
+            pass
+    except OSError as e:
+        raise ConfigError(f"output directory {p}: not writable ({e.strerror or e})") from None
+    finally:
+        for d in created:
+            try:
+                d.rmdir()
+            except OSError:
+                pass
 
 
 def simulate_scenario(scenario: Scenario) -> tuple[object, dict, dict]:
@@ -75,16 +95,26 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, plots: bool
     out = Path(out_dir) if out_dir is not None else scenario.output_dir()
     check_output_dir(out)
     design, runs, metrics = simulate_scenario(scenario)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        from .errors import ConfigError
+
+        raise ConfigError(f"output directory {out}: cannot create ({e.strerror or e})") from None
     cfg = scenario.to_yaml()
     files = [out / "result.h5", out / "metrics.json", out / "config.yaml"]
-    write_result(files[0], config_yaml=cfg, seed=scenario.disturbance.seed, name=scenario.name,
-                 design=design, runs=runs, metrics=metrics)
-    atomic_write_text(files[1], metrics_json(scenario.name, runs, metrics))
-    atomic_write_text(files[2], cfg)
-    if plots:
-        from .plots import plot_all
+    try:
+        write_result(files[0], config_yaml=cfg, seed=scenario.disturbance.seed,
+                     name=scenario.name, design=design, runs=runs, metrics=metrics)
+        atomic_write_text(files[1], metrics_json(scenario.name, runs, metrics))
+        atomic_write_text(files[2], cfg)
+        if plots:
+            from .plots import plot_all
 
-        files += plot_all(runs, out, scenario.name)
+            files += plot_all(runs, out, scenario.name)
+    except OSError as e:  # e.g. the disk filled up: each file is whole or absent
+        from .errors import ResultError
+
+        raise ResultError(f"writing results to {out} failed: {e}") from None
     return RunOutcome(scenario=scenario, design=design, runs=runs, metrics=metrics,
                       files=tuple(files))

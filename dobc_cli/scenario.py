@@ -39,7 +39,7 @@ STATE_NAMES = ("x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q",
 CONTROLLERS = ("dobc", "pid", "lqr")
 ControllerName = Literal["dobc", "pid", "lqr"]
 
-MAX_STEPS = 10_000_000
+MAX_STEPS = 1_000_000
 MAX_FILE_BYTES = 1_000_000
 MAX_YAML_NODES = 100_000
 
@@ -140,9 +140,17 @@ class InitialState(_Model):
 class Limits(_Model):
     """Divergence detection: the run stops and is recorded as diverged past these limits."""
 
-    max_tilt: float = Field(
-        1.2, gt=0, le=math.pi / 2, description="Largest |phi| or |theta| [rad] (< pi/2)."
-    )
+    max_tilt: Annotated[float, Field(gt=0, le=math.pi / 2)] | None = Field(
+        None, description="Largest |phi| or |theta| [rad] (<= pi/2). Default: 1.2 rad on the "
+        "nonlinear plant (eq. 11 is singular at pi/2), none on the linear plant (the paper's "
+        "Jacobian model has no such limit; its largest angle is the max_tilt metric); a value "
+        "given here applies to either plant.")
+
+    def tilt_limit(self, model: str) -> float:
+        """The tilt limit in force for a plant model [rad] (inf: none)."""
+        if self.max_tilt is not None:
+            return self.max_tilt
+        return 1.2 if model == "nonlinear" else math.inf
     max_position_error: PosFloat = Field(
         50.0, description="Largest 3-D distance from the reference [m]."
     )
@@ -674,6 +682,15 @@ class Scenario(_Model):
         if len(set(v)) != len(v):
             raise ValueError(f"each controller at most once, got {list(v)}")
         return v
+
+    @model_validator(mode="after")
+    def _expect_controllers(self) -> Scenario:
+        named = set(self.expect.controllers()) | set(self.expect.status)
+        extra = sorted(named - set(self.controllers))
+        if extra:
+            raise ValueError(f"expect has bounds for {', '.join(extra)}, which "
+                             f"controllers {list(self.controllers)} does not run")
+        return self
 
     @model_validator(mode="after")
     def _tail(self) -> Scenario:

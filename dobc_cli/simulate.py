@@ -128,6 +128,8 @@ class LoopInputs:
     rotor: np.ndarray = field(default_factory=lambda: np.zeros(6))
     pid: np.ndarray = field(default_factory=lambda: np.zeros(PID_LEN))
     nominal: np.ndarray = field(default_factory=lambda: np.zeros(8))
+    #: Reference derivative for the PID's velocity terms: a central difference of the known
+    #: reference (np.gradient), so it uses r(i+1) -- fine for a planned trajectory.
     rdot: np.ndarray = field(default_factory=lambda: np.zeros((1, 4)))
 
 
@@ -289,9 +291,18 @@ def prepare(scenario: Scenario, design: Design, controller: str = "dobc") -> Loo
         r=r, v=v, wind=wind,
         x0=np.array(scenario.plant.initial_state.vector(), dtype=float),
         xhat0=xhat0,
-        limits=np.array([lim.max_tilt, lim.max_position_error]),
+        limits=np.array([lim.tilt_limit(scenario.plant.model), lim.max_position_error]),
         **extra,
     )
+
+
+@numba.njit(cache=True)
+def _clip(w, lo, hi):  # pragma: no cover - jitted
+    if w < lo:
+        return lo, 1
+    if w > hi:
+        return hi, 1
+    return w, 0
 
 
 @numba.njit(cache=True)
@@ -300,7 +311,7 @@ def mix_clip(tw, rotor):  # pragma: no cover - jitted
 
     ``rotor = [enabled, b_t, k_d, d_mm, omega_min^2, omega_max^2]``. The wrench
     (T, tau_phi, tau_theta, tau_psi) is inverted to squared speeds w_i, clipped, and mapped
-    back. Returns the number of rotors at a limit.
+    back. Returns the number of rotors at a limit. (Scalars only: no per-step allocation.)
     """
     b, kd, d, lo, hi = rotor[1], rotor[2], rotor[3], rotor[4], rotor[5]
     S = tw[0] / b
@@ -309,24 +320,15 @@ def mix_clip(tw, rotor):  # pragma: no cover - jitted
     R = tw[3] / kd
     w13 = 0.5 * (S + R)
     w24 = 0.5 * (S - R)
-    w = np.empty(4)
-    w[0] = 0.5 * (w13 - Q)
-    w[2] = 0.5 * (w13 + Q)
-    w[1] = 0.5 * (w24 - P)
-    w[3] = 0.5 * (w24 + P)
-    n = 0
-    for k in range(4):
-        if w[k] < lo:
-            w[k] = lo
-            n += 1
-        elif w[k] > hi:
-            w[k] = hi
-            n += 1
-    tw[0] = b * (w[0] + w[1] + w[2] + w[3])
-    tw[1] = d * b * (w[3] - w[1])
-    tw[2] = d * b * (w[2] - w[0])
-    tw[3] = kd * (w[0] + w[2] - w[1] - w[3])
-    return n
+    w1, n1 = _clip(0.5 * (w13 - Q), lo, hi)
+    w3, n3 = _clip(0.5 * (w13 + Q), lo, hi)
+    w2, n2 = _clip(0.5 * (w24 - P), lo, hi)
+    w4, n4 = _clip(0.5 * (w24 + P), lo, hi)
+    tw[0] = b * (w1 + w2 + w3 + w4)
+    tw[1] = d * b * (w4 - w2)
+    tw[2] = d * b * (w3 - w1)
+    tw[3] = kd * (w1 + w3 - w2 - w4)
+    return n1 + n2 + n3 + n4
 
 
 @numba.njit(cache=True)
@@ -395,9 +397,8 @@ def check_state(plant_kind, xn, r_next, max_tilt, max_pos):  # pragma: no cover 
     for j in range(12):
         if not math.isfinite(xn[j]):
             return 1
-    # Tilt is a limit of the nonlinear model (eq. 11 is singular at |theta| = pi/2); the
-    # linear plant has no such limit and reports its largest angle as a metric instead.
-    if plant_kind == 1 and (abs(xn[6]) > max_tilt or abs(xn[7]) > max_tilt):
+    # The tilt limit is inf on the linear plant unless the scenario sets one (Limits).
+    if abs(xn[6]) > max_tilt or abs(xn[7]) > max_tilt:
         return 2
     dx, dy, dz = xn[0] - r_next[0], xn[1] - r_next[1], xn[2] - r_next[2]
     if dx * dx + dy * dy + dz * dz > max_pos * max_pos:

@@ -15,6 +15,7 @@ from dobc_cli.cli import app
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
+PAPER = ROOT / "experiments" / "paper"
 runner = CliRunner()
 
 
@@ -52,7 +53,7 @@ def test_gate_fails_without_disturbance_estimate(monkeypatch):
         kob[12:] = 0.0
 
     _broken(monkeypatch, no_vhat)
-    reports = check_files(scenario_files([CONFIGS]))
+    reports = check_files(scenario_files([CONFIGS, PAPER]))
     assert exit_code(reports) == 1
     failed = {r.scenario for rep in reports for r in rep.rows
               if not r.passed and r.controller == "dobc"}
@@ -117,3 +118,11 @@ def test_parallel_matches_serial(tmp_path, jobs):
     r = runner.invoke(app, ["check", *files, "-j", jobs])
     assert r.exit_code == 0, r.output
     assert "10 of 10 bounds held" in r.output
+
+
+def test_require_bounds(tmp_path):
+    p = tmp_path / "nobounds.yaml"
+    p.write_text("trajectory: {type: hover}\n")
+    assert runner.invoke(app, ["check", str(p)]).exit_code == 0
+    r = runner.invoke(app, ["check", str(p), "--require-bounds"])
+    assert r.exit_code == 1 and "without metric bounds" in r.output

@@ -126,3 +126,44 @@ def test_help_imports_no_heavy_modules():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.strip()
     assert out == "[]"
+
+
+def test_unwritable_output_fails_before_simulating(tmp_path):
+    cfg = write(tmp_path, "name: t\n")
+    r = runner.invoke(app, ["run", str(cfg), "--out", "/proc/dobc-not-here"])
+    assert r.exit_code == 2, r.output
+    assert "not writable" in r.output or "cannot" in r.output
+    r = runner.invoke(app, ["check", str(cfg), "--junit", "/proc/nope/j.xml"])
+    assert r.exit_code == 2, r.output
+
+
+def test_show_rejects_malformed_result_files(tmp_path):
+    import h5py
+
+    cases = {}
+    with h5py.File(tmp_path / "a.h5", "w") as f:
+        f.attrs["config_yaml"] = "x"
+    cases["a.h5"] = "not a dobc result"
+    with h5py.File(tmp_path / "b.h5", "w") as f:
+        for k in ("dobc_version", "created_utc", "config_yaml"):
+            f.attrs[k] = "x"
+        f.attrs["seed"] = 1
+        f.create_group("runs")
+    cases["b.h5"] = "not a dobc result"
+    with h5py.File(tmp_path / "c.h5", "w") as f:
+        for k in ("dobc_version", "created_utc", "config_yaml"):
+            f.attrs[k] = "x"
+        f.attrs["seed"] = 1
+        f.create_dataset("runs", data=[1, 2])
+    cases["c.h5"] = "not a dobc result"
+    for name, needle in cases.items():
+        r = runner.invoke(app, ["show", str(tmp_path / name)])
+        assert r.exit_code == 2, (name, r.output)
+        assert needle in r.output and "Traceback" not in r.output
+
+
+def test_robustness_rejects_duplicate_axes(tmp_path):
+    cfg = write(tmp_path, "name: t\n")
+    r = runner.invoke(app, ["robustness", str(cfg), "-o", str(tmp_path / "o"),
+                            "-a", "plant.mass=0.5:1:3", "-a", "plant.mass=0.5:1:2"])
+    assert r.exit_code == 2 and "at most once" in r.output

@@ -145,3 +145,10 @@ def test_default_rk4_substeps_are_converged():
     fine = run({**base, "plant": {"model": "nonlinear", "substeps": 100}})
     assert default.status == fine.status == "ok"
     assert np.abs(default.y - fine.y).max() < 1e-6
+
+
+def test_tilt_limit_applies_to_the_linear_plant_when_set():
+    base = {"plant": {"model": "linear"}, "trajectory": {"type": "conic"}}
+    assert run(base).status == "ok"  # the paper's preset: no tilt limit on the linear plant
+    limited = run({**base, "plant": {"model": "linear", "limits": {"max_tilt": 0.5}}})
+    assert limited.status == "diverged" and "max_tilt 0.5" in limited.diverged_reason

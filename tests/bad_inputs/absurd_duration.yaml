@@ -1,3 +1,3 @@
-# expect: steps; at most 10000000
+# expect: steps; at most 1000000
 design:
   duration: 1.0e9
