@@ -10,8 +10,12 @@ the unit circle. A failed check raises :class:`~dobc_cli.errors.DesignError` say
 
 from __future__ import annotations
 
+import hashlib
+import json
+import os
 from dataclasses import dataclass
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
@@ -109,10 +113,67 @@ def _readonly(*arrays: np.ndarray) -> None:
         a.setflags(write=False)
 
 
+_ARRAYS = ("An", "Bn", "Cn", "A", "B", "C", "K", "Kob", "D", "eig_ctrl", "eig_obs")
+
+
+def _cache_file(model: Vehicle, Ts: float, d: tuple, Q: object, R: object, Qo: object,
+                Ro: object) -> Path | None:
+    """Where the on-disk copy of a design lives, or None when the disk cache is off.
+
+    The key hashes every design input together with the source of the modules that compute a
+    design and the versions of dobc, numpy, scipy and python-control, so a stale entry cannot be
+    hit. ``DOBC_DESIGN_CACHE=0`` turns the cache off; its directory is
+    ``$XDG_CACHE_HOME/dobc/designs`` (default ``~/.cache/dobc/designs``).
+    """
+    if os.environ.get("DOBC_DESIGN_CACHE", "1") == "0":
+        return None
+    from importlib.metadata import PackageNotFoundError, version
+
+    from . import __version__
+
+    h = hashlib.sha256()
+    here = Path(__file__).parent
+    for mod in ("design.py", "disturbance.py", "dynamics.py", "scenario.py"):
+        h.update((here / mod).read_bytes())
+    try:
+        versions = [version(p) for p in ("numpy", "scipy", "control")]
+    except PackageNotFoundError:  # pragma: no cover - broken installation
+        return None
+    h.update(json.dumps([__version__, versions, model.model_dump(mode="json"), Ts, list(d),
+                         Q, R, Qo, Ro], sort_keys=True).encode())
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return base / "dobc" / "designs" / f"{h.hexdigest()[:32]}.npz"
+
+
+def _load_cached(path: Path, Ts: float) -> Design | None:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: np.ascontiguousarray(z[k]) for k in _ARRAYS}
+            ranks = z["ranks"]
+    except (OSError, KeyError, ValueError):
+        return None  # missing or damaged: recompute (and rewrite)
+    _readonly(*arrays.values())
+    return Design(**arrays, Ts=float(Ts), ctrb_rank=int(ranks[0]), obsv_rank=int(ranks[1]))
+
+
+def _store(path: Path, design: Design) -> None:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.npz")
+        np.savez(tmp, **{k: getattr(design, k) for k in _ARRAYS},
+                 ranks=np.array([design.ctrb_rank, design.obsv_rank]))
+        os.replace(tmp, path)
+    except OSError:  # a read-only home is no reason to fail a run
+        pass
+
+
 @lru_cache(maxsize=64)
 def compute_design(model: Vehicle, Ts: float, d: tuple[float, ...], Q: object, R: object,
                    Qo: object, Ro: object) -> Design:
     """Design the DOBC for a nominal model; cached per distinct design (all arguments hashable).
+
+    Cached in memory per process and on disk (see :func:`_cache_file`): a repeated ``dobc run``
+    need not import python-control. A design that fails its checks is never cached.
 
     Parameters
     ----------
@@ -130,6 +191,19 @@ def compute_design(model: Vehicle, Ts: float, d: tuple[float, ...], Q: object, R
     DesignError
         Uncontrollable, unobservable, dlqr failure, or an eigenvalue on/outside the unit circle.
     """
+    path = _cache_file(model, Ts, d, Q, R, Qo, Ro)
+    if path is not None and path.exists():
+        cached = _load_cached(path, Ts)
+        if cached is not None:
+            return cached
+    design = _compute(model, Ts, d, Q, R, Qo, Ro)
+    if path is not None:
+        _store(path, design)
+    return design
+
+
+def _compute(model: Vehicle, Ts: float, d: tuple[float, ...], Q: object, R: object,
+             Qo: object, Ro: object) -> Design:
     import control
 
     Ac, Bc, Cc, _ = linearise_hover(model.mass, model.g, model.inertia, model.drag)

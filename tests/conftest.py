@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import os
+
 import matplotlib
 import pytest
 
 matplotlib.use("Agg")
+# Tests write nothing outside tmp_path: the on-disk design cache is off (subprocesses inherit
+# this); tests/test_design.py turns it on in a temporary directory.
+os.environ["DOBC_DESIGN_CACHE"] = "0"
 
 from dobc_cli.scenario import Scenario  # noqa: E402
 

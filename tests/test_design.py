@@ -117,3 +117,24 @@ def test_design_cached_per_design_model():
     assert a is b  # the true plant does not enter the design
     c = design_for(make({"design": {"model": {"mass": 0.6}}}))
     assert c is not a
+
+
+def test_disk_cache_round_trip(tmp_path, monkeypatch):
+    monkeypatch.setenv("DOBC_DESIGN_CACHE", "1")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    args = (Vehicle(mass=0.61), 0.02, (1.0, -1.0), 1.0, 1.0, 1.0, 1.0)
+    compute_design.cache_clear()
+    first = compute_design(*args)
+    files = list((tmp_path / "dobc" / "designs").glob("*.npz"))
+    assert len(files) == 1
+    compute_design.cache_clear()
+    again = compute_design(*args)  # from disk
+    for k in ("An", "Bn", "A", "B", "C", "K", "Kob", "D", "eig_ctrl", "eig_obs"):
+        np.testing.assert_array_equal(getattr(first, k), getattr(again, k))
+        assert not getattr(again, k).flags.writeable
+    assert (again.ctrb_rank, again.obsv_rank) == (12, 16)
+    files[0].write_bytes(b"damaged")  # a damaged entry is recomputed, not trusted
+    compute_design.cache_clear()
+    third = compute_design(*args)
+    np.testing.assert_array_equal(third.K, first.K)
+    compute_design.cache_clear()
