@@ -296,6 +296,43 @@ def sweep(workers: int, n_flights: int, chunk: int) -> dict:
     }
 
 
+def dobc_sweep(workers: int, side: int) -> dict:
+    """The product's own ``dobc sweep`` path (dobc_cli.sweep.run_sweep) on a side x side grid
+    of true mass x inertia around the benchmark flight: journal, HDF5 and CSV written, no
+    plots. The rate counts the parallel phase (pool start-up, chunks, shut-down)."""
+    import tempfile
+
+    from dobc_cli.scenario import Scenario
+    from dobc_cli.sweep import run_sweep
+
+    data = json.loads(json.dumps(FLIGHT))
+    data["sweep"] = {"parameters": [
+        {"path": "plant.mass_scale", "range": {"start": SWEEP_MASS[0], "stop": SWEEP_MASS[1],
+                                               "num": side}},
+        {"path": "plant.inertia_scale", "range": {"start": SWEEP_INERTIA[0],
+                                                  "stop": SWEEP_INERTIA[1], "num": side}}]}
+    sc = Scenario.model_validate(data)
+    with tempfile.TemporaryDirectory() as tmp:
+        o = run_sweep(sc, out_dir=Path(tmp) / "sw", workers=workers, plots=False,
+                      console=_QuietConsole())
+    flown = o.counts.get("ok", 0) * sc.duration
+    return {"workers": workers, "points": o.n_points, "diverged": o.counts.get("diverged", 0),
+            "compute_s": o.compute_seconds, "total_s": o.total_seconds,
+            "vehicle_s_per_s": flown / o.compute_seconds,
+            "points_per_s": o.n_points / o.compute_seconds}
+
+
+class _QuietConsole:
+    """A rich Console that prints nothing (the progress bar is not part of the figure)."""
+
+    def __new__(cls):
+        import io
+
+        from rich.console import Console
+
+        return Console(file=io.StringIO())
+
+
 # --------------------------------------------------------------------------------------------
 # The command line
 # --------------------------------------------------------------------------------------------
@@ -402,6 +439,19 @@ def main(argv: list[str] | None = None) -> dict:
               f"{out[f'sweep_vehicle_s_per_s_{w}w']:,.0f} vehicle-s/s median of {len(rs)} "
               f"(best {max(rates):,.0f}; {s['ms_per_flight_per_worker']:.2f} ms/flight/worker;"
               f" pool start-up {s['pool_startup_s']:.2f} s not counted)")
+    real: dict[int, list[dict]] = {1: [], 2: []}
+    for _ in range(1 if q else 3):
+        for w in real:
+            real[w].append(dobc_sweep(w, side=10 if q else 20))
+    for w, rs in real.items():
+        rates = [r["vehicle_s_per_s"] for r in rs]
+        s = rs[rates.index(statistics.median_low(rates))]
+        out[f"dobc_sweep_vehicle_s_per_s_{w}w"] = statistics.median(rates)
+        out[f"dobc_sweep_{w}w"] = {**s, "vehicle_s_per_s_runs": rates}
+        print(f"  dobc sweep {w} worker(s): {s['points']} points, "
+              f"{out[f'dobc_sweep_vehicle_s_per_s_{w}w']:,.0f} vehicle-s/s median of {len(rs)}"
+              f" ({s['points_per_s']:,.0f} points/s; parallel phase {s['compute_s']:.2f} s, "
+              f"whole command {s['total_s']:.2f} s)")
     out.update(bench_cli(help_repeat=3 if q else 5, run_repeat=1 if q else 3))
     print(f"  dobc --help {out['help_s']:.3f} s   dobc run {out['run_s']:.2f} s "
           f"({out['run_config']})")
