@@ -37,6 +37,7 @@ from .simulate import (
     LoopInputs,
     SimResult,
     _divergence_detail,
+    allocate_outputs,
     prepare,
 )
 
@@ -225,14 +226,8 @@ def run_loop_reference(inp: LoopInputs) -> tuple[np.ndarray, np.ndarray, np.ndar
         Sample index where the state left the limits, -1 when ok.
     """
     n = inp.v.shape[0]
-    nx = inp.A.shape[0] if inp.ctrl_kind == OBSERVER else 3
-    x = np.full((n + 1, 12), np.nan)
-    xh = np.full((n + 1, nx), np.nan)
-    y = np.full((n + 1, 4), np.nan)
-    u = np.full((n, 4), np.nan)
-    vh = np.full((n, 4), np.nan)
-    x[0], xh[0] = inp.x0, inp.xhat0
-    C = np.zeros((4, max(nx, 12)))
+    x, xh, y, u, vh = allocate_outputs(inp)
+    C = np.zeros((4, max(xh.shape[1], 12)))
     C[np.arange(4), MEASURED] = 1.0
     h = inp.Ts / inp.substeps
     hover = np.array([inp.hover_thrust, 0.0, 0.0, 0.0])

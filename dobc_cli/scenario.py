@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import difflib
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
@@ -504,6 +504,18 @@ def metric_names() -> tuple[str, ...]:
     return tuple(names)
 
 
+def check_metric_names(names: Iterable[str], *, listing: bool = False) -> None:
+    """Raise ValueError (with a did-you-mean, and the known names if ``listing``) for the first
+    name that is not a metric."""
+    known = metric_names()
+    for k in names:
+        if k not in known:
+            hint = difflib.get_close_matches(k, known, n=1)
+            extra = f"; did you mean '{hint[0]}'?" if hint else ""
+            more = f" (known: {', '.join(known)})" if listing else ""
+            raise ValueError(f"unknown metric '{k}'{extra}{more}")
+
+
 class Bound(_Model):
     """Bounds on one metric: ``min <= value <= max`` (either may be omitted, not both)."""
 
@@ -536,12 +548,7 @@ class Expect(_Model):
     @field_validator("dobc", "pid", "lqr")
     @classmethod
     def _names(cls, v: dict[str, Bound]) -> dict[str, Bound]:
-        known = metric_names()
-        for k in v:
-            if k not in known:
-                hint = difflib.get_close_matches(k, known, n=1)
-                extra = f"; did you mean '{hint[0]}'?" if hint else ""
-                raise ValueError(f"unknown metric '{k}'{extra} (known: {', '.join(known)})")
+        check_metric_names(v, listing=True)
         return v
 
 
@@ -615,12 +622,7 @@ class Sweep(_Model):
     @field_validator("metrics")
     @classmethod
     def _metrics(cls, v: tuple[str, ...]) -> tuple[str, ...]:
-        known = metric_names()
-        for k in v:
-            if k not in known:
-                hint = difflib.get_close_matches(k, known, n=1)
-                extra = f"; did you mean '{hint[0]}'?" if hint else ""
-                raise ValueError(f"unknown metric '{k}'{extra}")
+        check_metric_names(v)
         return v
 
     @model_validator(mode="after")

@@ -544,18 +544,24 @@ def run_loop(inp: LoopInputs) -> tuple[np.ndarray, ...]:
     return run_loop_full(inp)[:7]
 
 
-def run_loop_full(inp: LoopInputs) -> tuple[np.ndarray, ...]:
-    """As :func:`run_loop`, plus the per-sample count of saturated rotors ``(N,)``."""
+def allocate_outputs(inp: LoopInputs) -> tuple[np.ndarray, ...]:
+    """NaN-filled ``(x, x_hat, y, u, v_hat)`` for a flight, with ``x[0]`` and ``x_hat[0]`` set.
+
+    ``x_hat`` has the observer's nx columns (the PID: its three error integrals).
+    """
     n = inp.v.shape[0]
     nx = inp.A.shape[0] if inp.ctrl_kind == OBSERVER else 3
     x = np.full((n + 1, 12), np.nan)
     xh = np.full((n + 1, nx), np.nan)
-    y = np.full((n + 1, 4), np.nan)
-    u = np.full((n, 4), np.nan)
-    vh = np.full((n, 4), np.nan)
-    sat = np.zeros(n, dtype=np.int64)
     x[0] = inp.x0
     xh[0] = inp.xhat0
+    return x, xh, np.full((n + 1, 4), np.nan), np.full((n, 4), np.nan), np.full((n, 4), np.nan)
+
+
+def run_loop_full(inp: LoopInputs) -> tuple[np.ndarray, ...]:
+    """As :func:`run_loop`, plus the per-sample count of saturated rotors ``(N,)``."""
+    x, xh, y, u, vh = allocate_outputs(inp)
+    sat = np.zeros(inp.v.shape[0], dtype=np.int64)
     if inp.ctrl_kind == OBSERVER:
         status, step = closed_loop(inp.plant_kind, inp.Ad, inp.Bd, inp.Ed, inp.du0, inp.params,
                                    inp.hover_thrust, inp.substeps, inp.Ts, inp.K, inp.A, inp.B,
