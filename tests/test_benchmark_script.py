@@ -1,0 +1,38 @@
+"""The benchmark script stays runnable (no timings are asserted: speed is measured by
+``experiments/benchmark.py`` itself, never by tests)."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+SCRIPT = Path(__file__).resolve().parents[1] / "experiments" / "benchmark.py"
+
+
+def _load():
+    import sys
+
+    if "dobc_benchmark" in sys.modules:
+        return sys.modules["dobc_benchmark"]
+    spec = importlib.util.spec_from_file_location("dobc_benchmark", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    # Registered so that the worker processes can unpickle its functions by name.
+    sys.modules["dobc_benchmark"] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_flight_figures_compute():
+    b = _load()
+    out = b.bench_flight(rounds=1, repeat=1, ref_repeat=1)
+    assert out["flight_status"] == "ok"
+    for k in ("flight_ms", "reference_flight_ms", "ratio", "kernel_ms", "closed_loop_ms"):
+        assert out[k] > 0, k
+
+
+def test_sweep_figures_compute():
+    b = _load()
+    lean = b.sweep(1, 4, chunk=2)
+    assert lean["flights"] == 4 and lean["diverged"] == 0
+    real = b.dobc_sweep(1, side=2)
+    assert real["points"] == 4 and real["diverged"] == 0 and real["vehicle_s_per_s"] > 0
