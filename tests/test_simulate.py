@@ -152,3 +152,14 @@ def test_tilt_limit_applies_to_the_linear_plant_when_set():
     assert run(base).status == "ok"  # the paper's preset: no tilt limit on the linear plant
     limited = run({**base, "plant": {"model": "linear", "limits": {"max_tilt": 0.5}}})
     assert limited.status == "diverged" and "max_tilt 0.5" in limited.diverged_reason
+
+
+def test_wind_does_not_depend_on_the_rk4_substeps():
+    # The gusts are sampled at Ts from the exact discretisation and held over the sample, so
+    # the substep count cannot change them (their Ts-independence is tested in test_dryden).
+    base = {"plant": {"model": "nonlinear", "substeps": 2}, "trajectory": {"type": "hover"},
+            "wind": {"enabled": True, "altitude": 10, "w20": 3}}
+    a = run(base)
+    b = run({**base, "plant": {"model": "nonlinear", "substeps": 13}})
+    np.testing.assert_array_equal(a.wind, b.wind)
+    assert a.wind.std() > 0.1
