@@ -5,7 +5,7 @@ p, q, r`` -- world-frame position [m] and velocity [m/s], ZYX Euler angles [rad]
 [rad/s]. Inputs: total thrust ``T`` [N] and body torques ``tau_phi, tau_theta, tau_psi`` [N m].
 Wind enters through the drag on the air-relative velocity, ``-k/m (v - v_wind)``.
 
-The scalar kernels (:func:`rhs`, :func:`deriv`, :func:`rk4_substeps`, :func:`rk4_step`) are
+The scalar kernels (:func:`rhs`, :func:`deriv`, :func:`rk4_substeps`) are
 written for numba: no allocation, no Python objects, parameters packed in one float array
 (:func:`pack_params`). They run as plain Python too (slowly, e.g. under ``NUMBA_DISABLE_JIT=1``),
 which is how their tests can step through them.
@@ -137,8 +137,7 @@ def rk4_substeps(s, wrench, wind, p, h, n, out):  # pragma: no cover - jitted
     """``n`` classical RK4 steps of length ``h`` [s], wrench and wind held; writes ``out``.
 
     ``out`` may alias ``s``. The state lives in scalars between the stages (no scratch arrays),
-    and the arithmetic is exactly that of :func:`rk4_step` repeated ``n`` times, operation for
-    operation, so the results are bit-identical to it.
+    and each step is the classical RK4 on :func:`rhs`.
     """
     m, g, kx, ky, kz = p[P_M], p[P_G], p[P_KX], p[P_KY], p[P_KZ]
     ix, iy, iz = p[P_IX], p[P_IY], p[P_IZ]
@@ -182,13 +181,3 @@ def rk4_substeps(s, wrench, wind, p, h, n, out):  # pragma: no cover - jitted
         x11 = x11 + h6 * (a11 + 2.0 * b11 + 2.0 * c11 + d11)
     out[0], out[1], out[2], out[3], out[4], out[5] = x0, x1, x2, x3, x4, x5
     out[6], out[7], out[8], out[9], out[10], out[11] = x6, x7, x8, x9, x10, x11
-
-
-@numba.njit(cache=True)
-def rk4_step(s, wrench, wind, p, h, work, out):  # pragma: no cover - jitted
-    """One classical RK4 step of length ``h`` [s] with the wrench and wind held constant.
-
-    ``work`` is a (5, 12) scratch array kept for compatibility (unused: the stages live in
-    scalars, see :func:`rk4_substeps`); ``out`` may alias ``s``.
-    """
-    rk4_substeps(s, wrench, wind, p, h, 1, out)

@@ -47,8 +47,6 @@ LINEAR, NONLINEAR = 0, 1
 OBSERVER, PID = 0, 1
 PID_LEN = 11
 OK, NONFINITE, TILT, POSITION = 0, 1, 2, 3
-REASONS = {NONFINITE: "non-finite state", TILT: "tilt past limits.max_tilt",
-           POSITION: "position error past limits.max_position_error"}
 
 
 @dataclass(frozen=True)
@@ -97,7 +95,6 @@ class SimResult:
     diverged_reason: str = ""
     controller: str = "dobc"
     saturated: np.ndarray | None = None
-    extra: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

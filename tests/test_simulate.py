@@ -163,3 +163,31 @@ def test_wind_does_not_depend_on_the_rk4_substeps():
     b = run({**base, "plant": {"model": "nonlinear", "substeps": 13}})
     np.testing.assert_array_equal(a.wind, b.wind)
     assert a.wind.std() > 0.1
+
+
+def test_nonlinear_model_linearises_to_the_design_model():
+    # The Jacobian of eqs. 8-11 (dynamics.deriv) at hover, by central differences, is the
+    # analytic hover linearisation the design uses; and hover thrust m g is an equilibrium.
+    from dobc_cli.dynamics import deriv, linearise_hover, pack_params
+
+    m, g, inertia, drag = 0.5, 9.80122, (0.0075, 0.0075, 0.013), (0.25, 0.25, 0.25)
+    p = pack_params(m, g, inertia, drag)
+    Ac, Bc, _, Ec = linearise_hover(m, g, inertia, drag)
+
+    def f(x, u, w=(0.0, 0.0, 0.0)):
+        out = np.empty(12)
+        deriv(x, m * g + u[0], u[1], u[2], u[3], w[0], w[1], w[2], p, out)
+        return out
+
+    x0, u0 = np.zeros(12), np.zeros(4)
+    np.testing.assert_array_equal(f(x0, u0), 0.0)
+    eps = 1e-6
+    J = np.column_stack([(f(x0 + eps * e, u0) - f(x0 - eps * e, u0)) / (2 * eps)
+                         for e in np.eye(12)])
+    Ju = np.column_stack([(f(x0, u0 + eps * e) - f(x0, u0 - eps * e)) / (2 * eps)
+                          for e in np.eye(4)])
+    Jw = np.column_stack([(f(x0, u0, eps * e) - f(x0, u0, -eps * e)) / (2 * eps)
+                          for e in np.eye(3)])
+    np.testing.assert_allclose(J, Ac, atol=1e-7)
+    np.testing.assert_allclose(Ju, Bc, atol=1e-7)
+    np.testing.assert_allclose(Jw, Ec, atol=1e-7)
