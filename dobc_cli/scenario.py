@@ -77,7 +77,10 @@ def matrix_from_spec(spec: MatrixSpec, n: int) -> Any:
     """
     import numpy as np
 
-    a = np.asarray(spec, dtype=float)
+    try:
+        a = np.asarray(spec, dtype=float)
+    except ValueError:
+        raise ValueError("a matrix needs rows of equal length") from None
     if a.ndim == 0:
         return float(a) * np.eye(n)
     if a.ndim == 1:
@@ -129,8 +132,17 @@ class InitialState(_Model):
 
     position: Vec3 = Field((0.0, 0.0, 0.0), description="Position (x, y, z) [m].")
     velocity: Vec3 = Field((0.0, 0.0, 0.0), description="Velocity (vx, vy, vz) [m/s].")
-    attitude: Vec3 = Field((0.0, 0.0, 0.0), description="Euler angles (phi, theta, psi) [rad].")
+    attitude: Vec3 = Field((0.0, 0.0, 0.0), description="Euler angles (phi, theta, psi) [rad], "
+                           "|phi|, |theta| < pi/2.")
     rates: Vec3 = Field((0.0, 0.0, 0.0), description="Body rates (p, q, r) [rad/s].")
+
+    @field_validator("attitude")
+    @classmethod
+    def _tilt(cls, v: tuple[float, float, float]) -> tuple[float, float, float]:
+        if abs(v[0]) >= math.pi / 2 or abs(v[1]) >= math.pi / 2:
+            raise ValueError("|phi| and |theta| must be below pi/2 rad (eq. 11 is singular "
+                             f"there), got phi {v[0]}, theta {v[1]}")
+        return v
 
     def vector(self) -> tuple[float, ...]:
         """The 12-state vector in :data:`STATE_NAMES` order."""
