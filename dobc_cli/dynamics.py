@@ -111,13 +111,16 @@ def rhs(vx, vy, vz, phi, theta, psi, pr, qr, rr, thrust, tphi, ttheta, tpsi, wx,
     ax = -kx / m * (vx - wx) + tm * (sth * cps * cphi + sphi * sps)
     ay = -ky / m * (vy - wy) + tm * (sth * sps * cphi - sphi * cps)
     az = -kz / m * (vz - wz) + tm * cphi * cth - g
-    tth = sth / cth
+    # One division per call: 1/cos(theta) and the inertia ratios (loop-invariant, hoisted
+    # by the compiler) multiply instead of dividing (a division costs several multiplies).
+    sec = 1.0 / cth
+    tth = sth * sec
     dphi = pr + qr * tth * sphi + rr * tth * cphi
     dtheta = qr * cphi - rr * sphi
-    dpsi = qr * sphi / cth + rr * cphi / cth
-    dp = tphi / ix + rr * qr * (iy - iz) / ix
-    dq = ttheta / iy + rr * pr * (iz - ix) / iy
-    dr = tpsi / iz + qr * pr * (ix - iy) / iz
+    dpsi = (qr * sphi + rr * cphi) * sec
+    dp = tphi / ix + rr * qr * ((iy - iz) / ix)
+    dq = ttheta / iy + rr * pr * ((iz - ix) / iy)
+    dr = tpsi / iz + qr * pr * ((ix - iy) / iz)
     return ax, ay, az, dphi, dtheta, dpsi, dp, dq, dr
 
 
@@ -132,19 +135,35 @@ def deriv(s, thrust, tphi, ttheta, tpsi, wx, wy, wz, p, out):  # pragma: no cove
         wx, wy, wz, p[P_M], p[P_G], p[P_KX], p[P_KY], p[P_KZ], p[P_IX], p[P_IY], p[P_IZ])
 
 
-@numba.njit(cache=True, inline="always")
-def rk4_substeps(s, wrench, wind, p, h, n, out):  # pragma: no cover - jitted
-    """``n`` classical RK4 steps of length ``h`` [s], wrench and wind held; writes ``out``.
+@numba.njit(cache=True)
+def rk4_substeps(s, wrench, wind, p, h, n):  # pragma: no cover - jitted
+    """``n`` classical RK4 steps of length ``h`` [s] of eqs. 8-11, wrench and wind held.
 
-    ``out`` may alias ``s``. The state lives in scalars between the stages (no scratch arrays),
-    and each step is the classical RK4 on :func:`rhs`.
+    Parameters
+    ----------
+    s : tuple of 12 float
+        State (module docstring order).
+    wrench : tuple of 4 float
+        (T [N], tau_phi, tau_theta, tau_psi [N m]).
+    wind : tuple of 3 float
+        Wind velocity, world frame [m/s].
+    p : tuple of 8 float
+        Packed parameters (:func:`pack_params` order).
+
+    Returns
+    -------
+    tuple of 12 float
+        The state after ``n h`` seconds.
+
+    Scalars and tuples only: an array argument of a function called once per sample costs
+    an atomic reference-count increment and decrement per call unless numba's pruning of them
+    succeeds, which it does not reliably (they were a third of the kernel's time). Between the
+    stages the state lives in scalars (no scratch arrays).
     """
-    m, g, kx, ky, kz = p[P_M], p[P_G], p[P_KX], p[P_KY], p[P_KZ]
-    ix, iy, iz = p[P_IX], p[P_IY], p[P_IZ]
-    T, t1, t2, t3 = wrench[0], wrench[1], wrench[2], wrench[3]
-    wx, wy, wz = wind[0], wind[1], wind[2]
-    x0, x1, x2, x3, x4, x5 = s[0], s[1], s[2], s[3], s[4], s[5]
-    x6, x7, x8, x9, x10, x11 = s[6], s[7], s[8], s[9], s[10], s[11]
+    m, g, kx, ky, kz, ix, iy, iz = p
+    T, t1, t2, t3 = wrench
+    wx, wy, wz = wind
+    x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11 = s
     hh = 0.5 * h
     h6 = h / 6.0
     for _ in range(n):
@@ -179,5 +198,4 @@ def rk4_substeps(s, wrench, wind, p, h, n, out):  # pragma: no cover - jitted
         x9 = x9 + h6 * (a9 + 2.0 * b9 + 2.0 * c9 + d9)
         x10 = x10 + h6 * (a10 + 2.0 * b10 + 2.0 * c10 + d10)
         x11 = x11 + h6 * (a11 + 2.0 * b11 + 2.0 * c11 + d11)
-    out[0], out[1], out[2], out[3], out[4], out[5] = x0, x1, x2, x3, x4, x5
-    out[6], out[7], out[8], out[9], out[10], out[11] = x6, x7, x8, x9, x10, x11
+    return x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11

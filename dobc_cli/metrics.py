@@ -21,14 +21,24 @@ import numpy as np
 from .scenario import INPUT_NAMES, OUTPUT_NAMES
 
 
-def _rms(a: np.ndarray) -> float:
-    a = a[np.isfinite(a)]
-    return float(np.sqrt(np.mean(a * a))) if a.size else math.nan
+def _rms_max(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """RMS and max |.| of each row of ``a`` over its finite entries (NaN for a row with none).
 
-
-def _max(a: np.ndarray) -> float:
-    a = a[np.isfinite(a)]
-    return float(np.max(np.abs(a))) if a.size else math.nan
+    One pass over a 2-D array instead of one NumPy call per metric: the per-call overhead,
+    not the arithmetic, was the cost (a sweep computes the metrics of every point). Rows are
+    contiguous, so each sum is NumPy's pairwise summation, as ``np.mean`` of the row would be.
+    """
+    a = np.ascontiguousarray(a, dtype=float)
+    fin = np.isfinite(a)
+    a0 = np.where(fin, a, 0.0)
+    n = fin.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rms = np.sqrt(np.sum(a0 * a0, axis=1) / n)
+    mx = np.max(np.abs(a0), axis=1, initial=0.0)
+    none = n == 0
+    rms[none] = math.nan
+    mx[none] = math.nan
+    return rms, mx
 
 
 def convergence_time(t: np.ndarray, err: np.ndarray, band: float) -> float:
@@ -77,24 +87,25 @@ def compute_metrics(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, 
     """
     e = y - r
     exyz = np.sqrt(np.sum(e[:, :3] ** 2, axis=1))
-    cols = {name: e[:, k] for k, name in enumerate(OUTPUT_NAMES)}
-    cols["xyz"] = exyz
+    names = (*OUTPUT_NAMES, "xyz")
+    cols = np.vstack([e.T, exyz])  # (5, N+1): x, y, z, psi, xyz
     tail = t >= tail_start - 1e-12
+    rms, mx = _rms_max(cols)
+    trms, tmx = _rms_max(cols[:, tail])
     out: dict[str, float] = {}
-    for name, col in cols.items():
-        out[f"rmse_{name}"] = _rms(col)
-        out[f"max_{name}"] = _max(col)
-        out[f"tail_rmse_{name}"] = _rms(col[tail])
-        out[f"tail_max_{name}"] = _max(col[tail])
+    for k, name in enumerate(names):
+        out[f"rmse_{name}"] = float(rms[k])
+        out[f"max_{name}"] = float(mx[k])
+        out[f"tail_rmse_{name}"] = float(trms[k])
+        out[f"tail_max_{name}"] = float(tmx[k])
     out["convergence_time"] = convergence_time(t, exyz, convergence_band)
-    for name in OUTPUT_NAMES[:3]:
-        out[f"convergence_time_{name}"] = convergence_time(t, np.abs(cols[name]),
-                                                           convergence_band)
+    for k, name in enumerate(OUTPUT_NAMES[:3]):
+        out[f"convergence_time_{name}"] = convergence_time(t, np.abs(cols[k]), convergence_band)
+    urms, _ = _rms_max(np.vstack([u.T, (v - v_hat).T]))
     for k, c in enumerate(INPUT_NAMES):
-        out[f"rms_u_{c}"] = _rms(u[:, k])
-    for k, c in enumerate(INPUT_NAMES):
-        out[f"rmse_vhat_{c}"] = _rms(v[:, k] - v_hat[:, k])
-    out["max_tilt"] = _max(x[:, 6:8].ravel())
+        out[f"rms_u_{c}"] = float(urms[k])
+        out[f"rmse_vhat_{c}"] = float(urms[4 + k])
+    out["max_tilt"] = float(_rms_max(x[:, 6:8].reshape(1, -1))[1][0])
     return out
 
 

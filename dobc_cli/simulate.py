@@ -99,7 +99,11 @@ class SimResult:
 
 @dataclass(frozen=True)
 class LoopInputs:
-    """Everything the kernel needs, as contiguous float64 arrays (built by :func:`prepare`)."""
+    """Everything the kernel needs, as contiguous float64 arrays (built by :func:`prepare`).
+
+    ``Ad, Bd, Ed`` (the ZOH of the true plant's hover linearisation) are zeros for the
+    nonlinear plant, which does not use them.
+    """
 
     plant_kind: int
     Ad: np.ndarray
@@ -184,6 +188,11 @@ def _wind_cached(w: Wind, dseed: int | None, n_samples: int, Ts: float) -> np.nd
     return _readonly(_wind(w, dseed, n_samples, Ts))
 
 
+#: Placeholder (Ad, Bd, Ed) of the nonlinear plant (zeros: read by nothing).
+_NO_ZOH = (_readonly(np.zeros((12, 12))), _readonly(np.zeros((12, 4))),
+           _readonly(np.zeros((12, 3))))
+
+
 @lru_cache(maxsize=256)
 def _plant_zoh(true: Vehicle, Ts: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(Ad, Bd, Ed): ZOH at Ts of the hover linearisation of the true plant (read-only)."""
@@ -239,7 +248,12 @@ def prepare(scenario: Scenario, design: Design, controller: str = "dobc") -> Loo
     n, Ts = dsg.n_steps, float(dsg.Ts)
     true = scenario.true_vehicle()
     nominal = dsg.model
-    Ad, Bd, Ed = _plant_zoh(true, Ts)
+    if scenario.plant.model == "linear":
+        Ad, Bd, Ed = _plant_zoh(true, Ts)
+    else:
+        # The nonlinear plant does not use them; skipping the matrix exponential per distinct
+        # true plant matters in a sweep over the plant's parameters.
+        Ad, Bd, Ed = _NO_ZOH
     dist = scenario.disturbance
     ctl = scenario.controller
     spec = dist.model if dist.model is not None else ctl.disturbance_model
@@ -303,101 +317,106 @@ def _clip(w, lo, hi):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True)
-def mix_clip(tw, rotor):  # pragma: no cover - jitted
-    """Rotor mixing of eq. 1 with speed limits, in place on the total wrench ``tw``.
+def mix_clip(T, tphi, ttheta, tpsi, b, kd, d, lo, hi):  # pragma: no cover - jitted
+    """Rotor mixing of eq. 1 with speed limits: the applied wrench and the rotors at a limit.
 
-    ``rotor = [enabled, b_t, k_d, d_mm, omega_min^2, omega_max^2]``. The wrench
-    (T, tau_phi, tau_theta, tau_psi) is inverted to squared speeds w_i, clipped, and mapped
-    back. Returns the number of rotors at a limit. (Scalars only: no per-step allocation.)
+    The total wrench (T [N], tau_phi, tau_theta, tau_psi [N m]) is inverted to squared rotor
+    speeds w_i, clipped to ``[lo, hi]`` [rad^2/s^2], and mapped back with the thrust and drag
+    coefficients ``b`` [N s^2], ``kd`` [N m s^2] and the arm ``d`` [m]. Returns
+    ``(T, tau_phi, tau_theta, tau_psi, n_clipped)``.
     """
-    b, kd, d, lo, hi = rotor[1], rotor[2], rotor[3], rotor[4], rotor[5]
-    S = tw[0] / b
-    P = tw[1] / (d * b)
-    Q = tw[2] / (d * b)
-    R = tw[3] / kd
+    S = T / b
+    P = tphi / (d * b)
+    Q = ttheta / (d * b)
+    R = tpsi / kd
     w13 = 0.5 * (S + R)
     w24 = 0.5 * (S - R)
     w1, n1 = _clip(0.5 * (w13 - Q), lo, hi)
     w3, n3 = _clip(0.5 * (w13 + Q), lo, hi)
     w2, n2 = _clip(0.5 * (w24 - P), lo, hi)
     w4, n4 = _clip(0.5 * (w24 + P), lo, hi)
-    tw[0] = b * (w1 + w2 + w3 + w4)
-    tw[1] = d * b * (w4 - w2)
-    tw[2] = d * b * (w3 - w1)
-    tw[3] = kd * (w1 + w3 - w2 - w4)
-    return n1 + n2 + n3 + n4
+    return (b * (w1 + w2 + w3 + w4), d * b * (w4 - w2), d * b * (w3 - w1),
+            kd * (w1 + w3 - w2 - w4), n1 + n2 + n3 + n4)
 
 
 @numba.njit(cache=True)
-def _transpose_plant(Ad, Bd, Ed):  # pragma: no cover - jitted
-    AdT = np.empty((12, 12))
-    BdT = np.empty((4, 12))
-    EdT = np.empty((3, 12))
-    for a in range(12):
-        for b in range(12):
-            AdT[b, a] = Ad[a, b]
-        for c in range(4):
-            BdT[c, a] = Bd[a, c]
-        for c in range(3):
-            EdT[c, a] = Ed[a, c]
-    return AdT, BdT, EdT
+def sparse_rows(M1, M2, M3):  # pragma: no cover - jitted
+    """The nonzero entries of ``[M1 | M2 | M3]`` row by row, padded to a common width.
 
+    Returns ``(col, val)``, both ``(rows, width)`` with ``width`` the most nonzeros in a row;
+    row ``a`` holds its nonzeros in column order, then padding entries ``val = 0`` at column 0.
 
-@numba.njit(cache=True)
-def plant_step(plant_kind, xi, ui, vi, windi, AdT, BdT, EdT, du0, params, hover_thrust, h,
-               substeps, rotor, wr, acc, out):  # pragma: no cover - jitted
-    """Advance the true plant over one sample with ``u + v`` held; writes ``out``.
-
-    Returns the number of saturated rotors (0 when the rotor model is off).
+    The state-space matrices of the loop are mostly structural zeros (the hover linearisation
+    couples each axis to a few states; the disturbance blocks are companion matrices), so the
+    products run over the nonzeros only; the common width gives every row the same trip count,
+    which the branch predictor learns (ragged rows cost a mispredicted loop exit per row).
+    Dropping a zero entry drops a term ``0.0 * z`` that is exactly zero for finite ``z``, and the
+    padding adds such terms after the row's own: each row is the dense row's sum of the same
+    terms in the same order. (A non-finite ``z`` is a divergence, caught by the checks.)
     """
+    rows = M1.shape[0]
+    n1, n2, n3 = M1.shape[1], M2.shape[1], M3.shape[1]
+    width = 1
+    for a in range(rows):
+        k = 0
+        for j in range(n1):
+            k += M1[a, j] != 0.0
+        for j in range(n2):
+            k += M2[a, j] != 0.0
+        for j in range(n3):
+            k += M3[a, j] != 0.0
+        width = max(width, k)
+    col = np.zeros((rows, width), dtype=np.int64)
+    val = np.zeros((rows, width))
+    for a in range(rows):
+        k = 0
+        for j in range(n1):
+            if M1[a, j] != 0.0:
+                col[a, k], val[a, k] = j, M1[a, j]
+                k += 1
+        for j in range(n2):
+            if M2[a, j] != 0.0:
+                col[a, k], val[a, k] = n1 + j, M2[a, j]
+                k += 1
+        for j in range(n3):
+            if M3[a, j] != 0.0:
+                col[a, k], val[a, k] = n1 + n2 + j, M3[a, j]
+                k += 1
+    return col, val
+
+
+@numba.njit(cache=True)
+def applied_wrench(plant_kind, w0, w1, w2, w3, du0, hover_thrust, rotor
+                   ):  # pragma: no cover - jitted
+    """The wrench the plant integrates over a sample, from ``w = u + v`` (deviation from hover).
+
+    Nonlinear plant: the total wrench ``(m_n g + w0, w1, w2, w3)``; linear plant: the deviation
+    from the true plant's hover, ``w + du0``. ``rotor = (enabled, b_t, k_d, d_mm, omega_min^2,
+    omega_max^2)`` (a tuple: scalars only, so the per-step call has no reference counting).
+    Returns ``(W0, W1, W2, W3, n_saturated)``.
+    """
+    T = hover_thrust + w0
     nsat = 0
     if rotor[0] != 0.0:
         # The rotors see the total wrench: hover thrust of the design model + u + v.
-        wr[0] = hover_thrust + ui[0] + vi[0]
-        for c in range(1, 4):
-            wr[c] = ui[c] + vi[c]
-        nsat = mix_clip(wr, rotor)
-        if plant_kind == 0:
-            wr[0] = wr[0] - hover_thrust + du0[0]
-    elif plant_kind == 0:
-        for c in range(4):
-            wr[c] = ui[c] + vi[c] + du0[c]
-    else:
-        wr[0] = hover_thrust + ui[0] + vi[0]
-        for c in range(1, 4):
-            wr[c] = ui[c] + vi[c]
+        T, w1, w2, w3, nsat = mix_clip(T, w1, w2, w3, rotor[1], rotor[2], rotor[3], rotor[4],
+                                       rotor[5])
     if plant_kind == 0:
-        for a in range(12):
-            acc[a] = 0.0
-        for b in range(12):
-            xb = xi[b]
-            for a in range(12):
-                acc[a] += AdT[b, a] * xb
-        for c in range(4):
-            wc = wr[c]
-            for a in range(12):
-                acc[a] += BdT[c, a] * wc
-        for c in range(3):
-            wc = windi[c]
-            for a in range(12):
-                acc[a] += EdT[c, a] * wc
-        for a in range(12):
-            out[a] = acc[a]
-    else:
-        rk4_substeps(xi, wr, windi, params, h, substeps, out)
-    return nsat
+        return T - hover_thrust + du0, w1, w2, w3, nsat
+    return T, w1, w2, w3, nsat
 
 
 @numba.njit(cache=True)
-def check_state(plant_kind, xn, r_next, max_tilt, max_pos):  # pragma: no cover - jitted
-    """Divergence code of a new state: 0 ok, 1 non-finite, 2 tilt, 3 position."""
-    for j in range(12):
-        if not math.isfinite(xn[j]):
+def check_state(s, rx, ry, rz, max_tilt, max_pos):  # pragma: no cover - jitted
+    """Divergence code of the state ``s`` (tuple of 12) against the reference position
+    ``(rx, ry, rz)`` [m]: 0 ok, 1 non-finite, 2 tilt, 3 position."""
+    for v in s:
+        if not math.isfinite(v):
             return 1
     # The tilt limit is inf on the linear plant unless the scenario sets one (Limits).
-    if abs(xn[6]) > max_tilt or abs(xn[7]) > max_tilt:
+    if abs(s[6]) > max_tilt or abs(s[7]) > max_tilt:
         return 2
-    dx, dy, dz = xn[0] - r_next[0], xn[1] - r_next[1], xn[2] - r_next[2]
+    dx, dy, dz = s[0] - rx, s[1] - ry, s[2] - rz
     if dx * dx + dy * dy + dz * dz > max_pos * max_pos:
         return 3
     return 0
@@ -412,96 +431,108 @@ def closed_loop(plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, substeps, Ts,
     Returns ``(status, step)``: status 0 ok, or the divergence reason code and the sample index
     at which the state left the limits.
 
-    The matrix-vector products run column by column over transposed copies made once per call
-    (so the compiler vectorises them across rows), and each row still sums its terms in the
-    order ``A[a, 0] x[0] + ... + A[a, n-1] x[n-1]`` then the input terms: the arithmetic per
-    entry is that of the plain row loop, operation for operation.
+    The matrix-vector products run over the nonzero entries only (:func:`sparse_rows`, built
+    once per call): each row sums ``A[a, j] x_hat[j]`` in column order, then the ``B u`` and
+    ``K_ob e`` terms -- the plain row loop without its exact-zero terms.
     """
     n = u.shape[0]
     nx = A.shape[0]
-    e = np.empty(4)
-    wr = np.empty(4)
-    acc = np.empty(max(nx, 12))
-    AT = np.empty((nx, nx))
-    BT = np.empty((4, nx))
-    KobT = np.empty((4, nx))
-    for a in range(nx):
-        for b in range(nx):
-            AT[b, a] = A[a, b]
-        for c in range(4):
-            BT[c, a] = B[a, c]
-            KobT[c, a] = Kob[a, c]
-    AdT, BdT, EdT = _transpose_plant(Ad, Bd, Ed)
+    zp = np.empty(19)
+    # Observer input vector [x_hat; u; e] and its matrix [A | B | K_ob], nonzeros only.
+    zo = np.empty(nx + 8)
+    ocol, oval = sparse_rows(A, B, Kob)
+    ow = oval.shape[1]
+    pcol, pval = sparse_rows(Ad, Bd, Ed)
+    pw = pval.shape[1]
     h = Ts / substeps
     max_tilt, max_pos = limits[0], limits[1]
+    du00 = du0[0]
+    rot = (rotor[0], rotor[1], rotor[2], rotor[3], rotor[4], rotor[5])
+    prm = (params[0], params[1], params[2], params[3], params[4], params[5], params[6],
+           params[7])
     for i in range(n):
-        xi = x[i]
-        y[i, 0], y[i, 1], y[i, 2], y[i, 3] = xi[0], xi[1], xi[2], xi[8]
-        xhi = xh[i]
+        y[i, 0], y[i, 1], y[i, 2], y[i, 3] = x[i, 0], x[i, 1], x[i, 2], x[i, 8]
         for c in range(4):
-            vhat = xhi[12 + c] if nv > 0 else 0.0
+            vhat = xh[i, 12 + c] if nv > 0 else 0.0
             vh[i, c] = vhat
             s = -vhat
             for j in range(12):
-                s -= K[c, j] * xhi[j]
+                s -= K[c, j] * xh[i, j]
             u[i, c] = s
-        sat[i] = plant_step(plant_kind, xi, u[i], v[i], wind[i], AdT, BdT, EdT, du0, params,
-                            hover_thrust, h, substeps, rotor, wr, acc, x[i + 1])
+        W0, W1, W2, W3, sat[i] = applied_wrench(plant_kind, u[i, 0] + v[i, 0], u[i, 1] + v[i, 1],
+                                                u[i, 2] + v[i, 2], u[i, 3] + v[i, 3], du00,
+                                                hover_thrust, rot)
+        # The plant. Array access stays in this body: the helpers take and return tuples
+        # (see dynamics.rk4_substeps on reference counting).
+        if plant_kind == 0:
+            for a in range(12):
+                zp[a] = x[i, a]
+            zp[12], zp[13], zp[14], zp[15] = W0, W1, W2, W3
+            zp[16], zp[17], zp[18] = wind[i, 0], wind[i, 1], wind[i, 2]
+            for a in range(12):
+                acc = 0.0
+                for k in range(pw):
+                    acc += pval[a, k] * zp[pcol[a, k]]
+                x[i + 1, a] = acc
+        else:
+            xs = rk4_substeps((x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], x[i, 6],
+                               x[i, 7], x[i, 8], x[i, 9], x[i, 10], x[i, 11]),
+                              (W0, W1, W2, W3), (wind[i, 0], wind[i, 1], wind[i, 2]), prm, h,
+                              substeps)
+            for a in range(12):
+                x[i + 1, a] = xs[a]
+        xn = (x[i + 1, 0], x[i + 1, 1], x[i + 1, 2], x[i + 1, 3], x[i + 1, 4], x[i + 1, 5],
+              x[i + 1, 6], x[i + 1, 7], x[i + 1, 8], x[i + 1, 9], x[i + 1, 10], x[i + 1, 11])
         # Observer (predictor form, driven by the tracking error).
-        e[0] = y[i, 0] - r[i, 0] - xhi[0]
-        e[1] = y[i, 1] - r[i, 1] - xhi[1]
-        e[2] = y[i, 2] - r[i, 2] - xhi[2]
-        e[3] = y[i, 3] - r[i, 3] - xhi[8]
-        for a in range(nx):
-            acc[a] = 0.0
-        for b in range(nx):
-            xb = xhi[b]
-            for a in range(nx):
-                acc[a] += AT[b, a] * xb
+        for j in range(nx):
+            zo[j] = xh[i, j]
         for c in range(4):
-            uc = u[i, c]
-            ec = e[c]
-            for a in range(nx):
-                acc[a] += BT[c, a] * uc + KobT[c, a] * ec
+            zo[nx + c] = u[i, c]
+        zo[nx + 4] = y[i, 0] - r[i, 0] - xh[i, 0]
+        zo[nx + 5] = y[i, 1] - r[i, 1] - xh[i, 1]
+        zo[nx + 6] = y[i, 2] - r[i, 2] - xh[i, 2]
+        zo[nx + 7] = y[i, 3] - r[i, 3] - xh[i, 8]
         for a in range(nx):
-            xh[i + 1, a] = acc[a]
+            acc = 0.0
+            for k in range(ow):
+                acc += oval[a, k] * zo[ocol[a, k]]
+            xh[i + 1, a] = acc
         # Divergence checks on the new state.
-        code = check_state(plant_kind, x[i + 1], r[i + 1], max_tilt, max_pos)
+        code = check_state(xn, r[i + 1, 0], r[i + 1, 1], r[i + 1, 2], max_tilt, max_pos)
         if code == 0:
             for j in range(nx):
                 if not math.isfinite(xh[i + 1, j]):
                     code = 1
         if code != 0:
             return code, i + 1
-    xn = x[n]
-    y[n, 0], y[n, 1], y[n, 2], y[n, 3] = xn[0], xn[1], xn[2], xn[8]
+    y[n, 0], y[n, 1], y[n, 2], y[n, 3] = x[n, 0], x[n, 1], x[n, 2], x[n, 8]
     return 0, -1
 
 
 @numba.njit(cache=True)
-def pid_law(xi, ri, rdi, integ, gains, nominal, ui):  # pragma: no cover - jitted
-    """Cascade PID (see :mod:`dobc_cli.baselines`): writes ``ui`` (deviation from hover).
+def pid_law(x, r, rdot, integ, i, gains, nominal, u):  # pragma: no cover - jitted
+    """Cascade PID (see :mod:`dobc_cli.baselines`): writes ``u[i]`` (deviation from hover).
 
-    ``nominal = [m, g, Ix, Iy, Iz, ...]`` of the design model; ``integ`` holds the integrals of
-    the x, y, z position errors [m s].
+    ``nominal = [m, g, Ix, Iy, Iz, ...]`` of the design model; ``integ[i]`` holds the
+    integrals of the x, y, z position errors [m s].
     """
     kp, ki, kd = gains[0], gains[1], gains[2]
     kpz, kiz, kdz = gains[3], gains[4], gains[5]
     kpa, kda, kpy, kdy, tilt = gains[6], gains[7], gains[8], gains[9], gains[10]
     m, g = nominal[0], nominal[1]
-    ax = kp * (ri[0] - xi[0]) + ki * integ[0] + kd * (rdi[0] - xi[3])
-    ay = kp * (ri[1] - xi[1]) + ki * integ[1] + kd * (rdi[1] - xi[4])
-    az = kpz * (ri[2] - xi[2]) + kiz * integ[2] + kdz * (rdi[2] - xi[5])
-    psi = xi[8]
+    ax = kp * (r[i, 0] - x[i, 0]) + ki * integ[i, 0] + kd * (rdot[i, 0] - x[i, 3])
+    ay = kp * (r[i, 1] - x[i, 1]) + ki * integ[i, 1] + kd * (rdot[i, 1] - x[i, 4])
+    az = kpz * (r[i, 2] - x[i, 2]) + kiz * integ[i, 2] + kdz * (rdot[i, 2] - x[i, 5])
+    psi = x[i, 8]
     cps, sps = math.cos(psi), math.sin(psi)
     theta_d = min(max((ax * cps + ay * sps) / g, -tilt), tilt)
     phi_d = min(max((ax * sps - ay * cps) / g, -tilt), tilt)
-    tilt_factor = math.cos(xi[6]) * math.cos(xi[7])
+    tilt_factor = math.cos(x[i, 6]) * math.cos(x[i, 7])
     thrust = m * (g + az) / max(tilt_factor, 0.1)
-    ui[0] = max(thrust, 0.0) - m * g
-    ui[1] = nominal[2] * (kpa * (phi_d - xi[6]) - kda * xi[9])
-    ui[2] = nominal[3] * (kpa * (theta_d - xi[7]) - kda * xi[10])
-    ui[3] = nominal[4] * (kpy * (ri[3] - xi[8]) - kdy * xi[11])
+    u[i, 0] = max(thrust, 0.0) - m * g
+    u[i, 1] = nominal[2] * (kpa * (phi_d - x[i, 6]) - kda * x[i, 9])
+    u[i, 2] = nominal[3] * (kpa * (theta_d - x[i, 7]) - kda * x[i, 10])
+    u[i, 3] = nominal[4] * (kpy * (r[i, 3] - x[i, 8]) - kdy * x[i, 11])
 
 
 @numba.njit(cache=True)
@@ -510,26 +541,50 @@ def closed_loop_pid(plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, substeps,
                     ):  # pragma: no cover - jitted
     """The PID baseline's loop; ``xh`` holds its integrator states (x, y, z) [m s]."""
     n = u.shape[0]
-    wr = np.empty(4)
-    acc = np.empty(12)
-    AdT, BdT, EdT = _transpose_plant(Ad, Bd, Ed)
+    zp = np.empty(19)
+    pcol, pval = sparse_rows(Ad, Bd, Ed)
+    pw = pval.shape[1]
     h = Ts / substeps
     max_tilt, max_pos = limits[0], limits[1]
+    du00 = du0[0]
+    rot = (rotor[0], rotor[1], rotor[2], rotor[3], rotor[4], rotor[5])
+    prm = (params[0], params[1], params[2], params[3], params[4], params[5], params[6],
+           params[7])
     for i in range(n):
-        xi = x[i]
-        y[i, 0], y[i, 1], y[i, 2], y[i, 3] = xi[0], xi[1], xi[2], xi[8]
-        pid_law(xi, r[i], rdot[i], xh[i], gains, nominal, u[i])
+        y[i, 0], y[i, 1], y[i, 2], y[i, 3] = x[i, 0], x[i, 1], x[i, 2], x[i, 8]
+        pid_law(x, r, rdot, xh, i, gains, nominal, u)
         for c in range(4):
             vh[i, c] = 0.0
-        sat[i] = plant_step(plant_kind, xi, u[i], v[i], wind[i], AdT, BdT, EdT, du0, params,
-                            hover_thrust, h, substeps, rotor, wr, acc, x[i + 1])
+        W0, W1, W2, W3, sat[i] = applied_wrench(plant_kind, u[i, 0] + v[i, 0], u[i, 1] + v[i, 1],
+                                                u[i, 2] + v[i, 2], u[i, 3] + v[i, 3], du00,
+                                                hover_thrust, rot)
+        # The plant. Array access stays in this body: the helpers take and return tuples
+        # (see dynamics.rk4_substeps on reference counting).
+        if plant_kind == 0:
+            for a in range(12):
+                zp[a] = x[i, a]
+            zp[12], zp[13], zp[14], zp[15] = W0, W1, W2, W3
+            zp[16], zp[17], zp[18] = wind[i, 0], wind[i, 1], wind[i, 2]
+            for a in range(12):
+                acc = 0.0
+                for k in range(pw):
+                    acc += pval[a, k] * zp[pcol[a, k]]
+                x[i + 1, a] = acc
+        else:
+            xs = rk4_substeps((x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], x[i, 6],
+                               x[i, 7], x[i, 8], x[i, 9], x[i, 10], x[i, 11]),
+                              (W0, W1, W2, W3), (wind[i, 0], wind[i, 1], wind[i, 2]), prm, h,
+                              substeps)
+            for a in range(12):
+                x[i + 1, a] = xs[a]
+        xn = (x[i + 1, 0], x[i + 1, 1], x[i + 1, 2], x[i + 1, 3], x[i + 1, 4], x[i + 1, 5],
+              x[i + 1, 6], x[i + 1, 7], x[i + 1, 8], x[i + 1, 9], x[i + 1, 10], x[i + 1, 11])
         for c in range(3):
-            xh[i + 1, c] = xh[i, c] + Ts * (r[i, c] - xi[c])
-        code = check_state(plant_kind, x[i + 1], r[i + 1], max_tilt, max_pos)
+            xh[i + 1, c] = xh[i, c] + Ts * (r[i, c] - x[i, c])
+        code = check_state(xn, r[i + 1, 0], r[i + 1, 1], r[i + 1, 2], max_tilt, max_pos)
         if code != 0:
             return code, i + 1
-    xn = x[n]
-    y[n, 0], y[n, 1], y[n, 2], y[n, 3] = xn[0], xn[1], xn[2], xn[8]
+    y[n, 0], y[n, 1], y[n, 2], y[n, 3] = x[n, 0], x[n, 1], x[n, 2], x[n, 8]
     return 0, -1
 
 

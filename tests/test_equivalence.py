@@ -203,7 +203,8 @@ def test_prepare_caches_are_exact_and_private() -> None:
     from dobc_cli.dynamics import linearise_hover, zoh
     from dobc_cli.trajectory import reference
 
-    sc = make({"model": "nonlinear"}, TRAJECTORIES["conic"], "integrator_sinusoidal")
+    # The linear plant: its prepare() also computes (and caches) the ZOH of the true plant.
+    sc = make({"model": "linear"}, TRAJECTORIES["conic"], "integrator_sinusoidal")
     design = design_for(sc)
     n, Ts = sc.design.n_steps, sc.design.Ts
     first = fast.prepare(sc, design)
@@ -234,6 +235,12 @@ def test_prepare_caches_are_exact_and_private() -> None:
     for name, want in expected.items():  # ... does not reach the next caller
         assert np.array_equal(getattr(second, name), want), name
     assert np.array_equal(fast.wind_samples(sc, n + 1, Ts), expected["wind"])
+    # The nonlinear plant shares the cached arrays and skips the ZOH it does not use.
+    nl = fast.prepare(sc.model_copy(update={"plant": sc.plant.model_copy(
+        update={"model": "nonlinear"})}), design)
+    for name in ("wind", "v", "r"):
+        assert np.array_equal(getattr(nl, name), expected[name]), name
+    assert not nl.Ad.any() and not nl.Bd.any() and not nl.Ed.any()
     # Another seed is another gust path (the cache key includes it).
     other = make({"model": "nonlinear"}, TRAJECTORIES["conic"], "integrator_sinusoidal",
                  disturbance={**DISTURBANCE, "seed": DISTURBANCE["seed"] + 1})
