@@ -28,6 +28,17 @@ def _plt():
     return plt
 
 
+def _figure(figsize: tuple[float, float]):
+    """A bare Agg :class:`~matplotlib.figure.Figure` (no pyplot: its import and figure
+    manager cost a third of a second and are not needed to write PNG files)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig
+
+
 def _save(fig, path: Path) -> None:
     from .results import atomic_write
 
@@ -46,28 +57,31 @@ def plot_all(runs: Mapping[str, object], out_dir: Path, title: str) -> list[Path
     title : str
         Figure title prefix (the scenario name).
     """
-    plt = _plt()
     out_dir = Path(out_dir)
     first = next(iter(runs.values()))
     t = first.t
     paths = []
     units = ("m", "m", "m", "rad")
 
-    fig, axes = plt.subplots(4, 1, figsize=(7, 8), sharex=True)
+    # Legends have fixed places: loc="best" searches for the emptiest spot against every
+    # plotted point, which was most of the drawing time. Margins are fixed for the same reason
+    # (tight_layout measures every tick label).
+    fig = _figure((7, 8))
+    axes = fig.subplots(4, 1, sharex=True)
+    fig.subplots_adjust(left=0.13, right=0.97, top=0.95, bottom=0.07, hspace=0.2)
     for k, ax in enumerate(axes):
         ax.plot(t, first.r[:, k], color=REF_COLOUR, lw=1.6, label="reference")
         for c, res in runs.items():
             ax.plot(t, res.y[:, k], color=CTRL_COLOURS.get(c, None), lw=1.0, label=c)
         ax.set_ylabel(f"{OUTPUT_NAMES[k]} [{units[k]}]")
         ax.grid(alpha=0.3)
-    axes[0].legend(loc="best", fontsize=8)
+    axes[0].legend(loc="upper left", fontsize=8)
     axes[0].set_title(f"{title}: reference vs response")
     axes[-1].set_xlabel("t [s]")
     paths.append(out_dir / "tracking.png")
     _save(fig, paths[-1])
-    plt.close(fig)
 
-    fig = plt.figure(figsize=(6, 5))
+    fig = _figure((6, 5))
     ax = fig.add_subplot(projection="3d")
     ax.plot(first.r[:, 0], first.r[:, 1], first.r[:, 2], color=REF_COLOUR, lw=1.6,
             label="reference")
@@ -76,13 +90,14 @@ def plot_all(runs: Mapping[str, object], out_dir: Path, title: str) -> list[Path
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
-    ax.legend(fontsize=8)
+    ax.legend(loc="upper left", fontsize=8)
     ax.set_title(f"{title}: 3-D path")
     paths.append(out_dir / "path3d.png")
     _save(fig, paths[-1])
-    plt.close(fig)
 
-    fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    fig = _figure((7, 5))
+    axes = fig.subplots(2, 1, sharex=True)
+    fig.subplots_adjust(left=0.13, right=0.97, top=0.93, bottom=0.1, hspace=0.15)
     for c, res in runs.items():
         e = res.y - res.r
         axes[0].plot(t, np.sqrt(np.sum(e[:, :3] ** 2, axis=1)), color=CTRL_COLOURS.get(c),
@@ -96,39 +111,38 @@ def plot_all(runs: Mapping[str, object], out_dir: Path, title: str) -> list[Path
     axes[0].set_title(f"{title}: tracking error")
     for ax in axes:
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        ax.legend(loc="upper right", fontsize=7)
     paths.append(out_dir / "error.png")
     _save(fig, paths[-1])
-    plt.close(fig)
 
     iu = ("N", "N m", "N m", "N m")
-    fig, axes = plt.subplots(4, 1, figsize=(7, 8), sharex=True)
+    fig = _figure((7, 8))
+    axes = fig.subplots(4, 1, sharex=True)
+    fig.subplots_adjust(left=0.15, right=0.97, top=0.95, bottom=0.07, hspace=0.2)
     for k, ax in enumerate(axes):
         for c, res in runs.items():
             ax.plot(t[:-1], res.u[:, k], color=CTRL_COLOURS.get(c), lw=0.9, label=c)
         ax.set_ylabel(f"u_{INPUT_NAMES[k]} [{iu[k]}]")
         ax.grid(alpha=0.3)
     axes[0].set_title(f"{title}: control input (deviation from hover)")
-    axes[0].legend(fontsize=7)
+    axes[0].legend(loc="upper right", fontsize=7)
     axes[-1].set_xlabel("t [s]")
-    fig.tight_layout()
     paths.append(out_dir / "control.png")
     _save(fig, paths[-1])
-    plt.close(fig)
 
     # The disturbance estimate of the observer-based controller (the baselines have none).
     est = runs.get("dobc", first)
-    fig, axes = plt.subplots(4, 1, figsize=(7, 8), sharex=True)
+    fig = _figure((7, 8))
+    axes = fig.subplots(4, 1, sharex=True)
+    fig.subplots_adjust(left=0.15, right=0.97, top=0.95, bottom=0.07, hspace=0.2)
     for k, ax in enumerate(axes):
         ax.plot(t[:-1], est.v[:, k], color=REF_COLOUR, lw=1.4, label="v (true)")
         ax.plot(t[:-1], est.v_hat[:, k], color=RESP_COLOUR, lw=0.9, ls="--", label="v_hat")
         ax.set_ylabel(f"v_{INPUT_NAMES[k]} [{iu[k]}]")
         ax.grid(alpha=0.3)
     axes[0].set_title(f"{title}: input disturbance, true vs estimated ({est.controller})")
-    axes[0].legend(fontsize=7)
+    axes[0].legend(loc="upper right", fontsize=7)
     axes[-1].set_xlabel("t [s]")
-    fig.tight_layout()
     paths.append(out_dir / "disturbance.png")
     _save(fig, paths[-1])
-    plt.close(fig)
     return paths
