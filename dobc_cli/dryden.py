@@ -49,6 +49,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 from numbers import Integral, Real
 
+import numba
 import numpy as np
 import scipy.linalg
 
@@ -75,8 +76,6 @@ _FT = 0.3048  # metres per foot
 _H_MIN_M = 3.048
 _H_MAX_M = 304.8
 _SQRT3 = math.sqrt(3.0)
-# Block length of the chunked first-order recursion in `generate`: cost ~ _CHUNK flops a sample.
-_CHUNK = 64
 
 
 def _real(name: str, value: object, *, minimum: float, inclusive: bool) -> float:
@@ -429,33 +428,20 @@ def _discretise(params: DrydenParams, dt: float) -> DiscreteDryden:
     return DiscreteDryden(Phi=phi_full, Lq=lq_full, C=c_full, P0=p0_full, dt=dt)
 
 
-def _first_order(p: float, f: np.ndarray, y_prev: float) -> np.ndarray:
-    """Solve ``y[m] = p y[m-1] + f[m]`` for ``m = 0 .. len(f)-1`` with ``y[-1] = y_prev``.
+@numba.njit(cache=True)
+def _propagate(phi: np.ndarray, drive: np.ndarray, x: np.ndarray) -> None:  # pragma: no cover
+    """``x[k + 1] = Phi x[k] + drive[k]`` for ``k = 0 .. len(x) - 2``, in place (``x[0]`` set).
 
-    Vectorised and exact (no ``p^-m`` scaling, so no cancellation): the sequence is cut into
-    blocks of :data:`_CHUNK`, each block's zero-state response is one matrix product with the
-    lower-triangular Toeplitz matrix of powers of ``p``, and the block-to-block carries obey the
-    same recursion with coefficient ``p^_CHUNK``, solved recursively (depth ~ log_64 len(f)).
+    The filter state is 5 long, so the plain recursion compiled is a few microseconds per
+    thousand samples; a new seed in a Monte-Carlo sweep pays this, not a NumPy call per sample.
     """
-    n = f.size
-    if n == 0:
-        return np.empty(0)
-    m = min(_CHUNK, n)
-    n_blocks = -(-n // m)
-    padded = np.zeros(n_blocks * m)
-    padded[:n] = f
-    blocks = padded.reshape(n_blocks, m)
-    lag = np.arange(m)[:, None] - np.arange(m)[None, :]
-    toeplitz = np.where(lag >= 0, p ** np.maximum(lag, 0), 0.0)  # toeplitz[i, j] = p^(i-j)
-    zero_state = blocks @ toeplitz.T
-    if n_blocks == 1:
-        carries = np.array([y_prev])
-    else:
-        # Carry into block k is y at the end of block k-1.
-        ends = _first_order(p**m, zero_state[:-1, -1], y_prev)
-        carries = np.concatenate(([y_prev], ends))
-    decay = p ** np.arange(1, m + 1)
-    return (zero_state + carries[:, None] * decay[None, :]).reshape(-1)[:n]
+    n = x.shape[1]
+    for k in range(x.shape[0] - 1):
+        for i in range(n):
+            acc = drive[k, i]
+            for j in range(n):
+                acc += phi[i, j] * x[k, j]
+            x[k + 1, i] = acc
 
 
 def generate(
@@ -507,10 +493,7 @@ def generate(
     drive = z[1:] @ disc.Lq.T  # drive[k] = Lq e[k], the noise entering x[k+1]
     x = np.empty((n_samples, n))
     x[0] = x0
-    # Phi is upper triangular: solve the last state first, then feed it into the rows above.
-    for i in range(n - 1, -1, -1):
-        forcing = drive[:, i] + x[:-1, i + 1 :] @ disc.Phi[i, i + 1 :]
-        x[1:, i] = _first_order(disc.Phi[i, i], forcing, x0[i])
+    _propagate(np.ascontiguousarray(disc.Phi), np.ascontiguousarray(drive), x)
     for axis in range(3):
         if params.intensities[axis] > 0.0:  # keep zero axes exactly 0.0 (not -0.0)
             gusts[:, axis] = x @ disc.C[axis]
