@@ -14,8 +14,9 @@ from __future__ import annotations
 import difflib
 import math
 from collections.abc import Iterable, Sequence
+from functools import cache
 from pathlib import Path
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, Literal, Union, get_args
 
 import yaml
 from pydantic import (
@@ -44,10 +45,36 @@ MAX_FILE_BYTES = 1_000_000
 MAX_YAML_NODES = 100_000
 
 
+def _has_bool(v: Any) -> bool:
+    return isinstance(v, bool) or (isinstance(v, (list, tuple))
+                                   and any(_has_bool(x) for x in v))
+
+
+@cache
+def _takes_bool(annotation: Any) -> bool:
+    """Whether a field's type admits a bool anywhere (``Any`` counts: e.g. swept values)."""
+    if annotation is bool or annotation is Any:
+        return True
+    return any(_takes_bool(a) for a in get_args(annotation))
+
+
 class _Model(BaseModel):
     model_config = ConfigDict(
         extra="forbid", frozen=True, allow_inf_nan=False, validate_default=True
     )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _no_bool_numbers(cls, data: Any) -> Any:
+        # pydantic's lax mode reads true/false as 1/0 for a number; a YAML boolean where a
+        # number belongs is a mistake (mass: true would fly a 1 kg vehicle).
+        if isinstance(data, dict):
+            for key, v in data.items():
+                field = cls.model_fields.get(key) if isinstance(key, str) else None
+                if field is not None and _has_bool(v) and not _takes_bool(field.annotation):
+                    raise ValueError(f"@{key}: expected a number, got a boolean "
+                                     f"({_fmt_value(v)})")
+        return data
 
 
 PosFloat = Annotated[float, Field(gt=0)]
@@ -186,8 +213,8 @@ class Rotors(_Model):
     @model_validator(mode="after")
     def _order(self) -> Rotors:
         if self.omega_min >= self.omega_max:
-            raise ValueError(f"omega_min {self.omega_min} must be below omega_max "
-                             f"{self.omega_max}")
+            raise ValueError(f"@omega_min: must be below omega_max {self.omega_max} "
+                             f"(got {self.omega_min})")
         return self
 
 
@@ -203,13 +230,13 @@ class Plant(_Model):
         description="'linear': ZOH-discretised Jacobian linearisation at hover of the true "
         "parameters (the paper's own simulation); 'nonlinear': the full 6-DOF eqs. 8-11 with RK4.",
     )
-    mass: PosFloat | None = Field(None, description="True mass [kg]; overrides mass_scale.")
+    mass: PosFloat | None = Field(None, description="True mass [kg]; instead of mass_scale.")
     mass_scale: PosFloat = Field(1.0, description="True mass / design mass [-].")
-    inertia: Pos3 | None = Field(None, description="True (Ix, Iy, Iz) [kg m^2]; overrides "
+    inertia: Pos3 | None = Field(None, description="True (Ix, Iy, Iz) [kg m^2]; instead of "
                                  "inertia_scale.")
     inertia_scale: PosFloat = Field(1.0, description="True inertia / design inertia [-].")
     drag: tuple[NonNegFloat, NonNegFloat, NonNegFloat] | None = Field(
-        None, description="True (kx, ky, kz) [N s/m]; overrides drag_scale."
+        None, description="True (kx, ky, kz) [N s/m]; instead of drag_scale."
     )
     drag_scale: NonNegFloat = Field(1.0, description="True drag / design drag [-].")
     g: PosFloat | None = Field(None, description="True g [m/s^2]; default: the design model's.")
@@ -220,6 +247,18 @@ class Plant(_Model):
         "shipped nonlinear scenarios, wind included (README, tests/test_simulate.py).")
     limits: Limits = Field(default_factory=Limits)
     rotors: Rotors = Field(default_factory=Rotors)
+
+    @model_validator(mode="after")
+    def _value_or_scale(self) -> Plant:
+        # An explicit value replaces the design model's; a scale beside it would be ignored.
+        # (Scale 1 is allowed beside a value: the stored, resolved scenario has both.)
+        for value, scale in (("mass", "mass_scale"), ("inertia", "inertia_scale"),
+                             ("drag", "drag_scale")):
+            if getattr(self, value) is not None and getattr(self, scale) != 1.0:
+                raise ValueError(f"@{scale}: give {value} or {scale}, not both "
+                                 f"(got {value} {getattr(self, value)}, {scale} "
+                                 f"{getattr(self, scale)})")
+        return self
 
     def true_vehicle(self, nominal: Vehicle) -> Vehicle:
         """Resolve the true vehicle parameters against the design model ``nominal``."""
@@ -269,7 +308,7 @@ class Design(_Model):
     @model_validator(mode="after")
     def _horizon(self) -> Design:
         if self.steps is not None and self.duration is not None:
-            raise ValueError("give steps or duration, not both")
+            raise ValueError("@duration: give steps or duration, not both")
         if self.n_steps > MAX_STEPS:
             raise ValueError(f"duration/Ts gives {self.n_steps} steps; at most {MAX_STEPS}")
         return self
@@ -702,7 +741,7 @@ class Scenario(_Model):
         named = set(self.expect.controllers()) | set(self.expect.status)
         extra = sorted(named - set(self.controllers))
         if extra:
-            raise ValueError(f"expect has bounds for {', '.join(extra)}, which "
+            raise ValueError(f"@expect.{extra[0]}: bounds for {', '.join(extra)}, which "
                              f"controllers {list(self.controllers)} does not run")
         return self
 
@@ -711,8 +750,8 @@ class Scenario(_Model):
         ts = self.metrics.tail_start
         dur = self.duration
         if ts is not None and ts >= dur:
-            raise ValueError(f"metrics.tail_start {ts} s must be before the end of the flight "
-                             f"({dur:g} s)")
+            raise ValueError(f"@metrics.tail_start: must be before the end of the flight "
+                             f"({dur:g} s) (got {ts:g})")
         return self
 
     @property
@@ -739,6 +778,14 @@ class Scenario(_Model):
 # --------------------------------------------------------------------------------------------
 
 
+class _YamlKeyError(ConfigError):
+    """A structural problem at a known line of the file (reported as ``file:line: ...``)."""
+
+    def __init__(self, line: int, message: str) -> None:
+        super().__init__(message)
+        self.line = line
+
+
 def _node_lines(node: yaml.Node, path: tuple = (), out: dict | None = None,
                 budget: list | None = None) -> dict:
     """Map each YAML path (tuple of keys/indices) to its 1-based line, counting nodes."""
@@ -750,9 +797,17 @@ def _node_lines(node: yaml.Node, path: tuple = (), out: dict | None = None,
                           "(an alias bomb?)")
     out.setdefault(path, node.start_mark.line + 1)
     if isinstance(node, yaml.MappingNode):
+        seen: dict[str, int] = {}
         for k, v in node.value:
             key = k.value if isinstance(k, yaml.ScalarNode) else str(k.value)
-            out[(*path, key)] = k.start_mark.line + 1
+            line = k.start_mark.line + 1
+            if key in seen and key != "<<":
+                # YAML loaders keep the last value silently; a repeated key is a mistake.
+                dotted = ".".join(str(p) for p in (*path, key))
+                raise _YamlKeyError(line, f"{dotted}: duplicate key (first at line "
+                                    f"{seen[key]}); each key may appear once")
+            seen[key] = line
+            out[(*path, key)] = line
             _node_lines(v, (*path, key), out, budget)
     elif isinstance(node, yaml.SequenceNode):
         for i, v in enumerate(node.value):
@@ -784,6 +839,8 @@ def _read_yaml(path: Path) -> tuple[dict, dict]:
         node = yaml.compose(text, Loader=yaml.SafeLoader)
         lines = _node_lines(node) if node is not None else {}
         data = yaml.safe_load(text)
+    except _YamlKeyError as e:
+        raise ConfigError(f"{path}:{e.line}: {e}") from None
     except ConfigError as e:
         raise ConfigError(f"{path}: {e}") from None
     except yaml.MarkedYAMLError as e:
@@ -918,6 +975,22 @@ def _format_group(ypath: tuple, errs: list, data: dict, lines: dict, source: str
     etype, msg = err["type"], err["msg"]
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, "):]
+    if msg.startswith("@"):
+        # A cross-field check names the key it is about: '@rel.path: message'. The message
+        # carries its own 'got'.
+        rel, _, msg = msg[1:].partition(": ")
+        ypath = (*ypath, *rel.split("."))
+        where = _where(ypath, lines, source, overridden)
+        return f"{where}: {'.'.join(str(p) for p in ypath)}: {msg}"
+    if etype == "missing" and ypath and isinstance(ypath[-1], int):
+        # A tuple given too few values: report the whole list, not its first missing index.
+        need = max(int(_clean_loc(tuple(e["loc"]), data)[-1]) for e in errs) + 1
+        ypath = ypath[:-1]
+        value = _lookup(data, ypath)
+        got = len(value) if isinstance(value, list) else 1
+        where = _where(ypath, lines, source, overridden)
+        return (f"{where}: {'.'.join(str(p) for p in ypath)}: expected {need} values, got "
+                f"{got} ({_fmt_value(value)})")
     if msg.startswith("unknown metric '"):
         # Point at the offending key itself, not the mapping that holds it.
         ypath = (*ypath, msg.split("'")[1])
@@ -948,8 +1021,20 @@ def _format_group(ypath: tuple, errs: list, data: dict, lines: dict, source: str
     if not informative and len(errs) > 1 and hint_key in _UNION_HINTS:
         msg = f"must be {_UNION_HINTS[hint_key]}"
     value = err.get("input")
-    shown = "" if etype == "missing" else f" (got {_fmt_value(value)})"
+    # No 'got' for a missing key, nor for a check on the whole file (that would print it).
+    shown = "" if etype == "missing" or not ypath else f" (got {_fmt_value(value)})"
     return f"{where}: {dotted}: {msg}{shown}"
+
+
+def _lookup(data: Any, ypath: tuple) -> Any:
+    for p in ypath:
+        if isinstance(data, dict):
+            data = data.get(p)
+        elif isinstance(data, list) and isinstance(p, int) and p < len(data):
+            data = data[p]
+        else:
+            return None
+    return data
 
 
 def validate_data(data: dict, *, source: str = "<scenario>", lines: dict | None = None,
@@ -967,8 +1052,10 @@ def validate_data(data: dict, *, source: str = "<scenario>", lines: dict | None 
         groups: dict[tuple, list] = {}
         for er in e.errors(include_url=False):
             ypath = _clean_loc(tuple(er["loc"]), data)
-            # Errors inside one element of a union collapse onto the union's own path.
-            key = ypath
+            # Errors inside one element of a union collapse onto the union's own path, and
+            # the missing items of a short tuple onto the tuple's.
+            key = ypath[:-1] + (-1,) if er["type"] == "missing" and ypath and isinstance(
+                ypath[-1], int) else ypath
             for k in range(len(ypath)):
                 if str(ypath[k]) in _UNION_HINTS and k < len(ypath) - 1:
                     key = ypath[: k + 1]

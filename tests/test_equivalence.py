@@ -118,7 +118,8 @@ def test_linear_plant_every_trajectory_and_d_kind(traj_name: str, d_name: str) -
 
 @pytest.mark.parametrize("plant", [
     {"mass_scale": 1.0, "inertia_scale": 1.0},  # nominal plant: no hover-thrust mismatch
-    {"mass": 0.55, "inertia": [0.008, 0.007, 0.012], "drag": [0.2, 0.3, 0.25], "g": 9.81},
+    {"mass": 0.55, "inertia": [0.008, 0.007, 0.012], "drag": [0.2, 0.3, 0.25], "g": 9.81,
+     "mass_scale": 1.0, "inertia_scale": 1.0},  # the explicit values replace the scales
 ], ids=["nominal", "explicit-parameters"])
 def test_linear_plant_abrupt_start_and_other_plants(plant: dict) -> None:
     # The paper's abrupt start (ramp_time 0) with a yaw rate and an initial offset.

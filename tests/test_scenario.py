@@ -3,10 +3,17 @@
 from __future__ import annotations
 
 import pytest
+import yaml
 from conftest import make
 
 from dobc_cli.errors import ConfigError
-from dobc_cli.scenario import Scenario, apply_overrides, load_scenario, metric_names
+from dobc_cli.scenario import (
+    Scenario,
+    apply_overrides,
+    load_scenario,
+    metric_names,
+    validate_data,
+)
 
 
 def test_empty_file_is_the_paper_preset(tmp_path):
@@ -47,11 +54,21 @@ def test_resolved_yaml_round_trips():
     assert again == sc
 
 
-def test_explicit_true_values_win_over_scales():
-    sc = make({"plant": {"mass": 1.5, "mass_scale": 0.5, "inertia_scale": 0.85}})
+def test_explicit_true_values_replace_scales():
+    sc = make({"plant": {"mass": 1.5, "inertia_scale": 0.85}})
     v = sc.true_vehicle()
     assert v.mass == 1.5
     assert v.inertia == pytest.approx((0.0075 * 0.85, 0.0075 * 0.85, 0.013 * 0.85))
+    # The stored, resolved scenario carries both (the scale at 1) and reloads to the same.
+    again = Scenario.model_validate(yaml.safe_load(sc.to_yaml()))
+    assert again == sc
+    # A value and a scale other than 1 contradict each other.
+    for value, scale in (({"mass": 1.5}, {"mass_scale": 0.5}),
+                         ({"inertia": [0.01, 0.01, 0.02]}, {"inertia_scale": 0.9}),
+                         ({"drag": [0.1, 0.1, 0.1]}, {"drag_scale": 2.0})):
+        with pytest.raises(ConfigError, match=f"give {next(iter(value))} or "
+                                              f"{next(iter(scale))}, not both"):
+            validate_data({"plant": {**value, **scale}})
 
 
 def test_scenario_is_frozen():
@@ -75,7 +92,7 @@ BAD = [
     ("design:\n  Ts: .nan\n", "finite number", 2),
     ("design:\n  Ts: .inf\n", "design.Ts", 2),
     ("design:\n  steps: 100000000\n", "design.steps", 2),
-    ("design:\n  steps: 10\n  duration: 5\n", "steps or duration, not both", 1),
+    ("design:\n  steps: 10\n  duration: 5\n", "design.duration: give steps or duration", 3),
     ("plant:\n  inertia: [0.1, 0.1]\n", "plant.inertia", 2),
     ("plant:\n  mass: heavy\n", "plant.mass", 2),
     ("plant:\n  model: quadratic\n", "plant.model", 2),

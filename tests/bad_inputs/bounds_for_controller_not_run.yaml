@@ -1,4 +1,4 @@
-# expect: expect has bounds for pid, which controllers ['dobc'] does not run
+# expect: :3: expect.pid: bounds for pid, which controllers ['dobc'] does not run
 expect:
   pid:
     rmse_xyz: {max: 1}

@@ -1,3 +1,3 @@
-# expect: before the end of the flight
+# expect: metrics.tail_start: must be before the end of the flight
 metrics:
-  tail_start: 30
+  tail_start: 100

@@ -1,0 +1,3 @@
+# expect: plant.mass: expected a number, got a boolean
+plant:
+  mass: true
