@@ -70,7 +70,7 @@ def test_gate_fails_with_perturbed_observer_gain(monkeypatch):
         kob[12:] *= 0.5
 
     _broken(monkeypatch, detune)
-    reports = check_files(scenario_files([CONFIGS]))
+    reports = check_files(scenario_files([CONFIGS, PAPER]))
     assert exit_code(reports) == 1
     failed = {r.scenario for rep in reports for r in rep.rows
               if not r.passed and r.controller == "dobc"}

@@ -75,7 +75,9 @@ def main() -> None:
     def row(claim, key, name, test, unit="m"):
         ml, mn, m0 = m[name]
         vals = (ml[key], mn[key], m0[key])
-        verdict = ["holds" if test(v) else "does not hold" for v in vals]
+        # A convergence time of 0 means the error never left the band: nothing to judge.
+        verdict = ["no transient" if key.startswith("convergence_time") and v == 0
+                   else "holds" if test(v) else "does not hold" for v in vals]
         return (f"| {claim} | `{key}` | {fmt(vals[0], unit)} ({verdict[0]}) | "
                 f"{fmt(vals[1], unit)} ({verdict[1]}) | {fmt(vals[2], unit)} |")
 

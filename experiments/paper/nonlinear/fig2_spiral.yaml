@@ -26,4 +26,5 @@ expect:
   dobc:
     rmse_xyz: {max: 0.084}   # measured 0.05562
     tail_max_xyz: {max: 0.095}   # measured 0.06267
+    convergence_time_x: {max: 4.9}   # measured 3.14
     convergence_time_y: {max: 5.2}   # measured 3.4

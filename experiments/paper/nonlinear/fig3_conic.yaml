@@ -27,4 +27,5 @@ expect:
   dobc:
     rmse_xyz: {max: 0.025}   # measured 0.01637
     tail_max_xyz: {max: 0.048}   # measured 0.03188
+    convergence_time_x: {max: 4.2}   # measured 2.68
     convergence_time_y: {max: 3.6}   # measured 2.28
