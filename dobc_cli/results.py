@@ -100,7 +100,10 @@ def atomic_write_text(path: Path, text: str) -> None:
 
 
 def _ds(group, name: str, data: np.ndarray, units: str, columns=None) -> None:
-    kw = {"compression": "gzip", "compression_opts": 4, "shuffle": True} if data.size > 64 else {}
+    # Every array is gzip'd (the contract); a scalar cannot be chunked, so it is stored plain.
+    data = np.asarray(data)
+    kw = {"compression": "gzip", "compression_opts": 4, "shuffle": True} \
+        if data.ndim >= 1 and data.size > 0 else {}
     d = group.create_dataset(name, data=data, **kw)
     d.attrs["units"] = units
     if columns is not None:
@@ -162,8 +165,8 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
                     nh = res.x_hat.shape[1] - 12
                     xh_cols = [*STATE_NAMES] + [f"h{k}_{c}" for k in range(nh // 4)
                                                 for c in INPUT_NAMES]
-                    _ds(rg, "x_hat", res.x_hat,
-                        "error coordinates: " + STATE_UNITS + "; h: N, N m", xh_cols)
+                    _ds(rg, "x_hat", res.x_hat, "error coordinates: " + STATE_UNITS
+                        + ("; h: N, N m" if nh else ""), xh_cols)
                 _ds(rg, "u", res.u, IN_UNITS, INPUT_NAMES)
                 _ds(rg, "v", res.v, IN_UNITS, INPUT_NAMES)
                 _ds(rg, "v_hat", res.v_hat, IN_UNITS, INPUT_NAMES)
