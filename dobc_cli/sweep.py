@@ -127,6 +127,8 @@ JOURNAL_FORMAT = 1
 #: Environment variable of the worker-death test hook (see the module docstring).
 CRASH_ENV = "DOBC_SWEEP_TEST_CRASH"
 MAX_AUTO_CHUNK = 500
+#: Local worker processes per core at most (``--workers`` above it is reduced, with a note).
+MAX_WORKERS_PER_CORE = 4
 SERIES_CHUNK_BYTES = 8_000_000
 #: Time series stored with ``--save-series``: name, columns, rows N+1 (True) or N (False).
 SERIES = (("r", 4, True), ("y", 4, True), ("x", 12, True), ("u", 4, False), ("v", 4, False),
@@ -555,19 +557,24 @@ def _limit_blas_once() -> None:
         _BLAS_LIMITED = True
 
 
-def _worker_init() -> None:
+def _worker_init(parent: int) -> None:
     """Pool initializer: leave Ctrl-C to the parent; exit if the parent dies (a SIGKILLed sweep
-    leaves no workers behind)."""
+    leaves no workers behind).
+
+    ``parent`` is the sweep's pid, passed in rather than read here: a worker started after
+    the parent died would otherwise take its new parent (init) for the sweep and never exit.
+    """
     import signal
     import threading
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    ppid = os.getppid()
+    if os.getppid() != parent:
+        os._exit(1)
 
     def watch() -> None:
         while True:
             time.sleep(0.5)
-            if os.getppid() != ppid:
+            if os.getppid() != parent:
                 os._exit(1)
 
     threading.Thread(target=watch, name="dobc-orphan-watch", daemon=True).start()
@@ -1210,7 +1217,7 @@ def _local_pool(workers: int) -> Executor:
     from concurrent.futures import ProcessPoolExecutor
 
     return ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(_start_method()),
-                               initializer=_worker_init)
+                               initializer=_worker_init, initargs=(os.getpid(),))
 
 
 def _warm_up(plan: SweepPlan, p: int) -> None:
@@ -1356,7 +1363,17 @@ def _run(scenario: Scenario, plan: SweepPlan, n_steps_max: int, t_start: float, 
             client, executor, n_workers = _dask_executor(scheduler)
     else:
         outcome.executor = "local processes"
-        n_workers = max(1, workers or os.cpu_count() or 1)
+        cores = os.cpu_count() or 1
+        n_workers = max(1, workers or cores)
+        # More processes than cores only adds memory and start-up (the pool starts them all
+        # at once: --workers 100000 would exhaust the machine); more than pending points
+        # have nothing to do.
+        cap = max(1, min(MAX_WORKERS_PER_CORE * cores, int(pending.size) or 1))
+        if n_workers > cap:
+            console.print(f"--workers {n_workers}: using {cap} (at most "
+                          f"{MAX_WORKERS_PER_CORE} per core, one per pending point)",
+                          markup=False, highlight=False)
+            n_workers = cap
     series = SeriesStore(out / SERIES_NAME, plan.n_points)
     try:
         # --- nothing has been written up to here ---

@@ -512,3 +512,32 @@ def test_dask_local_cluster_same_table(tmp_path):
     assert r.exit_code == 0, r.output
     assert "dask" in r.output
     assert (out / "summary.csv").read_bytes() == (ref / "summary.csv").read_bytes()
+
+
+def test_workers_are_capped_by_cores_and_pending_points(tmp_path):
+    # --workers far above the machine would start that many processes at once.
+    sw = {"parameters": [{"path": "plant.mass_scale", "values": [0.9, 1.0, 1.1]}],
+          "metrics": ["rmse_xyz"]}
+    out = tmp_path / "o"
+    r = sweep(cfg(tmp_path, sw), "--out", out, "--workers", "100000", "--no-plots")
+    assert r.exit_code == 0, r.output
+    assert "--workers 100000: using 3" in r.output  # 3 points pending
+    with h5py.File(out / "sweep.h5", "r") as f:
+        assert len(f["points/status"][()]) == 3
+
+
+def test_worker_started_after_its_parent_died_exits():
+    # The orphan guard compares with the sweep's pid handed over by the parent, not with
+    # whatever parent the worker finds when it starts (init, if the sweep is already gone).
+    import subprocess
+    import sys
+
+    code = ("import os; from dobc_cli.sweep import _worker_init; "
+            "_worker_init(os.getppid() + 10**7); print('still running')")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 1 and "still running" not in proc.stdout
+    ok = ("import os; from dobc_cli.sweep import _worker_init; "
+          "_worker_init(os.getppid()); print('still running')")
+    proc = subprocess.run([sys.executable, "-c", ok], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and "still running" in proc.stdout
