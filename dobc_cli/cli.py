@@ -72,13 +72,21 @@ def _load(config: Path, overrides: list[str] | None):
 @app.command()
 def validate(config: Annotated[Path, typer.Argument(help="Scenario YAML file.")],
              set_: SetOpt = None) -> None:
-    """Validate a scenario file (and overrides) without running it."""
+    """Validate a scenario file (and overrides) without simulating: the schema, then the
+    design checks (weight shapes for the augmented model, controllability, observability,
+    stability), so a file that passes here is one `dobc run` accepts."""
+    from .design import design_for
+
     try:
         sc = _load(config, set_)
+        d = design_for(sc)
+    except DesignError as e:
+        raise _design_fail(config, e) from None
     except DobcError as e:
         raise _fail(e) from None
     typer.echo(f"{config}: valid ({sc.name}: {sc.trajectory.type} trajectory, "
-               f"{sc.plant.model} plant, {sc.design.n_steps} steps)")
+               f"{sc.plant.model} plant, {sc.design.n_steps} steps; design: {d.nx} observer "
+               "states, closed loop stable)")
 
 
 @app.command()

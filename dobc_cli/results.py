@@ -190,7 +190,9 @@ def _json_safe(v: float) -> float | None:
 
 def metrics_json(name: str, runs: Mapping[str, object],
                  metrics: Mapping[str, Mapping[str, float]]) -> str:
-    """``metrics.json`` text: per controller, status and metrics (non-finite values -> null)."""
+    """``metrics.json`` text: per controller, status and metrics, and the same metrics as a
+    side-by-side table (``table.rows[metric]`` in ``table.columns`` order); non-finite values
+    are null."""
     doc = {
         "scenario": name,
         "dobc_version": __version__,
@@ -202,6 +204,12 @@ def metrics_json(name: str, runs: Mapping[str, object],
                 "metrics": {k: _json_safe(float(v)) for k, v in metrics[c].items()},
             }
             for c in runs
+        },
+        # The side-by-side table: one row per metric, one column per controller.
+        "table": {
+            "columns": list(runs),
+            "rows": {k: [_json_safe(float(metrics[c][k])) for c in runs]
+                     for k in next(iter(metrics.values()))},
         },
     }
     return json.dumps(doc, indent=2, allow_nan=False) + "\n"

@@ -134,6 +134,8 @@ SERIES_CHUNK_BYTES = 8_000_000
 SERIES = (("r", 4, True), ("y", 4, True), ("x", 12, True), ("u", 4, False), ("v", 4, False),
           ("v_hat", 4, False))
 STATS = ("mean", "std", "p95", "min", "max")
+#: Rows per HDF5 chunk of the points and stats columns.
+_CHUNK_POINTS = 16384
 REBUILD_INTERVAL = 30.0  # [s] shortest time between periodic rebuilds of sweep.h5
 _SERIES_HEAD = struct.Struct("<4sqqdI")
 _SERIES_MAGIC = b"DSR1"
@@ -898,7 +900,7 @@ def _block_stats(blk: _Block, n_seeds: int
 
 def _dataset(group: Any, name: str, shape: tuple[int, ...], dtype: Any, *, units: str = "",
              compress: bool = True, fill: Any = None) -> Any:
-    chunks = (max(1, min(shape[0], 16384)),) + shape[1:] if len(shape) == 1 else \
+    chunks = (max(1, min(shape[0], _CHUNK_POINTS)),) + shape[1:] if len(shape) == 1 else \
         (1,) + shape[1:]
     kw: dict[str, Any] = {"compression": "gzip", "compression_opts": 4, "shuffle": True} \
         if compress else {}
@@ -927,7 +929,11 @@ def _write_tables(h5_path: Path, csv_path: Path, *, plan: SweepPlan, scenario: S
     numeric = [_is_numeric(v) for v in plan.values]
     shape = plan.grid_shape
     str_t = h5py.string_dtype()
-    with h5py.File(h5_path, "w") as f, open(csv_path, "w", newline="", encoding="utf-8") as fc:
+    # A chunk cache of two chunks per dataset: the columns are written in order, so a chunk is
+    # complete before it is evicted, and memory does not grow with the points (the default
+    # 1 MB per dataset x ~200 datasets did).
+    with h5py.File(h5_path, "w", rdcc_nbytes=2 * _CHUNK_POINTS * 8) as f, \
+            open(csv_path, "w", newline="", encoding="utf-8") as fc:
         a = f.attrs
         a["config_yaml"] = scenario.to_yaml()
         a["dobc_version"] = __version__

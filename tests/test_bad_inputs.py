@@ -60,6 +60,8 @@ def test_bad_input_file(case, tmp_path):
     assert str(case) in text  # the message names the file...
     if case.stat().st_size and "YAML error" not in text and "empty" not in text:
         assert f"{case}:" in text  # ...and, where it can, the line
+    # `dobc validate` rejects what `dobc run` rejects, with the same line.
+    assert _assert_rejected(["validate", str(case)], _expectation(case), out) == text
 
 
 def test_binary_file(tmp_path):
@@ -91,14 +93,18 @@ def test_clashing_output_path(tmp_path):
     assert clash.read_text() == "keep me"
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root can write anywhere")
-def test_unwritable_output_path(tmp_path):  # pragma: no cover - CI runs as root
+def test_unwritable_output_path(tmp_path):
     cfg = tmp_path / "s.yaml"
     cfg.write_text("name: s\n")
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    ro.chmod(0o500)
-    _assert_rejected(["run", str(cfg), "--out", str(ro / "x")], "not writable", ro / "x")
+    if os.geteuid() == 0:
+        # Root may write anywhere on disk, but not into /proc (and CI runs as root).
+        target = Path("/proc/self/dobc_out")
+    else:  # pragma: no cover - CI runs as root
+        ro = tmp_path / "ro"
+        ro.mkdir()
+        ro.chmod(0o500)
+        target = ro / "x"
+    _assert_rejected(["run", str(cfg), "--out", str(target)], "not writable", target)
 
 
 def test_output_under_a_file(tmp_path):

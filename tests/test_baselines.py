@@ -85,6 +85,12 @@ def test_same_realisation_for_every_controller(tmp_path):
 
     doc = json.loads((tmp_path / "o" / "metrics.json").read_text())
     assert sorted(doc["controllers"]) == ["dobc", "lqr", "pid"]
+    # The side-by-side table holds the same numbers, one column per controller.
+    table = doc["table"]
+    assert sorted(table["columns"]) == ["dobc", "lqr", "pid"]
+    for k, row in table["rows"].items():
+        assert row == [doc["controllers"][c]["metrics"][k] for c in table["columns"]]
+    assert table["rows"]["rmse_xyz"][table["columns"].index("dobc")] > 0
 
 
 def test_rotor_limits_record_saturation():

@@ -1,3 +1,3 @@
-# expect: plant.inertia
+# expect: plant.inertia: expected 3 values, got 2
 plant:
   inertia: [0.1, 0.1]
