@@ -27,9 +27,15 @@ def test_nominal_loop_is_the_separated_design():
     np.testing.assert_allclose(np.sort(np.abs(got)), np.sort(np.abs(expect)), atol=1e-5)
 
 
-def _envelope_growth(inertia_scale: float) -> tuple[float, float]:
-    """(rho, measured per-step growth of the error envelope) on a long linear hover flight."""
-    data = {"plant": {"model": "linear", "inertia_scale": inertia_scale,
+def _envelope_growth(mass_scale: float, inertia_scale: float) -> tuple[float, float]:
+    """(rho, measured per-step growth of the error envelope) on a long linear hover flight.
+
+    The envelope is that of the sample-to-sample increments of the state: a mass change is a
+    constant thrust disturbance that moves the equilibrium (the sinusoidal D cannot remove it),
+    and the increments decay or grow at the loop's rate whatever the equilibrium.
+    """
+    data = {"plant": {"model": "linear", "mass_scale": mass_scale,
+                      "inertia_scale": inertia_scale,
                       "initial_state": {"position": [0.01, -0.01, 0.0]},
                       "limits": {"max_position_error": 1e6}},
             "trajectory": {"type": "hover"}, "disturbance": {"intensity": [0, 0, 0, 0]},
@@ -42,14 +48,24 @@ def _envelope_growth(inertia_scale: float) -> tuple[float, float]:
     assert res.status == "ok" or "position error" in res.diverged_reason
     w = 200
     assert n > 3 * w
-    a = np.abs(res.x[n - 2 * w:n - w]).max()
-    b = np.abs(res.x[n - w:n]).max()
+    dx = np.abs(np.diff(res.x[:n], axis=0)).max(axis=1)
+    # A fast-decaying loop reaches round-off within the flight: stop where it is still 1e-9
+    # of the initial transient.
+    above = np.flatnonzero(dx > 1e-9 * dx.max())
+    m = int(above[-1]) + 1
+    assert m > 3 * w
+    a = dx[m - 2 * w:m - w].max()
+    b = dx[m - w:m].max()
     return spectral_radius(d, sc.true_vehicle()), (b / a) ** (1.0 / w)
 
 
-@pytest.mark.parametrize("inertia_scale", [1.2, 1.4, 0.7])
-def test_spectral_radius_predicts_simulation(inertia_scale):
-    rho, growth = _envelope_growth(inertia_scale)
+@pytest.mark.parametrize(("mass_scale", "inertia_scale"), [
+    (1.0, 1.2), (1.0, 1.4), (1.0, 0.7),  # inertia alone: stable, unstable, unstable
+    (0.7, 1.0), (3.0, 1.0),  # mass -30 % and 1.5 kg (the paper's cases): stable
+    (3.0, 0.7), (0.7, 1.4),  # both: unstable
+])
+def test_spectral_radius_predicts_simulation(mass_scale, inertia_scale):
+    rho, growth = _envelope_growth(mass_scale, inertia_scale)
     assert (rho < 1) == (growth < 1)
     assert growth == pytest.approx(rho, abs=2e-3)
 
