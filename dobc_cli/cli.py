@@ -360,8 +360,23 @@ def sweep(
 
 
 def main() -> None:
-    """Console-script entry point."""
+    """Console-script entry point.
+
+    A command-line usage error (unknown option or command, a bad option value, a missing
+    argument) is one line and exit 2, like a bad scenario file, instead of the framed panel.
+    """
+    # typer vendors click; its UsageError is reachable through the public BadParameter.
+    usage_error = next(c for c in typer.BadParameter.__mro__ if c.__name__ == "UsageError")
     try:
-        app()
-    except KeyboardInterrupt:  # pragma: no cover - interactive
+        code = app(standalone_mode=False)
+    except usage_error as e:
+        ctx = getattr(e, "ctx", None)
+        if type(e).__name__ == "NoArgsIsHelpError" and ctx is not None:
+            typer.echo(ctx.get_help())
+            sys.exit(EXIT_INVALID)
+        hint = f" (see '{ctx.command_path} --help')" if ctx is not None else ""
+        typer.echo(f"error: {e.format_message()}{hint}", err=True)
+        sys.exit(EXIT_INVALID)
+    except (typer.Abort, KeyboardInterrupt):  # pragma: no cover - interactive
         sys.exit(130)
+    sys.exit(code if isinstance(code, int) else 0)

@@ -135,7 +135,7 @@ SERIES = (("r", 4, True), ("y", 4, True), ("x", 12, True), ("u", 4, False), ("v"
           ("v_hat", 4, False))
 STATS = ("mean", "std", "p95", "min", "max")
 #: Rows per HDF5 chunk of the points and stats columns.
-_CHUNK_POINTS = 16384
+_CHUNK_POINTS = 4096
 REBUILD_INTERVAL = 30.0  # [s] shortest time between periodic rebuilds of sweep.h5
 _SERIES_HEAD = struct.Struct("<4sqqdI")
 _SERIES_MAGIC = b"DSR1"
@@ -837,7 +837,7 @@ class _Block:
     metrics: np.ndarray
 
 
-def _blocks(journal: Journal, plan: SweepPlan, block_points: int = 8192) -> Iterator[_Block]:
+def _blocks(journal: Journal, plan: SweepPlan, block_points: int = 2048) -> Iterator[_Block]:
     """Stream the recorded points in point order, in blocks of whole grid points."""
     present = np.flatnonzero(journal.state >= 0)
     s, nm = plan.n_seeds, len(metric_names())

@@ -167,3 +167,21 @@ def test_robustness_rejects_duplicate_axes(tmp_path):
     r = runner.invoke(app, ["robustness", str(cfg), "-o", str(tmp_path / "o"),
                             "-a", "plant.mass=0.5:1:3", "-a", "plant.mass=0.5:1:2"])
     assert r.exit_code == 2 and "at most once" in r.output
+
+
+@pytest.mark.parametrize(("args", "needle"), [
+    (["sweep", "configs/mass_inertia_sweep.yaml", "--workers", "0"], "'--workers'"),
+    (["run", "configs/conic.yaml", "--bogus"], "No such option: --bogus"),
+    (["nosuch"], "No such command 'nosuch'"),
+    (["run"], "Missing argument 'config'"),
+])
+def test_usage_errors_are_one_line_exit_2(args, needle, tmp_path):
+    # Through the console-script entry point (CliRunner would bypass it).
+    code = "import sys; from dobc_cli.cli import main; sys.argv = ['dobc', *sys.argv[1:]]; main()"
+    root = Path(__file__).resolve().parents[1]
+    p = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True,
+                       cwd=root, timeout=120)
+    assert p.returncode == 2, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and needle in lines[0], p.stderr
+    assert "Traceback" not in p.stderr and not p.stdout
