@@ -541,3 +541,31 @@ def test_worker_started_after_its_parent_died_exits():
           "_worker_init(os.getppid()); print('still running')")
     proc = subprocess.run([sys.executable, "-c", ok], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0 and "still running" in proc.stdout
+
+
+def test_heatmap_marks_the_diverged_cell(tmp_path, monkeypatch):
+    from dobc_cli import sweep_plots
+
+    seen = {}
+    real = sweep_plots.heatmap
+
+    def spy(path, **kw):
+        seen[Path(path).name] = kw
+        return real(path, **kw)
+
+    monkeypatch.setattr(sweep_plots, "heatmap", spy)
+    sw = {"parameters": [{"path": "trajectory.radius", "values": [0.05, 3.0]},
+                         {"path": "plant.inertia_scale", "values": [0.95, 1.05]}],
+          "chunk_size": 1, "metrics": ["rmse_xyz"]}
+    c = cfg(tmp_path, sw, plant={"model": "nonlinear"},
+            controller={"disturbance_model": "integrator_sinusoidal"},
+            trajectory={"type": "spiral", "radius": 0.1, "ramp_time": 1.0},
+            design={"steps": 300})
+    out = tmp_path / "o"
+    r = sweep(c, "--out", out, "--workers", "1")
+    assert r.exit_code == 0, r.output
+    kw = seen["heatmap_rmse_xyz.png"]
+    # Rows: radius 0.05 (flies), 3.0 (tips over) at both inertias.
+    assert kw["diverged"].tolist() == [[False, False], [True, True]]
+    assert np.isfinite(kw["z"][0]).all()
+    assert (out / "heatmap_rmse_xyz.png").stat().st_size > 0
