@@ -14,7 +14,7 @@ from __future__ import annotations
 import difflib
 import math
 from collections.abc import Iterable, Sequence
-from functools import cache
+from functools import cache, lru_cache
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union, get_args
 
@@ -46,8 +46,14 @@ MAX_YAML_NODES = 100_000
 
 
 def _has_bool(v: Any) -> bool:
-    return isinstance(v, bool) or (isinstance(v, (list, tuple))
-                                   and any(_has_bool(x) for x in v))
+    if v is True or v is False:
+        return True
+    if type(v) is list or type(v) is tuple:
+        for x in v:
+            if x is True or x is False or ((type(x) is list or type(x) is tuple)
+                                           and _has_bool(x)):
+                return True
+    return False
 
 
 @cache
@@ -69,11 +75,13 @@ class _Model(BaseModel):
         # pydantic's lax mode reads true/false as 1/0 for a number; a YAML boolean where a
         # number belongs is a mistake (mass: true would fly a 1 kg vehicle).
         if isinstance(data, dict):
+            fields = cls.__pydantic_fields__
             for key, v in data.items():
-                field = cls.model_fields.get(key) if isinstance(key, str) else None
-                if field is not None and _has_bool(v) and not _takes_bool(field.annotation):
-                    raise ValueError(f"@{key}: expected a number, got a boolean "
-                                     f"({_fmt_value(v)})")
+                if _has_bool(v):
+                    field = fields.get(key) if isinstance(key, str) else None
+                    if field is not None and not _takes_bool(field.annotation):
+                        raise ValueError(f"@{key}: expected a number, got a boolean "
+                                         f"({_fmt_value(v)})")
         return data
 
 
@@ -122,18 +130,31 @@ def matrix_from_spec(spec: MatrixSpec, n: int) -> Any:
 
 
 def _check_weight(spec: MatrixSpec, n: int, definite: bool) -> MatrixSpec:
+    problem = _weight_problem(spec, n, definite)
+    if problem:
+        raise ValueError(problem)
+    return spec
+
+
+@lru_cache(maxsize=256)
+def _weight_problem(spec: MatrixSpec, n: int, definite: bool) -> str:
+    """What is wrong with a weight (empty if nothing); memoised: a sweep validates the same
+    weights at every point, and the eigenvalue check dominated its expansion."""
     import numpy as np
 
-    m = matrix_from_spec(spec, n)
+    try:
+        m = matrix_from_spec(spec, n)
+    except ValueError as e:
+        return str(e)
     if not np.allclose(m, m.T, rtol=0, atol=1e-12 * max(1.0, float(np.abs(m).max()))):
-        raise ValueError("must be symmetric")
+        return "must be symmetric"
     eig = np.linalg.eigvalsh(m)
     tol = 1e-12 * max(1.0, float(np.abs(eig).max()))
     if definite and eig.min() <= tol:
-        raise ValueError(f"must be positive definite (smallest eigenvalue {eig.min():.3g})")
+        return f"must be positive definite (smallest eigenvalue {eig.min():.3g})"
     if not definite and eig.min() < -tol:
-        raise ValueError(f"must be positive semidefinite (smallest eigenvalue {eig.min():.3g})")
-    return spec
+        return f"must be positive semidefinite (smallest eigenvalue {eig.min():.3g})"
+    return ""
 
 
 # --------------------------------------------------------------------------------------------

@@ -516,14 +516,14 @@ def test_dask_local_cluster_same_table(tmp_path):
 
 def test_workers_are_capped_by_cores_and_pending_points(tmp_path):
     # --workers far above the machine would start that many processes at once.
-    sw = {"parameters": [{"path": "plant.mass_scale", "values": [0.9, 1.0, 1.1]}],
+    sw = {"parameters": [{"path": "plant.mass_scale", "values": [0.9, 1.1]}],
           "metrics": ["rmse_xyz"]}
     out = tmp_path / "o"
     r = sweep(cfg(tmp_path, sw), "--out", out, "--workers", "100000", "--no-plots")
     assert r.exit_code == 0, r.output
-    assert "--workers 100000: using 3" in r.output  # 3 points pending
+    assert "--workers 100000: using 2" in r.output  # 2 points pending
     with h5py.File(out / "sweep.h5", "r") as f:
-        assert len(f["points/status"][()]) == 3
+        assert len(f["points/status"][()]) == 2
 
 
 def test_worker_started_after_its_parent_died_exits():
