@@ -569,3 +569,56 @@ def test_heatmap_marks_the_diverged_cell(tmp_path, monkeypatch):
     assert kw["diverged"].tolist() == [[False, False], [True, True]]
     assert np.isfinite(kw["z"][0]).all()
     assert (out / "heatmap_rmse_xyz.png").stat().st_size > 0
+
+
+def _synthetic_sweep(tmp_path: Path, n: int):
+    """A journal of ``n`` finished points (made-up metrics, no flights) and its plan."""
+    from dobc_cli.sweep import ChunkResult, Journal, SweepPlan, config_hash
+
+    sc = Scenario.model_validate({**BASE, "sweep": {"parameters": [
+        {"path": "plant.mass_scale", "range": {"start": 0.5, "stop": 1.5, "num": n}}]}})
+    base = sc.model_dump(mode="json")
+    base["sweep"] = None
+    values = tuple(float(v) for v in np.linspace(0.5, 1.5, n))
+    plan = SweepPlan(base_json=json.dumps(base), paths=("plant.mass_scale",), values=(values,),
+                     mode="grid", seeds=(3,), key=config_hash(sc))
+    out = tmp_path / f"s{n}"
+    out.mkdir()
+    j = Journal(out / "journal.jsonl", plan)
+    j.inspect()
+    j.open_for_append(False)
+    rng = np.random.default_rng(0)
+    for a in range(0, n, 1000):
+        idx = np.arange(a, min(n, a + 1000))
+        j.append(ChunkResult(indices=idx, status=np.zeros(idx.size, dtype=np.int8),
+                             diverged_at=np.full(idx.size, np.nan), reasons={},
+                             metrics=rng.random((idx.size, len(metric_names()))), series=None,
+                             designs_computed=0, pid=0))
+    j.close()
+    return sc, plan, j, out
+
+
+def test_output_build_memory_is_flat_in_the_number_of_points(tmp_path, monkeypatch):
+    # Issue 5: "memory stays flat in the number of points". The build streams the journal in
+    # blocks (256 points here, 2,048 in use); its Python-level peak must not grow from 2 to 8
+    # blocks' worth of points.
+    import tracemalloc
+
+    from dobc_cli import sweep as sweep_mod
+    from dobc_cli.sweep import build_outputs
+
+    real_blocks = sweep_mod._blocks
+    monkeypatch.setattr(sweep_mod, "_blocks", lambda j, p: real_blocks(j, p, block_points=256))
+    peaks = {}
+    for n in (512, 2_048):
+        sc, plan, j, out = _synthetic_sweep(tmp_path, n)
+        tracemalloc.start()
+        build_outputs(out, plan=plan, scenario=sc, journal=j, series=None, final=True,
+                      n_steps_max=200, plots=False)
+        peaks[n] = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        with h5py.File(out / "sweep.h5", "r") as f:
+            assert f["points/rmse_xyz"].shape == (n,) and f.attrs["complete"]
+    # 4x the points; the per-point index arrays (a few bytes a point) may grow, nothing else.
+
+    assert peaks[2_048] < peaks[512] + 40 * 1_536, peaks
