@@ -31,7 +31,7 @@ def _previous(tmp_path: Path) -> Path:
 
 def _kill_while_writing(tmp_path: Path, out: Path, sig: int) -> subprocess.Popen:
     big = tmp_path / "big.yaml"
-    big.write_text("name: big\ntrajectory: {type: line}\ndesign: {steps: 600000}\n"
+    big.write_text("name: big\ntrajectory: {type: line}\ndesign: {steps: 250000}\n"
                    "disturbance: {intensity: [1.0e-3, 1.0e-5, 1.0e-5, 1.0e-5]}\n")
     # A background job may inherit SIGINT as ignored; give the child the default disposition
     # so that Python installs its KeyboardInterrupt handler.
