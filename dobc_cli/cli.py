@@ -25,6 +25,8 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    # Plain (click) help: rendering it with rich costs ~0.1 s of imports on every --help.
+    rich_markup_mode=None,
 )
 
 SetOpt = Annotated[
