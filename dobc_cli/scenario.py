@@ -824,7 +824,7 @@ def _node_lines(node: yaml.Node, path: tuple = (), out: dict | None = None,
             line = k.start_mark.line + 1
             if key in seen and key != "<<":
                 # YAML loaders keep the last value silently; a repeated key is a mistake.
-                dotted = ".".join(str(p) for p in (*path, key))
+                dotted = _dotted((*path, key))
                 raise _YamlKeyError(line, f"{dotted}: duplicate key (first at line "
                                     f"{seen[key]}); each key may appear once")
             seen[key] = line
@@ -974,6 +974,17 @@ def _parent_model(ypath: tuple, data: Any) -> type[BaseModel] | None:
     return model if isinstance(model, type) and issubclass(model, BaseModel) else None
 
 
+def _key(k: Any) -> str:
+    """A key for a one-line message: quoted, and escaped if it holds control characters."""
+    k = str(k)
+    return f"'{k}'" if k.isprintable() else repr(k)
+
+
+def _dotted(path: Sequence[Any]) -> str:
+    """A YAML path as ``a.b.0.c`` (a part with control characters is shown escaped)."""
+    return ".".join(str(p) if str(p).isprintable() else repr(str(p)) for p in path)
+
+
 def _fmt_value(v: Any) -> str:
     s = repr(v)
     return s if len(s) <= 60 else s[:57] + "..."
@@ -1002,7 +1013,7 @@ def _format_group(ypath: tuple, errs: list, data: dict, lines: dict, source: str
         rel, _, msg = msg[1:].partition(": ")
         ypath = (*ypath, *rel.split("."))
         where = _where(ypath, lines, source, overridden)
-        return f"{where}: {'.'.join(str(p) for p in ypath)}: {msg}"
+        return f"{where}: {_dotted(ypath)}: {msg}"
     if etype == "missing" and ypath and isinstance(ypath[-1], int):
         # A tuple given too few values: report the whole list, not its first missing index.
         need = max(int(_clean_loc(tuple(e["loc"]), data)[-1]) for e in errs) + 1
@@ -1010,20 +1021,20 @@ def _format_group(ypath: tuple, errs: list, data: dict, lines: dict, source: str
         value = _lookup(data, ypath)
         got = len(value) if isinstance(value, list) else 1
         where = _where(ypath, lines, source, overridden)
-        return (f"{where}: {'.'.join(str(p) for p in ypath)}: expected {need} values, got "
+        return (f"{where}: {_dotted(ypath)}: expected {need} values, got "
                 f"{got} ({_fmt_value(value)})")
     if msg.startswith("unknown metric '"):
         # Point at the offending key itself, not the mapping that holds it.
         ypath = (*ypath, msg.split("'")[1])
-        dotted = ".".join(str(p) for p in ypath)
+        dotted = _dotted(ypath)
         return f"{_where(ypath, lines, source, overridden)}: {dotted}: {msg}"
-    dotted = ".".join(str(p) for p in ypath) or "<top level>"
+    dotted = _dotted(ypath) or "<top level>"
     where = _where(ypath, lines, source, overridden)
     if etype == "extra_forbidden":
         owner = _parent_model(ypath, data)
         allowed = sorted(owner.model_fields) if owner is not None else []
         hint = difflib.get_close_matches(str(ypath[-1]), allowed, n=1) if allowed else []
-        msg = f"unknown key '{ypath[-1]}'"
+        msg = f"unknown key {_key(ypath[-1])}"
         if hint:
             msg += f"; did you mean '{hint[0]}'?"
         if allowed:

@@ -139,6 +139,17 @@ values = st.recursive(scalars, lambda inner: st.one_of(
     max_leaves=25)
 
 
+@pytest.mark.parametrize("data", [
+    {"plant": {"\n": None}},  # found by the fuzz test below: a key holding a newline
+    {"a\tb": 1},
+    {"plant": {"inertia": [0.1, "x\ny", 0.1]}},
+])
+def test_control_characters_stay_on_one_line(data):
+    with pytest.raises(ConfigError) as info:
+        validate_data(data, source="f")
+    assert "\n" not in str(info.value) and "\t" not in str(info.value)
+
+
 @settings(max_examples=300, deadline=None, database=None,
           suppress_health_check=[HealthCheck.too_slow])
 @given(st.dictionaries(st.sampled_from(KEYS), values, max_size=6))
