@@ -76,19 +76,26 @@ def validate(config: Annotated[Path, typer.Argument(help="Scenario YAML file.")]
              set_: SetOpt = None) -> None:
     """Validate a scenario file (and overrides) without simulating: the schema, then the
     design checks (weight shapes for the augmented model, controllability, observability,
-    stability), so a file that passes here is one `dobc run` accepts."""
+    stability), and every point of a sweep section, so a file that passes here is one
+    `dobc run` and `dobc sweep` accept."""
     from .design import design_for
 
     try:
         sc = _load(config, set_)
         d = design_for(sc)
+        points = ""
+        if sc.sweep is not None:
+            from .sweep import expand
+
+            plan, _ = expand(sc, source=str(config))
+            points = f"; sweep: {plan.n_points} points valid"
     except DesignError as e:
         raise _design_fail(config, e) from None
     except DobcError as e:
         raise _fail(e) from None
     typer.echo(f"{config}: valid ({sc.name}: {sc.trajectory.type} trajectory, "
                f"{sc.plant.model} plant, {sc.design.n_steps} steps; design: {d.nx} observer "
-               "states, closed loop stable)")
+               f"states, closed loop stable{points})")
 
 
 @app.command()

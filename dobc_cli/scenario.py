@@ -64,6 +64,14 @@ def _takes_bool(annotation: Any) -> bool:
     return any(_takes_bool(a) for a in get_args(annotation))
 
 
+@cache
+def _takes_number(annotation: Any) -> bool:
+    """Whether a field's type admits a number anywhere (float or int, possibly nested)."""
+    if annotation is float or annotation is int:
+        return True
+    return any(_takes_number(a) for a in get_args(annotation))
+
+
 class _Model(BaseModel):
     model_config = ConfigDict(
         extra="forbid", frozen=True, allow_inf_nan=False, validate_default=True
@@ -79,7 +87,8 @@ class _Model(BaseModel):
             for key, v in data.items():
                 if _has_bool(v):
                     field = fields.get(key) if isinstance(key, str) else None
-                    if field is not None and not _takes_bool(field.annotation):
+                    if field is not None and _takes_number(field.annotation) and not \
+                            _takes_bool(field.annotation):
                         raise ValueError(f"@{key}: expected a number, got a boolean "
                                          f"({_fmt_value(v)})")
         return data
@@ -822,12 +831,13 @@ def _node_lines(node: yaml.Node, path: tuple = (), out: dict | None = None,
         for k, v in node.value:
             key = k.value if isinstance(k, yaml.ScalarNode) else str(k.value)
             line = k.start_mark.line + 1
-            if key in seen and key != "<<":
+            ident = f"{getattr(k, 'tag', '')}:{key}"  # 1 and "1" are different keys
+            if ident in seen and key != "<<":
                 # YAML loaders keep the last value silently; a repeated key is a mistake.
                 dotted = _dotted((*path, key))
                 raise _YamlKeyError(line, f"{dotted}: duplicate key (first at line "
-                                    f"{seen[key]}); each key may appear once")
-            seen[key] = line
+                                    f"{seen[ident]}); each key may appear once")
+            seen[ident] = line
             out[(*path, key)] = line
             _node_lines(v, (*path, key), out, budget)
     elif isinstance(node, yaml.SequenceNode):
@@ -890,7 +900,14 @@ def parse_override(item: str) -> tuple[tuple[str, ...], Any]:
         raise ConfigError(f"--set {item!r}: expected KEY=VALUE with a dotted key, e.g. "
                           "--set plant.mass_scale=0.7")
     try:
+        node = yaml.compose(value, Loader=yaml.SafeLoader) if value.strip() else None
+        if node is not None:
+            _node_lines(node, tuple(key.split(".")))  # repeated keys, alias bombs
         parsed = yaml.safe_load(value) if value.strip() else None
+    except _YamlKeyError as e:
+        raise ConfigError(f"--set {item!r}: {e}") from None
+    except ConfigError as e:
+        raise ConfigError(f"--set {item!r}: {e}") from None
     except yaml.YAMLError:
         raise ConfigError(f"--set {item!r}: the value is not valid YAML") from None
     return tuple(key.split(".")), parsed

@@ -386,24 +386,26 @@ def sparse_rows(M1, M2, M3):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True)
-def applied_wrench(plant_kind, w0, w1, w2, w3, du0, hover_thrust, rotor
-                   ):  # pragma: no cover - jitted
-    """The wrench the plant integrates over a sample, from ``w = u + v`` (deviation from hover).
+def applied_wrench(plant_kind, u, v, du0, hover_thrust, rotor):  # pragma: no cover - jitted
+    """The wrench the plant integrates over a sample from the control ``u`` and the input
+    disturbance ``v`` (tuples of 4, deviations from hover).
 
-    Nonlinear plant: the total wrench ``(m_n g + w0, w1, w2, w3)``; linear plant: the deviation
-    from the true plant's hover, ``w + du0``. ``rotor = (enabled, b_t, k_d, d_mm, omega_min^2,
-    omega_max^2)`` (a tuple: scalars only, so the per-step call has no reference counting).
-    Returns ``(W0, W1, W2, W3, n_saturated)``.
+    Nonlinear plant: the total wrench ``(m_n g + u0 + v0, u1 + v1, ...)``; linear plant: the
+    deviation from the true plant's hover, ``u + v + du0``. With the rotor model on, the rotors
+    see the total wrench and the clipped thrust goes back to a deviation (``- m_n g + du0[0]``).
+    ``rotor = (enabled, b_t, k_d, d_mm, omega_min^2, omega_max^2)``. Tuples only, so the
+    per-sample call has no reference counting. Returns ``(W0, W1, W2, W3, n_saturated)``.
     """
-    T = hover_thrust + w0
-    nsat = 0
+    w1, w2, w3 = u[1] + v[1], u[2] + v[2], u[3] + v[3]
     if rotor[0] != 0.0:
-        # The rotors see the total wrench: hover thrust of the design model + u + v.
-        T, w1, w2, w3, nsat = mix_clip(T, w1, w2, w3, rotor[1], rotor[2], rotor[3], rotor[4],
-                                       rotor[5])
+        T, w1, w2, w3, nsat = mix_clip(hover_thrust + u[0] + v[0], w1, w2, w3, rotor[1],
+                                       rotor[2], rotor[3], rotor[4], rotor[5])
+        if plant_kind == 0:
+            return T - hover_thrust + du0[0], w1, w2, w3, nsat
+        return T, w1, w2, w3, nsat
     if plant_kind == 0:
-        return T - hover_thrust + du0, w1, w2, w3, nsat
-    return T, w1, w2, w3, nsat
+        return u[0] + v[0] + du0[0], w1 + du0[1], w2 + du0[2], w3 + du0[3], 0
+    return hover_thrust + u[0] + v[0], w1, w2, w3, 0
 
 
 @numba.njit(cache=True)
@@ -432,8 +434,9 @@ def closed_loop(plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, substeps, Ts,
     at which the state left the limits.
 
     The matrix-vector products run over the nonzero entries only (:func:`sparse_rows`, built
-    once per call): each row sums ``A[a, j] x_hat[j]`` in column order, then the ``B u`` and
-    ``K_ob e`` terms -- the plain row loop without its exact-zero terms.
+    once per call): each row sums ``A[a, j] x_hat[j]`` in column order, then the ``B u`` terms,
+    then the ``K_ob e`` terms (the reference, dobc_cli.reference, sums the three products
+    separately: the results agree to rounding, 1e-12 relative over a flight, tested).
     """
     n = u.shape[0]
     nx = A.shape[0]
@@ -446,7 +449,7 @@ def closed_loop(plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, substeps, Ts,
     pw = pval.shape[1]
     h = Ts / substeps
     max_tilt, max_pos = limits[0], limits[1]
-    du00 = du0[0]
+    du = (du0[0], du0[1], du0[2], du0[3])
     rot = (rotor[0], rotor[1], rotor[2], rotor[3], rotor[4], rotor[5])
     prm = (params[0], params[1], params[2], params[3], params[4], params[5], params[6],
            params[7])
@@ -459,9 +462,9 @@ def closed_loop(plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, substeps, Ts,
             for j in range(12):
                 s -= K[c, j] * xh[i, j]
             u[i, c] = s
-        W0, W1, W2, W3, sat[i] = applied_wrench(plant_kind, u[i, 0] + v[i, 0], u[i, 1] + v[i, 1],
-                                                u[i, 2] + v[i, 2], u[i, 3] + v[i, 3], du00,
-                                                hover_thrust, rot)
+        W0, W1, W2, W3, sat[i] = applied_wrench(
+            plant_kind, (u[i, 0], u[i, 1], u[i, 2], u[i, 3]),
+            (v[i, 0], v[i, 1], v[i, 2], v[i, 3]), du, hover_thrust, rot)
         # The plant. Array access stays in this body: the helpers take and return tuples
         # (see dynamics.rk4_substeps on reference counting).
         if plant_kind == 0:
@@ -546,7 +549,7 @@ def closed_loop_pid(plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, substeps,
     pw = pval.shape[1]
     h = Ts / substeps
     max_tilt, max_pos = limits[0], limits[1]
-    du00 = du0[0]
+    du = (du0[0], du0[1], du0[2], du0[3])
     rot = (rotor[0], rotor[1], rotor[2], rotor[3], rotor[4], rotor[5])
     prm = (params[0], params[1], params[2], params[3], params[4], params[5], params[6],
            params[7])
@@ -555,9 +558,9 @@ def closed_loop_pid(plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, substeps,
         pid_law(x, r, rdot, xh, i, gains, nominal, u)
         for c in range(4):
             vh[i, c] = 0.0
-        W0, W1, W2, W3, sat[i] = applied_wrench(plant_kind, u[i, 0] + v[i, 0], u[i, 1] + v[i, 1],
-                                                u[i, 2] + v[i, 2], u[i, 3] + v[i, 3], du00,
-                                                hover_thrust, rot)
+        W0, W1, W2, W3, sat[i] = applied_wrench(
+            plant_kind, (u[i, 0], u[i, 1], u[i, 2], u[i, 3]),
+            (v[i, 0], v[i, 1], v[i, 2], v[i, 3]), du, hover_thrust, rot)
         # The plant. Array access stays in this body: the helpers take and return tuples
         # (see dynamics.rk4_substeps on reference counting).
         if plant_kind == 0:

@@ -1375,11 +1375,11 @@ def _run(scenario: Scenario, plan: SweepPlan, n_steps_max: int, t_start: float, 
         # at once: --workers 100000 would exhaust the machine); more than pending points
         # have nothing to do.
         cap = max(1, min(MAX_WORKERS_PER_CORE * cores, int(pending.size) or 1))
-        if n_workers > cap:
+        if workers and n_workers > cap:
             console.print(f"--workers {n_workers}: using {cap} (at most "
                           f"{MAX_WORKERS_PER_CORE} per core, one per pending point)",
                           markup=False, highlight=False)
-            n_workers = cap
+        n_workers = min(n_workers, cap)
     series = SeriesStore(out / SERIES_NAME, plan.n_points)
     try:
         # --- nothing has been written up to here ---

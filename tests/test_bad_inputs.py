@@ -161,3 +161,21 @@ def test_validator_returns_a_scenario_or_raises_config_error(data):
         assert msg.startswith("fuzz") and "\n" not in msg
     else:
         assert isinstance(sc, Scenario)
+
+
+def test_override_with_a_repeated_key(tmp_path):
+    cfg = tmp_path / "s.yaml"
+    cfg.write_text("name: s\n")
+    _assert_rejected(["run", str(cfg), "--out", str(tmp_path / "o"), "--set",
+                      "plant={mass: 1, mass: 2}"], "plant.mass: duplicate key", tmp_path / "o")
+
+
+@pytest.mark.parametrize(("text", "needle"), [
+    ("name: true\n", "name: Input should be a valid string"),
+    ("plant: true\n", "plant: Input should be a valid dictionary"),
+    ("controllers: [true]\n", "controllers.0: Input should be 'dobc', 'pid' or 'lqr'"),
+])
+def test_booleans_in_non_numeric_fields_keep_their_own_message(tmp_path, text, needle):
+    cfg = tmp_path / "s.yaml"
+    cfg.write_text(text)
+    _assert_rejected(["validate", str(cfg)], needle, tmp_path / "o")

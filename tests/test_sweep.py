@@ -193,6 +193,9 @@ def test_bad_sweep_input_exit_2_nothing_written(tmp_path, sweep_, match):
     assert r.exit_code == 2, r.output
     assert re.search(match, r.output), r.output
     assert not out.exists()
+    # `dobc validate` expands the sweep too and rejects it with the same message.
+    v = runner.invoke(app, ["validate", str(tmp_path / "s.yaml")])
+    assert v.exit_code == 2 and v.output.strip() == r.output.strip(), (v.output, r.output)
 
 
 def test_no_sweep_section_exit_2(tmp_path):
