@@ -269,13 +269,17 @@ def test_workers_1_and_2_identical_tables_files_and_resume_noop(tmp_path):
     assert (o1 / "journal.jsonl").read_bytes() == lines
 
 
+def tipping_spiral(tmp_path: Path, parameters: list[dict]) -> Path:
+    """A nonlinear spiral sweep in which a 3 m radius tips the vehicle over (diverges)."""
+    sw = {"parameters": parameters, "chunk_size": 1, "metrics": ["rmse_xyz"]}
+    return cfg(tmp_path, sw, plant={"model": "nonlinear"},
+               controller={"disturbance_model": "integrator_sinusoidal"},
+               trajectory={"type": "spiral", "radius": 0.1, "ramp_time": 1.0},
+               design={"steps": 300})
+
+
 def test_diverged_point_is_recorded_and_the_sweep_continues(tmp_path):
-    sw = {"parameters": [{"path": "trajectory.radius", "values": [0.05, 3.0, 0.1]}],
-          "chunk_size": 1, "metrics": ["rmse_xyz"]}
-    c = cfg(tmp_path, sw, plant={"model": "nonlinear"},
-            controller={"disturbance_model": "integrator_sinusoidal"},
-            trajectory={"type": "spiral", "radius": 0.1, "ramp_time": 1.0},
-            design={"steps": 300})
+    c = tipping_spiral(tmp_path, [{"path": "trajectory.radius", "values": [0.05, 3.0, 0.1]}])
     out = tmp_path / "o"
     r = sweep(c, "--out", out, "--workers", "2")
     assert r.exit_code == 0, r.output
@@ -557,13 +561,8 @@ def test_heatmap_marks_the_diverged_cell(tmp_path, monkeypatch):
         return real(path, **kw)
 
     monkeypatch.setattr(sweep_plots, "heatmap", spy)
-    sw = {"parameters": [{"path": "trajectory.radius", "values": [0.05, 3.0]},
-                         {"path": "plant.inertia_scale", "values": [0.95, 1.05]}],
-          "chunk_size": 1, "metrics": ["rmse_xyz"]}
-    c = cfg(tmp_path, sw, plant={"model": "nonlinear"},
-            controller={"disturbance_model": "integrator_sinusoidal"},
-            trajectory={"type": "spiral", "radius": 0.1, "ramp_time": 1.0},
-            design={"steps": 300})
+    c = tipping_spiral(tmp_path, [{"path": "trajectory.radius", "values": [0.05, 3.0]},
+                                  {"path": "plant.inertia_scale", "values": [0.95, 1.05]}])
     out = tmp_path / "o"
     r = sweep(c, "--out", out, "--workers", "1")
     assert r.exit_code == 0, r.output
