@@ -466,7 +466,8 @@ def closed_loop(plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, substeps, Ts,
             plant_kind, (u[i, 0], u[i, 1], u[i, 2], u[i, 3]),
             (v[i, 0], v[i, 1], v[i, 2], v[i, 3]), du, hover_thrust, rot)
         # The plant. Array access stays in this body: the helpers take and return tuples
-        # (see dynamics.rk4_substeps on reference counting).
+        # (see dynamics.rk4_substeps on reference counting). The same block stands in
+        # closed_loop_pid: a shared helper taking the arrays measured slower.
         if plant_kind == 0:
             for a in range(12):
                 zp[a] = x[i, a]
@@ -562,7 +563,8 @@ def closed_loop_pid(plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, substeps,
             plant_kind, (u[i, 0], u[i, 1], u[i, 2], u[i, 3]),
             (v[i, 0], v[i, 1], v[i, 2], v[i, 3]), du, hover_thrust, rot)
         # The plant. Array access stays in this body: the helpers take and return tuples
-        # (see dynamics.rk4_substeps on reference counting).
+        # (see dynamics.rk4_substeps on reference counting). The same block stands in
+        # closed_loop_pid: a shared helper taking the arrays measured slower.
         if plant_kind == 0:
             for a in range(12):
                 zp[a] = x[i, a]
