@@ -400,10 +400,10 @@ def applied_wrench(plant_kind, u, v, du0, hover_thrust, rotor):  # pragma: no co
     if rotor[0] != 0.0:
         T, w1, w2, w3, nsat = mix_clip(hover_thrust + u[0] + v[0], w1, w2, w3, rotor[1],
                                        rotor[2], rotor[3], rotor[4], rotor[5])
-        if plant_kind == 0:
+        if plant_kind == LINEAR:
             return T - hover_thrust + du0[0], w1, w2, w3, nsat
         return T, w1, w2, w3, nsat
-    if plant_kind == 0:
+    if plant_kind == LINEAR:
         return u[0] + v[0] + du0[0], w1 + du0[1], w2 + du0[2], w3 + du0[3], 0
     return hover_thrust + u[0] + v[0], w1, w2, w3, 0
 
@@ -422,95 +422,6 @@ def check_state(s, rx, ry, rz, max_tilt, max_pos):  # pragma: no cover - jitted
     if dx * dx + dy * dy + dz * dz > max_pos * max_pos:
         return 3
     return 0
-
-
-@numba.njit(cache=True)
-def closed_loop(plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, substeps, Ts, K, A, B, Kob,
-                r, v, wind, limits, nv, rotor, x, xh, y, u, vh, sat):  # pragma: no cover
-    """Observer-based loop (DOBC; the LQR baseline with ``nv = 0``) in place on preallocated
-    outputs (``x[0]``, ``xh[0]`` set by the caller).
-
-    Returns ``(status, step)``: status 0 ok, or the divergence reason code and the sample index
-    at which the state left the limits.
-
-    The matrix-vector products run over the nonzero entries only (:func:`sparse_rows`, built
-    once per call): each row sums ``A[a, j] x_hat[j]`` in column order, then the ``B u`` terms,
-    then the ``K_ob e`` terms (the reference, dobc_cli.reference, sums the three products
-    separately: the results agree to rounding, 1e-12 relative over a flight, tested).
-    """
-    n = u.shape[0]
-    nx = A.shape[0]
-    zp = np.empty(19)
-    # Observer input vector [x_hat; u; e] and its matrix [A | B | K_ob], nonzeros only.
-    zo = np.empty(nx + 8)
-    ocol, oval = sparse_rows(A, B, Kob)
-    ow = oval.shape[1]
-    pcol, pval = sparse_rows(Ad, Bd, Ed)
-    pw = pval.shape[1]
-    h = Ts / substeps
-    max_tilt, max_pos = limits[0], limits[1]
-    du = (du0[0], du0[1], du0[2], du0[3])
-    rot = (rotor[0], rotor[1], rotor[2], rotor[3], rotor[4], rotor[5])
-    prm = (params[0], params[1], params[2], params[3], params[4], params[5], params[6],
-           params[7])
-    for i in range(n):
-        y[i, 0], y[i, 1], y[i, 2], y[i, 3] = x[i, 0], x[i, 1], x[i, 2], x[i, 8]
-        for c in range(4):
-            vhat = xh[i, 12 + c] if nv > 0 else 0.0
-            vh[i, c] = vhat
-            s = -vhat
-            for j in range(12):
-                s -= K[c, j] * xh[i, j]
-            u[i, c] = s
-        W0, W1, W2, W3, sat[i] = applied_wrench(
-            plant_kind, (u[i, 0], u[i, 1], u[i, 2], u[i, 3]),
-            (v[i, 0], v[i, 1], v[i, 2], v[i, 3]), du, hover_thrust, rot)
-        # The plant. Array access stays in this body: the helpers take and return tuples
-        # (see dynamics.rk4_substeps on reference counting). The same block stands in
-        # closed_loop_pid: a shared helper taking the arrays measured slower.
-        if plant_kind == 0:
-            for a in range(12):
-                zp[a] = x[i, a]
-            zp[12], zp[13], zp[14], zp[15] = W0, W1, W2, W3
-            zp[16], zp[17], zp[18] = wind[i, 0], wind[i, 1], wind[i, 2]
-            for a in range(12):
-                acc = 0.0
-                for k in range(pw):
-                    acc += pval[a, k] * zp[pcol[a, k]]
-                x[i + 1, a] = acc
-        else:
-            xs = rk4_substeps((x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], x[i, 6],
-                               x[i, 7], x[i, 8], x[i, 9], x[i, 10], x[i, 11]),
-                              (W0, W1, W2, W3), (wind[i, 0], wind[i, 1], wind[i, 2]), prm, h,
-                              substeps)
-            for a in range(12):
-                x[i + 1, a] = xs[a]
-        xn = (x[i + 1, 0], x[i + 1, 1], x[i + 1, 2], x[i + 1, 3], x[i + 1, 4], x[i + 1, 5],
-              x[i + 1, 6], x[i + 1, 7], x[i + 1, 8], x[i + 1, 9], x[i + 1, 10], x[i + 1, 11])
-        # Observer (predictor form, driven by the tracking error).
-        for j in range(nx):
-            zo[j] = xh[i, j]
-        for c in range(4):
-            zo[nx + c] = u[i, c]
-        zo[nx + 4] = y[i, 0] - r[i, 0] - xh[i, 0]
-        zo[nx + 5] = y[i, 1] - r[i, 1] - xh[i, 1]
-        zo[nx + 6] = y[i, 2] - r[i, 2] - xh[i, 2]
-        zo[nx + 7] = y[i, 3] - r[i, 3] - xh[i, 8]
-        for a in range(nx):
-            acc = 0.0
-            for k in range(ow):
-                acc += oval[a, k] * zo[ocol[a, k]]
-            xh[i + 1, a] = acc
-        # Divergence checks on the new state.
-        code = check_state(xn, r[i + 1, 0], r[i + 1, 1], r[i + 1, 2], max_tilt, max_pos)
-        if code == 0:
-            for j in range(nx):
-                if not math.isfinite(xh[i + 1, j]):
-                    code = 1
-        if code != 0:
-            return code, i + 1
-    y[n, 0], y[n, 1], y[n, 2], y[n, 3] = x[n, 0], x[n, 1], x[n, 2], x[n, 8]
-    return 0, -1
 
 
 @numba.njit(cache=True)
@@ -540,12 +451,31 @@ def pid_law(x, r, rdot, integ, i, gains, nominal, u):  # pragma: no cover - jitt
 
 
 @numba.njit(cache=True)
-def closed_loop_pid(plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, substeps, Ts, gains,
-                    nominal, r, rdot, v, wind, limits, rotor, x, xh, y, u, vh, sat
-                    ):  # pragma: no cover - jitted
-    """The PID baseline's loop; ``xh`` holds its integrator states (x, y, z) [m s]."""
+def closed_loop(ctrl_kind, plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, substeps, Ts, K, A,
+                B, Kob, nv, gains, nominal, rdot, r, v, wind, limits, rotor, x, xh, y, u, vh, sat
+                ):  # pragma: no cover - jitted
+    """The closed loop in place on preallocated outputs (``x[0]``, ``xh[0]`` set by the caller).
+
+    ``ctrl_kind`` :data:`OBSERVER`: observer-based state feedback (DOBC; the LQR baseline with
+    ``nv = 0``), ``xh`` the observer state; :data:`PID`: the cascade PID (``gains``,
+    ``nominal``, ``rdot``), ``xh`` its integrator states (x, y, z) [m s]. The arrays of the
+    other controller are not read. Returns ``(status, step)``: status 0 ok, or the divergence
+    reason code and the sample index at which the state left the limits.
+
+    The matrix-vector products run over the nonzero entries only (:func:`sparse_rows`, built
+    once per call): each row sums ``A[a, j] x_hat[j]`` in column order, then the ``B u`` terms,
+    then the ``K_ob e`` terms (the reference, dobc_cli.reference, sums the three products
+    separately: the results agree to rounding, 1e-12 relative over a flight, tested). Array
+    access stays in this body: the per-sample helpers take and return tuples (see
+    dynamics.rk4_substeps on reference counting).
+    """
     n = u.shape[0]
+    nx = A.shape[0]
     zp = np.empty(19)
+    # Observer input vector [x_hat; u; e] and its matrix [A | B | K_ob], nonzeros only.
+    zo = np.empty(nx + 8)
+    ocol, oval = sparse_rows(A, B, Kob)
+    ow = oval.shape[1]
     pcol, pval = sparse_rows(Ad, Bd, Ed)
     pw = pval.shape[1]
     h = Ts / substeps
@@ -556,16 +486,24 @@ def closed_loop_pid(plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, substeps,
            params[7])
     for i in range(n):
         y[i, 0], y[i, 1], y[i, 2], y[i, 3] = x[i, 0], x[i, 1], x[i, 2], x[i, 8]
-        pid_law(x, r, rdot, xh, i, gains, nominal, u)
-        for c in range(4):
-            vh[i, c] = 0.0
+        # The control law.
+        if ctrl_kind == OBSERVER:
+            for c in range(4):
+                vhat = xh[i, 12 + c] if nv > 0 else 0.0
+                vh[i, c] = vhat
+                s = -vhat
+                for j in range(12):
+                    s -= K[c, j] * xh[i, j]
+                u[i, c] = s
+        else:
+            pid_law(x, r, rdot, xh, i, gains, nominal, u)
+            for c in range(4):
+                vh[i, c] = 0.0
+        # The plant.
         W0, W1, W2, W3, sat[i] = applied_wrench(
             plant_kind, (u[i, 0], u[i, 1], u[i, 2], u[i, 3]),
             (v[i, 0], v[i, 1], v[i, 2], v[i, 3]), du, hover_thrust, rot)
-        # The plant. Array access stays in this body: the helpers take and return tuples
-        # (see dynamics.rk4_substeps on reference counting). The same block stands in
-        # closed_loop_pid: a shared helper taking the arrays measured slower.
-        if plant_kind == 0:
+        if plant_kind == LINEAR:
             for a in range(12):
                 zp[a] = x[i, a]
             zp[12], zp[13], zp[14], zp[15] = W0, W1, W2, W3
@@ -584,13 +522,44 @@ def closed_loop_pid(plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, substeps,
                 x[i + 1, a] = xs[a]
         xn = (x[i + 1, 0], x[i + 1, 1], x[i + 1, 2], x[i + 1, 3], x[i + 1, 4], x[i + 1, 5],
               x[i + 1, 6], x[i + 1, 7], x[i + 1, 8], x[i + 1, 9], x[i + 1, 10], x[i + 1, 11])
-        for c in range(3):
-            xh[i + 1, c] = xh[i, c] + Ts * (r[i, c] - x[i, c])
+        # The controller's state.
+        if ctrl_kind == OBSERVER:
+            # Observer (predictor form, driven by the tracking error).
+            for j in range(nx):
+                zo[j] = xh[i, j]
+            for c in range(4):
+                zo[nx + c] = u[i, c]
+            zo[nx + 4] = y[i, 0] - r[i, 0] - xh[i, 0]
+            zo[nx + 5] = y[i, 1] - r[i, 1] - xh[i, 1]
+            zo[nx + 6] = y[i, 2] - r[i, 2] - xh[i, 2]
+            zo[nx + 7] = y[i, 3] - r[i, 3] - xh[i, 8]
+            for a in range(nx):
+                acc = 0.0
+                for k in range(ow):
+                    acc += oval[a, k] * zo[ocol[a, k]]
+                xh[i + 1, a] = acc
+        else:
+            for c in range(3):
+                xh[i + 1, c] = xh[i, c] + Ts * (r[i, c] - x[i, c])
+        # Divergence checks on the new state.
         code = check_state(xn, r[i + 1, 0], r[i + 1, 1], r[i + 1, 2], max_tilt, max_pos)
+        if code == 0 and ctrl_kind == OBSERVER:
+            for j in range(nx):
+                if not math.isfinite(xh[i + 1, j]):
+                    code = 1
         if code != 0:
             return code, i + 1
     y[n, 0], y[n, 1], y[n, 2], y[n, 3] = x[n, 0], x[n, 1], x[n, 2], x[n, 8]
     return 0, -1
+
+
+def kernel_args(inp: LoopInputs, x: np.ndarray, xh: np.ndarray, y: np.ndarray, u: np.ndarray,
+                vh: np.ndarray, sat: np.ndarray) -> tuple:
+    """The arguments of :func:`closed_loop` for ``inp`` and preallocated outputs."""
+    return (inp.ctrl_kind, inp.plant_kind, inp.Ad, inp.Bd, inp.Ed, inp.du0, inp.params,
+            inp.hover_thrust, inp.substeps, inp.Ts, inp.K, inp.A, inp.B, inp.Kob, inp.nv,
+            inp.pid, inp.nominal, inp.rdot, inp.r, inp.v, inp.wind, inp.limits, inp.rotor,
+            x, xh, y, u, vh, sat)
 
 
 def run_loop(inp: LoopInputs) -> tuple[np.ndarray, ...]:
@@ -619,16 +588,7 @@ def run_loop_full(inp: LoopInputs) -> tuple[np.ndarray, ...]:
     """As :func:`run_loop`, plus the per-sample count of saturated rotors ``(N,)``."""
     x, xh, y, u, vh = allocate_outputs(inp)
     sat = np.zeros(inp.v.shape[0], dtype=np.int64)
-    if inp.ctrl_kind == OBSERVER:
-        status, step = closed_loop(inp.plant_kind, inp.Ad, inp.Bd, inp.Ed, inp.du0, inp.params,
-                                   inp.hover_thrust, inp.substeps, inp.Ts, inp.K, inp.A, inp.B,
-                                   inp.Kob, inp.r, inp.v, inp.wind, inp.limits, inp.nv,
-                                   inp.rotor, x, xh, y, u, vh, sat)
-    else:
-        status, step = closed_loop_pid(inp.plant_kind, inp.Ad, inp.Bd, inp.Ed, inp.du0,
-                                       inp.params, inp.hover_thrust, inp.substeps, inp.Ts,
-                                       inp.pid, inp.nominal, inp.r, inp.rdot, inp.v, inp.wind,
-                                       inp.limits, inp.rotor, x, xh, y, u, vh, sat)
+    status, step = closed_loop(*kernel_args(inp, x, xh, y, u, vh, sat))
     return x, xh, y, u, vh, int(status), int(step), sat
 
 

@@ -119,7 +119,7 @@ def bench_flight(rounds: int, repeat: int, ref_repeat: int) -> dict:
 
     from dobc_cli.design import design_for
     from dobc_cli.reference import run_loop_reference
-    from dobc_cli.simulate import closed_loop, prepare, run_loop, simulate
+    from dobc_cli.simulate import closed_loop, kernel_args, prepare, run_loop, simulate
 
     sc = flight_scenario()
     design = design_for(sc)
@@ -137,9 +137,7 @@ def bench_flight(rounds: int, repeat: int, ref_repeat: int) -> dict:
             np.full((n + 1, 4), np.nan), np.full((n, 4), np.nan), np.full((n, 4), np.nan)]
     bufs[0][0], bufs[1][0] = inp.x0, inp.xhat0
     sat = np.zeros(n, dtype=np.int64)
-    args = (inp.plant_kind, inp.Ad, inp.Bd, inp.Ed, inp.du0, inp.params, inp.hover_thrust,
-            inp.substeps, inp.Ts, inp.K, inp.A, inp.B, inp.Kob, inp.r, inp.v, inp.wind,
-            inp.limits, inp.nv, inp.rotor, *bufs, sat)
+    args = kernel_args(inp, *bufs, sat)
     # New gusts and disturbance each run: the memoised parts of prepare() miss.
     seeds = iter(range(1000, 1_000_000))
 
