@@ -47,33 +47,27 @@ def _broken(monkeypatch, mutate):
     monkeypatch.setattr(design_mod, "design_for", fake)
 
 
-def test_gate_fails_without_disturbance_estimate(monkeypatch):
+def _no_vhat(kob):
     # Zero the disturbance rows of K_ob: h_hat never moves, so v_hat = 0 (a plain observer).
-    def no_vhat(kob):
-        kob[12:] = 0.0
+    kob[12:] = 0.0
 
-    _broken(monkeypatch, no_vhat)
+
+def _detune(kob):
+    # Halve the disturbance-estimation rows of K_ob: a slower, still stable estimate.
+    # (Scaling the whole K_ob by 0.7 or 1.5 keeps the loop within its bounds: the design has
+    # that much robustness, which is fine.)
+    kob[12:] *= 0.5
+
+
+@pytest.mark.parametrize("mutate", [_no_vhat, _detune], ids=["no-vhat", "halved-gain"])
+def test_gate_fails_with_a_broken_observer(monkeypatch, mutate):
+    _broken(monkeypatch, mutate)
     reports = check_files(scenario_files([CONFIGS, PAPER]))
     assert exit_code(reports) == 1
     failed = {r.scenario for rep in reports for r in rep.rows
               if not r.passed and r.controller == "dobc"}
-    # Every shipped scenario with upper bounds notices that its disturbance estimate is gone
-    # (a "must fail" scenario with lower bounds only, like conic_mismatch, still fails).
-    assert _with_upper_bounds(reports) <= failed
-
-
-def test_gate_fails_with_perturbed_observer_gain(monkeypatch):
-    # Halve the disturbance-estimation rows of K_ob (a slower, still stable estimate): every
-    # shipped scenario fails at least one bound. (Scaling the whole K_ob by 0.7 or 1.5 keeps
-    # the loop within its bounds: the design has that much robustness, which is fine.)
-    def detune(kob):
-        kob[12:] *= 0.5
-
-    _broken(monkeypatch, detune)
-    reports = check_files(scenario_files([CONFIGS, PAPER]))
-    assert exit_code(reports) == 1
-    failed = {r.scenario for rep in reports for r in rep.rows
-              if not r.passed and r.controller == "dobc"}
+    # Every shipped scenario with upper bounds notices (a "must fail" scenario with lower
+    # bounds only, like conic_mismatch, keeps failing to track).
     assert _with_upper_bounds(reports) <= failed
 
 

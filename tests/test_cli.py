@@ -55,22 +55,17 @@ def test_default_output_dir_is_results_name(tmp_path, monkeypatch):
     assert (tmp_path / "results" / "hov" / "result.h5").is_file()
 
 
-def test_invalid_config_exit_2_nothing_written(tmp_path):
-    cfg = write(tmp_path, "plant:\n  mas_scale: 0.7\n")
+@pytest.mark.parametrize(("text", "needle"), [
+    ("plant:\n  mas_scale: 0.7\n", "did you mean 'mass_scale'"),  # invalid scenario
+    ("controller: {disturbance_model: [1, 1]}\n", "not observable"),  # failed design
+])
+def test_invalid_input_exit_2_nothing_written(tmp_path, text, needle):
+    cfg = write(tmp_path, text)
     out = tmp_path / "out"
     r = runner.invoke(app, ["run", str(cfg), "--out", str(out)])
     assert r.exit_code == 2
-    assert "did you mean 'mass_scale'" in r.output
+    assert needle in r.output
     assert "Traceback" not in r.output
-    assert not out.exists()
-
-
-def test_design_error_exit_2(tmp_path):
-    cfg = write(tmp_path, "controller: {disturbance_model: [1, 1]}\n")
-    out = tmp_path / "out"
-    r = runner.invoke(app, ["run", str(cfg), "--out", str(out)])
-    assert r.exit_code == 2
-    assert "not observable" in r.output
     assert not out.exists()
 
 
