@@ -45,6 +45,31 @@ def _save(fig, path: Path) -> None:
     atomic_write(path, lambda p: fig.savefig(p, dpi=DPI, format="png"))
 
 
+def _stack(ylabels: tuple[str, ...], *, left: float):
+    """A figure of stacked time axes sharing t, one per label, with fixed margins.
+
+    Margins (and legend places, see :func:`_finish`) are fixed: tight_layout measures every
+    tick label and loc="best" searches against every plotted point, which was most of the
+    drawing time.
+    """
+    fig = _figure((7, 8))
+    axes = fig.subplots(len(ylabels), 1, sharex=True)
+    fig.subplots_adjust(left=left, right=0.97, top=0.95, bottom=0.07, hspace=0.2)
+    for ax, label in zip(axes, ylabels, strict=True):
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    return fig, axes
+
+
+def _finish(fig, axes, title: str, path: Path, *, loc: str, fontsize: int) -> Path:
+    """Title on top, legend in the top axes at ``loc``, t label at the bottom; write ``path``."""
+    axes[0].legend(loc=loc, fontsize=fontsize)
+    axes[0].set_title(title)
+    axes[-1].set_xlabel("t [s]")
+    _save(fig, path)
+    return path
+
+
 def plot_all(runs: Mapping[str, object], out_dir: Path, title: str) -> list[Path]:
     """Write every figure of a result; returns the paths written.
 
@@ -63,23 +88,13 @@ def plot_all(runs: Mapping[str, object], out_dir: Path, title: str) -> list[Path
     paths = []
     units = ("m", "m", "m", "rad")
 
-    # Legends have fixed places: loc="best" searches for the emptiest spot against every
-    # plotted point, which was most of the drawing time. Margins are fixed for the same reason
-    # (tight_layout measures every tick label).
-    fig = _figure((7, 8))
-    axes = fig.subplots(4, 1, sharex=True)
-    fig.subplots_adjust(left=0.13, right=0.97, top=0.95, bottom=0.07, hspace=0.2)
+    fig, axes = _stack(tuple(f"{OUTPUT_NAMES[k]} [{units[k]}]" for k in range(4)), left=0.13)
     for k, ax in enumerate(axes):
         ax.plot(t, first.r[:, k], color=REF_COLOUR, lw=1.6, label="reference")
         for c, res in runs.items():
             ax.plot(t, res.y[:, k], color=CTRL_COLOURS.get(c, None), lw=1.0, label=c)
-        ax.set_ylabel(f"{OUTPUT_NAMES[k]} [{units[k]}]")
-        ax.grid(alpha=0.3)
-    axes[0].legend(loc="upper left", fontsize=8)
-    axes[0].set_title(f"{title}: reference vs response")
-    axes[-1].set_xlabel("t [s]")
-    paths.append(out_dir / "tracking.png")
-    _save(fig, paths[-1])
+    paths.append(_finish(fig, axes, f"{title}: reference vs response", out_dir / "tracking.png",
+                         loc="upper left", fontsize=8))
 
     fig = _figure((6, 5))
     ax = fig.add_subplot(projection="3d")
@@ -116,33 +131,20 @@ def plot_all(runs: Mapping[str, object], out_dir: Path, title: str) -> list[Path
     _save(fig, paths[-1])
 
     iu = ("N", "N m", "N m", "N m")
-    fig = _figure((7, 8))
-    axes = fig.subplots(4, 1, sharex=True)
-    fig.subplots_adjust(left=0.15, right=0.97, top=0.95, bottom=0.07, hspace=0.2)
+    fig, axes = _stack(tuple(f"u_{INPUT_NAMES[k]} [{iu[k]}]" for k in range(4)), left=0.15)
     for k, ax in enumerate(axes):
         for c, res in runs.items():
             ax.plot(t[:-1], res.u[:, k], color=CTRL_COLOURS.get(c), lw=0.9, label=c)
-        ax.set_ylabel(f"u_{INPUT_NAMES[k]} [{iu[k]}]")
-        ax.grid(alpha=0.3)
-    axes[0].set_title(f"{title}: control input (deviation from hover)")
-    axes[0].legend(loc="upper right", fontsize=7)
-    axes[-1].set_xlabel("t [s]")
-    paths.append(out_dir / "control.png")
-    _save(fig, paths[-1])
+    paths.append(_finish(fig, axes, f"{title}: control input (deviation from hover)",
+                         out_dir / "control.png", loc="upper right", fontsize=7))
 
     # The disturbance estimate of the observer-based controller (the baselines have none).
     est = runs.get("dobc", first)
-    fig = _figure((7, 8))
-    axes = fig.subplots(4, 1, sharex=True)
-    fig.subplots_adjust(left=0.15, right=0.97, top=0.95, bottom=0.07, hspace=0.2)
+    fig, axes = _stack(tuple(f"v_{INPUT_NAMES[k]} [{iu[k]}]" for k in range(4)), left=0.15)
     for k, ax in enumerate(axes):
         ax.plot(t[:-1], est.v[:, k], color=REF_COLOUR, lw=1.4, label="v (true)")
         ax.plot(t[:-1], est.v_hat[:, k], color=RESP_COLOUR, lw=0.9, ls="--", label="v_hat")
-        ax.set_ylabel(f"v_{INPUT_NAMES[k]} [{iu[k]}]")
-        ax.grid(alpha=0.3)
-    axes[0].set_title(f"{title}: input disturbance, true vs estimated ({est.controller})")
-    axes[0].legend(loc="upper right", fontsize=7)
-    axes[-1].set_xlabel("t [s]")
-    paths.append(out_dir / "disturbance.png")
-    _save(fig, paths[-1])
+    paths.append(_finish(fig, axes, f"{title}: input disturbance, true vs estimated "
+                         f"({est.controller})", out_dir / "disturbance.png", loc="upper right",
+                         fontsize=7))
     return paths
