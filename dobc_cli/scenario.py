@@ -846,6 +846,24 @@ def _node_lines(node: yaml.Node, path: tuple = (), out: dict | None = None,
     return out
 
 
+def _parse_yaml(text: str, root: tuple = ()) -> tuple[Any, dict]:
+    """Parse YAML once with the safe loader: ``(data, lines)``.
+
+    The node tree is composed first and checked (:func:`_node_lines`: repeated keys, the
+    alias-bomb node budget, the line of every path below ``root``) before any Python object
+    is constructed from it. An empty document is ``(None, {})``.
+    """
+    loader = yaml.SafeLoader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None, {}
+        lines = _node_lines(node, root)
+        return loader.construct_document(node), lines
+    finally:
+        loader.dispose()
+
+
 def _read_yaml(path: Path) -> tuple[dict, dict]:
     """Read a scenario file safely: size-limited, safe loader, alias-bomb guard."""
     if not path.exists():
@@ -867,9 +885,7 @@ def _read_yaml(path: Path) -> tuple[dict, dict]:
     except UnicodeDecodeError as e:
         raise ConfigError(f"{path}: not UTF-8 text (byte {e.start})") from None
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-        lines = _node_lines(node) if node is not None else {}
-        data = yaml.safe_load(text)
+        data, lines = _parse_yaml(text)
     except _YamlKeyError as e:
         raise ConfigError(f"{path}:{e.line}: {e}") from None
     except ConfigError as e:
@@ -900,10 +916,7 @@ def parse_override(item: str) -> tuple[tuple[str, ...], Any]:
         raise ConfigError(f"--set {item!r}: expected KEY=VALUE with a dotted key, e.g. "
                           "--set plant.mass_scale=0.7")
     try:
-        node = yaml.compose(value, Loader=yaml.SafeLoader) if value.strip() else None
-        if node is not None:
-            _node_lines(node, tuple(key.split(".")))  # repeated keys, alias bombs
-        parsed = yaml.safe_load(value) if value.strip() else None
+        parsed, _ = _parse_yaml(value, tuple(key.split(".")))
     except _YamlKeyError as e:
         raise ConfigError(f"--set {item!r}: {e}") from None
     except ConfigError as e:
