@@ -1048,7 +1048,7 @@ def _format_group(ypath: tuple, errs: list, data: dict, lines: dict, source: str
         # A tuple given too few values: report the whole list, not its first missing index.
         need = max(int(_clean_loc(tuple(e["loc"]), data)[-1]) for e in errs) + 1
         ypath = ypath[:-1]
-        value = _lookup(data, ypath)
+        value = lookup(data, ypath)
         got = len(value) if isinstance(value, list) else 1
         where = _where(ypath, lines, source, overridden)
         return (f"{where}: {_dotted(ypath)}: expected {need} values, got "
@@ -1088,7 +1088,8 @@ def _format_group(ypath: tuple, errs: list, data: dict, lines: dict, source: str
     return f"{where}: {dotted}: {msg}{shown}"
 
 
-def _lookup(data: Any, ypath: tuple) -> Any:
+def lookup(data: Any, ypath: Sequence[Any]) -> Any:
+    """The value at a path (keys, list indices) of a raw mapping; None where it is absent."""
     for p in ypath:
         if isinstance(data, dict):
             data = data.get(p)

@@ -116,7 +116,7 @@ import numpy as np
 
 from . import __version__
 from .errors import ConfigError, DesignError
-from .scenario import Scenario, metric_names, validate_data
+from .scenario import Scenario, lookup, metric_names, validate_data
 
 OK, DIVERGED, FAILED = 0, 1, 2
 #: Status names by code (the ``status`` column of the points table).
@@ -161,13 +161,6 @@ def _set_path(data: dict, path: str, value: Any) -> None:
                               f"section (it is {nxt!r})")
         node = nxt
     node[keys[-1]] = copy.deepcopy(value)
-
-
-def _get_path(data: dict, path: str) -> Any:
-    node: Any = data
-    for k in path.split("."):
-        node = node.get(k) if isinstance(node, dict) else None
-    return node
 
 
 def config_hash(scenario: Scenario) -> str:
@@ -1076,7 +1069,7 @@ def build_outputs(out_dir: Path, *, plan: SweepPlan, scenario: Scenario, journal
 def _nominal(plan: SweepPlan, path: str) -> float | None:
     """The base scenario's value at ``path`` (the unperturbed point), if numeric."""
     base = json.loads(plan.base_json)
-    v = _get_path(base, path)
+    v = lookup(base, path.split("."))
     if v is None and path == "plant.mass":
         return base["design"]["model"]["mass"] * base["plant"]["mass_scale"]
     return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
