@@ -271,11 +271,18 @@ def _compute(model: Vehicle, Ts: float, d: tuple[float, ...], Q: object, R: obje
                   eig_ctrl=eig_ctrl, eig_obs=eig_obs, ctrb_rank=ctrb_rank, obsv_rank=obsv_rank)
 
 
-def design_for(scenario: Scenario) -> Design:
-    """The (cached) design of a scenario's controller on its nominal model."""
+def design_key(scenario: Scenario) -> tuple:
+    """Everything a scenario's design depends on: the arguments of :func:`compute_design`
+    (nominal model, Ts, D coefficients, Q, R, Qo, Ro). Scenarios with equal keys share a
+    design."""
     from .disturbance import d_coefficients
 
     dsg = scenario.design
     ctl = scenario.controller
     d = tuple(float(c) for c in d_coefficients(ctl.disturbance_model, ctl.omega_d))
-    return compute_design(dsg.model, float(dsg.Ts), d, dsg.Q, dsg.R, dsg.Qo, dsg.Ro)
+    return (dsg.model, float(dsg.Ts), d, dsg.Q, dsg.R, dsg.Qo, dsg.Ro)
+
+
+def design_for(scenario: Scenario) -> Design:
+    """The (cached) design of a scenario's controller on its nominal model."""
+    return compute_design(*design_key(scenario))

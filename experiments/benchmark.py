@@ -215,19 +215,10 @@ def bench_compile(repeat: int) -> dict:
 
 
 # --------------------------------------------------------------------------------------------
-# Sweep (a small local helper; the sweep module does not exist yet)
+# Lean sweep: the core alone in a process pool (dobc_sweep below times the product's own)
 # --------------------------------------------------------------------------------------------
 
 _WORKER: dict = {}
-
-
-def _design_key(sc) -> tuple:
-    """What the design depends on (design.compute_design's arguments)."""
-    from dobc_cli.disturbance import d_coefficients
-
-    dsg, ctl = sc.design, sc.controller
-    d = tuple(float(c) for c in d_coefficients(ctl.disturbance_model, ctl.omega_d))
-    return (dsg.model, float(dsg.Ts), d, dsg.Q, dsg.R, dsg.Qo, dsg.Ro)
 
 
 def _init_worker(base, designs: dict) -> None:
@@ -257,7 +248,7 @@ def _run_chunk(chunk: tuple) -> list[tuple[str, float, float]]:
 def sweep(workers: int, n_flights: int, chunk: int) -> dict:
     import numpy as np
 
-    from dobc_cli.design import design_for
+    from dobc_cli.design import design_for, design_key
 
     base = flight_scenario()
     side = int(round(n_flights ** 0.5))
@@ -268,7 +259,7 @@ def sweep(workers: int, n_flights: int, chunk: int) -> dict:
     for m, i in grid[:1]:
         sc = base.model_copy(update={"plant": base.plant.model_copy(
             update={"mass_scale": m, "inertia_scale": i})})
-        designs.setdefault(_design_key(sc), design_for(sc))
+        designs.setdefault(design_key(sc), design_for(sc))
     key = next(iter(designs))
     chunks = [(key, grid[k:k + chunk]) for k in range(0, len(grid), chunk)]
     t0 = time.perf_counter()
