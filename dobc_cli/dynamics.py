@@ -18,10 +18,10 @@ import math
 import numba
 import numpy as np
 
+from .conventions import OUTPUT_IDX
+
 #: Indices of the packed parameter vector used by the kernels.
 P_M, P_G, P_KX, P_KY, P_KZ, P_IX, P_IY, P_IZ = range(8)
-#: Rows of the state that are measured (x, y, z, psi).
-OUTPUT_IDX = (0, 1, 2, 8)
 
 
 def pack_params(mass: float, g: float, inertia: tuple, drag: tuple) -> np.ndarray:

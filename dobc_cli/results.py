@@ -30,12 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
+from .conventions import IN_UNITS, INPUT_NAMES, OUT_UNITS, OUTPUT_NAMES, STATE_NAMES, STATE_UNITS
 from .errors import ResultError
-from .scenario import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
-
-STATE_UNITS = "m, m, m, m/s, m/s, m/s, rad, rad, rad, rad/s, rad/s, rad/s"
-OUT_UNITS = "m, m, m, rad"
-IN_UNITS = "N, N m, N m, N m"
 
 
 def _umask() -> int:

@@ -464,7 +464,7 @@ def closed_loop(ctrl_kind, plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, su
 
     The matrix-vector products run over the nonzero entries only (:func:`sparse_rows`, built
     once per call): each row sums ``A[a, j] x_hat[j]`` in column order, then the ``B u`` terms,
-    then the ``K_ob e`` terms (the reference, dobc_cli.reference, sums the three products
+    then the ``K_ob e`` terms (the reference, dobc_cli.oracle, sums the three products
     separately: the results agree to rounding, 1e-12 relative over a flight, tested). Array
     access stays in this body: the per-sample helpers take and return tuples (see
     dynamics.rk4_substeps on reference counting).

@@ -18,7 +18,7 @@ Figures (wall-clock, ``time.perf_counter``):
   + the numba kernel), ``closed_loop_ms`` the bare kernel, ``prepare_ms`` the rest,
   ``simulate_ms`` the whole of ``simulate`` (with the ``SimResult``).
 * ``reference_flight_ms``: the same flight with the per-step NumPy loop of
-  ``dobc_cli.reference`` (``prepare`` + ``run_loop_reference``); ``ratio`` = reference / fast.
+  ``dobc_cli.oracle`` (``prepare`` + ``run_loop_reference``); ``ratio`` = reference / fast.
 * ``compile_s``: first call of the kernel in a fresh interpreter (imports excluded), with the
   on-disk numba cache (``cached``) and with an empty ``NUMBA_CACHE_DIR`` (``cold``, a compile).
 * ``sweep_vehicle_s_per_s_{1,2}w``: simulated vehicle-seconds per wall-second over a
@@ -118,7 +118,7 @@ def bench_flight(rounds: int, repeat: int, ref_repeat: int) -> dict:
     import numpy as np
 
     from dobc_cli.design import design_for
-    from dobc_cli.reference import run_loop_reference
+    from dobc_cli.oracle import run_loop_reference
     from dobc_cli.simulate import closed_loop, kernel_args, prepare, run_loop, simulate
 
     sc = flight_scenario()

@@ -107,7 +107,7 @@ def test_rotor_limits_record_saturation():
 
 
 def test_rotor_mixing_round_trip():
-    from dobc_cli.reference import mixing_matrix, rotor_limits
+    from dobc_cli.oracle import mixing_matrix, rotor_limits
 
     rotor = np.array([1.0, 3.13e-5, 7.5e-7, 0.23, 0.0, 330.0**2])
     wrench = np.array([4.9, 0.01, -0.02, 0.001])

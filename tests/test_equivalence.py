@@ -1,4 +1,4 @@
-"""The numba closed loop (dobc_cli.simulate) against the per-step NumPy oracle (dobc_cli.reference).
+"""The numba closed loop (dobc_cli.simulate) against the per-step NumPy oracle (dobc_cli.oracle).
 
 How a difference is measured: for each output array (x, x_hat, y, u, v_hat, shape (samples,
 channels)), the *normwise* error
@@ -33,7 +33,7 @@ import pytest
 
 from dobc_cli import simulate as fast
 from dobc_cli.design import design_for
-from dobc_cli.reference import run_loop_reference, simulate_reference
+from dobc_cli.oracle import run_loop_reference, simulate_reference
 from dobc_cli.scenario import Scenario
 
 LINEAR_TOL = 1e-12

@@ -1,19 +1,15 @@
-"""Scenario files: the pydantic schema, YAML loading, ``--set`` overrides and error messages.
-
-Precedence, stated once and implemented in :func:`load_scenario`: built-in defaults (the paper's
-preset, ``../shared/paper/PARAMETERS.md``) < the YAML file < ``--set key=value`` overrides. The
-overrides are applied to the raw mapping *before* validation, so the validated, resolved
-:class:`Scenario` is the single source of truth and is what gets stored with the results.
+"""The scenario schema: pydantic models of a scenario file, frozen and validated.
 
 Every quantity is SI; units are written in each field's description. All models are frozen and
-forbid unknown keys; an error is one line: ``file:line: yaml.path: message (got value)``.
+forbid unknown keys. Reading files, ``--set`` overrides and error messages live beside this
+module (:mod:`dobc_cli.scenario.loading`, :mod:`dobc_cli.scenario.messages`).
 """
 
 from __future__ import annotations
 
 import difflib
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from functools import cache, lru_cache
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union, get_args
@@ -23,26 +19,22 @@ from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
-    ValidationError,
     field_validator,
     model_validator,
 )
 
-from .errors import ConfigError
+from ..conventions import (
+    CONTROLLERS,
+    INPUT_NAMES,
+    OUTPUT_NAMES,
+    STATE_NAMES,
+    ControllerName,
+)
+from .messages import fmt_value
 
-#: Output channels of the reference and measurement (columns of ``r`` and ``y``).
-OUTPUT_NAMES = ("x", "y", "z", "psi")
-#: Input channels (columns of ``u``, ``v``, ``v_hat``).
-INPUT_NAMES = ("T", "tau_phi", "tau_theta", "tau_psi")
-#: Design-model state order (PARAMETERS.md: angles before rates).
-STATE_NAMES = ("x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r")
-#: Controllers known to the tool: DOBC and the two baselines.
-CONTROLLERS = ("dobc", "pid", "lqr")
-ControllerName = Literal["dobc", "pid", "lqr"]
+__all__ = ["CONTROLLERS", "INPUT_NAMES", "OUTPUT_NAMES", "STATE_NAMES", "ControllerName"]
 
 MAX_STEPS = 1_000_000
-MAX_FILE_BYTES = 1_000_000
-MAX_YAML_NODES = 100_000
 
 
 def _has_bool(v: Any) -> bool:
@@ -90,7 +82,7 @@ class _Model(BaseModel):
                     if field is not None and _takes_number(field.annotation) and not \
                             _takes_bool(field.annotation):
                         raise ValueError(f"@{key}: expected a number, got a boolean "
-                                         f"({_fmt_value(v)})")
+                                         f"({fmt_value(v)})")
         return data
 
 
@@ -554,7 +546,7 @@ class Wind(_Model):
         if sig is not None and not any(sig):
             return (L if L is not None else (1.0, 1.0, 1.0)), tuple(sig)
         if L is None or sig is None:
-            from .dryden import low_altitude_params
+            from ..dryden import low_altitude_params
 
             L2, sig2 = low_altitude_params(self.altitude, self.w20, self.form)
             L = L if L is not None else L2
@@ -801,367 +793,3 @@ class Scenario(_Model):
     def to_yaml(self) -> str:
         """The resolved scenario as YAML (what is stored with the results)."""
         return yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False)
-
-
-# --------------------------------------------------------------------------------------------
-# Loading, overrides and error messages
-# --------------------------------------------------------------------------------------------
-
-
-class _YamlKeyError(ConfigError):
-    """A structural problem at a known line of the file (reported as ``file:line: ...``)."""
-
-    def __init__(self, line: int, message: str) -> None:
-        super().__init__(message)
-        self.line = line
-
-
-def _node_lines(node: yaml.Node, path: tuple = (), out: dict | None = None,
-                budget: list | None = None) -> dict:
-    """Map each YAML path (tuple of keys/indices) to its 1-based line, counting nodes."""
-    out = {} if out is None else out
-    budget = [0] if budget is None else budget
-    budget[0] += 1
-    if budget[0] > MAX_YAML_NODES:
-        raise ConfigError(f"the YAML document expands to more than {MAX_YAML_NODES} nodes "
-                          "(an alias bomb?)")
-    out.setdefault(path, node.start_mark.line + 1)
-    if isinstance(node, yaml.MappingNode):
-        seen: dict[str, int] = {}
-        for k, v in node.value:
-            key = k.value if isinstance(k, yaml.ScalarNode) else str(k.value)
-            line = k.start_mark.line + 1
-            ident = f"{getattr(k, 'tag', '')}:{key}"  # 1 and "1" are different keys
-            if ident in seen and key != "<<":
-                # YAML loaders keep the last value silently; a repeated key is a mistake.
-                dotted = _dotted((*path, key))
-                raise _YamlKeyError(line, f"{dotted}: duplicate key (first at line "
-                                    f"{seen[ident]}); each key may appear once")
-            seen[ident] = line
-            out[(*path, key)] = line
-            _node_lines(v, (*path, key), out, budget)
-    elif isinstance(node, yaml.SequenceNode):
-        for i, v in enumerate(node.value):
-            _node_lines(v, (*path, i), out, budget)
-    return out
-
-
-def _parse_yaml(text: str, root: tuple = ()) -> tuple[Any, dict]:
-    """Parse YAML once with the safe loader: ``(data, lines)``.
-
-    The node tree is composed first and checked (:func:`_node_lines`: repeated keys, the
-    alias-bomb node budget, the line of every path below ``root``) before any Python object
-    is constructed from it. An empty document is ``(None, {})``.
-    """
-    loader = yaml.SafeLoader(text)
-    try:
-        node = loader.get_single_node()
-        if node is None:
-            return None, {}
-        lines = _node_lines(node, root)
-        return loader.construct_document(node), lines
-    finally:
-        loader.dispose()
-
-
-def _read_yaml(path: Path) -> tuple[dict, dict]:
-    """Read a scenario file safely: size-limited, safe loader, alias-bomb guard."""
-    if not path.exists():
-        raise ConfigError(f"{path}: no such file")
-    if path.is_dir():
-        raise ConfigError(f"{path}: is a directory, expected a scenario file (.yaml)")
-    try:
-        size = path.stat().st_size
-        if size > MAX_FILE_BYTES:
-            raise ConfigError(f"{path}: {size} bytes; a scenario file is at most "
-                              f"{MAX_FILE_BYTES} bytes")
-        raw = path.read_bytes()
-    except OSError as e:
-        raise ConfigError(f"{path}: cannot read ({e.strerror})") from None
-    if b"\x00" in raw:
-        raise ConfigError(f"{path}: binary file, expected YAML text")
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as e:
-        raise ConfigError(f"{path}: not UTF-8 text (byte {e.start})") from None
-    try:
-        data, lines = _parse_yaml(text)
-    except _YamlKeyError as e:
-        raise ConfigError(f"{path}:{e.line}: {e}") from None
-    except ConfigError as e:
-        raise ConfigError(f"{path}: {e}") from None
-    except yaml.MarkedYAMLError as e:
-        mark = e.problem_mark or e.context_mark
-        where = f"{path}:{mark.line + 1}" if mark else str(path)
-        problem = e.problem or e.context or "invalid YAML"
-        if isinstance(e, yaml.constructor.ConstructorError):
-            problem = f"{problem} (only plain YAML is allowed: no tags that build objects)"
-        raise ConfigError(f"{where}: YAML error: {problem}") from None
-    except yaml.YAMLError as e:
-        raise ConfigError(f"{path}: YAML error: {e}") from None
-    if data is None:
-        raise ConfigError(f"{path}: empty file; write at least 'name: <scenario>' (an almost "
-                          "empty file is the paper's preset)")
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: the top level must be a mapping of sections (plant, design, "
-                          f"controller, trajectory, ...), got a {type(data).__name__}")
-    return data, lines
-
-
-def parse_override(item: str) -> tuple[tuple[str, ...], Any]:
-    """Parse one ``--set dotted.key=value``; the value is read as YAML (``0.7``, ``[1, 2]``)."""
-    key, sep, value = item.partition("=")
-    key = key.strip()
-    if not sep or not key or any(not p for p in key.split(".")):
-        raise ConfigError(f"--set {item!r}: expected KEY=VALUE with a dotted key, e.g. "
-                          "--set plant.mass_scale=0.7")
-    try:
-        parsed, _ = _parse_yaml(value, tuple(key.split(".")))
-    except _YamlKeyError as e:
-        raise ConfigError(f"--set {item!r}: {e}") from None
-    except ConfigError as e:
-        raise ConfigError(f"--set {item!r}: {e}") from None
-    except yaml.YAMLError:
-        raise ConfigError(f"--set {item!r}: the value is not valid YAML") from None
-    return tuple(key.split(".")), parsed
-
-
-def apply_overrides(data: dict, overrides: Sequence[str]) -> dict:
-    """Return a copy of ``data`` with each ``--set`` override applied in order."""
-    import copy
-
-    out = copy.deepcopy(data)
-    for item in overrides:
-        keys, value = parse_override(item)
-        node = out
-        for i, k in enumerate(keys[:-1]):
-            nxt = node.get(k)
-            if nxt is None:
-                nxt = node[k] = {}
-            elif not isinstance(nxt, dict):
-                raise ConfigError(f"--set {item!r}: '{'.'.join(keys[: i + 1])}' is not a section")
-            node = nxt
-        node[keys[-1]] = value
-    return out
-
-
-_UNION_HINTS = {
-    "disturbance_model": "one of 'integrator', 'sinusoidal', 'integrator_sinusoidal', "
-    "'double_integrator', or coefficients [1, d1, ..., d_gamma]",
-    "model@disturbance": "one of 'integrator', 'sinusoidal', 'integrator_sinusoidal', "
-    "'double_integrator', or coefficients [1, d1, ..., d_gamma]",
-    "Q": "a number (times I), a list of 12 diagonal entries or a 12x12 matrix",
-    "R": "a number (times I), a list of 4 diagonal entries or a 4x4 matrix",
-    "Ro": "a number (times I), a list of 4 diagonal entries or a 4x4 matrix",
-    "Qo": "a number (times I), a list of nx diagonal entries or an nx x nx matrix",
-}
-_TYPE_ERRORS = ("float_type", "float_parsing", "int_type", "int_parsing", "tuple_type",
-                "list_type", "literal_error", "string_type", "bool_type", "bool_parsing",
-                "dict_type", "model_type", "model_attributes_type")
-_TAGS = {"hover": Hover, "line": Line, "spiral": Spiral, "conic": Conic}
-
-
-def _clean_loc(loc: tuple, data: Any) -> tuple:
-    """YAML path of a pydantic location: drop union-branch labels and discriminator tags."""
-    out: list = []
-    node = data
-    for p in loc:
-        if isinstance(p, str) and ("[" in p or p in ("float", "int", "str", "bool")
-                                   or p.startswith("function-")):
-            continue
-        if isinstance(p, str) and p in _TAGS and out == ["trajectory"] and not (
-                isinstance(node, dict) and p in node):
-            continue
-        out.append(p)
-        if isinstance(node, dict):
-            node = node.get(p)
-        elif isinstance(node, list) and isinstance(p, int) and p < len(node):
-            node = node[p]
-        else:
-            node = None
-    return tuple(out)
-
-
-def _parent_model(ypath: tuple, data: Any) -> type[BaseModel] | None:
-    """Model that owns the key at ``ypath`` (for did-you-mean), following the data's tags."""
-    model: Any = Scenario
-    node = data
-    for part in ypath[:-1]:
-        if not (isinstance(model, type) and issubclass(model, BaseModel)):
-            return None
-        field = model.model_fields.get(part)
-        if field is None:
-            return None
-        node = node.get(part) if isinstance(node, dict) else None
-        ann = field.annotation
-        if part == "trajectory" and model is Scenario:
-            tag = node.get("type") if isinstance(node, dict) else None
-            model = _TAGS.get(tag) if isinstance(tag, str) else None
-            continue
-        model = ann if isinstance(ann, type) and issubclass(ann, BaseModel) else next(
-            (a for a in getattr(ann, "__args__", ()) if isinstance(a, type)
-             and issubclass(a, BaseModel)), None)
-    return model if isinstance(model, type) and issubclass(model, BaseModel) else None
-
-
-def _key(k: Any) -> str:
-    """A key for a one-line message: quoted, and escaped if it holds control characters."""
-    k = str(k)
-    return f"'{k}'" if k.isprintable() else repr(k)
-
-
-def _dotted(path: Sequence[Any]) -> str:
-    """A YAML path as ``a.b.0.c`` (a part with control characters is shown escaped)."""
-    return ".".join(str(p) if str(p).isprintable() else repr(str(p)) for p in path)
-
-
-def _fmt_value(v: Any) -> str:
-    s = repr(v)
-    return s if len(s) <= 60 else s[:57] + "..."
-
-
-def _where(ypath: tuple, lines: dict, source: str, overridden: set[tuple]) -> str:
-    if any(ypath[: len(o)] == o or o[: len(ypath)] == ypath for o in overridden):
-        return f"{source} (--set)"
-    for k in range(len(ypath), -1, -1):
-        if tuple(ypath[:k]) in lines:
-            return f"{source}:{lines[tuple(ypath[:k])]}"
-    return source
-
-
-def _format_group(ypath: tuple, errs: list, data: dict, lines: dict, source: str,
-                  overridden: set[tuple]) -> str:
-    # A value error beats the type errors of the other branches of a union.
-    informative = [e for e in errs if e["type"] not in _TYPE_ERRORS]
-    err = informative[0] if informative else errs[0]
-    etype, msg = err["type"], err["msg"]
-    if msg.startswith("Value error, "):
-        msg = msg[len("Value error, "):]
-    if msg.startswith("@"):
-        # A cross-field check names the key it is about: '@rel.path: message'. The message
-        # carries its own 'got'.
-        rel, _, msg = msg[1:].partition(": ")
-        ypath = (*ypath, *rel.split("."))
-        where = _where(ypath, lines, source, overridden)
-        return f"{where}: {_dotted(ypath)}: {msg}"
-    if etype == "missing" and ypath and isinstance(ypath[-1], int):
-        # A tuple given too few values: report the whole list, not its first missing index.
-        need = max(int(_clean_loc(tuple(e["loc"]), data)[-1]) for e in errs) + 1
-        ypath = ypath[:-1]
-        value = lookup(data, ypath)
-        got = len(value) if isinstance(value, list) else 1
-        where = _where(ypath, lines, source, overridden)
-        return (f"{where}: {_dotted(ypath)}: expected {need} values, got "
-                f"{got} ({_fmt_value(value)})")
-    if msg.startswith("unknown metric '"):
-        # Point at the offending key itself, not the mapping that holds it.
-        ypath = (*ypath, msg.split("'")[1])
-        dotted = _dotted(ypath)
-        return f"{_where(ypath, lines, source, overridden)}: {dotted}: {msg}"
-    dotted = _dotted(ypath) or "<top level>"
-    where = _where(ypath, lines, source, overridden)
-    if etype == "extra_forbidden":
-        owner = _parent_model(ypath, data)
-        allowed = sorted(owner.model_fields) if owner is not None else []
-        hint = difflib.get_close_matches(str(ypath[-1]), allowed, n=1) if allowed else []
-        msg = f"unknown key {_key(ypath[-1])}"
-        if hint:
-            msg += f"; did you mean '{hint[0]}'?"
-        if allowed:
-            msg += f" (allowed: {', '.join(allowed)})"
-        return f"{where}: {dotted}: {msg}"
-    if etype == "union_tag_invalid":
-        where = _where((*ypath, "type"), lines, source, overridden)
-        return f"{where}: {dotted}.type: unknown trajectory type " \
-               f"{_fmt_value(err.get('ctx', {}).get('tag'))}; one of 'hover', 'line', " \
-               "'spiral', 'conic'"
-    if etype == "union_tag_not_found":
-        return f"{where}: {dotted}: missing 'type'; one of 'hover', 'line', 'spiral', 'conic'"
-    key = str(ypath[-1]) if ypath else ""
-    hint_key = f"{key}@{ypath[0]}" if len(ypath) == 2 and f"{key}@{ypath[0]}" in _UNION_HINTS \
-        else key
-    if not informative and len(errs) > 1 and hint_key in _UNION_HINTS:
-        msg = f"must be {_UNION_HINTS[hint_key]}"
-    value = err.get("input")
-    # No 'got' for a missing key, nor for a check on the whole file (that would print it).
-    shown = "" if etype == "missing" or not ypath else f" (got {_fmt_value(value)})"
-    return f"{where}: {dotted}: {msg}{shown}"
-
-
-def lookup(data: Any, ypath: Sequence[Any]) -> Any:
-    """The value at a path (keys, list indices) of a raw mapping; None where it is absent."""
-    for p in ypath:
-        if isinstance(data, dict):
-            data = data.get(p)
-        elif isinstance(data, list) and isinstance(p, int) and p < len(data):
-            data = data[p]
-        else:
-            return None
-    return data
-
-
-def validate_data(data: dict, *, source: str = "<scenario>", lines: dict | None = None,
-                  overridden: Sequence[tuple] = ()) -> Scenario:
-    """Validate a raw mapping into a :class:`Scenario`.
-
-    Raises
-    ------
-    ConfigError
-        One line naming the first problem (and how many more there are).
-    """
-    try:
-        return Scenario.model_validate(data)
-    except ValidationError as e:
-        groups: dict[tuple, list] = {}
-        for er in e.errors(include_url=False):
-            ypath = _clean_loc(tuple(er["loc"]), data)
-            # Errors inside one element of a union collapse onto the union's own path, and
-            # the missing items of a short tuple onto the tuple's.
-            key = ypath[:-1] + (-1,) if er["type"] == "missing" and ypath and isinstance(
-                ypath[-1], int) else ypath
-            for k in range(len(ypath)):
-                if str(ypath[k]) in _UNION_HINTS and k < len(ypath) - 1:
-                    key = ypath[: k + 1]
-                    break
-            groups.setdefault(key, []).append(er)
-        ypath, errs = next(iter(groups.items()))
-        first = _format_group(ypath, errs, data, lines or {}, source, set(overridden))
-        more = f" [and {len(groups) - 1} more problem(s)]" if len(groups) > 1 else ""
-        raise ConfigError(first + more) from None
-
-
-def locate(path: str | Path, dotted: str) -> str:
-    """``file:line`` of a dotted key in a scenario file (the deepest part present), or ``file``."""
-    try:
-        _, lines = _read_yaml(Path(path))
-    except ConfigError:
-        return str(path)
-    keys = tuple(dotted.split(".")) if dotted else ()
-    for k in range(len(keys), 0, -1):
-        if keys[:k] in lines:
-            return f"{path}:{lines[keys[:k]]}"
-    return str(path)
-
-
-def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
-    """Load, override and validate a scenario file.
-
-    Parameters
-    ----------
-    path : str or Path
-        YAML scenario file.
-    overrides : sequence of str
-        ``dotted.key=value`` items, applied in order after the file and before validation.
-
-    Returns
-    -------
-    Scenario
-        Frozen and resolved; ``name`` defaults to the file's stem.
-    """
-    path = Path(path)
-    data, lines = _read_yaml(path)
-    data = dict(data)
-    data.setdefault("name", path.stem)
-    data = apply_overrides(data, overrides)
-    overridden = [parse_override(o)[0] for o in overrides]
-    return validate_data(data, source=str(path), lines=lines, overridden=overridden)

@@ -25,6 +25,7 @@ import math
 
 import numpy as np
 
+from .conventions import OUTPUT_IDX
 from .design import Design
 from .scenario import Scenario
 from .simulate import (
@@ -42,7 +43,7 @@ from .simulate import (
 )
 
 #: Columns of the state that are measured: x, y, z, psi.
-MEASURED = np.array([0, 1, 2, 8])
+MEASURED = np.array(OUTPUT_IDX)
 
 __all__ = ["MEASURED", "derivative", "euler_rate_matrix", "mixing_matrix", "pid_reference", "rk4",
            "rotation", "rotor_limits", "run_loop_reference", "simulate_reference", "skew"]

@@ -1,0 +1,66 @@
+"""Scenario files: the schema, loading with ``--set`` overrides, and one-line error messages.
+
+``dobc_cli.scenario`` is the import surface; the work is split by job:
+
+- :mod:`.schema`: the pydantic models (:class:`Scenario` and its sections), frozen, SI units;
+- :mod:`.loading`: YAML reading (safe loader, node budget, line of every key), ``--set``
+  overrides and :func:`set_path`, :func:`load_scenario`;
+- :mod:`.messages`: pydantic errors turned into ``file:line: yaml.path: problem (got value)``.
+"""
+
+from __future__ import annotations
+
+from ..conventions import CONTROLLERS, INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES, ControllerName
+from .loading import (
+    MAX_FILE_BYTES,
+    MAX_YAML_NODES,
+    apply_overrides,
+    load_scenario,
+    locate,
+    parse_override,
+    set_path,
+    validate_data,
+)
+from .messages import lookup
+from .schema import (
+    MAX_STEPS,
+    Bound,
+    Conic,
+    Controller,
+    Design,
+    Disturbance,
+    DSpec,
+    Expect,
+    Hover,
+    InitialState,
+    Limits,
+    Line,
+    MatrixSpec,
+    MetricsSpec,
+    Output,
+    PIDGains,
+    Plant,
+    Range,
+    Rotors,
+    Scenario,
+    Spiral,
+    Step,
+    Sweep,
+    SweepParameter,
+    Trajectory,
+    Vehicle,
+    Wind,
+    check_metric_names,
+    matrix_from_spec,
+    metric_names,
+)
+
+__all__ = [
+    "CONTROLLERS", "INPUT_NAMES", "MAX_FILE_BYTES", "MAX_STEPS", "MAX_YAML_NODES", "OUTPUT_NAMES",
+    "STATE_NAMES", "Bound", "Conic", "Controller", "ControllerName", "DSpec", "Design",
+    "Disturbance", "Expect", "Hover", "InitialState", "Limits", "Line", "MatrixSpec",
+    "MetricsSpec", "Output", "PIDGains", "Plant", "Range", "Rotors", "Scenario", "Spiral", "Step",
+    "Sweep", "SweepParameter", "Trajectory", "Vehicle", "Wind", "apply_overrides",
+    "check_metric_names", "load_scenario", "locate", "lookup", "matrix_from_spec",
+    "metric_names", "parse_override", "set_path", "validate_data",
+]

@@ -1,0 +1,245 @@
+"""Reading scenario files and applying ``--set`` overrides.
+
+Precedence, stated once and implemented in :func:`load_scenario`: built-in defaults (the paper's
+preset) < the YAML file < ``--set key=value`` overrides. The overrides are applied to the raw
+mapping *before* validation, so the validated, resolved :class:`Scenario` is the single source of
+truth and is what gets stored with the results.
+
+YAML is parsed once with the safe loader: the node tree is composed, checked (repeated keys, a
+node budget against alias bombs, the line of every path) and only then constructed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import ValidationError
+
+from ..errors import ConfigError
+from .messages import dotted, format_validation_error, lookup
+from .schema import Scenario
+
+MAX_FILE_BYTES = 1_000_000
+MAX_YAML_NODES = 100_000
+
+__all__ = ["MAX_FILE_BYTES", "MAX_YAML_NODES", "apply_overrides", "load_scenario", "locate",
+           "lookup", "parse_override", "set_path", "validate_data"]
+
+class _YamlKeyError(ConfigError):
+    """A structural problem at a known line of the file (reported as ``file:line: ...``)."""
+
+    def __init__(self, line: int, message: str) -> None:
+        super().__init__(message)
+        self.line = line
+
+
+def _node_lines(node: yaml.Node, path: tuple = (), out: dict | None = None,
+                budget: list | None = None) -> dict:
+    """Map each YAML path (tuple of keys/indices) to its 1-based line, counting nodes."""
+    out = {} if out is None else out
+    budget = [0] if budget is None else budget
+    budget[0] += 1
+    if budget[0] > MAX_YAML_NODES:
+        raise ConfigError(f"the YAML document expands to more than {MAX_YAML_NODES} nodes "
+                          "(an alias bomb?)")
+    out.setdefault(path, node.start_mark.line + 1)
+    if isinstance(node, yaml.MappingNode):
+        seen: dict[str, int] = {}
+        for k, v in node.value:
+            key = k.value if isinstance(k, yaml.ScalarNode) else str(k.value)
+            line = k.start_mark.line + 1
+            ident = f"{getattr(k, 'tag', '')}:{key}"  # 1 and "1" are different keys
+            if ident in seen and key != "<<":
+                # YAML loaders keep the last value silently; a repeated key is a mistake.
+                raise _YamlKeyError(line, f"{dotted((*path, key))}: duplicate key (first at line "
+                                    f"{seen[ident]}); each key may appear once")
+            seen[ident] = line
+            out[(*path, key)] = line
+            _node_lines(v, (*path, key), out, budget)
+    elif isinstance(node, yaml.SequenceNode):
+        for i, v in enumerate(node.value):
+            _node_lines(v, (*path, i), out, budget)
+    return out
+
+
+def _parse_yaml(text: str, root: tuple = ()) -> tuple[Any, dict]:
+    """Parse YAML once with the safe loader: ``(data, lines)``.
+
+    The node tree is composed first and checked (:func:`_node_lines`: repeated keys, the
+    alias-bomb node budget, the line of every path below ``root``) before any Python object
+    is constructed from it. An empty document is ``(None, {})``.
+    """
+    loader = yaml.SafeLoader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None, {}
+        lines = _node_lines(node, root)
+        return loader.construct_document(node), lines
+    finally:
+        loader.dispose()
+
+
+def _read_yaml(path: Path) -> tuple[dict, dict]:
+    """Read a scenario file safely: size-limited, safe loader, alias-bomb guard."""
+    if not path.exists():
+        raise ConfigError(f"{path}: no such file")
+    if path.is_dir():
+        raise ConfigError(f"{path}: is a directory, expected a scenario file (.yaml)")
+    try:
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise ConfigError(f"{path}: {size} bytes; a scenario file is at most "
+                              f"{MAX_FILE_BYTES} bytes")
+        raw = path.read_bytes()
+    except OSError as e:
+        raise ConfigError(f"{path}: cannot read ({e.strerror})") from None
+    if b"\x00" in raw:
+        raise ConfigError(f"{path}: binary file, expected YAML text")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"{path}: not UTF-8 text (byte {e.start})") from None
+    try:
+        data, lines = _parse_yaml(text)
+    except _YamlKeyError as e:
+        raise ConfigError(f"{path}:{e.line}: {e}") from None
+    except ConfigError as e:
+        raise ConfigError(f"{path}: {e}") from None
+    except yaml.MarkedYAMLError as e:
+        mark = e.problem_mark or e.context_mark
+        where = f"{path}:{mark.line + 1}" if mark else str(path)
+        problem = e.problem or e.context or "invalid YAML"
+        if isinstance(e, yaml.constructor.ConstructorError):
+            problem = f"{problem} (only plain YAML is allowed: no tags that build objects)"
+        raise ConfigError(f"{where}: YAML error: {problem}") from None
+    except yaml.YAMLError as e:
+        raise ConfigError(f"{path}: YAML error: {e}") from None
+    if data is None:
+        raise ConfigError(f"{path}: empty file; write at least 'name: <scenario>' (an almost "
+                          "empty file is the paper's preset)")
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: the top level must be a mapping of sections (plant, design, "
+                          f"controller, trajectory, ...), got a {type(data).__name__}")
+    return data, lines
+
+
+def parse_override(item: str) -> tuple[tuple[str, ...], Any]:
+    """Parse one ``--set dotted.key=value``; the value is read as YAML (``0.7``, ``[1, 2]``)."""
+    key, sep, value = item.partition("=")
+    key = key.strip()
+    if not sep or not key or any(not p for p in key.split(".")):
+        raise ConfigError(f"--set {item!r}: expected KEY=VALUE with a dotted key, e.g. "
+                          "--set plant.mass_scale=0.7")
+    try:
+        parsed, _ = _parse_yaml(value, tuple(key.split(".")))
+    except _YamlKeyError as e:
+        raise ConfigError(f"--set {item!r}: {e}") from None
+    except ConfigError as e:
+        raise ConfigError(f"--set {item!r}: {e}") from None
+    except yaml.YAMLError:
+        raise ConfigError(f"--set {item!r}: the value is not valid YAML") from None
+    return tuple(key.split(".")), parsed
+
+
+def set_path(data: dict, path: str | Sequence[str], value: Any) -> None:
+    """Set ``value`` at a dotted path of a raw scenario mapping, in place.
+
+    The one way dobc writes a value by path: ``--set`` overrides, sweep points and robustness
+    grid points all come through here, so each reports a path into a value that is not a
+    section the same way.
+
+    Parameters
+    ----------
+    data : dict
+        Raw (not yet validated) scenario mapping; missing sections are created.
+    path : str or sequence of str
+        ``"plant.mass"`` or ``("plant", "mass")``.
+    value : Any
+        The raw value (validated later, with the whole scenario).
+
+    Raises
+    ------
+    ConfigError
+        A part of the path other than the last names a value that is not a section.
+    """
+    keys = tuple(path.split(".")) if isinstance(path, str) else tuple(path)
+    node = data
+    for i, k in enumerate(keys[:-1]):
+        nxt = node.get(k)
+        if nxt is None:
+            nxt = node[k] = {}
+        elif not isinstance(nxt, dict):
+            raise ConfigError(f"'{'.'.join(keys[: i + 1])}' is not a section")
+        node = nxt
+    node[keys[-1]] = value
+
+
+def apply_overrides(data: dict, overrides: Sequence[str]) -> dict:
+    """Return a copy of ``data`` with each ``--set`` override applied in order."""
+    import copy
+
+    out = copy.deepcopy(data)
+    for item in overrides:
+        keys, value = parse_override(item)
+        try:
+            set_path(out, keys, value)
+        except ConfigError as e:
+            raise ConfigError(f"--set {item!r}: {e}") from None
+    return out
+
+
+def validate_data(data: dict, *, source: str = "<scenario>", lines: dict | None = None,
+                  overridden: Sequence[tuple] = ()) -> Scenario:
+    """Validate a raw mapping into a :class:`Scenario`.
+
+    Raises
+    ------
+    ConfigError
+        One line naming the first problem (and how many more there are).
+    """
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as e:
+        raise ConfigError(format_validation_error(e, data, source=source, lines=lines,
+                                                  overridden=overridden)) from None
+
+
+def locate(path: str | Path, dotted: str) -> str:
+    """``file:line`` of a dotted key in a scenario file (the deepest part present), or ``file``."""
+    try:
+        _, lines = _read_yaml(Path(path))
+    except ConfigError:
+        return str(path)
+    keys = tuple(dotted.split(".")) if dotted else ()
+    for k in range(len(keys), 0, -1):
+        if keys[:k] in lines:
+            return f"{path}:{lines[keys[:k]]}"
+    return str(path)
+
+
+def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
+    """Load, override and validate a scenario file.
+
+    Parameters
+    ----------
+    path : str or Path
+        YAML scenario file.
+    overrides : sequence of str
+        ``dotted.key=value`` items, applied in order after the file and before validation.
+
+    Returns
+    -------
+    Scenario
+        Frozen and resolved; ``name`` defaults to the file's stem.
+    """
+    path = Path(path)
+    data, lines = _read_yaml(path)
+    data = dict(data)
+    data.setdefault("name", path.stem)
+    data = apply_overrides(data, overrides)
+    overridden = [parse_override(o)[0] for o in overrides]
+    return validate_data(data, source=str(path), lines=lines, overridden=overridden)
