@@ -1,7 +1,85 @@
 """dobc: disturbance-observer-based state-feedback control (DOBC) of quadrotors.
 
-The library is importable without the CLI; its modules import heavy dependencies (scipy, control,
-matplotlib, numba, h5py) only where they are needed, so that ``dobc --help`` stays fast.
+The Python API (the CLI is one of its users)::
+
+    import dobc_cli as dobc
+
+    sc = dobc.load_scenario("configs/conic.yaml").with_values({"plant.mass": 0.6})
+    out = dobc.run_scenario(sc, write=False)        # design, fly, metrics; no files
+    out.metrics["dobc"]["tail_max_xyz"]             # [m]
+
+    design = dobc.design_for(sc)                    # K, K_ob, augmented model, checks
+    res = dobc.simulate(sc, design, "dobc")         # one SimResult: t, r, y, x, u, v, v_hat
+    stored = dobc.open_result("results/conic/result.h5")
+
+Names are imported on first use, so ``import dobc_cli`` (and ``dobc --help``) does not load
+scipy, python-control, matplotlib, numba, h5py or dask.
 """
 
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
 __version__ = "0.1.0"
+
+#: Public name -> module that defines it.
+_API = {
+    # scenarios
+    "load_scenario": "dobc_cli.scenario",
+    "Scenario": "dobc_cli.scenario",
+    "validate_data": "dobc_cli.scenario",
+    "set_path": "dobc_cli.scenario",
+    "metric_names": "dobc_cli.scenario",
+    # design and simulation
+    "design_for": "dobc_cli.design",
+    "Design": "dobc_cli.design",
+    "simulate": "dobc_cli.simulation",
+    "SimResult": "dobc_cli.simulation",
+    "compute_metrics": "dobc_cli.metrics",
+    "metrics_of": "dobc_cli.metrics",
+    # whole runs, stored results, sweeps
+    "run_scenario": "dobc_cli.runner",
+    "RunOutcome": "dobc_cli.runner",
+    "open_result": "dobc_cli.result_file",
+    "StoredResult": "dobc_cli.result_file",
+    "StoredRun": "dobc_cli.result_file",
+    "run_sweep": "dobc_cli.sweep",
+    # errors
+    "DobcError": "dobc_cli.errors",
+    "ConfigError": "dobc_cli.errors",
+    "DesignError": "dobc_cli.errors",
+    "ResultError": "dobc_cli.errors",
+}
+
+__all__ = [  # the same names as _API (a test checks)
+    "__version__",
+    "load_scenario", "Scenario", "validate_data", "set_path", "metric_names",
+    "design_for", "Design", "simulate", "SimResult", "compute_metrics", "metrics_of",
+    "run_scenario", "RunOutcome", "open_result", "StoredResult", "StoredRun", "run_sweep",
+    "DobcError", "ConfigError", "DesignError", "ResultError",
+]
+
+
+def __getattr__(name: str) -> Any:
+    module = _API.get(name)
+    if module is None:
+        raise AttributeError(f"module 'dobc_cli' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value  # later look-ups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)
+
+
+if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazily
+    from .design import Design, design_for
+    from .errors import ConfigError, DesignError, DobcError, ResultError
+    from .metrics import compute_metrics, metrics_of
+    from .result_file import StoredResult, StoredRun, open_result
+    from .runner import RunOutcome, run_scenario
+    from .scenario import Scenario, load_scenario, metric_names, set_path, validate_data
+    from .simulation import SimResult, simulate
+    from .sweep import run_sweep

@@ -29,13 +29,9 @@ that those defaults equal this procedure's output.
 
 from __future__ import annotations
 
-from functools import lru_cache
-
 import numpy as np
 
-from .design import Design
-from .errors import DesignError
-from .scenario import PIDGains, Vehicle, matrix_from_spec
+from .scenario import PIDGains, Vehicle
 
 
 def pid_gains(vehicle: Vehicle, *, w_att: float = 15.7, w_yaw: float = 7.85, w_xy: float = 3.5,
@@ -68,35 +64,3 @@ def pid_vector(g: PIDGains) -> np.ndarray:
     """Gains packed for the kernel, in :class:`PIDGains` field order."""
     return np.array([g.kp_xy, g.ki_xy, g.kd_xy, g.kp_z, g.ki_z, g.kd_z, g.kp_att, g.kd_att,
                      g.kp_yaw, g.kd_yaw, g.max_tilt], dtype=float)
-
-
-@lru_cache(maxsize=64)
-def _plain_observer(An_bytes: bytes, Cn_bytes: bytes, Qo: object, Ro: object) -> np.ndarray:
-    import control
-
-    An = np.frombuffer(An_bytes).reshape(12, 12)
-    Cn = np.frombuffer(Cn_bytes).reshape(4, 12)
-    Qm = matrix_from_spec(Qo, 12) if not isinstance(Qo, (int, float)) else float(Qo) * np.eye(12)
-    Rm = matrix_from_spec(Ro, 4)
-    try:
-        L, _, _ = control.dlqr(An.T, Cn.T, Qm, Rm)
-    except Exception as e:  # python-control raises several types
-        raise DesignError(f"LQR observer dlqr failed: {e}", path="design.Qo") from None
-    L0 = np.ascontiguousarray(np.asarray(L, dtype=float).T)
-    if np.max(np.abs(np.linalg.eigvals(An - L0 @ Cn))) >= 1.0:
-        raise DesignError("An - L0 Cn of the LQR observer is not stable", path="design.Qo")
-    L0.setflags(write=False)
-    return L0
-
-
-def lqr_observer(design: Design, Qo: object, Ro: object) -> np.ndarray:
-    """Observer gain L0 (12 x 4) of the LQR baseline on the nominal (An, Cn).
-
-    A full ``Qo`` matrix of the augmented size is restricted to its leading 12 x 12 block; a
-    scalar or a diagonal is used as given (truncated to 12 entries).
-    """
-    if isinstance(Qo, tuple) and Qo and isinstance(Qo[0], tuple):
-        Qo = tuple(tuple(row[:12]) for row in Qo[:12])
-    elif isinstance(Qo, tuple):
-        Qo = tuple(Qo[:12])
-    return _plain_observer(design.An.tobytes(), design.Cn.tobytes(), Qo, Ro)

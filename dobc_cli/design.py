@@ -51,6 +51,12 @@ class Design:
     ctrb_rank, obsv_rank : int
         PBH ranks: the smallest rank of [A - lambda I, B] (resp. [A - lambda I; C]) over the
         eigenvalues lambda; full rank means controllable (observable).
+    L0 : (12, 4) ndarray or None
+        Observer gain of the LQR baseline, ``dlqr(An^T, Cn^T, Qo[:12, :12], Ro)^T``: the same
+        design without disturbance states. None when that design fails (``L0_error`` says
+        why): it fails only a run that flies the LQR baseline.
+    L0_error : str
+        Why ``L0`` is None (empty otherwise).
     """
 
     An: np.ndarray
@@ -67,11 +73,19 @@ class Design:
     eig_obs: np.ndarray
     ctrb_rank: int
     obsv_rank: int
+    L0: np.ndarray | None = None
+    L0_error: str = ""
 
     @property
     def nx(self) -> int:
         """Augmented state dimension."""
         return self.A.shape[0]
+
+    def lqr_observer(self) -> np.ndarray:
+        """``L0``, or the :class:`DesignError` of its failed design."""
+        if self.L0 is None:
+            raise DesignError(self.L0_error or "no LQR observer", path="design.Qo")
+        return self.L0
 
 
 def pbh_rank(A: np.ndarray, M: np.ndarray, *, observe: bool) -> tuple[int, complex]:
@@ -151,10 +165,13 @@ def _load_cached(path: Path, Ts: float) -> Design | None:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: np.ascontiguousarray(z[k]) for k in _ARRAYS}
             ranks = z["ranks"]
+            L0 = np.ascontiguousarray(z["L0"])
+            L0_error = str(z["L0_error"])
     except (OSError, KeyError, ValueError):
         return None  # missing or damaged: recompute (and rewrite)
-    _readonly(*arrays.values())
-    return Design(**arrays, Ts=float(Ts), ctrb_rank=int(ranks[0]), obsv_rank=int(ranks[1]))
+    _readonly(*arrays.values(), L0)
+    return Design(**arrays, Ts=float(Ts), ctrb_rank=int(ranks[0]), obsv_rank=int(ranks[1]),
+                  L0=L0 if L0.size else None, L0_error=L0_error)
 
 
 def _store(path: Path, design: Design) -> None:
@@ -162,7 +179,9 @@ def _store(path: Path, design: Design) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.npz")
         np.savez(tmp, **{k: getattr(design, k) for k in _ARRAYS},
-                 ranks=np.array([design.ctrb_rank, design.obsv_rank]))
+                 ranks=np.array([design.ctrb_rank, design.obsv_rank]),
+                 L0=design.L0 if design.L0 is not None else np.zeros(0),
+                 L0_error=np.array(design.L0_error))
         os.replace(tmp, path)
     except OSError:  # a read-only home is no reason to fail a run
         pass
@@ -268,8 +287,38 @@ def _compute(model: Vehicle, Ts: float, d: tuple[float, ...], Q: object, R: obje
     arrays = tuple(np.ascontiguousarray(a) for a in arrays)
     _readonly(*arrays)
     An, Bn, Cn, A, B, C, K, Kob, dvec, eig_ctrl, eig_obs = arrays
+    try:
+        L0, L0_error = _lqr_observer(An, Cn, Qo, Ro), ""
+    except DesignError as e:
+        L0, L0_error = None, str(e)
     return Design(An=An, Bn=Bn, Cn=Cn, A=A, B=B, C=C, K=K, Kob=Kob, D=dvec, Ts=float(Ts),
-                  eig_ctrl=eig_ctrl, eig_obs=eig_obs, ctrb_rank=ctrb_rank, obsv_rank=obsv_rank)
+                  eig_ctrl=eig_ctrl, eig_obs=eig_obs, ctrb_rank=ctrb_rank, obsv_rank=obsv_rank,
+                  L0=L0, L0_error=L0_error)
+
+
+def _lqr_observer(An: np.ndarray, Cn: np.ndarray, Qo: object, Ro: object) -> np.ndarray:
+    """Observer gain L0 (12 x 4) of the LQR baseline on the nominal (An, Cn).
+
+    A full ``Qo`` matrix of the augmented size is restricted to its leading 12 x 12 block; a
+    scalar or a diagonal is used as given (truncated to 12 entries).
+    """
+    import control
+
+    if isinstance(Qo, tuple) and Qo and isinstance(Qo[0], tuple):
+        Qo = tuple(tuple(row[:12]) for row in Qo[:12])
+    elif isinstance(Qo, tuple):
+        Qo = tuple(Qo[:12])
+    Qm = matrix_from_spec(Qo, 12)
+    Rm = matrix_from_spec(Ro, 4)
+    try:
+        L, _, _ = control.dlqr(An.T, Cn.T, Qm, Rm)
+    except Exception as e:  # python-control raises several types
+        raise DesignError(f"LQR observer dlqr failed: {e}", path="design.Qo") from None
+    L0 = np.ascontiguousarray(np.asarray(L, dtype=float).T)
+    if np.max(np.abs(np.linalg.eigvals(An - L0 @ Cn))) >= 1.0:
+        raise DesignError("An - L0 Cn of the LQR observer is not stable", path="design.Qo")
+    L0.setflags(write=False)
+    return L0
 
 
 def design_key(scenario: Scenario) -> tuple:

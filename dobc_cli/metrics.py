@@ -110,7 +110,7 @@ def compute_metrics(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, 
 
 
 def metrics_of(result, spec, duration: float) -> dict[str, float]:
-    """Metrics of a :class:`~dobc_cli.simulate.SimResult` under a ``MetricsSpec``."""
+    """Metrics of a :class:`~dobc_cli.simulation.SimResult` under a ``MetricsSpec``."""
     tail = spec.tail_start if spec.tail_start is not None else 0.5 * duration
     return compute_metrics(result.t, result.r, result.y, result.u, result.v, result.v_hat,
                            result.x, tail_start=tail, convergence_band=spec.convergence_band)

@@ -1,6 +1,6 @@
 """Reference implementation of the closed loop: a plain per-step NumPy loop.
 
-This is the oracle for the numba kernel :func:`dobc_cli.simulate.closed_loop` and the baseline
+This is the oracle for the numba kernel :func:`dobc_cli.simulation.closed_loop` and the baseline
 of ``experiments/benchmark.py``. It is written independently of the kernel and of
 :mod:`dobc_cli.dynamics`' kernels: matrix products are ``@`` on whole vectors, and the
 nonlinear plant (paper eqs. 8-11) is written with its matrices,
@@ -12,9 +12,9 @@ nonlinear plant (paper eqs. 8-11) is written with its matrices,
 
 integrated with the classical RK4, ``substeps`` steps per Ts, input and wind held over Ts.
 
-It takes the same inputs (:class:`~dobc_cli.simulate.LoopInputs` from
-:func:`dobc_cli.simulate.prepare`) and gives the same outputs as
-:func:`dobc_cli.simulate.run_loop`, including where a divergence stops the run. It is slow
+It takes the same inputs (:class:`~dobc_cli.simulation.LoopInputs` from
+:func:`dobc_cli.simulation.prepare`) and gives the same outputs as
+:func:`dobc_cli.simulation.run_loop`, including where a divergence stops the run. It is slow
 (a Python loop of small NumPy operations: about a second for a 900-step nonlinear flight) and
 is meant for tests and benchmarks, not for experiments.
 """
@@ -28,7 +28,7 @@ import numpy as np
 from .conventions import OUTPUT_IDX
 from .design import Design
 from .scenario import Scenario
-from .simulate import (
+from .simulation import (
     LINEAR,
     NONFINITE,
     OBSERVER,
@@ -197,7 +197,7 @@ def pid_reference(x: np.ndarray, r: np.ndarray, rdot: np.ndarray, integ: np.ndar
 
 def run_loop_reference(inp: LoopInputs) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                                   np.ndarray, int, int]:
-    """Run the closed loop step by step; same contract as :func:`dobc_cli.simulate.run_loop`.
+    """Run the closed loop step by step; same contract as :func:`dobc_cli.simulation.run_loop`.
 
     Per sample i: ``y = x[MEASURED]``, ``v_hat = h_hat`` (the first disturbance block of
     ``x_hat``), ``u = -K x_hat[:12] - v_hat``, the plant over Ts with ``u + v`` held (plus the
@@ -209,7 +209,7 @@ def run_loop_reference(inp: LoopInputs) -> tuple[np.ndarray, np.ndarray, np.ndar
     Parameters
     ----------
     inp : LoopInputs
-        From :func:`dobc_cli.simulate.prepare`.
+        From :func:`dobc_cli.simulation.prepare`.
 
     Returns
     -------
@@ -222,7 +222,7 @@ def run_loop_reference(inp: LoopInputs) -> tuple[np.ndarray, np.ndarray, np.ndar
     u, v_hat : (N, 4) ndarray
         Control and disturbance estimate; NaN from the stop on.
     status : int
-        :data:`~dobc_cli.simulate.OK` or the divergence reason code.
+        :data:`~dobc_cli.simulation.OK` or the divergence reason code.
     step : int
         Sample index where the state left the limits, -1 when ok.
     """
@@ -273,19 +273,19 @@ def _loop(inp, n, C, h, hover, max_tilt, max_pos, x, xh, y, u, vh) -> tuple[int,
 
 def simulate_reference(scenario: Scenario, design: Design, controller: str = "dobc"
                        ) -> SimResult:
-    """One flight with the reference loop; mirrors :func:`dobc_cli.simulate.simulate`.
+    """One flight with the reference loop; mirrors :func:`dobc_cli.simulation.simulate`.
 
     Parameters
     ----------
     scenario : Scenario
-        The scenario (its inputs are prepared by :func:`dobc_cli.simulate.prepare`).
+        The scenario (its inputs are prepared by :func:`dobc_cli.simulation.prepare`).
     design : Design
         Its DOBC design.
 
     Returns
     -------
     SimResult
-        As from :func:`dobc_cli.simulate.simulate`: samples from a divergence on are NaN
+        As from :func:`dobc_cli.simulation.simulate`: samples from a divergence on are NaN
         (``x`` and ``y`` keep the divergent sample) and the status says when and why.
     """
     inp = prepare(scenario, design, controller)

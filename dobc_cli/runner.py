@@ -9,18 +9,37 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .scenario import Scenario
+
+if TYPE_CHECKING:  # the numerics import scipy/numba: not at CLI start-up
+    from .design import Design
+    from .simulation import SimResult
 
 
 @dataclass(frozen=True)
 class RunOutcome:
-    """What a run produced."""
+    """What a run produced.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The resolved scenario that was flown.
+    design : Design
+        The DOBC design (gains, augmented model, checks).
+    runs : dict of str to SimResult
+        One flight per controller, in ``scenario.controllers`` order.
+    metrics : dict of str to dict of str to float
+        Metrics per controller (names: :func:`dobc_cli.scenario.metric_names`; SI units).
+    files : tuple of Path
+        Files written (empty when ``write=False``).
+    """
 
     scenario: Scenario
-    design: object
-    runs: dict
-    metrics: dict
+    design: Design
+    runs: dict[str, SimResult]
+    metrics: dict[str, dict[str, float]]
     files: tuple[Path, ...]
 
     @property
@@ -65,7 +84,8 @@ def check_output_dir(out_dir: Path) -> None:
                 pass
 
 
-def simulate_scenario(scenario: Scenario) -> tuple[object, dict, dict]:
+def simulate_scenario(scenario: Scenario
+                      ) -> tuple[Design, dict[str, SimResult], dict[str, dict[str, float]]]:
     """Design and simulate every controller of a scenario; no files.
 
     Returns
@@ -75,7 +95,7 @@ def simulate_scenario(scenario: Scenario) -> tuple[object, dict, dict]:
     """
     from .design import design_for
     from .metrics import metrics_of
-    from .simulate import simulate
+    from .simulation import simulate
 
     design = design_for(scenario)
     runs, metrics = {}, {}
@@ -87,9 +107,38 @@ def simulate_scenario(scenario: Scenario) -> tuple[object, dict, dict]:
     return design, runs, metrics
 
 
-def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, plots: bool = True
-                 ) -> RunOutcome:
-    """Run a scenario and write ``result.h5``, ``metrics.json``, ``config.yaml`` and PNGs."""
+def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool = True,
+                 plots: bool = True) -> RunOutcome:
+    """Design, fly every controller and (by default) write the results.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A validated scenario (:func:`dobc_cli.load_scenario`, :meth:`Scenario.with_values`).
+    out_dir : Path, optional
+        Where to write (default ``scenario.output_dir()``).
+    write : bool
+        False: simulate only, write nothing (``files`` is empty).
+    plots : bool
+        Also write the PNG figures (when writing).
+
+    Returns
+    -------
+    RunOutcome
+
+    Raises
+    ------
+    ConfigError
+        The output directory cannot be written (checked before simulating).
+    DesignError
+        The design fails a check.
+    ResultError
+        Writing failed (each file is whole or absent).
+    """
+    if not write:
+        design, runs, metrics = simulate_scenario(scenario)
+        return RunOutcome(scenario=scenario, design=design, runs=runs, metrics=metrics,
+                          files=())
     from .results import atomic_write_text, metrics_json, write_result
 
     out = Path(out_dir) if out_dir is not None else scenario.output_dir()

@@ -119,7 +119,7 @@ def bench_flight(rounds: int, repeat: int, ref_repeat: int) -> dict:
 
     from dobc_cli.design import design_for
     from dobc_cli.oracle import run_loop_reference
-    from dobc_cli.simulate import closed_loop, kernel_args, prepare, run_loop, simulate
+    from dobc_cli.simulation import closed_loop, kernel_args, prepare, run_loop, simulate
 
     sc = flight_scenario()
     design = design_for(sc)
@@ -179,7 +179,7 @@ import json, sys, time
 t0 = time.perf_counter()
 from dobc_cli.design import design_for
 from dobc_cli.scenario import Scenario
-from dobc_cli.simulate import prepare, run_loop
+from dobc_cli.simulation import prepare, run_loop
 t1 = time.perf_counter()
 sc = Scenario.model_validate(json.loads(sys.argv[1]))
 inp = prepare(sc, design_for(sc))
@@ -230,7 +230,7 @@ def _run_chunk(chunk: tuple) -> list[tuple[str, float, float]]:
     """Fly one chunk: (design key, [(mass_scale, inertia_scale), ...]) -> per-flight summary."""
     import numpy as np
 
-    from dobc_cli.simulate import simulate
+    from dobc_cli.simulation import simulate
 
     key, points = chunk
     base, design = _WORKER["base"], _WORKER["designs"][key]
@@ -412,7 +412,7 @@ def main(argv: list[str] | None = None) -> dict:
           f"{out['ratio']:.0f}x")
     out.update(bench_compile(repeat=1 if q else 3))
     print(f"  first call: cached {out['compile_s']['cached']:.2f} s, cold compile "
-          f"{out['compile_s']['cold']:.2f} s (import of dobc_cli.simulate "
+          f"{out['compile_s']['cold']:.2f} s (import of dobc_cli.simulation "
           f"{out['import_simulate_s']:.2f} s)")
     n_flights = 100 if q else 400
     runs: dict[int, list[dict]] = {1: [], 2: []}

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from conftest import make
 
-from dobc_cli.baselines import lqr_observer, pid_gains
+from dobc_cli.baselines import pid_gains
 from dobc_cli.design import design_for
 from dobc_cli.runner import run_scenario, simulate_scenario
 from dobc_cli.scenario import PIDGains, Vehicle
-from dobc_cli.simulate import simulate
+from dobc_cli.simulation import simulate
 
 QUIET = {"intensity": [0, 0, 0, 0]}
 
@@ -60,7 +60,7 @@ def test_lqr_is_dobc_without_the_disturbance_model():
     assert abs(dobc.y[-1, 2]) < 1e-6
     assert abs(lqr.y[-1, 2]) > 0.05
     np.testing.assert_array_equal(lqr.v_hat, 0.0)
-    L0 = lqr_observer(d, sc.design.Qo, sc.design.Ro)
+    L0 = d.lqr_observer()
     assert L0.shape == (12, 4)
     assert np.abs(np.linalg.eigvals(d.An - L0 @ d.Cn)).max() < 1
 

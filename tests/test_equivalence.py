@@ -1,4 +1,4 @@
-"""The numba closed loop (dobc_cli.simulate) against the per-step NumPy oracle (dobc_cli.oracle).
+"""The numba closed loop (dobc_cli.simulation) against the per-step NumPy oracle (dobc_cli.oracle).
 
 How a difference is measured: for each output array (x, x_hat, y, u, v_hat, shape (samples,
 channels)), the *normwise* error
@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dobc_cli import simulate as fast
+from dobc_cli import simulation as fast
 from dobc_cli.design import design_for
 from dobc_cli.oracle import run_loop_reference, simulate_reference
 from dobc_cli.scenario import Scenario

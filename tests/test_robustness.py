@@ -12,7 +12,7 @@ from dobc_cli.cli import app
 from dobc_cli.design import design_for
 from dobc_cli.errors import ConfigError
 from dobc_cli.robustness import loop_matrix, parse_axis, robustness_map, spectral_radius
-from dobc_cli.simulate import simulate
+from dobc_cli.simulation import simulate
 
 
 def test_nominal_loop_is_the_separated_design():

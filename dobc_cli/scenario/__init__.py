@@ -27,7 +27,7 @@ from .schema import (
     Bound,
     Conic,
     Controller,
-    Design,
+    DesignSpec,
     Disturbance,
     DSpec,
     Expect,
@@ -57,7 +57,7 @@ from .schema import (
 
 __all__ = [
     "CONTROLLERS", "INPUT_NAMES", "MAX_FILE_BYTES", "MAX_STEPS", "MAX_YAML_NODES", "OUTPUT_NAMES",
-    "STATE_NAMES", "Bound", "Conic", "Controller", "ControllerName", "DSpec", "Design",
+    "STATE_NAMES", "Bound", "Conic", "Controller", "ControllerName", "DSpec", "DesignSpec",
     "Disturbance", "Expect", "Hover", "InitialState", "Limits", "Line", "MatrixSpec",
     "MetricsSpec", "Output", "PIDGains", "Plant", "Range", "Rotors", "Scenario", "Spiral", "Step",
     "Sweep", "SweepParameter", "Trajectory", "Vehicle", "Wind", "apply_overrides",

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import difflib
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from functools import cache, lru_cache
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union, get_args
@@ -301,8 +301,12 @@ class Plant(_Model):
 # --------------------------------------------------------------------------------------------
 
 
-class Design(_Model):
-    """The DOBC design: sampling, horizon, LQR weights and the nominal (design) model."""
+class DesignSpec(_Model):
+    """The ``design:`` section: sampling, horizon, LQR weights and the nominal (design) model.
+
+    The computed design (gains, augmented matrices, checks) is
+    :class:`dobc_cli.design.Design`.
+    """
 
     Ts: float = Field(0.02, gt=0, le=10.0, description="Sampling period Ts [s].")
     steps: int | None = Field(
@@ -328,7 +332,7 @@ class Design(_Model):
         return _check_weight(v, 4, definite=True)
 
     @model_validator(mode="after")
-    def _horizon(self) -> Design:
+    def _horizon(self) -> DesignSpec:
         if self.steps is not None and self.duration is not None:
             raise ValueError("@duration: give steps or duration, not both")
         if self.n_steps > MAX_STEPS:
@@ -737,7 +741,7 @@ class Scenario(_Model):
                       description="Scenario name (file stem by default).")
     description: str = Field("", description="Free text.")
     plant: Plant = Field(default_factory=Plant)
-    design: Design = Field(default_factory=Design)
+    design: DesignSpec = Field(default_factory=DesignSpec)
     controller: Controller = Field(default_factory=Controller)
     controllers: tuple[ControllerName, ...] = Field(
         ("dobc",), min_length=1, description="Controllers run on the identical disturbance and "
@@ -793,3 +797,60 @@ class Scenario(_Model):
     def to_yaml(self) -> str:
         """The resolved scenario as YAML (what is stored with the results)."""
         return yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False)
+
+    def with_values(self, values: Mapping[str, Any]) -> Scenario:
+        """A new scenario with values set by dotted path, validated again as a whole.
+
+        The way to vary a scenario from Python: unlike pydantic's ``model_copy(update=...)``,
+        every field and cross-field check runs again, so a bad value is refused exactly as it
+        would be in a file or in ``--set``.
+
+        Parameters
+        ----------
+        values : mapping of str to Any
+            ``{"plant.mass": 0.6, "trajectory.radius": 0.3}``: raw values as a YAML file would
+            hold them (lists for vectors), applied in order.
+
+        Returns
+        -------
+        Scenario
+            The new, frozen scenario (this one is unchanged).
+
+        Raises
+        ------
+        ConfigError
+            One line naming the path and the problem, e.g. ``design.Ts: Input should be
+            greater than 0 (got -1)``.
+        """
+        from .loading import set_path, validate_data
+
+        data = self.model_dump(mode="json", exclude_unset=False)
+        paths = []
+        for path, value in values.items():
+            keys = tuple(path.split("."))
+            set_path(data, keys, value)
+            paths.append(keys)
+        return validate_data(data, source="with_values", overridden=paths)
+
+    # Effective values: each fact derived from several fields is derived here, once.
+
+    def tilt_limit(self) -> float:
+        """The tilt limit in force [rad] (inf: none); see :class:`Limits`."""
+        return self.plant.limits.tilt_limit(self.plant.model)
+
+    def disturbance_generator(self) -> tuple[DSpec, float]:
+        """``(D spec, omega_d [rad/sample])`` that generate the input disturbance v.
+
+        The disturbance's own model and frequency where given (the Fig. 4 mismatch), else the
+        controller's.
+        """
+        dist, ctl = self.disturbance, self.controller
+        return (dist.model if dist.model is not None else ctl.disturbance_model,
+                dist.omega_d if dist.omega_d is not None else ctl.omega_d)
+
+    def gust_seed(self) -> int | tuple[int, int]:
+        """Entropy of the Dryden gusts' generator: ``wind.seed`` when it pins the gusts, else
+        ``(disturbance.seed, 0x57494E44)``, so that a new disturbance seed redraws the gusts."""
+        if self.wind.seed is not None:
+            return self.wind.seed
+        return (self.disturbance.seed, 0x57494E44)

@@ -160,15 +160,14 @@ def wind_samples(scenario: Scenario, n_samples: int, Ts: float) -> np.ndarray:
     (memoised underneath, see the module docstring).
     """
     w = scenario.wind
-    # The disturbance seed only matters when the gusts are on and have no seed of their own.
-    dseed = scenario.disturbance.seed if w.enabled and w.seed is None else None
+    gust = scenario.gust_seed() if w.enabled else None
     n_samples, Ts = int(n_samples), float(Ts)
     if n_samples > CACHE_MAX_STEPS:
-        return _wind(w, dseed, n_samples, Ts)
-    return _wind_cached(w, dseed, n_samples, Ts).copy()
+        return _wind(w, gust, n_samples, Ts)
+    return _wind_cached(w, gust, n_samples, Ts).copy()
 
 
-def _wind(w: Wind, dseed: int | None, n_samples: int, Ts: float) -> np.ndarray:
+def _wind(w: Wind, gust: int | tuple | None, n_samples: int, Ts: float) -> np.ndarray:
     if not w.enabled:
         return np.zeros((n_samples, 3))
     out = np.tile(np.asarray(w.mean, dtype=float), (n_samples, 1))
@@ -176,7 +175,7 @@ def _wind(w: Wind, dseed: int | None, n_samples: int, Ts: float) -> np.ndarray:
         from .dryden import DrydenParams, generate
 
         L, sig = w.resolved()
-        seed = w.seed if w.seed is not None else np.random.SeedSequence([dseed, 0x57494E44])
+        seed = gust if isinstance(gust, int) else np.random.SeedSequence(list(gust))
         out += generate(DrydenParams(form=w.form, airspeed=w.airspeed, scale_lengths=L,
                                      intensities=sig), Ts, n_samples,
                         np.random.default_rng(seed))
@@ -184,8 +183,8 @@ def _wind(w: Wind, dseed: int | None, n_samples: int, Ts: float) -> np.ndarray:
 
 
 @lru_cache(maxsize=_CACHE_SIZE)
-def _wind_cached(w: Wind, dseed: int | None, n_samples: int, Ts: float) -> np.ndarray:
-    return _readonly(_wind(w, dseed, n_samples, Ts))
+def _wind_cached(w: Wind, gust: int | tuple | None, n_samples: int, Ts: float) -> np.ndarray:
+    return _readonly(_wind(w, gust, n_samples, Ts))
 
 
 #: Placeholder (Ad, Bd, Ed) of the nonlinear plant (zeros: read by nothing).
@@ -255,9 +254,7 @@ def prepare(scenario: Scenario, design: Design, controller: str = "dobc") -> Loo
         # true plant matters in a sweep over the plant's parameters.
         Ad, Bd, Ed = _NO_ZOH
     dist = scenario.disturbance
-    ctl = scenario.controller
-    spec = dist.model if dist.model is not None else ctl.disturbance_model
-    omega = dist.omega_d if dist.omega_d is not None else ctl.omega_d
+    spec, omega = scenario.disturbance_generator()
     start = _start(scenario)
     if n <= CACHE_MAX_STEPS:
         v = _disturbance_cached(dist, spec, omega, n, Ts).copy()
@@ -275,10 +272,8 @@ def prepare(scenario: Scenario, design: Design, controller: str = "dobc") -> Loo
                     _readonly_view(design.B), _readonly_view(design.Kob))
     xhat0 = np.zeros(design.nx)
     if controller == "lqr":
-        from .baselines import lqr_observer
-
         A, B = _readonly_view(design.An), _readonly_view(design.Bn)
-        Kob = _readonly_view(lqr_observer(design, dsg.Qo, dsg.Ro))
+        Kob = _readonly_view(design.lqr_observer())
         xhat0 = np.zeros(12)
         extra["nv"] = 0
     elif controller == "pid":
@@ -302,7 +297,7 @@ def prepare(scenario: Scenario, design: Design, controller: str = "dobc") -> Loo
         r=r, v=v, wind=wind,
         x0=np.array(scenario.plant.initial_state.vector(), dtype=float),
         xhat0=xhat0,
-        limits=np.array([lim.tilt_limit(scenario.plant.model), lim.max_position_error]),
+        limits=np.array([scenario.tilt_limit(), lim.max_position_error]),
         **extra,
     )
 

@@ -7,7 +7,7 @@ import pytest
 from conftest import make
 
 from dobc_cli.design import design_for
-from dobc_cli.simulate import simulate
+from dobc_cli.simulation import simulate
 
 QUIET = {"intensity": [0, 0, 0, 0]}
 
