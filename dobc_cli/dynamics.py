@@ -5,7 +5,7 @@ p, q, r`` -- world-frame position [m] and velocity [m/s], ZYX Euler angles [rad]
 [rad/s]. Inputs: total thrust ``T`` [N] and body torques ``tau_phi, tau_theta, tau_psi`` [N m].
 Wind enters through the drag on the air-relative velocity, ``-k/m (v - v_wind)``.
 
-The scalar kernels (:func:`rhs`, :func:`deriv`, :func:`rk4_substeps`) are
+The scalar kernels (:func:`rhs`, :func:`rk4_substeps`) are
 written for numba: no allocation, no Python objects, parameters packed in one float array
 (:func:`pack_params`). They run as plain Python too (slowly, e.g. under ``NUMBA_DISABLE_JIT=1``),
 which is how their tests can step through them.
@@ -101,7 +101,7 @@ def rhs(vx, vy, vz, phi, theta, psi, pr, qr, rr, thrust, tphi, ttheta, tpsi, wx,
     """Eqs. 8-11 on scalars: returns the derivatives of (vx, vy, vz, phi, theta, psi, p, q, r).
 
     The derivative of the position is the velocity. This is the one place the equations are
-    written; :func:`deriv` and :func:`rk4_substeps` call it (inlined into the caller by numba,
+    written; :func:`rk4_substeps` calls it (inlined into the caller by numba,
     so the state, parameters and stage values stay in registers).
     """
     sphi, cphi = math.sin(phi), math.cos(phi)
@@ -122,17 +122,6 @@ def rhs(vx, vy, vz, phi, theta, psi, pr, qr, rr, thrust, tphi, ttheta, tpsi, wx,
     dq = ttheta / iy + rr * pr * ((iz - ix) / iy)
     dr = tpsi / iz + qr * pr * ((ix - iy) / iz)
     return ax, ay, az, dphi, dtheta, dpsi, dp, dq, dr
-
-
-@numba.njit(cache=True)
-def deriv(s, thrust, tphi, ttheta, tpsi, wx, wy, wz, p, out):  # pragma: no cover - jitted
-    """Right-hand side of eqs. 8-11 with drag on the air-relative velocity; writes ``out``."""
-    out[0] = s[3]
-    out[1] = s[4]
-    out[2] = s[5]
-    (out[3], out[4], out[5], out[6], out[7], out[8], out[9], out[10], out[11]) = rhs(
-        s[3], s[4], s[5], s[6], s[7], s[8], s[9], s[10], s[11], thrust, tphi, ttheta, tpsi,
-        wx, wy, wz, p[P_M], p[P_G], p[P_KX], p[P_KY], p[P_KZ], p[P_IX], p[P_IY], p[P_IZ])
 
 
 @numba.njit(cache=True)
@@ -159,6 +148,19 @@ def rk4_substeps(s, wrench, wind, p, h, n):  # pragma: no cover - jitted
     an atomic reference-count increment and decrement per call unless numba's pruning of them
     succeeds, which it does not reliably (they were a third of the kernel's time). Between the
     stages the state lives in scalars (no scratch arrays).
+
+    Legend of the scalars below (classical RK4, ``x' = f(x)``, state in
+    :data:`~dobc_cli.conventions.STATE_NAMES` order)::
+
+        x0..x11            the state x: position 0-2, velocity 3-5, angles 6-8, rates 9-11
+        a3..a11            k1 = f(x)            rows 3-11 (rates of velocity, angles, body rates)
+        v3, v4, v5         velocity at stage 2  (x + h/2 k1); k1's position rows are x3, x4, x5
+        b3..b11            k2 = f(x + h/2 k1)   whose position rows are v3, v4, v5
+        w3, w4, w5         velocity at stage 3  (x + h/2 k2)
+        c3..c11            k3 = f(x + h/2 k2)   position rows w3, w4, w5
+        z3, z4, z5         velocity at stage 4  (x + h k3)
+        d3..d11            k4 = f(x + h k3)     position rows z3, z4, z5
+        x <- x + h/6 (k1 + 2 k2 + 2 k3 + k4)
     """
     m, g, kx, ky, kz, ix, iy, iz = p
     T, t1, t2, t3 = wrench

@@ -27,6 +27,7 @@ import numpy as np
 
 from .conventions import OUTPUT_IDX
 from .design import Design
+from .dynamics import P_G, P_IX, P_IY, P_IZ, P_M
 from .scenario import Scenario
 from .simulation import (
     LINEAR,
@@ -175,14 +176,15 @@ def pid_reference(x: np.ndarray, r: np.ndarray, rdot: np.ndarray, integ: np.ndar
     gains : (11,) ndarray
         :func:`dobc_cli.baselines.pid_vector`.
     nominal : (8,) ndarray
-        ``m, g, Ix, Iy, Iz, kx, ky, kz`` of the design model.
+        The design model packed by :func:`dobc_cli.dynamics.pack_params`
+        (``m, g, kx, ky, kz, Ix, Iy, Iz``).
     """
     kp = np.array([gains[0], gains[0], gains[3]])
     ki = np.array([gains[1], gains[1], gains[4]])
     kd = np.array([gains[2], gains[2], gains[5]])
     kpa, kda, kpy, kdy, tilt = gains[6:11]
-    m, g = nominal[0], nominal[1]
-    inertia = nominal[2:5]
+    m, g = nominal[P_M], nominal[P_G]
+    inertia = nominal[[P_IX, P_IY, P_IZ]]
     a = kp * (r[:3] - x[:3]) + ki * integ + kd * (rdot[:3] - x[3:6])
     psi = x[8]
     # Desired roll and pitch from the horizontal acceleration, in the yaw-rotated frame.

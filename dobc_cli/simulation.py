@@ -28,6 +28,7 @@ uncached computation and a caller cannot corrupt the cache. Flights longer than
 
 from __future__ import annotations
 
+import inspect
 import math
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -35,9 +36,10 @@ from functools import lru_cache
 import numba
 import numpy as np
 
+from .conventions import N_INPUTS, N_STATES, OUTPUT_IDX, PHI, PSI, THETA, V_HAT, X, Y, Z
 from .design import Design
 from .disturbance import d_coefficients, input_disturbance
-from .dynamics import linearise_hover, pack_params, rk4_substeps, zoh
+from .dynamics import P_G, P_IX, P_IY, P_IZ, P_M, linearise_hover, pack_params, rk4_substeps, zoh
 from .scenario import Disturbance, Scenario, Vehicle, Wind
 from .trajectory import reference
 
@@ -280,8 +282,8 @@ def prepare(scenario: Scenario, design: Design, controller: str = "dobc") -> Loo
         from .baselines import pid_vector
 
         extra.update(ctrl_kind=PID, nv=0, pid=pid_vector(scenario.pid),
-                     nominal=np.array([nominal.mass, nominal.g, *nominal.inertia,
-                                       *nominal.drag]),
+                     nominal=pack_params(nominal.mass, nominal.g, nominal.inertia,
+                                         nominal.drag),
                      rdot=np.ascontiguousarray(np.gradient(r, Ts, axis=0)))
         xhat0 = np.zeros(3)
     elif controller != "dobc":
@@ -411,9 +413,9 @@ def check_state(s, rx, ry, rz, max_tilt, max_pos):  # pragma: no cover - jitted
         if not math.isfinite(v):
             return 1
     # The tilt limit is inf on the linear plant unless the scenario sets one (Limits).
-    if abs(s[6]) > max_tilt or abs(s[7]) > max_tilt:
+    if abs(s[PHI]) > max_tilt or abs(s[THETA]) > max_tilt:
         return 2
-    dx, dy, dz = s[0] - rx, s[1] - ry, s[2] - rz
+    dx, dy, dz = s[X] - rx, s[Y] - ry, s[Z] - rz
     if dx * dx + dy * dy + dz * dz > max_pos * max_pos:
         return 3
     return 0
@@ -423,13 +425,13 @@ def check_state(s, rx, ry, rz, max_tilt, max_pos):  # pragma: no cover - jitted
 def pid_law(x, r, rdot, integ, i, gains, nominal, u):  # pragma: no cover - jitted
     """Cascade PID (see :mod:`dobc_cli.baselines`): writes ``u[i]`` (deviation from hover).
 
-    ``nominal = [m, g, Ix, Iy, Iz, ...]`` of the design model; ``integ[i]`` holds the
-    integrals of the x, y, z position errors [m s].
+    ``nominal``: the design model packed by :func:`~dobc_cli.dynamics.pack_params`;
+    ``integ[i]`` holds the integrals of the x, y, z position errors [m s].
     """
     kp, ki, kd = gains[0], gains[1], gains[2]
     kpz, kiz, kdz = gains[3], gains[4], gains[5]
     kpa, kda, kpy, kdy, tilt = gains[6], gains[7], gains[8], gains[9], gains[10]
-    m, g = nominal[0], nominal[1]
+    m, g = nominal[P_M], nominal[P_G]
     ax = kp * (r[i, 0] - x[i, 0]) + ki * integ[i, 0] + kd * (rdot[i, 0] - x[i, 3])
     ay = kp * (r[i, 1] - x[i, 1]) + ki * integ[i, 1] + kd * (rdot[i, 1] - x[i, 4])
     az = kpz * (r[i, 2] - x[i, 2]) + kiz * integ[i, 2] + kdz * (rdot[i, 2] - x[i, 5])
@@ -440,19 +442,19 @@ def pid_law(x, r, rdot, integ, i, gains, nominal, u):  # pragma: no cover - jitt
     tilt_factor = math.cos(x[i, 6]) * math.cos(x[i, 7])
     thrust = m * (g + az) / max(tilt_factor, 0.1)
     u[i, 0] = max(thrust, 0.0) - m * g
-    u[i, 1] = nominal[2] * (kpa * (phi_d - x[i, 6]) - kda * x[i, 9])
-    u[i, 2] = nominal[3] * (kpa * (theta_d - x[i, 7]) - kda * x[i, 10])
-    u[i, 3] = nominal[4] * (kpy * (r[i, 3] - x[i, 8]) - kdy * x[i, 11])
+    u[i, 1] = nominal[P_IX] * (kpa * (phi_d - x[i, 6]) - kda * x[i, 9])
+    u[i, 2] = nominal[P_IY] * (kpa * (theta_d - x[i, 7]) - kda * x[i, 10])
+    u[i, 3] = nominal[P_IZ] * (kpy * (r[i, 3] - x[i, 8]) - kdy * x[i, 11])
 
 
 @numba.njit(cache=True)
 def closed_loop(ctrl_kind, plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, substeps, Ts, K, A,
-                B, Kob, nv, gains, nominal, rdot, r, v, wind, limits, rotor, x, xh, y, u, vh, sat
+                B, Kob, nv, pid, nominal, rdot, r, v, wind, limits, rotor, x, xh, y, u, vh, sat
                 ):  # pragma: no cover - jitted
     """The closed loop in place on preallocated outputs (``x[0]``, ``xh[0]`` set by the caller).
 
     ``ctrl_kind`` :data:`OBSERVER`: observer-based state feedback (DOBC; the LQR baseline with
-    ``nv = 0``), ``xh`` the observer state; :data:`PID`: the cascade PID (``gains``,
+    ``nv = 0``), ``xh`` the observer state; :data:`PID`: the cascade PID (``pid`` gains,
     ``nominal``, ``rdot``), ``xh`` its integrator states (x, y, z) [m s]. The arrays of the
     other controller are not read. Returns ``(status, step)``: status 0 ok, or the divergence
     reason code and the sample index at which the state left the limits.
@@ -463,10 +465,14 @@ def closed_loop(ctrl_kind, plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, su
     separately: the results agree to rounding, 1e-12 relative over a flight, tested). Array
     access stays in this body: the per-sample helpers take and return tuples (see
     dynamics.rk4_substeps on reference counting).
+
+    The inputs before ``x`` are the fields of :class:`LoopInputs` of the same names
+    (:func:`kernel_args` passes them by these names); ``x, xh, y, u, vh, sat`` are the outputs.
     """
     n = u.shape[0]
     nx = A.shape[0]
-    zp = np.empty(19)
+    # Linear plant input vector [x (12); applied wrench W (4); wind (3)] for [Ad | Bd | Ed].
+    zp = np.empty(N_STATES + N_INPUTS + 3)
     # Observer input vector [x_hat; u; e] and its matrix [A | B | K_ob], nonzeros only.
     zo = np.empty(nx + 8)
     ocol, oval = sparse_rows(A, B, Kob)
@@ -480,25 +486,30 @@ def closed_loop(ctrl_kind, plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, su
     prm = (params[0], params[1], params[2], params[3], params[4], params[5], params[6],
            params[7])
     for i in range(n):
-        y[i, 0], y[i, 1], y[i, 2], y[i, 3] = x[i, 0], x[i, 1], x[i, 2], x[i, 8]
-        # The control law.
+        # y(i) = C x(i): the measured outputs x, y, z, psi.
+        y[i, 0], y[i, 1], y[i, 2], y[i, 3] = x[i, X], x[i, Y], x[i, Z], x[i, PSI]
+        # The control law, eqs. 25-26: u(i) = -K x_hat_n(i) - v_hat(i), v_hat = Ceps h_hat
+        # (the first disturbance block of x_hat; the LQR baseline has none, nv = 0).
         if ctrl_kind == OBSERVER:
             for c in range(4):
-                vhat = xh[i, 12 + c] if nv > 0 else 0.0
+                vhat = xh[i, V_HAT + c] if nv > 0 else 0.0
                 vh[i, c] = vhat
                 s = -vhat
                 for j in range(12):
                     s -= K[c, j] * xh[i, j]
                 u[i, c] = s
         else:
-            pid_law(x, r, rdot, xh, i, gains, nominal, u)
+            pid_law(x, r, rdot, xh, i, pid, nominal, u)
             for c in range(4):
                 vh[i, c] = 0.0
-        # The plant.
+        # The plant over [i Ts, (i+1) Ts], input held (zero-order hold): the applied wrench is
+        # the design model's hover thrust + u(i) + v(i) (eq. 15's input disturbance).
         W0, W1, W2, W3, sat[i] = applied_wrench(
             plant_kind, (u[i, 0], u[i, 1], u[i, 2], u[i, 3]),
             (v[i, 0], v[i, 1], v[i, 2], v[i, 3]), du, hover_thrust, rot)
         if plant_kind == LINEAR:
+            # x(i+1) = Ad x(i) + Bd W + Ed wind: the ZOH of the true plant's hover
+            # linearisation (eq. 12 with the true parameters).
             for a in range(12):
                 zp[a] = x[i, a]
             zp[12], zp[13], zp[14], zp[15] = W0, W1, W2, W3
@@ -509,6 +520,7 @@ def closed_loop(ctrl_kind, plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, su
                     acc += pval[a, k] * zp[pcol[a, k]]
                 x[i + 1, a] = acc
         else:
+            # Eqs. 8-11 integrated by RK4, ``substeps`` steps of h = Ts / substeps.
             xs = rk4_substeps((x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], x[i, 6],
                                x[i, 7], x[i, 8], x[i, 9], x[i, 10], x[i, 11]),
                               (W0, W1, W2, W3), (wind[i, 0], wind[i, 1], wind[i, 2]), prm, h,
@@ -519,21 +531,24 @@ def closed_loop(ctrl_kind, plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, su
               x[i + 1, 6], x[i + 1, 7], x[i + 1, 8], x[i + 1, 9], x[i + 1, 10], x[i + 1, 11])
         # The controller's state.
         if ctrl_kind == OBSERVER:
-            # Observer (predictor form, driven by the tracking error).
+            # Observer, eq. 19 with the reference (x_hat in error coordinates):
+            # x_hat(i+1) = A x_hat(i) + B u(i) + K_ob (y(i) - r(i) - C x_hat(i)),
+            # as one product of [A | B | K_ob] with zo = [x_hat; u; e].
             for j in range(nx):
                 zo[j] = xh[i, j]
             for c in range(4):
                 zo[nx + c] = u[i, c]
-            zo[nx + 4] = y[i, 0] - r[i, 0] - xh[i, 0]
-            zo[nx + 5] = y[i, 1] - r[i, 1] - xh[i, 1]
-            zo[nx + 6] = y[i, 2] - r[i, 2] - xh[i, 2]
-            zo[nx + 7] = y[i, 3] - r[i, 3] - xh[i, 8]
+            zo[nx + 4] = y[i, 0] - r[i, 0] - xh[i, X]
+            zo[nx + 5] = y[i, 1] - r[i, 1] - xh[i, Y]
+            zo[nx + 6] = y[i, 2] - r[i, 2] - xh[i, Z]
+            zo[nx + 7] = y[i, 3] - r[i, 3] - xh[i, PSI]
             for a in range(nx):
                 acc = 0.0
                 for k in range(ow):
                     acc += oval[a, k] * zo[ocol[a, k]]
                 xh[i + 1, a] = acc
         else:
+            # The PID's integrators of the x, y, z position errors (forward Euler).
             for c in range(3):
                 xh[i + 1, c] = xh[i, c] + Ts * (r[i, c] - x[i, c])
         # Divergence checks on the new state.
@@ -544,17 +559,19 @@ def closed_loop(ctrl_kind, plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, su
                     code = 1
         if code != 0:
             return code, i + 1
-    y[n, 0], y[n, 1], y[n, 2], y[n, 3] = x[n, 0], x[n, 1], x[n, 2], x[n, 8]
+    y[n, 0], y[n, 1], y[n, 2], y[n, 3] = x[n, X], x[n, Y], x[n, Z], x[n, PSI]
     return 0, -1
+
+
+#: The kernel's inputs, by name, in its argument order: read from its signature, so that the
+#: order is stated once (tests/test_simulation.py checks each is a LoopInputs field).
+KERNEL_INPUTS = tuple(inspect.signature(closed_loop.py_func).parameters)[:-6]
 
 
 def kernel_args(inp: LoopInputs, x: np.ndarray, xh: np.ndarray, y: np.ndarray, u: np.ndarray,
                 vh: np.ndarray, sat: np.ndarray) -> tuple:
     """The arguments of :func:`closed_loop` for ``inp`` and preallocated outputs."""
-    return (inp.ctrl_kind, inp.plant_kind, inp.Ad, inp.Bd, inp.Ed, inp.du0, inp.params,
-            inp.hover_thrust, inp.substeps, inp.Ts, inp.K, inp.A, inp.B, inp.Kob, inp.nv,
-            inp.pid, inp.nominal, inp.rdot, inp.r, inp.v, inp.wind, inp.limits, inp.rotor,
-            x, xh, y, u, vh, sat)
+    return (*(getattr(inp, name) for name in KERNEL_INPUTS), x, xh, y, u, vh, sat)
 
 
 def run_loop(inp: LoopInputs) -> tuple[np.ndarray, ...]:
@@ -628,7 +645,7 @@ def simulate(scenario: Scenario, design: Design, controller: str = "dobc") -> Si
         # Invalidate everything from the divergent sample on (it is outside the limits).
         x[step + 1:] = np.nan
         y[step:] = np.nan
-        y[step, :] = x[step, [0, 1, 2, 8]]
+        y[step, :] = x[step, list(OUTPUT_IDX)]
         return SimResult(**common, status="diverged", diverged_at=float(step * inp.Ts),
                          diverged_reason=_divergence_detail(status, step, x, inp.r, inp.Ts,
                                                             inp.limits))

@@ -166,18 +166,16 @@ def test_wind_does_not_depend_on_the_rk4_substeps():
 
 
 def test_nonlinear_model_linearises_to_the_design_model():
-    # The Jacobian of eqs. 8-11 (dynamics.deriv) at hover, by central differences, is the
+    # The Jacobian of eqs. 8-11 (dynamics.rhs) at hover, by central differences, is the
     # analytic hover linearisation the design uses; and hover thrust m g is an equilibrium.
-    from dobc_cli.dynamics import deriv, linearise_hover, pack_params
+    from dobc_cli.dynamics import linearise_hover, rhs
 
     m, g, inertia, drag = 0.5, 9.80122, (0.0075, 0.0075, 0.013), (0.25, 0.25, 0.25)
-    p = pack_params(m, g, inertia, drag)
     Ac, Bc, _, Ec = linearise_hover(m, g, inertia, drag)
 
     def f(x, u, w=(0.0, 0.0, 0.0)):
-        out = np.empty(12)
-        deriv(x, m * g + u[0], u[1], u[2], u[3], w[0], w[1], w[2], p, out)
-        return out
+        rates = rhs(*x[3:], m * g + u[0], u[1], u[2], u[3], *w, m, g, *drag, *inertia)
+        return np.concatenate([x[3:6], rates])  # the position's derivative is the velocity
 
     x0, u0 = np.zeros(12), np.zeros(4)
     np.testing.assert_array_equal(f(x0, u0), 0.0)
@@ -191,3 +189,19 @@ def test_nonlinear_model_linearises_to_the_design_model():
     np.testing.assert_allclose(J, Ac, atol=1e-7)
     np.testing.assert_allclose(Ju, Bc, atol=1e-7)
     np.testing.assert_allclose(Jw, Ec, atol=1e-7)
+
+
+def test_kernel_arguments_follow_loop_inputs():
+    # kernel_args passes LoopInputs fields by the kernel's own parameter names, so the order is
+    # stated once; every kernel input must be a LoopInputs field (x0, xhat0 seed the outputs).
+    import dataclasses
+
+    from dobc_cli.simulation import KERNEL_INPUTS, LoopInputs, closed_loop
+
+    fields = {f.name for f in dataclasses.fields(LoopInputs)}
+    assert set(KERNEL_INPUTS) <= fields
+    assert fields - set(KERNEL_INPUTS) == {"x0", "xhat0"}
+    import inspect
+
+    params = list(inspect.signature(closed_loop.py_func).parameters)
+    assert params == [*KERNEL_INPUTS, "x", "xh", "y", "u", "vh", "sat"]
