@@ -30,6 +30,7 @@ from .design import Design
 from .dynamics import P_G, P_IX, P_IY, P_IZ, P_M
 from .scenario import Scenario
 from .simulation import (
+    HEADING,
     LINEAR,
     NONFINITE,
     OBSERVER,
@@ -39,6 +40,7 @@ from .simulation import (
     LoopInputs,
     SimResult,
     _divergence_detail,
+    allocate_extra,
     allocate_outputs,
     prepare,
 )
@@ -46,8 +48,9 @@ from .simulation import (
 #: Columns of the state that are measured: x, y, z, psi.
 MEASURED = np.array(OUTPUT_IDX)
 
-__all__ = ["MEASURED", "derivative", "euler_rate_matrix", "mixing_matrix", "pid_reference", "rk4",
-           "rotation", "rotor_limits", "run_loop_reference", "simulate_reference", "skew"]
+__all__ = ["MEASURED", "derivative", "euler_rate_matrix", "mixing_matrix", "motors_over_sample",
+           "pid_reference", "rk4", "rot2", "rotation", "rotor_limits", "run_loop_reference",
+           "simulate_reference", "skew"]
 
 
 def rotation(phi: float, theta: float, psi: float) -> np.ndarray:
@@ -197,16 +200,55 @@ def pid_reference(x: np.ndarray, r: np.ndarray, rdot: np.ndarray, integ: np.ndar
     return np.concatenate([[thrust - m * g], inertia * angle_cmd])
 
 
-def run_loop_reference(inp: LoopInputs) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                                                  np.ndarray, int, int]:
+def rot2(psi: float) -> np.ndarray:
+    """The planar rotation Rz(psi) restricted to (x, y)."""
+    return np.array([[math.cos(psi), -math.sin(psi)], [math.sin(psi), math.cos(psi)]])
+
+
+def motors_over_sample(state: np.ndarray, speeds: np.ndarray, wrench: np.ndarray,
+                       wind: np.ndarray, inp: LoopInputs, h: float
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The plant over one sample with lagged rotor speeds, written with vectors.
+
+    The commanded speeds are ``sqrt(clip(M^-1 W))``; over each RK4 substep the speeds obey
+    ``om' = (cmd - om) / tau`` exactly, ``om(t) = cmd + (om0 - cmd) exp(-t / tau)``, the change
+    capped at ``rate_limit t``, and the substep integrates the wrench of the midpoint speeds.
+    Returns ``(state, speeds, mean wrench)`` (the state is unchanged on the linear plant).
+    """
+    rot, mot = inp.rotor, inp.motor
+    M = mixing_matrix(rot[1], rot[2], rot[3])
+    lo, hi = (rot[4], rot[5]) if rot[0] else (0.0, np.inf)
+    cmd = np.sqrt(np.clip(np.linalg.solve(M, wrench), lo, hi))
+    tau = -h / math.log(mot[2])
+    rate = mot[4] / h
+
+    def lagged(om: np.ndarray, dt: float) -> np.ndarray:
+        return om + np.clip((cmd - om) * (1.0 - math.exp(-dt / tau)), -rate * dt, rate * dt)
+
+    total = np.zeros(4)
+    s = state
+    for _ in range(inp.substeps):
+        w = M @ lagged(speeds, 0.5 * h) ** 2
+        if inp.plant_kind != LINEAR:
+            s = rk4(s, w, wind, inp.params, h, 1)
+        total += w
+        speeds = lagged(speeds, h)
+    return s, speeds, total / inp.substeps
+
+
+def run_loop_reference(inp: LoopInputs) -> tuple[np.ndarray, ...]:
     """Run the closed loop step by step; same contract as :func:`dobc_cli.simulation.run_loop`.
 
-    Per sample i: ``y = x[MEASURED]``, ``v_hat = h_hat`` (the first disturbance block of
+    Per sample i: ``y = x[MEASURED]``; the controller holds the measurement of sample
+    ``j = max(0, floor((i - delay) / rate_divider) rate_divider)``, ``x(j) + meas_noise(j)``
+    (``y_meas`` its x, y, z, psi); ``v_hat = h_hat`` (the first disturbance block of
     ``x_hat``), ``u = -K x_hat[:12] - v_hat``, the plant over Ts with ``u + v`` held (plus the
     nominal hover thrust on the nonlinear plant, the hover-thrust mismatch ``du0`` on the
-    linear one), and ``x_hat(i+1) = A x_hat + B u + K_ob (y - r - C x_hat)``. The run stops at
-    the first new sample with a non-finite state, a tilt past ``limits[0]`` (inf on the
-    linear plant unless set) or a position error past ``limits[1]``.
+    linear one), and ``x_hat(i+1) = A x_hat + B u + K_ob (y_meas - r - C x_hat)``. In the
+    heading frame the horizontal estimates and error are rotated by ``Rz(-psi_meas)`` for the
+    law and the update, and back. The run stops at the first new sample with a non-finite
+    state, a tilt past ``limits[0]`` (inf on the linear plant unless set) or a position error
+    past ``limits[1]``.
 
     Parameters
     ----------
@@ -218,18 +260,23 @@ def run_loop_reference(inp: LoopInputs) -> tuple[np.ndarray, np.ndarray, np.ndar
     x : (N+1, 12) ndarray
         True state; NaN after the stop.
     x_hat : (N+1, nx) ndarray
-        Observer state; NaN after the stop.
+        Observer state (world axes); NaN after the stop.
     y : (N+1, 4) ndarray
-        Measured output; NaN from the stop on.
+        True output; NaN from the stop on.
     u, v_hat : (N, 4) ndarray
         Control and disturbance estimate; NaN from the stop on.
     status : int
         :data:`~dobc_cli.simulation.OK` or the divergence reason code.
     step : int
         Sample index where the state left the limits, -1 when ok.
+    y_meas : (N+1, 4) ndarray
+        What the controller measured; NaN from the stop on.
+    wrench : (N, 4) ndarray
+        Total wrench the plant received (mean over each sample).
     """
     n = inp.v.shape[0]
     x, xh, y, u, vh = allocate_outputs(inp)
+    _, ym, wr = allocate_extra(inp)
     C = np.zeros((4, max(xh.shape[1], 12)))
     C[np.arange(4), MEASURED] = 1.0
     h = inp.Ts / inp.substeps
@@ -237,32 +284,55 @@ def run_loop_reference(inp: LoopInputs) -> tuple[np.ndarray, np.ndarray, np.ndar
     max_tilt, max_pos = inp.limits
     # Like the kernel, a blow-up is a result (status), not a floating-point warning.
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        status, step = _loop(inp, n, C, h, hover, max_tilt, max_pos, x, xh, y, u, vh)
-    return x, xh, y, u, vh, status, step
+        status, step = _loop(inp, n, C, h, hover, max_tilt, max_pos, x, xh, y, u, vh, ym, wr)
+    return x, xh, y, u, vh, status, step, ym, wr
 
 
-def _loop(inp, n, C, h, hover, max_tilt, max_pos, x, xh, y, u, vh) -> tuple[int, int]:
+def _held(i: int, inp: LoopInputs) -> int:
+    """The sample whose measurement the controller holds at sample i."""
+    return max(0, (i - inp.delay) // inp.rate_divider * inp.rate_divider)
+
+
+def _loop(inp, n, C, h, hover, max_tilt, max_pos, x, xh, y, u, vh, ym, wr) -> tuple[int, int]:
     """The steps of :func:`run_loop_reference`, filling the outputs in place; (status, step)."""
+    speeds = np.full(4, inp.motor[5])
+    hv = np.array([0, 1])
     for i in range(n):
         y[i] = x[i, MEASURED]
+        j = _held(i, inp)
+        meas = x[j] + inp.meas_noise[j]
+        ym[i] = meas[MEASURED]
         if inp.ctrl_kind == OBSERVER:
+            xr = xh[i].copy()
+            e = ym[i] - inp.r[i]
+            if inp.frame == HEADING:
+                Rt = rot2(ym[i, 3]).T
+                xr[0:2], xr[3:5], e[hv] = Rt @ xr[0:2], Rt @ xr[3:5], Rt @ e[hv]
             vh[i] = xh[i, 12:16] if inp.nv else 0.0
-            u[i] = -inp.K @ xh[i, :12] - vh[i]
+            u[i] = -inp.K @ xr[:12] - vh[i]
         else:
             vh[i] = 0.0
-            u[i] = pid_reference(x[i], inp.r[i], inp.rdot[i], xh[i], inp.pid, inp.nominal)
-        if inp.rotor[0]:
-            applied, _ = rotor_limits(hover + u[i] + inp.v[i], inp.rotor)
+            u[i] = pid_reference(meas, inp.r[i], inp.rdot[i], xh[i], inp.pid, inp.nominal)
+        total = hover + u[i] + inp.v[i]
+        if inp.motor[0]:
+            s, speeds, wr[i] = motors_over_sample(x[i], speeds, total, inp.wind[i], inp, h)
+        else:
+            wr[i] = rotor_limits(total, inp.rotor)[0] if inp.rotor[0] else total
         if inp.plant_kind == LINEAR:
-            wr = applied - hover + inp.du0 if inp.rotor[0] else u[i] + inp.v[i] + inp.du0
-            x[i + 1] = inp.Ad @ x[i] + inp.Bd @ wr + inp.Ed @ inp.wind[i]
+            dev = wr[i] - hover + inp.du0
+            x[i + 1] = inp.Ad @ x[i] + inp.Bd @ dev + inp.Ed @ inp.wind[i]
+        elif inp.motor[0]:
+            x[i + 1] = s
         else:
-            wr = applied if inp.rotor[0] else hover + u[i] + inp.v[i]
-            x[i + 1] = rk4(x[i], wr, inp.wind[i], inp.params, h, inp.substeps)
+            x[i + 1] = rk4(x[i], wr[i], inp.wind[i], inp.params, h, inp.substeps)
         if inp.ctrl_kind == OBSERVER:
-            xh[i + 1] = inp.A @ xh[i] + inp.B @ u[i] + inp.Kob @ (y[i] - inp.r[i] - C @ xh[i])
+            nxt = inp.A @ xr + inp.B @ u[i] + inp.Kob @ (e - C @ xr)
+            if inp.frame == HEADING:
+                R = rot2(ym[i, 3])
+                nxt[0:2], nxt[3:5] = R @ nxt[0:2], R @ nxt[3:5]
+            xh[i + 1] = nxt
         else:
-            xh[i + 1] = xh[i] + inp.Ts * (inp.r[i, :3] - x[i, :3])
+            xh[i + 1] = xh[i] + inp.Ts * (inp.r[i, :3] - meas[:3])
         if not (np.all(np.isfinite(x[i + 1])) and np.all(np.isfinite(xh[i + 1]))):
             return NONFINITE, i + 1
         if np.max(np.abs(x[i + 1, 6:8])) > max_tilt:
@@ -270,6 +340,8 @@ def _loop(inp, n, C, h, hover, max_tilt, max_pos, x, xh, y, u, vh) -> tuple[int,
         if np.linalg.norm(x[i + 1, :3] - inp.r[i + 1, :3]) > max_pos:
             return POSITION, i + 1
     y[n] = x[n, MEASURED]
+    j = _held(n, inp)
+    ym[n] = (x[j] + inp.meas_noise[j])[MEASURED]
     return OK, -1
 
 
@@ -291,11 +363,11 @@ def simulate_reference(scenario: Scenario, design: Design, controller: str = "do
         (``x`` and ``y`` keep the divergent sample) and the status says when and why.
     """
     inp = prepare(scenario, design, controller)
-    x, xh, y, u, vh, status, step = run_loop_reference(inp)
+    x, xh, y, u, vh, status, step, ym, wr = run_loop_reference(inp)
     n = inp.v.shape[0]
     t = np.arange(n + 1) * inp.Ts
     common = dict(t=t, r=inp.r, y=y, x=x, x_hat=xh, u=u, v=inp.v.copy(), v_hat=vh,
-                  wind=inp.wind, controller=controller)
+                  wind=inp.wind, controller=controller, y_meas=ym, wrench=wr)
     if status == OK:
         return SimResult(**common)
     x[step + 1:] = np.nan

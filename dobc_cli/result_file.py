@@ -25,7 +25,8 @@ if TYPE_CHECKING:
 
 #: Datasets of a run that share the time axis ``t`` (N+1 rows) or the input axis (N rows).
 _SAMPLE_AXES = {"r": "output", "y": "output", "y_meas": "output", "x": "state",
-                "u": "input", "v": "input", "v_hat": "input", "wind": "wind_axis"}
+                "u": "input", "wrench": "input",
+                "v": "input", "v_hat": "input", "wind": "wind_axis"}
 
 
 def _attr(v: Any) -> Any:

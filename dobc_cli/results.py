@@ -4,7 +4,8 @@ Layout::
 
     /                  attrs: dobc_version, created_utc, config_yaml, seed, name
     /design/           An Bn Cn A B C K Kob D   (+ eig_ctrl, eig_obs as |eigenvalue|)
-    /runs/<ctrl>/      t r y x x_hat u v v_hat wind   (+ saturated (N,) with rotor limits on)
+    /runs/<ctrl>/      t r y y_meas x x_hat u wrench v v_hat wind   (+ saturated (N,) with
+                       rotor limits on)
                        attrs: status, diverged_at, diverged_reason, controller
     /runs/<ctrl>/metrics   attrs: one float per metric
 
@@ -153,6 +154,9 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
                 _ds(rg, "t", res.t, "s")
                 _ds(rg, "r", res.r, OUT_UNITS, OUTPUT_NAMES)
                 _ds(rg, "y", res.y, OUT_UNITS, OUTPUT_NAMES)
+                if res.y_meas is not None:
+                    # What the controller saw (sensors: noise, bias, rate, delay).
+                    _ds(rg, "y_meas", res.y_meas, OUT_UNITS, OUTPUT_NAMES)
                 _ds(rg, "x", res.x, STATE_UNITS, STATE_NAMES)
                 if ctrl == "pid":
                     # The PID has no observer: its internal state is the error integrals.
@@ -164,6 +168,9 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
                     _ds(rg, "x_hat", res.x_hat, "error coordinates: " + STATE_UNITS
                         + ("; h: N, N m" if nh else ""), xh_cols)
                 _ds(rg, "u", res.u, IN_UNITS, INPUT_NAMES)
+                if res.wrench is not None:
+                    # Total wrench applied (hover + u + v after rotor limits and motor lag).
+                    _ds(rg, "wrench", res.wrench, IN_UNITS, INPUT_NAMES)
                 _ds(rg, "v", res.v, IN_UNITS, INPUT_NAMES)
                 _ds(rg, "v_hat", res.v_hat, IN_UNITS, INPUT_NAMES)
                 _ds(rg, "wind", res.wind, "m/s", ("wx", "wy", "wz"))

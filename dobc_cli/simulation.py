@@ -36,7 +36,20 @@ from functools import lru_cache
 import numba
 import numpy as np
 
-from .conventions import N_INPUTS, N_STATES, OUTPUT_IDX, PHI, PSI, THETA, V_HAT, X, Y, Z
+from .conventions import (
+    N_INPUTS,
+    N_STATES,
+    OUTPUT_IDX,
+    PHI,
+    PSI,
+    THETA,
+    V_HAT,
+    VX,
+    VY,
+    X,
+    Y,
+    Z,
+)
 from .design import Design
 from .disturbance import d_coefficients, input_disturbance
 from .dynamics import P_G, P_IX, P_IY, P_IZ, P_M, linearise_hover, pack_params, rk4_substeps, zoh
@@ -49,6 +62,10 @@ LINEAR, NONLINEAR = 0, 1
 OBSERVER, PID = 0, 1
 PID_LEN = 11
 OK, NONFINITE, TILT, POSITION = 0, 1, 2, 3
+#: Frames of the observer-based controllers (``controller.frame``).
+WORLD, HEADING = 0, 1
+#: Entries of :attr:`LoopInputs.motor`.
+MOTOR_LEN = 6
 
 
 @dataclass(frozen=True)
@@ -81,6 +98,12 @@ class SimResult:
         Controller name (``"dobc"``, ``"pid"``, ``"lqr"``).
     saturated : (N,) ndarray or None
         Number of rotors at a speed limit per sample (rotor limits on), else None.
+    y_meas : (N+1, 4) ndarray or None
+        What the controller measured of (x, y, z, psi) (``sensors``; equal to ``y`` with
+        perfect sensors).
+    wrench : (N, 4) ndarray or None
+        Total wrench the plant received (T [N], torques [N m]), averaged over each sample:
+        the hover thrust + u + v after the rotor limits and the motor lag.
     """
 
     t: np.ndarray
@@ -97,6 +120,8 @@ class SimResult:
     diverged_reason: str = ""
     controller: str = "dobc"
     saturated: np.ndarray | None = None
+    y_meas: np.ndarray | None = None
+    wrench: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -104,7 +129,10 @@ class LoopInputs:
     """Everything the kernel needs, as contiguous float64 arrays (built by :func:`prepare`).
 
     ``Ad, Bd, Ed`` (the ZOH of the true plant's hover linearisation) are zeros for the
-    nonlinear plant, which does not use them.
+    nonlinear plant, which does not use them. ``meas_noise`` (N+1, 12) is the measurement
+    noise plus bias of each sample in state order (the observer-based controllers read the
+    x, y, z, psi columns, the PID all); ``motor`` is ``(enabled, exp(-h/(2 tau)),
+    exp(-h/tau), rate_limit h/2, rate_limit h, initial rotor speed)`` with h the RK4 substep.
     """
 
     plant_kind: int
@@ -134,6 +162,11 @@ class LoopInputs:
     #: Reference derivative for the PID's velocity terms: a central difference of the known
     #: reference (np.gradient), so it uses r(i+1) -- fine for a planned trajectory.
     rdot: np.ndarray = field(default_factory=lambda: np.zeros((1, 4)))
+    motor: np.ndarray = field(default_factory=lambda: np.zeros(MOTOR_LEN))
+    meas_noise: np.ndarray = field(default_factory=lambda: np.zeros((1, 12)))
+    rate_divider: int = 1
+    delay: int = 0
+    frame: int = WORLD
 
 
 #: Longest flight [samples] whose prepared arrays are memoised. An entry holds about 32 kB per
@@ -227,6 +260,42 @@ def _reference_cached(traj: object, start: tuple, n: int, Ts: float) -> np.ndarr
     return _readonly(_reference(traj, start, n, Ts))
 
 
+def measurement_noise(scenario: Scenario, n_samples: int) -> np.ndarray:
+    """Measurement noise plus bias per sample in state order, ``(n_samples, 12)``.
+
+    One standard-normal block ``(n_samples, 12)`` from ``numpy.random.default_rng(
+    SeedSequence(scenario.sensor_seed()))`` scaled per state by
+    :meth:`~dobc_cli.scenario.SensorNoise.state_sigmas`: every controller gets the identical
+    noise on x, y, z, psi, and the PID's further noise (velocity, angles, rates) does not
+    change it. Zeros when the sensors are perfect.
+    """
+    sen = scenario.sensors
+    out = np.zeros((n_samples, N_STATES))
+    sig = np.array(sen.noise.state_sigmas())
+    if sig.any():
+        seed = scenario.sensor_seed()
+        seed = seed if isinstance(seed, int) else np.random.SeedSequence(list(seed))
+        out += np.random.default_rng(seed).standard_normal((n_samples, N_STATES)) * sig
+    out[:, [X, Y, Z]] += np.array(sen.bias.position)
+    out[:, PSI] += sen.bias.yaw
+    return out
+
+
+def motor_vector(scenario: Scenario) -> np.ndarray:
+    """The kernel's motor parameters (:attr:`LoopInputs.motor`); zeros when off."""
+    mot, rot = scenario.plant.motors, scenario.plant.rotors
+    if not mot.enabled:
+        return np.zeros(MOTOR_LEN)
+    h = scenario.design.Ts / scenario.plant.substeps
+    tau = mot.time_constant
+    rate = mot.rate_limit if mot.rate_limit is not None else math.inf
+    nominal = scenario.design.model
+    # The rotors start at the design model's hover (what u = 0 commands).
+    omega0 = math.sqrt(nominal.mass * nominal.g / (4.0 * rot.b_t))
+    return np.array([1.0, math.exp(-0.5 * h / tau), math.exp(-h / tau), 0.5 * h * rate,
+                     h * rate, omega0])
+
+
 def _start(scenario: Scenario) -> tuple[float, float, float, float]:
     ini = scenario.plant.initial_state
     return (*ini.position, ini.attitude[2])
@@ -269,7 +338,11 @@ def prepare(scenario: Scenario, design: Design, controller: str = "dobc") -> Loo
     rot = scenario.plant.rotors
     rotor = np.array([1.0 if rot.enabled else 0.0, rot.b_t, rot.k_d, rot.d_mm,
                       rot.omega_min**2, rot.omega_max**2])
-    extra: dict = {"rotor": rotor}
+    sen = scenario.sensors
+    extra: dict = {"rotor": rotor, "motor": motor_vector(scenario),
+                   "meas_noise": measurement_noise(scenario, n + 1),
+                   "rate_divider": sen.rate_divider, "delay": sen.delay,
+                   "frame": HEADING if scenario.controller.frame == "heading" else WORLD}
     K, A, B, Kob = (_readonly_view(design.K), _readonly_view(design.A),
                     _readonly_view(design.B), _readonly_view(design.Kob))
     xhat0 = np.zeros(design.nx)
@@ -314,14 +387,9 @@ def _clip(w, lo, hi):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True)
-def mix_clip(T, tphi, ttheta, tpsi, b, kd, d, lo, hi):  # pragma: no cover - jitted
-    """Rotor mixing of eq. 1 with speed limits: the applied wrench and the rotors at a limit.
-
-    The total wrench (T [N], tau_phi, tau_theta, tau_psi [N m]) is inverted to squared rotor
-    speeds w_i, clipped to ``[lo, hi]`` [rad^2/s^2], and mapped back with the thrust and drag
-    coefficients ``b`` [N s^2], ``kd`` [N m s^2] and the arm ``d`` [m]. Returns
-    ``(T, tau_phi, tau_theta, tau_psi, n_clipped)``.
-    """
+def mix_speeds(T, tphi, ttheta, tpsi, b, kd, d, lo, hi):  # pragma: no cover - jitted
+    """Squared rotor speeds of the wrench (eq. 1 inverted), clipped to ``[lo, hi]``
+    [rad^2/s^2]: ``(w1, w2, w3, w4, n_clipped)``."""
     S = T / b
     P = tphi / (d * b)
     Q = ttheta / (d * b)
@@ -332,8 +400,83 @@ def mix_clip(T, tphi, ttheta, tpsi, b, kd, d, lo, hi):  # pragma: no cover - jit
     w3, n3 = _clip(0.5 * (w13 + Q), lo, hi)
     w2, n2 = _clip(0.5 * (w24 - P), lo, hi)
     w4, n4 = _clip(0.5 * (w24 + P), lo, hi)
+    return w1, w2, w3, w4, n1 + n2 + n3 + n4
+
+
+@numba.njit(cache=True)
+def speeds_wrench(w1, w2, w3, w4, b, kd, d):  # pragma: no cover - jitted
+    """Eq. 1: the wrench (T [N], tau_phi, tau_theta, tau_psi [N m]) of squared speeds w_i."""
     return (b * (w1 + w2 + w3 + w4), d * b * (w4 - w2), d * b * (w3 - w1),
-            kd * (w1 + w3 - w2 - w4), n1 + n2 + n3 + n4)
+            kd * (w1 + w3 - w2 - w4))
+
+
+@numba.njit(cache=True)
+def mix_clip(T, tphi, ttheta, tpsi, b, kd, d, lo, hi):  # pragma: no cover - jitted
+    """Rotor mixing of eq. 1 with speed limits: the applied wrench and the rotors at a limit.
+
+    The total wrench (T [N], tau_phi, tau_theta, tau_psi [N m]) is inverted to squared rotor
+    speeds w_i, clipped to ``[lo, hi]`` [rad^2/s^2], and mapped back with the thrust and drag
+    coefficients ``b`` [N s^2], ``kd`` [N m s^2] and the arm ``d`` [m]. Returns
+    ``(T, tau_phi, tau_theta, tau_psi, n_clipped)``.
+    """
+    w1, w2, w3, w4, nsat = mix_speeds(T, tphi, ttheta, tpsi, b, kd, d, lo, hi)
+    T, t1, t2, t3 = speeds_wrench(w1, w2, w3, w4, b, kd, d)
+    return T, t1, t2, t3, nsat
+
+
+@numba.njit(cache=True)
+def lag(om, cmd, a, dmax):  # pragma: no cover - jitted
+    """One exact step of ``om' = (cmd - om) / tau`` (``a = exp(-dt / tau)``), the change
+    limited to ``dmax`` (rate limit times dt)."""
+    dw = (cmd - om) * (1.0 - a)
+    if dw > dmax:
+        dw = dmax
+    elif dw < -dmax:
+        dw = -dmax
+    return om + dw
+
+
+@numba.njit(cache=True)
+def motor_sample(plant_kind, s, om, W, wind, prm, h, substeps, motor, rot
+                 ):  # pragma: no cover - jitted
+    """The plant over one sample with lagged rotor speeds (tuples in, tuples out).
+
+    ``W``: commanded total wrench; ``om``: rotor speeds [rad/s] at the start. Per RK4 substep
+    the speeds follow their commands exactly (:func:`lag`); the substep integrates the wrench
+    of the speeds at its midpoint (second order, like RK4 with the input held). The linear
+    plant gets the sample's mean wrench. Returns ``(state, speeds, mean wrench, n_clipped)``.
+    """
+    if rot[0] != 0.0:
+        lo, hi = rot[4], rot[5]
+    else:
+        lo, hi = 0.0, math.inf
+    c1, c2, c3, c4, nsat = mix_speeds(W[0], W[1], W[2], W[3], rot[1], rot[2], rot[3], lo, hi)
+    c1, c2, c3, c4 = math.sqrt(c1), math.sqrt(c2), math.sqrt(c3), math.sqrt(c4)
+    o1, o2, o3, o4 = om
+    ah, af, dh, df = motor[1], motor[2], motor[3], motor[4]
+    m0 = m1 = m2 = m3 = 0.0
+    for _ in range(substeps):
+        q1, q2 = lag(o1, c1, ah, dh), lag(o2, c2, ah, dh)
+        q3, q4 = lag(o3, c3, ah, dh), lag(o4, c4, ah, dh)
+        T, t1, t2, t3 = speeds_wrench(q1 * q1, q2 * q2, q3 * q3, q4 * q4, rot[1], rot[2],
+                                      rot[3])
+        if plant_kind != LINEAR:
+            s = rk4_substeps(s, (T, t1, t2, t3), wind, prm, h, 1)
+        m0, m1, m2, m3 = m0 + T, m1 + t1, m2 + t2, m3 + t3
+        o1, o2 = lag(o1, c1, af, df), lag(o2, c2, af, df)
+        o3, o4 = lag(o3, c3, af, df), lag(o4, c4, af, df)
+    k = 1.0 / substeps
+    return s, (o1, o2, o3, o4), (m0 * k, m1 * k, m2 * k, m3 * k), nsat
+
+
+@numba.njit(cache=True)
+def measured_index(i, delay, k):  # pragma: no cover - jitted
+    """The sample whose measurement the controller holds at sample ``i``: the latest
+    multiple of the rate divider ``k`` at least ``delay`` samples old (0 before that)."""
+    j = i - delay
+    if j <= 0:
+        return 0
+    return (j // k) * k
 
 
 @numba.njit(cache=True)
@@ -422,34 +565,37 @@ def check_state(s, rx, ry, rz, max_tilt, max_pos):  # pragma: no cover - jitted
 
 
 @numba.njit(cache=True)
-def pid_law(x, r, rdot, integ, i, gains, nominal, u):  # pragma: no cover - jitted
-    """Cascade PID (see :mod:`dobc_cli.baselines`): writes ``u[i]`` (deviation from hover).
+def pid_law(x, r, rdot, integ, gains, nominal):  # pragma: no cover - jitted
+    """Cascade PID (see :mod:`dobc_cli.baselines`): ``u`` (deviation from hover), a 4-tuple.
 
-    ``nominal``: the design model packed by :func:`~dobc_cli.dynamics.pack_params`;
-    ``integ[i]`` holds the integrals of the x, y, z position errors [m s].
+    ``x``: the measured state (12), ``r, rdot``: reference and its derivative (4), ``integ``:
+    the integrals of the x, y, z position errors [m s] (3), ``gains`` (:data:`PID_LEN`),
+    ``nominal``: the design model packed by :func:`~dobc_cli.dynamics.pack_params`. Tuples
+    only (reference counting, see dynamics.rk4_substeps).
     """
     kp, ki, kd = gains[0], gains[1], gains[2]
     kpz, kiz, kdz = gains[3], gains[4], gains[5]
     kpa, kda, kpy, kdy, tilt = gains[6], gains[7], gains[8], gains[9], gains[10]
     m, g = nominal[P_M], nominal[P_G]
-    ax = kp * (r[i, 0] - x[i, 0]) + ki * integ[i, 0] + kd * (rdot[i, 0] - x[i, 3])
-    ay = kp * (r[i, 1] - x[i, 1]) + ki * integ[i, 1] + kd * (rdot[i, 1] - x[i, 4])
-    az = kpz * (r[i, 2] - x[i, 2]) + kiz * integ[i, 2] + kdz * (rdot[i, 2] - x[i, 5])
-    psi = x[i, 8]
+    ax = kp * (r[0] - x[0]) + ki * integ[0] + kd * (rdot[0] - x[3])
+    ay = kp * (r[1] - x[1]) + ki * integ[1] + kd * (rdot[1] - x[4])
+    az = kpz * (r[2] - x[2]) + kiz * integ[2] + kdz * (rdot[2] - x[5])
+    psi = x[8]
     cps, sps = math.cos(psi), math.sin(psi)
     theta_d = min(max((ax * cps + ay * sps) / g, -tilt), tilt)
     phi_d = min(max((ax * sps - ay * cps) / g, -tilt), tilt)
-    tilt_factor = math.cos(x[i, 6]) * math.cos(x[i, 7])
+    tilt_factor = math.cos(x[6]) * math.cos(x[7])
     thrust = m * (g + az) / max(tilt_factor, 0.1)
-    u[i, 0] = max(thrust, 0.0) - m * g
-    u[i, 1] = nominal[P_IX] * (kpa * (phi_d - x[i, 6]) - kda * x[i, 9])
-    u[i, 2] = nominal[P_IY] * (kpa * (theta_d - x[i, 7]) - kda * x[i, 10])
-    u[i, 3] = nominal[P_IZ] * (kpy * (r[i, 3] - x[i, 8]) - kdy * x[i, 11])
+    return (max(thrust, 0.0) - m * g,
+            nominal[P_IX] * (kpa * (phi_d - x[6]) - kda * x[9]),
+            nominal[P_IY] * (kpa * (theta_d - x[7]) - kda * x[10]),
+            nominal[P_IZ] * (kpy * (r[3] - x[8]) - kdy * x[11]))
 
 
 @numba.njit(cache=True)
 def closed_loop(ctrl_kind, plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, substeps, Ts, K, A,
-                B, Kob, nv, pid, nominal, rdot, r, v, wind, limits, rotor, x, xh, y, u, vh, sat
+                B, Kob, nv, pid, nominal, rdot, r, v, wind, limits, rotor, motor, meas_noise,
+                rate_divider, delay, frame, x, xh, y, u, vh, sat, ym, wr
                 ):  # pragma: no cover - jitted
     """The closed loop in place on preallocated outputs (``x[0]``, ``xh[0]`` set by the caller).
 
@@ -459,6 +605,15 @@ def closed_loop(ctrl_kind, plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, su
     other controller are not read. Returns ``(status, step)``: status 0 ok, or the divergence
     reason code and the sample index at which the state left the limits.
 
+    Measurement: at sample i the controller holds the measurement of sample
+    ``j = measured_index(i, delay, rate_divider)``, the true state x(j) plus
+    ``meas_noise[j]``; ``ym[i]`` records its x, y, z, psi. ``frame`` :data:`HEADING`: the
+    observer works in the frame turned by the measured yaw psi_m (the psi = 0 design holds
+    there): its horizontal position and velocity estimates and the horizontal error are
+    rotated by Rz(-psi_m) before the control law and the update, and the updated estimates
+    back by Rz(psi_m), so ``xh`` is stored in world axes. ``motor[0] != 0``: lagged rotor
+    speeds (:func:`motor_sample`). ``wr[i]`` is the wrench the plant received.
+
     The matrix-vector products run over the nonzero entries only (:func:`sparse_rows`, built
     once per call): each row sums ``A[a, j] x_hat[j]`` in column order, then the ``B u`` terms,
     then the ``K_ob e`` terms (the reference, dobc_cli.oracle, sums the three products
@@ -467,7 +622,8 @@ def closed_loop(ctrl_kind, plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, su
     dynamics.rk4_substeps on reference counting).
 
     The inputs before ``x`` are the fields of :class:`LoopInputs` of the same names
-    (:func:`kernel_args` passes them by these names); ``x, xh, y, u, vh, sat`` are the outputs.
+    (:func:`kernel_args` passes them by these names); ``x, xh, y, u, vh, sat, ym, wr`` are
+    the outputs.
     """
     n = u.shape[0]
     nx = A.shape[0]
@@ -483,48 +639,91 @@ def closed_loop(ctrl_kind, plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, su
     max_tilt, max_pos = limits[0], limits[1]
     du = (du0[0], du0[1], du0[2], du0[3])
     rot = (rotor[0], rotor[1], rotor[2], rotor[3], rotor[4], rotor[5])
+    mot = (motor[0], motor[1], motor[2], motor[3], motor[4], motor[5])
+    om = (mot[5], mot[5], mot[5], mot[5])
     prm = (params[0], params[1], params[2], params[3], params[4], params[5], params[6],
            params[7])
+    gains = (pid[0], pid[1], pid[2], pid[3], pid[4], pid[5], pid[6], pid[7], pid[8], pid[9],
+             pid[10])
+    nom = (nominal[0], nominal[1], nominal[2], nominal[3], nominal[4], nominal[5],
+           nominal[6], nominal[7])
+    heading = frame == HEADING
+    cp, sp = 1.0, 0.0
     for i in range(n):
-        # y(i) = C x(i): the measured outputs x, y, z, psi.
+        # y(i) = C x(i): the true outputs x, y, z, psi.
         y[i, 0], y[i, 1], y[i, 2], y[i, 3] = x[i, X], x[i, Y], x[i, Z], x[i, PSI]
-        # The control law, eqs. 25-26: u(i) = -K x_hat_n(i) - v_hat(i), v_hat = Ceps h_hat
-        # (the first disturbance block of x_hat; the LQR baseline has none, nv = 0).
+        # What the controller measured (sensors: the sample j it holds, plus noise).
+        j = measured_index(i, delay, rate_divider)
+        m0, m1 = x[j, X] + meas_noise[j, X], x[j, Y] + meas_noise[j, Y]
+        m2, m3 = x[j, Z] + meas_noise[j, Z], x[j, PSI] + meas_noise[j, PSI]
+        ym[i, 0], ym[i, 1], ym[i, 2], ym[i, 3] = m0, m1, m2, m3
         if ctrl_kind == OBSERVER:
+            for a in range(nx):
+                zo[a] = xh[i, a]
+            ex, ey = m0 - r[i, 0], m1 - r[i, 1]
+            if heading:
+                # World -> heading frame, Rz(-psi_m): estimates and the horizontal error.
+                cp, sp = math.cos(m3), math.sin(m3)
+                zo[X], zo[Y] = cp * xh[i, X] + sp * xh[i, Y], cp * xh[i, Y] - sp * xh[i, X]
+                zo[VX], zo[VY] = (cp * xh[i, VX] + sp * xh[i, VY],
+                                  cp * xh[i, VY] - sp * xh[i, VX])
+                ex, ey = cp * ex + sp * ey, cp * ey - sp * ex
+            # The control law, eqs. 25-26: u(i) = -K x_hat_n(i) - v_hat(i), v_hat = Ceps h_hat
+            # (the first disturbance block of x_hat; the LQR baseline has none, nv = 0).
             for c in range(4):
                 vhat = xh[i, V_HAT + c] if nv > 0 else 0.0
                 vh[i, c] = vhat
-                s = -vhat
-                for j in range(12):
-                    s -= K[c, j] * xh[i, j]
-                u[i, c] = s
+                acc = -vhat
+                for k in range(12):
+                    acc -= K[c, k] * zo[k]
+                u[i, c] = acc
         else:
-            pid_law(x, r, rdot, xh, i, pid, nominal, u)
+            ms = (m0, m1, m2, x[j, 3] + meas_noise[j, 3], x[j, 4] + meas_noise[j, 4],
+                  x[j, 5] + meas_noise[j, 5], x[j, 6] + meas_noise[j, 6],
+                  x[j, 7] + meas_noise[j, 7], m3, x[j, 9] + meas_noise[j, 9],
+                  x[j, 10] + meas_noise[j, 10], x[j, 11] + meas_noise[j, 11])
+            u[i, 0], u[i, 1], u[i, 2], u[i, 3] = pid_law(
+                ms, (r[i, 0], r[i, 1], r[i, 2], r[i, 3]),
+                (rdot[i, 0], rdot[i, 1], rdot[i, 2], rdot[i, 3]), (xh[i, 0], xh[i, 1], xh[i, 2]),
+                gains, nom)
             for c in range(4):
                 vh[i, c] = 0.0
         # The plant over [i Ts, (i+1) Ts], input held (zero-order hold): the applied wrench is
         # the design model's hover thrust + u(i) + v(i) (eq. 15's input disturbance).
-        W0, W1, W2, W3, sat[i] = applied_wrench(
-            plant_kind, (u[i, 0], u[i, 1], u[i, 2], u[i, 3]),
-            (v[i, 0], v[i, 1], v[i, 2], v[i, 3]), du, hover_thrust, rot)
+        xs = (x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], x[i, 6], x[i, 7], x[i, 8],
+              x[i, 9], x[i, 10], x[i, 11])
+        wi = (wind[i, 0], wind[i, 1], wind[i, 2])
+        if mot[0] != 0.0:
+            xs, om, Wm, sat[i] = motor_sample(
+                plant_kind, xs, om, (hover_thrust + u[i, 0] + v[i, 0], u[i, 1] + v[i, 1],
+                                     u[i, 2] + v[i, 2], u[i, 3] + v[i, 3]),
+                wi, prm, h, substeps, mot, rot)
+            wr[i, 0], wr[i, 1], wr[i, 2], wr[i, 3] = Wm
+            W0, W1, W2, W3 = Wm[0] - hover_thrust + du[0], Wm[1], Wm[2], Wm[3]
+        else:
+            W0, W1, W2, W3, sat[i] = applied_wrench(
+                plant_kind, (u[i, 0], u[i, 1], u[i, 2], u[i, 3]),
+                (v[i, 0], v[i, 1], v[i, 2], v[i, 3]), du, hover_thrust, rot)
+            if plant_kind == LINEAR:
+                wr[i, 0], wr[i, 1] = W0 - du[0] + hover_thrust, W1 - du[1]
+                wr[i, 2], wr[i, 3] = W2 - du[2], W3 - du[3]
+            else:
+                wr[i, 0], wr[i, 1], wr[i, 2], wr[i, 3] = W0, W1, W2, W3
+                # Eqs. 8-11 integrated by RK4, ``substeps`` steps of h = Ts / substeps.
+                xs = rk4_substeps(xs, (W0, W1, W2, W3), wi, prm, h, substeps)
         if plant_kind == LINEAR:
             # x(i+1) = Ad x(i) + Bd W + Ed wind: the ZOH of the true plant's hover
             # linearisation (eq. 12 with the true parameters).
             for a in range(12):
                 zp[a] = x[i, a]
             zp[12], zp[13], zp[14], zp[15] = W0, W1, W2, W3
-            zp[16], zp[17], zp[18] = wind[i, 0], wind[i, 1], wind[i, 2]
+            zp[16], zp[17], zp[18] = wi
             for a in range(12):
                 acc = 0.0
                 for k in range(pw):
                     acc += pval[a, k] * zp[pcol[a, k]]
                 x[i + 1, a] = acc
         else:
-            # Eqs. 8-11 integrated by RK4, ``substeps`` steps of h = Ts / substeps.
-            xs = rk4_substeps((x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], x[i, 6],
-                               x[i, 7], x[i, 8], x[i, 9], x[i, 10], x[i, 11]),
-                              (W0, W1, W2, W3), (wind[i, 0], wind[i, 1], wind[i, 2]), prm, h,
-                              substeps)
             for a in range(12):
                 x[i + 1, a] = xs[a]
         xn = (x[i + 1, 0], x[i + 1, 1], x[i + 1, 2], x[i + 1, 3], x[i + 1, 4], x[i + 1, 5],
@@ -532,46 +731,54 @@ def closed_loop(ctrl_kind, plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, su
         # The controller's state.
         if ctrl_kind == OBSERVER:
             # Observer, eq. 19 with the reference (x_hat in error coordinates):
-            # x_hat(i+1) = A x_hat(i) + B u(i) + K_ob (y(i) - r(i) - C x_hat(i)),
+            # x_hat(i+1) = A x_hat(i) + B u(i) + K_ob (y_m(i) - r(i) - C x_hat(i)),
             # as one product of [A | B | K_ob] with zo = [x_hat; u; e].
-            for j in range(nx):
-                zo[j] = xh[i, j]
             for c in range(4):
                 zo[nx + c] = u[i, c]
-            zo[nx + 4] = y[i, 0] - r[i, 0] - xh[i, X]
-            zo[nx + 5] = y[i, 1] - r[i, 1] - xh[i, Y]
-            zo[nx + 6] = y[i, 2] - r[i, 2] - xh[i, Z]
-            zo[nx + 7] = y[i, 3] - r[i, 3] - xh[i, PSI]
+            zo[nx + 4] = ex - zo[X]
+            zo[nx + 5] = ey - zo[Y]
+            zo[nx + 6] = m2 - r[i, 2] - zo[Z]
+            zo[nx + 7] = m3 - r[i, 3] - zo[PSI]
             for a in range(nx):
                 acc = 0.0
                 for k in range(ow):
                     acc += oval[a, k] * zo[ocol[a, k]]
                 xh[i + 1, a] = acc
+            if heading:
+                # Back to world axes, Rz(psi_m).
+                px, py = xh[i + 1, X], xh[i + 1, Y]
+                xh[i + 1, X], xh[i + 1, Y] = cp * px - sp * py, sp * px + cp * py
+                px, py = xh[i + 1, VX], xh[i + 1, VY]
+                xh[i + 1, VX], xh[i + 1, VY] = cp * px - sp * py, sp * px + cp * py
         else:
-            # The PID's integrators of the x, y, z position errors (forward Euler).
-            for c in range(3):
-                xh[i + 1, c] = xh[i, c] + Ts * (r[i, c] - x[i, c])
+            # The PID's integrators of the measured x, y, z position errors (forward Euler).
+            xh[i + 1, 0] = xh[i, 0] + Ts * (r[i, 0] - m0)
+            xh[i + 1, 1] = xh[i, 1] + Ts * (r[i, 1] - m1)
+            xh[i + 1, 2] = xh[i, 2] + Ts * (r[i, 2] - m2)
         # Divergence checks on the new state.
         code = check_state(xn, r[i + 1, 0], r[i + 1, 1], r[i + 1, 2], max_tilt, max_pos)
         if code == 0 and ctrl_kind == OBSERVER:
-            for j in range(nx):
-                if not math.isfinite(xh[i + 1, j]):
+            for a in range(nx):
+                if not math.isfinite(xh[i + 1, a]):
                     code = 1
         if code != 0:
             return code, i + 1
     y[n, 0], y[n, 1], y[n, 2], y[n, 3] = x[n, X], x[n, Y], x[n, Z], x[n, PSI]
+    j = measured_index(n, delay, rate_divider)
+    ym[n, 0], ym[n, 1] = x[j, X] + meas_noise[j, X], x[j, Y] + meas_noise[j, Y]
+    ym[n, 2], ym[n, 3] = x[j, Z] + meas_noise[j, Z], x[j, PSI] + meas_noise[j, PSI]
     return 0, -1
 
 
 #: The kernel's inputs, by name, in its argument order: read from its signature, so that the
 #: order is stated once (tests/test_simulation.py checks each is a LoopInputs field).
-KERNEL_INPUTS = tuple(inspect.signature(closed_loop.py_func).parameters)[:-6]
+KERNEL_INPUTS = tuple(inspect.signature(closed_loop.py_func).parameters)[:-8]
 
 
 def kernel_args(inp: LoopInputs, x: np.ndarray, xh: np.ndarray, y: np.ndarray, u: np.ndarray,
-                vh: np.ndarray, sat: np.ndarray) -> tuple:
+                vh: np.ndarray, sat: np.ndarray, ym: np.ndarray, wr: np.ndarray) -> tuple:
     """The arguments of :func:`closed_loop` for ``inp`` and preallocated outputs."""
-    return (*(getattr(inp, name) for name in KERNEL_INPUTS), x, xh, y, u, vh, sat)
+    return (*(getattr(inp, name) for name in KERNEL_INPUTS), x, xh, y, u, vh, sat, ym, wr)
 
 
 def run_loop(inp: LoopInputs) -> tuple[np.ndarray, ...]:
@@ -596,12 +803,20 @@ def allocate_outputs(inp: LoopInputs) -> tuple[np.ndarray, ...]:
     return x, xh, np.full((n + 1, 4), np.nan), np.full((n, 4), np.nan), np.full((n, 4), np.nan)
 
 
+def allocate_extra(inp: LoopInputs) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The further outputs ``(sat (N,) zeros, y_meas (N+1, 4), wrench (N, 4))``, NaN-filled."""
+    n = inp.v.shape[0]
+    return (np.zeros(n, dtype=np.int64), np.full((n + 1, 4), np.nan),
+            np.full((n, 4), np.nan))
+
+
 def run_loop_full(inp: LoopInputs) -> tuple[np.ndarray, ...]:
-    """As :func:`run_loop`, plus the per-sample count of saturated rotors ``(N,)``."""
+    """As :func:`run_loop`, plus the per-sample count of saturated rotors ``(N,)``, the
+    measurement ``y_meas (N+1, 4)`` and the applied wrench ``(N, 4)``."""
     x, xh, y, u, vh = allocate_outputs(inp)
-    sat = np.zeros(inp.v.shape[0], dtype=np.int64)
-    status, step = closed_loop(*kernel_args(inp, x, xh, y, u, vh, sat))
-    return x, xh, y, u, vh, int(status), int(step), sat
+    sat, ym, wr = allocate_extra(inp)
+    status, step = closed_loop(*kernel_args(inp, x, xh, y, u, vh, sat, ym, wr))
+    return x, xh, y, u, vh, int(status), int(step), sat, ym, wr
 
 
 def _divergence_detail(status: int, step: int, x: np.ndarray, r: np.ndarray, Ts: float,
@@ -634,12 +849,12 @@ def simulate(scenario: Scenario, design: Design, controller: str = "dobc") -> Si
         Divergence is a result (``status="diverged"``), not an exception.
     """
     inp = prepare(scenario, design, controller)
-    x, xh, y, u, vh, status, step, sat = run_loop_full(inp)
+    x, xh, y, u, vh, status, step, sat, ym, wr = run_loop_full(inp)
     n = inp.v.shape[0]
     t = np.arange(n + 1) * inp.Ts
     v = inp.v.copy()
     common = dict(t=t, r=inp.r, y=y, x=x, x_hat=xh, u=u, v=v, v_hat=vh, wind=inp.wind,
-                  controller=controller,
+                  controller=controller, y_meas=ym, wrench=wr,
                   saturated=sat if scenario.plant.rotors.enabled else None)
     if status != OK:
         # Invalidate everything from the divergent sample on (it is outside the limits).

@@ -119,7 +119,14 @@ def bench_flight(rounds: int, repeat: int, ref_repeat: int) -> dict:
 
     from dobc_cli.design import design_for
     from dobc_cli.oracle import run_loop_reference
-    from dobc_cli.simulation import closed_loop, kernel_args, prepare, run_loop, simulate
+    from dobc_cli.simulation import (
+        allocate_extra,
+        closed_loop,
+        kernel_args,
+        prepare,
+        run_loop,
+        simulate,
+    )
 
     sc = flight_scenario()
     design = design_for(sc)
@@ -136,8 +143,7 @@ def bench_flight(rounds: int, repeat: int, ref_repeat: int) -> dict:
     bufs = [np.full((n + 1, 12), np.nan), np.full((n + 1, nx), np.nan),
             np.full((n + 1, 4), np.nan), np.full((n, 4), np.nan), np.full((n, 4), np.nan)]
     bufs[0][0], bufs[1][0] = inp.x0, inp.xhat0
-    sat = np.zeros(n, dtype=np.int64)
-    args = kernel_args(inp, *bufs, sat)
+    args = kernel_args(inp, *bufs, *allocate_extra(inp))
     # New gusts and disturbance each run: the memoised parts of prepare() miss.
     seeds = iter(range(1000, 1_000_000))
 

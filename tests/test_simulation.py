@@ -204,4 +204,4 @@ def test_kernel_arguments_follow_loop_inputs():
     import inspect
 
     params = list(inspect.signature(closed_loop.py_func).parameters)
-    assert params == [*KERNEL_INPUTS, "x", "xh", "y", "u", "vh", "sat"]
+    assert params == [*KERNEL_INPUTS, "x", "xh", "y", "u", "vh", "sat", "ym", "wr"]

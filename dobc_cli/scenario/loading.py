@@ -241,5 +241,17 @@ def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
     data = dict(data)
     data.setdefault("name", path.stem)
     data = apply_overrides(data, overrides)
+    _anchor_file_paths(data, path.parent)
     overridden = [parse_override(o)[0] for o in overrides]
     return validate_data(data, source=str(path), lines=lines, overridden=overridden)
+
+
+def _anchor_file_paths(data: dict, base: Path) -> None:
+    """Make a file trajectory's relative ``path`` relative to the scenario file's directory
+    (the resolved scenario stores the absolute path, so it flies from anywhere)."""
+    traj = data.get("trajectory")
+    if isinstance(traj, dict) and traj.get("type") == "file" and isinstance(traj.get("path"),
+                                                                             str):
+        p = Path(traj["path"]).expanduser()
+        if not p.is_absolute():
+            traj["path"] = str((base / p).resolve())

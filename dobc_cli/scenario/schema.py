@@ -240,6 +240,26 @@ class Rotors(_Model):
         return self
 
 
+class Motors(_Model):
+    """First-order rotor-speed lag (off while ``time_constant`` is 0, as in the paper).
+
+    Each rotor's speed follows its command, ``omega' = (omega_cmd - omega) / tau``, with
+    ``|omega'|`` at most ``rate_limit``; the command is the mixing of eq. 1 of the commanded
+    wrench (with the speed limits of ``rotors`` when those are on, else speeds >= 0), and the
+    plant receives the wrench of the lagged speeds. Uses the rotor coefficients of ``rotors``.
+    """
+
+    time_constant: NonNegFloat = Field(0.0, description="Rotor-speed time constant tau [s] "
+                                       "(0: no lag, the paper's instantaneous thrust).")
+    rate_limit: PosFloat | None = Field(None, description="Largest rotor acceleration "
+                                        "|omega'| [rad/s^2] (default: none).")
+
+    @property
+    def enabled(self) -> bool:
+        """Whether the lag is modelled."""
+        return self.time_constant > 0
+
+
 class Plant(_Model):
     """The *true* plant: its model and how it differs from the design model.
 
@@ -269,6 +289,8 @@ class Plant(_Model):
         "shipped nonlinear scenarios, wind included (README, tests/test_simulate.py).")
     limits: Limits = Field(default_factory=Limits)
     rotors: Rotors = Field(default_factory=Rotors)
+    motors: Motors = Field(default_factory=Motors, description="Rotor-speed lag (actuator "
+                           "dynamics), off by default.")
 
     @model_validator(mode="after")
     def _value_or_scale(self) -> Plant:
@@ -380,6 +402,11 @@ class Controller(_Model):
         0.05, gt=0, lt=math.pi, description="Disturbance frequency omega_d [rad/sample] "
         "(0.05 rad/sample = 2.5 rad/s at Ts = 0.02 s)."
     )
+    frame: Literal["world", "heading"] = Field(
+        "world", description="Frame of the observer-based controllers (DOBC, LQR): 'world', "
+        "the paper's design linearised at psi = 0; 'heading': horizontal error, velocity "
+        "estimates and commanded tilt rotated by the measured yaw, so the psi = 0 design holds "
+        "at any heading. (The PID always works in the heading frame.)")
 
     @field_validator("disturbance_model")
     @classmethod
@@ -415,14 +442,34 @@ class PIDGains(_Model):
 # --------------------------------------------------------------------------------------------
 
 
+class YawSpec(_Model):
+    """A yaw reference: fixed, at a constant rate, or facing the direction of travel."""
+
+    mode: Literal["fixed", "rate", "face_velocity"] = Field(
+        "fixed", description="'fixed': psi = value; 'rate': psi = initial + value t; "
+        "'face_velocity': psi = atan2(vy, vx) of the reference velocity + value (held where "
+        "the horizontal reference speed is below 1e-6 m/s).")
+    value: float = Field(0.0, description="Yaw [rad] (fixed), yaw rate [rad/s] (rate) or "
+                         "offset from the direction of travel [rad] (face_velocity).")
+    initial: float = Field(0.0, description="Yaw at t = 0 [rad] (rate mode).")
+
+
 class _Trajectory(_Model):
     ramp_time: NonNegFloat = Field(
         0.0, description="Smooth start [s]: the reference blends from its starting point with "
         "a C2 quintic over this time (0: abrupt start, as in the paper)."
     )
-    yaw: float = Field(0.0, description="Yaw reference at t = 0 [rad].")
-    yaw_rate: float = Field(0.0, description="Yaw reference rate [rad/s].")
+    yaw: float | YawSpec = Field(
+        0.0, description="Yaw reference: a number, the yaw at t = 0 [rad] (plus yaw_rate t), "
+        "or {mode: fixed | rate | face_velocity, value, initial}.")
+    yaw_rate: float = Field(0.0, description="Yaw reference rate [rad/s] (with a numeric yaw).")
 
+    @model_validator(mode="after")
+    def _yaw_keys(self) -> _Trajectory:
+        if isinstance(self.yaw, YawSpec) and self.yaw_rate != 0.0:
+            raise ValueError(f"@yaw_rate: give yaw_rate with a numeric yaw only; with "
+                             f"yaw.mode use mode: rate (got yaw_rate {self.yaw_rate})")
+        return self
 
 class Hover(_Trajectory):
     """Hold a point."""
@@ -460,8 +507,159 @@ class Conic(_Trajectory):
     centre: Vec3 = Field((0.0, 0.0, 0.0), description="Centre at t = 0 (cx, cy, cz) [m].")
 
 
-Trajectory = Annotated[Hover | Line | Spiral | Conic, Field(discriminator="type")]
+class Figure8(_Trajectory):
+    """Figure eight (lemniscate of Gerono): x = cx + a sin(w t), y = cy + (b/2) sin(2 w t),
+    z = cz + climb t, with w = 2 pi / period (infinitely differentiable)."""
 
+    type: Literal["figure8"]
+    size: tuple[PosFloat, PosFloat] = Field((1.0, 0.5), description="Extent (a, b) [m]: x in "
+                                            "[-a, a], y in [-b/2, b/2] about the centre.")
+    period: PosFloat = Field(10.0, description="Time of one figure eight [s].")
+    climb_rate: float = Field(0.0, description="Climb rate [m/s].")
+    centre: Vec3 = Field((0.0, 0.0, 0.0), description="Centre (cx, cy, cz) [m].")
+
+
+class Waypoints(_Trajectory):
+    """Points joined by a minimum-jerk (quintic, C4) or minimum-snap (septic, C6) spline,
+    at rest at the first and last point, holding the last point afterwards."""
+
+    type: Literal["waypoints"]
+    points: tuple[Vec3, ...] = Field(min_length=2, description="Waypoints (x, y, z) [m].")
+    times: tuple[NonNegFloat, ...] | None = Field(
+        None, description="Arrival time at each point [s], strictly increasing.")
+    speed: PosFloat | None = Field(None, description="Or a mean speed [m/s]: each segment "
+                                   "takes its straight-line length / speed, from t = 0.")
+    order: Literal["minimum_jerk", "minimum_snap"] = Field(
+        "minimum_jerk", description="Spline: minimum jerk (piecewise quintic, continuous to "
+        "the 4th derivative) or minimum snap (piecewise septic, to the 6th).")
+
+    @model_validator(mode="after")
+    def _timing(self) -> Waypoints:
+        if (self.times is None) == (self.speed is None):
+            raise ValueError("@times: give times or speed (exactly one)")
+        if self.times is not None:
+            if len(self.times) != len(self.points):
+                raise ValueError(f"@times: one time per point: {len(self.points)} points, "
+                                 f"got {len(self.times)} times")
+            if any(b <= a for a, b in zip(self.times, self.times[1:], strict=False)):
+                raise ValueError(f"@times: must be strictly increasing (got "
+                                 f"{list(self.times)})")
+        elif any(p == q for p, q in zip(self.points, self.points[1:], strict=False)):
+            raise ValueError("@points: consecutive points coincide; with speed a segment "
+                             "needs a length (give times)")
+        return self
+
+    def knot_times(self) -> tuple[float, ...]:
+        """Arrival time at each point [s]."""
+        if self.times is not None:
+            return self.times
+        t, out = 0.0, [0.0]
+        for p, q in zip(self.points, self.points[1:], strict=False):
+            t += math.dist(p, q) / self.speed
+            out.append(t)
+        return tuple(out)
+
+
+class FileTrajectory(_Trajectory):
+    """A reference read from a CSV (header ``t,x,y,z[,psi]``) or NPZ (arrays ``t, x, y, z``
+    [, ``psi``]) file, linearly interpolated at the samples; ``psi`` from the file replaces
+    the ``yaw`` keys."""
+
+    type: Literal["file"]
+    path: str = Field(description="CSV or NPZ file; a relative path is relative to the "
+                      "scenario file's directory.")
+
+    @field_validator("path")
+    @classmethod
+    def _readable(cls, v: str) -> str:
+        from ..reference_file import load_reference_file
+
+        load_reference_file(v)  # ValueError with the problem
+        return v
+
+    def end_time(self) -> float:
+        """Last time in the file [s]."""
+        from ..reference_file import load_reference_file
+
+        return float(load_reference_file(self.path)[0][-1])
+
+
+Trajectory = Annotated[Hover | Line | Spiral | Conic | Figure8 | Waypoints | FileTrajectory,
+                       Field(discriminator="type")]
+
+
+
+# --------------------------------------------------------------------------------------------
+# Sensors
+# --------------------------------------------------------------------------------------------
+
+
+def _broadcast3(v: Any) -> Any:
+    return (v, v, v) if isinstance(v, (int, float)) and not isinstance(v, bool) else v
+
+
+class SensorNoise(_Model):
+    """Standard deviations of white Gaussian measurement noise, per sample.
+
+    ``position`` and ``yaw`` are on the outputs every controller measures (x, y, z, psi); the
+    PID, which also reads the other states, gets ``velocity``, ``attitude`` and ``rates`` on
+    those (0 by default: a perfect IMU).
+    """
+
+    position: tuple[NonNegFloat, NonNegFloat, NonNegFloat] = Field(
+        (0.0, 0.0, 0.0), description="On (x, y, z) [m] (one number: all three).")
+    yaw: NonNegFloat = Field(0.0, description="On psi [rad].")
+    velocity: tuple[NonNegFloat, NonNegFloat, NonNegFloat] = Field(
+        (0.0, 0.0, 0.0), description="On (vx, vy, vz) [m/s], read by the PID only.")
+    attitude: tuple[NonNegFloat, NonNegFloat] = Field(
+        (0.0, 0.0), description="On (phi, theta) [rad], read by the PID only.")
+    rates: tuple[NonNegFloat, NonNegFloat, NonNegFloat] = Field(
+        (0.0, 0.0, 0.0), description="On (p, q, r) [rad/s], read by the PID only.")
+
+    @field_validator("position", "velocity", "rates", mode="before")
+    @classmethod
+    def _b3(cls, v: Any) -> Any:
+        return _broadcast3(v)
+
+    def state_sigmas(self) -> tuple[float, ...]:
+        """The standard deviations in state order (12 entries)."""
+        return (*self.position, *self.velocity, *self.attitude, self.yaw, *self.rates)
+
+
+class SensorBias(_Model):
+    """Constant measurement offsets (added to every measurement)."""
+
+    position: Vec3 = Field((0.0, 0.0, 0.0), description="On (x, y, z) [m].")
+    yaw: float = Field(0.0, description="On psi [rad].")
+
+    @field_validator("position", mode="before")
+    @classmethod
+    def _b3(cls, v: Any) -> Any:
+        return _broadcast3(v)
+
+
+class Sensors(_Model):
+    """What the controllers measure: noise, bias, sample rate and latency (all off by default).
+
+    At control sample i the controller sees the measurement taken at sample
+    ``j = floor((i - delay) / rate_divider) rate_divider`` (``j = 0`` while ``i < delay``):
+    ``y_meas(i) = y(j) + bias + n(j)``, with n(j) the noise drawn for sample j.
+    """
+
+    noise: SensorNoise = Field(default_factory=SensorNoise)
+    bias: SensorBias = Field(default_factory=SensorBias)
+    rate_divider: int = Field(1, ge=1, le=10_000, description="A new measurement every k "
+                              "control samples, held in between [-].")
+    delay: int = Field(0, ge=0, le=10_000, description="Latency d [samples]: the controller "
+                       "sees the measurement taken d samples earlier.")
+    seed: int | None = Field(None, ge=0, description="Seed of the noise (default: derived "
+                             "from disturbance.seed, see Scenario.sensor_seed).")
+
+    @property
+    def enabled(self) -> bool:
+        """Whether the measurement differs from the true output at all."""
+        return (any(self.noise.state_sigmas()) or any(self.bias.position) or
+                self.bias.yaw != 0.0 or self.rate_divider != 1 or self.delay != 0)
 
 # --------------------------------------------------------------------------------------------
 # Input disturbance, metrics, expectations, output
@@ -750,6 +948,8 @@ class Scenario(_Model):
     trajectory: Trajectory = Field(default_factory=lambda: Conic(type="conic"))
     disturbance: Disturbance = Field(default_factory=Disturbance)
     wind: Wind = Field(default_factory=Wind)
+    sensors: Sensors = Field(default_factory=Sensors, description="Measurement noise, rate "
+                             "and latency (off by default: perfect measurements).")
     metrics: MetricsSpec = Field(default_factory=MetricsSpec)
     expect: Expect = Field(default_factory=Expect)
     output: Output = Field(default_factory=Output)
@@ -778,6 +978,15 @@ class Scenario(_Model):
         if ts is not None and ts >= dur:
             raise ValueError(f"@metrics.tail_start: must be before the end of the flight "
                              f"({dur:g} s) (got {ts:g})")
+        return self
+
+    @model_validator(mode="after")
+    def _file_long_enough(self) -> Scenario:
+        tr = self.trajectory
+        if isinstance(tr, FileTrajectory) and tr.end_time() < self.duration - 1e-9:
+            raise ValueError(f"@trajectory.path: the file ends at t = {tr.end_time():g} s, "
+                             f"before the end of the flight ({self.duration:g} s) (got "
+                             f"{tr.path})")
         return self
 
     @property
@@ -854,3 +1063,12 @@ class Scenario(_Model):
         if self.wind.seed is not None:
             return self.wind.seed
         return (self.disturbance.seed, 0x57494E44)
+
+    def sensor_seed(self) -> int | tuple[int, int]:
+        """Entropy of the measurement noise: ``sensors.seed`` when it pins the noise, else
+        ``(disturbance.seed, 0x53454E53)`` ("SENS"), i.e. ``numpy.random.SeedSequence(
+        [disturbance.seed, 0x53454E53])``: a new disturbance seed (a new Monte Carlo
+        realisation) redraws the noise, independent of the gusts and of v."""
+        if self.sensors.seed is not None:
+            return self.sensors.seed
+        return (self.disturbance.seed, 0x53454E53)

@@ -1,0 +1,87 @@
+"""Reference trajectories read from files: CSV (header ``t,x,y,z[,psi]``) or NPZ.
+
+A file is read once per (path, size, modification time) and checked: at least two samples,
+finite values, strictly increasing time from at most 0. Its samples are interpolated linearly
+at the controller's sample times (exact at the file's own times), so a file written at the
+sample times of a flight reproduces that flight's reference to the digits stored.
+"""
+
+from __future__ import annotations
+
+import os
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+COLUMNS = ("t", "x", "y", "z", "psi")
+
+
+def load_reference_file(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """``(t, samples)``: times [s] ``(n,)`` and ``(n, 3)`` or ``(n, 4)`` samples [m, rad].
+
+    Raises
+    ------
+    ValueError
+        One sentence naming the problem (unreadable, missing column, non-monotonic or too short).
+    """
+    p = Path(path)
+    try:
+        st = os.stat(p)
+    except OSError as e:
+        raise ValueError(f"cannot read {p}: {e.strerror or e}") from None
+    t, r = _load(str(p), st.st_size, st.st_mtime_ns)
+    return t, r
+
+
+@lru_cache(maxsize=16)
+def _load(path: str, size: int, mtime: int) -> tuple[np.ndarray, np.ndarray]:
+    cols = _read_npz(path) if path.endswith(".npz") else _read_csv(path)
+    for c in COLUMNS[:4]:
+        if c not in cols:
+            raise ValueError(f"{path}: no column '{c}' (need t, x, y, z and optionally psi)")
+    t = np.asarray(cols["t"], dtype=float).ravel()
+    names = COLUMNS[1:] if "psi" in cols else COLUMNS[1:4]
+    r = np.column_stack([np.asarray(cols[c], dtype=float).ravel() for c in names])
+    if t.size < 2 or r.shape[0] != t.size:
+        raise ValueError(f"{path}: needs at least 2 samples of equal length (got {t.size})")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(r))):
+        raise ValueError(f"{path}: non-finite value")
+    bad = np.flatnonzero(np.diff(t) <= 0)
+    if bad.size:
+        k = int(bad[0])
+        raise ValueError(f"{path}: time must be strictly increasing (t[{k}] = {t[k]:g}, "
+                         f"t[{k + 1}] = {t[k + 1]:g})")
+    if t[0] > 0:
+        raise ValueError(f"{path}: time starts at {t[0]:g} s, after the flight's start 0 s")
+    t.setflags(write=False)
+    r.setflags(write=False)
+    return t, r
+
+
+def _read_csv(path: str) -> dict[str, np.ndarray]:
+    try:
+        with open(path, encoding="utf-8") as f:
+            header = [h.strip() for h in f.readline().split(",")]
+            data = np.loadtxt(f, delimiter=",", ndmin=2)
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise ValueError(f"{path}: not a CSV of numbers with a header t,x,y,z[,psi] "
+                         f"({str(e).splitlines()[0] if str(e) else type(e).__name__})") from None
+    if data.size and data.shape[1] != len(header):
+        raise ValueError(f"{path}: {data.shape[1]} columns but {len(header)} header names")
+    return {h: data[:, k] for k, h in enumerate(header)} if data.size else {h: np.zeros(0)
+                                                                           for h in header}
+
+
+def _read_npz(path: str) -> dict[str, np.ndarray]:
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except (OSError, ValueError) as e:
+        raise ValueError(f"{path}: not a readable NPZ ({e})") from None
+
+
+def file_reference(path: str | Path, t: np.ndarray) -> np.ndarray:
+    """The file's reference at times ``t`` [s]: ``(len(t), 3 or 4)``, linear interpolation."""
+    tf, rf = load_reference_file(path)
+    return np.column_stack([np.interp(t, tf, rf[:, k]) for k in range(rf.shape[1])])
