@@ -239,9 +239,10 @@ def motors_over_sample(state: np.ndarray, speeds: np.ndarray, wrench: np.ndarray
 def run_loop_reference(inp: LoopInputs) -> tuple[np.ndarray, ...]:
     """Run the closed loop step by step; same contract as :func:`dobc_cli.simulation.run_loop`.
 
-    Per sample i: ``y = x[MEASURED]``; the controller holds the measurement of sample
-    ``j = max(0, floor((i - delay) / rate_divider) rate_divider)``, ``x(j) + meas_noise(j)``
-    (``y_meas`` its x, y, z, psi); ``v_hat = h_hat`` (the first disturbance block of
+    Per sample i: ``y = x[MEASURED]``; the controller holds the output measurement of sample
+    ``j = max(0, floor((i - delay) / rate_divider) rate_divider)``, ``(x(j) +
+    meas_noise(j))[MEASURED]`` (``y_meas``), the PID its other states from ``x(i) +
+    meas_noise(i)``; ``v_hat = h_hat`` (the first disturbance block of
     ``x_hat``), ``u = -K x_hat[:12] - v_hat``, the plant over Ts with ``u + v`` held (plus the
     nominal hover thrust on the nonlinear plant, the hover-thrust mismatch ``du0`` on the
     linear one), and ``x_hat(i+1) = A x_hat + B u + K_ob (y_meas - r - C x_hat)``. In the
@@ -300,7 +301,9 @@ def _loop(inp, n, C, h, hover, max_tilt, max_pos, x, xh, y, u, vh, ym, wr) -> tu
     for i in range(n):
         y[i] = x[i, MEASURED]
         j = _held(i, inp)
-        meas = x[j] + inp.meas_noise[j]
+        # Outputs from sample j; the PID's other states from this sample (onboard sensors).
+        meas = x[i] + inp.meas_noise[i]
+        meas[MEASURED] = (x[j] + inp.meas_noise[j])[MEASURED]
         ym[i] = meas[MEASURED]
         if inp.ctrl_kind == OBSERVER:
             xr = xh[i].copy()

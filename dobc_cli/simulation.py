@@ -605,9 +605,10 @@ def closed_loop(ctrl_kind, plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, su
     other controller are not read. Returns ``(status, step)``: status 0 ok, or the divergence
     reason code and the sample index at which the state left the limits.
 
-    Measurement: at sample i the controller holds the measurement of sample
-    ``j = measured_index(i, delay, rate_divider)``, the true state x(j) plus
-    ``meas_noise[j]``; ``ym[i]`` records its x, y, z, psi. ``frame`` :data:`HEADING`: the
+    Measurement: at sample i the controller holds the output measurement of sample
+    ``j = measured_index(i, delay, rate_divider)``, the true x, y, z, psi of x(j) plus
+    ``meas_noise[j]``, recorded in ``ym[i]``; the PID's other states are x(i) +
+    ``meas_noise[i]`` (onboard sensors: not delayed, not held). ``frame`` :data:`HEADING`: the
     observer works in the frame turned by the measured yaw psi_m (the psi = 0 design holds
     there): its horizontal position and velocity estimates and the horizontal error are
     rotated by Rz(-psi_m) before the control law and the update, and the updated estimates
@@ -678,10 +679,13 @@ def closed_loop(ctrl_kind, plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, su
                     acc -= K[c, k] * zo[k]
                 u[i, c] = acc
         else:
-            ms = (m0, m1, m2, x[j, 3] + meas_noise[j, 3], x[j, 4] + meas_noise[j, 4],
-                  x[j, 5] + meas_noise[j, 5], x[j, 6] + meas_noise[j, 6],
-                  x[j, 7] + meas_noise[j, 7], m3, x[j, 9] + meas_noise[j, 9],
-                  x[j, 10] + meas_noise[j, 10], x[j, 11] + meas_noise[j, 11])
+            # The PID's further states come from the onboard (IMU) estimate of this sample:
+            # noisy, but neither delayed nor held (the delay and the rate are the position
+            # and yaw sensor's).
+            ms = (m0, m1, m2, x[i, 3] + meas_noise[i, 3], x[i, 4] + meas_noise[i, 4],
+                  x[i, 5] + meas_noise[i, 5], x[i, 6] + meas_noise[i, 6],
+                  x[i, 7] + meas_noise[i, 7], m3, x[i, 9] + meas_noise[i, 9],
+                  x[i, 10] + meas_noise[i, 10], x[i, 11] + meas_noise[i, 11])
             u[i, 0], u[i, 1], u[i, 2], u[i, 3] = pid_law(
                 ms, (r[i, 0], r[i, 1], r[i, 2], r[i, 3]),
                 (rdot[i, 0], rdot[i, 1], rdot[i, 2], rdot[i, 3]), (xh[i, 0], xh[i, 1], xh[i, 2]),
