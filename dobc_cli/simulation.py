@@ -3,10 +3,15 @@
 Per sample i (paper eqs. 19, 25-26, observer driven by the tracking error as the paper does)::
 
     y(i)      = (x, y, z, psi) of the true state
+    y_m(i)    = y(j) + bias + n(j), j = the sample the sensor holds (``sensors``: rate, delay)
     v_hat(i)  = Ceps h_hat(i)                       (first disturbance block of x_hat)
     u(i)      = -K x_hat_n(i) - v_hat(i)
     plant     : input = hover thrust m_n g of the design model + u(i) + v(i), held over Ts
-    x_hat(i+1)= A x_hat(i) + B u(i) + K_ob (y(i) - r(i) - C x_hat(i))
+                (through the rotor-speed lag when ``plant.motors`` is on)
+    x_hat(i+1)= A x_hat(i) + B u(i) + K_ob (y_m(i) - r(i) - C x_hat(i))
+
+With ``controller.frame: heading`` the horizontal parts of x_hat and of the error are taken in
+the frame turned by the measured yaw for the law and the update (see :func:`closed_loop`).
 
 ``linear``: ``x(i+1) = Ad x + Bd (u + v + [(m_n - m) g, 0, 0, 0]) + Ed wind`` with (Ad, Bd, Ed)
 the ZOH discretisation of the true plant's hover linearisation. ``nonlinear``: eqs. 8-11 with
@@ -276,8 +281,9 @@ def measurement_noise(scenario: Scenario, n_samples: int) -> np.ndarray:
         seed = scenario.sensor_seed()
         seed = seed if isinstance(seed, int) else np.random.SeedSequence(list(seed))
         out += np.random.default_rng(seed).standard_normal((n_samples, N_STATES)) * sig
-    out[:, [X, Y, Z]] += np.array(sen.bias.position)
-    out[:, PSI] += sen.bias.yaw
+    if any(sen.bias.position) or sen.bias.yaw:
+        out[:, [X, Y, Z]] += np.array(sen.bias.position)
+        out[:, PSI] += sen.bias.yaw
     return out
 
 
