@@ -208,7 +208,7 @@ def test_oracle_agrees_with_sensors_heading_and_motors(controller, model, option
     sc = Scenario.model_validate({
         "plant": {"model": model, **plant},
         "design": {"steps": 300},
-        "controller": {"frame": "heading"},
+        "controller": {"frame": "heading" if model == "nonlinear" else "world"},
         "trajectory": {"type": "spiral", "radius": 0.3, "angular_rate": 1.0, "ramp_time": 2.0,
                        "yaw": {"mode": "rate", "value": 0.2, "initial": 0.1}},
         "sensors": sensors,
@@ -262,8 +262,61 @@ def test_heading_frame_tracks_where_the_world_frame_diverges(yaw):
     assert tail <= 2.0 * tail0
 
 
+def test_heading_frame_on_the_linear_plant_is_refused():
+    from dobc_cli.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="controller.frame: 'heading' needs plant.model"):
+        Scenario().with_values({"controller.frame": "heading"})
+
+
 def test_heading_frame_at_zero_yaw_is_the_paper_design():
     a = _fly({}, "world")
     b = _fly({}, "heading")
     assert a[0] == b[0] == "ok"
     assert abs(a[2] - b[2]) < 1e-3 * a[2]
+
+
+# --------------------------------------------------------------------------------------------
+# Every option flows through a sweep and into the resolved config
+# --------------------------------------------------------------------------------------------
+
+
+def test_new_options_sweep_and_are_stored(tmp_path):
+    import csv
+
+    import yaml
+    from typer.testing import CliRunner
+
+    from dobc_cli.cli import app
+
+    cfg = tmp_path / "s.yaml"
+    cfg.write_text(
+        "plant: {model: nonlinear}\ndesign: {steps: 100}\ncontroller: {frame: heading}\n"
+        "trajectory: {type: figure8, ramp_time: 1.0, yaw: {mode: face_velocity}}\n"
+        "sweep:\n  parameters:\n"
+        "    - {path: sensors.noise.position, values: [0.0, 0.001]}\n"
+        "    - {path: plant.motors.time_constant, values: [0.0, 0.005]}\n  seeds: 2\n")
+    r = CliRunner().invoke(app, ["sweep", str(cfg), "--out", str(tmp_path / "sw")])
+    assert r.exit_code == 0, r.output
+    with open(tmp_path / "sw" / "summary.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 8
+    assert {(row["sensors.noise.position"], row["plant.motors.time_constant"]) for row in rows} \
+        == {("0.0", "0.0"), ("0.0", "0.005"), ("0.001", "0.0"), ("0.001", "0.005")}
+    # Noise and lag change the flight; the seed redraws the noise.
+    by = {(row["sensors.noise.position"], row["plant.motors.time_constant"], row["seed"]):
+          float(row["rmse_xyz"]) for row in rows}
+    assert by[("0.0", "0.0", "0")] != by[("0.001", "0.0", "0")] != by[("0.001", "0.0", "1")]
+    assert by[("0.0", "0.0", "0")] != by[("0.0", "0.005", "0")]
+    out = tmp_path / "run"
+    r = CliRunner().invoke(app, ["run", str(cfg), "--out", str(out), "--no-plots",
+                                 "--set", "sensors.delay=1", "--set", "sensors.noise.yaw=0.01",
+                                 "--set", "plant.motors.time_constant=0.02"])
+    assert r.exit_code in (0, 3), r.output
+    stored = yaml.safe_load((out / "config.yaml").read_text())
+    assert stored["sensors"]["delay"] == 1 and stored["sensors"]["noise"]["yaw"] == 0.01
+    assert stored["plant"]["motors"]["time_constant"] == 0.02
+    assert stored["controller"]["frame"] == "heading"
+    assert stored["trajectory"]["yaw"]["mode"] == "face_velocity"
+    with h5py.File(out / "result.h5") as f:
+        assert yaml.safe_load(f.attrs["config_yaml"]) == stored

@@ -406,7 +406,8 @@ class Controller(_Model):
         "world", description="Frame of the observer-based controllers (DOBC, LQR): 'world', "
         "the paper's design linearised at psi = 0; 'heading': horizontal error, velocity "
         "estimates and commanded tilt rotated by the measured yaw, so the psi = 0 design holds "
-        "at any heading. (The PID always works in the heading frame.)")
+        "at any heading; needs the nonlinear plant. (The PID always works in the heading "
+        "frame.)")
 
     @field_validator("disturbance_model")
     @classmethod
@@ -978,6 +979,14 @@ class Scenario(_Model):
         if ts is not None and ts >= dur:
             raise ValueError(f"@metrics.tail_start: must be before the end of the flight "
                              f"({dur:g} s) (got {ts:g})")
+        return self
+
+    @model_validator(mode="after")
+    def _heading_needs_rotation(self) -> Scenario:
+        if self.controller.frame == "heading" and self.plant.model == "linear":
+            raise ValueError("@controller.frame: 'heading' needs plant.model: nonlinear (the "
+                             "linear plant is linearised at psi = 0 and does not turn with the "
+                             "yaw, so the world frame is its exact frame) (got heading)")
         return self
 
     @model_validator(mode="after")
