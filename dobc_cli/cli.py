@@ -129,9 +129,12 @@ def _print_metrics(metrics: dict, runs: dict) -> None:
     from rich.console import Console
     from rich.table import Table
 
+    from .metrics import metric_unit
+
     ctrls = list(metrics)
     table = Table(title="metrics", show_lines=False)
     table.add_column("metric")
+    table.add_column("unit")
     for c in ctrls:
         table.add_column(c, justify="right")
     from .scenario import metric_names
@@ -141,8 +144,9 @@ def _print_metrics(metrics: dict, runs: dict) -> None:
     keys = [k for k in metric_names() if k in present]
     keys += sorted(present - set(keys))
     for k in keys:
-        table.add_row(k, *[f"{metrics[c].get(k, float('nan')):.6g}" for c in ctrls])
-    table.add_row("status", *[runs[c].status for c in ctrls])
+        table.add_row(k, metric_unit(k), *[f"{metrics[c].get(k, float('nan')):.6g}"
+                                           for c in ctrls])
+    table.add_row("status", "", *[runs[c].status for c in ctrls])
     Console(width=100).print(table)
 
 
@@ -177,17 +181,38 @@ def run(
 
 
 @app.command()
-def show(result: Annotated[Path, typer.Argument(help="A result.h5 written by dobc run.")]
-         ) -> None:
-    """Print the stored summary of a result file."""
+def show(result: Annotated[Path, typer.Argument(help="A result.h5, sweep.h5 or robustness.h5 "
+                                                "written by dobc.")]) -> None:
+    """Print the stored summary of a result, sweep or robustness file (metrics with units,
+    controllers in the scenario's order)."""
     from types import SimpleNamespace
 
     from .results import read_summary
+    from .show import file_kind, show_robustness, show_sweep
 
     try:
-        s = read_summary(result)
+        kind = file_kind(result)
+        if kind != "result":
+            shown = show_sweep(result) if kind == "sweep" else show_robustness(result)
+        else:
+            s = read_summary(result)
     except DobcError as e:
         raise _fail(e) from None
+    if kind != "result":
+        from rich.console import Console
+        from rich.markup import escape
+        from rich.table import Table
+
+        typer.echo(shown.heading)
+        table = Table()
+        for k, col in enumerate(shown.columns):
+            table.add_column(escape(col), justify="left" if k == 0 else "right")
+        for row in shown.rows:
+            table.add_row(*(escape(c) for c in row))
+        Console(width=160).print(table)
+        for note in shown.notes:
+            typer.echo(note)
+        return
     typer.echo(f"{result}: scenario {s['name']!r}, dobc {s['dobc_version']}, "
                f"created {s['created_utc']}, seed {s['seed']}")
     runs = {c: SimpleNamespace(status=v["status"]) for c, v in s["runs"].items()}
@@ -195,6 +220,75 @@ def show(result: Annotated[Path, typer.Argument(help="A result.h5 written by dob
     for c, v in s["runs"].items():
         if v["status"] != "ok":
             typer.echo(f"{c}: diverged at t = {v['diverged_at']:.3f} s: {v['diverged_reason']}")
+
+
+@app.command()
+def compare(
+    results: Annotated[list[Path], typer.Argument(help="Two or more result.h5 files.")],
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="Output directory (default "
+                                             "results/compare/).")] = None,
+    label: Annotated[Optional[list[str]], typer.Option(
+        "--label", "-l", help="A label per file, in order (repeatable; default: scenario "
+        "name and controller).")] = None,
+    controller: Annotated[Optional[str], typer.Option(
+        "--controller", "-c", help="Compare this controller of every file (default: each "
+        "file's first).")] = None,
+    allow_different_references: Annotated[bool, typer.Option(
+        "--allow-different-references", help="Compare runs whose references differ.")] = False,
+) -> None:
+    """Overlay one flight of each result file (tracking and error figures) and print their
+    metrics side by side with units; writes compare_tracking.png, compare_error.png and
+    compare.csv. Exit 2 when the references differ (unless allowed)."""
+    from rich.console import Console
+    from rich.markup import escape
+    from rich.table import Table
+
+    from .compare import load_compared, metric_rows, write_comparison
+    from .runner import check_output_dir
+
+    out_dir = out if out is not None else Path("results") / "compare"
+    try:
+        check_output_dir(out_dir)
+        cmp = load_compared(list(results), labels=label, controller=controller,
+                            allow_different_references=allow_different_references)
+        files = write_comparison(cmp, out_dir)
+    except DobcError as e:
+        raise _fail(e) from None
+    except OSError as e:
+        raise _fail(f"writing to {out_dir} failed: {e}") from None
+    table = Table(title="compare")
+    table.add_column("metric")
+    table.add_column("unit")
+    for lab in cmp.labels:
+        table.add_column(escape(lab), justify="right")
+    table.add_row("controller", "", *cmp.controllers)
+    for k, unit, vals in metric_rows(cmp):
+        table.add_row(k, unit, *(f"{v:.6g}" for v in vals))
+    table.add_row("status", "", *(f.status for f in cmp.flights))
+    Console(width=max(100, 30 + 16 * len(cmp.labels))).print(table)
+    typer.echo(f"wrote {len(files)} files to {out_dir}")
+
+
+@app.command()
+def export(
+    result: Annotated[Path, typer.Argument(help="A result.h5 written by dobc run.")],
+    format_: Annotated[str, typer.Option("--format", "-f", help="csv (one file per "
+                                         "controller), mat (MATLAB struct per controller) or "
+                                         "netcdf (needs the netcdf extra).")] = "csv",
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="Output directory (default: "
+                                             "the result file's directory).")] = None,
+) -> None:
+    """Export every flight of a result file as CSV, MATLAB .mat or NetCDF (units included)."""
+    from .export import export_result
+
+    try:
+        files = export_result(result, format_, out)
+    except DobcError as e:
+        raise _fail(e) from None
+    except OSError as e:
+        raise _fail(f"export to {out or result.parent} failed: {e}") from None
+    for f in files:
+        typer.echo(f"wrote {f}")
 
 
 @app.command()

@@ -10,6 +10,9 @@ a in x, y, z, psi, xyz; ``convergence_time`` [s] (the first sample time after wh
 for a in x, y, z (the same on ``|e_a|``); ``rms_u_<c>`` per input
 channel; ``rmse_vhat_<c>``, the RMS disturbance-estimation error ``v - v_hat``; ``max_tilt``
 [rad], the largest |phi| or |theta|.
+
+:data:`METRIC_UNITS` is the one table of their units; every writer and figure takes a metric's
+unit from it (through :func:`metric_unit`).
 """
 
 from __future__ import annotations
@@ -18,7 +21,54 @@ import math
 
 import numpy as np
 
-from .scenario import INPUT_NAMES, OUTPUT_NAMES
+from .scenario import INPUT_NAMES, OUTPUT_NAMES, metric_names
+
+
+def _unit_of(name: str) -> str:
+    # Input-channel metrics first: rms_u_tau_psi is a torque, not an angle.
+    if name.startswith(("rms_u_", "rmse_vhat_")):
+        return "N" if name.endswith("_T") else "N m"
+    if name.startswith("convergence_time"):
+        return "s"
+    if name == "max_tilt" or name.endswith("_psi"):
+        return "rad"
+    return "m"
+
+
+#: The unit of every metric (the only table of them): printed tables, metrics.json ``units``,
+#: the HDF5 ``units`` attribute of each metrics group, sweep.h5, summary.csv and figure axes.
+METRIC_UNITS: dict[str, str] = {k: _unit_of(k) for k in metric_names()}
+
+
+def metric_unit(name: str) -> str:
+    """Unit of a metric, e.g. ``"m"`` for ``rmse_x``, ``"s"`` for ``convergence_time``.
+
+    A derived name that contains a metric at an ``_`` boundary (``mean_rmse_x``,
+    ``rmse_x_p95``: a statistic of it) has that metric's unit.
+
+    Raises
+    ------
+    KeyError
+        For a name that is not (derived from) a metric.
+    """
+    if name in METRIC_UNITS:
+        return METRIC_UNITS[name]
+    parts = name.split("_")
+    # The longest metric name made of consecutive parts of ``name``.
+    best = None
+    for i in range(len(parts)):
+        for j in range(len(parts), i, -1):
+            cand = "_".join(parts[i:j])
+            if cand in METRIC_UNITS and (best is None or len(cand) > len(best)):
+                best = cand
+    if best is None:
+        raise KeyError(f"unknown metric {name!r}: no unit")
+    return METRIC_UNITS[best]
+
+
+def metric_label(name: str) -> str:
+    """``"name [unit]"``, the form of every metric column header and axis label."""
+    return f"{name} [{metric_unit(name)}]"
 
 
 def _rms_max(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -109,8 +159,15 @@ def compute_metrics(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, 
     return out
 
 
+def metric_window(spec, duration: float) -> tuple[float, float]:
+    """The ``(tail_start [s], convergence_band [m])`` a ``MetricsSpec`` resolves to for a
+    flight of ``duration`` [s] (the tail defaults to its second half)."""
+    tail = spec.tail_start if spec.tail_start is not None else 0.5 * duration
+    return float(tail), float(spec.convergence_band)
+
+
 def metrics_of(result, spec, duration: float) -> dict[str, float]:
     """Metrics of a :class:`~dobc_cli.simulate.SimResult` under a ``MetricsSpec``."""
-    tail = spec.tail_start if spec.tail_start is not None else 0.5 * duration
+    tail, band = metric_window(spec, duration)
     return compute_metrics(result.t, result.r, result.y, result.u, result.v, result.v_hat,
-                           result.x, tail_start=tail, convergence_band=spec.convergence_band)
+                           result.x, tail_start=tail, convergence_band=band)

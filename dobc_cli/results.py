@@ -2,11 +2,14 @@
 
 Layout::
 
-    /                  attrs: dobc_version, created_utc, config_yaml, seed, name
+    /                  attrs: dobc_version, created_utc, config_yaml, seed, name,
+                       controllers (JSON list, the scenario's order), provenance (see
+                       dobc_cli.provenance: python/numpy/scipy/control/numba/h5py versions,
+                       git_commit, host, tail_start [s], convergence_band [m])
     /design/           An Bn Cn A B C K Kob D   (+ eig_ctrl, eig_obs as |eigenvalue|)
     /runs/<ctrl>/      t r y x x_hat u v v_hat wind   (+ saturated (N,) with rotor limits on)
                        attrs: status, diverged_at, diverged_reason, controller
-    /runs/<ctrl>/metrics   attrs: one float per metric
+    /runs/<ctrl>/metrics   attrs: one float per metric, and ``units`` (JSON: metric -> unit)
 
 Every dataset carries a ``units`` attribute; ``x``, ``r``, ``y``, ``u``, ``v``, ``v_hat`` and
 ``wind`` carry ``columns``. Files are written to a temporary name in the target directory and
@@ -111,7 +114,8 @@ def _ds(group, name: str, data: np.ndarray, units: str, columns=None) -> None:
 
 
 def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
-                 runs: Mapping[str, object], metrics: Mapping[str, Mapping[str, float]]) -> None:
+                 runs: Mapping[str, object], metrics: Mapping[str, Mapping[str, float]],
+                 attrs: Mapping[str, object] | None = None) -> None:
     """Write one scenario's result file atomically.
 
     Parameters
@@ -130,8 +134,12 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
         One entry per controller.
     metrics : mapping of str to dict
         Metrics per controller.
+    attrs : mapping, optional
+        More root attributes (the provenance).
     """
     import h5py
+
+    from .metrics import metric_unit
 
     def write(tmp: Path) -> None:
         with h5py.File(tmp, "w") as f:
@@ -140,6 +148,10 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
             f.attrs["config_yaml"] = config_yaml
             f.attrs["seed"] = seed
             f.attrs["name"] = name
+            # HDF5 groups list their members sorted; the scenario's order is kept here.
+            f.attrs["controllers"] = json.dumps(list(runs))
+            for k, val in (attrs or {}).items():
+                f.attrs[k] = val
             g = f.create_group("design")
             nx = design.A.shape[0]
             for key, units in (("An", "-"), ("Bn", "SI"), ("Cn", "-"), ("A", "-"), ("B", "SI"),
@@ -180,6 +192,7 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
                 mg = rg.create_group("metrics")
                 for k, val in metrics[ctrl].items():
                     mg.attrs[k] = float(val)
+                mg.attrs["units"] = json.dumps({k: metric_unit(k) for k in metrics[ctrl]})
 
     atomic_write(Path(path), write)
 
@@ -189,13 +202,19 @@ def _json_safe(v: float) -> float | None:
 
 
 def metrics_json(name: str, runs: Mapping[str, object],
-                 metrics: Mapping[str, Mapping[str, float]]) -> str:
-    """``metrics.json`` text: per controller, status and metrics, and the same metrics as a
-    side-by-side table (``table.rows[metric]`` in ``table.columns`` order); non-finite values
-    are null."""
+                 metrics: Mapping[str, Mapping[str, float]],
+                 provenance: Mapping[str, object] | None = None) -> str:
+    """``metrics.json`` text: per controller, status and metrics, the same metrics as a
+    side-by-side table (``table.rows[metric]`` in ``table.columns`` order), ``units`` (metric ->
+    unit) and ``provenance``; non-finite values are null."""
+    from .metrics import metric_unit
+
+    names = list(dict.fromkeys(k for m in metrics.values() for k in m))
     doc = {
         "scenario": name,
         "dobc_version": __version__,
+        "provenance": dict(provenance or {}),
+        "units": {k: metric_unit(k) for k in names},
         "controllers": {
             c: {
                 "status": runs[c].status,
@@ -208,11 +227,35 @@ def metrics_json(name: str, runs: Mapping[str, object],
         # The side-by-side table: one row per metric, one column per controller.
         "table": {
             "columns": list(runs),
-            "rows": {k: [_json_safe(float(metrics[c][k])) for c in runs]
-                     for k in next(iter(metrics.values()))},
+            "rows": {k: [_json_safe(float(metrics[c].get(k, math.nan))) for c in runs]
+                     for k in names},
         },
     }
     return json.dumps(doc, indent=2, allow_nan=False) + "\n"
+
+
+def _plain(v: object) -> object:
+    """An HDF5 attribute value as a plain Python value (str, int, float or list)."""
+    if isinstance(v, bytes):
+        return v.decode()
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+def _controller_order(attrs, runs) -> list[str]:
+    """The controllers of ``/runs`` in the order the run wrote them (its scenario's order);
+    files without the ``controllers`` attribute: dobc, pid, lqr first, then the rest sorted."""
+    names = list(runs)
+    try:
+        order = [c for c in json.loads(attrs["controllers"]) if c in names]
+    except (KeyError, TypeError, ValueError):
+        from .scenario import CONTROLLERS
+
+        order = [c for c in CONTROLLERS if c in names]
+    return order + [c for c in names if c not in order]
 
 
 def read_summary(path: Path) -> dict:
@@ -243,16 +286,20 @@ def read_summary(path: Path) -> dict:
                 "created_utc": str(f.attrs["created_utc"]),
                 "seed": int(f.attrs["seed"]),
                 "config_yaml": str(f.attrs["config_yaml"]),
+                "attrs": {k: _plain(v) for k, v in f.attrs.items() if k != "config_yaml"},
                 "runs": {},
             }
-            for c, g in runs.items():
+            for c in _controller_order(f.attrs, runs):
+                g = runs[c]
                 if not isinstance(g, h5py.Group) or not isinstance(g.get("metrics"), h5py.Group):
                     raise ResultError(f"{path}: /runs/{c} is not a dobc run (no metrics group)")
                 out["runs"][c] = {
                     "status": str(g.attrs["status"]),
                     "diverged_at": float(g.attrs["diverged_at"]),
                     "diverged_reason": str(g.attrs["diverged_reason"]),
-                    "metrics": {k: float(v) for k, v in g["metrics"].attrs.items()},
+                    "metrics": {k: float(v) for k, v in g["metrics"].attrs.items()
+                                if k != "units"},
+                    "units": json.loads(g["metrics"].attrs.get("units", "{}")),
                 }
             return out
     except (KeyError, TypeError, ValueError) as e:
@@ -268,3 +315,32 @@ def read_run(path: Path, controller: str = "dobc") -> dict[str, np.ndarray]:
     with h5py.File(path, "r") as f:
         g = f["runs"][controller]
         return {k: g[k][()] for k in g if isinstance(g[k], h5py.Dataset)}
+
+
+def read_datasets(path: Path) -> tuple[dict, dict[str, dict[str, tuple[np.ndarray, str, list]]]]:
+    """Every run's datasets with their units and column names, in the scenario's controller
+    order.
+
+    Returns
+    -------
+    summary : dict
+        As :func:`read_summary`.
+    runs : dict
+        ``runs[controller][dataset] = (array, units, columns)``; ``columns`` is empty for a 1-D
+        dataset.
+    """
+    import h5py
+
+    summary = read_summary(path)
+    out: dict[str, dict[str, tuple[np.ndarray, str, list]]] = {}
+    with h5py.File(path, "r") as f:
+        for c in summary["runs"]:
+            g = f["runs"][c]
+            out[c] = {}
+            for k, d in g.items():
+                if not isinstance(d, h5py.Dataset):
+                    continue
+                cols = str(d.attrs.get("columns", ""))
+                out[c][k] = (d[()], str(d.attrs.get("units", "")),
+                             [s.strip() for s in cols.split(",")] if cols else [])
+    return summary, out

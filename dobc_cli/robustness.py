@@ -95,6 +95,7 @@ def write_map(path, rmap: RobustnessMap, config_yaml: str) -> None:
 
     from . import __version__
     from .results import atomic_write
+    from .units import parameter_unit
 
     def write(tmp) -> None:
         with h5py.File(tmp, "w") as f:
@@ -106,21 +107,33 @@ def write_map(path, rmap: RobustnessMap, config_yaml: str) -> None:
             d.attrs["description"] = "spectral radius of the full closed loop; stable iff < 1"
             g = f.create_group("axes")
             for p, v in zip(rmap.paths, rmap.axes, strict=True):
-                g.create_dataset(p, data=v).attrs["units"] = "SI (as the scenario field)"
+                g.create_dataset(p, data=v).attrs["units"] = parameter_unit(p)
 
     atomic_write(path, write)
+
+
+def read_map(path) -> tuple[RobustnessMap, str]:
+    """Read a map written by :func:`write_map`; returns it and the scenario YAML."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        paths = tuple(p.strip() for p in str(f.attrs["paths"]).split(","))
+        axes = tuple(np.asarray(f["axes"][p][()], dtype=float) for p in paths)
+        return (RobustnessMap(paths=paths, axes=axes, rho=np.asarray(f["rho"][()])),
+                str(f.attrs["config_yaml"]))
 
 
 def plot_map(path, rmap: RobustnessMap, title: str) -> None:
     """Heatmap of rho (2-D) or a line (1-D), with the stability boundary rho = 1."""
     from .plots import _plt, _save
+    from .units import parameter_label
 
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
     if rmap.rho.ndim == 1:
         ax.plot(rmap.axes[0], rmap.rho, marker="o", ms=3)
         ax.axhline(1.0, color="k", ls="--", lw=1, label="stability boundary")
-        ax.set_xlabel(rmap.paths[0])
+        ax.set_xlabel(parameter_label(rmap.paths[0]))
         ax.set_ylabel("spectral radius [-]")
         ax.legend()
     else:
@@ -135,8 +148,8 @@ def plot_map(path, rmap: RobustnessMap, title: str) -> None:
             ax.scatter(xx[unstable], yy[unstable], marker="x", color="r", s=12,
                        label="unstable (rho >= 1)")
             ax.legend(loc="upper right", fontsize=8)
-        ax.set_xlabel(rmap.paths[1])
-        ax.set_ylabel(rmap.paths[0])
+        ax.set_xlabel(parameter_label(rmap.paths[1]))
+        ax.set_ylabel(parameter_label(rmap.paths[0]))
     ax.set_title(f"{title}: nominal design on perturbed plants", fontsize=10)
     fig.tight_layout()
     _save(fig, path)

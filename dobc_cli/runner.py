@@ -90,6 +90,8 @@ def simulate_scenario(scenario: Scenario) -> tuple[object, dict, dict]:
 def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, plots: bool = True
                  ) -> RunOutcome:
     """Run a scenario and write ``result.h5``, ``metrics.json``, ``config.yaml`` and PNGs."""
+    from .metrics import metric_window
+    from .provenance import provenance
     from .results import atomic_write_text, metrics_json, write_result
 
     out = Path(out_dir) if out_dir is not None else scenario.output_dir()
@@ -102,16 +104,18 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, plots: bool
 
         raise ConfigError(f"output directory {out}: cannot create ({e.strerror or e})") from None
     cfg = scenario.to_yaml()
+    tail, band = metric_window(scenario.metrics, scenario.duration)
+    prov = provenance(tail_start=tail, convergence_band=band)
     files = [out / "result.h5", out / "metrics.json", out / "config.yaml"]
     try:
         write_result(files[0], config_yaml=cfg, seed=scenario.disturbance.seed,
-                     name=scenario.name, design=design, runs=runs, metrics=metrics)
-        atomic_write_text(files[1], metrics_json(scenario.name, runs, metrics))
+                     name=scenario.name, design=design, runs=runs, metrics=metrics, attrs=prov)
+        atomic_write_text(files[1], metrics_json(scenario.name, runs, metrics, prov))
         atomic_write_text(files[2], cfg)
         if plots:
             from .plots import plot_all
 
-            files += plot_all(runs, out, scenario.name)
+            files += plot_all(runs, out, scenario.name, scenario=scenario, design=design)
     except OSError as e:  # e.g. the disk filled up: each file is whole or absent
         from .errors import ResultError
 

@@ -913,8 +913,10 @@ def _write_tables(h5_path: Path, csv_path: Path, *, plan: SweepPlan, scenario: S
 
     import h5py
 
+    from .metrics import metric_label, metric_unit
     from .results import IN_UNITS, OUT_UNITS, STATE_UNITS
     from .scenario import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
+    from .units import parameter_label, parameter_unit
 
     names = metric_names()
     n_rows = int(np.sum(journal.state >= 0))
@@ -947,7 +949,8 @@ def _write_tables(h5_path: Path, csv_path: Path, *, plan: SweepPlan, scenario: S
         for path, vals, num in zip(plan.paths, plan.values, numeric, strict=True):
             gg.create_dataset(path, data=np.asarray(vals, dtype=float) if num else
                               np.asarray([json.dumps(v) for v in vals], dtype=object),
-                              dtype=float if num else str_t)
+                              dtype=float if num else str_t).attrs["units"] = \
+                parameter_unit(path)
         pg = f.create_group("points")
         cols = {"point": _dataset(pg, "point", (n_rows,), np.int64),
                 "grid": _dataset(pg, "grid", (n_rows,), np.int64),
@@ -957,18 +960,21 @@ def _write_tables(h5_path: Path, csv_path: Path, *, plan: SweepPlan, scenario: S
                 "reason": _dataset(pg, "reason", (n_rows,), str_t, compress=False)}
         cols["status"].attrs["codes"] = json.dumps(dict(enumerate(STATUS_NAMES)))
         for path, num in zip(plan.paths, numeric, strict=True):
-            cols[path] = _dataset(pg, path, (n_rows,), float if num else str_t, compress=num)
+            cols[path] = _dataset(pg, path, (n_rows,), float if num else str_t, compress=num,
+                                  units=parameter_unit(path))
         for m in names:
-            cols[m] = _dataset(pg, m, (n_rows,), float)
+            cols[m] = _dataset(pg, m, (n_rows,), float, units=metric_unit(m))
         sg = f.create_group("stats")
         sg.attrs["grid_shape"] = np.asarray(shape, dtype=np.int64)
         sg.attrs["over"] = "seeds of each grid point whose flight is ok"
-        stat_ds = {(s, m): _dataset(sg.require_group(s), m, (plan.n_grid,), float)
+        stat_ds = {(s, m): _dataset(sg.require_group(s), m, (plan.n_grid,), float,
+                                    units=metric_unit(m))
                    for s in STATS for m in names}
         count_ds = {c: _dataset(sg, f"n_{c}", (plan.n_grid,), np.int32) for c in STATUS_NAMES}
         w = csv.writer(fc)
-        w.writerow(["point", "grid", *plan.paths, "seed", "status", "diverged_at", "reason",
-                    *names])
+        # Units in the header (one lookup each: dobc_cli.units, dobc_cli.metrics).
+        w.writerow(["point", "grid", *(parameter_label(p) for p in plan.paths), "seed",
+                    "status", "diverged_at [s]", "reason", *(metric_label(m) for m in names)])
         seeds = np.asarray(plan.seeds, dtype=np.int64)
         for blk in _blocks(journal, plan):
             g = blk.points // plan.n_seeds

@@ -14,6 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from .metrics import metric_label
+
 DPI = 100
 #: Cells annotated with their value up to this many cells.
 ANNOTATE_MAX_CELLS = 400
@@ -72,14 +74,12 @@ def _position(value: float | None, values: Sequence[Any], centres: np.ndarray,
     return float(centres[hits[0]]) if hits else None
 
 
-def _unit(metric: str) -> str:
-    if metric == "convergence_time":
-        return "s"
-    if metric == "max_tilt" or metric.endswith("_psi"):
-        return "rad"
-    if metric.startswith("rms_u_") or metric.startswith("rmse_vhat_"):
-        return "N" if metric.endswith("_T") else "N m"
-    return "m"
+def _axis_label(label: str) -> str:
+    """A parameter path with its unit; a trailing note (``"p (zipped with q)"``) is kept."""
+    from .units import parameter_label
+
+    path, sep, rest = label.partition(" (")
+    return parameter_label(path) + (sep + rest if sep else "")
 
 
 def heatmap(path: Path, *, x_label: str, x_values: Sequence[Any], y_label: str,
@@ -103,7 +103,7 @@ def heatmap(path: Path, *, x_label: str, x_values: Sequence[Any], y_label: str,
     missing : (nx, ny) bool ndarray
         Grid points without any ok flight (grey).
     metric : str
-        Metric name (colour-bar label; unit inferred from the name).
+        Metric name (colour-bar label, with its unit from :data:`dobc_cli.metrics.METRIC_UNITS`).
     title : str
     nominal : (float or None, float or None)
         The base scenario's values (unswept; for plant parameters: the design model), circled
@@ -134,7 +134,7 @@ def heatmap(path: Path, *, x_label: str, x_values: Sequence[Any], y_label: str,
     mesh = ax.pcolormesh(xe, ye, np.ma.masked_invalid(zz), cmap=cmap, norm=norm,
                          shading="flat")
     cb = fig.colorbar(mesh, ax=ax)
-    cb.set_label(f"{metric} [{_unit(metric)}]")
+    cb.set_label(metric_label(metric))
     for i in range(nx):
         for j in range(ny):
             if diverged[i, j]:
@@ -155,8 +155,8 @@ def heatmap(path: Path, *, x_label: str, x_values: Sequence[Any], y_label: str,
         ax.plot([star[0]], [star[1]], marker="o", ms=18, mfc="none", mec="white", mew=1.6,
                 ls="none")
         note += "; white circle: base scenario"
-    ax.set_xlabel(x_label)
-    ax.set_ylabel(y_label)
+    ax.set_xlabel(_axis_label(x_label))
+    ax.set_ylabel(_axis_label(y_label))
     if xt is not None:
         ax.set_xticks(xc, xt, rotation=45, ha="right")
     if yt is not None:
@@ -203,8 +203,8 @@ def line_plot(path: Path, *, x_label: str, x_values: Sequence[Any], mean: np.nda
                 transform=ax.get_xaxis_transform(), clip_on=False, label="diverged")
     if xt is not None:
         ax.set_xticks(xc, xt, rotation=45, ha="right")
-    ax.set_xlabel(x_label)
-    ax.set_ylabel(f"{metric} [{_unit(metric)}]")
+    ax.set_xlabel(_axis_label(x_label))
+    ax.set_ylabel(metric_label(metric))
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)

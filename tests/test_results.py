@@ -86,7 +86,9 @@ def test_metrics_recomputed_from_stored_arrays(result):
 def test_plots_written(result):
     out, outcome = result
     pngs = sorted(p.name for p in out.glob("*.png"))
-    assert pngs == ["control.png", "disturbance.png", "error.png", "path3d.png", "tracking.png"]
+    # The fixture's wind is on, so its figure is drawn too.
+    assert pngs == ["control.png", "disturbance.png", "error.png", "path3d.png", "tracking.png",
+                    "wind.png"]
     for p in out.glob("*.png"):
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert not list(out.glob(".*.tmp"))

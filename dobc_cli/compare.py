@@ -1,0 +1,154 @@
+"""``dobc compare``: several result files side by side.
+
+One flight per file (its primary controller, the first of its scenario, or the one named) is
+overlaid in ``compare_tracking.png`` and ``compare_error.png`` (the conventions of
+:mod:`dobc_cli.plots`: one colour per run, the reference black and dashed), and their metrics
+are tabulated with units (``compare.csv``; the CLI prints the same table). Runs whose references
+differ are refused unless the caller allows it: a tracking error is only comparable on the same
+reference.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+
+from .errors import ConfigError, ResultError
+
+#: References equal to this (absolute, [m] / [rad]) are "the same reference".
+REFERENCE_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class Compared:
+    """The runs of a comparison, in the order given.
+
+    Attributes
+    ----------
+    labels : tuple of str
+    paths : tuple of Path
+    controllers : tuple of str
+        The controller taken from each file.
+    flights : tuple
+        SimResult-like views (``t, r, y, u, v, v_hat, wind, status, diverged_at``).
+    metrics : tuple of dict
+        Metric name -> value of each flight.
+    same_reference : bool
+    """
+
+    labels: tuple[str, ...]
+    paths: tuple[Path, ...]
+    controllers: tuple[str, ...]
+    flights: tuple
+    metrics: tuple[dict, ...]
+    same_reference: bool
+
+
+def _flight(summary: dict, data: dict, controller: str) -> SimpleNamespace:
+    s = summary["runs"][controller]
+    arr = {k: v[0] for k, v in data.items()}
+    return SimpleNamespace(**arr, status=s["status"], diverged_at=s["diverged_at"],
+                           diverged_reason=s["diverged_reason"], controller=controller,
+                           saturated=arr.get("saturated"))
+
+
+def _labels(paths: list[Path], names: list[str], given: list[str] | None) -> list[str]:
+    if given:
+        if len(given) != len(paths):
+            raise ConfigError(f"--label: {len(given)} given for {len(paths)} result files "
+                              "(one per file, in order)")
+        if len(set(given)) != len(given):
+            raise ConfigError(f"--label: labels must differ (got {given})")
+        return list(given)
+    out = list(names)
+    if len(set(out)) < len(out):  # the same scenario twice: tell them apart by directory
+        out = [f"{n} ({p.parent.name or p.stem})" for n, p in zip(names, paths, strict=True)]
+    if len(set(out)) < len(out):
+        out = [f"{o} #{k + 1}" for k, o in enumerate(out)]
+    return out
+
+
+def reference_difference(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest |a - b| of two references (inf when their shapes differ)."""
+    if a.shape != b.shape:
+        return float("inf")
+    return float(np.max(np.abs(a - b))) if a.size else 0.0
+
+
+def load_compared(paths: list[Path], *, labels: list[str] | None = None,
+                  controller: str | None = None, allow_different_references: bool = False
+                  ) -> Compared:
+    """Read the flights to compare.
+
+    Raises
+    ------
+    ResultError
+        A file is not a result, or lacks the named controller.
+    ConfigError
+        References differ (and that is not allowed), or bad labels.
+    """
+    from .results import read_datasets
+
+    if len(paths) < 2:
+        raise ConfigError("compare: give at least two result files")
+    flights, metrics, ctrls, names = [], [], [], []
+    for p in paths:
+        summary, data = read_datasets(Path(p))
+        c = controller or next(iter(summary["runs"]))
+        if c not in summary["runs"]:
+            raise ResultError(f"{p}: no controller {c!r} (has {', '.join(summary['runs'])})")
+        flights.append(_flight(summary, data[c], c))
+        metrics.append(summary["runs"][c]["metrics"])
+        ctrls.append(c)
+        names.append(summary["name"] + ("" if controller else f" {c}"))
+    same = True
+    for p, f in zip(paths[1:], flights[1:], strict=True):
+        diff = reference_difference(flights[0].r, f.r)
+        if diff > REFERENCE_TOL:
+            same = False
+            if not allow_different_references:
+                what = ("has a different number of samples" if diff == float("inf")
+                        else f"differs by up to {diff:.3g}")
+                raise ConfigError(f"{p}: its reference {what} from {paths[0]}'s; pass "
+                                  "--allow-different-references to compare anyway")
+    return Compared(labels=tuple(_labels([Path(p) for p in paths], names, labels)),
+                    paths=tuple(Path(p) for p in paths), controllers=tuple(ctrls),
+                    flights=tuple(flights), metrics=tuple(metrics), same_reference=same)
+
+
+def metric_rows(cmp: Compared) -> list[tuple[str, str, list[float]]]:
+    """``(metric, unit, values per run)`` in the documented metric order."""
+    from .metrics import metric_unit
+    from .scenario import metric_names
+
+    present = set().union(*(m.keys() for m in cmp.metrics))
+    keys = [k for k in metric_names() if k in present] + sorted(present - set(metric_names()))
+    return [(k, metric_unit(k), [float(m.get(k, np.nan)) for m in cmp.metrics]) for k in keys]
+
+
+def write_comparison(cmp: Compared, out_dir: Path) -> list[Path]:
+    """Write ``compare_tracking.png``, ``compare_error.png`` and ``compare.csv``."""
+    import csv
+    import io
+
+    from .plots import error_figure, tracking_figure
+    from .results import atomic_write_text
+
+    out_dir = Path(out_dir)
+    runs = dict(zip(cmp.labels, cmp.flights, strict=True))
+    note = "" if cmp.same_reference else " (references differ: the first run's is drawn)"
+    paths = [tracking_figure(runs, out_dir / "compare_tracking.png", f"compare{note}"),
+             error_figure(runs, out_dir / "compare_error.png", "compare")]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["metric", "unit", *cmp.labels])
+    w.writerow(["controller", "", *cmp.controllers])
+    w.writerow(["status", "", *(f.status for f in cmp.flights)])
+    for k, unit, vals in metric_rows(cmp):
+        w.writerow([k, unit, *(repr(v) for v in vals)])
+    atomic_write_text(out_dir / "compare.csv", buf.getvalue())
+    paths.append(out_dir / "compare.csv")
+    return paths

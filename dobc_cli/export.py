@@ -1,0 +1,213 @@
+"""``dobc export``: a result file's flights as CSV, MATLAB ``.mat`` or NetCDF.
+
+Every format holds the same numbers as ``result.h5`` (float64, unrounded):
+
+``csv``
+    One file per controller, ``<stem>_<controller>.csv``: one row per sample time, one column per
+    signal component, headed ``<dataset>_<column> [unit]`` (``t [s]``, ``r_x [m]``,
+    ``u_T [N]``, ...). ``u``, ``v``, ``v_hat`` and ``saturated`` are held over a sample
+    ``[t_i, t_i+1)``, so they have one sample fewer than ``t``: their cells in the last row are
+    empty. Values are written with ``repr`` (they read back exactly); NaN after a divergence is
+    ``nan``.
+``mat``
+    ``<stem>.mat`` (scipy.io.savemat, MATLAB 5 format): one struct per controller with a field per
+    dataset (1-D as columns), plus ``units`` and ``columns`` structs (dataset -> text),
+    ``metrics`` (metric -> value), ``metric_units``, ``status``, ``diverged_at``; and the
+    top-level ``scenario`` (name), ``config_yaml``, ``dobc_version``, ``controllers``.
+``netcdf``
+    ``<stem>.nc`` through xarray (the optional extra ``dobc[netcdf]``): one group per controller,
+    dimensions ``time`` (N+1), ``step`` (N) and one per column set, each variable with ``units``.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ResultError
+
+FORMATS = ("csv", "mat", "netcdf")
+#: Datasets held over a sample (N rows, one fewer than t).
+HELD = ("u", "v", "v_hat", "saturated")
+
+
+def column_units(name: str, units: str, columns: list[str]) -> list[str]:
+    """The unit of each column of a dataset from its ``units`` attribute.
+
+    ``"m, m, m, rad"`` with four columns gives one unit each; a single unit applies to every
+    column; the observer state's ``"error coordinates: <12 units>; h: N, N m"`` gives the state
+    units, then N for the thrust channels of h and N m for the torques.
+    """
+    if not columns:
+        return [units]
+    text = units.split(":", 1)[1] if units.startswith("error coordinates:") else units
+    main, _, h = text.partition("; h:")
+    parts = [p.strip() for p in main.split(",")]
+    if len(parts) == 1:
+        parts = parts * len(columns)
+    out = []
+    for k, col in enumerate(columns):
+        if k < len(parts):
+            out.append(parts[k])
+        elif h:
+            out.append("N" if col.endswith("_T") else "N m")
+        else:
+            out.append("")
+    return out
+
+
+def csv_header(name: str, units: str, columns: list[str]) -> list[str]:
+    """Column headers of one dataset: ``name_column [unit]`` (``name [unit]`` when 1-D)."""
+    if not columns:
+        return [f"{name} [{units}]"]
+    return [f"{name}_{c} [{u}]" if u else f"{name}_{c}"
+            for c, u in zip(columns, column_units(name, units, columns), strict=True)]
+
+
+def _csv_text(data: dict[str, tuple[np.ndarray, str, list]]) -> str:
+    import csv
+    import io
+
+    n = data["t"][0].shape[0]
+    header: list[str] = []
+    blocks: list[np.ndarray] = []
+    held: list[bool] = []
+    for name, (arr, units, cols) in data.items():
+        a = np.asarray(arr, dtype=float)
+        if a.ndim == 0 or a.shape[0] not in (n, n - 1):
+            continue  # not a time series
+        a2 = a.reshape(a.shape[0], -1)
+        header += csv_header(name, units, cols if a.ndim > 1 else [])
+        held += [a2.shape[0] == n - 1] * a2.shape[1]
+        if a2.shape[0] == n - 1:
+            a2 = np.vstack([a2, np.full((1, a2.shape[1]), np.nan)])
+        blocks.append(a2)
+    table = np.hstack(blocks)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(header)
+    rows = table.tolist()
+    for row in rows[:-1]:
+        w.writerow([repr(v) for v in row])
+    w.writerow(["" if h else repr(v) for v, h in zip(rows[-1], held, strict=True)])
+    return buf.getvalue()
+
+
+def _order(data: dict) -> dict:
+    """Datasets with t first, then the file's order."""
+    return {"t": data["t"], **{k: v for k, v in data.items() if k != "t"}}
+
+
+def export_csv(summary: dict, runs: dict, out_dir: Path, stem: str) -> list[Path]:
+    from .results import atomic_write_text
+
+    paths = []
+    for c, data in runs.items():
+        p = out_dir / f"{stem}_{c}.csv"
+        atomic_write_text(p, _csv_text(_order(data)))
+        paths.append(p)
+    return paths
+
+
+def _mat_safe(v: float) -> float:
+    return float(v) if v is not None else math.nan
+
+
+def export_mat(summary: dict, runs: dict, out_dir: Path, stem: str) -> list[Path]:
+    from scipy.io import savemat
+
+    from .results import atomic_write
+
+    doc: dict[str, object] = {
+        "scenario": summary["name"],
+        "config_yaml": summary["config_yaml"],
+        "dobc_version": summary["dobc_version"],
+        "controllers": np.array(list(runs), dtype=object),
+    }
+    for c, data in runs.items():
+        s = summary["runs"][c]
+        st: dict[str, object] = {k: np.asarray(a) for k, (a, _, _) in data.items()}
+        st["units"] = {k: u for k, (_, u, _) in data.items()}
+        st["columns"] = {k: ", ".join(cols) for k, (_, _, cols) in data.items()}
+        st["metrics"] = {k: _mat_safe(v) for k, v in s["metrics"].items()}
+        st["metric_units"] = dict(s.get("units", {}))
+        st["status"] = s["status"]
+        st["diverged_at"] = s["diverged_at"]
+        st["diverged_reason"] = s["diverged_reason"]
+        doc[c] = st
+    p = out_dir / f"{stem}.mat"
+    atomic_write(p, lambda tmp: savemat(str(tmp), doc, oned_as="column", format="5",
+                                        long_field_names=True))
+    return [p]
+
+
+def export_netcdf(summary: dict, runs: dict, out_dir: Path, stem: str) -> list[Path]:
+    try:
+        import xarray as xr
+    except ImportError:
+        raise ResultError("--format netcdf needs xarray and netCDF4: pip install "
+                          "'dobc[netcdf]'") from None
+    from .results import atomic_write
+
+    def write(tmp: Path) -> None:
+        mode = "w"
+        for c, data in runs.items():
+            n = data["t"][0].shape[0]
+            ds = xr.Dataset(attrs={"scenario": summary["name"], "controller": c,
+                                   "status": summary["runs"][c]["status"],
+                                   "dobc_version": summary["dobc_version"]})
+            for name, (arr, units, cols) in data.items():
+                a = np.asarray(arr)
+                if a.ndim == 0 or a.shape[0] not in (n, n - 1):
+                    continue
+                dims = ["time" if a.shape[0] == n else "step"]
+                if a.ndim == 2:
+                    dims.append(f"{name}_column")
+                ds[name] = xr.Variable(dims, a, attrs={"units": units,
+                                                       "columns": ", ".join(cols)})
+                if a.ndim == 2:
+                    ds = ds.assign_coords({f"{name}_column": cols})
+            for k, v in summary["runs"][c]["metrics"].items():
+                ds.attrs[f"metric_{k}"] = v
+            ds.to_netcdf(tmp, mode=mode, group=c, format="NETCDF4")
+            mode = "a"
+
+    p = out_dir / f"{stem}.nc"
+    try:
+        atomic_write(p, write)
+    except (ImportError, ValueError) as e:
+        raise ResultError(f"--format netcdf: {e} (pip install 'dobc[netcdf]')") from None
+    return [p]
+
+
+def export_result(path: Path, fmt: str, out_dir: Path | None = None) -> list[Path]:
+    """Export ``path`` (a ``result.h5``) as ``fmt``; returns the files written.
+
+    Parameters
+    ----------
+    path : Path
+        A result file written by ``dobc run``.
+    fmt : str
+        One of :data:`FORMATS`.
+    out_dir : Path, optional
+        Output directory (default: the result file's directory).
+
+    Raises
+    ------
+    ResultError
+        Unreadable result, unknown format, missing optional dependency.
+    """
+    from .results import read_datasets
+    from .runner import check_output_dir
+
+    if fmt not in FORMATS:
+        raise ResultError(f"--format {fmt!r}: one of {', '.join(FORMATS)}")
+    path = Path(path)
+    summary, runs = read_datasets(path)
+    out = Path(out_dir) if out_dir is not None else path.parent
+    check_output_dir(out)
+    out.mkdir(parents=True, exist_ok=True)
+    writer = {"csv": export_csv, "mat": export_mat, "netcdf": export_netcdf}[fmt]
+    return writer(summary, runs, out, path.stem)
