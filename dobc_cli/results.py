@@ -184,7 +184,8 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
                 _ds(rg, "v_hat", res.v_hat, IN_UNITS, INPUT_NAMES)
                 _ds(rg, "wind", res.wind, "m/s", ("wx", "wy", "wz"))
                 if res.saturated is not None:
-                    _ds(rg, "saturated", res.saturated.astype(np.int8), "rotors at a limit")
+                    _ds(rg, "saturated", res.saturated.astype(np.int8), "-")
+                    rg["saturated"].attrs["description"] = "number of rotors at a speed limit"
                 rg.attrs["controller"] = ctrl
                 rg.attrs["status"] = res.status
                 rg.attrs["diverged_at"] = res.diverged_at
