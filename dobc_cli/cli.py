@@ -187,7 +187,7 @@ def show(result: Annotated[Path, typer.Argument(help="A result.h5, sweep.h5 or r
     controllers in the scenario's order)."""
     from types import SimpleNamespace
 
-    from .results import read_summary
+    from .result_file import open_result
     from .show import file_kind, show_robustness, show_sweep
 
     try:
@@ -195,7 +195,7 @@ def show(result: Annotated[Path, typer.Argument(help="A result.h5, sweep.h5 or r
         if kind != "result":
             shown = show_sweep(result) if kind == "sweep" else show_robustness(result)
         else:
-            s = read_summary(result)
+            s = open_result(result)  # controllers in the scenario's order
     except DobcError as e:
         raise _fail(e) from None
     if kind != "result":
@@ -213,13 +213,14 @@ def show(result: Annotated[Path, typer.Argument(help="A result.h5, sweep.h5 or r
         for note in shown.notes:
             typer.echo(note)
         return
-    typer.echo(f"{result}: scenario {s['name']!r}, dobc {s['dobc_version']}, "
-               f"created {s['created_utc']}, seed {s['seed']}")
-    runs = {c: SimpleNamespace(status=v["status"]) for c, v in s["runs"].items()}
-    _print_metrics({c: v["metrics"] for c, v in s["runs"].items()}, runs)
-    for c, v in s["runs"].items():
-        if v["status"] != "ok":
-            typer.echo(f"{c}: diverged at t = {v['diverged_at']:.3f} s: {v['diverged_reason']}")
+    a = s.attrs
+    typer.echo(f"{result}: scenario {s.name!r}, dobc {a['dobc_version']}, "
+               f"created {a['created_utc']}, seed {a['seed']}")
+    runs = {c: SimpleNamespace(status=v.status) for c, v in s.runs.items()}
+    _print_metrics({c: dict(v.metrics) for c, v in s.runs.items()}, runs)
+    for c, v in s.runs.items():
+        if v.status != "ok":
+            typer.echo(f"{c}: diverged at t = {v.diverged_at:.3f} s: {v.diverged_reason}")
 
 
 @app.command()

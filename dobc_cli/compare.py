@@ -47,12 +47,11 @@ class Compared:
     same_reference: bool
 
 
-def _flight(summary: dict, data: dict, controller: str) -> SimpleNamespace:
-    s = summary["runs"][controller]
-    arr = {k: v[0] for k, v in data.items()}
-    return SimpleNamespace(**arr, status=s["status"], diverged_at=s["diverged_at"],
-                           diverged_reason=s["diverged_reason"], controller=controller,
-                           saturated=arr.get("saturated"))
+def _flight(run) -> SimpleNamespace:
+    """A SimResult-like view of a :class:`~dobc_cli.result_file.StoredRun` (for the plots)."""
+    return SimpleNamespace(**run.arrays, status=run.status, diverged_at=run.diverged_at,
+                           diverged_reason=run.diverged_reason, controller=run.controller,
+                           saturated=run.arrays.get("saturated"))
 
 
 def _labels(paths: list[Path], names: list[str], given: list[str] | None) -> list[str]:
@@ -90,20 +89,20 @@ def load_compared(paths: list[Path], *, labels: list[str] | None = None,
     ConfigError
         References differ (and that is not allowed), or bad labels.
     """
-    from .results import read_datasets
+    from .result_file import open_result
 
     if len(paths) < 2:
         raise ConfigError("compare: give at least two result files")
     flights, metrics, ctrls, names = [], [], [], []
     for p in paths:
-        summary, data = read_datasets(Path(p))
-        c = controller or next(iter(summary["runs"]))
-        if c not in summary["runs"]:
-            raise ResultError(f"{p}: no controller {c!r} (has {', '.join(summary['runs'])})")
-        flights.append(_flight(summary, data[c], c))
-        metrics.append(summary["runs"][c]["metrics"])
+        stored = open_result(Path(p))
+        c = controller or next(iter(stored.runs))
+        if c not in stored.runs:
+            raise ResultError(f"{p}: no controller {c!r} (has {', '.join(stored.runs)})")
+        flights.append(_flight(stored.runs[c]))
+        metrics.append(dict(stored.runs[c].metrics))
         ctrls.append(c)
-        names.append(summary["name"] + ("" if controller else f" {c}"))
+        names.append(stored.name + ("" if controller else f" {c}"))
     same = True
     for p, f in zip(paths[1:], flights[1:], strict=True):
         diff = reference_difference(flights[0].r, f.r)

@@ -95,18 +95,25 @@ def _csv_text(data: dict[str, tuple[np.ndarray, str, list]]) -> str:
     return buf.getvalue()
 
 
-def _order(data: dict) -> dict:
-    """Datasets with t first, then the file's order."""
-    return {"t": data["t"], **{k: v for k, v in data.items() if k != "t"}}
+#: Column order of the exported datasets (others follow in the file's order).
+ORDER = ("t", "r", "y", "x", "x_hat", "wind", "u", "v", "v_hat", "saturated")
 
 
-def export_csv(summary: dict, runs: dict, out_dir: Path, stem: str) -> list[Path]:
+def _datasets(run) -> dict[str, tuple[np.ndarray, str, list]]:
+    """``name -> (array, units, columns)`` of a :class:`~dobc_cli.result_file.StoredRun`,
+    in :data:`ORDER`."""
+    names = [k for k in ORDER if k in run.arrays] + [k for k in run.arrays if k not in ORDER]
+    return {k: (run.arrays[k], run.units.get(k, ""), list(run.columns.get(k, ())))
+            for k in names}
+
+
+def export_csv(stored, out_dir: Path, stem: str) -> list[Path]:
     from .results import atomic_write_text
 
     paths = []
-    for c, data in runs.items():
+    for c, run in stored.runs.items():
         p = out_dir / f"{stem}_{c}.csv"
-        atomic_write_text(p, _csv_text(_order(data)))
+        atomic_write_text(p, _csv_text(_datasets(run)))
         paths.append(p)
     return paths
 
@@ -115,27 +122,28 @@ def _mat_safe(v: float) -> float:
     return float(v) if v is not None else math.nan
 
 
-def export_mat(summary: dict, runs: dict, out_dir: Path, stem: str) -> list[Path]:
+def export_mat(stored, out_dir: Path, stem: str) -> list[Path]:
     from scipy.io import savemat
 
+    from .metrics import metric_unit
     from .results import atomic_write
 
     doc: dict[str, object] = {
-        "scenario": summary["name"],
-        "config_yaml": summary["config_yaml"],
-        "dobc_version": summary["dobc_version"],
-        "controllers": np.array(list(runs), dtype=object),
+        "scenario": stored.name,
+        "config_yaml": stored.config_yaml,
+        "dobc_version": str(stored.attrs.get("dobc_version", "")),
+        "controllers": np.array(list(stored.runs), dtype=object),
     }
-    for c, data in runs.items():
-        s = summary["runs"][c]
+    for c, run in stored.runs.items():
+        data = _datasets(run)
         st: dict[str, object] = {k: np.asarray(a) for k, (a, _, _) in data.items()}
         st["units"] = {k: u for k, (_, u, _) in data.items()}
         st["columns"] = {k: ", ".join(cols) for k, (_, _, cols) in data.items()}
-        st["metrics"] = {k: _mat_safe(v) for k, v in s["metrics"].items()}
-        st["metric_units"] = dict(s.get("units", {}))
-        st["status"] = s["status"]
-        st["diverged_at"] = s["diverged_at"]
-        st["diverged_reason"] = s["diverged_reason"]
+        st["metrics"] = {k: _mat_safe(v) for k, v in run.metrics.items()}
+        st["metric_units"] = {k: metric_unit(k) for k in run.metrics}
+        st["status"] = run.status
+        st["diverged_at"] = run.diverged_at
+        st["diverged_reason"] = run.diverged_reason
         doc[c] = st
     p = out_dir / f"{stem}.mat"
     atomic_write(p, lambda tmp: savemat(str(tmp), doc, oned_as="column", format="5",
@@ -143,7 +151,7 @@ def export_mat(summary: dict, runs: dict, out_dir: Path, stem: str) -> list[Path
     return [p]
 
 
-def export_netcdf(summary: dict, runs: dict, out_dir: Path, stem: str) -> list[Path]:
+def export_netcdf(stored, out_dir: Path, stem: str) -> list[Path]:
     try:
         import xarray as xr
     except ImportError:
@@ -153,11 +161,12 @@ def export_netcdf(summary: dict, runs: dict, out_dir: Path, stem: str) -> list[P
 
     def write(tmp: Path) -> None:
         mode = "w"
-        for c, data in runs.items():
+        for c, run in stored.runs.items():
+            data = _datasets(run)
             n = data["t"][0].shape[0]
-            ds = xr.Dataset(attrs={"scenario": summary["name"], "controller": c,
-                                   "status": summary["runs"][c]["status"],
-                                   "dobc_version": summary["dobc_version"]})
+            ds = xr.Dataset(attrs={"scenario": stored.name, "controller": c,
+                                   "status": run.status,
+                                   "dobc_version": str(stored.attrs.get("dobc_version", ""))})
             for name, (arr, units, cols) in data.items():
                 a = np.asarray(arr)
                 if a.ndim == 0 or a.shape[0] not in (n, n - 1):
@@ -169,7 +178,7 @@ def export_netcdf(summary: dict, runs: dict, out_dir: Path, stem: str) -> list[P
                                                        "columns": ", ".join(cols)})
                 if a.ndim == 2:
                     ds = ds.assign_coords({f"{name}_column": cols})
-            for k, v in summary["runs"][c]["metrics"].items():
+            for k, v in run.metrics.items():
                 ds.attrs[f"metric_{k}"] = v
             ds.to_netcdf(tmp, mode=mode, group=c, format="NETCDF4")
             mode = "a"
@@ -199,15 +208,15 @@ def export_result(path: Path, fmt: str, out_dir: Path | None = None) -> list[Pat
     ResultError
         Unreadable result, unknown format, missing optional dependency.
     """
-    from .results import read_datasets
+    from .result_file import open_result
     from .runner import check_output_dir
 
     if fmt not in FORMATS:
         raise ResultError(f"--format {fmt!r}: one of {', '.join(FORMATS)}")
     path = Path(path)
-    summary, runs = read_datasets(path)
+    stored = open_result(path)
     out = Path(out_dir) if out_dir is not None else path.parent
     check_output_dir(out)
     out.mkdir(parents=True, exist_ok=True)
     writer = {"csv": export_csv, "mat": export_mat, "netcdf": export_netcdf}[fmt]
-    return writer(summary, runs, out, path.stem)
+    return writer(stored, out, path.stem)

@@ -22,6 +22,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from .conventions import N_STATES, PHI, PSI, THETA, VX, VY, VZ, P, Q, X, Y, Z
+from .conventions import R as R_
+
 #: Samples at each end of a flight where ``d`` is left undefined (NaN): the finite differences
 #: of R there are one-sided and too coarse for the derivatives of the rates.
 EDGE = 3
@@ -42,7 +45,7 @@ def reference_state(r: np.ndarray, Ts: float, *, mass: float, g: float,
     Returns
     -------
     (n, 12) ndarray
-        In :data:`~dobc_cli.scenario.STATE_NAMES` order.
+        In :data:`~dobc_cli.conventions.STATE_NAMES` order.
     """
     def ddt(a: np.ndarray) -> np.ndarray:
         return np.gradient(a, Ts, axis=0, edge_order=2)
@@ -53,10 +56,10 @@ def reference_state(r: np.ndarray, Ts: float, *, mass: float, g: float,
     kx, ky, _ = drag
     theta = (acc[:, 0] + kx / mass * vel[:, 0]) / g
     phi = -(acc[:, 1] + ky / mass * vel[:, 1]) / g
-    R = np.zeros((pos.shape[0], 12))
-    R[:, 0:3], R[:, 3:6] = pos, vel
-    R[:, 6], R[:, 7], R[:, 8] = phi, theta, r[:, 3]
-    R[:, 9], R[:, 10], R[:, 11] = ddt(phi), ddt(theta), ddt(np.asarray(r[:, 3], dtype=float))
+    R = np.zeros((pos.shape[0], N_STATES))
+    R[:, [X, Y, Z]], R[:, [VX, VY, VZ]] = pos, vel
+    R[:, PHI], R[:, THETA], R[:, PSI] = phi, theta, r[:, 3]
+    R[:, P], R[:, Q], R[:, R_] = ddt(phi), ddt(theta), ddt(np.asarray(r[:, 3], dtype=float))
     return R
 
 
@@ -97,7 +100,7 @@ def input_equivalent(x: np.ndarray, r: np.ndarray, u: np.ndarray, An: np.ndarray
 
 
 def lumped_of(result, design, model) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`input_equivalent` of a :class:`~dobc_cli.simulate.SimResult` under a design and
+    """:func:`input_equivalent` of a :class:`~dobc_cli.simulation.SimResult` under a design and
     its nominal :class:`~dobc_cli.scenario.Vehicle` ``model``."""
     return input_equivalent(result.x, result.r, result.u, design.An, design.Bn, Ts=design.Ts,
                             mass=model.mass, g=model.g, drag=model.drag)

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .scenario import INPUT_NAMES, OUTPUT_NAMES
+from .conventions import INPUT_NAMES, INPUT_UNITS_LIST, OUTPUT_NAMES, OUTPUT_UNITS_LIST
 
 #: Data spans below this (in the axis unit: m, rad, N, N m, m/s) are drawn flat as ≡ 0.
 FLAT_FLOOR = 1e-9
@@ -36,8 +36,6 @@ _EXTRA_COLOURS = ("#9467bd", "#ff7f0e", "#17becf", "#8c564b", "#e377c2", "#7f7f7
 #: Injected disturbance and lumped disturbance in the disturbance figure.
 V_STYLE = {"color": "#8B4513", "ls": "-", "lw": 1.4}
 LUMPED_STYLE = {"color": "#000000", "ls": "-.", "lw": 0.9, "zorder": 6}
-OUT_UNITS = ("m", "m", "m", "rad")
-IN_UNITS = ("N", "N m", "N m", "N m")
 DPI = 90
 
 
@@ -171,7 +169,7 @@ def _label(name: str, res) -> str:
 def tracking_figure(runs: Mapping[str, object], path: Path, title: str) -> Path:
     """Reference and response for x, y, z, psi, one colour per run."""
     first = next(iter(runs.values()))
-    fig, axes = _stack(tuple(f"{OUTPUT_NAMES[k]} [{OUT_UNITS[k]}]" for k in range(4)),
+    fig, axes = _stack(tuple(f"{OUTPUT_NAMES[k]} [{OUTPUT_UNITS_LIST[k]}]" for k in range(4)),
                        left=0.13)
     for k, ax in enumerate(axes):
         ax.plot(first.t, first.r[:, k], label="reference", **REF_STYLE)
@@ -242,7 +240,7 @@ def control_figure(runs: Mapping[str, object], path: Path, title: str) -> Path:
     """Control inputs (deviation from hover); a panel of saturated rotors when limits hit."""
     sat = {c: r.saturated for c, r in runs.items() if getattr(r, "saturated", None) is not None}
     hit = any(np.any(np.asarray(s) > 0) for s in sat.values())
-    labels = tuple(f"u_{INPUT_NAMES[k]} [{IN_UNITS[k]}]" for k in range(4))
+    labels = tuple(f"u_{INPUT_NAMES[k]} [{INPUT_UNITS_LIST[k]}]" for k in range(4))
     fig, axes = _stack(labels + (("rotors at a limit [-]",) if hit else ()), left=0.15,
                        height=9.5 if hit else 8.0)
     for k in range(4):
@@ -269,7 +267,7 @@ def disturbance_figure(res, path: Path, title: str, lumped: np.ndarray | None = 
                        name: str = "dobc") -> Path:
     """Injected v, the estimate v_hat and (when given) the lumped input-equivalent disturbance
     that v_hat really estimates (:mod:`dobc_cli.lumped`), per input channel."""
-    fig, axes = _stack(tuple(f"{INPUT_NAMES[k]} [{IN_UNITS[k]}]" for k in range(4)),
+    fig, axes = _stack(tuple(f"{INPUT_NAMES[k]} [{INPUT_UNITS_LIST[k]}]" for k in range(4)),
                        left=0.15, height=8.6, head=1.1)
     t = res.t[:-1]
     for k, ax in enumerate(axes):

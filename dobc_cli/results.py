@@ -3,7 +3,7 @@
 Layout::
 
     /                  attrs: dobc_version, created_utc, config_yaml, seed, name,
-                       controllers (JSON list, the scenario's order), provenance (see
+                       provenance (see
                        dobc_cli.provenance: python/numpy/scipy/control/numba/h5py versions,
                        git_commit, host, tail_start [s], convergence_band [m])
     /design/           An Bn Cn A B C K Kob D   (+ eig_ctrl, eig_obs as |eigenvalue|)
@@ -33,12 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
+from .conventions import IN_UNITS, INPUT_NAMES, OUT_UNITS, OUTPUT_NAMES, STATE_NAMES, STATE_UNITS
 from .errors import ResultError
-from .scenario import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
-
-STATE_UNITS = "m, m, m, m/s, m/s, m/s, rad, rad, rad, rad/s, rad/s, rad/s"
-OUT_UNITS = "m, m, m, rad"
-IN_UNITS = "N, N m, N m, N m"
 
 
 def _umask() -> int:
@@ -148,8 +144,6 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
             f.attrs["config_yaml"] = config_yaml
             f.attrs["seed"] = seed
             f.attrs["name"] = name
-            # HDF5 groups list their members sorted; the scenario's order is kept here.
-            f.attrs["controllers"] = json.dumps(list(runs))
             for k, val in (attrs or {}).items():
                 f.attrs[k] = val
             g = f.create_group("design")
@@ -235,30 +229,6 @@ def metrics_json(name: str, runs: Mapping[str, object],
     return json.dumps(doc, indent=2, allow_nan=False) + "\n"
 
 
-def _plain(v: object) -> object:
-    """An HDF5 attribute value as a plain Python value (str, int, float or list)."""
-    if isinstance(v, bytes):
-        return v.decode()
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    if isinstance(v, np.generic):
-        return v.item()
-    return v
-
-
-def _controller_order(attrs, runs) -> list[str]:
-    """The controllers of ``/runs`` in the order the run wrote them (its scenario's order);
-    files without the ``controllers`` attribute: dobc, pid, lqr first, then the rest sorted."""
-    names = list(runs)
-    try:
-        order = [c for c in json.loads(attrs["controllers"]) if c in names]
-    except (KeyError, TypeError, ValueError):
-        from .scenario import CONTROLLERS
-
-        order = [c for c in CONTROLLERS if c in names]
-    return order + [c for c in names if c not in order]
-
-
 def read_summary(path: Path) -> dict:
     """Read the summary of a result file: attrs, status and metrics per controller.
 
@@ -287,11 +257,9 @@ def read_summary(path: Path) -> dict:
                 "created_utc": str(f.attrs["created_utc"]),
                 "seed": int(f.attrs["seed"]),
                 "config_yaml": str(f.attrs["config_yaml"]),
-                "attrs": {k: _plain(v) for k, v in f.attrs.items() if k != "config_yaml"},
                 "runs": {},
             }
-            for c in _controller_order(f.attrs, runs):
-                g = runs[c]
+            for c, g in runs.items():
                 if not isinstance(g, h5py.Group) or not isinstance(g.get("metrics"), h5py.Group):
                     raise ResultError(f"{path}: /runs/{c} is not a dobc run (no metrics group)")
                 out["runs"][c] = {
@@ -317,31 +285,3 @@ def read_run(path: Path, controller: str = "dobc") -> dict[str, np.ndarray]:
         g = f["runs"][controller]
         return {k: g[k][()] for k in g if isinstance(g[k], h5py.Dataset)}
 
-
-def read_datasets(path: Path) -> tuple[dict, dict[str, dict[str, tuple[np.ndarray, str, list]]]]:
-    """Every run's datasets with their units and column names, in the scenario's controller
-    order.
-
-    Returns
-    -------
-    summary : dict
-        As :func:`read_summary`.
-    runs : dict
-        ``runs[controller][dataset] = (array, units, columns)``; ``columns`` is empty for a 1-D
-        dataset.
-    """
-    import h5py
-
-    summary = read_summary(path)
-    out: dict[str, dict[str, tuple[np.ndarray, str, list]]] = {}
-    with h5py.File(path, "r") as f:
-        for c in summary["runs"]:
-            g = f["runs"][c]
-            out[c] = {}
-            for k, d in g.items():
-                if not isinstance(d, h5py.Dataset):
-                    continue
-                cols = str(d.attrs.get("columns", ""))
-                out[c][k] = (d[()], str(d.attrs.get("units", "")),
-                             [s.strip() for s in cols.split(",")] if cols else [])
-    return summary, out

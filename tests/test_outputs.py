@@ -91,7 +91,6 @@ def test_provenance_attrs(two_runs):
         assert "git_commit" in at
         assert at["tail_start"] == pytest.approx(0.5 * a.scenario.duration)
         assert at["convergence_band"] == a.scenario.metrics.convergence_band
-        assert json.loads(at["controllers"]) == ["dobc", "pid", "lqr"]
     prov = json.loads((base / "a" / "metrics.json").read_text())["provenance"]
     assert prov["tail_start"] == pytest.approx(0.5 * a.scenario.duration)
 
