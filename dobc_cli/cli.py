@@ -180,6 +180,31 @@ def run(
         raise typer.Exit(EXIT_DIVERGED)
 
 
+def _print_shown(shown, *, unstable: bool = False) -> None:
+    """Print a :class:`~dobc_cli.show.Shown` table; ``unstable``: rho >= 1 cells in red."""
+    from rich.console import Console
+    from rich.markup import escape
+    from rich.table import Table
+
+    typer.echo(shown.heading)
+    table = Table()
+    for k, col in enumerate(shown.columns):
+        table.add_column(escape(col), justify="left" if k == 0 else "right")
+
+    def cell(k: int, c: str) -> str:
+        try:
+            red = unstable and k > 0 and float(c) >= 1.0
+        except ValueError:
+            red = False
+        return f"[red]{escape(c)}[/red]" if red else escape(c)
+
+    for row in shown.rows:
+        table.add_row(*(cell(k, c) for k, c in enumerate(row)))
+    Console(width=160).print(table)
+    for note in shown.notes:
+        typer.echo(note)
+
+
 @app.command()
 def show(result: Annotated[Path, typer.Argument(help="A result.h5, sweep.h5 or robustness.h5 "
                                                 "written by dobc.")]) -> None:
@@ -199,19 +224,7 @@ def show(result: Annotated[Path, typer.Argument(help="A result.h5, sweep.h5 or r
     except DobcError as e:
         raise _fail(e) from None
     if kind != "result":
-        from rich.console import Console
-        from rich.markup import escape
-        from rich.table import Table
-
-        typer.echo(shown.heading)
-        table = Table()
-        for k, col in enumerate(shown.columns):
-            table.add_column(escape(col), justify="left" if k == 0 else "right")
-        for row in shown.rows:
-            table.add_row(*(escape(c) for c in row))
-        Console(width=160).print(table)
-        for note in shown.notes:
-            typer.echo(note)
+        _print_shown(shown)
         return
     a = s.attrs
     typer.echo(f"{result}: scenario {s.name!r}, dobc {a['dobc_version']}, "
@@ -305,12 +318,9 @@ def robustness(
     set_: SetOpt = None,
 ) -> None:
     """Spectral radius of the full closed loop (nominal design, perturbed true plant)."""
-    import numpy as np
-    from rich.console import Console
-    from rich.table import Table
-
     from .robustness import parse_axis, plot_map, robustness_map, write_map
     from .runner import check_output_dir
+    from .units import parameter_label
 
     try:
         sc = _load(config, set_)
@@ -331,23 +341,12 @@ def robustness(
     out_dir.mkdir(parents=True, exist_ok=True)
     write_map(out_dir / "robustness.h5", rmap, sc.to_yaml())
     plot_map(out_dir / "robustness.png", rmap, sc.name)
-    table = Table(title=f"spectral radius over {' x '.join(rmap.paths)}")
-    rows, cols = rmap.axes[0], rmap.axes[1] if rmap.rho.ndim == 2 else None
-    table.add_column(rmap.paths[0] + (" \\ " + rmap.paths[1] if cols is not None else ""))
-    if cols is None:
-        table.add_column("rho", justify="right")
-        for v, r in zip(rows, rmap.rho, strict=True):
-            table.add_row(f"{v:.4g}", f"{r:.5f}")
-    else:
-        pick = np.unique(np.linspace(0, cols.size - 1, min(cols.size, 7)).round().astype(int))
-        for j in pick:
-            table.add_column(f"{cols[j]:.4g}", justify="right")
-        for i, v in enumerate(rows):
-            table.add_row(f"{v:.4g}", *[("[red]" if rmap.rho[i, j] >= 1 else "")
-                                        + f"{rmap.rho[i, j]:.4f}" for j in pick])
-    Console(width=120).print(table)
-    typer.echo(f"stable (rho < 1) at {rmap.stable_fraction:.1%} of {rmap.rho.size} points; "
-               f"max rho {rmap.rho.max():.5f}; wrote {out_dir}/robustness.h5 and .png")
+    from .show import show_map
+
+    _print_shown(show_map(rmap, f"spectral radius of the closed loop over "
+                                f"{' x '.join(parameter_label(p) for p in rmap.paths)}"),
+                 unstable=True)
+    typer.echo(f"wrote {out_dir}/robustness.h5 and .png")
 
 
 def _fmt(v) -> str:

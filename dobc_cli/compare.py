@@ -37,6 +37,8 @@ class Compared:
     metrics : tuple of dict
         Metric name -> value of each flight.
     same_reference : bool
+    statistics : tuple of dict
+        Monte Carlo statistics of each run (empty for single-seed runs).
     """
 
     labels: tuple[str, ...]
@@ -45,6 +47,7 @@ class Compared:
     flights: tuple
     metrics: tuple[dict, ...]
     same_reference: bool
+    statistics: tuple[dict, ...] = ()
 
 
 def _flight(run) -> SimpleNamespace:
@@ -93,7 +96,7 @@ def load_compared(paths: list[Path], *, labels: list[str] | None = None,
 
     if len(paths) < 2:
         raise ConfigError("compare: give at least two result files")
-    flights, metrics, ctrls, names = [], [], [], []
+    flights, metrics, stats, ctrls, names = [], [], [], [], []
     for p in paths:
         stored = open_result(Path(p))
         c = controller or next(iter(stored.runs))
@@ -101,6 +104,7 @@ def load_compared(paths: list[Path], *, labels: list[str] | None = None,
             raise ResultError(f"{p}: no controller {c!r} (has {', '.join(stored.runs)})")
         flights.append(_flight(stored.runs[c]))
         metrics.append(dict(stored.runs[c].metrics))
+        stats.append(dict(stored.runs[c].statistics))
         ctrls.append(c)
         names.append(stored.name + ("" if controller else f" {c}"))
     same = True
@@ -115,17 +119,37 @@ def load_compared(paths: list[Path], *, labels: list[str] | None = None,
                                   "--allow-different-references to compare anyway")
     return Compared(labels=tuple(_labels([Path(p) for p in paths], names, labels)),
                     paths=tuple(Path(p) for p in paths), controllers=tuple(ctrls),
-                    flights=tuple(flights), metrics=tuple(metrics), same_reference=same)
+                    flights=tuple(flights), metrics=tuple(metrics), same_reference=same,
+                    statistics=tuple(stats))
+
+
+def _unit(name: str) -> str:
+    from .metrics import metric_unit
+
+    try:
+        return metric_unit(name)
+    except KeyError:  # a count or other statistic that is not of a metric
+        return "-"
 
 
 def metric_rows(cmp: Compared) -> list[tuple[str, str, list[float]]]:
-    """``(metric, unit, values per run)`` in the documented metric order."""
-    from .metrics import metric_unit
+    """``(metric, unit, values per run)`` in the documented metric order, then the Monte Carlo
+    statistics (``<name> (seeds)``) of multi-seed runs."""
     from .scenario import metric_names
 
     present = set().union(*(m.keys() for m in cmp.metrics))
     keys = [k for k in metric_names() if k in present] + sorted(present - set(metric_names()))
-    return [(k, metric_unit(k), [float(m.get(k, np.nan)) for m in cmp.metrics]) for k in keys]
+    rows = [(k, _unit(k), [float(m.get(k, np.nan)) for m in cmp.metrics]) for k in keys]
+    stat_keys = sorted(set().union(set(), *(s.keys() for s in cmp.statistics)))
+    for k in stat_keys:
+        vals = []
+        for s in cmp.statistics:
+            try:
+                vals.append(float(s.get(k, np.nan)))
+            except (TypeError, ValueError):
+                vals.append(np.nan)
+        rows.append((f"{k} (seeds)", _unit(k), vals))
+    return rows
 
 
 def write_comparison(cmp: Compared, out_dir: Path) -> list[Path]:

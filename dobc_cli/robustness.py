@@ -135,7 +135,7 @@ def plot_map(path, rmap: RobustnessMap, title: str) -> None:
         ax.axhline(1.0, color="k", ls="--", lw=1, label="stability boundary")
         ax.set_xlabel(parameter_label(rmap.paths[0]))
         ax.set_ylabel("spectral radius [-]")
-        ax.legend()
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=8)
     else:
         x, y = rmap.axes[1], rmap.axes[0]
         im = ax.pcolormesh(x, y, rmap.rho, shading="nearest", cmap="viridis")
@@ -147,7 +147,9 @@ def plot_map(path, rmap: RobustnessMap, title: str) -> None:
             yy, xx = np.meshgrid(y, x, indexing="ij")
             ax.scatter(xx[unstable], yy[unstable], marker="x", color="r", s=12,
                        label="unstable (rho >= 1)")
-            ax.legend(loc="upper right", fontsize=8)
+            # Below the axes, outside the map.
+            ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.15), fontsize=8,
+                      frameon=False)
         ax.set_xlabel(parameter_label(rmap.paths[1]))
         ax.set_ylabel(parameter_label(rmap.paths[0]))
     ax.set_title(f"{title}: nominal design on perturbed plants", fontsize=10)

@@ -103,16 +103,11 @@ def show_sweep(path: Path) -> Shown:
                  rows, notes)
 
 
-def show_robustness(path: Path) -> Shown:
-    """The spectral radius over the map's grid (rows: first axis; columns: up to 7 values of
-    the second)."""
-    from .robustness import read_map
+def show_map(rmap, heading: str) -> Shown:
+    """The spectral radius over a robustness grid (rows: first axis; columns: up to 7 values
+    of the second), the table ``dobc robustness`` and ``dobc show`` print."""
     from .units import parameter_label
 
-    rmap, _ = read_map(path)
-    heading = (f"{path}: robustness map over {' x '.join(parameter_label(p) for p in rmap.paths)}"
-               f"; stable (rho < 1) at {rmap.stable_fraction:.1%} of {rmap.rho.size} points; "
-               f"max rho {rmap.rho.max():.5f}")
     rows_v = rmap.axes[0]
     if rmap.rho.ndim == 1:
         cols = [parameter_label(rmap.paths[0]), "rho [-]"]
@@ -125,8 +120,19 @@ def show_robustness(path: Path) -> Shown:
                 *(_g(second[j]) for j in pick)]
         rows = [[_g(v), *(f"{rmap.rho[i, j]:.4f}" for j in pick)]
                 for i, v in enumerate(rows_v)]
-    notes = []
+    notes = [f"stable (rho < 1) at {rmap.stable_fraction:.1%} of {rmap.rho.size} points; "
+             f"max rho {rmap.rho.max():.5f}"]
     if len(rows) > MAX_ROWS:
-        notes.append(f"... {len(rows) - MAX_ROWS} more rows in {path}")
+        notes.insert(0, f"... {len(rows) - MAX_ROWS} more rows")
         rows = rows[:MAX_ROWS]
     return Shown("robustness", heading, cols, rows, notes)
+
+
+def show_robustness(path: Path) -> Shown:
+    """:func:`show_map` of a ``robustness.h5``."""
+    from .robustness import read_map
+    from .units import parameter_label
+
+    rmap, _ = read_map(path)
+    return show_map(rmap, f"{path}: spectral radius of the closed loop over "
+                          f"{' x '.join(parameter_label(p) for p in rmap.paths)}")

@@ -207,7 +207,8 @@ def line_plot(path: Path, *, x_label: str, x_values: Sequence[Any], mean: np.nda
     ax.set_ylabel(metric_label(metric))
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    # Outside the data, right of the axes.
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     fig.tight_layout()
     _save(fig, path)
     plt.close(fig)

@@ -328,3 +328,20 @@ def test_show_reads_robustness_and_sweep(tmp_path):
     r = runner.invoke(app, ["show", str(tmp_path / "sw" / "sweep.h5")])
     assert r.exit_code == 0, r.output
     assert "plant.mass [kg]" in r.output and "mean rmse_xyz [m]" in r.output
+
+
+def test_compare_lists_monte_carlo_statistics(two_runs, tmp_path):
+    import shutil
+
+    from dobc_cli.compare import load_compared, metric_rows
+
+    base, *_ = two_runs
+    files = []
+    for k, val in enumerate((0.25, 0.5)):
+        p = tmp_path / f"r{k}.h5"
+        shutil.copyfile(base / ("a" if k == 0 else "b") / "result.h5", p)
+        with h5py.File(p, "a") as f:
+            f["runs/dobc"].create_group("statistics").attrs["rmse_xyz_p95"] = val
+        files.append(p)
+    rows = {k: (u, v) for k, u, v in metric_rows(load_compared(files))}
+    assert rows["rmse_xyz_p95 (seeds)"] == ("m", [0.25, 0.5])
