@@ -349,6 +349,18 @@ def robustness(
     typer.echo(f"wrote {out_dir}/robustness.h5 and .png")
 
 
+def _metric_with_unit(name: str) -> str:
+    """``name [unit]``, escaped for a rich table (``[m]`` would read as markup)."""
+    from rich.markup import escape
+
+    from .metrics import metric_unit
+
+    try:
+        return escape(f"{name} [{metric_unit(name)}]")
+    except KeyError:
+        return escape(name)
+
+
 def _fmt(v) -> str:
     return f"{v:.4g}" if isinstance(v, float) else str(v)
 
@@ -405,7 +417,8 @@ def check(
             margin = "-" if r.kind == "status" else (
                 f"{r.margin:+.0%}" if abs(r.margin) < 10 else ("< -999%" if r.margin < 0
                                                                else "> +999%"))
-            table.add_row(r.scenario, r.controller, r.metric, bound, _fmt(r.value), res, margin)
+            metric = r.metric if r.kind == "status" else _metric_with_unit(r.metric)
+            table.add_row(r.scenario, r.controller, metric, bound, _fmt(r.value), res, margin)
     Console(width=120).print(table)
     for rep in reports:
         if rep.error:

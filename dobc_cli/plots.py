@@ -270,18 +270,22 @@ def disturbance_figure(res, path: Path, title: str, lumped: np.ndarray | None = 
     fig, axes = _stack(tuple(f"{INPUT_NAMES[k]} [{INPUT_UNITS_LIST[k]}]" for k in range(4)),
                        left=0.15, height=8.6, head=1.1)
     t = res.t[:-1]
+    # Only DOBC estimates v (the LQR baseline's v_hat is 0, the PID has none).
+    observer = name == "dobc"
     for k, ax in enumerate(axes):
         ax.plot(t, res.v[:, k], label="v, injected input disturbance", **V_STYLE)
         if lumped is not None:
             ax.plot(t, lumped[:, k], label="lumped d = v + wind drag + model mismatch "
                     "- reference feed-forward (true plant, through Bn)", **LUMPED_STYLE)
-        ax.plot(t, res.v_hat[:, k], color=controller_colour(name), lw=1.6, alpha=0.75,
-                label=f"v_hat, estimate ({name})")
-        flatten_if_noise(ax, res.v[:, k], res.v_hat[:, k],
+        if observer:
+            ax.plot(t, res.v_hat[:, k], color=controller_colour(name), lw=1.6, alpha=0.75,
+                    label=f"v_hat, estimate ({name})")
+        flatten_if_noise(ax, res.v[:, k], *((res.v_hat[:, k],) if observer else ()),
                          *(() if lumped is None else (lumped[:, k],)))
     mark_divergence(axes, res, controller_colour(name), name)
-    return _finish(fig, axes, f"{title}: input disturbance: injected, estimated and lumped",
-                   path, ncol=1)
+    what = "injected, estimated and lumped" if observer else \
+        f"injected and lumped ({name}: no disturbance observer)"
+    return _finish(fig, axes, f"{title}: input disturbance: {what}", path, ncol=1)
 
 
 def wind_figure(t: np.ndarray, wind: np.ndarray, mean: Sequence[float], path: Path,
