@@ -368,6 +368,82 @@ def sweep(
     raise typer.Exit(code)
 
 
+@app.command()
+def schema(
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="Write to this file "
+                                             "(atomically) instead of standard output.")
+                   ] = None,
+    markdown: Annotated[bool, typer.Option("--markdown", help="The Markdown scenario reference "
+                                           "(docs/scenario-reference.md) instead of the JSON "
+                                           "Schema.")] = False,
+) -> None:
+    """Print the JSON Schema of scenario files (for editors: completion, hover help, checks).
+
+    The committed copies (dobc.schema.json, docs/scenario-reference.md) are rewritten by
+    `python experiments/make_scenario_reference.py`.
+    """
+    from .schema_export import reference_markdown, schema_text
+
+    text = reference_markdown() if markdown else schema_text()
+    if out is None:
+        typer.echo(text, nl=False)
+        return
+    from .results import atomic_write_text
+
+    try:
+        if out.is_dir():
+            raise ConfigError(f"{out}: is a directory; give a file name")
+        atomic_write_text(out, text)
+    except OSError as e:
+        raise _fail(f"{out}: cannot write ({e.strerror or e})") from None
+    except DobcError as e:
+        raise _fail(e) from None
+    typer.echo(f"wrote {out}")
+
+
+@app.command()
+def init(
+    name: Annotated[str, typer.Argument(help="Scenario name; writes NAME.yaml (or NAME if it "
+                                        "ends in .yaml).")],
+    trajectory: Annotated[str, typer.Option(
+        "--trajectory", "-t", help="hover, line, spiral or conic.")] = "conic",
+    plant: Annotated[str, typer.Option("--plant", "-p", help="linear (the paper's) or "
+                                       "nonlinear (6-DOF).")] = "linear",
+    wind: Annotated[bool, typer.Option("--wind", help="Add light Dryden turbulence and a mean "
+                                       "wind.")] = False,
+    baselines: Annotated[bool, typer.Option("--baselines", help="Fly the PID and LQR "
+                                            "baselines beside DOBC.")] = False,
+) -> None:
+    """Write a commented starter scenario that validates and flies as written (never over an
+    existing file: exit 2)."""
+    from .schema_export import SCHEMA_FILE, editor_hint
+    from .starter import (
+        PLANTS,
+        TRAJECTORIES,
+        StarterOptions,
+        find_schema,
+        starter_path,
+        starter_text,
+        write_new,
+    )
+
+    try:
+        for opt, value, allowed in (("--trajectory", trajectory, TRAJECTORIES),
+                                    ("--plant", plant, PLANTS)):
+            if value not in allowed:
+                raise ConfigError(f"{opt}: unknown value {value!r}; one of "
+                                  f"{', '.join(allowed)}")
+        path, stem = starter_path(name)
+        found = find_schema(path.parent, SCHEMA_FILE)
+        hint = editor_hint(path, found) if found is not None else None
+        write_new(path, starter_text(StarterOptions(stem, trajectory, plant, wind, baselines),
+                                     hint))
+    except DobcError as e:
+        raise _fail(e) from None
+    typer.echo(f"wrote {path}: validate it with 'dobc validate {path}', fly it with "
+               f"'dobc run {path}'")
+
+
 def main() -> None:
     """Console-script entry point.
 

@@ -67,12 +67,14 @@ def _sigint_deferred() -> Iterator[list]:
         signal.signal(signal.SIGINT, previous)
 
 
-def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
+def atomic_write(path: Path, write: Callable[[Path], None], *, exclusive: bool = False) -> None:
     """Call ``write(tmp)`` on a temporary file beside ``path``, fsync, then rename to ``path``.
 
     An interrupt (SIGINT) during the write removes the temporary file and raises
     KeyboardInterrupt; the previous file at ``path``, if any, is left untouched. After SIGKILL a
-    stale ``.<name>.*.tmp`` may remain beside it; it is never read.
+    stale ``.<name>.*.tmp`` may remain beside it; it is never read. ``exclusive``: never replace
+    an existing ``path`` (FileExistsError); the file is hard-linked into place, which fails if
+    ``path`` exists, so no concurrent writer is overwritten either.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -88,15 +90,20 @@ def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
             os.fsync(f.fileno())
         # mkstemp creates 0600; results get the permissions any new file would get.
         os.chmod(tmp_path, 0o666 & ~_umask())
-        os.replace(tmp_path, path)
+        if exclusive:
+            os.link(tmp_path, path)
+            tmp_path.unlink()
+        else:
+            os.replace(tmp_path, path)
     except BaseException:
         tmp_path.unlink(missing_ok=True)
         raise
 
 
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write text atomically."""
-    atomic_write(path, lambda p: p.write_text(text, encoding="utf-8"))
+def atomic_write_text(path: Path, text: str, *, exclusive: bool = False) -> None:
+    """Write text atomically (``exclusive``: never over an existing file, see
+    :func:`atomic_write`)."""
+    atomic_write(path, lambda p: p.write_text(text, encoding="utf-8"), exclusive=exclusive)
 
 
 def _ds(group, name: str, data: np.ndarray, units: str, columns=None) -> None:

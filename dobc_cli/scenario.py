@@ -431,14 +431,14 @@ class _Trajectory(_Model):
 class Hover(_Trajectory):
     """Hold a point."""
 
-    type: Literal["hover"]
+    type: Literal["hover"] = Field(description="Trajectory kind (selects the keys below).")
     position: Vec3 = Field((0.0, 0.0, 0.0), description="Hover point (x, y, z) [m].")
 
 
 class Line(_Trajectory):
     """Straight line at constant velocity: p(t) = start + velocity t."""
 
-    type: Literal["line"]
+    type: Literal["line"] = Field(description="Trajectory kind (selects the keys below).")
     start: Vec3 = Field((0.0, 0.0, 0.0), description="Start point [m].")
     velocity: Vec3 = Field((0.1, 0.1, 0.1), description="Velocity [m/s].")
 
@@ -446,7 +446,7 @@ class Line(_Trajectory):
 class Spiral(_Trajectory):
     """Cylindrical spiral: x = cx + R cos(w t), y = cy + R sin(w t), z = cz + climb t."""
 
-    type: Literal["spiral"]
+    type: Literal["spiral"] = Field(description="Trajectory kind (selects the keys below).")
     radius: NonNegFloat = Field(0.5, description="Radius R [m].")
     angular_rate: float = Field(2.5, description="Angular rate w [rad/s].")
     climb_rate: float = Field(0.0, description="Climb rate [m/s].")
@@ -456,7 +456,7 @@ class Spiral(_Trajectory):
 class Conic(_Trajectory):
     """Conic spiral: as the spiral, with radius R(t) = R0 + growth t."""
 
-    type: Literal["conic"]
+    type: Literal["conic"] = Field(description="Trajectory kind (selects the keys below).")
     initial_radius: NonNegFloat = Field(0.1, description="Radius at t = 0, R0 [m].")
     growth_rate: float = Field(0.05, description="Radius growth rate [m/s].")
     angular_rate: float = Field(2.5, description="Angular rate w [rad/s].")
@@ -478,6 +478,10 @@ class Step(_Model):
     time: NonNegFloat = Field(description="Step time [s].")
     value: Vec4 = Field(description="Step size per input (T [N], tau_phi, tau_theta, tau_psi "
                         "[N m]).")
+
+
+def _broadcast4(v: Any) -> Any:
+    return (v, v, v, v) if isinstance(v, (int, float)) and not isinstance(v, bool) else v
 
 
 class Disturbance(_Model):
@@ -507,11 +511,18 @@ class Disturbance(_Model):
     def _d(cls, v: DSpec | None) -> DSpec | None:
         return None if v is None else _check_dspec(v)
 
-    @field_validator("intensity", "constant", mode="before")
+    # A single number applies to all four input channels (the schema says so too).
+    @field_validator("intensity", mode="before",
+                     json_schema_input_type=Union[NonNegFloat, tuple[NonNegFloat, NonNegFloat,
+                                                                      NonNegFloat, NonNegFloat]])
     @classmethod
-    def _broadcast(cls, v: Any) -> Any:
-        # A single number applies to all four input channels.
-        return (v, v, v, v) if isinstance(v, (int, float)) and not isinstance(v, bool) else v
+    def _broadcast_intensity(cls, v: Any) -> Any:
+        return _broadcast4(v)
+
+    @field_validator("constant", mode="before", json_schema_input_type=Union[float, Vec4])
+    @classmethod
+    def _broadcast_constant(cls, v: Any) -> Any:
+        return _broadcast4(v)
 
 
 class Wind(_Model):
@@ -597,8 +608,20 @@ def check_metric_names(names: Iterable[str], *, listing: bool = False) -> None:
             raise ValueError(f"unknown metric '{k}'{extra}{more}")
 
 
+def _metric_keys(schema: dict[str, Any]) -> None:
+    """JSON Schema: the keys of a bounds mapping are metric names (editors complete them)."""
+    schema["propertyNames"] = {"enum": list(metric_names())}
+
+
+def _metric_items(schema: dict[str, Any]) -> None:
+    """JSON Schema: the items of a list are metric names."""
+    schema["items"] = {"enum": list(metric_names()), "type": "string"}
+
+
 class Bound(_Model):
     """Bounds on one metric: ``min <= value <= max`` (either may be omitted, not both)."""
+
+    model_config = ConfigDict(json_schema_extra={"minProperties": 1})
 
     min: float | None = Field(None, description="Lower bound (a 'this must fail' scenario).")
     max: float | None = Field(None, description="Upper bound.")
@@ -615,9 +638,12 @@ class Bound(_Model):
 class Expect(_Model):
     """Expected metric bounds per controller, read by ``dobc check``."""
 
-    dobc: dict[str, Bound] = Field(default_factory=dict, description="Bounds for DOBC.")
-    pid: dict[str, Bound] = Field(default_factory=dict, description="Bounds for the PID.")
-    lqr: dict[str, Bound] = Field(default_factory=dict, description="Bounds for the LQR.")
+    dobc: dict[str, Bound] = Field(default_factory=dict, description="Bounds for DOBC.",
+                                        json_schema_extra=_metric_keys)
+    pid: dict[str, Bound] = Field(default_factory=dict, description="Bounds for the PID.",
+                                       json_schema_extra=_metric_keys)
+    lqr: dict[str, Bound] = Field(default_factory=dict, description="Bounds for the LQR.",
+                                       json_schema_extra=_metric_keys)
     status: dict[ControllerName, Literal["ok", "diverged"]] = Field(
         default_factory=dict, description="Expected run status per controller (default ok): "
         "a run that diverges fails every check unless 'diverged' is expected here.")
@@ -636,9 +662,9 @@ class Expect(_Model):
 class Range(_Model):
     """Evenly spaced values, endpoints included (``numpy.linspace``)."""
 
-    start: float
-    stop: float
-    num: int = Field(ge=1, le=100_000)
+    start: float = Field(description="First value (the unit of the swept value).")
+    stop: float = Field(description="Last value (included).")
+    num: int = Field(ge=1, le=100_000, description="Number of values [-].")
 
     def values(self) -> tuple[float, ...]:
         """The values."""
@@ -679,13 +705,15 @@ class SweepParameter(_Model):
 class Sweep(_Model):
     """A parameter sweep / Monte Carlo study over this scenario (``dobc sweep``)."""
 
-    parameters: tuple[SweepParameter, ...] = Field(min_length=1)
+    parameters: tuple[SweepParameter, ...] = Field(min_length=1, description="The swept "
+                                                   "values, one entry per path.")
     mode: Literal["grid", "zip"] = Field("grid", description="Cartesian grid or zipped lists.")
     seeds: int | tuple[int, ...] = Field(
         1, description="Monte Carlo repetitions per point: a count (seeds 0..n-1 added to "
         "disturbance.seed) or an explicit list of seeds.")
     metrics: tuple[str, ...] = Field(("rmse_xyz", "tail_max_xyz"),
-                                     description="Metrics to map (heatmaps, statistics).")
+                                     description="Metrics to map (heatmaps, statistics).",
+                                     json_schema_extra=_metric_items)
     plant: Literal["linear", "nonlinear"] | None = Field(
         None, description="Plant model for every point (default: the scenario's).")
     chunk_size: int | None = Field(None, ge=1, le=100_000,
@@ -748,10 +776,12 @@ class Scenario(_Model):
     design: Design = Field(default_factory=Design)
     controller: Controller = Field(default_factory=Controller)
     controllers: tuple[ControllerName, ...] = Field(
-        ("dobc",), min_length=1, description="Controllers run on the identical disturbance and "
+        ("dobc",), min_length=1, json_schema_extra={"uniqueItems": True},
+        description="Controllers run on the identical disturbance and "
         "wind realisation: any of dobc, pid, lqr (the first is the primary one).")
     pid: PIDGains = Field(default_factory=PIDGains, description="Gains of the PID baseline.")
-    trajectory: Trajectory = Field(default_factory=lambda: Conic(type="conic"))
+    trajectory: Trajectory = Field(default_factory=lambda: Conic(type="conic"),
+                                   description="The reference r(t); 'type' selects its kind.")
     disturbance: Disturbance = Field(default_factory=Disturbance)
     wind: Wind = Field(default_factory=Wind)
     metrics: MetricsSpec = Field(default_factory=MetricsSpec)
