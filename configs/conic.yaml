@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../dobc.schema.json
 # The paper's main experiment (Fig. 3): conic spiral reference, sinusoidal disturbance model
 # D(z^-1) = 1 - 2 cos(omega_d) z^-1 + z^-2 with omega_d = 0.05 rad/sample (2.5 rad/s at
 # Ts = 0.02 s), sinusoidal input disturbance (eq. 27) on the roll and pitch torques, on the

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../dobc.schema.json
 # The paper's Fig. 4 contrast: the conic reference and the sinusoidal input disturbance of
 # conic.yaml (the matched case, beside this file), but the controller's observer assumes the
 # integrator D(z^-1) = 1 - z^-1. Neither the disturbance nor the reference's sinusoidal input

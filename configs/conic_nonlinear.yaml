@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../dobc.schema.json
 # The conic spiral on the nonlinear plant. The paper-sized cone (0.1 m + 0.05 m/s, radius 1 m
 # at 18 s, 6 m/s^2 centripetal at the end) sags 0.55 m in z and tilts 0.6 rad; this one grows
 # from 0.05 m at 0.01 m/s (0.23 m at 18 s), starts smoothly over 2 s, and uses the

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../dobc.schema.json
 # Paper Fig. 1: straight line, integrator D(z^-1) = 1 - z^-1, random-walk input disturbance
 # (the same integrator polynomial generates it) on every input channel, linear plant.
 name: line

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../dobc.schema.json
 # Fig. 1's line on the full nonlinear 6-DOF plant (eqs. 8-11, RK4, 4 substeps per Ts).
 # The paper's abrupt start flies here too (a 0.1 m/s line is gentle), but a 2 s smooth start
 # keeps the first-second tilt at 0.05 rad instead of 0.1 rad, so the run stays in the

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../dobc.schema.json
 # Robustness of the paper's conic experiment (configs/conic.yaml: Fig. 3, linear plant as the
 # paper simulates it) to a mismatch between the true plant and the design model.
 #

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../dobc.schema.json
 # Paper Fig. 2: cylindrical spiral at the disturbance model's frequency (2.5 rad/s), sinusoidal
 # D in the observer and a sinusoidal input disturbance, on the linear plant. The reference in
 # x and y is a pure sinusoid at omega_d, so the sinusoidal D makes it an exactly trackable

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../dobc.schema.json
 # The cylindrical spiral on the nonlinear plant. Sized by experiment: at the paper-like 0.5 m
 # radius and 2.5 rad/s the centripetal demand (3.1 m/s^2) tilts the vehicle by ~0.3-0.5 rad,
 # and the tilted thrust loses a constant part of its vertical component, which the sinusoidal

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../dobc.schema.json
 # DOBC against the baselines a reader would pick instead -- a cascade PID and an LQR with a
 # plain state observer (the same K, no disturbance model) -- under Dryden turbulence on the
 # nonlinear plant. Every controller flies the identical disturbance and wind realisation.

@@ -370,9 +370,9 @@ def sweep(
 
 @app.command()
 def schema(
-    out: Annotated[Path | None, typer.Option("--out", "-o", help="Write to this file "
-                                             "(atomically) instead of standard output.")
-                   ] = None,
+    out: Annotated[Path | None, typer.Option("--out", "-o", metavar="FILE",
+                                             help="Write to this file (atomically) instead "
+                                             "of standard output.")] = None,
     markdown: Annotated[bool, typer.Option("--markdown", help="The Markdown scenario reference "
                                            "(docs/scenario-reference.md) instead of the JSON "
                                            "Schema.")] = False,
@@ -403,12 +403,14 @@ def schema(
 
 @app.command()
 def init(
-    name: Annotated[str, typer.Argument(help="Scenario name; writes NAME.yaml (or NAME if it "
-                                        "ends in .yaml).")],
+    name: Annotated[str, typer.Argument(metavar="NAME", help="Scenario name; writes NAME.yaml "
+                                        "(or NAME if it ends in .yaml).")],
     trajectory: Annotated[str, typer.Option(
-        "--trajectory", "-t", help="hover, line, spiral or conic.")] = "conic",
-    plant: Annotated[str, typer.Option("--plant", "-p", help="linear (the paper's) or "
-                                       "nonlinear (6-DOF).")] = "linear",
+        "--trajectory", "-t", metavar="hover|line|spiral|conic", help="Reference kind.")
+    ] = "conic",
+    plant: Annotated[str, typer.Option("--plant", "-p", metavar="linear|nonlinear",
+                                       help="The paper's Jacobian model or the 6-DOF one.")
+                     ] = "linear",
     wind: Annotated[bool, typer.Option("--wind", help="Add light Dryden turbulence and a mean "
                                        "wind.")] = False,
     baselines: Annotated[bool, typer.Option("--baselines", help="Fly the PID and LQR "

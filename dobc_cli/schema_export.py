@@ -251,6 +251,8 @@ class _Renderer:
             out.append(f"length {s.get('minLength', 0)}..{s.get('maxLength', 'any')}")
         if s.get("type") == "array" and "prefixItems" not in s and "minItems" in s:
             out.append(f"at least {s['minItems']} item(s)")
+        if s.get("uniqueItems"):
+            out.append("no repeats")
         items = [*s.get("prefixItems", [])] or ([s["items"]] if isinstance(s.get("items"), dict)
                                                 and "$ref" not in s["items"] else [])
         for a in dict.fromkeys(a for i in items for a in self.allowed(i)):
@@ -385,6 +387,45 @@ def reference_markdown() -> str:
     return "\n".join(r.out)
 
 
-def generated_files() -> dict[str, str]:
-    """Every committed generated file: ``{path relative to the repository root: text}``."""
-    return {SCHEMA_FILE: schema_text(), REFERENCE_FILE: reference_markdown()}
+# --------------------------------------------------------------------------------------------
+# The repository's generated files
+# --------------------------------------------------------------------------------------------
+
+#: Directories whose ``*.yaml`` files (recursively) are shipped scenarios.
+SCENARIO_DIRS = ("configs", "experiments")
+
+
+def with_hint(text: str, hint: str) -> str:
+    """``text`` with ``hint`` as its first line (replacing an older hint there)."""
+    first, sep, rest = text.partition("\n")
+    return f"{hint}\n{rest if first.startswith(HINT_PREFIX) else text}" if sep or first else \
+        f"{hint}\n"
+
+
+def expected_files(root: Path) -> dict[Path, str]:
+    """Every generated file of a checkout and the text it must have.
+
+    Parameters
+    ----------
+    root : Path
+        The repository root.
+
+    Returns
+    -------
+    dict
+        ``dobc.schema.json``, ``docs/scenario-reference.md``, and each shipped scenario
+        (``configs/``, ``experiments/``) with its editor hint as the first line.
+    """
+    root = Path(root)
+    out = {root / SCHEMA_FILE: schema_text(), root / REFERENCE_FILE: reference_markdown()}
+    for d in SCENARIO_DIRS:
+        for f in sorted((root / d).rglob("*.yaml")):
+            out[f] = with_hint(f.read_text(encoding="utf-8"), editor_hint(f, root / SCHEMA_FILE))
+    return out
+
+
+def stale_files(root: Path) -> list[Path]:
+    """The generated files of a checkout that are missing or differ from what the models give
+    (empty: up to date)."""
+    return [p for p, text in expected_files(root).items()
+            if not p.is_file() or p.read_text(encoding="utf-8") != text]

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../dobc.schema.json
 # Fig. 1: straight line (steep slope), integrator D, random-walk disturbance.
 # The paper's Jacobian-linearised plant and preset (PARAMETERS.md).
 name: fig1_line

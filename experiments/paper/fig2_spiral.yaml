@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../dobc.schema.json
 # Fig. 2: cylindrical spiral, sinusoidal D and sinusoidal disturbance.
 # The paper's Jacobian-linearised plant and preset (PARAMETERS.md).
 name: fig2_spiral

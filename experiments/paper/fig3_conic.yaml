@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../dobc.schema.json
 # Fig. 3: conic spiral, sinusoidal D and disturbance (3-D).
 # The paper's Jacobian-linearised plant and preset (PARAMETERS.md).
 name: fig3_conic

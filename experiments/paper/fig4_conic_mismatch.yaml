@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../dobc.schema.json
 # Fig. 4: conic spiral, sinusoidal disturbance, integrator D in the controller: the mismatch must make tracking fail.
 # The paper's Jacobian-linearised plant and preset (PARAMETERS.md).
 name: fig4_conic_mismatch

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../dobc.schema.json
 # Fig. 5A: conic spiral with the true mass 30 % below the design mass.
 # The paper's Jacobian-linearised plant and preset (PARAMETERS.md).
 name: fig5a_mass_minus30

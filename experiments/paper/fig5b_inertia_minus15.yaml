@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../dobc.schema.json
 # Fig. 5B: conic spiral with the true inertia 15 % below the design inertia.
 # The paper's Jacobian-linearised plant and preset (PARAMETERS.md).
 name: fig5b_inertia_minus15

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../dobc.schema.json
 # Sensitivity text: conic spiral with the true mass raised to 1.5 kg (design 0.5 kg).
 # The paper's Jacobian-linearised plant and preset (PARAMETERS.md).
 name: fig5c_mass_1p5kg

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../../dobc.schema.json
 # Fig. 2: cylindrical spiral, sinusoidal D and sinusoidal disturbance.
 # Nonlinear 6-DOF plant with the paper's D; the trajectory is sized so the nonlinear
 # loop can fly it (a smooth start and a smaller radius: the paper-sized reference

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../../dobc.schema.json
 # Fig. 4: conic spiral, sinusoidal disturbance, integrator D in the controller: the mismatch must make tracking fail.
 # Nonlinear 6-DOF plant with the paper's D; the trajectory is sized so the nonlinear
 # loop can fly it (a smooth start and a smaller radius: the paper-sized reference

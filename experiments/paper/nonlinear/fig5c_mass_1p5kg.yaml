@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../../dobc.schema.json
 # Sensitivity text: conic spiral with the true mass raised to 1.5 kg (design 0.5 kg).
 # Nonlinear 6-DOF plant with the paper's D; the trajectory is sized so the nonlinear
 # loop can fly it (a smooth start and a smaller radius: the paper-sized reference
