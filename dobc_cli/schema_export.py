@@ -166,10 +166,11 @@ def _label(heading: str) -> str:
 
 
 def _escape(text: str) -> str:
-    """Markdown text with ``<`` and ``>`` escaped outside code spans (``<name>`` would be read
-    as an HTML tag and vanish)."""
+    """A docstring's text as Markdown: reST roles and double backticks become code spans, and
+    a ``<`` that would open an HTML tag (``<name>``) is escaped outside them."""
+    text = re.sub(r":[a-z]+:`~?([^`]+)`", r"`\1`", text).replace("``", "`")
     parts = re.split(r"(`+[^`]*`+)", text)
-    return "".join(p if p.startswith("`") else p.replace("<", "&lt;").replace(">", "&gt;")
+    return "".join(p if p.startswith("`") else re.sub(r"<(?=[A-Za-z/!?])", "&lt;", p)
                    for p in parts)
 
 
