@@ -9,7 +9,7 @@ the trajectories are the gentler ones of ``configs/*_nonlinear.yaml`` with a smo
 paper's abrupt 0.5 m spiral tilts the linear model by several radians), the observer adds an
 integrator to its sinusoidal model where a constant force is expected (a tilted thrust vector
 on the nonlinear plant, a mean wind), and the wind is light (W20 = 1 m/s: DOBC on the nonlinear
-plant diverged for 11 of 12 seeds of a hover at W20 = 3 m/s).
+plant diverged for 11 of 12 seeds of the hover at W20 = 3 m/s with a 2 m/s mean wind).
 """
 
 from __future__ import annotations

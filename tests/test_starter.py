@@ -39,7 +39,8 @@ def test_every_starter_validates_and_flies(trajectory, plant, wind, baselines):
     _, runs, metrics = simulate_scenario(sc)
     for c, r in runs.items():
         assert r.status == "ok", f"{c}: {r.diverged_reason}"
-    # DOBC tracks: within 5 cm RMS of the reference on every starter (measured <= 2.2 cm).
+    # DOBC tracks: within 5 cm RMS of the reference on every starter (at most 2.2 cm
+    # as written, 2.3 cm over seeds 1-20).
     assert metrics["dobc"]["rmse_xyz"] < 0.05
 
 
