@@ -75,16 +75,13 @@ def robustness_map(base: Scenario, axes: dict[str, tuple[float, ...]]) -> Robust
     Every grid point is a validated scenario (so a bad value is a ConfigError naming it); the
     design is the base scenario's unless a point changes the design model (cached per model).
     """
-    from .scenario import apply_overrides, validate_data
-
-    raw = base.model_dump(mode="json")
-    raw["sweep"] = None
     paths = tuple(axes)
     vals = tuple(np.asarray(axes[p], dtype=float) for p in paths)
     rho = np.empty(tuple(v.size for v in vals))
     for idx in product(*(range(v.size) for v in vals)):
-        sets = [f"{p}={float(vals[k][idx[k]])!r}" for k, p in enumerate(paths)]
-        sc = validate_data(apply_overrides(raw, sets), source="robustness grid")
+        # The sweep section (if any) is not this map's business: drop it, do not re-check it.
+        sc = base.with_values({"sweep": None,
+                               **{p: float(vals[k][idx[k]]) for k, p in enumerate(paths)}})
         rho[idx] = spectral_radius(design_for(sc), sc.true_vehicle())
     return RobustnessMap(paths=paths, axes=vals, rho=rho)
 

@@ -14,8 +14,10 @@ from ..conventions import CONTROLLERS, INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES, C
 from .loading import (
     MAX_FILE_BYTES,
     MAX_YAML_NODES,
+    SourceMap,
     apply_overrides,
     load_scenario,
+    load_with_source,
     locate,
     parse_override,
     set_path,
@@ -59,8 +61,8 @@ __all__ = [
     "CONTROLLERS", "INPUT_NAMES", "MAX_FILE_BYTES", "MAX_STEPS", "MAX_YAML_NODES", "OUTPUT_NAMES",
     "STATE_NAMES", "Bound", "Conic", "Controller", "ControllerName", "DSpec", "DesignSpec",
     "Disturbance", "Expect", "Hover", "InitialState", "Limits", "Line", "MatrixSpec",
-    "MetricsSpec", "Output", "PIDGains", "Plant", "Range", "Rotors", "Scenario", "Spiral", "Step",
-    "Sweep", "SweepParameter", "Trajectory", "Vehicle", "Wind", "apply_overrides",
-    "check_metric_names", "load_scenario", "locate", "lookup", "matrix_from_spec",
-    "metric_names", "parse_override", "set_path", "validate_data",
+    "MetricsSpec", "Output", "PIDGains", "Plant", "Range", "Rotors", "Scenario", "SourceMap",
+    "Spiral", "Step", "Sweep", "SweepParameter", "Trajectory", "Vehicle", "Wind",
+    "apply_overrides", "check_metric_names", "load_scenario", "load_with_source", "locate",
+    "lookup", "matrix_from_spec", "metric_names", "parse_override", "set_path", "validate_data",
 ]

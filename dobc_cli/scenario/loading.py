@@ -11,7 +11,8 @@ node budget against alias bombs, the line of every path) and only then construct
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -25,8 +26,8 @@ from .schema import Scenario
 MAX_FILE_BYTES = 1_000_000
 MAX_YAML_NODES = 100_000
 
-__all__ = ["MAX_FILE_BYTES", "MAX_YAML_NODES", "apply_overrides", "load_scenario", "locate",
-           "lookup", "parse_override", "set_path", "validate_data"]
+__all__ = ["MAX_FILE_BYTES", "MAX_YAML_NODES", "SourceMap", "apply_overrides", "load_scenario",
+           "load_with_source", "locate", "lookup", "parse_override", "set_path", "validate_data"]
 
 class _YamlKeyError(ConfigError):
     """A structural problem at a known line of the file (reported as ``file:line: ...``)."""
@@ -208,17 +209,38 @@ def validate_data(data: dict, *, source: str = "<scenario>", lines: dict | None 
                                                   overridden=overridden)) from None
 
 
+@dataclass(frozen=True)
+class SourceMap:
+    """Where each key of a loaded scenario came from: the file, its lines, the ``--set`` keys.
+
+    Kept beside the :class:`Scenario` (not in it: two scenarios with equal values are equal
+    wherever they came from), so an error found after validation -- a failed design check --
+    can name ``file:line`` without reading the file again.
+    """
+
+    source: str = "<scenario>"
+    lines: Mapping[tuple, int] = field(default_factory=dict)
+    overridden: tuple[tuple, ...] = ()
+
+    def locate(self, dotted: str) -> str:
+        """``file:line`` of a dotted key (the deepest part present), ``file (--set)`` for an
+        overridden key, or ``file``."""
+        keys = tuple(dotted.split(".")) if dotted else ()
+        if keys and any(keys[: len(o)] == o or o[: len(keys)] == keys for o in self.overridden):
+            return f"{self.source} (--set)"
+        for k in range(len(keys), 0, -1):
+            if keys[:k] in self.lines:
+                return f"{self.source}:{self.lines[keys[:k]]}"
+        return self.source
+
+
 def locate(path: str | Path, dotted: str) -> str:
     """``file:line`` of a dotted key in a scenario file (the deepest part present), or ``file``."""
     try:
         _, lines = _read_yaml(Path(path))
     except ConfigError:
         return str(path)
-    keys = tuple(dotted.split(".")) if dotted else ()
-    for k in range(len(keys), 0, -1):
-        if keys[:k] in lines:
-            return f"{path}:{lines[keys[:k]]}"
-    return str(path)
+    return SourceMap(str(path), lines).locate(dotted)
 
 
 def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
@@ -236,10 +258,17 @@ def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
     Scenario
         Frozen and resolved; ``name`` defaults to the file's stem.
     """
+    return load_with_source(path, overrides)[0]
+
+
+def load_with_source(path: str | Path, overrides: Sequence[str] = ()
+                     ) -> tuple[Scenario, SourceMap]:
+    """As :func:`load_scenario`, also returning where each key came from."""
     path = Path(path)
     data, lines = _read_yaml(path)
     data = dict(data)
     data.setdefault("name", path.stem)
     data = apply_overrides(data, overrides)
-    overridden = [parse_override(o)[0] for o in overrides]
-    return validate_data(data, source=str(path), lines=lines, overridden=overridden)
+    overridden = tuple(parse_override(o)[0] for o in overrides)
+    sc = validate_data(data, source=str(path), lines=lines, overridden=overridden)
+    return sc, SourceMap(str(path), lines, overridden)
