@@ -2,7 +2,7 @@
 # D(z^-1) = 1 - 2 cos(omega_d) z^-1 + z^-2 with omega_d = 0.05 rad/sample (2.5 rad/s at
 # Ts = 0.02 s), sinusoidal input disturbance (eq. 27) on the roll and pitch torques, on the
 # Jacobian-linearised plant the paper simulates. Everything not written here is the paper's
-# preset (../shared/paper/PARAMETERS.md): m = 0.5 kg, g = 9.80122, Q = I, R = I, 900 samples.
+# preset (docs/paper-parameters.md): m = 0.5 kg, g = 9.80122, Q = I, R = I, 900 samples.
 name: conic
 description: Paper Fig. 3 - conic spiral, sinusoidal D, linear plant.
 plant:

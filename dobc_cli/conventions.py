@@ -1,6 +1,6 @@
 """Names, indices and units of states, inputs and outputs: stated once, read everywhere.
 
-State order (design model and true plant; PARAMETERS.md: angles before rates)::
+State order (design model and true plant; docs/paper-parameters.md: angles before rates)::
 
     0 x   1 y   2 z   3 vx  4 vy  5 vz   6 phi  7 theta  8 psi   9 p  10 q  11 r
 

@@ -1,5 +1,5 @@
 # Fig. 1: straight line (steep slope), integrator D, random-walk disturbance.
-# The paper's Jacobian-linearised plant and preset (PARAMETERS.md).
+# The paper's Jacobian-linearised plant and preset (docs/paper-parameters.md).
 name: fig1_line
 description: "Fig. 1: straight line (steep slope), integrator D, random-walk disturbance."
 plant:

@@ -1,5 +1,5 @@
 # Fig. 2: cylindrical spiral, sinusoidal D and sinusoidal disturbance.
-# The paper's Jacobian-linearised plant and preset (PARAMETERS.md).
+# The paper's Jacobian-linearised plant and preset (docs/paper-parameters.md).
 name: fig2_spiral
 description: "Fig. 2: cylindrical spiral, sinusoidal D and sinusoidal disturbance."
 plant:

@@ -1,5 +1,5 @@
 # Fig. 3: conic spiral, sinusoidal D and disturbance (3-D).
-# The paper's Jacobian-linearised plant and preset (PARAMETERS.md).
+# The paper's Jacobian-linearised plant and preset (docs/paper-parameters.md).
 name: fig3_conic
 description: "Fig. 3: conic spiral, sinusoidal D and disturbance (3-D)."
 plant:

@@ -1,5 +1,5 @@
 # Fig. 4: conic spiral, sinusoidal disturbance, integrator D in the controller: the mismatch must make tracking fail.
-# The paper's Jacobian-linearised plant and preset (PARAMETERS.md).
+# The paper's Jacobian-linearised plant and preset (docs/paper-parameters.md).
 name: fig4_conic_mismatch
 description: "Fig. 4: conic spiral, sinusoidal disturbance, integrator D in the controller: the mismatch must make tracking fail."
 plant:

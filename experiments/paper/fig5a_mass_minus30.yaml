@@ -1,5 +1,5 @@
 # Fig. 5A: conic spiral with the true mass 30 % below the design mass.
-# The paper's Jacobian-linearised plant and preset (PARAMETERS.md).
+# The paper's Jacobian-linearised plant and preset (docs/paper-parameters.md).
 name: fig5a_mass_minus30
 description: "Fig. 5A: conic spiral with the true mass 30 % below the design mass."
 plant:

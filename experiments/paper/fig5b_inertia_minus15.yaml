@@ -1,5 +1,5 @@
 # Fig. 5B: conic spiral with the true inertia 15 % below the design inertia.
-# The paper's Jacobian-linearised plant and preset (PARAMETERS.md).
+# The paper's Jacobian-linearised plant and preset (docs/paper-parameters.md).
 name: fig5b_inertia_minus15
 description: "Fig. 5B: conic spiral with the true inertia 15 % below the design inertia."
 plant:

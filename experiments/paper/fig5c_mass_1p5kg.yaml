@@ -1,5 +1,5 @@
 # Sensitivity text: conic spiral with the true mass raised to 1.5 kg (design 0.5 kg).
-# The paper's Jacobian-linearised plant and preset (PARAMETERS.md).
+# The paper's Jacobian-linearised plant and preset (docs/paper-parameters.md).
 name: fig5c_mass_1p5kg
 description: "Sensitivity text: conic spiral with the true mass raised to 1.5 kg (design 0.5 kg)."
 plant:
