@@ -18,7 +18,7 @@ from dobc_cli.cli import app
 from dobc_cli.runner import simulate_scenario
 from dobc_cli.scenario import load_scenario, validate_data
 from dobc_cli.schema_export import HINT_PREFIX, SCHEMA_FILE, schema_text
-from dobc_cli.starter import PLANTS, TRAJECTORIES, StarterOptions, starter_text
+from dobc_cli.starter import PLANTS, TRAJECTORIES, StarterOptions, find_schema, starter_text
 
 ROOT = Path(__file__).resolve().parents[1]
 runner = CliRunner()
@@ -102,6 +102,8 @@ def test_init_points_editors_at_the_nearest_schema(tmp_path):
 
 
 def test_init_without_a_schema_says_how_to_get_one(tmp_path):
+    if find_schema(tmp_path, SCHEMA_FILE) is not None:
+        pytest.skip("a dobc.schema.json above the temporary directory")
     r = runner.invoke(app, ["init", str(tmp_path / "a")])
     assert r.exit_code == 0, r.output
     text = (tmp_path / "a.yaml").read_text(encoding="utf-8")
