@@ -345,3 +345,17 @@ def test_compare_lists_monte_carlo_statistics(two_runs, tmp_path):
         files.append(p)
     rows = {k: (u, v) for k, u, v in metric_rows(load_compared(files))}
     assert rows["rmse_xyz_p95 (seeds)"] == ("m", [0.25, 0.5])
+
+
+def test_readme_figures_are_shipped():
+    """Every image the READMEs show is in the repository (docs/make_figures.py and
+    experiments/paper/make_figures.py regenerate them)."""
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    for readme in (root / "README.md", root / "experiments" / "paper" / "README.md"):
+        images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", readme.read_text(encoding="utf-8"))
+        assert images, readme
+        for img in images:
+            assert (readme.parent / img).is_file(), (readme.name, img)
