@@ -359,3 +359,20 @@ def test_readme_figures_are_shipped():
         assert images, readme
         for img in images:
             assert (readme.parent / img).is_file(), (readme.name, img)
+
+
+def test_vhat_tracks_the_lumped_disturbance_on_the_conic():
+    """On the paper's conic (linear plant) v_hat is far from the injected v but follows d:
+    the difference is the reference's feed-forward demand."""
+    from dobc_cli.lumped import lumped_of
+
+    sc = make({"design": {"steps": 450}})
+    design, runs, _ = simulate_scenario(sc)
+    res = runs["dobc"]
+    d, _ = lumped_of(res, design, sc.design.model)
+    tail = slice(225, None)
+
+    def rms(a):
+        return np.sqrt(np.nanmean(a[tail, 1:3] ** 2, axis=0))
+
+    assert np.all(rms(res.v_hat - d) < 0.1 * rms(res.v_hat - res.v))
