@@ -1,9 +1,19 @@
 """``dobc check``: scenario ``expect`` bounds as a regression gate.
 
-Each scenario is simulated (no files written), its metrics compared with its bounds, and one
-row per (scenario, controller, bound) reported. A run whose status differs from the expected one
-(``ok`` unless ``expect.status`` says ``diverged``) fails; a scenario with no bounds is reported
-and counts as neither pass nor fail.
+Each scenario is simulated over its seeds (no files written), its metrics compared with its
+bounds, and one row per (scenario, controller, bound) reported. A scenario with no bounds is
+reported and counts as neither pass nor fail.
+
+A diverged flight is not a score. One realisation: a run whose status differs from the
+expected one (``ok`` unless ``expect.status`` says ``diverged``) fails, and so does every bound
+on a diverged flight (its value reads "diverged at t = ... s"). With ``seeds``:
+
+* ``divergence_rate: {max: ...}`` bounds the fraction of diverged realisations; without one,
+  the status row asks for none diverged (``ok``) or all (``diverged``);
+* a statistic (``p95_tail_max_xyz``, ``mean_rmse_xyz``, ...) is over the realisations that did
+  not diverge (NaN, so failing, when none survived);
+* a plain metric bound must hold in *every* realisation that did not diverge; the value shown
+  is the worst one.
 """
 
 from __future__ import annotations
@@ -13,6 +23,8 @@ from collections.abc import Iterable, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
 
 from .errors import ConfigError, DesignError
 
@@ -76,41 +88,77 @@ def _margin(kind: str, bound: float, value: float) -> float:
     return (bound - value) / scale if kind == "max" else (value - bound) / scale
 
 
-def compare(scenario, metrics: dict, statuses: dict, source: str) -> list[Row]:
-    """Compare computed metrics and statuses with a scenario's ``expect`` block."""
+def _holds(kind: str, bound: float, v: float) -> bool:
+    return not math.isnan(v) and (v <= bound if kind == "max" else v >= bound)
+
+
+def compare(scenario, mc, source: str) -> list[Row]:
+    """Compare a :class:`~dobc_cli.montecarlo.MonteCarlo` outcome with ``expect``."""
+    from .scenario import DIVERGENCE_RATE, split_statistic
+    from .tables import diverged_text, rate_text
+
     rows: list[Row] = []
     exp = scenario.expect
-    for ctrl, status in statuses.items():
+    many = scenario.seeds is not None
+    bounds_of = exp.controllers()
+    for ctrl, tab in mc.tables.items():
         want = exp.status.get(ctrl, "ok")
-        rows.append(Row(scenario.name, ctrl, "status", "status", want, status,
-                        status == want, 0.0 if status == want else -math.inf, source))
-    for ctrl, bounds in exp.controllers().items():
-        m = metrics.get(ctrl)
+        if many:
+            if DIVERGENCE_RATE in bounds_of.get(ctrl, {}):
+                continue  # the rate bound decides
+            k, n = tab.n_diverged, len(tab.status)
+            ok = k == (0 if want == "ok" else n)
+            rows.append(Row(scenario.name, ctrl, "status", "status", f"{want} (every seed)",
+                            f"diverged {rate_text(tab.statistics())}", ok,
+                            0.0 if ok else -math.inf, source))
+        else:
+            status = tab.status[0]
+            rows.append(Row(scenario.name, ctrl, "status", "status", want, status,
+                            status == want, 0.0 if status == want else -math.inf, source))
+    for ctrl, bounds in bounds_of.items():
+        tab = mc.tables[ctrl]
+        stats = tab.statistics()
+        alive = np.array([s == "ok" for s in tab.status])
         for name, b in bounds.items():
-            v = m[name] if m is not None else math.nan
+            stat, metric = split_statistic(name)
             for kind, bound in (("min", b.min), ("max", b.max)):
                 if bound is None:
                     continue
-                ok = math.isfinite(v) and (v <= bound if kind == "max" else v >= bound)
-                # A diverged run fails its bounds unless divergence was expected.
-                if statuses.get(ctrl) != exp.status.get(ctrl, "ok"):
-                    ok = False
-                rows.append(Row(scenario.name, ctrl, name, kind, bound, v, ok,
+                shown: float | str
+                label = name
+                if stat is not None:
+                    v = stats[name]
+                    shown = v
+                    if stat == DIVERGENCE_RATE:
+                        shown = rate_text(stats)
+                elif not many:
+                    v = tab.metrics[metric][0]
+                    shown = v if alive[0] else diverged_text(float(tab.diverged_at[0]),
+                                                             tab.reasons[0])
+                else:
+                    vals = tab.metrics[metric][alive]
+                    v = (float(vals.max() if kind == "max" else vals.min()) if vals.size
+                         else math.nan)
+                    shown = v
+                    label = f"{name} (all {vals.size} ok)"
+                ok = _holds(kind, bound, v)
+                rows.append(Row(scenario.name, ctrl, label, kind, bound, shown, ok,
                                 _margin(kind, bound, v), source))
     return rows
 
 
-def check_file(path: str | Path) -> FileReport:
-    """Load, simulate and compare one scenario file (never raises for a bad file)."""
+def check_file(path: str | Path, workers: int | None = None) -> FileReport:
+    """Load, simulate (every seed) and compare one scenario file (never raises for a bad
+    file); ``workers`` as in :func:`~dobc_cli.montecarlo.run_seeds`."""
     import time
 
-    from .runner import simulate_scenario
+    from .montecarlo import run_seeds
     from .scenario import load_scenario
 
     t0 = time.perf_counter()
     try:
         sc = load_scenario(path)
-        _, runs, metrics = simulate_scenario(sc)
+        mc = run_seeds(sc, workers=workers)
     except ConfigError as e:
         return FileReport(str(path), error=str(e), seconds=time.perf_counter() - t0)
     except DesignError as e:
@@ -119,15 +167,19 @@ def check_file(path: str | Path) -> FileReport:
         where = locate(path, e.path) if e.path else str(path)
         return FileReport(str(path), error=f"{where}: {e.path}: {e}",
                           seconds=time.perf_counter() - t0)
-    rows = compare(sc, metrics, {c: r.status for c, r in runs.items()}, str(path))
+    rows = compare(sc, mc, str(path))
     return FileReport(str(path), tuple(rows), seconds=time.perf_counter() - t0)
+
+
+def _check_one_process(path: str) -> FileReport:
+    return check_file(path, workers=1)  # already one of several processes
 
 
 def check_files(paths: Sequence[Path], executor: Executor | None = None) -> list[FileReport]:
     """Check every file, in order; in parallel when an executor is given."""
     if executor is None:
         return [check_file(p) for p in paths]
-    return list(executor.map(check_file, [str(p) for p in paths]))
+    return list(executor.map(_check_one_process, [str(p) for p in paths]))
 
 
 def exit_code(reports: Sequence[FileReport]) -> int:

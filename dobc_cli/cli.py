@@ -125,25 +125,41 @@ def design(config: Annotated[Path, typer.Argument(help="Scenario YAML file.")],
     typer.echo(f"observability (A, C): PBH rank {d.obsv_rank} of {d.nx}")
 
 
-def _print_metrics(metrics: dict, runs: dict) -> None:
+def _print_metrics(metrics: dict, status: dict, stats: dict | None = None,
+                   series_seeds: dict | None = None) -> None:
+    """The side-by-side table (statistics when there are seeds) and the best-controller line;
+    ``status[c]`` is ``(status, diverged_at, reason)``."""
     from rich.console import Console
-    from rich.table import Table
 
-    ctrls = list(metrics)
-    table = Table(title="metrics", show_lines=False)
-    table.add_column("metric")
-    for c in ctrls:
-        table.add_column(c, justify="right")
-    from .scenario import metric_names
+    from .tables import metrics_table, statistics_table, summary_line
 
-    # Documented order first (HDF5 attributes come back sorted), then anything else.
-    present = set().union(*(m.keys() for m in metrics.values())) if metrics else set()
-    keys = [k for k in metric_names() if k in present]
-    keys += sorted(present - set(keys))
-    for k in keys:
-        table.add_row(k, *[f"{metrics[c].get(k, float('nan')):.6g}" for c in ctrls])
-    table.add_row("status", *[runs[c].status for c in ctrls])
-    Console(width=100).print(table)
+    many = stats is not None and next(iter(stats.values()))["n_seeds"] > 1
+    table = statistics_table(stats, series_seeds) if many else metrics_table(metrics, status)
+    Console(width=120).print(table)
+    typer.echo(summary_line(metrics, status, stats if many else None))
+
+
+def _seed_progress(scenario):
+    """A progress bar (stderr, terminal only) for a long multi-seed run, else None."""
+    from .montecarlo import PROGRESS_MIN_SAMPLES
+
+    n = len(scenario.seed_list())
+    if scenario.seeds is None or not sys.stderr.isatty() or \
+            n * len(scenario.controllers) * scenario.design.n_steps < PROGRESS_MIN_SAMPLES:
+        return None
+    from rich.console import Console
+    from rich.progress import Progress
+
+    bar = Progress(console=Console(stderr=True), transient=True)
+    task = bar.add_task("seeds", total=n)
+    bar.start()
+
+    def update(done: int, total: int) -> None:
+        bar.update(task, completed=done)
+        if done >= total:
+            bar.stop()
+
+    return update
 
 
 @app.command()
@@ -155,23 +171,41 @@ def run(
                                                 "results/<name>/).")] = None,
     set_: SetOpt = None,
     no_plots: Annotated[bool, typer.Option("--no-plots", help="Skip the PNG figures.")] = False,
+    seeds: Annotated[int | None, typer.Option(
+        "--seeds", min=1, max=100_000, help="Fly N realisations (disturbance.seed + 0..N-1), "
+        "as the scenario key seeds: N.")] = None,
 ) -> None:
-    """Design, simulate and write HDF5 results, metrics.json and plots for one scenario."""
+    """Design, simulate and write HDF5 results, metrics.json and plots for one scenario.
+
+    With seeds (the scenario key or --seeds) every controller flies the same N realisations
+    and the tables are statistics over them. Exit 3 when any flight diverged.
+    """
     from .runner import run_scenario
 
     try:
-        sc = _load(config, set_)
-        outcome = run_scenario(sc, out, plots=not no_plots)
+        sc = _load(config, [*(set_ or ()), *([f"seeds={seeds}"] if seeds is not None else [])])
+        outcome = run_scenario(sc, out, plots=not no_plots, progress=_seed_progress(sc))
     except DesignError as e:
         raise _design_fail(config, e) from None
     except DobcError as e:
         raise _fail(e) from None
-    _print_metrics(outcome.metrics, outcome.runs)
+    mc = outcome.montecarlo
+    status = {c: (r.status, r.diverged_at, r.diverged_reason) for c, r in outcome.runs.items()}
+    _print_metrics(outcome.metrics, status, mc.statistics() if mc is not None else None,
+                   {c: t.series_seed for c, t in mc.tables.items()} if mc is not None else None)
     typer.echo(f"wrote {len(outcome.files)} files to {outcome.files[0].parent}")
-    for c, r in outcome.runs.items():
-        if r.status != "ok":
-            typer.echo(f"{c}: diverged at t = {r.diverged_at:.3f} s: {r.diverged_reason}",
-                       err=True)
+    if mc is None:
+        for c, r in outcome.runs.items():
+            if r.status != "ok":
+                typer.echo(f"{c}: diverged at t = {r.diverged_at:.3f} s: {r.diverged_reason}",
+                           err=True)
+    else:
+        from .tables import rate_text
+
+        for c, t in mc.tables.items():
+            if t.n_diverged:
+                typer.echo(f"{c}: diverged in {rate_text(t.statistics())} of the realisations",
+                           err=True)
     if outcome.diverged:
         raise typer.Exit(EXIT_DIVERGED)
 
@@ -180,8 +214,6 @@ def run(
 def show(result: Annotated[Path, typer.Argument(help="A result.h5 written by dobc run.")]
          ) -> None:
     """Print the stored summary of a result file."""
-    from types import SimpleNamespace
-
     from .results import read_summary
 
     try:
@@ -190,11 +222,12 @@ def show(result: Annotated[Path, typer.Argument(help="A result.h5 written by dob
         raise _fail(e) from None
     typer.echo(f"{result}: scenario {s['name']!r}, dobc {s['dobc_version']}, "
                f"created {s['created_utc']}, seed {s['seed']}")
-    runs = {c: SimpleNamespace(status=v["status"]) for c, v in s["runs"].items()}
-    _print_metrics({c: v["metrics"] for c, v in s["runs"].items()}, runs)
-    for c, v in s["runs"].items():
-        if v["status"] != "ok":
-            typer.echo(f"{c}: diverged at t = {v['diverged_at']:.3f} s: {v['diverged_reason']}")
+    runs = s["runs"]
+    stats = {c: v["statistics"] for c, v in runs.items() if "statistics" in v} or None
+    _print_metrics({c: v["metrics"] for c, v in runs.items()},
+                   {c: (v["status"], v["diverged_at"], v["diverged_reason"])
+                    for c, v in runs.items()}, stats,
+                   {c: v["series_seed"] for c, v in runs.items()} if stats else None)
 
 
 @app.command()
@@ -313,6 +346,9 @@ def check(
                                                                else "> +999%"))
             table.add_row(r.scenario, r.controller, r.metric, bound, _fmt(r.value), res, margin)
     Console(width=120).print(table)
+    if any(" ok)" in row.metric for r in reports for row in r.rows):
+        typer.echo("a plain metric bound on a multi-seed scenario must hold in each realisation "
+                   "that did not diverge (value: the worst of them)")
     for rep in reports:
         if rep.error:
             typer.echo(f"error: {rep.error}", err=True)

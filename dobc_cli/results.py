@@ -7,6 +7,14 @@ Layout::
     /runs/<ctrl>/      t r y x x_hat u v v_hat wind   (+ saturated (N,) with rotor limits on)
                        attrs: status, diverged_at, diverged_reason, controller
     /runs/<ctrl>/metrics   attrs: one float per metric
+    with ``seeds`` (N realisations), in addition:
+    /runs/<ctrl>/          attrs: seed (of the kept series: the median rmse_xyz realisation),
+                           series ("median rmse_xyz over N seeds")
+    /runs/<ctrl>/seeds/    seed status diverged_at reason (N,), one (N,) per metric (NaN where
+                           the flight diverged)
+    /runs/<ctrl>/statistics  attrs: mean_ std_ p50_ p95_ max_<metric> over the realisations
+                           that did not diverge, divergence_rate (+ _low, _high: Wilson 95 %),
+                           n_seeds
 
 Every dataset carries a ``units`` attribute; ``x``, ``r``, ``y``, ``u``, ``v``, ``v_hat`` and
 ``wind`` carry ``columns``. Files are written to a temporary name in the target directory and
@@ -110,8 +118,54 @@ def _ds(group, name: str, data: np.ndarray, units: str, columns=None) -> None:
         d.attrs["columns"] = ", ".join(columns)
 
 
+def _write_seeds(rg, table) -> None:
+    """``/runs/<c>/seeds`` and ``/runs/<c>/statistics`` of a multi-seed run."""
+    import h5py
+
+    from .montecarlo import PRIMARY_METRIC
+
+    n = len(table.status)
+    rg.attrs["seed"] = int(table.series_seed)
+    rg.attrs["series"] = f"median {PRIMARY_METRIC} over {n} seeds"
+    sg = rg.create_group("seeds")
+    _ds(sg, "seed", table.seeds, "-")
+    text = h5py.string_dtype()
+    _ds(sg, "status", np.array(table.status, dtype=object).astype(text), "ok or diverged")
+    _ds(sg, "diverged_at", table.diverged_at, "s")
+    _ds(sg, "reason", np.array(table.reasons, dtype=object).astype(text), "-")
+    for k, arr in table.metrics.items():
+        _ds(sg, k, arr, metric_unit(k))
+    sg.attrs["note"] = "metrics are NaN where the flight diverged"
+    st = rg.create_group("statistics")
+    for k, v in table.statistics().items():
+        st.attrs[k] = v
+    st.attrs["over"] = "realisations that did not diverge"
+
+
+def metric_unit(name: str) -> str:
+    """Unit of a metric (or of a statistic of one): m, rad, s, N, N m or -."""
+    from .scenario import split_statistic
+
+    try:
+        stat, m = split_statistic(name)
+    except ValueError:
+        return "-"
+    if stat == "divergence_rate":
+        return "-"
+    if m.startswith("convergence_time"):
+        return "s"
+    if m == "max_tilt" or m.endswith("_psi"):
+        return "rad"
+    if m.endswith("_T"):
+        return "N"
+    if m.startswith(("rms_u_", "rmse_vhat_")):
+        return "N m"
+    return "m"
+
+
 def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
-                 runs: Mapping[str, object], metrics: Mapping[str, Mapping[str, float]]) -> None:
+                 runs: Mapping[str, object], metrics: Mapping[str, Mapping[str, float]],
+                 seed_tables: Mapping[str, object] | None = None) -> None:
     """Write one scenario's result file atomically.
 
     Parameters
@@ -130,6 +184,8 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
         One entry per controller.
     metrics : mapping of str to dict
         Metrics per controller.
+    seed_tables : mapping of str to SeedTable, optional
+        Per controller, the realisations of a multi-seed run (``runs`` then holds the kept one).
     """
     import h5py
 
@@ -180,6 +236,10 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
                 mg = rg.create_group("metrics")
                 for k, val in metrics[ctrl].items():
                     mg.attrs[k] = float(val)
+                if seed_tables is not None:
+                    _write_seeds(rg, seed_tables[ctrl])
+            if seed_tables is not None:
+                f.attrs["n_seeds"] = len(next(iter(seed_tables.values())).status)
 
     atomic_write(Path(path), write)
 
@@ -189,10 +249,23 @@ def _json_safe(v: float) -> float | None:
 
 
 def metrics_json(name: str, runs: Mapping[str, object],
-                 metrics: Mapping[str, Mapping[str, float]]) -> str:
-    """``metrics.json`` text: per controller, status and metrics, and the same metrics as a
-    side-by-side table (``table.rows[metric]`` in ``table.columns`` order); non-finite values
-    are null."""
+                 metrics: Mapping[str, Mapping[str, float]],
+                 statistics: Mapping[str, Mapping[str, float]] | None = None) -> str:
+    """``metrics.json`` text: per controller, status and metrics, and a side-by-side table
+    (``table.rows[name]`` in ``table.columns`` order); non-finite values are null.
+
+    A diverged flight is not a score: its column in the table is null (its own ``metrics``
+    describe the flight up to the divergence). With ``statistics`` (a multi-seed run) the
+    document has ``"statistics"`` per controller and the table is built from them.
+    """
+    ctrls = list(runs)
+    if statistics is not None and len(ctrls) and statistics[ctrls[0]]["n_seeds"] > 1:
+        rows = {k: [_json_safe(float(statistics[c][k])) for c in ctrls]
+                for k in statistics[ctrls[0]]}
+    else:
+        rows = {k: [None if runs[c].status != "ok" else _json_safe(float(metrics[c][k]))
+                    for c in ctrls]
+                for k in next(iter(metrics.values()))}
     doc = {
         "scenario": name,
         "dobc_version": __version__,
@@ -205,14 +278,25 @@ def metrics_json(name: str, runs: Mapping[str, object],
             }
             for c in runs
         },
-        # The side-by-side table: one row per metric, one column per controller.
-        "table": {
-            "columns": list(runs),
-            "rows": {k: [_json_safe(float(metrics[c][k])) for c in runs]
-                     for k in next(iter(metrics.values()))},
-        },
+        # The side-by-side table: one row per metric (or statistic), one column per controller.
+        "table": {"columns": ctrls, "rows": rows},
     }
+    if statistics is not None:
+        doc["statistics"] = {c: {k: _json_safe(float(v)) for k, v in statistics[c].items()}
+                             for c in ctrls}
     return json.dumps(doc, indent=2, allow_nan=False) + "\n"
+
+
+def _in_run_order(runs, config_yaml: str) -> list:
+    """``/runs`` members in the scenario's controller order (HDF5 lists them sorted)."""
+    import yaml
+
+    try:
+        order = list(yaml.safe_load(config_yaml).get("controllers") or ())
+    except (yaml.YAMLError, AttributeError):
+        order = []
+    return sorted(runs.items(), key=lambda kv: order.index(kv[0]) if kv[0] in order
+                  else len(order))
 
 
 def read_summary(path: Path) -> dict:
@@ -245,7 +329,7 @@ def read_summary(path: Path) -> dict:
                 "config_yaml": str(f.attrs["config_yaml"]),
                 "runs": {},
             }
-            for c, g in runs.items():
+            for c, g in _in_run_order(runs, out["config_yaml"]):
                 if not isinstance(g, h5py.Group) or not isinstance(g.get("metrics"), h5py.Group):
                     raise ResultError(f"{path}: /runs/{c} is not a dobc run (no metrics group)")
                 out["runs"][c] = {
@@ -254,6 +338,10 @@ def read_summary(path: Path) -> dict:
                     "diverged_reason": str(g.attrs["diverged_reason"]),
                     "metrics": {k: float(v) for k, v in g["metrics"].attrs.items()},
                 }
+                if isinstance(g.get("statistics"), h5py.Group):
+                    out["runs"][c]["statistics"] = {
+                        k: float(v) for k, v in g["statistics"].attrs.items() if k != "over"}
+                    out["runs"][c]["series_seed"] = int(g.attrs["seed"])
             return out
     except (KeyError, TypeError, ValueError) as e:
         raise ResultError(f"{path}: not in dobc's result layout ({e})") from None

@@ -22,10 +22,13 @@ class RunOutcome:
     runs: dict
     metrics: dict
     files: tuple[Path, ...]
+    montecarlo: object = None  # a MonteCarlo when the scenario has seeds
 
     @property
     def diverged(self) -> bool:
-        """True when any controller's flight diverged."""
+        """True when any controller's flight (any realisation, with seeds) diverged."""
+        if self.montecarlo is not None:
+            return any(t.n_diverged for t in self.montecarlo.tables.values())
         return any(r.status != "ok" for r in self.runs.values())
 
 
@@ -87,14 +90,27 @@ def simulate_scenario(scenario: Scenario) -> tuple[object, dict, dict]:
     return design, runs, metrics
 
 
-def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, plots: bool = True
-                 ) -> RunOutcome:
-    """Run a scenario and write ``result.h5``, ``metrics.json``, ``config.yaml`` and PNGs."""
+def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, plots: bool = True,
+                 progress=None) -> RunOutcome:
+    """Run a scenario and write ``result.h5``, ``metrics.json``, ``config.yaml`` and PNGs.
+
+    With ``seeds`` every controller flies every realisation (:mod:`dobc_cli.montecarlo`;
+    ``progress(done, total)`` is called as they finish) and the files hold the per-seed table
+    and the statistics besides the kept realisation's series.
+    """
     from .results import atomic_write_text, metrics_json, write_result
 
     out = Path(out_dir) if out_dir is not None else scenario.output_dir()
     check_output_dir(out)
-    design, runs, metrics = simulate_scenario(scenario)
+    mc = tables = stats = None
+    if scenario.seeds is None:
+        design, runs, metrics = simulate_scenario(scenario)
+    else:
+        from .montecarlo import run_seeds
+
+        mc = run_seeds(scenario, progress=progress)
+        design, runs, metrics, tables = mc.design, mc.runs, mc.metrics, mc.tables
+        stats = mc.statistics()
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
@@ -105,8 +121,9 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, plots: bool
     files = [out / "result.h5", out / "metrics.json", out / "config.yaml"]
     try:
         write_result(files[0], config_yaml=cfg, seed=scenario.disturbance.seed,
-                     name=scenario.name, design=design, runs=runs, metrics=metrics)
-        atomic_write_text(files[1], metrics_json(scenario.name, runs, metrics))
+                     name=scenario.name, design=design, runs=runs, metrics=metrics,
+                     seed_tables=tables)
+        atomic_write_text(files[1], metrics_json(scenario.name, runs, metrics, stats))
         atomic_write_text(files[2], cfg)
         if plots:
             from .plots import plot_all
@@ -117,4 +134,4 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, plots: bool
 
         raise ResultError(f"writing results to {out} failed: {e}") from None
     return RunOutcome(scenario=scenario, design=design, runs=runs, metrics=metrics,
-                      files=tuple(files))
+                      files=tuple(files), montecarlo=mc)

@@ -514,19 +514,33 @@ class Disturbance(_Model):
         return (v, v, v, v) if isinstance(v, (int, float)) and not isinstance(v, bool) else v
 
 
+#: W20 [m/s] of the MIL-F-8785C / MATLAB turbulence levels (15, 30, 45 kt at 20 ft).
+SEVERITY_W20 = {"light": 15 * 1852 / 3600, "moderate": 30 * 1852 / 3600,
+                "severe": 45 * 1852 / 3600}
+#: Floor of ``wind.airspeed: auto`` [m/s]: a hovering vehicle has no meaningful Dryden airspeed
+#: (the frozen-turbulence time constants L/V grow without bound as V -> 0).
+AIRSPEED_FLOOR = 1.0
+
+
 class Wind(_Model):
     """Dryden turbulence plus a mean wind; enters the plant through drag on the air-relative
-    velocity. Gust components (u, v, w) act along world (x, y, z).
+    velocity. Gust components (u, v, w) act along the mean wind's horizontal direction, the
+    horizontal normal to it and world z (u along world x when the mean wind has no horizontal
+    component).
 
     Scale lengths and intensities are the explicit values when given, otherwise derived from
-    ``altitude`` and ``w20`` with the MIL low-altitude formulas (explicit values win).
+    ``altitude`` and ``w20`` (or ``severity``) with the MIL low-altitude formulas (explicit
+    values win).
     """
 
     enabled: bool = Field(False, description="Turn the wind (mean and gusts) on; for a mean "
                           "wind alone give intensities [0, 0, 0].")
     form: Literal["mil-f-8785c", "mil-hdbk-1797"] = Field(
         "mil-f-8785c", description="Which document's shaping filters.")
-    airspeed: PosFloat = Field(5.0, description="Airspeed V in the filters [m/s].")
+    airspeed: PosFloat | Literal["auto"] = Field(
+        5.0, description="Airspeed V in the filters [m/s], or auto: the time average of the "
+        "reference's speed relative to the mean wind, |dr/dt - mean|, floored at 1 m/s (hover "
+        "has no meaningful Dryden airspeed).")
     scale_lengths: Pos3 | None = Field(None, description="(Lu, Lv, Lw) [m].")
     intensities: tuple[NonNegFloat, NonNegFloat, NonNegFloat] | None = Field(
         None, description="(sigma_u, sigma_v, sigma_w) [m/s].")
@@ -534,19 +548,37 @@ class Wind(_Model):
         None, description="Altitude h [m] for the low-altitude formulas (3.048-304.8 m, "
         "i.e. 10-1000 ft).")
     w20: NonNegFloat | None = Field(None, description="Wind speed at 20 ft, W20 [m/s].")
+    @field_validator("airspeed", mode="before")
+    @classmethod
+    def _airspeed(cls, v: Any) -> Any:
+        bad_number = isinstance(v, (int, float)) and not isinstance(v, bool) and not v > 0
+        if (isinstance(v, str) and v != "auto") or bad_number:
+            raise ValueError("a speed [m/s] > 0 or auto")
+        return v
+
+    severity: Literal["light", "moderate", "severe"] | None = Field(
+        None, description="Instead of w20: the MIL-F-8785C turbulence level, W20 = 15, 30 or "
+        "45 kt (7.72, 15.4, 23.2 m/s).")
     mean: Vec3 = Field((0.0, 0.0, 0.0), description="Mean wind velocity (world) [m/s].")
     seed: int | None = Field(
         None, ge=0, description="Seed of the gusts (default: derived from disturbance.seed).")
 
     @model_validator(mode="after")
     def _complete(self) -> Wind:
+        if self.w20 is not None and self.severity is not None:
+            raise ValueError("@severity: give w20 or severity, not both")
         if self.enabled and self.intensities is not None and not any(self.intensities):
             return self  # a mean wind without gusts needs no turbulence parameters
         if self.enabled and (self.scale_lengths is None or self.intensities is None):
-            if self.altitude is None or self.w20 is None:
+            if self.altitude is None or self.w20_resolved is None:
                 raise ValueError("wind needs scale_lengths and intensities, or altitude and w20 "
-                                 "to derive them")
+                                 "(or severity) to derive them")
         return self
+
+    @property
+    def w20_resolved(self) -> float | None:
+        """W20 [m/s]: ``w20``, or the level named by ``severity``."""
+        return SEVERITY_W20[self.severity] if self.severity is not None else self.w20
 
     def resolved(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
         """(scale_lengths [m], intensities [m/s]) with explicit values winning."""
@@ -556,7 +588,7 @@ class Wind(_Model):
         if L is None or sig is None:
             from .dryden import low_altitude_params
 
-            L2, sig2 = low_altitude_params(self.altitude, self.w20, self.form)
+            L2, sig2 = low_altitude_params(self.altitude, self.w20_resolved, self.form)
             L = L if L is not None else L2
             sig = sig if sig is not None else sig2
         return tuple(L), tuple(sig)
@@ -597,6 +629,49 @@ def check_metric_names(names: Iterable[str], *, listing: bool = False) -> None:
             raise ValueError(f"unknown metric '{k}'{extra}{more}")
 
 
+#: Statistics over the realisations of a multi-seed run, as name prefixes: ``p95_tail_max_xyz``.
+STATISTICS = ("mean", "std", "p50", "p95", "max")
+#: The bound on the fraction of diverged realisations [-].
+DIVERGENCE_RATE = "divergence_rate"
+
+
+def split_statistic(name: str) -> tuple[str | None, str]:
+    """``(statistic, metric)`` of a bound name: ``(None, m)`` for a plain metric,
+    ``("p95", "tail_max_xyz")`` for ``p95_tail_max_xyz``, ``("divergence_rate", "")``.
+
+    A plain metric wins: ``max_xyz`` is the metric, ``max_max_xyz`` its maximum over seeds.
+    """
+    if name in metric_names():
+        return None, name
+    if name == DIVERGENCE_RATE:
+        return DIVERGENCE_RATE, ""
+    head, _, rest = name.partition("_")
+    if head in STATISTICS and rest in metric_names():
+        return head, rest
+    raise ValueError(name)
+
+
+def check_bound_names(names: Iterable[str]) -> None:
+    """Raise ValueError for the first name that is neither a metric, nor ``<stat>_<metric>``
+    (stat in :data:`STATISTICS`), nor ``divergence_rate``."""
+    for k in names:
+        try:
+            split_statistic(k)
+        except ValueError:
+            head, _, rest = k.partition("_")
+            if head in STATISTICS:
+                hint = difflib.get_close_matches(rest, metric_names(), n=1)
+                extra = f"; did you mean '{head}_{hint[0]}'?" if hint else ""
+                raise ValueError(f"unknown metric '{k}': '{rest}' is not a metric{extra}"
+                                 ) from None
+            try:
+                check_metric_names([k], listing=True)
+            except ValueError as e:
+                raise ValueError(f"{e}; or a statistic over seeds, "
+                                 f"<{'|'.join(STATISTICS)}>_<metric>, or "
+                                 f"{DIVERGENCE_RATE}") from None
+
+
 class Bound(_Model):
     """Bounds on one metric: ``min <= value <= max`` (either may be omitted, not both)."""
 
@@ -613,7 +688,9 @@ class Bound(_Model):
 
 
 class Expect(_Model):
-    """Expected metric bounds per controller, read by ``dobc check``."""
+    """Expected bounds per controller, read by ``dobc check``: on a metric (with ``seeds``, it
+    must hold in every realisation that did not diverge), on a statistic over the seeds
+    (``p95_tail_max_xyz``, ``mean_rmse_xyz``, ...) or on ``divergence_rate``."""
 
     dobc: dict[str, Bound] = Field(default_factory=dict, description="Bounds for DOBC.")
     pid: dict[str, Bound] = Field(default_factory=dict, description="Bounds for the PID.")
@@ -629,7 +706,7 @@ class Expect(_Model):
     @field_validator("dobc", "pid", "lqr")
     @classmethod
     def _names(cls, v: dict[str, Bound]) -> dict[str, Bound]:
-        check_metric_names(v, listing=True)
+        check_bound_names(v)
         return v
 
 
@@ -757,7 +834,39 @@ class Scenario(_Model):
     metrics: MetricsSpec = Field(default_factory=MetricsSpec)
     expect: Expect = Field(default_factory=Expect)
     output: Output = Field(default_factory=Output)
+    seeds: int | tuple[int, ...] | None = Field(
+        None, description="Monte Carlo realisations of `dobc run` and `dobc check`: a count N "
+        "(seeds disturbance.seed + 0..N-1) or an explicit list of distinct seeds; each "
+        "realisation is the single run with that disturbance.seed (default: one run).")
     sweep: Sweep | None = Field(None, description="Parameter sweep for `dobc sweep`.")
+
+    @field_validator("seeds")
+    @classmethod
+    def _seeds(cls, v: int | tuple[int, ...] | None) -> int | tuple[int, ...] | None:
+        if isinstance(v, int) and not 1 <= v <= 100_000:
+            raise ValueError("a seed count must be 1..100000")
+        if isinstance(v, tuple):
+            if not v or any(s < 0 for s in v):
+                raise ValueError("seeds must be a non-empty list of non-negative integers")
+            if len(set(v)) != len(v):
+                raise ValueError("seeds must be distinct (a repeated seed is the same flight)")
+        return v
+
+    @model_validator(mode="after")
+    def _seeds_or_sweep(self) -> Scenario:
+        if self.seeds is not None and self.sweep is not None:
+            raise ValueError("@seeds: a sweep repeats its points with sweep.seeds; give the "
+                             "seeds there")
+        return self
+
+    def seed_list(self) -> tuple[int, ...]:
+        """Disturbance seeds of the realisations (one, ``disturbance.seed``, by default)."""
+        base = self.disturbance.seed
+        if self.seeds is None:
+            return (base,)
+        if isinstance(self.seeds, int):
+            return tuple(base + k for k in range(self.seeds))
+        return self.seeds
 
     @field_validator("controllers")
     @classmethod

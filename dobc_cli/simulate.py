@@ -163,23 +163,59 @@ def wind_samples(scenario: Scenario, n_samples: int, Ts: float) -> np.ndarray:
     # The disturbance seed only matters when the gusts are on and have no seed of their own.
     dseed = scenario.disturbance.seed if w.enabled and w.seed is None else None
     n_samples, Ts = int(n_samples), float(Ts)
+    if w.enabled and w.airspeed == "auto":
+        w = w.model_copy(update={"airspeed": auto_airspeed(scenario)})
     if n_samples > CACHE_MAX_STEPS:
         return _wind(w, dseed, n_samples, Ts)
     return _wind_cached(w, dseed, n_samples, Ts).copy()
+
+
+def auto_airspeed(scenario: Scenario) -> float:
+    """The Dryden airspeed of ``wind.airspeed: auto`` [m/s].
+
+    Frozen turbulence is swept past the vehicle at its speed relative to the air, so V is the
+    time average of ``|dr/dt - mean wind|`` over the reference, floored at
+    :data:`~dobc_cli.scenario.AIRSPEED_FLOOR` (1 m/s): a hovering vehicle in still air has no
+    meaningful Dryden airspeed, and the filters' time constants ``L/V`` grow without bound as
+    V -> 0.
+    """
+    from .scenario import AIRSPEED_FLOOR
+
+    dsg = scenario.design
+    n, Ts = dsg.n_steps, float(dsg.Ts)
+    r = (_reference_cached(scenario.trajectory, _start(scenario), n, Ts) if n <= CACHE_MAX_STEPS
+         else _reference(scenario.trajectory, _start(scenario), n, Ts))
+    rel = np.gradient(r[:, :3], Ts, axis=0) - np.asarray(scenario.wind.mean, dtype=float)
+    return max(AIRSPEED_FLOOR, float(np.mean(np.linalg.norm(rel, axis=1))))
+
+
+def mean_wind_axes(mean: tuple[float, float, float]) -> np.ndarray:
+    """Rotation (3, 3) from the turbulence axes (u, v, w) to world (x, y, z).
+
+    u lies along the mean wind's horizontal direction, v is horizontal to its left, w is world
+    z (the MIL and JSBSim convention); without a horizontal mean wind, the world axes.
+    """
+    mx, my = float(mean[0]), float(mean[1])
+    h = math.hypot(mx, my)
+    if h == 0.0:
+        return np.eye(3)
+    c, s = mx / h, my / h
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def _wind(w: Wind, dseed: int | None, n_samples: int, Ts: float) -> np.ndarray:
     if not w.enabled:
         return np.zeros((n_samples, 3))
     out = np.tile(np.asarray(w.mean, dtype=float), (n_samples, 1))
-    if w.enabled:
-        from .dryden import DrydenParams, generate
+    from .dryden import DrydenParams, generate
 
-        L, sig = w.resolved()
-        seed = w.seed if w.seed is not None else np.random.SeedSequence([dseed, 0x57494E44])
-        out += generate(DrydenParams(form=w.form, airspeed=w.airspeed, scale_lengths=L,
-                                     intensities=sig), Ts, n_samples,
-                        np.random.default_rng(seed))
+    L, sig = w.resolved()
+    seed = w.seed if w.seed is not None else np.random.SeedSequence([dseed, 0x57494E44])
+    gusts = generate(DrydenParams(form=w.form, airspeed=w.airspeed, scale_lengths=L,
+                                  intensities=sig), Ts, n_samples, np.random.default_rng(seed))
+    rot = mean_wind_axes(w.mean)
+    # The identity case adds the gusts unrotated, so a wind along x is bit-identical to before.
+    out += gusts if np.array_equal(rot, np.eye(3)) else gusts @ rot.T
     return np.ascontiguousarray(out)
 
 

@@ -1,0 +1,101 @@
+"""The side-by-side controller tables of ``dobc run`` and ``dobc show``, and their summary line.
+
+A diverged flight is not a score: its column reads "diverged at t = ... s (reason)" instead of
+the metrics of the flight up to the divergence; with seeds, cells are statistics over the
+realisations that did not diverge and the divergence rate comes with its Wilson 95 % interval.
+The best controller is named only among those with the lowest divergence rate.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+from .montecarlo import PRIMARY_METRIC, best_controller
+from .scenario import DIVERGENCE_RATE, metric_names
+
+
+def diverged_text(t: float, reason: str) -> str:
+    """``diverged at t = 6.100 s (reason)``."""
+    return f"diverged at t = {t:.3f} s ({reason})" if reason else f"diverged at t = {t:.3f} s"
+
+
+def rate_text(stats: Mapping[str, float]) -> str:
+    """``10/20 = 50% [30%, 70%]``: diverged realisations, rate and Wilson 95 % interval."""
+    n = int(stats["n_seeds"])
+    k = round(stats[DIVERGENCE_RATE] * n)
+    return (f"{k}/{n} = {stats[DIVERGENCE_RATE]:.0%} "
+            f"[{stats[DIVERGENCE_RATE + '_low']:.0%}, {stats[DIVERGENCE_RATE + '_high']:.0%}]")
+
+
+def _ordered(present: set[str]) -> list[str]:
+    # Documented order first (HDF5 attributes come back sorted), then anything else.
+    keys = [k for k in metric_names() if k in present]
+    return keys + sorted(present - set(keys))
+
+
+def metrics_table(metrics: Mapping[str, Mapping[str, float]],
+                  status: Mapping[str, tuple[str, float, str]]):
+    """One flight per controller: a rich Table of every metric; ``status[c]`` is
+    ``(status, diverged_at [s], reason)``."""
+    from rich.table import Table
+
+    ctrls = list(metrics)
+    table = Table(title="metrics", show_lines=False)
+    table.add_column("metric")
+    for c in ctrls:
+        table.add_column(c, justify="right")
+    ok = {c: status[c][0] == "ok" for c in ctrls}
+    present = set().union(*(m.keys() for m in metrics.values())) if metrics else set()
+    for k in _ordered(present):
+        table.add_row(k, *[f"{metrics[c].get(k, math.nan):.6g}" if ok[c] else "-"
+                           for c in ctrls])
+    table.add_row("status", *["ok" if ok[c] else diverged_text(*status[c][1:]) for c in ctrls])
+    return table
+
+
+def statistics_table(stats: Mapping[str, Mapping[str, float]],
+                     series_seeds: Mapping[str, int] | None = None):
+    """Many realisations per controller: p50 / p95 of every metric over the realisations that
+    did not diverge, and the divergence rate with its interval."""
+    from rich.table import Table
+
+    ctrls = list(stats)
+    n = int(next(iter(stats.values()))["n_seeds"]) if stats else 0
+    table = Table(title=f"metrics over {n} seeds: p50 / p95 of the flights that did not diverge")
+    table.add_column("metric")
+    for c in ctrls:
+        table.add_column(c, justify="right")
+    table.add_row("diverged [95% CI]", *[rate_text(stats[c]) for c in ctrls])
+    names = {k.partition("_")[2] for s in stats.values() for k in s if k.startswith("p50_")}
+    for k in _ordered(names):
+        cells = []
+        for c in ctrls:
+            p50, p95 = stats[c][f"p50_{k}"], stats[c][f"p95_{k}"]
+            cells.append("-" if math.isnan(p50) else f"{p50:.4g} / {p95:.4g}")
+        table.add_row(k, *cells)
+    if series_seeds:
+        table.add_row(f"series (median {PRIMARY_METRIC})",
+                      *[f"seed {series_seeds[c]}" for c in ctrls])
+    return table
+
+
+def summary_line(metrics: Mapping[str, Mapping[str, float]] | None = None,
+                 status: Mapping[str, tuple[str, float, str]] | None = None,
+                 stats: Mapping[str, Mapping[str, float]] | None = None) -> str:
+    """Which controller tracks best by :data:`PRIMARY_METRIC`, among the lowest divergence rate
+    (with ``stats``: by its median over the seeds) or among the flights that did not diverge."""
+    m = PRIMARY_METRIC
+    if stats is not None:
+        best = best_controller(dict(stats), m, "p50")
+        if best is None:
+            return "best: none (every realisation of the least-diverging controllers diverged)"
+        rate = stats[best][DIVERGENCE_RATE]
+        peers = [c for c, s in stats.items() if s[DIVERGENCE_RATE] == rate]
+        return (f"best by p50 {m} among the lowest divergence rate ({rate:.0%}: "
+                f"{', '.join(peers)}): {best} ({stats[best]['p50_' + m]:.4g} m)")
+    ok = {c: v[m] for c, v in metrics.items() if status[c][0] == "ok" and not math.isnan(v[m])}
+    if not ok:
+        return "best: none (every controller diverged)"
+    best = min(ok, key=ok.__getitem__)
+    return f"best by {m} among the controllers that did not diverge: {best} ({ok[best]:.4g} m)"
