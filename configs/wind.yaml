@@ -1,9 +1,12 @@
 # DOBC against the baselines a reader would pick instead -- a cascade PID and an LQR with a
 # plain state observer (the same K, no disturbance model) -- under Dryden turbulence on the
-# nonlinear plant. Every controller flies the identical disturbance and wind realisation.
-# Wind: MIL-F-8785C low-altitude model at h = 10 m with W20 = 3 m/s (light turbulence:
-# sigma_w = 0.3 m/s, sigma_u = sigma_v = 0.57 m/s), airspeed 5 m/s, plus a 2 m/s mean wind
-# along x. The gusts act through drag on the air-relative velocity.
+# nonlinear plant, over 20 realisations of the disturbance and the gusts; every controller flies
+# the same 20. Wind: MIL-F-8785C low-altitude model at h = 10 m with W20 = 3 m/s (sigma_w =
+# 0.3 m/s, sigma_u = sigma_v = 0.57 m/s; well below the standard's "light" level, W20 = 15 kt =
+# 7.72 m/s, wind.severity: light), airspeed 5 m/s, plus a 2 m/s mean wind along x (so the
+# turbulence axes u, v, w are world x, y, z). The gusts act through drag on the air-relative
+# velocity. Measured (README, "Wind"): the DOBC diverges in 15 of the 20 realisations; the PID
+# and the LQR in none. A comparison here is a statistic, not one draw.
 name: wind
 description: DOBC vs PID vs LQR, Dryden wind, nonlinear plant, spiral.
 controllers: [dobc, pid, lqr]
@@ -20,7 +23,8 @@ trajectory:
 disturbance:
   model: sinusoidal
   intensity: [0.0, 1.0e-5, 1.0e-5, 0.0]
-  seed: 4
+  seed: 4               # realisation k: disturbance.seed = 4 + k (and the gusts')
+seeds: 20               # every controller flies the same 20 realisations
 wind:
   enabled: true
   form: mil-f-8785c
@@ -28,17 +32,20 @@ wind:
   w20: 3.0            # [m/s]
   airspeed: 5.0       # [m/s]
   mean: [2.0, 0.0, 0.0]
-# Bounds: 1.5 x measured + 1e-4 m floor (experiments/calibrate_bounds.py), per controller.
+# Bounds from the statistics over the 20 seeds (experiments/calibrate_bounds.py): 1.5 x measured
+# + 1e-4 m on statistics of the flights that did not diverge; the DOBC's divergence rate at most
+# the upper end of its Wilson 95 % interval. The baselines must not diverge in any realisation.
 expect:
   dobc:
-    rmse_xyz: {max: 0.0074}   # measured 0.004836
-    tail_max_xyz: {max: 0.012}   # measured 0.007753
-    tail_rmse_xyz: {max: 0.0048}   # measured 0.003102
+    divergence_rate: {max: 0.89}   # measured 15/20, 95 % interval [0.53, 0.89]
+    mean_rmse_xyz: {max: 0.0071}   # measured 0.004667
+    p95_tail_rmse_xyz: {max: 0.0071}   # measured 0.004606
+    p95_tail_max_xyz: {max: 0.02}   # measured 0.01275
   pid:
-    rmse_xyz: {max: 0.11}   # measured 0.07002
-    tail_max_xyz: {max: 0.12}   # measured 0.07916
-    tail_rmse_xyz: {max: 0.12}   # measured 0.07351
+    mean_rmse_xyz: {max: 0.11}   # measured 0.0704
+    p95_tail_rmse_xyz: {max: 0.12}   # measured 0.07467
+    p95_tail_max_xyz: {max: 0.13}   # measured 0.08138
   lqr:
-    rmse_xyz: {max: 3}   # measured 1.943
-    tail_max_xyz: {max: 4}   # measured 2.635
-    tail_rmse_xyz: {max: 3.6}   # measured 2.34
+    mean_rmse_xyz: {max: 3.3}   # measured 2.141
+    p95_tail_rmse_xyz: {max: 6.1}   # measured 4.014
+    p95_tail_max_xyz: {max: 7}   # measured 4.652

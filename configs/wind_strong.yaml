@@ -1,13 +1,11 @@
-# DOBC against the baselines a reader would pick instead -- a cascade PID and an LQR with a
-# plain state observer (the same K, no disturbance model) -- under Dryden turbulence on the
-# nonlinear plant. Every controller flies the identical disturbance and wind realisation.
-# Wind: as wind.yaml but W20 = 5 m/s (moderate turbulence: sigma_w = 0.5 m/s,
-# sigma_u = sigma_v = 0.94 m/s). Measured: the DOBC loop (high-gain observer, |K_ob| ~ 1e3
-# with the integrator x sinusoidal D) tilts past 1.2 rad and diverges at t = 7.16 s on this
-# realisation, while the PID and the LQR stay up. A divergence is a result: the expected
-# statuses below make it a regression check.
+# As wind.yaml with stronger turbulence: W20 = 5 m/s (sigma_w = 0.5 m/s, sigma_u = sigma_v =
+# 0.94 m/s; still below the standard's "light" level, W20 = 7.72 m/s), 20 realisations. Measured
+# (README, "Wind"): the DOBC loop (high-gain observer, |K_ob| ~ 2e3 with the integrator x
+# sinusoidal D) tilts past 1.2 rad and diverges in 19 of the 20 realisations, while the PID and
+# the LQR stay up in all. A divergence is a result: the divergence_rate bound below makes it a
+# regression check.
 name: wind_strong
-description: "As wind.yaml with moderate turbulence (W20 = 5 m/s): the DOBC loop diverges."
+description: "As wind.yaml with W20 = 5 m/s: the DOBC loop diverges in most realisations."
 controllers: [dobc, pid, lqr]
 plant:
   model: nonlinear
@@ -22,7 +20,8 @@ trajectory:
 disturbance:
   model: sinusoidal
   intensity: [0.0, 1.0e-5, 1.0e-5, 0.0]
-  seed: 4
+  seed: 4               # realisation k: disturbance.seed = 4 + k (and the gusts')
+seeds: 20               # every controller flies the same 20 realisations
 wind:
   enabled: true
   form: mil-f-8785c
@@ -30,12 +29,17 @@ wind:
   w20: 5.0            # [m/s]
   airspeed: 5.0       # [m/s]
   mean: [2.0, 0.0, 0.0]
-# Bounds: the statuses (DOBC diverges; the baselines do not) and 1.5 x measured + 1e-4 m.
+# Bounds from the statistics over the 20 seeds (experiments/calibrate_bounds.py), as in
+# wind.yaml. The DOBC must keep diverging in at least 15 of 20 (the lower end of its interval,
+# 0.76, rounded down): a change that made it survive would be news, and should move this bound.
 expect:
+  dobc:
+    divergence_rate: {min: 0.75}   # measured 19/20, 95 % interval [0.76, 0.99]
   pid:
-    rmse_xyz: {max: 0.11}   # measured 0.06995
-    tail_max_xyz: {max: 0.13}   # measured 0.08196
+    mean_rmse_xyz: {max: 0.11}   # measured 0.07067
+    p95_tail_rmse_xyz: {max: 0.12}   # measured 0.07502
+    p95_tail_max_xyz: {max: 0.14}   # measured 0.08663
   lqr:
-    rmse_xyz: {max: 3}   # measured 1.953
-    tail_max_xyz: {max: 4}   # measured 2.66
-  status: {dobc: diverged, pid: ok, lqr: ok}
+    mean_rmse_xyz: {max: 3.3}   # measured 2.164
+    p95_tail_rmse_xyz: {max: 6.1}   # measured 4.022
+    p95_tail_max_xyz: {max: 7.2}   # measured 4.793
