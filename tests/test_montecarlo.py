@@ -11,6 +11,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from conftest import make
 from typer.testing import CliRunner
 
 from dobc_cli.check import check_files, exit_code
@@ -18,8 +19,6 @@ from dobc_cli.cli import app
 from dobc_cli.montecarlo import best_controller, nanpercentile, wilson_interval
 from dobc_cli.results import read_run
 from dobc_cli.scenario import SEVERITY_W20, load_scenario, metric_names
-
-from conftest import make
 
 ROOT = Path(__file__).resolve().parents[1]
 runner = CliRunner()
