@@ -262,3 +262,19 @@ def test_severity_is_w20_in_knots(tmp_path):
     p.write_text("wind: {enabled: true, altitude: 10, w20: 3, severity: light}\n")
     r = runner.invoke(app, ["validate", str(p)])
     assert r.exit_code == 2 and "w20 or severity" in r.output
+
+
+def test_process_pool_gives_the_in_process_tables(monkeypatch):
+    import dobc_cli.montecarlo as mcm
+
+    sc = load_scenario(STRONG, ["seeds=5", "controllers=[dobc, pid]", "expect={}"])
+    here = mcm.run_seeds(sc, workers=1)
+    monkeypatch.setattr(mcm, "POOL_MIN_SAMPLES", 0)
+    done = []
+    pooled = mcm.run_seeds(sc, workers=2, progress=lambda k, n: done.append((k, n)))
+    assert done[-1] == (5, 5)
+    for c in ("dobc", "pid"):
+        a, b = here.tables[c], pooled.tables[c]
+        assert a.status == b.status and a.series_seed == b.series_seed
+        for m in metric_names():
+            assert np.array_equal(a.metrics[m], b.metrics[m], equal_nan=True), m
