@@ -168,7 +168,7 @@ _Flight = tuple[str, float, str, np.ndarray]
 def _fly(scenario: Scenario, design: object, seeds: Sequence[int]) -> list[dict[str, _Flight]]:
     """Simulate every controller on each seed; metrics only (no series kept)."""
     from .metrics import metrics_of
-    from .simulate import simulate
+    from .simulation import simulate
 
     names = metric_names()
     out = []
@@ -223,7 +223,7 @@ def run_seeds(scenario: Scenario, *, workers: int | None = None,
 
     from .design import design_for
     from .metrics import metrics_of
-    from .simulate import simulate
+    from .simulation import simulate
 
     design = design_for(scenario)
     seeds = scenario.seed_list()

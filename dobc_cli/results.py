@@ -38,12 +38,8 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
+from .conventions import IN_UNITS, INPUT_NAMES, OUT_UNITS, OUTPUT_NAMES, STATE_NAMES, STATE_UNITS
 from .errors import ResultError
-from .scenario import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
-
-STATE_UNITS = "m, m, m, m/s, m/s, m/s, rad, rad, rad, rad/s, rad/s, rad/s"
-OUT_UNITS = "m, m, m, rad"
-IN_UNITS = "N, N m, N m, N m"
 
 
 def _umask() -> int:
@@ -137,9 +133,8 @@ def _write_seeds(rg, table) -> None:
         _ds(sg, k, arr, metric_unit(k))
     sg.attrs["note"] = "metrics are NaN where the flight diverged"
     st = rg.create_group("statistics")
-    for k, v in table.statistics().items():
+    for k, v in table.statistics().items():  # over the realisations that did not diverge
         st.attrs[k] = v
-    st.attrs["over"] = "realisations that did not diverge"
 
 
 def metric_unit(name: str) -> str:
@@ -287,18 +282,6 @@ def metrics_json(name: str, runs: Mapping[str, object],
     return json.dumps(doc, indent=2, allow_nan=False) + "\n"
 
 
-def _in_run_order(runs, config_yaml: str) -> list:
-    """``/runs`` members in the scenario's controller order (HDF5 lists them sorted)."""
-    import yaml
-
-    try:
-        order = list(yaml.safe_load(config_yaml).get("controllers") or ())
-    except (yaml.YAMLError, AttributeError):
-        order = []
-    return sorted(runs.items(), key=lambda kv: order.index(kv[0]) if kv[0] in order
-                  else len(order))
-
-
 def read_summary(path: Path) -> dict:
     """Read the summary of a result file: attrs, status and metrics per controller.
 
@@ -329,7 +312,10 @@ def read_summary(path: Path) -> dict:
                 "config_yaml": str(f.attrs["config_yaml"]),
                 "runs": {},
             }
-            for c, g in _in_run_order(runs, out["config_yaml"]):
+            from .result_file import _controller_order
+
+            for c in _controller_order(out["config_yaml"], list(runs)):
+                g = runs[c]
                 if not isinstance(g, h5py.Group) or not isinstance(g.get("metrics"), h5py.Group):
                     raise ResultError(f"{path}: /runs/{c} is not a dobc run (no metrics group)")
                 out["runs"][c] = {
@@ -340,7 +326,7 @@ def read_summary(path: Path) -> dict:
                 }
                 if isinstance(g.get("statistics"), h5py.Group):
                     out["runs"][c]["statistics"] = {
-                        k: float(v) for k, v in g["statistics"].attrs.items() if k != "over"}
+                        k: float(v) for k, v in g["statistics"].attrs.items()}
                     out["runs"][c]["series_seed"] = int(g.attrs["seed"])
             return out
     except (KeyError, TypeError, ValueError) as e:

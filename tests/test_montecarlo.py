@@ -117,6 +117,12 @@ def test_multi_seed_run_storage_and_bit_identity(tmp_path):
         assert np.array_equal(a[key], b[key], equal_nan=True), key
     r = runner.invoke(app, ["show", str(out / "result.h5")])
     assert r.exit_code == 0 and "diverged [95% CI]" in r.output
+    from dobc_cli.result_file import open_result
+
+    stored = open_result(out / "result.h5")
+    assert list(stored.runs) == ["dobc", "pid"]
+    assert stored.statistics["pid"]["divergence_rate"] == 0.0
+    assert list(stored.runs["dobc"].seeds["seed"]) == [4, 5, 6, 7, 8, 9]
 
 
 def test_single_diverged_flight_is_not_scored(tmp_path):
@@ -200,7 +206,7 @@ def test_seeds_key_validation(tmp_path):
 # ---- wind -----------------------------------------------------------------------------------
 
 def _wind(mean, **kw):
-    from dobc_cli.simulate import wind_samples
+    from dobc_cli.simulation import wind_samples
 
     w = {"enabled": True, "scale_lengths": [10.0, 10.0, 10.0], "intensities": [1.0, 1.0, 1.0],
          "airspeed": 5.0, "mean": mean, "seed": 3, **kw}
@@ -233,7 +239,7 @@ def test_zero_and_x_mean_wind_keep_the_world_axes():
                    np.random.default_rng(3))
     for mean in ([0.0, 0.0, 0.0], [3.0, 0.0, 1.0]):
         sc, _ = _wind(mean)
-        from dobc_cli.simulate import wind_samples
+        from dobc_cli.simulation import wind_samples
 
         assert np.array_equal(wind_samples(sc, 400_000, 0.02), np.asarray(mean) + ref)
     _, g = _wind([-3.0, 0.0, 0.0])  # u points along -x
@@ -241,7 +247,7 @@ def test_zero_and_x_mean_wind_keep_the_world_axes():
 
 
 def test_airspeed_auto():
-    from dobc_cli.simulate import auto_airspeed
+    from dobc_cli.simulation import auto_airspeed
 
     hover = make({"trajectory": {"type": "hover"},
                   "wind": {"enabled": True, "airspeed": "auto", "intensities": [0, 0, 0]}})
