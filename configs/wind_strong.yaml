@@ -30,11 +30,15 @@ wind:
   airspeed: 5.0       # [m/s]
   mean: [2.0, 0.0, 0.0]
 # Bounds from the statistics over the 20 seeds (experiments/calibrate_bounds.py), as in
-# wind.yaml. The DOBC must keep diverging in at least 15 of 20 (the lower end of its interval,
-# 0.76, rounded down): a change that made it survive would be news, and should move this bound.
+# wind.yaml. The DOBC must keep diverging in at least 76 % of the realisations (the lower end of
+# its interval; an upper bound would be 1, no gate): a change that made it survive would be
+# news and should move this bound. Its statistics are over the one flight that stays up.
 expect:
   dobc:
-    divergence_rate: {min: 0.75}   # measured 19/20, 95 % interval [0.76, 0.99]
+    divergence_rate: {min: 0.76}   # measured 19/20, 95 % interval [0.76, 0.99]
+    mean_rmse_xyz: {max: 0.0084}   # measured 0.00547
+    p95_tail_rmse_xyz: {max: 0.0076}   # measured 0.004959
+    p95_tail_max_xyz: {max: 0.019}   # measured 0.01251
   pid:
     mean_rmse_xyz: {max: 0.11}   # measured 0.07067
     p95_tail_rmse_xyz: {max: 0.12}   # measured 0.07502

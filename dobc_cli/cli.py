@@ -150,12 +150,14 @@ def _seed_progress(scenario):
     from rich.console import Console
     from rich.progress import Progress
 
-    bar = Progress(console=Console(stderr=True), transient=True)
+    # No auto-refresh thread: the process pool of a large study may fork while this is live.
+    bar = Progress(console=Console(stderr=True), transient=True, auto_refresh=False)
     task = bar.add_task("seeds", total=n)
     bar.start()
 
     def update(done: int, total: int) -> None:
         bar.update(task, completed=done)
+        bar.refresh()
         if done >= total:
             bar.stop()
 

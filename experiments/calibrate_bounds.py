@@ -12,9 +12,10 @@ did not diverge (by default ``mean_rmse_xyz``, ``p95_tail_rmse_xyz``, ``p95_tail
 a controller that diverged in some realisations gets ``divergence_rate: {max: ...}`` at the
 upper end of the rate's Wilson 95 % interval, rounded up to two digits (the rate is exactly
 reproducible from the seeds; the interval's width is the slack for a change that shifts it by
-chance). A controller that never diverged keeps the default status ``ok`` (every seed); one that
-always diverged is expected ``diverged``. The suggestion is printed, never written into a file:
-a person decides when a bound moves.
+chance), or, when that upper end rounds to 1 (no gate), ``{min: ...}`` at the lower end rounded
+down: it must keep diverging. A controller that never diverged keeps the default status ``ok``
+(every seed); one that always diverged is expected ``diverged``. The suggestion is printed,
+never written into a file: a person decides when a bound moves.
 """
 
 from __future__ import annotations
@@ -85,9 +86,13 @@ def main() -> None:
             lines = suggest(stats[c] if many else mc.metrics[c], maxes, mins, c)[1:]
             if many and k:
                 s = stats[c]
-                lines.insert(1, f"    divergence_rate: {{max: {rate_bound(s):.2f}}}   # measured "
-                             f"{k}/{n}, 95 % interval [{s['divergence_rate_low']:.2f}, "
-                             f"{s['divergence_rate_high']:.2f}]")
+                hi = rate_bound(s)
+                # An upper bound of 1 holds whatever happens: bound a controller that nearly
+                # always diverges from below instead ("it must keep diverging").
+                b = f"{{max: {hi:.2f}}}" if hi < 1.0 else \
+                    f"{{min: {math.floor(s['divergence_rate_low'] * 100 + 1e-9) / 100:.2f}}}"
+                lines.insert(1, f"    divergence_rate: {b}   # measured {k}/{n}, 95 % interval "
+                             f"[{s['divergence_rate_low']:.2f}, {s['divergence_rate_high']:.2f}]")
             print("\n".join(lines))
         if status:
             print("  status: {" + ", ".join(f"{c}: {v}" for c, v in status.items()) + "}")

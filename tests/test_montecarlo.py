@@ -199,6 +199,10 @@ def test_seeds_key_validation(tmp_path):
         p.write_text(f"seeds: {bad}\n")
         r = runner.invoke(app, ["validate", str(p)])
         assert r.exit_code == 2 and msg in r.output, r.output
+    p = tmp_path / "s.yaml"
+    p.write_text("seeds: 3\nsweep: {parameters: [{path: plant.mass, values: [0.5]}]}\n")
+    r = runner.invoke(app, ["validate", str(p)])
+    assert r.exit_code == 2 and "sweep.seeds" in r.output
     assert make({"seeds": [7, 3]}).seed_list() == (7, 3)
     assert make({"seeds": 3, "disturbance": {"seed": 10}}).seed_list() == (10, 11, 12)
 
