@@ -27,7 +27,7 @@ from .scenario import DIVERGENCE_RATE, STATISTICS, Scenario, metric_names
 #: The metric whose median realisation keeps its time series in ``/runs/<c>/``.
 PRIMARY_METRIC = "rmse_xyz"
 #: Above this many simulated samples (flights x steps) a local process pool is used.
-POOL_MIN_SAMPLES = 2_000_000
+POOL_MIN_SAMPLES = 1_000_000
 #: Above this many samples a progress bar is shown (on a terminal).
 PROGRESS_MIN_SAMPLES = 500_000
 #: Two-sided 95 % standard-normal quantile of the Wilson interval.
