@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../dobc.schema.json
 # Which observer tuning survives the wind? configs/wind.yaml's DOBC (observer weights Qo = 1,
 # Ro = 1: a high-gain observer, |K_ob| ~ 2e3) tracks to millimetres when it stays up but
 # diverges in most realisations of the gusts. This sweep scales the observer's output weight

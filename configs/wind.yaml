@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../dobc.schema.json
 # DOBC against the baselines a reader would pick instead -- a cascade PID and an LQR with a
 # plain state observer (the same K, no disturbance model) -- under Dryden turbulence on the
 # nonlinear plant, over 20 realisations of the disturbance and the gusts; every controller flies

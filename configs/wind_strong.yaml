@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../dobc.schema.json
 # As wind.yaml with stronger turbulence: W20 = 5 m/s (sigma_w = 0.5 m/s, sigma_u = sigma_v =
 # 0.94 m/s; still below the standard's "light" level, W20 = 7.72 m/s), 20 realisations. Measured
 # (README, "Wind"): the DOBC loop (high-gain observer, |K_ob| ~ 2e3 with the integrator x
