@@ -8,8 +8,9 @@ plant and for many seeds, not just the one written (``tests/test_starter.py`` fl
 the trajectories are the gentler ones of ``configs/*_nonlinear.yaml`` with a smooth start (the
 paper's abrupt 0.5 m spiral tilts the linear model by several radians), the observer adds an
 integrator to its sinusoidal model where a constant force is expected (a tilted thrust vector
-on the nonlinear plant, a mean wind), and the wind is light (W20 = 1 m/s: DOBC on the nonlinear
-plant diverged for 11 of 12 seeds of the hover at W20 = 3 m/s with a 2 m/s mean wind).
+on the nonlinear plant, a mean wind), and the wind is weak (W20 = 1 m/s, far below the MIL
+"light" 7.72 m/s: DOBC on the nonlinear plant diverged for 11 of 12 seeds of the hover at
+W20 = 3 m/s with a 2 m/s mean wind).
 """
 
 from __future__ import annotations
@@ -164,7 +165,8 @@ def starter_text(o: StarterOptions, schema_hint: str | None = None) -> str:
             _line("enabled", "true", "", 2),
             _line("form", "mil-f-8785c", "or mil-hdbk-1797", 2),
             _line("altitude", "10.0", "[m]; with w20: the low-altitude gust model", 2),
-            _line("w20", "1.0", "wind speed at 20 ft [m/s] (light; 3 m/s can diverge)", 2),
+            _line("w20", "1.0", "wind at 20 ft [m/s] (MIL 'light' is 7.72; 3 diverges often)",
+                  2),
             _line("airspeed", "5.0", "[m/s]", 2),
             _line("mean", "[1.0, 0.0, 0.0]", "mean wind, world frame [m/s]", 2),
         ]
