@@ -449,8 +449,8 @@ def init(
     plant: Annotated[str, typer.Option("--plant", "-p", metavar="linear|nonlinear",
                                        help="The paper's Jacobian model or the 6-DOF one.")
                      ] = "linear",
-    wind: Annotated[bool, typer.Option("--wind", help="Add light Dryden turbulence and a mean "
-                                       "wind.")] = False,
+    wind: Annotated[bool, typer.Option("--wind", help="Add weak Dryden turbulence (W20 = 1 m/s, "
+                                       "below the MIL 'light' level) and a mean wind.")] = False,
     baselines: Annotated[bool, typer.Option("--baselines", help="Fly the PID and LQR "
                                             "baselines beside DOBC.")] = False,
 ) -> None:
