@@ -10,6 +10,14 @@ Layout::
     /runs/<ctrl>/      t r y x x_hat u v v_hat wind   (+ saturated (N,) with rotor limits on)
                        attrs: status, diverged_at, diverged_reason, controller
     /runs/<ctrl>/metrics   attrs: one float per metric, and ``units`` (JSON: metric -> unit)
+    with ``seeds`` (N realisations), in addition:
+    /runs/<ctrl>/          attrs: seed (of the kept series: the median rmse_xyz realisation),
+                           series ("median rmse_xyz over N seeds")
+    /runs/<ctrl>/seeds/    seed status diverged_at reason (N,), one (N,) per metric (NaN where
+                           the flight diverged)
+    /runs/<ctrl>/statistics  attrs: mean_ std_ p50_ p95_ max_<metric> over the realisations
+                           that did not diverge, divergence_rate (+ _low, _high: Wilson 95 %),
+                           n_seeds
 
 Every dataset carries a ``units`` attribute; ``x``, ``r``, ``y``, ``u``, ``v``, ``v_hat`` and
 ``wind`` carry ``columns``. Files are written to a temporary name in the target directory and
@@ -116,9 +124,34 @@ def _ds(group, name: str, data: np.ndarray, units: str, columns=None) -> None:
         d.attrs["columns"] = ", ".join(columns)
 
 
+def _write_seeds(rg, table) -> None:
+    """``/runs/<c>/seeds`` and ``/runs/<c>/statistics`` of a multi-seed run."""
+    import h5py
+
+    from .metrics import metric_unit
+    from .montecarlo import PRIMARY_METRIC
+
+    n = len(table.status)
+    rg.attrs["seed"] = int(table.series_seed)
+    rg.attrs["series"] = f"median {PRIMARY_METRIC} over {n} seeds"
+    sg = rg.create_group("seeds")
+    _ds(sg, "seed", table.seeds, "-")
+    text = h5py.string_dtype()
+    _ds(sg, "status", np.array(table.status, dtype=object).astype(text), "ok or diverged")
+    _ds(sg, "diverged_at", table.diverged_at, "s")
+    _ds(sg, "reason", np.array(table.reasons, dtype=object).astype(text), "-")
+    for k, arr in table.metrics.items():
+        _ds(sg, k, arr, metric_unit(k))
+    sg.attrs["note"] = "metrics are NaN where the flight diverged"
+    st = rg.create_group("statistics")
+    for k, v in table.statistics().items():  # over the realisations that did not diverge
+        st.attrs[k] = v
+
+
 def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
                  runs: Mapping[str, object], metrics: Mapping[str, Mapping[str, float]],
-                 attrs: Mapping[str, object] | None = None) -> None:
+                 attrs: Mapping[str, object] | None = None,
+                 seed_tables: Mapping[str, object] | None = None) -> None:
     """Write one scenario's result file atomically.
 
     Parameters
@@ -139,6 +172,8 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
         Metrics per controller.
     attrs : mapping, optional
         More root attributes (the provenance).
+    seed_tables : mapping of str to SeedTable, optional
+        Per controller, the realisations of a multi-seed run (``runs`` then holds the kept one).
     """
     import h5py
 
@@ -195,6 +230,10 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
                 for k, val in metrics[ctrl].items():
                     mg.attrs[k] = float(val)
                 mg.attrs["units"] = json.dumps({k: metric_unit(k) for k in metrics[ctrl]})
+                if seed_tables is not None:
+                    _write_seeds(rg, seed_tables[ctrl])
+            if seed_tables is not None:
+                f.attrs["n_seeds"] = len(next(iter(seed_tables.values())).status)
 
     atomic_write(Path(path), write)
 
@@ -205,18 +244,33 @@ def _json_safe(v: float) -> float | None:
 
 def metrics_json(name: str, runs: Mapping[str, object],
                  metrics: Mapping[str, Mapping[str, float]],
-                 provenance: Mapping[str, object] | None = None) -> str:
-    """``metrics.json`` text: per controller, status and metrics, the same metrics as a
-    side-by-side table (``table.rows[metric]`` in ``table.columns`` order), ``units`` (metric ->
-    unit) and ``provenance``; non-finite values are null."""
+                 provenance: Mapping[str, object] | None = None,
+                 statistics: Mapping[str, Mapping[str, float]] | None = None) -> str:
+    """``metrics.json`` text: per controller, status and metrics, a side-by-side table
+    (``table.rows[name]`` in ``table.columns`` order), ``units`` (name -> unit) and
+    ``provenance``; non-finite values are null.
+
+    A diverged flight is not a score: its column in the table is null (its own ``metrics``
+    describe the flight up to the divergence). With ``statistics`` (a multi-seed run) the
+    document has ``"statistics"`` per controller and the table is built from them.
+    """
     from .metrics import metric_unit
 
+    ctrls = list(runs)
     names = list(dict.fromkeys(k for m in metrics.values() for k in m))
+    if statistics is not None and len(ctrls) and statistics[ctrls[0]]["n_seeds"] > 1:
+        rows = {k: [_json_safe(float(statistics[c][k])) for c in ctrls]
+                for k in statistics[ctrls[0]]}
+    else:
+        rows = {k: [None if runs[c].status != "ok"
+                    else _json_safe(float(metrics[c].get(k, math.nan))) for c in ctrls]
+                for k in names}
+    unit_names = list(dict.fromkeys([*names, *rows]))
     doc = {
         "scenario": name,
         "dobc_version": __version__,
         "provenance": dict(provenance or {}),
-        "units": {k: metric_unit(k) for k in names},
+        "units": {k: metric_unit(k) for k in unit_names},
         "controllers": {
             c: {
                 "status": runs[c].status,
@@ -226,13 +280,12 @@ def metrics_json(name: str, runs: Mapping[str, object],
             }
             for c in runs
         },
-        # The side-by-side table: one row per metric, one column per controller.
-        "table": {
-            "columns": list(runs),
-            "rows": {k: [_json_safe(float(metrics[c].get(k, math.nan))) for c in runs]
-                     for k in names},
-        },
+        # The side-by-side table: one row per metric (or statistic), one column per controller.
+        "table": {"columns": ctrls, "rows": rows},
     }
+    if statistics is not None:
+        doc["statistics"] = {c: {k: _json_safe(float(v)) for k, v in statistics[c].items()}
+                             for c in ctrls}
     return json.dumps(doc, indent=2, allow_nan=False) + "\n"
 
 
@@ -266,7 +319,10 @@ def read_summary(path: Path) -> dict:
                 "config_yaml": str(f.attrs["config_yaml"]),
                 "runs": {},
             }
-            for c, g in runs.items():
+            from .result_file import _controller_order
+
+            for c in _controller_order(out["config_yaml"], list(runs)):
+                g = runs[c]
                 if not isinstance(g, h5py.Group) or not isinstance(g.get("metrics"), h5py.Group):
                     raise ResultError(f"{path}: /runs/{c} is not a dobc run (no metrics group)")
                 out["runs"][c] = {
@@ -277,6 +333,11 @@ def read_summary(path: Path) -> dict:
                                 if k != "units"},
                     "units": json.loads(g["metrics"].attrs.get("units", "{}")),
                 }
+                if isinstance(g.get("statistics"), h5py.Group):
+                    out["runs"][c]["statistics"] = {
+                        k: float(v) for k, v in g["statistics"].attrs.items()}
+                    out["runs"][c]["series_seed"] = int(g.attrs["seed"]) if "seed" in g.attrs \
+                        else None
             return out
     except (KeyError, TypeError, ValueError) as e:
         raise ResultError(f"{path}: not in dobc's result layout ({e})") from None
