@@ -2,12 +2,23 @@
 
 Layout::
 
-    /                  attrs: dobc_version, created_utc, config_yaml, seed, name
+    /                  attrs: dobc_version, created_utc, config_yaml, seed, name,
+                       provenance (see
+                       dobc_cli.provenance: python/numpy/scipy/control/numba/h5py versions,
+                       git_commit, host, tail_start [s], convergence_band [m])
     /design/           An Bn Cn A B C K Kob D   (+ eig_ctrl, eig_obs as |eigenvalue|)
     /runs/<ctrl>/      t r y y_meas x x_hat u wrench v v_hat wind   (+ saturated (N,) with
                        rotor limits on)
                        attrs: status, diverged_at, diverged_reason, controller
-    /runs/<ctrl>/metrics   attrs: one float per metric
+    /runs/<ctrl>/metrics   attrs: one float per metric, and ``units`` (JSON: metric -> unit)
+    with ``seeds`` (N realisations), in addition:
+    /runs/<ctrl>/          attrs: seed (of the kept series: the median rmse_xyz realisation),
+                           series ("median rmse_xyz over N seeds")
+    /runs/<ctrl>/seeds/    seed status diverged_at reason (N,), one (N,) per metric (NaN where
+                           the flight diverged)
+    /runs/<ctrl>/statistics  attrs: mean_ std_ p50_ p95_ max_<metric> over the realisations
+                           that did not diverge, divergence_rate (+ _low, _high: Wilson 95 %),
+                           n_seeds
 
 Every dataset carries a ``units`` attribute; ``x``, ``r``, ``y``, ``u``, ``v``, ``v_hat`` and
 ``wind`` carry ``columns``. Files are written to a temporary name in the target directory and
@@ -64,12 +75,14 @@ def _sigint_deferred() -> Iterator[list]:
         signal.signal(signal.SIGINT, previous)
 
 
-def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
+def atomic_write(path: Path, write: Callable[[Path], None], *, exclusive: bool = False) -> None:
     """Call ``write(tmp)`` on a temporary file beside ``path``, fsync, then rename to ``path``.
 
     An interrupt (SIGINT) during the write removes the temporary file and raises
     KeyboardInterrupt; the previous file at ``path``, if any, is left untouched. After SIGKILL a
-    stale ``.<name>.*.tmp`` may remain beside it; it is never read.
+    stale ``.<name>.*.tmp`` may remain beside it; it is never read. ``exclusive``: never replace
+    an existing ``path`` (FileExistsError); the file is hard-linked into place, which fails if
+    ``path`` exists, so no concurrent writer is overwritten either.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -85,15 +98,20 @@ def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
             os.fsync(f.fileno())
         # mkstemp creates 0600; results get the permissions any new file would get.
         os.chmod(tmp_path, 0o666 & ~_umask())
-        os.replace(tmp_path, path)
+        if exclusive:
+            os.link(tmp_path, path)
+            tmp_path.unlink()
+        else:
+            os.replace(tmp_path, path)
     except BaseException:
         tmp_path.unlink(missing_ok=True)
         raise
 
 
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write text atomically."""
-    atomic_write(path, lambda p: p.write_text(text, encoding="utf-8"))
+def atomic_write_text(path: Path, text: str, *, exclusive: bool = False) -> None:
+    """Write text atomically (``exclusive``: never over an existing file, see
+    :func:`atomic_write`)."""
+    atomic_write(path, lambda p: p.write_text(text, encoding="utf-8"), exclusive=exclusive)
 
 
 def _ds(group, name: str, data: np.ndarray, units: str, columns=None) -> None:
@@ -107,8 +125,34 @@ def _ds(group, name: str, data: np.ndarray, units: str, columns=None) -> None:
         d.attrs["columns"] = ", ".join(columns)
 
 
+def _write_seeds(rg, table) -> None:
+    """``/runs/<c>/seeds`` and ``/runs/<c>/statistics`` of a multi-seed run."""
+    import h5py
+
+    from .metrics import metric_unit
+    from .montecarlo import PRIMARY_METRIC
+
+    n = len(table.status)
+    rg.attrs["seed"] = int(table.series_seed)
+    rg.attrs["series"] = f"median {PRIMARY_METRIC} over {n} seeds"
+    sg = rg.create_group("seeds")
+    _ds(sg, "seed", table.seeds, "-")
+    text = h5py.string_dtype()
+    _ds(sg, "status", np.array(table.status, dtype=object).astype(text), "ok or diverged")
+    _ds(sg, "diverged_at", table.diverged_at, "s")
+    _ds(sg, "reason", np.array(table.reasons, dtype=object).astype(text), "-")
+    for k, arr in table.metrics.items():
+        _ds(sg, k, arr, metric_unit(k))
+    sg.attrs["note"] = "metrics are NaN where the flight diverged"
+    st = rg.create_group("statistics")
+    for k, v in table.statistics().items():  # over the realisations that did not diverge
+        st.attrs[k] = v
+
+
 def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
-                 runs: Mapping[str, object], metrics: Mapping[str, Mapping[str, float]]) -> None:
+                 runs: Mapping[str, object], metrics: Mapping[str, Mapping[str, float]],
+                 attrs: Mapping[str, object] | None = None,
+                 seed_tables: Mapping[str, object] | None = None) -> None:
     """Write one scenario's result file atomically.
 
     Parameters
@@ -127,8 +171,14 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
         One entry per controller.
     metrics : mapping of str to dict
         Metrics per controller.
+    attrs : mapping, optional
+        More root attributes (the provenance).
+    seed_tables : mapping of str to SeedTable, optional
+        Per controller, the realisations of a multi-seed run (``runs`` then holds the kept one).
     """
     import h5py
+
+    from .metrics import metric_unit
 
     def write(tmp: Path) -> None:
         with h5py.File(tmp, "w") as f:
@@ -137,6 +187,8 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
             f.attrs["config_yaml"] = config_yaml
             f.attrs["seed"] = seed
             f.attrs["name"] = name
+            for k, val in (attrs or {}).items():
+                f.attrs[k] = val
             g = f.create_group("design")
             nx = design.A.shape[0]
             for key, units in (("An", "-"), ("Bn", "SI"), ("Cn", "-"), ("A", "-"), ("B", "SI"),
@@ -175,7 +227,8 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
                 _ds(rg, "v_hat", res.v_hat, IN_UNITS, INPUT_NAMES)
                 _ds(rg, "wind", res.wind, "m/s", ("wx", "wy", "wz"))
                 if res.saturated is not None:
-                    _ds(rg, "saturated", res.saturated.astype(np.int8), "rotors at a limit")
+                    _ds(rg, "saturated", res.saturated.astype(np.int8), "-")
+                    rg["saturated"].attrs["description"] = "number of rotors at a speed limit"
                 rg.attrs["controller"] = ctrl
                 rg.attrs["status"] = res.status
                 rg.attrs["diverged_at"] = res.diverged_at
@@ -183,6 +236,11 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
                 mg = rg.create_group("metrics")
                 for k, val in metrics[ctrl].items():
                     mg.attrs[k] = float(val)
+                mg.attrs["units"] = json.dumps({k: metric_unit(k) for k in metrics[ctrl]})
+                if seed_tables is not None:
+                    _write_seeds(rg, seed_tables[ctrl])
+            if seed_tables is not None:
+                f.attrs["n_seeds"] = len(next(iter(seed_tables.values())).status)
 
     atomic_write(Path(path), write)
 
@@ -192,13 +250,34 @@ def _json_safe(v: float) -> float | None:
 
 
 def metrics_json(name: str, runs: Mapping[str, object],
-                 metrics: Mapping[str, Mapping[str, float]]) -> str:
-    """``metrics.json`` text: per controller, status and metrics, and the same metrics as a
-    side-by-side table (``table.rows[metric]`` in ``table.columns`` order); non-finite values
-    are null."""
+                 metrics: Mapping[str, Mapping[str, float]],
+                 provenance: Mapping[str, object] | None = None,
+                 statistics: Mapping[str, Mapping[str, float]] | None = None) -> str:
+    """``metrics.json`` text: per controller, status and metrics, a side-by-side table
+    (``table.rows[name]`` in ``table.columns`` order), ``units`` (name -> unit) and
+    ``provenance``; non-finite values are null.
+
+    A diverged flight is not a score: its column in the table is null (its own ``metrics``
+    describe the flight up to the divergence). With ``statistics`` (a multi-seed run) the
+    document has ``"statistics"`` per controller and the table is built from them.
+    """
+    from .metrics import metric_unit
+
+    ctrls = list(runs)
+    names = list(dict.fromkeys(k for m in metrics.values() for k in m))
+    if statistics is not None and len(ctrls) and statistics[ctrls[0]]["n_seeds"] > 1:
+        rows = {k: [_json_safe(float(statistics[c][k])) for c in ctrls]
+                for k in statistics[ctrls[0]]}
+    else:
+        rows = {k: [None if runs[c].status != "ok"
+                    else _json_safe(float(metrics[c].get(k, math.nan))) for c in ctrls]
+                for k in names}
+    unit_names = list(dict.fromkeys([*names, *rows]))
     doc = {
         "scenario": name,
         "dobc_version": __version__,
+        "provenance": dict(provenance or {}),
+        "units": {k: metric_unit(k) for k in unit_names},
         "controllers": {
             c: {
                 "status": runs[c].status,
@@ -208,13 +287,12 @@ def metrics_json(name: str, runs: Mapping[str, object],
             }
             for c in runs
         },
-        # The side-by-side table: one row per metric, one column per controller.
-        "table": {
-            "columns": list(runs),
-            "rows": {k: [_json_safe(float(metrics[c][k])) for c in runs]
-                     for k in next(iter(metrics.values()))},
-        },
+        # The side-by-side table: one row per metric (or statistic), one column per controller.
+        "table": {"columns": ctrls, "rows": rows},
     }
+    if statistics is not None:
+        doc["statistics"] = {c: {k: _json_safe(float(v)) for k, v in statistics[c].items()}
+                             for c in ctrls}
     return json.dumps(doc, indent=2, allow_nan=False) + "\n"
 
 
@@ -248,15 +326,25 @@ def read_summary(path: Path) -> dict:
                 "config_yaml": str(f.attrs["config_yaml"]),
                 "runs": {},
             }
-            for c, g in runs.items():
+            from .result_file import _controller_order
+
+            for c in _controller_order(out["config_yaml"], list(runs)):
+                g = runs[c]
                 if not isinstance(g, h5py.Group) or not isinstance(g.get("metrics"), h5py.Group):
                     raise ResultError(f"{path}: /runs/{c} is not a dobc run (no metrics group)")
                 out["runs"][c] = {
                     "status": str(g.attrs["status"]),
                     "diverged_at": float(g.attrs["diverged_at"]),
                     "diverged_reason": str(g.attrs["diverged_reason"]),
-                    "metrics": {k: float(v) for k, v in g["metrics"].attrs.items()},
+                    "metrics": {k: float(v) for k, v in g["metrics"].attrs.items()
+                                if k != "units"},
+                    "units": json.loads(g["metrics"].attrs.get("units", "{}")),
                 }
+                if isinstance(g.get("statistics"), h5py.Group):
+                    out["runs"][c]["statistics"] = {
+                        k: float(v) for k, v in g["statistics"].attrs.items()}
+                    out["runs"][c]["series_seed"] = int(g.attrs["seed"]) if "seed" in g.attrs \
+                        else None
             return out
     except (KeyError, TypeError, ValueError) as e:
         raise ResultError(f"{path}: not in dobc's result layout ({e})") from None
@@ -271,3 +359,4 @@ def read_run(path: Path, controller: str = "dobc") -> dict[str, np.ndarray]:
     with h5py.File(path, "r") as f:
         g = f["runs"][controller]
         return {k: g[k][()] for k in g if isinstance(g[k], h5py.Dataset)}
+

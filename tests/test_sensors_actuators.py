@@ -299,7 +299,8 @@ def test_new_options_sweep_and_are_stored(tmp_path):
     r = CliRunner().invoke(app, ["sweep", str(cfg), "--out", str(tmp_path / "sw")])
     assert r.exit_code == 0, r.output
     with open(tmp_path / "sw" / "summary.csv", newline="") as f:
-        rows = list(csv.DictReader(f))
+        # Column names carry their unit ("sensors.noise.position [m]"): key by the name.
+        rows = [{k.split(" [")[0]: v for k, v in row.items()} for row in csv.DictReader(f)]
     assert len(rows) == 8
     assert {(row["sensors.noise.position"], row["plant.motors.time_constant"]) for row in rows} \
         == {("0.0", "0.0"), ("0.0", "0.005"), ("0.001", "0.0"), ("0.001", "0.005")}

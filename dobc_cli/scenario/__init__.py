@@ -14,8 +14,10 @@ from ..conventions import CONTROLLERS, INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES, C
 from .loading import (
     MAX_FILE_BYTES,
     MAX_YAML_NODES,
+    SourceMap,
     apply_overrides,
     load_scenario,
+    load_with_source,
     locate,
     parse_override,
     set_path,
@@ -23,7 +25,11 @@ from .loading import (
 )
 from .messages import lookup
 from .schema import (
+    AIRSPEED_FLOOR,
+    DIVERGENCE_RATE,
     MAX_STEPS,
+    SEVERITY_W20,
+    STATISTICS,
     Bound,
     Conic,
     Controller,
@@ -58,18 +64,22 @@ from .schema import (
     Waypoints,
     Wind,
     YawSpec,
+    check_bound_names,
     check_metric_names,
     matrix_from_spec,
     metric_names,
+    split_statistic,
 )
 
 __all__ = [
-    "CONTROLLERS", "INPUT_NAMES", "MAX_FILE_BYTES", "MAX_STEPS", "MAX_YAML_NODES", "OUTPUT_NAMES",
+    "AIRSPEED_FLOOR", "DIVERGENCE_RATE", "SEVERITY_W20", "STATISTICS", "check_bound_names",
+    "split_statistic", "CONTROLLERS", "INPUT_NAMES", "MAX_FILE_BYTES", "MAX_STEPS",
+    "MAX_YAML_NODES", "OUTPUT_NAMES",
     "STATE_NAMES", "Bound", "Conic", "Controller", "ControllerName", "DSpec", "DesignSpec",
     "Disturbance", "Expect", "Figure8", "FileTrajectory", "Hover", "InitialState", "Limits",
     "Line", "MatrixSpec", "MetricsSpec", "Motors", "Output", "PIDGains", "Plant", "Range",
-    "Rotors", "Scenario", "SensorBias", "SensorNoise", "Sensors", "Spiral", "Step", "Sweep",
-    "SweepParameter", "Trajectory", "Vehicle", "Waypoints", "Wind", "YawSpec", "apply_overrides",
-    "check_metric_names", "load_scenario", "locate", "lookup", "matrix_from_spec", "metric_names",
-    "parse_override", "set_path", "validate_data",
+    "Rotors", "Scenario", "SensorBias", "SensorNoise", "Sensors", "SourceMap", "Spiral", "Step",
+    "Sweep", "SweepParameter", "Trajectory", "Vehicle", "Waypoints", "Wind", "YawSpec",
+    "apply_overrides", "check_metric_names", "load_scenario", "load_with_source", "locate",
+    "lookup", "matrix_from_spec", "metric_names", "parse_override", "set_path", "validate_data",
 ]
