@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../dobc.schema.json
 # Does the paper's DOBC survive a real vehicle's sensing and actuation? The figure eight on the
 # nonlinear plant with motion-capture-like measurements and lagging motors; DOBC against the
 # full-state cascade PID and the LQR (DOBC's K without the disturbance model), all three on
@@ -11,8 +12,8 @@
 # Result (README, "Sensors and actuators"): the paper's DOBC diverges within ~1-2 s in every
 # realisation (its observer gains, ~1e3 with the sinusoidal D, leave no margin for the delay
 # and the lag: either one alone already breaks it on this flight); the PID tracks to about a
-# centimetre and the LQR stays stable with its usual ~0.5 m lag. Fly several realisations with
-#   for k in $(seq 0 19); do dobc run configs/noise_delay.yaml --set disturbance.seed=$k; done
+# centimetre and the LQR stays stable with its usual ~1 m lag. Realisation k is the single run
+#   dobc run configs/noise_delay.yaml --set seeds=null --set disturbance.seed=k
 # (a new disturbance.seed redraws the input disturbance and the measurement noise).
 name: noise_delay
 description: Figure eight, nonlinear plant, mocap-like noise, 1-sample delay, 30 ms motors.
@@ -31,7 +32,8 @@ trajectory:
   ramp_time: 2.0          # [s]
 disturbance:
   intensity: [0.0, 1.0e-5, 1.0e-5, 0.0]
-  seed: 0
+  seed: 0               # realisation k: disturbance.seed = k (and its measurement noise)
+seeds: 20               # every controller flies the same 20 realisations
 sensors:
   noise:
     position: 0.0005      # [m] per axis
@@ -40,14 +42,18 @@ sensors:
     attitude: [0.002, 0.002]  # [rad] (PID only)
     rates: 0.005          # [rad/s]  (PID only)
   delay: 1                # [samples]
-# Bounds of this flight (seed 0; 1.5 x measured + 1e-4 m floor, experiments/calibrate_bounds.py),
-# read by `dobc check`: the DOBC's divergence is the expected result.
+# Bounds from the statistics over the 20 seeds (experiments/calibrate_bounds.py: 1.5 x measured
+# + 1e-4 m floor). The DOBC must keep diverging in at least 83 % of the realisations (the lower
+# end of the Wilson 95 % interval of 20/20): a change that made it survive this would be news
+# and should move this bound.
 expect:
-  status:
-    dobc: diverged
+  dobc:
+    divergence_rate: {min: 0.83}   # measured 20/20, 95 % interval [0.84, 1.00]
   pid:
-    rmse_xyz: {max: 0.029}   # measured 0.01896
-    tail_rmse_xyz: {max: 0.021}   # measured 0.01353
-    tail_max_xyz: {max: 0.03}   # measured 0.0199
+    mean_rmse_xyz: {max: 0.029}   # measured 0.01903
+    p95_tail_rmse_xyz: {max: 0.021}   # measured 0.01371
+    p95_tail_max_xyz: {max: 0.033}   # measured 0.02181
   lqr:
-    tail_max_xyz: {max: 1.3}   # measured 0.8592
+    mean_rmse_xyz: {max: 1.4}   # measured 0.8768
+    p95_tail_rmse_xyz: {max: 3}   # measured 1.943
+    p95_tail_max_xyz: {max: 3.8}   # measured 2.533

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../dobc.schema.json
 # Measurement noise x latency for the paper's DOBC on the nonlinear plant (the figure eight of
 # configs/noise_delay.yaml, instantaneous motors so that the sensors are the only imperfection).
 #   sensors.noise.position 0 .. 10 mm (yaw noise fixed at 2 mrad)

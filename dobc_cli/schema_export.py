@@ -201,7 +201,9 @@ class _Renderer:
                      self.deref(v), tag) for v in s["oneOf"]]
         members = s.get("anyOf", [])
         refs = [m for m in members if "$ref" in m]
-        if len(refs) == 1 and len(members) == 2 and {"type": "null"} in members:
+        # A section or null, or a section or a plain value (trajectory.yaw: a number or a
+        # mapping).
+        if len(refs) == 1:
             return [(path, self.deref(refs[0]), "")]
         extra = s.get("additionalProperties")
         if isinstance(extra, dict) and "$ref" in extra:
@@ -336,10 +338,14 @@ class _Renderer:
         import yaml
 
         value = {tag: obj["properties"][tag]["const"]}
-        value.update({k: s["default"] for k, s in obj["properties"].items() if "default" in s})
+        # A key with an example (a required one, or one of several alternatives) shows it.
+        value.update({k: s["examples"][0] if "examples" in s else s["default"]
+                      for k, s in obj["properties"].items() if "default" in s or "examples" in s})
+        shown = any("examples" in s for s in obj["properties"].values())
+        head = ("Example (every key at its default, or at its example):" if shown else
+                "Example (every key at its default):")
         text = yaml.safe_dump({path: value}, sort_keys=False, default_flow_style=None)
-        self.out += ["Example (every key at its default):", "", "```yaml", text.rstrip(), "```",
-                     ""]
+        self.out += [head, "", "```yaml", text.rstrip(), "```", ""]
 
 
 def reference_markdown() -> str:

@@ -82,7 +82,8 @@ def test_schema_head_and_stable_text():
     assert plant["model"]["enum"] == ["linear", "nonlinear"]
     traj = s["properties"]["trajectory"]
     assert traj["discriminator"]["propertyName"] == "type"
-    assert set(traj["discriminator"]["mapping"]) == {"hover", "line", "spiral", "conic"}
+    assert set(traj["discriminator"]["mapping"]) == {"hover", "line", "spiral", "conic",
+                                                     "figure8", "waypoints", "file"}
     assert s["additionalProperties"] is False
     assert all(d.get("additionalProperties") is False for d in s["$defs"].values()
                if d.get("type") == "object" and "properties" in d)
@@ -223,17 +224,22 @@ def test_reference_covers_every_key():
     for obj in [s, *s["$defs"].values()]:
         for key in obj.get("properties", {}):
             assert f"| `{key}` |" in text, key
-    for kind in ("hover", "line", "spiral", "conic"):
+    for kind in ("hover", "line", "spiral", "conic", "figure8", "waypoints", "file"):
         assert f"## `trajectory` (type: {kind})" in text
-        assert f"  type: {kind}\n" in text  # its example
+        assert f"  type: {kind}\n" in text or f"{{type: {kind}," in text  # its example
     assert "| `mass` | number or null | `null` | kg | > 0 |" in text
 
 
 def test_reference_examples_are_valid_scenarios():
     blocks = reference_markdown().split("```yaml\n")[1:]
-    assert len(blocks) == 5  # four trajectory examples and the complete preset
+    assert len(blocks) == 8  # seven trajectory examples and the complete preset
     for block in blocks:
         data = yaml.safe_load(block.split("```", 1)[0])
+        if data.get("trajectory", {}).get("type") == "file":
+            # Valid but for the file, which the example only names.
+            with pytest.raises(ConfigError, match="cannot read reference.csv"):
+                validate_data(data)
+            continue
         validate_data(data)
 
 

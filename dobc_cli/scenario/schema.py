@@ -512,7 +512,7 @@ class Figure8(_Trajectory):
     """Figure eight (lemniscate of Gerono): x = cx + a sin(w t), y = cy + (b/2) sin(2 w t),
     z = cz + climb t, with w = 2 pi / period (infinitely differentiable)."""
 
-    type: Literal["figure8"]
+    type: Literal["figure8"] = Field(description="Trajectory kind (selects the keys below).")
     size: tuple[PosFloat, PosFloat] = Field((1.0, 0.5), description="Extent (a, b) [m]: x in "
                                             "[-a, a], y in [-b/2, b/2] about the centre.")
     period: PosFloat = Field(10.0, description="Time of one figure eight [s].")
@@ -524,12 +524,14 @@ class Waypoints(_Trajectory):
     """Points joined by a minimum-jerk (quintic, C4) or minimum-snap (septic, C6) spline,
     at rest at the first and last point, holding the last point afterwards."""
 
-    type: Literal["waypoints"]
-    points: tuple[Vec3, ...] = Field(min_length=2, description="Waypoints (x, y, z) [m].")
+    type: Literal["waypoints"] = Field(description="Trajectory kind (selects the keys below).")
+    points: tuple[Vec3, ...] = Field(min_length=2, description="Waypoints (x, y, z) [m].",
+                                     examples=[[[0, 0, 1], [1, 0, 1], [1, 1, 1.5]]])
     times: tuple[NonNegFloat, ...] | None = Field(
         None, description="Arrival time at each point [s], strictly increasing.")
     speed: PosFloat | None = Field(None, description="Or a mean speed [m/s]: each segment "
-                                   "takes its straight-line length / speed, from t = 0.")
+                                   "takes its straight-line length / speed, from t = 0.",
+                                   examples=[0.5])
     order: Literal["minimum_jerk", "minimum_snap"] = Field(
         "minimum_jerk", description="Spline: minimum jerk (piecewise quintic, continuous to "
         "the 4th derivative) or minimum snap (piecewise septic, to the 6th).")
@@ -566,9 +568,9 @@ class FileTrajectory(_Trajectory):
     [, ``psi``]) file, linearly interpolated at the samples; ``psi`` from the file replaces
     the ``yaw`` keys."""
 
-    type: Literal["file"]
+    type: Literal["file"] = Field(description="Trajectory kind (selects the keys below).")
     path: str = Field(description="CSV or NPZ file; a relative path is relative to the "
-                      "scenario file's directory.")
+                      "scenario file's directory.", examples=["reference.csv"])
 
     @field_validator("path")
     @classmethod
@@ -617,7 +619,10 @@ class SensorNoise(_Model):
     rates: tuple[NonNegFloat, NonNegFloat, NonNegFloat] = Field(
         (0.0, 0.0, 0.0), description="On (p, q, r) [rad/s], read by the PID only.")
 
-    @field_validator("position", "velocity", "rates", mode="before")
+    # A single number applies to all three axes (the schema says so too).
+    @field_validator("position", "velocity", "rates", mode="before",
+                     json_schema_input_type=Union[NonNegFloat, tuple[NonNegFloat, NonNegFloat,
+                                                                      NonNegFloat]])
     @classmethod
     def _b3(cls, v: Any) -> Any:
         return _broadcast3(v)
@@ -633,7 +638,7 @@ class SensorBias(_Model):
     position: Vec3 = Field((0.0, 0.0, 0.0), description="On (x, y, z) [m].")
     yaw: float = Field(0.0, description="On psi [rad].")
 
-    @field_validator("position", mode="before")
+    @field_validator("position", mode="before", json_schema_input_type=Union[float, Vec3])
     @classmethod
     def _b3(cls, v: Any) -> Any:
         return _broadcast3(v)
