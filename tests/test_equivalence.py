@@ -1,7 +1,7 @@
 """The numba closed loop (dobc_cli.simulation) against the per-step NumPy oracle (dobc_cli.oracle).
 
-How a difference is measured: for each output array (x, x_hat, y, u, v_hat, shape (samples,
-channels)), the *normwise* error
+How a difference is measured: for each output array (x, x_hat, y, u, v_hat, y_meas, wrench,
+shape (samples, channels)), the *normwise* error
 
     err = max_i ||fast_i - ref_i||_2 / max(1, max_i ||ref_i||_2)
 
@@ -39,7 +39,7 @@ from dobc_cli.scenario import Scenario
 LINEAR_TOL = 1e-12
 NONLINEAR_TOL = 1e-9
 N_STEPS = 900
-FIELDS = ("x", "x_hat", "y", "u", "v_hat")
+FIELDS = ("x", "x_hat", "y", "u", "v_hat", "y_meas", "wrench")
 
 WIND = {"enabled": True, "altitude": 10, "w20": 3}
 PERTURBED = {"mass_scale": 0.8, "inertia_scale": 1.1}
@@ -93,9 +93,10 @@ def normwise(fast_arr: np.ndarray, ref_arr: np.ndarray) -> float:
 def compare(scenario: Scenario) -> tuple[dict, int, int, int, int]:
     """Run both loops on the same prepared inputs: (errors per field, status/step of each)."""
     inp = fast.prepare(scenario, design_for(scenario))
-    a = fast.run_loop(inp)
+    a = fast.run_loop_full(inp)
     b = run_loop_reference(inp)
-    errors = {name: normwise(fa, rb) for name, fa, rb in zip(FIELDS, a[:5], b[:5], strict=True)}
+    errors = {name: normwise(fa, rb)
+              for name, fa, rb in zip(FIELDS, (*a[:5], *a[8:]), (*b[:5], *b[7:]), strict=True)}
     return errors, a[5], a[6], b[5], b[6]
 
 
@@ -250,9 +251,10 @@ def test_prepare_caches_are_exact_and_private() -> None:
 
 def compare_controller(scenario: Scenario, controller: str) -> tuple[dict, tuple, tuple]:
     inp = fast.prepare(scenario, design_for(scenario), controller)
-    a = fast.run_loop(inp)
+    a = fast.run_loop_full(inp)
     b = run_loop_reference(inp)
-    errors = {name: normwise(fa, rb) for name, fa, rb in zip(FIELDS, a[:5], b[:5], strict=True)}
+    errors = {name: normwise(fa, rb)
+              for name, fa, rb in zip(FIELDS, (*a[:5], *a[8:]), (*b[:5], *b[7:]), strict=True)}
     return errors, a[5:7], b[5:7]
 
 

@@ -252,7 +252,8 @@ class Motors(_Model):
     time_constant: NonNegFloat = Field(0.0, description="Rotor-speed time constant tau [s] "
                                        "(0: no lag, the paper's instantaneous thrust).")
     rate_limit: PosFloat | None = Field(None, description="Largest rotor acceleration "
-                                        "|omega'| [rad/s^2] (default: none).")
+                                        "|omega'| [rad/s^2] (default: none; applies with "
+                                        "time_constant > 0 only).")
 
     @property
     def enabled(self) -> bool:
