@@ -40,6 +40,7 @@ class FileReport:
     rows: tuple[Row, ...] = ()
     error: str = ""  # non-empty: the file is invalid (exit 2)
     seconds: float = 0.0
+    warnings: tuple[str, ...] = ()  # the advisor's warnings (with --strict: exit 2)
 
 
 def scenario_files(paths: Iterable[str | Path]) -> list[Path]:
@@ -100,8 +101,12 @@ def compare(scenario, metrics: dict, statuses: dict, source: str) -> list[Row]:
     return rows
 
 
-def check_file(path: str | Path) -> FileReport:
-    """Load, simulate and compare one scenario file (never raises for a bad file)."""
+def check_file(path: str | Path, strict: bool = False) -> FileReport:
+    """Load, simulate and compare one scenario file (never raises for a bad file).
+
+    With ``strict`` the advisor runs first; a scenario it warns about is not simulated and its
+    report carries the warnings (one ``warning: FILE: CODE: message`` line each).
+    """
     import time
 
     from .runner import simulate_scenario
@@ -110,6 +115,14 @@ def check_file(path: str | Path) -> FileReport:
     t0 = time.perf_counter()
     try:
         sc = load_scenario(path)
+        if strict:
+            from .advise import WARNING, advise
+            from .design import design_for
+
+            warns = tuple(f"{f.severity}: {path}: {f.code}: {f.message}"
+                          for f in advise(sc, design_for(sc)) if f.severity == WARNING)
+            if warns:
+                return FileReport(str(path), warnings=warns, seconds=time.perf_counter() - t0)
         _, runs, metrics = simulate_scenario(sc)
     except ConfigError as e:
         return FileReport(str(path), error=str(e), seconds=time.perf_counter() - t0)
@@ -123,11 +136,13 @@ def check_file(path: str | Path) -> FileReport:
     return FileReport(str(path), tuple(rows), seconds=time.perf_counter() - t0)
 
 
-def check_files(paths: Sequence[Path], executor: Executor | None = None) -> list[FileReport]:
-    """Check every file, in order; in parallel when an executor is given."""
+def check_files(paths: Sequence[Path], executor: Executor | None = None, *,
+                strict: bool = False) -> list[FileReport]:
+    """Check every file, in order; in parallel when an executor is given (``strict``: see
+    :func:`check_file`)."""
     if executor is None:
-        return [check_file(p) for p in paths]
-    return list(executor.map(check_file, [str(p) for p in paths]))
+        return [check_file(p, strict) for p in paths]
+    return list(executor.map(check_file, [str(p) for p in paths], [strict] * len(paths)))
 
 
 def exit_code(reports: Sequence[FileReport]) -> int:

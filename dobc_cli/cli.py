@@ -71,6 +71,28 @@ def _load(config: Path, overrides: list[str] | None):
     return load_scenario(config, overrides or ())
 
 
+StrictOpt = Annotated[bool, typer.Option(
+    "--strict", help="Treat the advisor's warnings as errors: exit 2 before flying (for CI).")]
+
+
+def _advice_lines(config: Path | str, findings) -> list[str]:
+    return [f"{f.severity}: {config}: {f.code}: {f.message}" for f in findings]
+
+
+def _advise(config: Path, sc, design, *, strict: bool = False, echo: bool = True):
+    """The advisor's findings, printed on stderr; with ``strict`` a warning exits 2."""
+    from .advise import WARNING, advise
+
+    findings = advise(sc, design)
+    if echo:
+        for line in _advice_lines(config, findings):
+            typer.echo(line, err=True)
+    n_warn = sum(f.severity == WARNING for f in findings)
+    if strict and n_warn:
+        raise _fail(f"{config}: --strict: {n_warn} advisor warning(s), nothing run")
+    return findings
+
+
 @app.command()
 def validate(config: Annotated[Path, typer.Argument(help="Scenario YAML file.")],
              set_: SetOpt = None) -> None:
@@ -89,6 +111,7 @@ def validate(config: Annotated[Path, typer.Argument(help="Scenario YAML file.")]
 
             plan, _ = expand(sc, source=str(config))
             points = f"; sweep: {plan.n_points} points valid"
+        _advise(config, sc, d)
     except DesignError as e:
         raise _design_fail(config, e) from None
     except DobcError as e:
@@ -155,13 +178,22 @@ def run(
                                                 "results/<name>/).")] = None,
     set_: SetOpt = None,
     no_plots: Annotated[bool, typer.Option("--no-plots", help="Skip the PNG figures.")] = False,
+    strict: StrictOpt = False,
 ) -> None:
-    """Design, simulate and write HDF5 results, metrics.json and plots for one scenario."""
+    """Design, simulate and write HDF5 results, metrics.json and plots for one scenario.
+
+    The advisor's findings (see `dobc advise`) are printed on stderr before the flight and
+    stored with the results."""
+    from .design import design_for
     from .runner import run_scenario
 
     try:
         sc = _load(config, set_)
-        outcome = run_scenario(sc, out, plots=not no_plots)
+        from .runner import check_output_dir
+
+        check_output_dir(out if out is not None else sc.output_dir())  # before any output
+        findings = _advise(config, sc, design_for(sc), strict=strict)
+        outcome = run_scenario(sc, out, plots=not no_plots, advice=findings)
     except DesignError as e:
         raise _design_fail(config, e) from None
     except DobcError as e:
@@ -174,6 +206,47 @@ def run(
                        err=True)
     if outcome.diverged:
         raise typer.Exit(EXIT_DIVERGED)
+
+
+@app.command()
+def advise(
+    config: Annotated[Path, typer.Argument(help="Scenario YAML file.")],
+    set_: SetOpt = None,
+    json_: Annotated[bool, typer.Option("--json", help="Print the findings as a JSON list "
+                                        "of {code, severity, message, predicted}.")] = False,
+    plots: Annotated[Path | None, typer.Option("--plots", metavar="DIR", help="Write "
+                                               "margins.png and sensitivity.png to DIR.")
+                     ] = None,
+) -> None:
+    """Say, without simulating, where the method or the model will mislead: one line per
+    finding (warning or note) with the numbers it predicts. Exit 0, or 2 for invalid input."""
+    from .design import design_for
+
+    try:
+        sc = _load(config, set_)
+        d = design_for(sc)
+        if plots is not None:
+            from .runner import check_output_dir
+
+            check_output_dir(plots)
+        findings = _advise(config, sc, d, echo=False)
+    except DesignError as e:
+        raise _design_fail(config, e) from None
+    except DobcError as e:
+        raise _fail(e) from None
+    if json_:
+        import json
+
+        typer.echo(json.dumps([f.as_dict() for f in findings], indent=2, allow_nan=False))
+    else:
+        for line in _advice_lines(config, findings):
+            typer.echo(line)
+    if plots is not None:
+        from .advise_plots import plot_advice
+
+        plots.mkdir(parents=True, exist_ok=True)
+        written = plot_advice(sc, d, plots)
+        typer.echo(f"wrote {', '.join(str(p) for p in written)}", err=True)
 
 
 @app.command()
@@ -269,10 +342,12 @@ def check(
     require_bounds: Annotated[bool, typer.Option(
         "--require-bounds", help="A file without metric bounds fails (a gate that cannot "
         "fail is no gate).")] = False,
+    strict: StrictOpt = False,
 ) -> None:
     """Run scenarios and compare their metrics with their expect bounds (a CI gate).
 
-    Exit 0 when every bound holds, 1 when any is violated, 2 when a file is invalid.
+    Exit 0 when every bound holds, 1 when any is violated, 2 when a file is invalid (or, with
+    --strict, when the advisor warns about a scenario: its warnings are printed).
     """
     from rich.console import Console
     from rich.table import Table
@@ -292,15 +367,19 @@ def check(
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(max_workers=min(jobs, len(files))) as ex:
-            reports = check_files(files, ex)
+            reports = check_files(files, ex, strict=strict)
     else:
-        reports = check_files(files)
+        reports = check_files(files, strict=strict)
     table = Table(title=f"dobc check: {len(files)} scenario file(s)")
     for col in ("scenario", "controller", "metric", "bound", "value", "result", "margin"):
         table.add_column(col, justify="right" if col in ("bound", "value", "margin") else "left")
     for rep in reports:
         if rep.error:
             table.add_row(rep.path, "-", "-", "-", "-", "[red]INVALID[/red]", "-")
+            continue
+        if rep.warnings and not rep.rows:
+            table.add_row(Path(rep.path).stem, "-", "(advisor warnings)", "-", "-",
+                          "[red]STRICT[/red]", "-")
             continue
         if not rep.rows or all(r.kind == "status" for r in rep.rows):
             table.add_row(Path(rep.path).stem, "-", "(no bounds)", "-", "-", "[yellow]none"
@@ -316,6 +395,8 @@ def check(
     for rep in reports:
         if rep.error:
             typer.echo(f"error: {rep.error}", err=True)
+        for w in rep.warnings:
+            typer.echo(w, err=True)
     unbounded = [r.path for r in reports
                  if not r.error and all(row.kind == "status" for row in r.rows)]
     if unbounded:
@@ -329,6 +410,10 @@ def check(
     if junit is not None:
         atomic_write_text(junit, junit_xml(reports))
     code = exit_code(reports)
+    if strict and any(r.warnings for r in reports):
+        n_warn = sum(len(r.warnings) for r in reports)
+        typer.echo(f"error: --strict: {n_warn} advisor warning(s)", err=True)
+        code = EXIT_INVALID
     raise typer.Exit(1 if code == 0 and require_bounds and unbounded else code)
 
 

@@ -41,9 +41,12 @@ def pack_params(mass: float, g: float, inertia: tuple, drag: tuple) -> np.ndarra
     return np.array([mass, g, *drag, *inertia], dtype=np.float64)
 
 
-def linearise_hover(mass: float, g: float, inertia: tuple, drag: tuple
+def linearise_hover(mass: float, g: float, inertia: tuple, drag: tuple, psi0: float = 0.0
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Jacobian linearisation at hover (psi = 0) of eqs. 8-11.
+    """Jacobian linearisation at hover of eqs. 8-11, at the yaw ``psi0`` [rad] (default 0).
+
+    At a yaw psi0 the tilt couples into the world-frame accelerations rotated by psi0:
+    ``vx' = g (theta cos psi0 + phi sin psi0)``, ``vy' = g (theta sin psi0 - phi cos psi0)``.
 
     Returns
     -------
@@ -63,8 +66,9 @@ def linearise_hover(mass: float, g: float, inertia: tuple, drag: tuple
     E = np.zeros((12, 3))
     A[0, 3] = A[1, 4] = A[2, 5] = 1.0
     A[3, 3], A[4, 4], A[5, 5] = -kx / mass, -ky / mass, -kz / mass
-    A[3, 7] = g  # vx' = g theta
-    A[4, 6] = -g  # vy' = -g phi
+    c, s = math.cos(psi0), math.sin(psi0)
+    A[3, 7], A[3, 6] = g * c, g * s  # vx' = g theta at psi0 = 0
+    A[4, 7], A[4, 6] = g * s, -g * c  # vy' = -g phi at psi0 = 0
     A[6, 9] = A[7, 10] = A[8, 11] = 1.0
     B[5, 0] = 1.0 / mass
     B[9, 1], B[10, 2], B[11, 3] = 1.0 / ix, 1.0 / iy, 1.0 / iz

@@ -22,7 +22,7 @@ import os
 import signal
 import tempfile
 import threading
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from datetime import datetime, timezone
 from pathlib import Path
@@ -111,7 +111,8 @@ def _ds(group, name: str, data: np.ndarray, units: str, columns=None) -> None:
 
 
 def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
-                 runs: Mapping[str, object], metrics: Mapping[str, Mapping[str, float]]) -> None:
+                 runs: Mapping[str, object], metrics: Mapping[str, Mapping[str, float]],
+                 advice: Sequence[Mapping] = ()) -> None:
     """Write one scenario's result file atomically.
 
     Parameters
@@ -130,6 +131,9 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
         One entry per controller.
     metrics : mapping of str to dict
         Metrics per controller.
+    advice : sequence of dict
+        The advisor's findings (``Finding.as_dict()``): ``/advice`` gets one attribute per
+        finding, named by its code, holding the finding as a JSON string.
     """
     import h5py
 
@@ -151,6 +155,9 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
             g.attrs["nx"] = nx
             g.attrs["ctrb_rank"] = design.ctrb_rank
             g.attrs["obsv_rank"] = design.obsv_rank
+            ag = f.create_group("advice")
+            for a in advice:
+                ag.attrs[a["code"]] = json.dumps(a, allow_nan=False)
             runs_g = f.create_group("runs")
             for ctrl, res in runs.items():
                 rg = runs_g.create_group(ctrl)
@@ -189,9 +196,11 @@ def _json_safe(v: float) -> float | None:
 
 
 def metrics_json(name: str, runs: Mapping[str, object],
-                 metrics: Mapping[str, Mapping[str, float]]) -> str:
-    """``metrics.json`` text: per controller, status and metrics, and the same metrics as a
-    side-by-side table (``table.rows[metric]`` in ``table.columns`` order); non-finite values
+                 metrics: Mapping[str, Mapping[str, float]], advice: Sequence[Mapping] = ()
+                 ) -> str:
+    """``metrics.json`` text: per controller, status and metrics, the same metrics as a
+    side-by-side table (``table.rows[metric]`` in ``table.columns`` order) and the advisor's
+    findings (``advice``: a list of ``{code, severity, message, predicted}``); non-finite values
     are null."""
     doc = {
         "scenario": name,
@@ -211,6 +220,7 @@ def metrics_json(name: str, runs: Mapping[str, object],
             "rows": {k: [_json_safe(float(metrics[c][k])) for c in runs]
                      for k in next(iter(metrics.values()))},
         },
+        "advice": list(advice),
     }
     return json.dumps(doc, indent=2, allow_nan=False) + "\n"
 
@@ -244,6 +254,8 @@ def read_summary(path: Path) -> dict:
                 "seed": int(f.attrs["seed"]),
                 "config_yaml": str(f.attrs["config_yaml"]),
                 "runs": {},
+                "advice": [json.loads(v) for v in f["advice"].attrs.values()]
+                if isinstance(f.get("advice"), h5py.Group) else [],
             }
             for c, g in runs.items():
                 if not isinstance(g, h5py.Group) or not isinstance(g.get("metrics"), h5py.Group):

@@ -26,23 +26,59 @@ from .dynamics import linearise_hover, zoh
 from .scenario import Scenario, Vehicle
 
 
-def loop_matrix(design: Design, true: Vehicle) -> np.ndarray:
-    """Closed-loop matrix M (12 + nx square) of the true plant with the nominal design."""
-    Ac, Bc, Cc, _ = linearise_hover(true.mass, true.g, true.inertia, true.drag)
-    At, Bt = zoh(Ac, Bc, design.Ts)
+@dataclass(frozen=True)
+class LoopSystem:
+    """The full closed loop of :func:`loop_matrix` with its exogenous inputs and outputs.
+
+    State ``z = [x; x_hat]`` (true plant, then observer). ``z(i+1) = M z + Bv w + Bwind wind
+    + Br r + Bn n``: ``w`` adds to the plant input (input disturbance, hover-thrust mismatch)
+    [N, N m], ``wind`` the wind velocity [m/s], ``r`` the reference, ``n`` noise on the
+    measured outputs [m, rad]. Outputs: the tracking error ``e = Ce z - r`` and the control
+    ``u = Cu z``. ``F = [K, Ceps]`` is the control law on the observer state (``u = -F x_hat``).
+    """
+
+    M: np.ndarray
+    Bv: np.ndarray
+    Bwind: np.ndarray
+    Br: np.ndarray
+    Bn: np.ndarray
+    Ce: np.ndarray
+    Cu: np.ndarray
+    At: np.ndarray
+    Bt: np.ndarray
+    Cn: np.ndarray
+    F: np.ndarray
+
+
+def loop_system(design: Design, true: Vehicle, psi0: float = 0.0) -> LoopSystem:
+    """The closed loop of the true plant, linearised at hover and yaw ``psi0`` [rad], with the
+    nominal design (designed at psi = 0)."""
+    Ac, Bc, Cc, Ec = linearise_hover(true.mass, true.g, true.inertia, true.drag, psi0)
+    At, BtE = zoh(Ac, np.hstack([Bc, Ec]), design.Ts)
+    Bt, Et = BtE[:, :4], BtE[:, 4:]
     nx = design.nx
     F = np.hstack([design.K, np.eye(4), np.zeros((4, nx - 16))])
-    M = np.zeros((12 + nx, 12 + nx))
+    n = 12 + nx
+    M = np.zeros((n, n))
     M[:12, :12] = At
     M[:12, 12:] = -Bt @ F
     M[12:, :12] = design.Kob @ Cc
     M[12:, 12:] = design.A - design.B @ F - design.Kob @ design.C
-    return M
+    zeros = np.zeros((nx, 4))
+    Bn = np.vstack([np.zeros((12, 4)), design.Kob])
+    return LoopSystem(M=M, Bv=np.vstack([Bt, zeros]), Bwind=np.vstack([Et, zeros[:, :3]]),
+                      Br=-Bn, Bn=Bn, Ce=np.hstack([Cc, np.zeros((4, nx))]),
+                      Cu=np.hstack([np.zeros((4, 12)), -F]), At=At, Bt=Bt, Cn=Cc, F=F)
 
 
-def spectral_radius(design: Design, true: Vehicle) -> float:
+def loop_matrix(design: Design, true: Vehicle, psi0: float = 0.0) -> np.ndarray:
+    """Closed-loop matrix M (12 + nx square) of the true plant with the nominal design."""
+    return loop_system(design, true, psi0).M
+
+
+def spectral_radius(design: Design, true: Vehicle, psi0: float = 0.0) -> float:
     """rho(M) [-] of :func:`loop_matrix`."""
-    return float(np.max(np.abs(np.linalg.eigvals(loop_matrix(design, true)))))
+    return float(np.max(np.abs(np.linalg.eigvals(loop_matrix(design, true, psi0)))))
 
 
 @dataclass(frozen=True)

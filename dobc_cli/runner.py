@@ -7,6 +7,7 @@ atomically, so a failure before that leaves nothing behind.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -87,13 +88,23 @@ def simulate_scenario(scenario: Scenario) -> tuple[object, dict, dict]:
     return design, runs, metrics
 
 
-def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, plots: bool = True
-                 ) -> RunOutcome:
-    """Run a scenario and write ``result.h5``, ``metrics.json``, ``config.yaml`` and PNGs."""
+def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, plots: bool = True,
+                 advice: Sequence | None = None) -> RunOutcome:
+    """Run a scenario and write ``result.h5``, ``metrics.json``, ``config.yaml`` and PNGs.
+
+    ``advice``: the advisor's findings (:func:`dobc_cli.advise.advise`) stored with the
+    results; computed here when not given.
+    """
     from .results import atomic_write_text, metrics_json, write_result
 
     out = Path(out_dir) if out_dir is not None else scenario.output_dir()
     check_output_dir(out)
+    if advice is None:
+        from .advise import advise
+        from .design import design_for
+
+        advice = advise(scenario, design_for(scenario))
+    found = [a.as_dict() for a in advice]
     design, runs, metrics = simulate_scenario(scenario)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -105,8 +116,9 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, plots: bool
     files = [out / "result.h5", out / "metrics.json", out / "config.yaml"]
     try:
         write_result(files[0], config_yaml=cfg, seed=scenario.disturbance.seed,
-                     name=scenario.name, design=design, runs=runs, metrics=metrics)
-        atomic_write_text(files[1], metrics_json(scenario.name, runs, metrics))
+                     name=scenario.name, design=design, runs=runs, metrics=metrics,
+                     advice=found)
+        atomic_write_text(files[1], metrics_json(scenario.name, runs, metrics, found))
         atomic_write_text(files[2], cfg)
         if plots:
             from .plots import plot_all

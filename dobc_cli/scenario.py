@@ -384,6 +384,19 @@ class Controller(_Model):
         0.05, gt=0, lt=math.pi, description="Disturbance frequency omega_d [rad/sample] "
         "(0.05 rad/sample = 2.5 rad/s at Ts = 0.02 s)."
     )
+    omega_d_rad_s: PosFloat | None = Field(
+        None, description="omega_d in rad/s instead of rad/sample (not both): resolved to "
+        "omega_d = omega_d_rad_s * design.Ts, so it stays tuned when Ts changes.")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _one_omega(cls, data: Any) -> Any:
+        if isinstance(data, dict) and data.get("omega_d_rad_s") is not None \
+                and data.get("omega_d") is not None:
+            raise ValueError("@omega_d_rad_s: give omega_d [rad/sample] or omega_d_rad_s "
+                             f"[rad/s], not both (got omega_d {data['omega_d']}, "
+                             f"omega_d_rad_s {data['omega_d_rad_s']})")
+        return data
 
     @field_validator("disturbance_model")
     @classmethod
@@ -758,6 +771,28 @@ class Scenario(_Model):
     expect: Expect = Field(default_factory=Expect)
     output: Output = Field(default_factory=Output)
     sweep: Sweep | None = Field(None, description="Parameter sweep for `dobc sweep`.")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _omega_per_sample(cls, data: Any) -> Any:
+        # controller.omega_d_rad_s [rad/s] resolves to omega_d [rad/sample] at design.Ts, so
+        # the resolved scenario holds omega_d alone (and reproduces the run).
+        ctl = data.get("controller") if isinstance(data, dict) else None
+        if not isinstance(ctl, dict) or ctl.get("omega_d_rad_s") is None \
+                or ctl.get("omega_d") is not None:
+            return data
+        dsg = data.get("design")
+        ts = dsg.get("Ts", 0.02) if isinstance(dsg, dict) else 0.02
+        w = ctl["omega_d_rad_s"]
+        if isinstance(w, (int, float)) and not isinstance(w, bool) and w > 0 and \
+                isinstance(ts, (int, float)) and not isinstance(ts, bool) and ts > 0:
+            if not w * ts < math.pi:
+                raise ValueError(f"@controller.omega_d_rad_s: omega_d_rad_s * design.Ts must "
+                                 f"be below pi rad/sample (Nyquist), got {w} * {ts} = "
+                                 f"{w * ts:.4g}")
+            data = {**data, "controller": {**{k: v for k, v in ctl.items()
+                                               if k != "omega_d_rad_s"}, "omega_d": w * ts}}
+        return data
 
     @field_validator("controllers")
     @classmethod

@@ -1,0 +1,305 @@
+"""The advisor: each finding's prediction against a simulation (or an independent computation)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import h5py
+import numpy as np
+import pytest
+from conftest import make
+from typer.testing import CliRunner
+
+from dobc_cli.advise import (
+    Finding,
+    advise,
+    linear_validity,
+    loop_at_input,
+    margins,
+    observer_gain,
+    omega_detuned,
+    siso_margins,
+    stable_yaw_range,
+    steady_error,
+    tail_samples,
+    yaw_unstable,
+)
+from dobc_cli.cli import app
+from dobc_cli.design import design_for
+from dobc_cli.metrics import metrics_of
+from dobc_cli.robustness import loop_system
+from dobc_cli.scenario import load_scenario
+from dobc_cli.simulate import simulate
+
+runner = CliRunner()
+QUIET = {"intensity": 0.0}  # the deterministic part only: the random part is not predicted
+
+STEADY_CASES = {
+    # The spiral's climb (a ramp in z) with the sinusoidal D: the issue's 0.084 m for 0.5 m/s.
+    "spiral climb, sinusoidal D": {
+        "trajectory": {"type": "spiral", "radius": 0.5, "angular_rate": 2.5, "climb_rate": 0.5},
+        "disturbance": QUIET},
+    # The mass sweep's extreme points (the paper's conic, sinusoidal D).
+    "conic, mass 0.35 kg": {"plant": {"mass": 0.35}, "disturbance": QUIET},
+    "conic, mass 1.5 kg": {"plant": {"mass": 1.5}, "disturbance": QUIET},
+    "conic, mass 0.55 kg": {"plant": {"mass": 0.55}, "disturbance": QUIET},
+    # A constant input disturbance with the integrator D: rejected (about 0).
+    "hover, constant disturbance, integrator D": {
+        "controller": {"disturbance_model": "integrator"}, "trajectory": {"type": "hover"},
+        "disturbance": {"intensity": 0.0, "constant": [0.3, 0.01, -0.01, 0.005]}},
+    # The same disturbance with the sinusoidal D (not rejected), and a step on top.
+    "hover, constant + step disturbance, sinusoidal D": {
+        "trajectory": {"type": "hover"},
+        "disturbance": {"intensity": 0.0, "constant": [0.1, 0.0, 0.002, 0.001],
+                        "step": {"time": 2.0, "value": [0.05, 0.001, 0.0, 0.0]}}},
+    # A line (ramp in x, y, z) and a yaw ramp with the sinusoidal D.
+    "line with yaw rate, sinusoidal D": {
+        "trajectory": {"type": "line", "velocity": [0.1, -0.05, 0.2], "yaw_rate": 0.01},
+        "disturbance": QUIET},
+    # A mean wind through drag, and g mismatch, with the integrator x sinusoidal D.
+    "mean wind and g mismatch, integrator x sinusoidal D": {
+        "controller": {"disturbance_model": "integrator_sinusoidal"},
+        "plant": {"g": 9.7},
+        "wind": {"enabled": True, "mean": [1.0, -0.5, 0.0], "intensities": [0, 0, 0]},
+        "trajectory": {"type": "hover"}, "disturbance": QUIET},
+    # A ramp start (ramp_time) and a growing-radius conic with the integrator D.
+    "conic with smooth start, integrator D, drag mismatch": {
+        "controller": {"disturbance_model": "integrator"},
+        "plant": {"drag_scale": 1.3},
+        "trajectory": {"type": "conic", "ramp_time": 2.0}, "disturbance": QUIET},
+}
+
+
+def _tail_mean(sc) -> np.ndarray:
+    res = simulate(sc, design_for(sc))
+    assert res.status == "ok"
+    return (res.y - res.r)[tail_samples(sc)].mean(axis=0)
+
+
+@pytest.mark.parametrize("case", list(STEADY_CASES))
+def test_steady_error_matches_linear_simulation(case):
+    sc = make(STEADY_CASES[case])
+    f = steady_error(sc, design_for(sc))
+    pred = np.array([f.predicted[a] for a in ("x", "y", "z", "psi")])
+    sim = _tail_mean(sc)
+    # The issue's tolerance: 2 % of the simulated value or 1e-4 m (rad).
+    assert np.all(np.abs(pred - sim) <= np.maximum(0.02 * np.abs(sim), 1e-4)), (pred, sim)
+
+
+def test_steady_error_named_figures():
+    """The issue's numbers: -0.328 m per +0.05 kg, 0.084 m for a 0.5 m/s climb, and 0 with an
+    integrator D against a constant disturbance."""
+    sc = make(STEADY_CASES["conic, mass 0.55 kg"])
+    f = steady_error(sc, design_for(sc))
+    assert f.severity == "warning" and f.predicted["z"] == pytest.approx(-0.328, abs=5e-4)
+    assert "hover-thrust mismatch" in f.message
+    sc = make(STEADY_CASES["spiral climb, sinusoidal D"])
+    assert steady_error(sc, design_for(sc)).predicted["z"] == pytest.approx(-0.084, abs=5e-4)
+    sc = make(STEADY_CASES["hover, constant disturbance, integrator D"])
+    f = steady_error(sc, design_for(sc))
+    assert f.severity == "note"
+    assert max(abs(f.predicted[a]) for a in ("x", "y", "z", "psi")) < 1e-9
+
+
+def test_steady_error_spiral_at_omega_d_is_exact():
+    # The spiral at omega_d is a mode of the sinusoidal D: no steady error at all.
+    sc = load_scenario("configs/spiral.yaml")
+    f = steady_error(sc, design_for(sc))
+    assert f.severity == "note"
+    assert max(abs(f.predicted["amplitude"][a]) for a in ("x", "y", "z", "psi")) < 1e-9
+
+
+def test_omega_detuned_and_rad_per_second(tmp_path):
+    sc = make({"design": {"Ts": 0.01}, "trajectory": {"type": "spiral"}})
+    f = omega_detuned(sc, design_for(sc))
+    assert f.severity == "warning"
+    assert f.predicted["suggested_omega_d"] == pytest.approx(0.025)
+    tuned = make({"design": {"Ts": 0.01}, "controller": {"omega_d_rad_s": 2.5},
+                  "trajectory": {"type": "spiral"}})
+    assert tuned.controller.omega_d == pytest.approx(0.025)
+    assert omega_detuned(tuned, design_for(tuned)).severity == "note"
+    # The prediction: detuned, the spiral leaves a steady sinusoidal error that the tuned
+    # design does not; the steady-error finding predicts both (the simulation agrees).
+    for s in (sc, tuned):
+        q = s.model_copy(update={"disturbance": s.disturbance.model_copy(
+            update={"intensity": (0.0,) * 4})})
+        amp = steady_error(q, design_for(q)).predicted["amplitude"]["x"]
+        res = simulate(q, design_for(q))
+        tail = (res.y - res.r)[tail_samples(q), 0]
+        assert np.abs(tail).max() == pytest.approx(amp, rel=0.02, abs=1e-4)
+    p = tmp_path / "both.yaml"
+    p.write_text("controller:\n  omega_d: 0.05\n  omega_d_rad_s: 2.5\n")
+    r = runner.invoke(app, ["advise", str(p)])
+    assert r.exit_code == 2 and "controller.omega_d_rad_s" in r.output and "not both" in r.output
+
+
+def test_d_roots_outside_unit_circle_predicts_divergence():
+    sc = make({"controller": {"disturbance_model": [1, -3, 1]}})
+    d = design_for(sc)
+    found = {f.code: f for f in advise(sc, d)}
+    f = found["d-roots"]
+    assert f.severity == "warning" and f.predicted["max_abs"] == pytest.approx(2.618034, 1e-6)
+    assert simulate(sc, d).status == "diverged"
+    # A repeated unit root is a note naming what it models.
+    sc = make({"controller": {"disturbance_model": "double_integrator"}})
+    f = {f.code: f for f in advise(sc, design_for(sc))}["d-roots"]
+    assert f.severity == "note" and "multiplicity 2" in f.message
+
+
+def test_observer_noise_gain_matches_monte_carlo():
+    sc = make()
+    d = design_for(sc)
+    sys = loop_system(d, sc.true_vehicle())
+    f = observer_gain(d, sys)
+    assert f.predicted["max_abs_Kob"] == pytest.approx(np.abs(d.Kob).max())
+    rng = np.random.default_rng(1)
+    n = 60_000
+    for j, name in ((0, "x"), (3, "psi")):
+        z = np.zeros(sys.M.shape[0])
+        noise = rng.standard_normal(n)
+        acc = np.zeros(4)
+        for i in range(n):
+            z = sys.M @ z + sys.Bn[:, j] * noise[i]
+            if i >= 2000:
+                acc += (sys.Cu @ z) ** 2
+        rms = np.sqrt(acc.sum() / (n - 2000))
+        assert rms == pytest.approx(f.predicted["noise_gain"][name]["total"], rel=0.05)
+
+
+@pytest.mark.parametrize("dm, edge", [("integrator", 0.198), ("sinusoidal", 0.137),
+                                      ("integrator_sinusoidal", 0.0775)])
+def test_stable_yaw_range_thresholds(dm, edge):
+    sc = make({"controller": {"disturbance_model": dm}})
+    lo, hi = stable_yaw_range(design_for(sc), sc.true_vehicle())
+    assert hi == pytest.approx(edge, abs=1.5e-3) and lo == pytest.approx(-hi, abs=1e-3)
+
+
+@pytest.mark.parametrize("yaw, unstable", [(0.1, False), (0.3, True)])
+def test_yaw_unstable_predicts_the_nonlinear_run(yaw, unstable):
+    sc = make({"plant": {"model": "nonlinear"}, "disturbance": QUIET,
+               "trajectory": {"type": "conic", "yaw": yaw, "ramp_time": 1.0}})
+    d = design_for(sc)
+    f = yaw_unstable(sc, d)
+    assert (f.severity == "warning") is unstable
+    assert (f.predicted["max_rho"] >= 1) is unstable
+    assert (simulate(sc, d).status == "diverged") is unstable
+
+
+def test_linear_validity_matches_the_linear_run():
+    sc = make({"disturbance": QUIET})  # the paper's conic, abrupt start
+    d = design_for(sc)
+    f = linear_validity(sc, loop_system(d, sc.true_vehicle()))
+    res = simulate(sc, d)
+    m = metrics_of(res, sc.metrics, sc.duration)
+    assert f.severity == "warning"
+    assert f.predicted["max_tilt"] == pytest.approx(m["max_tilt"], rel=1e-6)
+    assert f.predicted["max_tilt"] == pytest.approx(2.38, abs=0.01)
+    assert f.predicted["at_time"] == pytest.approx(0.3)
+    assert f.predicted["max_torque_roll_pitch"] == pytest.approx(
+        np.abs(res.u[:, 1:3]).max(), rel=1e-6)
+    # A slow line from where the vehicle is stays within the small-angle limit.
+    sc = make({"disturbance": QUIET, "trajectory": {"type": "line", "velocity": [0.1, 0, 0],
+                                                    "ramp_time": 2.0}})
+    d = design_for(sc)
+    f = linear_validity(sc, loop_system(d, sc.true_vehicle()))
+    assert f.severity == "note" and f.predicted["max_tilt"] < 0.35
+
+
+def test_margins_agree_with_python_control():
+    control = pytest.importorskip("control")
+    sc = make()
+    d = design_for(sc)
+    sys = loop_system(d, sc.true_vehicle())
+    resp = loop_at_input(sys, d.Ts)
+    f = margins(sc, d, sys, resp)
+    om = resp.omega[resp.omega < 0.999 * math.pi / d.Ts]  # python-control: below Nyquist
+    for j, name in ((0, "T"), (2, "tau_theta")):
+        # The channel loop as a python-control system: input j broken, the others closed.
+        S = np.eye(4)
+        S[j, j] = 0.0
+        Mj = sys.M.copy()
+        Mj[:12, 12:] = -sys.Bt @ S @ sys.F
+        b = np.zeros((Mj.shape[0], 1))
+        b[:12, 0] = sys.Bt[:, j]
+        L = control.ss(Mj, b, -sys.Cu[j:j + 1], 0, d.Ts)
+        # python-control's own crossing search on its own frequency response of L.
+        gm, pm, _, wpc, wgc, _ = control.stability_margins(control.frd(L, om))
+        got = f.predicted[name]
+        assert 20 * math.log10(gm) == pytest.approx(got["gm_db"], abs=0.05)
+        assert pm == pytest.approx(got["pm_deg"], abs=0.05)
+        dm, _, _ = control.disk_margins(L, om)
+        assert dm == pytest.approx(got["disk_margin"], rel=1e-3)
+        # The grid response is the system's frequency response.
+        fr = L.frequency_response(resp.omega[::100]).complex.ravel()
+        assert np.allclose(fr, resp.channel[j][::100], rtol=1e-8)
+    # siso_margins on a known loop: L = k / (z - 1) with k = 0.5 (GM 2 at z = -1).
+    w = np.linspace(1e-3, math.pi, 20001)
+    m = siso_margins(w, 0.5 / (np.exp(1j * w) - 1))
+    assert m["gm_db"] == pytest.approx(20 * math.log10(4.0), abs=1e-3)
+
+
+def test_finding_is_frozen_and_json_plain():
+    sc = make()
+    found = advise(sc, design_for(sc))
+    assert [f.code for f in found if f.severity == "warning"] == [
+        f.code for f in found[:sum(f.severity == "warning" for f in found)]]
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        found[0].code = "x"
+    with pytest.raises(TypeError):
+        found[0].predicted["x"] = 1.0
+    doc = json.loads(json.dumps([f.as_dict() for f in found], allow_nan=False))
+    assert {d["code"] for d in doc} == {"steady-error", "omega-detuned", "d-roots",
+                                        "observer-gain", "yaw-unstable", "linear-validity",
+                                        "margins"}
+    assert isinstance(found[0], Finding)
+
+
+# ---------------------------------------------------------------------------- the CLI
+
+def test_advise_cli_lines_json_and_plots(tmp_path):
+    r = runner.invoke(app, ["advise", "configs/conic.yaml", "--set", "plant.mass=0.55"])
+    assert r.exit_code == 0, r.output
+    lines = [ln for ln in r.stdout.splitlines() if ln]
+    assert lines and all(ln.split(": ")[0] in ("warning", "note") for ln in lines)
+    assert any(ln.startswith("warning: configs/conic.yaml: steady-error: ") for ln in lines)
+    r = runner.invoke(app, ["advise", "configs/conic.yaml", "--json", "--plots",
+                            str(tmp_path / "p")])
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout)
+    assert all(set(d) == {"code", "severity", "message", "predicted"} for d in doc)
+    for name in ("margins.png", "sensitivity.png"):
+        assert (tmp_path / "p" / name).stat().st_size > 10_000
+
+
+def test_validate_and_run_print_and_store_advice(tmp_path):
+    cfg = tmp_path / "m.yaml"
+    cfg.write_text("name: m\nplant: {mass: 0.55}\ndesign: {steps: 200}\n")
+    r = runner.invoke(app, ["validate", str(cfg)])
+    assert r.exit_code == 0 and f"warning: {cfg}: steady-error:" in r.stderr
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["run", str(cfg), "--out", str(out), "--no-plots"])
+    assert r.exit_code == 0, r.output
+    assert f"warning: {cfg}: linear-validity:" in r.stderr
+    mj = json.loads((out / "metrics.json").read_text())
+    codes = [a["code"] for a in mj["advice"]]
+    assert "steady-error" in codes and "margins" in codes
+    with h5py.File(out / "result.h5") as f:
+        stored = {k: json.loads(v) for k, v in f["advice"].attrs.items()}
+    assert stored["steady-error"] == next(a for a in mj["advice"]
+                                          if a["code"] == "steady-error")
+
+
+def test_strict_turns_warnings_into_exit_2(tmp_path):
+    cfg = tmp_path / "m.yaml"
+    cfg.write_text("name: m\nplant: {mass: 0.55}\ndesign: {steps: 100}\nexpect:\n  dobc:\n"
+                   "    max_z: {max: 100}\n")
+    out = tmp_path / "out"
+    r = runner.invoke(app, ["run", str(cfg), "--out", str(out), "--strict"])
+    assert r.exit_code == 2 and "--strict" in r.stderr
+    assert not out.exists()
+    r = runner.invoke(app, ["check", str(cfg), "--strict"])
+    assert r.exit_code == 2 and f"warning: {cfg}: steady-error" in r.stderr
+    r = runner.invoke(app, ["check", str(cfg)])
+    assert r.exit_code == 0, r.output
