@@ -47,9 +47,10 @@ from types import MappingProxyType
 
 import numpy as np
 
+from .conventions import INPUT_NAMES, N_STATES, OUTPUT_NAMES, PHI, THETA
 from .design import Design
 from .robustness import LoopSystem, loop_system
-from .scenario import INPUT_NAMES, OUTPUT_NAMES, Scenario
+from .scenario import Scenario
 
 #: Severity of a finding that asks for attention, and of one that informs.
 WARNING, NOTE = "warning", "note"
@@ -484,14 +485,14 @@ def linear_response(scenario: Scenario, sys: LoopSystem) -> tuple[np.ndarray, np
     wind = np.asarray(scenario.wind.mean, float) if scenario.wind.enabled else np.zeros(3)
     exo = w @ sys.Bv.T + r[:-1] @ sys.Br.T + sys.Bwind @ wind
     z = np.zeros((n + 1, sys.M.shape[0]))
-    z[0, :12] = ini.vector()
+    z[0, :N_STATES] = ini.vector()
     MT = sys.M.T
     for i in range(n):
         z[i + 1] = z[i] @ MT + exo[i]
         if not np.all(np.isfinite(z[i + 1])) or np.abs(z[i + 1]).max() > 1e12:
             z[i + 2:] = np.nan
             break
-    return z[:, :12], z[:-1] @ sys.Cu.T
+    return z[:, :N_STATES], z[:-1] @ sys.Cu.T
 
 
 def linear_validity(scenario: Scenario, sys: LoopSystem) -> Finding:
@@ -499,12 +500,12 @@ def linear_validity(scenario: Scenario, sys: LoopSystem) -> Finding:
     against the small-angle limit and the rotors' attainable torques."""
     x, u = linear_response(scenario, sys)
     Ts = scenario.design.Ts
-    tilt = np.nanmax(np.abs(x[:, 6:8]), axis=1)
+    tilt = np.nanmax(np.abs(x[:, [PHI, THETA]]), axis=1)
     k = int(np.nanargmax(tilt))
     rot = scenario.plant.rotors
     tau_max = rot.d_mm * rot.b_t * rot.omega_max ** 2
     yaw_max = 2 * rot.k_d * rot.omega_max ** 2
-    torque = np.nanmax(np.abs(u[:, 1:3]))
+    torque = np.nanmax(np.abs(u[:, 1:3]))  # tau_phi, tau_theta
     tau_psi = np.nanmax(np.abs(u[:, 3]))
     pred = {"max_tilt": float(tilt[k]), "at_time": float(k * Ts),
             "max_torque_roll_pitch": float(torque), "max_torque_yaw": float(tau_psi),
@@ -573,9 +574,9 @@ def loop_at_input(sys: LoopSystem, Ts: float, omega: np.ndarray | None = None
     zs = np.exp(1j * omega * Ts)
     n = sys.M.shape[0]
     M_open = sys.M.copy()
-    M_open[:12, 12:] = 0.0
+    M_open[:N_STATES, N_STATES:] = 0.0
     Bo = np.zeros((n, 4))
-    Bo[:12] = sys.Bt
+    Bo[:N_STATES] = sys.Bt
     Co = -sys.Cu  # -u_ctrl = F x_hat
     mimo = frequency_response(M_open, Bo, Co, zs)
     chans = np.empty((4, omega.size), complex)
@@ -583,7 +584,7 @@ def loop_at_input(sys: LoopSystem, Ts: float, omega: np.ndarray | None = None
         S = np.eye(4)
         S[j, j] = 0.0
         Mj = M_open.copy()
-        Mj[:12, 12:] = -sys.Bt @ S @ sys.F
+        Mj[:N_STATES, N_STATES:] = -sys.Bt @ S @ sys.F
         chans[j] = frequency_response(Mj, Bo[:, j:j + 1], Co[j:j + 1], zs)[:, 0, 0]
     return LoopFrequencyResponse(omega=omega, channel=chans, mimo=mimo)
 

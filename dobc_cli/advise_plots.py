@@ -15,8 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .conventions import INPUT_NAMES
 from .plots import _figure, _save
-from .scenario import INPUT_NAMES, Scenario
+from .scenario import Scenario
 
 
 def plot_margins(path: Path, resp, title: str) -> Path:

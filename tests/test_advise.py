@@ -31,7 +31,7 @@ from dobc_cli.design import design_for
 from dobc_cli.metrics import metrics_of
 from dobc_cli.robustness import loop_system
 from dobc_cli.scenario import load_scenario
-from dobc_cli.simulate import simulate
+from dobc_cli.simulation import simulate
 
 runner = CliRunner()
 QUIET = {"intensity": 0.0}  # the deterministic part only: the random part is not predicted

@@ -1,6 +1,6 @@
 """Reference implementation of the closed loop: a plain per-step NumPy loop.
 
-This is the oracle for the numba kernel :func:`dobc_cli.simulate.closed_loop` and the baseline
+This is the oracle for the numba kernel :func:`dobc_cli.simulation.closed_loop` and the baseline
 of ``experiments/benchmark.py``. It is written independently of the kernel and of
 :mod:`dobc_cli.dynamics`' kernels: matrix products are ``@`` on whole vectors, and the
 nonlinear plant (paper eqs. 8-11) is written with its matrices,
@@ -12,9 +12,9 @@ nonlinear plant (paper eqs. 8-11) is written with its matrices,
 
 integrated with the classical RK4, ``substeps`` steps per Ts, input and wind held over Ts.
 
-It takes the same inputs (:class:`~dobc_cli.simulate.LoopInputs` from
-:func:`dobc_cli.simulate.prepare`) and gives the same outputs as
-:func:`dobc_cli.simulate.run_loop`, including where a divergence stops the run. It is slow
+It takes the same inputs (:class:`~dobc_cli.simulation.LoopInputs` from
+:func:`dobc_cli.simulation.prepare`) and gives the same outputs as
+:func:`dobc_cli.simulation.run_loop`, including where a divergence stops the run. It is slow
 (a Python loop of small NumPy operations: about a second for a 900-step nonlinear flight) and
 is meant for tests and benchmarks, not for experiments.
 """
@@ -25,9 +25,11 @@ import math
 
 import numpy as np
 
+from .conventions import OUTPUT_IDX
 from .design import Design
+from .dynamics import P_G, P_IX, P_IY, P_IZ, P_M
 from .scenario import Scenario
-from .simulate import (
+from .simulation import (
     LINEAR,
     NONFINITE,
     OBSERVER,
@@ -42,7 +44,7 @@ from .simulate import (
 )
 
 #: Columns of the state that are measured: x, y, z, psi.
-MEASURED = np.array([0, 1, 2, 8])
+MEASURED = np.array(OUTPUT_IDX)
 
 __all__ = ["MEASURED", "derivative", "euler_rate_matrix", "mixing_matrix", "pid_reference", "rk4",
            "rotation", "rotor_limits", "run_loop_reference", "simulate_reference", "skew"]
@@ -174,14 +176,15 @@ def pid_reference(x: np.ndarray, r: np.ndarray, rdot: np.ndarray, integ: np.ndar
     gains : (11,) ndarray
         :func:`dobc_cli.baselines.pid_vector`.
     nominal : (8,) ndarray
-        ``m, g, Ix, Iy, Iz, kx, ky, kz`` of the design model.
+        The design model packed by :func:`dobc_cli.dynamics.pack_params`
+        (``m, g, kx, ky, kz, Ix, Iy, Iz``).
     """
     kp = np.array([gains[0], gains[0], gains[3]])
     ki = np.array([gains[1], gains[1], gains[4]])
     kd = np.array([gains[2], gains[2], gains[5]])
     kpa, kda, kpy, kdy, tilt = gains[6:11]
-    m, g = nominal[0], nominal[1]
-    inertia = nominal[2:5]
+    m, g = nominal[P_M], nominal[P_G]
+    inertia = nominal[[P_IX, P_IY, P_IZ]]
     a = kp * (r[:3] - x[:3]) + ki * integ + kd * (rdot[:3] - x[3:6])
     psi = x[8]
     # Desired roll and pitch from the horizontal acceleration, in the yaw-rotated frame.
@@ -196,7 +199,7 @@ def pid_reference(x: np.ndarray, r: np.ndarray, rdot: np.ndarray, integ: np.ndar
 
 def run_loop_reference(inp: LoopInputs) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                                   np.ndarray, int, int]:
-    """Run the closed loop step by step; same contract as :func:`dobc_cli.simulate.run_loop`.
+    """Run the closed loop step by step; same contract as :func:`dobc_cli.simulation.run_loop`.
 
     Per sample i: ``y = x[MEASURED]``, ``v_hat = h_hat`` (the first disturbance block of
     ``x_hat``), ``u = -K x_hat[:12] - v_hat``, the plant over Ts with ``u + v`` held (plus the
@@ -208,7 +211,7 @@ def run_loop_reference(inp: LoopInputs) -> tuple[np.ndarray, np.ndarray, np.ndar
     Parameters
     ----------
     inp : LoopInputs
-        From :func:`dobc_cli.simulate.prepare`.
+        From :func:`dobc_cli.simulation.prepare`.
 
     Returns
     -------
@@ -221,7 +224,7 @@ def run_loop_reference(inp: LoopInputs) -> tuple[np.ndarray, np.ndarray, np.ndar
     u, v_hat : (N, 4) ndarray
         Control and disturbance estimate; NaN from the stop on.
     status : int
-        :data:`~dobc_cli.simulate.OK` or the divergence reason code.
+        :data:`~dobc_cli.simulation.OK` or the divergence reason code.
     step : int
         Sample index where the state left the limits, -1 when ok.
     """
@@ -272,19 +275,19 @@ def _loop(inp, n, C, h, hover, max_tilt, max_pos, x, xh, y, u, vh) -> tuple[int,
 
 def simulate_reference(scenario: Scenario, design: Design, controller: str = "dobc"
                        ) -> SimResult:
-    """One flight with the reference loop; mirrors :func:`dobc_cli.simulate.simulate`.
+    """One flight with the reference loop; mirrors :func:`dobc_cli.simulation.simulate`.
 
     Parameters
     ----------
     scenario : Scenario
-        The scenario (its inputs are prepared by :func:`dobc_cli.simulate.prepare`).
+        The scenario (its inputs are prepared by :func:`dobc_cli.simulation.prepare`).
     design : Design
         Its DOBC design.
 
     Returns
     -------
     SimResult
-        As from :func:`dobc_cli.simulate.simulate`: samples from a divergence on are NaN
+        As from :func:`dobc_cli.simulation.simulate`: samples from a divergence on are NaN
         (``x`` and ``y`` keep the divergent sample) and the status says when and why.
     """
     inp = prepare(scenario, design, controller)
