@@ -659,6 +659,18 @@ def margins(scenario: Scenario, design: Design, sys: LoopSystem,
 
 # ------------------------------------------------------------------------------------------
 
+def with_measured(findings: tuple[Finding, ...], max_tilt: float) -> tuple[Finding, ...]:
+    """The findings with the measured largest tilt [rad] of a flight added to
+    ``linear-validity`` (``predicted.measured_max_tilt`` and the message)."""
+    out = []
+    for f in findings:
+        if f.code == "linear-validity" and math.isfinite(max_tilt):
+            f = Finding(f.code, f.severity, f"{f.message}; measured in the run: max tilt "
+                        f"{max_tilt:.3g} rad", {**f.predicted, "measured_max_tilt": max_tilt})
+        out.append(f)
+    return tuple(out)
+
+
 def advise(scenario: Scenario, design: Design) -> tuple[Finding, ...]:
     """Every finding for a scenario and its design, warnings first (order otherwise fixed)."""
     sys = loop_system(design, scenario.true_vehicle())

@@ -152,8 +152,12 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
         from .design import design_for
 
         advice = advise(scenario, design_for(scenario))
-    found = [a.as_dict() for a in advice]
     design, runs, metrics = simulate_scenario(scenario)
+    from .advise import with_measured
+
+    # After the flight the linear-validity finding also carries the measured tilt.
+    primary = metrics[scenario.controllers[0]]
+    found = [a.as_dict() for a in with_measured(tuple(advice), primary["max_tilt"])]
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:

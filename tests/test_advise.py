@@ -289,6 +289,11 @@ def test_validate_and_run_print_and_store_advice(tmp_path):
         stored = {k: json.loads(v) for k, v in f["advice"].attrs.items()}
     assert stored["steady-error"] == next(a for a in mj["advice"]
                                           if a["code"] == "steady-error")
+    # After the run the linear-validity finding carries the measured tilt too.
+    lv = stored["linear-validity"]["predicted"]
+    assert lv["measured_max_tilt"] == pytest.approx(mj["controllers"]["dobc"]["metrics"]
+                                                    ["max_tilt"])
+    assert lv["measured_max_tilt"] == pytest.approx(lv["max_tilt"], rel=1e-3)
 
 
 def test_strict_turns_warnings_into_exit_2(tmp_path):
