@@ -14,7 +14,9 @@ so the separation principle is not assumed. The codes and their formulas (README
     The steady-state response of that loop to the persistent inputs: the reference's modes
     (polynomial in t, sinusoids at the spiral's angular rate: read from the trajectory
     definition, valid from ``ramp_time`` on), the constant input disturbance (+ its step), the
-    hover-thrust mismatch ``(m_n g_n - m g)`` and the mean wind through drag. For an input
+    hover-thrust mismatch ``(m_n g_n - m g)`` and the mean wind through drag; on the nonlinear
+    plant also the thrust's tilt loss ``-m g mean(phi^2 + theta^2) / 2`` (second order, with
+    the steady tilt of the other modes) as a constant thrust disturbance. For an input
     ``s(i) = Re(z0^i sum_k s_k i^k)`` the particular solution ``z(i) = z0^i sum_k p_k i^k`` solves
     ``(z0 I - M) p_j = B s_j - z0 sum_{k>j} C(k, j) p_k`` (from the top degree down; the
     final-value theorem for z0 = 1, k = 0 and the steady-state sinusoidal gain for |z0| = 1);
@@ -206,15 +208,24 @@ def particular_solution(M: np.ndarray, z0: complex, b: list[np.ndarray]) -> list
 
 def steady_error_signal(sys: LoopSystem, mode: Mode, i: np.ndarray) -> np.ndarray:
     """Steady-state tracking error ``(len(i), 4)`` [m, rad] caused by one mode."""
+    return steady_signals(sys, mode, i)[0]
+
+
+def steady_signals(sys: LoopSystem, mode: Mode, i: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Steady-state tracking error ``(len(i), 4)`` and true plant state ``(len(i), 12)`` caused
+    by one mode."""
     B = {"r": sys.Br, "w": sys.Bv, "wind": sys.Bwind}[mode.inp]
     p = particular_solution(sys.M, mode.z0, [B @ c for c in mode.coeffs])
     i = np.asarray(i, float)
     zi = mode.z0 ** i
     e = np.zeros((i.size, 4), complex)
+    x = np.zeros((i.size, N_STATES), complex)
     for k, (pk, ck) in enumerate(zip(p, mode.coeffs, strict=True)):
         ek = sys.Ce @ pk - (ck if mode.inp == "r" else 0.0)
         e += np.outer(zi * i**k, ek)
-    return e.real
+        x += np.outer(zi * i**k, pk[:N_STATES])
+    return e.real, x.real
 
 
 def tail_samples(scenario: Scenario) -> np.ndarray:
@@ -236,14 +247,30 @@ def steady_error(scenario: Scenario, design: Design, sys: LoopSystem | None = No
                        {"x": None, "y": None, "z": None, "psi": None, "rho": rho})
     i = tail_samples(scenario)
     total = np.zeros((i.size, 4))
+    tilt = np.zeros((i.size, 2))
     contrib = {}
-    for mode in reference_modes(scenario) + disturbance_modes(scenario):
-        e = steady_error_signal(sys, mode, i)
+
+    def add(mode: Mode) -> None:
+        nonlocal total, tilt
+        e, x = steady_signals(sys, mode, i)
         total += e
-        mean = e.mean(axis=0)
-        amp = np.abs(e).max(axis=0)
+        tilt += x[:, [PHI, THETA]]
+        mean, amp = e.mean(axis=0), np.abs(e).max(axis=0)
         if np.max(amp) > 1e-6:
             contrib[mode.source] = (mean, amp)
+
+    for mode in reference_modes(scenario) + disturbance_modes(scenario):
+        add(mode)
+    if scenario.plant.model == "nonlinear" and i.size:
+        # Second order in the tilt: the thrust's vertical part is T cos(phi) cos(theta)
+        # ~ m g (1 - (phi^2 + theta^2) / 2), a constant loss while the vehicle stays tilted
+        # (e.g. circling), which is a constant thrust disturbance for the loop.
+        tv = scenario.true_vehicle()
+        loss = -0.5 * tv.mass * tv.g * float(np.mean(np.sum(tilt**2, axis=1)))
+        if loss != 0.0:
+            add(Mode(1.0 + 0j, (np.array([loss, 0, 0, 0], complex),), "w",
+                     f"the thrust's tilt loss on the nonlinear plant ({loss:.3g} N, second "
+                     "order)"))
     mean, amp = total.mean(axis=0), np.abs(total).max(axis=0)
     mean[np.abs(mean) < 1e-12] = 0.0  # rounding residue of exactly rejected modes
     amp[amp < 1e-12] = 0.0
@@ -260,7 +287,8 @@ def steady_error(scenario: Scenario, design: Design, sys: LoopSystem | None = No
     msg = (f"steady error (tail mean) x {mean[0]:+.4g} m, y {mean[1]:+.4g} m, "
            f"z {mean[2]:+.4g} m, psi {mean[3]:+.4g} rad, largest steady amplitude "
            f"{amp[worst]:.4g} {unit} ({OUTPUT_NAMES[worst]})"
-           + (f"; from {why}" if why else "; no persistent input") + f"; {_d_text(design)}")
+           + (f"; from {why}" if why else "; the persistent inputs leave none")
+           + f"; {_d_text(design)}")
     if left > 0.02:
         msg += (f"; the transient (rho {rho:.5f}) is still {left:.1%} at the tail start, so the "
                 "simulated tail also holds transient")

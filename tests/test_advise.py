@@ -88,6 +88,24 @@ def test_steady_error_matches_linear_simulation(case):
     assert np.all(np.abs(pred - sim) <= np.maximum(0.02 * np.abs(sim), 1e-4)), (pred, sim)
 
 
+@pytest.mark.parametrize("config, sets", [
+    ("configs/spiral_nonlinear.yaml", ["trajectory.climb_rate=0.5"]),
+    ("configs/spiral_nonlinear.yaml", []),
+    ("configs/conic_nonlinear.yaml", ["plant.mass=0.55"]),
+])
+def test_steady_error_on_the_nonlinear_plant(config, sets):
+    """On the nonlinear plant the thrust's tilt loss (second order) is part of the prediction:
+    without it the circling spiral's z error would be 0 instead of -6 cm."""
+    sc = load_scenario(config, [*sets, "controller.disturbance_model=sinusoidal",
+                                "disturbance.intensity=0"])
+    f = steady_error(sc, design_for(sc))
+    sim = _tail_mean(sc)
+    assert f.predicted["z"] == pytest.approx(sim[2], rel=0.02)
+    assert np.all(np.abs(np.array([f.predicted[a] for a in ("x", "y", "psi")])
+                         - sim[[0, 1, 3]]) <= 1e-4)
+    assert any("tilt loss" in c for c in f.predicted["contributions"])
+
+
 def test_steady_error_named_figures():
     """The issue's numbers: -0.328 m per +0.05 kg, 0.084 m for a 0.5 m/s climb, and 0 with an
     integrator D against a constant disturbance."""
