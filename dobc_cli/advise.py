@@ -228,6 +228,54 @@ def steady_signals(sys: LoopSystem, mode: Mode, i: np.ndarray
     return e.real, x.real
 
 
+def random_tail_std(scenario: Scenario, sys: LoopSystem) -> np.ndarray:
+    """Standard deviation over realisations [m, rad] of the tail mean of e caused by the random
+    part of the input disturbance, ``v = z^-1 eps / D_gen``, eps white with
+    ``disturbance.intensity`` per channel (the gusts are not included).
+
+    The tail mean is ``sum_k H_k eps(k)`` with ``H_k = (1/L) sum_{i in tail, i > k} h(i - k)``
+    and h the impulse response from eps to e (generator, then the loop), so its variance is
+    ``sum_c sigma_c^2 sum_k H_k^2``.
+    """
+    from .disturbance import companion, d_coefficients
+
+    dist, ctl = scenario.disturbance, scenario.controller
+    sig = np.asarray(dist.intensity, float)
+    if not np.any(sig):
+        return np.zeros(4)
+    gen = dist.model if dist.model is not None else ctl.disturbance_model
+    omega = dist.omega_d if dist.omega_d is not None else ctl.omega_d
+    Adis, Beps, Ceps = companion(d_coefficients(gen, omega), 1)
+    n = scenario.design.n_steps
+    i = tail_samples(scenario)
+    if not i.size:
+        return np.zeros(4)
+    i0, L = int(i[0]), i.size
+    var = np.zeros(4)
+    ng = Adis.shape[0]
+    for c in np.nonzero(sig)[0]:
+        nz = sys.M.shape[0]
+        A = np.zeros((nz + ng, nz + ng))
+        A[:nz, :nz] = sys.M
+        A[:nz, nz:] = np.outer(sys.Bv[:, c], Ceps[0])
+        A[nz:, nz:] = Adis
+        s = np.zeros(nz + ng)
+        s[nz:] = Beps[:, 0]
+        h = np.zeros((n + 1, 4))  # h[j]: e at lag j after a unit eps; h[0] = 0
+        with np.errstate(over="ignore", invalid="ignore"):
+            for j in range(1, n + 1):
+                h[j] = sys.Ce @ s[:nz]
+                s = A @ s
+            # (A growing generator, a root of D outside the unit circle, overflows: inf.)
+            cs = np.cumsum(h, axis=0)
+            k = np.arange(n)
+            lo = np.maximum(i0 - k, 1) - 1
+            H = (cs[n - k] - cs[lo]) / L
+            H[n - k < np.maximum(i0 - k, 1)] = 0.0
+            var += sig[c] ** 2 * np.sum(H**2, axis=0)
+    return np.where(np.isfinite(var), np.sqrt(np.abs(var)), np.inf)
+
+
 def tail_samples(scenario: Scenario) -> np.ndarray:
     """Sample indices of the metrics' tail window (as :mod:`dobc_cli.metrics` selects them)."""
     n, Ts = scenario.design.n_steps, scenario.design.Ts
@@ -292,10 +340,12 @@ def steady_error(scenario: Scenario, design: Design, sys: LoopSystem | None = No
     if left > 0.02:
         msg += (f"; the transient (rho {rho:.5f}) is still {left:.1%} at the tail start, so the "
                 "simulated tail also holds transient")
+    rstd = random_tail_std(scenario, sys)
     if any(scenario.disturbance.intensity):
-        msg += "; the random part of the input disturbance (disturbance.intensity) adds to this"
+        msg += ("; the random input disturbance (disturbance.intensity) adds a tail mean of "
+                f"std x {rstd[0]:.2g}, y {rstd[1]:.2g}, z {rstd[2]:.2g} m over realisations")
     pred = _axes(mean)
-    pred.update(amplitude=_axes(amp), rho=rho, transient_left=left,
+    pred.update(amplitude=_axes(amp), rho=rho, transient_left=left, random_std=_axes(rstd),
                 contributions={src: _axes(mu) for src, (mu, _) in contrib.items()})
     return Finding("steady-error", WARNING if big else NOTE, msg, pred)
 

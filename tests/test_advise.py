@@ -106,6 +106,20 @@ def test_steady_error_on_the_nonlinear_plant(config, sets):
     assert any("tilt loss" in c for c in f.predicted["contributions"])
 
 
+def test_random_part_std_matches_monte_carlo():
+    """The random input disturbance: the predicted spread of the tail mean over realisations
+    (and the deterministic prediction as its mean) against 24 seeds of the linear plant."""
+    base = load_scenario("configs/conic_mismatch.yaml")
+    d = design_for(base)
+    f = steady_error(base, d)
+    means = np.array([_tail_mean(base.with_values({"disturbance.seed": seed}))
+                      for seed in range(24)])
+    std = means.std(axis=0, ddof=1)
+    for k, a in enumerate(("x", "y")):
+        assert 0.7 < std[k] / f.predicted["random_std"][a] < 1.4
+        assert abs(means[:, k].mean() - f.predicted[a]) < 3 * f.predicted["random_std"][a] / 24**0.5
+
+
 def test_steady_error_named_figures():
     """The issue's numbers: -0.328 m per +0.05 kg, 0.084 m for a 0.5 m/s climb, and 0 with an
     integrator D against a constant disturbance."""
