@@ -341,6 +341,7 @@ def steady_error(scenario: Scenario, design: Design, sys: LoopSystem | None = No
         msg += (f"; the transient (rho {rho:.5f}) is still {left:.1%} at the tail start, so the "
                 "simulated tail also holds transient")
     rstd = random_tail_std(scenario, sys)
+    rstd[rstd < 1e-12] = 0.0
     if any(scenario.disturbance.intensity):
         msg += ("; the random input disturbance (disturbance.intensity) adds a tail mean of "
                 f"std x {rstd[0]:.2g}, y {rstd[1]:.2g}, z {rstd[2]:.2g} m over realisations")
