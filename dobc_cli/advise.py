@@ -353,7 +353,7 @@ def steady_error(scenario: Scenario, design: Design, sys: LoopSystem | None = No
 
 def _d_text(design: Design) -> str:
     d1 = float(np.sum(design.D))
-    roots = _unit_roots(design.D)
+    roots = unit_circle_roots(design.D)
     txt = ", ".join(("z = 1" if a < 1e-9 else f"{a / design.Ts:.4g} rad/s")
                     + (f" (x{m})" if m > 1 else "") for a, m in roots)
     return (f"D's unit-circle roots: {txt or 'none'}" + ("" if abs(d1) < 1e-12 else
@@ -364,8 +364,9 @@ def _d_text(design: Design) -> str:
 # D, its frequencies and the observer
 # ------------------------------------------------------------------------------------------
 
-def _unit_roots(d: np.ndarray, tol: float = 1e-6) -> list[tuple[float, int]]:
-    """(angle [rad/sample] >= 0, multiplicity) of D's roots on the unit circle."""
+def unit_circle_roots(d: np.ndarray, tol: float = 1e-6) -> list[tuple[float, int]]:
+    """(angle [rad/sample] >= 0, multiplicity) of D's roots on the unit circle (a conjugate
+    pair counts once)."""
     roots = np.roots(d)
     on = [z for z in roots if abs(abs(z) - 1.0) < 1e-6]
     out: list[tuple[float, int]] = []
@@ -385,7 +386,7 @@ def omega_detuned(scenario: Scenario, design: Design) -> Finding | None:
     """``omega-detuned``: D's unit-circle frequencies vs the reference's angular rate and the
     generating disturbance's frequency; None when D has no sinusoidal root."""
     Ts = scenario.design.Ts
-    sines = [a for a, _ in _unit_roots(design.D) if a > 1e-9]
+    sines = [a for a, _ in unit_circle_roots(design.D) if a > 1e-9]
     if not sines:
         return None
     targets = {}
@@ -399,26 +400,24 @@ def omega_detuned(scenario: Scenario, design: Design) -> Finding | None:
         from .disturbance import d_coefficients
 
         omega = dist.omega_d if dist.omega_d is not None else ctl.omega_d
-        for a, _ in _unit_roots(d_coefficients(gen, omega)):
+        for a, _ in unit_circle_roots(d_coefficients(gen, omega)):
             if a > 1e-9:
                 targets["the disturbance's frequency"] = a / Ts
     d_w = [a / Ts for a in sines]
     pred = {"omega_d_rad_per_sample": sines, "omega_d_rad_s": d_w, "targets_rad_s": targets}
-    off = []
-    for name, w in targets.items():
-        if min(abs(x - w) for x in d_w) > DETUNE_TOL * w:
-            off.append(f"{name} is {w:.4g} rad/s")
+    off = [(name, w) for name, w in targets.items()
+           if min(abs(x - w) for x in d_w) > DETUNE_TOL * w]
     if not off:
         msg = (f"D's sinusoidal root at {sines[0]:.4g} rad/sample = {d_w[0]:.4g} rad/s at Ts "
                f"{Ts:g} s" + (f" matches {', '.join(targets)}" if targets else
                               " (no sinusoid in the reference or the disturbance)"))
         return Finding("omega-detuned", NOTE, msg, pred)
-    w = next(iter(targets.values())) if len(targets) == 1 else None
-    w = w if w is not None else targets.get("the reference's angular rate")
+    w = off[0][1]  # the reference's rate first, then the disturbance's
     sugg = w * Ts
     pred["suggested_omega_d"] = sugg
+    where = "; ".join(f"{n} is {x:.4g} rad/s" for n, x in off)
     msg = (f"D's sinusoidal root is at {sines[0]:.4g} rad/sample = {d_w[0]:.4g} rad/s at Ts "
-           f"{Ts:g} s, but {'; '.join(off)}: D is detuned (omega_d is per sample: changing "
+           f"{Ts:g} s, but {where}: D is detuned (omega_d is per sample: changing "
            f"design.Ts moves it); use controller.omega_d {sugg:.6g} (or controller."
            f"omega_d_rad_s {w:.6g})")
     return Finding("omega-detuned", WARNING, msg, pred)
@@ -430,7 +429,7 @@ def d_roots(design: Design) -> Finding:
     mags = np.abs(roots)
     Ts = design.Ts
     outside = roots[mags > 1 + 1e-9]
-    rep = [(a, m) for a, m in _unit_roots(design.D) if m > 1]
+    rep = [(a, m) for a, m in unit_circle_roots(design.D) if m > 1]
     pred = {"roots_abs": sorted(float(m) for m in mags), "max_abs": float(mags.max()),
             "growth_per_s": float(math.log(mags.max()) / Ts) if mags.max() > 1 else 0.0}
     bits = []
@@ -445,7 +444,7 @@ def d_roots(design: Design) -> Finding:
         bits.append(f"a root of multiplicity {m} at angle {a:.4g} rad/sample models {what} "
                     f"times t^{m - 1}")
     if not bits:
-        unit = _unit_roots(design.D)
+        unit = unit_circle_roots(design.D)
         txt = ", ".join(("z = 1 (a constant)" if a < 1e-9 else
                          f"e^(+-j {a:.4g}) (a sinusoid at {a / Ts:.4g} rad/s)") for a, _ in unit)
         return Finding("d-roots", NOTE, "D's roots are simple and on or inside the unit circle"

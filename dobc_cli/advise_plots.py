@@ -83,7 +83,7 @@ def plot_sensitivity(path: Path, omega: np.ndarray, gains: dict[str, np.ndarray]
 
 def plot_advice(scenario: Scenario, design, out_dir: Path) -> list[Path]:
     """Write ``margins.png`` and ``sensitivity.png`` for a scenario to ``out_dir``."""
-    from .advise import _unit_roots, frequency_response, loop_at_input
+    from .advise import frequency_response, loop_at_input, unit_circle_roots
     from .robustness import loop_system
 
     sys = loop_system(design, scenario.true_vehicle())
@@ -96,7 +96,7 @@ def plot_advice(scenario: Scenario, design, out_dir: Path) -> list[Path]:
         gains[f"input disturbance {c} [m or rad per N or N m]"] = np.abs(G).max(axis=1)
     Gr = frequency_response(sys.M, sys.Br, sys.Ce, zs) - np.eye(4)
     gains["reference (sensitivity) [-]"] = np.linalg.svd(Gr, compute_uv=False)[:, 0]
-    marks = {f"D root {a / Ts:.3g} rad/s": a / Ts for a, _ in _unit_roots(design.D)
+    marks = {f"D root {a / Ts:.3g} rad/s": a / Ts for a, _ in unit_circle_roots(design.D)
              if a > 1e-9}
     tr = scenario.trajectory
     if tr.type in ("spiral", "conic") and tr.angular_rate:
