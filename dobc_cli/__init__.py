@@ -11,6 +11,7 @@ The Python API (the CLI is one of its users)::
     design = dobc.design_for(sc)                    # K, K_ob, augmented model, checks
     res = dobc.simulate(sc, design, "dobc")         # one SimResult: t, r, y, x, u, v, v_hat
     stored = dobc.open_result("results/conic/result.h5")
+    findings = dobc.advise(sc, design)              # the advisor's Findings, before flying
 
 Names are imported on first use, so ``import dobc_cli`` (and ``dobc --help``) does not load
 scipy, python-control, matplotlib, numba, h5py or dask.
@@ -38,6 +39,9 @@ _API = {
     "SimResult": "dobc_cli.simulation",
     "compute_metrics": "dobc_cli.metrics",
     "metrics_of": "dobc_cli.metrics",
+    # the advisor
+    "advise": "dobc_cli.advise",
+    "Finding": "dobc_cli.advise",
     # whole runs, stored results, sweeps
     "run_scenario": "dobc_cli.runner",
     "RunOutcome": "dobc_cli.runner",
@@ -56,6 +60,7 @@ __all__ = [  # the same names as _API (a test checks)
     "__version__",
     "load_scenario", "Scenario", "validate_data", "set_path", "metric_names",
     "design_for", "Design", "simulate", "SimResult", "compute_metrics", "metrics_of",
+    "advise", "Finding",
     "run_scenario", "RunOutcome", "open_result", "StoredResult", "StoredRun", "run_sweep",
     "DobcError", "ConfigError", "DesignError", "ResultError",
 ]
@@ -75,6 +80,7 @@ def __dir__() -> list[str]:
 
 
 if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazily
+    from .advise import Finding, advise
     from .design import Design, design_for
     from .errors import ConfigError, DesignError, DobcError, ResultError
     from .metrics import compute_metrics, metrics_of
