@@ -143,6 +143,8 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
         design, runs, metrics = simulate_scenario(scenario)
         return RunOutcome(scenario=scenario, design=design, runs=runs, metrics=metrics,
                           files=())
+    from .metrics import metric_window
+    from .provenance import provenance
     from .results import atomic_write_text, metrics_json, write_result
 
     out = Path(out_dir) if out_dir is not None else scenario.output_dir()
@@ -165,17 +167,19 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
 
         raise ConfigError(f"output directory {out}: cannot create ({e.strerror or e})") from None
     cfg = scenario.to_yaml()
+    tail, band = metric_window(scenario.metrics, scenario.duration)
+    prov = provenance(tail_start=tail, convergence_band=band)
     files = [out / "result.h5", out / "metrics.json", out / "config.yaml"]
     try:
         write_result(files[0], config_yaml=cfg, seed=scenario.disturbance.seed,
-                     name=scenario.name, design=design, runs=runs, metrics=metrics,
+                     name=scenario.name, design=design, runs=runs, metrics=metrics, attrs=prov,
                      advice=found)
-        atomic_write_text(files[1], metrics_json(scenario.name, runs, metrics, found))
+        atomic_write_text(files[1], metrics_json(scenario.name, runs, metrics, prov, found))
         atomic_write_text(files[2], cfg)
         if plots:
             from .plots import plot_all
 
-            files += plot_all(runs, out, scenario.name)
+            files += plot_all(runs, out, scenario.name, scenario=scenario, design=design)
     except OSError as e:  # e.g. the disk filled up: each file is whole or absent
         from .errors import ResultError
 
