@@ -629,12 +629,15 @@ class LoopFrequencyResponse:
 def frequency_response(M: np.ndarray, B: np.ndarray, C: np.ndarray, zs: np.ndarray
                        ) -> np.ndarray:
     """``C (zI - M)^-1 B`` at each point of ``zs``, shape ``(len(zs), rows of C, cols of B)``."""
-    # Modal form: C V diag(1 / (z - lambda)) V^-1 B, O(n) per frequency; a batched solve
-    # (O(n^3) per frequency) when the eigenvectors are ill-conditioned.
+    # Modal form: C V diag(1 / (z - lambda)) V^-1 B, O(n) per frequency and one matrix
+    # product for all of them; a batched solve (O(n^3) per frequency) when the eigenvectors
+    # are ill-conditioned.
     lam, V = np.linalg.eig(M)
     if np.linalg.cond(V) < 1e8:
         left, right = C @ V, np.linalg.solve(V, B.astype(complex))
-        return (left[None] * (1.0 / (zs[:, None] - lam[None, :]))[:, None, :]) @ right
+        W = (left[:, :, None] * right[None, :, :]).transpose(1, 0, 2).reshape(lam.size, -1)
+        G = (1.0 / (zs[:, None] - lam[None, :])) @ W
+        return G.reshape(zs.size, C.shape[0], B.shape[1])
     n = M.shape[0]
     lhs = zs[:, None, None] * np.eye(n) - M
     X = np.linalg.solve(lhs, np.broadcast_to(B.astype(complex), (zs.size, *B.shape)))
@@ -643,27 +646,27 @@ def frequency_response(M: np.ndarray, B: np.ndarray, C: np.ndarray, zs: np.ndarr
 
 def loop_at_input(sys: LoopSystem, Ts: float, omega: np.ndarray | None = None
                   ) -> LoopFrequencyResponse:
-    """Return ratios at the plant input: ``L = F (zI - A_o)^-1 Kob P``, negative feedback.
-
-    With plant input p = S u_ctrl + e_j w (S = I - e_j e_j^T) the loop's state matrix is
-    ``M_open + [[0, -Bt S F], [0, 0]]`` and the return ratio ``-u_ctrl,j / w``."""
+    """Return ratios at the plant input, negative feedback: ``L(z) = K(z) P(z)`` with the
+    plant ``P = Cn (zI - At)^-1 Bt`` and the observer-controller ``K = F (zI - Ac)^-1 K_ob``,
+    ``Ac = A - B F - K_ob C`` (``u_ctrl = -L p``). Input j broken, the others closed:
+    ``l_j = L_jj - L_jr (I + L_rr)^-1 L_rj`` (r: the other inputs)."""
     omega = np.logspace(math.log10(W_MIN), math.log10(math.pi / Ts), N_FREQ) \
         if omega is None else np.asarray(omega, float)
     zs = np.exp(1j * omega * Ts)
-    n = sys.M.shape[0]
-    M_open = sys.M.copy()
-    M_open[:N_STATES, N_STATES:] = 0.0
-    Bo = np.zeros((n, 4))
-    Bo[:N_STATES] = sys.Bt
-    Co = -sys.Cu  # -u_ctrl = F x_hat
-    mimo = frequency_response(M_open, Bo, Co, zs)
+    # The plant has Jordan blocks at z = 1 (integrators): a batched solve on its 12 states;
+    # the controller part goes through frequency_response.
+    lhs = zs[:, None, None] * np.eye(N_STATES) - sys.At
+    P = sys.Cn @ np.linalg.solve(lhs, np.broadcast_to(sys.Bt.astype(complex),
+                                                       (zs.size, *sys.Bt.shape)))
+    Kob = sys.Bn[N_STATES:]
+    K = frequency_response(sys.M[N_STATES:, N_STATES:], Kob, sys.F, zs)
+    mimo = K @ P
     chans = np.empty((4, omega.size), complex)
     for j in range(4):
-        S = np.eye(4)
-        S[j, j] = 0.0
-        Mj = M_open.copy()
-        Mj[:N_STATES, N_STATES:] = -sys.Bt @ S @ sys.F
-        chans[j] = frequency_response(Mj, Bo[:, j:j + 1], Co[j:j + 1], zs)[:, 0, 0]
+        r = [k for k in range(4) if k != j]
+        Lrr = mimo[:, r][:, :, r]
+        x = np.linalg.solve(np.eye(3) + Lrr, mimo[:, r, j:j + 1])
+        chans[j] = mimo[:, j, j] - (mimo[:, j:j + 1, r] @ x)[:, 0, 0]
     return LoopFrequencyResponse(omega=omega, channel=chans, mimo=mimo)
 
 

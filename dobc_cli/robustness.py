@@ -17,6 +17,7 @@ mismatch (m_n - m) g is an input, not a loop gain, so it does not enter M.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from itertools import product
 
 import numpy as np
@@ -50,12 +51,38 @@ class LoopSystem:
     F: np.ndarray
 
 
+@lru_cache(maxsize=64)
+def _hover_zoh(true: Vehicle, Ts: float, psi0: float) -> tuple[np.ndarray, ...]:
+    """(At, Bt, Et, Cc): ZOH of the true plant's linearisation at hover and yaw psi0.
+
+    With equal horizontal drag (kx = ky) the plant at psi0 is the plant at 0 seen in
+    horizontal axes rotated by psi0, ``x_w = T x_0``: ``At = T At0 T^-1``, ``Bt = T Bt0`` (= Bt0:
+    the inputs do not reach x, y, vx, vy directly), ``Et = T Et0 R^-1`` -- no matrix
+    exponential per yaw."""
+    kx, ky, _ = true.drag
+    if psi0 != 0.0 and kx == ky:
+        At0, Bt0, Et0, Cc = _hover_zoh(true, Ts, 0.0)
+        c, s = np.cos(psi0), np.sin(psi0)
+        R = np.array([[c, -s], [s, c]])
+        T = np.eye(12)
+        T[0:2, 0:2] = T[3:5, 3:5] = R
+        Ti = T.copy()
+        Ti[0:2, 0:2] = Ti[3:5, 3:5] = R.T
+        R3 = np.eye(3)
+        R3[:2, :2] = R.T
+        return T @ At0 @ Ti, T @ Bt0, T @ Et0 @ R3, Cc
+    Ac, Bc, Cc, Ec = linearise_hover(true.mass, true.g, true.inertia, true.drag, psi0)
+    At, BtE = zoh(Ac, np.hstack([Bc, Ec]), Ts)
+    out = (At, BtE[:, :4], BtE[:, 4:], Cc)
+    for a in out:
+        a.setflags(write=False)
+    return out
+
+
 def loop_system(design: Design, true: Vehicle, psi0: float = 0.0) -> LoopSystem:
     """The closed loop of the true plant, linearised at hover and yaw ``psi0`` [rad], with the
     nominal design (designed at psi = 0)."""
-    Ac, Bc, Cc, Ec = linearise_hover(true.mass, true.g, true.inertia, true.drag, psi0)
-    At, BtE = zoh(Ac, np.hstack([Bc, Ec]), design.Ts)
-    Bt, Et = BtE[:, :4], BtE[:, 4:]
+    At, Bt, Et, Cc = _hover_zoh(true, float(design.Ts), float(psi0))
     nx = design.nx
     F = np.hstack([design.K, np.eye(4), np.zeros((4, nx - 16))])
     n = 12 + nx
