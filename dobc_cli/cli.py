@@ -307,6 +307,9 @@ def show(result: Annotated[Path, typer.Argument(help="A result.h5, sweep.h5 or r
     for c, v in s.runs.items():
         if v.status != "ok":
             typer.echo(f"{c}: diverged at t = {v.diverged_at:.3f} s: {v.diverged_reason}")
+    # The advisor's findings stored with the run, warnings first.
+    for a in sorted(s.advice, key=lambda a: a.get("severity") != "warning"):
+        typer.echo(f"{a.get('severity')}: {result}: {a.get('code')}: {a.get('message')}")
 
 
 @app.command()

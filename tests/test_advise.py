@@ -321,6 +321,11 @@ def test_validate_and_run_print_and_store_advice(tmp_path):
         stored = {k: json.loads(v) for k, v in f["advice"].attrs.items()}
     assert stored["steady-error"] == next(a for a in mj["advice"]
                                           if a["code"] == "steady-error")
+    from dobc_cli import open_result
+
+    assert {a["code"] for a in open_result(out / "result.h5").advice} == set(codes)
+    r = runner.invoke(app, ["show", str(out / "result.h5")])
+    assert r.exit_code == 0 and f"warning: {out / 'result.h5'}: steady-error:" in r.stdout
     # After the run the linear-validity finding carries the measured tilt too.
     lv = stored["linear-validity"]["predicted"]
     assert lv["measured_max_tilt"] == pytest.approx(mj["controllers"]["dobc"]["metrics"]
