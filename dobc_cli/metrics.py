@@ -53,6 +53,8 @@ def metric_unit(name: str) -> str:
     """
     if name in METRIC_UNITS:
         return METRIC_UNITS[name]
+    if name.startswith("divergence_rate") or name == "n_seeds":
+        return "-"  # Monte Carlo statistics that are counts or shares, not of a metric
     parts = name.split("_")
     # The longest metric name made of consecutive parts of ``name``.
     best = None
