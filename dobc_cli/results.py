@@ -34,7 +34,7 @@ import os
 import signal
 import tempfile
 import threading
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from datetime import datetime, timezone
 from pathlib import Path
@@ -152,7 +152,8 @@ def _write_seeds(rg, table) -> None:
 def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
                  runs: Mapping[str, object], metrics: Mapping[str, Mapping[str, float]],
                  attrs: Mapping[str, object] | None = None,
-                 seed_tables: Mapping[str, object] | None = None) -> None:
+                 seed_tables: Mapping[str, object] | None = None,
+                 advice: Sequence[Mapping] = ()) -> None:
     """Write one scenario's result file atomically.
 
     Parameters
@@ -175,6 +176,9 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
         More root attributes (the provenance).
     seed_tables : mapping of str to SeedTable, optional
         Per controller, the realisations of a multi-seed run (``runs`` then holds the kept one).
+    advice : sequence of dict
+        The advisor's findings (``Finding.as_dict()``): ``/advice`` gets one attribute per
+        finding, named by its code, holding the finding as a JSON string.
     """
     import h5py
 
@@ -200,6 +204,9 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
             g.attrs["nx"] = nx
             g.attrs["ctrb_rank"] = design.ctrb_rank
             g.attrs["obsv_rank"] = design.obsv_rank
+            ag = f.create_group("advice")
+            for a in advice:
+                ag.attrs[a["code"]] = json.dumps(a, allow_nan=False)
             runs_g = f.create_group("runs")
             for ctrl, res in runs.items():
                 rg = runs_g.create_group(ctrl)
@@ -252,10 +259,12 @@ def _json_safe(v: float) -> float | None:
 def metrics_json(name: str, runs: Mapping[str, object],
                  metrics: Mapping[str, Mapping[str, float]],
                  provenance: Mapping[str, object] | None = None,
-                 statistics: Mapping[str, Mapping[str, float]] | None = None) -> str:
+                 statistics: Mapping[str, Mapping[str, float]] | None = None,
+                 advice: Sequence[Mapping] = ()) -> str:
     """``metrics.json`` text: per controller, status and metrics, a side-by-side table
-    (``table.rows[name]`` in ``table.columns`` order), ``units`` (name -> unit) and
-    ``provenance``; non-finite values are null.
+    (``table.rows[name]`` in ``table.columns`` order), ``units`` (name -> unit),
+    ``provenance`` and the advisor's findings (``advice``: a list of ``{code, severity,
+    message, predicted}``); non-finite values are null.
 
     A diverged flight is not a score: its column in the table is null (its own ``metrics``
     describe the flight up to the divergence). With ``statistics`` (a multi-seed run) the
@@ -289,6 +298,7 @@ def metrics_json(name: str, runs: Mapping[str, object],
         },
         # The side-by-side table: one row per metric (or statistic), one column per controller.
         "table": {"columns": ctrls, "rows": rows},
+        "advice": list(advice),
     }
     if statistics is not None:
         doc["statistics"] = {c: {k: _json_safe(float(v)) for k, v in statistics[c].items()}

@@ -7,6 +7,7 @@ atomically, so a failure before that leaves nothing behind.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -115,7 +116,8 @@ def simulate_scenario(scenario: Scenario
 
 
 def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool = True,
-                 plots: bool = True, progress=None) -> RunOutcome:
+                 plots: bool = True, progress=None, advice: Sequence | None = None
+                 ) -> RunOutcome:
     """Design, fly every controller and (by default) write the results.
 
     With ``seeds`` every controller flies every realisation (:mod:`dobc_cli.montecarlo`) and
@@ -133,6 +135,9 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
         Also write the PNG figures (when writing).
     progress : callable, optional
         ``progress(done, total)`` as the realisations of a multi-seed run finish.
+    advice : sequence of Finding, optional
+        The advisor's findings (:func:`dobc_cli.advise.advise`) stored with the results
+        (``/advice``, metrics.json ``advice``); computed here when not given (and writing).
 
     Returns
     -------
@@ -166,6 +171,14 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
     if not write:
         return RunOutcome(scenario=scenario, design=design, runs=runs, metrics=metrics,
                           files=(), montecarlo=mc)
+    from .advise import advise as _advise
+    from .advise import with_measured
+
+    if advice is None:
+        advice = _advise(scenario, design)
+    # After the flight the linear-validity finding also carries the measured tilt.
+    primary = metrics[scenario.controllers[0]]
+    found = [a.as_dict() for a in with_measured(tuple(advice), primary["max_tilt"])]
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
@@ -179,8 +192,9 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
     try:
         write_result(files[0], config_yaml=cfg, seed=scenario.disturbance.seed,
                      name=scenario.name, design=design, runs=runs, metrics=metrics, attrs=prov,
-                     seed_tables=tables)
-        atomic_write_text(files[1], metrics_json(scenario.name, runs, metrics, prov, stats))
+                     seed_tables=tables, advice=found)
+        atomic_write_text(files[1], metrics_json(scenario.name, runs, metrics, prov, stats,
+                                                 found))
         atomic_write_text(files[2], cfg)
         if plots:
             from .plots import plot_all
