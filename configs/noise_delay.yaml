@@ -9,10 +9,11 @@
 #            states (velocity, roll/pitch, body rates) with IMU-like noise, not delayed.
 #   motors:  rotor-speed time constant 30 ms (plant.motors).
 #
-# Result (README, "Sensors and actuators"): the paper's DOBC diverges within ~1-2 s in every
-# realisation (its observer gains, ~1e3 with the sinusoidal D, leave no margin for the delay
-# and the lag: either one alone already breaks it on this flight); the PID tracks to about a
-# centimetre and the LQR stays stable with its usual ~1 m lag. Realisation k is the single run
+# Result (README, "Sensors, actuators and heading"): the paper's DOBC diverges within ~1-2 s in
+# every realisation (its phase margin at the plant input, 7.8 deg at 9.9 rad/s, is less than
+# what one sample of delay (11 deg) or the 30 ms lag (17 deg) takes: either one alone already
+# breaks it on this flight); the PID tracks to about a centimetre and the LQR stays stable
+# with its usual ~1 m lag. Realisation k is the single run
 #   dobc run configs/noise_delay.yaml --set seeds=null --set disturbance.seed=k
 # (a new disturbance.seed redraws the input disturbance and the measurement noise).
 name: noise_delay

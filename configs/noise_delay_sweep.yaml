@@ -5,7 +5,7 @@
 #   x sensors.delay 0, 1, 2 samples (0, 20, 40 ms)
 #   x 10 realisations (disturbance.seed 0..9: each redraws the disturbance and the noise)
 # = 180 flights of the DOBC (the sweep flies the first controller). Read the divergence rate
-# and the tail error per grid point from summary.csv (README, "Sensors and actuators").
+# and the tail error per grid point from summary.csv (README, "Sensors, actuators and heading").
 #
 #   dobc sweep configs/noise_delay_sweep.yaml            # results/noise_delay_sweep/
 name: noise_delay_sweep

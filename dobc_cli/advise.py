@@ -142,11 +142,24 @@ def reference_modes(scenario: Scenario) -> list[Mode]:
     z1: list[np.ndarray] = [np.zeros(4, complex), np.zeros(4, complex)]  # z0 = 1: const, i
     modes: list[Mode] = []
     kind = tr.type
+    if kind == "file":
+        return []  # samples, no modes known
     if kind == "hover":
         z1[0][:3] = tr.position
     elif kind == "line":
         z1[0][:3] = tr.start
         z1[1][:3] = np.asarray(tr.velocity) * Ts
+    elif kind == "waypoints":
+        z1[0][:3] = tr.points[-1]  # it comes to rest at the last point
+    elif kind == "figure8":
+        z1[0][:3] = tr.centre
+        z1[1][2] = tr.climb_rate * Ts
+        w = 2.0 * np.pi / tr.period
+        # x = a sin(w t) = Re(-j a e^{jwt}), y = (b/2) sin(2 w t) = Re(-j b/2 e^{j2wt})
+        for rate, c in ((w, np.array([-1j * tr.size[0], 0, 0, 0], complex)),
+                        (2 * w, np.array([0, -0.5j * tr.size[1], 0, 0], complex))):
+            modes.append(Mode(complex(np.exp(1j * rate * Ts)), (c,), "r",
+                              f"the figure eight's {rate:.3g} rad/s component"))
     else:
         z1[0][:3] = tr.centre
         z1[1][2] = tr.climb_rate * Ts
@@ -158,8 +171,14 @@ def reference_modes(scenario: Scenario) -> list[Mode]:
         modes.append(Mode(complex(np.exp(1j * tr.angular_rate * Ts)), (c0, c1), "r",
                           f"the {kind}'s turn at {tr.angular_rate:g} rad/s"
                           + (" with growing radius" if growth else "")))
-    z1[0][3] = tr.yaw
-    z1[1][3] = tr.yaw_rate * Ts
+    yaw = tr.yaw
+    if isinstance(yaw, (int, float)):
+        z1[0][3], z1[1][3] = yaw, tr.yaw_rate * Ts
+    elif yaw.mode == "fixed":
+        z1[0][3] = yaw.value
+    elif yaw.mode == "rate":
+        z1[0][3], z1[1][3] = yaw.initial, yaw.value * Ts
+    # face_velocity: the heading follows the path (no closed-form mode here).
     polys = []
     if np.any(z1[1][:3] != 0):
         polys.append("a constant velocity (ramp)")
@@ -533,9 +552,17 @@ def yaw_unstable(scenario: Scenario, design: Design) -> Finding:
         return Finding("yaw-unstable", NOTE, f"the loop linearised at the yaws the reference "
                        f"visits ([{lo_v:.4g}, {hi_v:.4g}] rad) has rho <= {rhos.max():.5f}; "
                        f"this design is {rng}", pred)
+    if scenario.controller.frame == "heading":
+        # The heading frame takes the psi = 0 design to every yaw (README, "Heading").
+        return Finding("yaw-unstable", NOTE, f"the reference's yaw reaches [{lo_v:.4g}, "
+                       f"{hi_v:.4g}] rad; the world-frame design is {rng}, and "
+                       "controller.frame: heading carries the psi = 0 design to these yaws",
+                       pred)
     first = float(samples[np.argmax(rhos >= 1)])
     hidden = (" The linear plant is linearised at psi = 0 and hides this; the nonlinear plant "
-              "will diverge." if scenario.plant.model == "linear" else "")
+              "will diverge (controller.frame: heading avoids it there)."
+              if scenario.plant.model == "linear" else
+              " controller.frame: heading carries the psi = 0 design to any yaw.")
     return Finding("yaw-unstable", WARNING,
                    f"the reference's yaw reaches [{lo_v:.4g}, {hi_v:.4g}] rad, but the loop "
                    f"(designed at psi = 0) is {rng}: at psi0 = {first:.4g} rad rho = "
