@@ -158,3 +158,17 @@ def test_bad_reference_files_are_one_line_errors(tmp_path, content, problem):
     lines = p.output.strip().splitlines()
     assert len(lines) == 1 and problem in lines[0] and "trajectory" in lines[0], lines
     assert f"{cfg}:" in lines[0]
+
+
+@pytest.mark.parametrize("traj", [
+    "{type: waypoints, points: [[0, 0, 0], [1, 1, 1]], speed: 0.5, yaw: {mode: face_velocity}}",
+    "{type: file, path: r.csv, yaw: {mode: rate, value: 0.1}}",
+    "{type: figure8, yaw: {mode: fixed, value: 0.05}}",
+])
+def test_new_kinds_validate_with_advice(tmp_path, traj):
+    (tmp_path / "r.csv").write_text("t,x,y,z\n0,0,0,0\n20,1,1,1\n")
+    cfg = tmp_path / "s.yaml"
+    cfg.write_text(f"trajectory: {traj}\n")
+    r = CliRunner().invoke(app, ["validate", str(cfg)])
+    assert r.exit_code == 0, r.output
+    assert "valid" in r.output
