@@ -2,17 +2,22 @@
 
 :func:`heatmap` maps a metric over two parameters (cells centred on the swept values, so unevenly
 spaced values are drawn to scale), :func:`line_plot` over one. Both take plain arrays and a path
-and compute nothing but what they draw; :func:`dobc_cli.sweep.plot_sweep` reads the statistics
+and compute nothing but what they draw; :func:`plot_sweep` reads the statistics
 from ``sweep.h5`` and calls them.
 """
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from .scenario import Scenario
+    from .sweep.plan import SweepPlan
 
 DPI = 100
 #: Cells annotated with their value up to this many cells.
@@ -212,3 +217,65 @@ def line_plot(path: Path, *, x_label: str, x_values: Sequence[Any], mean: np.nda
     _save(fig, path)
     plt.close(fig)
     return Path(path)
+
+
+def _nominal(plan: SweepPlan, path: str) -> float | None:
+    """The base scenario's value at ``path`` (the unperturbed point), if numeric."""
+    base = json.loads(plan.base_json)
+    from .scenario import lookup
+
+    v = lookup(base, path.split("."))
+    if v is None and path == "plant.mass":
+        return base["design"]["model"]["mass"] * base["plant"]["mass_scale"]
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+
+
+def plot_sweep(h5_path: Path, out_dir: Path, *, plan: SweepPlan, scenario: Scenario
+               ) -> list[Path]:
+    """Heatmaps (2-D or more: the first two parameters) or line plots (1-D, zip) per metric.
+
+    Returns
+    -------
+    list of Path
+        The PNG files written.
+    """
+    import h5py
+
+    metrics = scenario.sweep.metrics if scenario.sweep is not None else ()
+    shape = plan.grid_shape
+    out: list[Path] = []
+    with h5py.File(h5_path, "r") as f:
+        st = f["stats"]
+        n_div = st["n_diverged"][()].reshape(shape)
+        n_ok = st["n_ok"][()].reshape(shape)
+        for m in metrics:
+            mean = st["mean"][m][()].reshape(shape)
+            if plan.mode == "grid" and len(shape) >= 2:
+                extra = tuple(range(2, len(shape)))
+                import warnings
+
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", RuntimeWarning)
+                    z = np.nanmean(mean, axis=extra) if extra else mean
+                div = np.any(n_div > 0, axis=extra) if extra else n_div > 0
+                none_ok = np.all(n_ok == 0, axis=extra) if extra else n_ok == 0
+                others = ", ".join(plan.paths[2:])
+                path = out_dir / f"heatmap_{m}.png"
+                heatmap(
+                    path, x_label=plan.paths[0], x_values=plan.values[0],
+                    y_label=plan.paths[1], y_values=plan.values[1], z=z, diverged=div,
+                    missing=none_ok, metric=m,
+                    title=f"{scenario.name}: {m}, mean over {plan.n_seeds} seed(s)"
+                    + (f" and {others}" if others else ""),
+                    nominal=(_nominal(plan, plan.paths[0]), _nominal(plan, plan.paths[1])))
+            else:
+                path = out_dir / f"line_{m}.png"
+                lo, hi = st["min"][m][()], st["max"][m][()]
+                label = plan.paths[0] + (f" (zipped with {', '.join(plan.paths[1:])})"
+                                         if len(plan.paths) > 1 else "")
+                line_plot(
+                    path, x_label=label, x_values=plan.values[0], mean=mean.ravel(), lo=lo,
+                    hi=hi, diverged=n_div.ravel() > 0, metric=m,
+                    title=f"{scenario.name}: {m} over {plan.n_seeds} seed(s)")
+            out.append(path)
+    return out

@@ -371,7 +371,7 @@ def test_submit_to_an_already_broken_pool_requeues_without_charging(tmp_path, mo
     from concurrent.futures import Executor, Future
     from concurrent.futures.process import BrokenProcessPool
 
-    import dobc_cli.sweep as sw
+    import dobc_cli.sweep.driver as sw
 
     made, refused = [], [0]
 
@@ -391,7 +391,7 @@ def test_submit_to_an_already_broken_pool_requeues_without_charging(tmp_path, mo
             f.set_result(fn(*args, **kwargs))
             return f
 
-    monkeypatch.setattr(sw, "_local_pool", lambda n: InlineExecutor())
+    monkeypatch.setattr(sw, "local_pool", lambda n: InlineExecutor())
     c = cfg(tmp_path, {"parameters": [{"path": "plant.mass", "values": [0.4, 0.5, 0.6]}],
                        "chunk_size": 1})
     r = sweep(c, "--out", tmp_path / "o", "--workers", "2", "--no-plots")
@@ -439,7 +439,7 @@ def test_resume_after_sigkill(tmp_path):
 
 
 def test_periodic_rebuilds_are_partial_and_the_last_is_final(tmp_path, monkeypatch):
-    import dobc_cli.sweep as sw
+    import dobc_cli.sweep.driver as sw
 
     monkeypatch.setattr(sw, "REBUILD_INTERVAL", 0.0)
     calls = []
@@ -460,7 +460,7 @@ def test_periodic_rebuilds_are_partial_and_the_last_is_final(tmp_path, monkeypat
 
 
 def test_ctrl_c_writes_partial_files_exit_130_and_resumes(tmp_path, monkeypatch):
-    import dobc_cli.sweep as sw
+    import dobc_cli.sweep.driver as sw
 
     real, n_calls = sw.wait, [0]
 
@@ -539,13 +539,13 @@ def test_worker_started_after_its_parent_died_exits():
     import subprocess
     import sys
 
-    code = ("import os; from dobc_cli.sweep import _worker_init; "
-            "_worker_init(os.getppid() + 10**7); print('still running')")
+    code = ("import os; from dobc_cli.sweep import worker_init; "
+            "worker_init(os.getppid() + 10**7); print('still running')")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=60)
     assert proc.returncode == 1 and "still running" not in proc.stdout
-    ok = ("import os; from dobc_cli.sweep import _worker_init; "
-          "_worker_init(os.getppid()); print('still running')")
+    ok = ("import os; from dobc_cli.sweep import worker_init; "
+          "worker_init(os.getppid()); print('still running')")
     proc = subprocess.run([sys.executable, "-c", ok], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0 and "still running" in proc.stdout
 
@@ -606,8 +606,8 @@ def test_output_build_memory_is_flat_in_the_number_of_points(tmp_path, monkeypat
     # blocks' worth of points.
     import tracemalloc
 
-    from dobc_cli import sweep as sweep_mod
     from dobc_cli.sweep import build_outputs
+    from dobc_cli.sweep import tables as sweep_mod
 
     real_blocks = sweep_mod._blocks
     monkeypatch.setattr(sweep_mod, "_blocks", lambda j, p: real_blocks(j, p, block_points=256))

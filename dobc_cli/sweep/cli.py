@@ -1,0 +1,90 @@
+"""``dobc sweep`` on the command line: progress bar, report tables, exit codes."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from .driver import SweepOutcome, run_sweep
+
+
+def progress_bar(console: Any) -> Any:
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        ProgressColumn,
+        TaskProgressColumn,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+    from rich.text import Text
+
+    class RateColumn(ProgressColumn):
+        def render(self, task: Any) -> Text:
+            s = task.finished_speed or task.speed
+            return Text(f"{s:,.0f} pts/s" if s else "- pts/s", style="progress.data.speed")
+
+    # No auto-refresh thread: the local pool may fork while this is live.
+    return Progress(TextColumn("[bold]sweep"), BarColumn(), MofNCompleteColumn(),
+                    TaskProgressColumn(), RateColumn(), TimeElapsedColumn(), TextColumn("ETA"),
+                    TimeRemainingColumn(), console=console, auto_refresh=False)
+
+
+def print_report(outcome: SweepOutcome, console: Any) -> None:
+    """The final tables: counts, timing, and the first metric per grid point."""
+    from rich.markup import escape
+    from rich.table import Table
+
+    c = outcome.counts
+    t = Table(title=escape(f"dobc sweep: {outcome.out_dir}"))
+    t.add_column("")
+    t.add_column("value", justify="right")
+    rows = [("points", outcome.n_points), ("ok", c.get("ok", 0)),
+            ("diverged", c.get("diverged", 0)), ("failed", c.get("failed", 0)),
+            ("missing", c.get("missing", 0)), ("resumed (already done)", outcome.n_resumed),
+            ("computed by this run", outcome.n_computed),
+            ("executor", f"{outcome.executor}, {outcome.workers} worker(s)"),
+            ("chunk size", outcome.chunk_size), ("chunks retried", outcome.retried_chunks),
+            ("designs computed in workers", outcome.designs_computed),
+            ("compute wall time (s)", f"{outcome.compute_seconds:.2f}"),
+            ("points/s", f"{outcome.points_per_second:,.0f}"
+             if math.isfinite(outcome.points_per_second) else "-"),
+            ("total wall time (s)", f"{outcome.total_seconds:.2f}")]
+    for k, v in rows:
+        t.add_row(k, escape(str(v)))
+    console.print(t)
+    if outcome.grid_rows:
+        g = Table(title=f"{outcome.metric} over seeds ({outcome.grid_rows_note})")
+        for col in ("grid point", "ok", "div", "fail", "mean", "std", "min", "max"):
+            g.add_column(col, justify="left" if col == "grid point" else "right")
+        for desc, nok, ndiv, nf, *vals in outcome.grid_rows:
+            g.add_row(escape(desc), str(nok), str(ndiv), str(nf), *(f"{v:.4g}" for v in vals))
+        console.print(g)
+
+
+def sweep_command(config: Path, *, overrides: Sequence[str] = (), out: Path | None = None,
+                  workers: int | None = None, scheduler: str | None = None,
+                  save_series: bool = False, plots: bool = True, fresh: bool = False) -> int:
+    """``dobc sweep``: load, run, report; returns the exit code.
+
+    Exit codes: 0 every point finished (ok or diverged: a diverged point is a result); 3 some
+    points failed (re-run to retry them); 130 interrupted (re-run to resume). Invalid input
+    raises :class:`~dobc_cli.errors.DobcError` (exit 2) before anything is written.
+    """
+    from rich.console import Console
+
+    from ..scenario import load_scenario
+
+    sc = load_scenario(config, overrides)
+    outcome = run_sweep(sc, source=str(config), out_dir=out, workers=workers,
+                        scheduler=scheduler, save_series=save_series, plots=plots, fresh=fresh,
+                        console=Console(stderr=True))
+    print_report(outcome, Console(width=110))
+    if outcome.interrupted:
+        Console(stderr=True).print("interrupted: re-run the same command to resume")
+        return 130
+    return 4 if outcome.counts.get("failed", 0) else 0

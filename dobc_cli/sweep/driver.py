@@ -1,0 +1,409 @@
+"""Running a sweep: resume bookkeeping, the executor loop, retries of lost chunks."""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections import deque
+from collections.abc import Callable
+from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, Executor, Future, wait
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..scenario import Scenario, metric_names
+from .executors import (
+    MAX_WORKERS_PER_CORE,
+    dask_executor,
+    local_pool,
+    set_blas_threads,
+    shutdown,
+    start_method,
+)
+from .journal import CSV_NAME, H5_NAME, JOURNAL_NAME, SERIES_NAME, Journal, SeriesStore
+from .plan import SweepPlan, expand, point_scenario
+from .tables import build_outputs
+from .worker import DIVERGED, FAILED, OK, STATUS_NAMES, ChunkResult, run_chunk, series_payload_len
+
+MAX_AUTO_CHUNK = 500
+
+
+SERIES_CHUNK_BYTES = 8_000_000
+
+
+REBUILD_INTERVAL = 30.0  # [s] shortest time between periodic rebuilds of sweep.h5
+
+
+@dataclass
+class _Chunk:
+    indices: list[int]
+    attempts: int = 0
+
+
+@dataclass
+class SweepOutcome:
+    """What a sweep did.
+
+    Attributes
+    ----------
+    out_dir : Path
+    files : list of Path
+    counts : dict of str to int
+        Recorded points by status (``ok``, ``diverged``, ``failed``) and ``missing``.
+    n_points, n_resumed, n_computed : int
+        Points in the sweep, already in the journal at the start, recorded by this run.
+    compute_seconds : float
+        Wall time of the parallel phase: pool start-up, every chunk, pool shut-down [s].
+    total_seconds : float
+        Wall time of the whole command [s].
+    workers : int
+        Worker processes (local) or threads (Dask cluster).
+    executor : str
+    chunk_size : int
+    retried_chunks : int
+        Chunks lost to a worker and resubmitted.
+    designs_computed : int
+        Designs computed in the workers (cache misses).
+    interrupted : bool
+        Stopped by Ctrl-C (re-run to resume).
+    grid_rows : list of tuple
+        Per-grid-point summary of :attr:`metric`: (description, n_ok, n_diverged, n_failed,
+        mean, std, min, max).
+    grid_rows_note : str
+        Which grid points ``grid_rows`` holds.
+    metric : str
+        The first of ``sweep.metrics``.
+    """
+
+    out_dir: Path
+    files: list[Path] = field(default_factory=list)
+    counts: dict[str, int] = field(default_factory=dict)
+    n_points: int = 0
+    n_resumed: int = 0
+    n_computed: int = 0
+    compute_seconds: float = 0.0
+    total_seconds: float = 0.0
+    workers: int = 0
+    executor: str = ""
+    chunk_size: int = 0
+    retried_chunks: int = 0
+    designs_computed: int = 0
+    interrupted: bool = False
+    grid_rows: list[tuple] = field(default_factory=list)
+    grid_rows_note: str = ""
+    metric: str = ""
+
+    @property
+    def points_per_second(self) -> float:
+        """Points computed by this run per second of compute wall time [1/s]."""
+        return self.n_computed / self.compute_seconds if self.compute_seconds > 0 else math.nan
+
+
+def warm_up(plan: SweepPlan, p: int) -> None:
+    """Load (or compile) the simulation kernel once in the parent, before the pool forks."""
+    from ..runner import simulate_scenario
+
+    try:
+        simulate_scenario(point_scenario(plan, p))
+    except Exception:  # the worker will record the point's error
+        pass
+
+
+def auto_chunk_size(n_pending: int, workers: int, *, n_steps: int = 0, series: bool = False
+                    ) -> int:
+    """``n_pending / (8 workers)`` clamped to [1, 500]; with series at most ~8 MB per chunk."""
+    c = min(MAX_AUTO_CHUNK, max(1, math.ceil(n_pending / (8 * max(1, workers)))))
+    if series:
+        c = min(c, max(1, SERIES_CHUNK_BYTES // (series_payload_len(max(1, n_steps)) + 64)))
+    return c
+
+
+def _fresh(out: Path) -> None:
+    for name in (JOURNAL_NAME, SERIES_NAME, H5_NAME, CSV_NAME):
+        (out / name).unlink(missing_ok=True)
+    for png in [*out.glob("heatmap_*.png"), *out.glob("line_*.png")]:
+        png.unlink()
+
+
+def default_out_dir(scenario: Scenario) -> Path:
+    """``output.directory`` if set, else ``results/<name>_sweep``."""
+    d = scenario.output.directory
+    return Path(d) if d is not None else Path("results") / f"{scenario.name}_sweep"
+
+
+def run_sweep(scenario: Scenario, *, source: str = "<scenario>", out_dir: Path | None = None,
+              workers: int | None = None, scheduler: str | None = None,
+              save_series: bool = False, plots: bool = True, fresh: bool = False,
+              console: Any = None) -> SweepOutcome:
+    """Run (or resume) a sweep and write its files.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Resolved scenario with a ``sweep`` section.
+    source : str
+        Scenario file name, for messages.
+    out_dir : Path, optional
+        Output directory (default :func:`default_out_dir`).
+    workers : int, optional
+        Local worker processes (default ``os.cpu_count()``); ignored with ``scheduler``.
+    scheduler : str, optional
+        Address of a Dask scheduler (``tcp://host:8786``) to run on instead.
+    save_series : bool
+        Store every point's time series.
+    plots : bool
+        Draw the figures.
+    fresh : bool
+        Discard an existing sweep in ``out_dir`` instead of resuming it.
+    console : rich.console.Console, optional
+        Where the progress bar goes (default: stderr).
+
+    Returns
+    -------
+    SweepOutcome
+
+    Raises
+    ------
+    ConfigError
+        Invalid sweep (nothing written), or ``out_dir`` holds a different sweep and not
+        ``fresh``.
+    """
+    from rich.console import Console
+
+
+    t_start = time.perf_counter()
+    console = console if console is not None else Console(stderr=True)
+    plan, n_steps_max = expand(scenario, source)
+    blas = set_blas_threads(1)  # before the pool forks; restored at the end
+    try:
+        return _run(scenario, plan, n_steps_max, t_start, source=source, out_dir=out_dir,
+                    workers=workers, scheduler=scheduler, save_series=save_series,
+                    plots=plots, fresh=fresh, console=console)
+    finally:
+        for setter, n in blas:
+            setter(n)
+
+
+def _run(scenario: Scenario, plan: SweepPlan, n_steps_max: int, t_start: float, *,
+         source: str, out_dir: Path | None, workers: int | None, scheduler: str | None,
+         save_series: bool, plots: bool, fresh: bool, console: Any) -> SweepOutcome:
+    from ..runner import check_output_dir
+
+    out = Path(out_dir) if out_dir is not None else default_out_dir(scenario)
+    check_output_dir(out)
+    journal = Journal(out / JOURNAL_NAME, plan)
+    existing = False if fresh else journal.inspect()
+    pending = np.flatnonzero(~np.isin(journal.state, (OK, DIVERGED)))
+    outcome = SweepOutcome(out_dir=out, n_points=plan.n_points,
+                           n_resumed=plan.n_points - pending.size)
+    client = executor = make = None
+    if scheduler:
+        outcome.executor = f"dask {scheduler}"
+        n_workers = 0
+        if pending.size:  # connect before writing anything: a bad address is invalid input
+            client, executor, n_workers = dask_executor(scheduler)
+    else:
+        outcome.executor = "local processes"
+        cores = os.cpu_count() or 1
+        n_workers = max(1, workers or cores)
+        # More processes than cores only adds memory and start-up (the pool starts them all
+        # at once: --workers 100000 would exhaust the machine); more than pending points
+        # have nothing to do.
+        cap = max(1, min(MAX_WORKERS_PER_CORE * cores, int(pending.size) or 1))
+        if workers and n_workers > cap:
+            console.print(f"--workers {n_workers}: using {cap} (at most "
+                          f"{MAX_WORKERS_PER_CORE} per core, one per pending point)",
+                          markup=False, highlight=False)
+        n_workers = min(n_workers, cap)
+    series = SeriesStore(out / SERIES_NAME, plan.n_points)
+    try:
+        # --- nothing has been written up to here ---
+        out.mkdir(parents=True, exist_ok=True)
+        if fresh:
+            _fresh(out)
+        if existing:
+            series.scan()
+            console.print(f"resumed {outcome.n_resumed} of {plan.n_points} points from "
+                          f"{journal.path}; {pending.size} to run", markup=False,
+                          highlight=False)
+        journal.open_for_append(existing)
+        if save_series or series.path.exists():
+            series.open_for_append()
+        if not scheduler and pending.size:
+            make = lambda: local_pool(n_workers)  # noqa: E731
+            if start_method() == "fork":
+                warm_up(plan, int(pending[0]))
+            executor = make()
+        outcome.workers = n_workers
+        cs = scenario.sweep.chunk_size or auto_chunk_size(
+            pending.size, n_workers, n_steps=n_steps_max, series=save_series)
+        outcome.chunk_size = cs
+        if pending.size:
+            _drive(executor, make, plan, pending, cs, n_workers, save_series, journal,
+                   series if save_series else None, outcome, console,
+                   rebuild=lambda: build_outputs(out, plan=plan, scenario=scenario,
+                                                 journal=journal, series=None, final=False,
+                                                 n_steps_max=n_steps_max, plots=False))
+    finally:
+        if client is not None:
+            client.close()
+        journal.close()
+        series.close()
+    outcome.counts = journal.counts()
+    outcome.files = build_outputs(out, plan=plan, scenario=scenario, journal=journal,
+                                  series=series if series.path.exists() else None,
+                                  final=True, n_steps_max=n_steps_max, plots=plots)
+    outcome.files.append(journal.path)
+    _grid_summary(outcome, plan, scenario)
+    outcome.total_seconds = time.perf_counter() - t_start
+    return outcome
+
+
+def _drive(executor: Executor | None, make: Callable[[], Executor] | None, plan: SweepPlan,
+           pending: np.ndarray, cs: int, n_workers: int, save_series: bool, journal: Journal,
+           series: SeriesStore | None, outcome: SweepOutcome, console: Any,
+           rebuild: Callable[[], Any]) -> None:
+    """Submit chunks, collect results into the journal, retry lost chunks; see the module doc."""
+    max_inflight = 2 * n_workers
+    inflight: dict[Future, _Chunk] = {}
+    retry: deque[_Chunk] = deque()  # lost once: rerun alone
+    pos = 0
+    names_n = len(metric_names())
+    t0 = time.perf_counter()
+    last_build, interval = time.perf_counter(), REBUILD_INTERVAL
+
+    def record(res: ChunkResult) -> None:
+        if series is not None:
+            series.append(res)
+        journal.append(res)
+        outcome.n_computed += res.indices.size
+        outcome.designs_computed += res.designs_computed
+        progress.advance(task, res.indices.size)
+
+    def lost(ch: _Chunk, err: BaseException) -> None:
+        ch.attempts += 1
+        if ch.attempts < 2:
+            retry.append(ch)
+            outcome.retried_chunks += 1
+            return
+        why = "worker process died" if isinstance(err, BrokenExecutor) else "task failed"
+        n = len(ch.indices)
+        record(ChunkResult(indices=np.asarray(ch.indices, dtype=np.int64),
+                           status=np.full(n, FAILED, dtype=np.int8),
+                           diverged_at=np.full(n, math.nan),
+                           reasons=dict.fromkeys(range(n), f"{why} twice: "
+                                                 f"{type(err).__name__}: {err}"),
+                           metrics=np.full((n, names_n), math.nan),
+                           series=None, designs_computed=0, pid=0))
+
+    def submit(ch: _Chunk) -> bool:
+        """Submit a chunk; False if the pool is already broken (nothing charged to the chunk)."""
+        try:
+            inflight[executor.submit(run_chunk, plan, ch.indices, save_series)] = ch
+        except BrokenExecutor:
+            return False
+        return True
+
+    def next_chunk() -> _Chunk | None:
+        nonlocal pos
+        if requeue:
+            return requeue.popleft()
+        if pos >= pending.size:
+            return None
+        pos += cs
+        return _Chunk(pending[pos - cs:pos].tolist())
+
+    requeue: deque[_Chunk] = deque()  # refused by a broken pool before they ran
+    from .cli import progress_bar
+
+    progress = progress_bar(console)
+    task = progress.add_task("sweep", total=plan.n_points, completed=outcome.n_resumed)
+    try:
+        with progress:
+            while True:
+                broken = False
+                # Fill: retried chunks run alone (so a second loss is their own).
+                while True:
+                    if retry:
+                        if not inflight:
+                            ch = retry.popleft()
+                            if not submit(ch):
+                                retry.appendleft(ch)
+                                broken = True
+                        break
+                    if len(inflight) >= max_inflight:
+                        break
+                    ch = next_chunk()
+                    if ch is None:
+                        break
+                    if not submit(ch):
+                        requeue.appendleft(ch)
+                        broken = True
+                        break
+                if not inflight and not broken:
+                    break
+                if inflight:
+                    done, _ = wait(list(inflight), timeout=0.25, return_when=FIRST_COMPLETED)
+                    for fut in done:
+                        ch = inflight.pop(fut)
+                        try:
+                            res = fut.result()
+                        except BrokenExecutor as e:
+                            broken = True
+                            lost(ch, e)
+                        except Exception as e:  # a Dask worker loss, a pickling error, ...
+                            lost(ch, e)
+                        else:
+                            record(res)
+                if broken and make is not None:
+                    # Every chunk in flight is lost with a broken pool; collect them, rebuild.
+                    for fut in list(inflight):
+                        ch = inflight.pop(fut)
+                        try:
+                            record(fut.result())
+                        except Exception as e:
+                            lost(ch, e)
+                    shutdown(executor, wait=True)
+                    executor = make()
+                progress.refresh()
+                if time.perf_counter() - last_build > interval:
+                    tb = time.perf_counter()
+                    rebuild()
+                    last_build = time.perf_counter()
+                    interval = max(REBUILD_INTERVAL, 10 * (last_build - tb))
+    except KeyboardInterrupt:
+        outcome.interrupted = True
+    finally:
+        outcome.compute_seconds = time.perf_counter() - t0
+        if executor is not None:
+            shutdown(executor, wait=not outcome.interrupted)
+
+
+def _grid_summary(outcome: SweepOutcome, plan: SweepPlan, scenario: Scenario,
+                  small: int = 30, extremes: int = 5) -> None:
+    import h5py
+
+    metric = scenario.sweep.metrics[0] if scenario.sweep and scenario.sweep.metrics \
+        else "rmse_xyz"
+    outcome.metric = metric
+    with h5py.File(outcome.out_dir / H5_NAME, "r") as f:
+        st = f["stats"]
+        cols = {s: st[s][metric][()] for s in ("mean", "std", "min", "max")}
+        cnt = {c: st[f"n_{c}"][()] for c in STATUS_NAMES}
+    n = plan.n_grid
+    if n <= small:
+        sel = list(range(n))
+        outcome.grid_rows_note = "every grid point"
+    else:
+        mean = np.where(np.isfinite(cols["mean"]), cols["mean"], np.inf)
+        order = np.argsort(mean, kind="stable")
+        finite = order[np.isfinite(mean[order])]
+        sel = list(dict.fromkeys([*finite[:extremes].tolist(), *finite[-extremes:].tolist()]))
+        outcome.grid_rows_note = f"the {extremes} best and worst of {n} grid points"
+    outcome.grid_rows = [(plan.describe(g), int(cnt["ok"][g]), int(cnt["diverged"][g]),
+                          int(cnt["failed"][g]), *(float(cols[s][g]) for s in
+                                                   ("mean", "std", "min", "max")))
+                         for g in sel]

@@ -1,0 +1,245 @@
+"""Where chunks run: the local process pool (BLAS threads, start method, orphan guard) or
+a Dask cluster."""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from concurrent.futures import Executor
+from typing import Any
+
+from ..errors import ConfigError
+
+#: Local worker processes per core at most (``--workers`` above it is reduced, with a note).
+MAX_WORKERS_PER_CORE = 4
+
+
+_BLAS_NAMES = ("openblas", "scipy_openblas")
+
+
+_BLAS_SUFFIXES = ("", "64_")
+
+
+_BLAS_LIMITED = False
+
+
+def set_blas_threads(n: int) -> list[tuple[Callable[[int], Any], int]]:
+    """Set the thread count of every OpenBLAS loaded in this process (numpy's and scipy's).
+
+    A flight does thousands of tiny matrix operations; a threaded BLAS in each of several worker
+    processes only spins on the cores the other workers need (measured: 4-8 ms per point instead
+    of 0.8 ms with 2 workers on 2 cores). Linux only (libraries found in ``/proc/self/maps``);
+    elsewhere nothing is done.
+
+    Parameters
+    ----------
+    n : int
+        Threads per OpenBLAS [-].
+
+    Returns
+    -------
+    list of (setter, previous count)
+        To restore the previous counts.
+    """
+    import ctypes
+
+    try:
+        with open("/proc/self/maps", encoding="utf-8", errors="replace") as f:
+            libs = sorted({ln.split()[-1] for ln in f if "openblas" in ln.lower() and ".so" in ln})
+    except OSError:
+        return []
+    out = []
+    for path in libs:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for name in _BLAS_NAMES:
+            for suffix in _BLAS_SUFFIXES:
+                setter = getattr(lib, f"{name}_set_num_threads{suffix}", None)
+                getter = getattr(lib, f"{name}_get_num_threads{suffix}", None)
+                if setter is None or getter is None:
+                    continue
+                getter.restype = ctypes.c_int
+                setter.argtypes = [ctypes.c_int]
+                out.append((setter, int(getter())))
+                setter(n)
+                break
+            else:
+                continue
+            break
+    return out
+
+
+def limit_blas_once() -> None:
+    """Single-threaded BLAS in this (worker) process, once."""
+    global _BLAS_LIMITED
+    if not _BLAS_LIMITED:
+        import scipy.linalg  # noqa: F401 - load scipy's OpenBLAS before limiting it
+
+        set_blas_threads(1)
+        _BLAS_LIMITED = True
+
+
+def worker_init(parent: int) -> None:
+    """Pool initializer: leave Ctrl-C to the parent; exit if the parent dies (a SIGKILLed sweep
+    leaves no workers behind).
+
+    ``parent`` is the sweep's pid, passed in rather than read here: a worker started after
+    the parent died would otherwise take its new parent (init) for the sweep and never exit.
+    """
+    import signal
+    import threading
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if os.getppid() != parent:
+        os._exit(1)
+
+    def watch() -> None:
+        while True:
+            time.sleep(0.5)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="dobc-orphan-watch", daemon=True).start()
+
+
+def start_method() -> str:
+    """``fork`` where available and the process has no other thread, else ``spawn``.
+
+    fork is fast (the workers inherit the imported modules, the compiled kernel and the designs
+    the parent computed) but unsafe in a process with other threads.
+    """
+    import multiprocessing as mp
+    import threading
+
+    ok = "fork" in mp.get_all_start_methods() and threading.active_count() == 1
+    return "fork" if ok else "spawn"
+
+
+def local_pool(workers: int) -> Executor:
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    return ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(start_method()),
+                               initializer=worker_init, initargs=(os.getpid(),))
+
+
+#: Bound on connecting to a Dask scheduler [s]: the TCP connect and the scheduler's greeting
+#: (probe), then the client's own handshake and the worker query.
+SCHEDULER_TIMEOUT = 10.0
+#: Largest greeting a Dask scheduler sends first on a new connection [bytes] (its handshake is
+#: a few hundred bytes); a larger announced length is not a Dask scheduler.
+_MAX_GREETING = 1 << 20
+
+
+def probe_scheduler(address: str, timeout: float = SCHEDULER_TIMEOUT) -> None:
+    """Check within ``timeout`` that a ``tcp://host:port`` address speaks first like a Dask
+    scheduler: it accepts, then sends one length-prefixed frame (8-byte length, native order,
+    as ``distributed.comm.tcp`` writes its handshake) of plausible size, within the time.
+
+    A silent listener or one that sends garbage is refused here, before the client library
+    (which waits on a silent peer past its own timeout, and would allocate whatever length a
+    garbage prefix announces). Other schemes (``tls://``, ``inproc://``) are not probed.
+
+    Raises
+    ------
+    ConfigError
+        Not reachable, silent, or not a Dask scheduler.
+    """
+    import socket
+    import struct
+    from urllib.parse import urlsplit
+
+    scheme, sep, _ = address.partition("://")
+    if sep and scheme != "tcp":
+        return
+    u = urlsplit(address if sep else f"tcp://{address}")
+    try:
+        host, port = u.hostname, u.port
+    except ValueError as e:
+        raise ConfigError(f"--scheduler {address}: cannot connect ({e})") from None
+    if not host or port is None:
+        raise ConfigError(f"--scheduler {address}: cannot connect (give tcp://host:port)")
+    deadline = time.monotonic() + timeout
+
+    def left() -> float:
+        t = deadline - time.monotonic()
+        if t <= 0:
+            raise TimeoutError
+        return t
+
+    def read(sock: socket.socket, n: int) -> bytes:
+        buf = bytearray()
+        while len(buf) < n:
+            sock.settimeout(left())
+            part = sock.recv(min(n - len(buf), 65536))
+            if not part:
+                raise ConnectionError("the peer closed the connection")
+            buf += part
+        return bytes(buf)
+
+    what = "a Dask scheduler sends a greeting at once"
+    try:
+        with socket.create_connection((host, port), timeout=timeout) as sock:
+            (n,) = struct.unpack("Q", read(sock, 8))
+            if not 0 < n <= _MAX_GREETING:
+                raise ConfigError(f"--scheduler {address}: not a Dask scheduler (its first "
+                                  f"message announces {n} bytes)")
+            read(sock, n)
+    except TimeoutError:
+        raise ConfigError(f"--scheduler {address}: no answer within {timeout:g} s (not a Dask "
+                          f"scheduler? {what})") from None
+    except OSError as e:
+        raise ConfigError(f"--scheduler {address}: cannot connect "
+                          f"({e.strerror or e})") from None
+
+
+def dask_executor(address: str, timeout: float = SCHEDULER_TIMEOUT) -> tuple[Any, Executor, int]:
+    """A Dask client on ``address``, its executor and its number of worker threads.
+
+    The whole connection is bounded in time: :func:`probe_scheduler`, then the client's
+    connect and worker query in a daemon thread given ``2 timeout`` at most (a peer that passes
+    the probe but stalls the handshake is refused, not waited on).
+
+    Raises
+    ------
+    ConfigError
+        dask.distributed missing, or the address is not a reachable Dask scheduler.
+    """
+    import threading
+
+    try:
+        from dask.distributed import Client
+    except ImportError:
+        raise ConfigError("--scheduler needs dask.distributed: pip install 'dobc[dask]'"
+                          ) from None
+    probe_scheduler(address, timeout)
+    box: dict[str, Any] = {}
+
+    def connect() -> None:
+        try:
+            client = Client(address, timeout=f"{timeout}s")
+            box["n"] = max(1, sum(client.nthreads().values()))
+            box["client"] = client
+        except BaseException as e:  # reported by the caller's thread
+            box["error"] = e
+
+    th = threading.Thread(target=connect, name="dobc-dask-connect", daemon=True)
+    th.start()
+    th.join(2 * timeout)
+    if "client" in box:
+        client = box["client"]
+        return client, client.get_executor(pure=False), box["n"]
+    e = box.get("error")
+    why = f"{type(e).__name__}: {e}" if e is not None else f"no handshake within {2 * timeout:g} s"
+    raise ConfigError(f"--scheduler {address}: cannot connect ({why})")
+
+
+def shutdown(executor: Executor, *, wait: bool) -> None:
+    """Shut an executor down, cancelling queued tasks where it supports that."""
+    try:
+        executor.shutdown(wait=wait, cancel_futures=True)
+    except TypeError:  # dask's ClientExecutor takes no cancel_futures
+        executor.shutdown(wait=wait)

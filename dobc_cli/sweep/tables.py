@@ -1,0 +1,243 @@
+"""``sweep.h5`` and ``summary.csv``, built from the journal in blocks, atomically."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import __version__
+from ..scenario import Scenario, metric_names
+from .journal import CSV_NAME, H5_NAME, Journal, SeriesStore
+from .plan import SweepPlan
+from .stats import STATS, seed_stats
+from .worker import SERIES, STATUS_NAMES
+
+#: Rows per HDF5 chunk of the points and stats columns.
+_CHUNK_POINTS = 4096
+
+
+def _is_numeric(values: Sequence[Any]) -> bool:
+    return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+
+
+@dataclass(frozen=True)
+class _Block:
+    """Recorded points of the grid points ``g0 <= g < g1`` (rows ``r0 ...``)."""
+
+    g0: int
+    g1: int
+    r0: int
+    points: np.ndarray
+    status: np.ndarray
+    diverged_at: np.ndarray
+    reasons: list[str]
+    metrics: np.ndarray
+
+
+def _blocks(journal: Journal, plan: SweepPlan, block_points: int = 2048) -> Iterator[_Block]:
+    """Stream the recorded points in point order, in blocks of whole grid points."""
+    present = np.flatnonzero(journal.state >= 0)
+    s, nm = plan.n_seeds, len(metric_names())
+    gstep = max(1, block_points // s)
+    with open(journal.path, "rb") as f:
+        for g0 in range(0, plan.n_grid, gstep):
+            g1 = min(plan.n_grid, g0 + gstep)
+            a, b = (int(x) for x in np.searchsorted(present, [g0 * s, g1 * s]))
+            pts = present[a:b]
+            status = np.empty(pts.size, dtype=np.int8)
+            dat = np.empty(pts.size)
+            mets = np.empty((pts.size, nm))
+            reasons = []
+            for j, p in enumerate(pts.tolist()):
+                f.seek(int(journal.offset[p]))
+                rec = json.loads(f.readline())
+                status[j] = journal.state[p]
+                dat[j] = rec["t"]
+                reasons.append(rec["r"])
+                mets[j] = rec["m"]
+            yield _Block(g0=g0, g1=g1, r0=a, points=pts, status=status, diverged_at=dat,
+                         reasons=reasons, metrics=mets)
+
+
+def _dataset(group: Any, name: str, shape: tuple[int, ...], dtype: Any, *, units: str = "",
+             compress: bool = True, fill: Any = None) -> Any:
+    chunks = (max(1, min(shape[0], _CHUNK_POINTS)),) + shape[1:] if len(shape) == 1 else \
+        (1,) + shape[1:]
+    kw: dict[str, Any] = {"compression": "gzip", "compression_opts": 4, "shuffle": True} \
+        if compress else {}
+    if fill is not None:
+        kw["fillvalue"] = fill
+    d = group.create_dataset(name, shape=shape, maxshape=(None,) + shape[1:], dtype=dtype,
+                             chunks=chunks, **kw)
+    if units:
+        d.attrs["units"] = units
+    return d
+
+
+def _write_tables(h5_path: Path, csv_path: Path, *, plan: SweepPlan, scenario: Scenario,
+                  journal: Journal, series: SeriesStore | None, final: bool,
+                  n_steps_max: int) -> None:
+    import csv
+
+    import h5py
+
+    from ..results import IN_UNITS, OUT_UNITS, STATE_UNITS
+    from ..scenario import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
+
+    names = metric_names()
+    n_rows = int(np.sum(journal.state >= 0))
+    counts = journal.counts()
+    numeric = [_is_numeric(v) for v in plan.values]
+    shape = plan.grid_shape
+    str_t = h5py.string_dtype()
+    # A chunk cache of two chunks per dataset: the columns are written in order, so a chunk is
+    # complete before it is evicted, and memory does not grow with the points (the default
+    # 1 MB per dataset x ~200 datasets did).
+    with h5py.File(h5_path, "w", rdcc_nbytes=2 * _CHUNK_POINTS * 8) as f, \
+            open(csv_path, "w", newline="", encoding="utf-8") as fc:
+        a = f.attrs
+        a["config_yaml"] = scenario.to_yaml()
+        a["dobc_version"] = __version__
+        a["created_utc"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
+        a["config_hash"] = plan.key
+        a["name"] = scenario.name
+        a["mode"] = plan.mode
+        a["parameters"] = json.dumps(list(plan.paths))
+        a["seeds"] = np.asarray(plan.seeds, dtype=np.int64)
+        a["grid_shape"] = np.asarray(shape, dtype=np.int64)
+        a["n_points"] = plan.n_points
+        a["n_grid"] = plan.n_grid
+        a["complete"] = bool(final and counts["missing"] == 0)
+        for k, v in counts.items():
+            a[f"n_{k}"] = v
+        a["status_codes"] = json.dumps(dict(enumerate(STATUS_NAMES)))
+        gg = f.create_group("grid")
+        for path, vals, num in zip(plan.paths, plan.values, numeric, strict=True):
+            gg.create_dataset(path, data=np.asarray(vals, dtype=float) if num else
+                              np.asarray([json.dumps(v) for v in vals], dtype=object),
+                              dtype=float if num else str_t)
+        pg = f.create_group("points")
+        cols = {"point": _dataset(pg, "point", (n_rows,), np.int64),
+                "grid": _dataset(pg, "grid", (n_rows,), np.int64),
+                "seed": _dataset(pg, "seed", (n_rows,), np.int64),
+                "status": _dataset(pg, "status", (n_rows,), np.int8),
+                "diverged_at": _dataset(pg, "diverged_at", (n_rows,), float, units="s"),
+                "reason": _dataset(pg, "reason", (n_rows,), str_t, compress=False)}
+        cols["status"].attrs["codes"] = json.dumps(dict(enumerate(STATUS_NAMES)))
+        for path, num in zip(plan.paths, numeric, strict=True):
+            cols[path] = _dataset(pg, path, (n_rows,), float if num else str_t, compress=num)
+        for m in names:
+            cols[m] = _dataset(pg, m, (n_rows,), float)
+        sg = f.create_group("stats")
+        sg.attrs["grid_shape"] = np.asarray(shape, dtype=np.int64)
+        sg.attrs["over"] = "seeds of each grid point whose flight is ok"
+        stat_ds = {(s, m): _dataset(sg.require_group(s), m, (plan.n_grid,), float)
+                   for s in STATS for m in names}
+        count_ds = {c: _dataset(sg, f"n_{c}", (plan.n_grid,), np.int32) for c in STATUS_NAMES}
+        w = csv.writer(fc)
+        w.writerow(["point", "grid", *plan.paths, "seed", "status", "diverged_at", "reason",
+                    *names])
+        seeds = np.asarray(plan.seeds, dtype=np.int64)
+        for blk in _blocks(journal, plan):
+            g = blk.points // plan.n_seeds
+            if blk.points.size:
+                r0, r1 = blk.r0, blk.r0 + blk.points.size
+                cols["point"][r0:r1] = blk.points
+                cols["grid"][r0:r1] = g
+                cols["seed"][r0:r1] = seeds[blk.points % plan.n_seeds]
+                cols["status"][r0:r1] = blk.status
+                cols["diverged_at"][r0:r1] = blk.diverged_at
+                cols["reason"][r0:r1] = np.asarray(blk.reasons, dtype=object)
+                coords = [g] * len(plan.paths) if plan.mode == "zip" else \
+                    list(np.unravel_index(g, shape))
+                pcols = []
+                for path, vals, num, c in zip(plan.paths, plan.values, numeric, coords,
+                                                  strict=True):
+                    col = np.asarray(vals, dtype=float)[c] if num else \
+                        np.asarray([json.dumps(v) for v in vals], dtype=object)[c]
+                    cols[path][r0:r1] = col
+                    pcols.append(col.tolist())
+                for k, m in enumerate(names):
+                    cols[m][r0:r1] = blk.metrics[:, k]
+                for j, p in enumerate(blk.points.tolist()):
+                    w.writerow([p, int(g[j]), *(pc[j] for pc in pcols),
+                                int(seeds[p % plan.n_seeds]), STATUS_NAMES[blk.status[j]],
+                                repr(float(blk.diverged_at[j])), blk.reasons[j],
+                                *(repr(v) for v in blk.metrics[j].tolist())])
+            stats, cnt = seed_stats(blk.points, blk.status, blk.metrics, blk.g0,
+                                    blk.g1, plan.n_seeds)
+            for s in STATS:
+                for k, m in enumerate(names):
+                    stat_ds[(s, m)][blk.g0:blk.g1] = stats[s][:, k]
+            for c in STATUS_NAMES:
+                count_ds[c][blk.g0:blk.g1] = cnt[f"n_{c}"]
+        if series is not None and final and np.any(series.offset >= 0):
+            units = {"r": OUT_UNITS, "y": OUT_UNITS, "x": STATE_UNITS, "u": IN_UNITS,
+                     "v": IN_UNITS, "v_hat": IN_UNITS}
+            columns = {"r": OUTPUT_NAMES, "y": OUTPUT_NAMES, "x": STATE_NAMES, "u": INPUT_NAMES,
+                       "v": INPUT_NAMES, "v_hat": INPUT_NAMES}
+            sr = f.create_group("series")
+            sr.attrs["rows"] = "aligned with /points (NaN where no series was saved)"
+            ds = {}
+            for name, k, full in SERIES:
+                ds[name] = _dataset(sr, name, (n_rows, n_steps_max + (1 if full else 0), k),
+                                    float, units=units[name], fill=np.nan)
+                ds[name].attrs["columns"] = ", ".join(columns[name])
+            n_ds = _dataset(sr, "n_steps", (n_rows,), np.int64, fill=-1)
+            ts_ds = _dataset(sr, "Ts", (n_rows,), float, units="s", fill=np.nan)
+            saved = 0
+            with open(series.path, "rb") as fs:
+                for row, p in enumerate(np.flatnonzero(journal.state >= 0).tolist()):
+                    rec = series.read(p, fs)
+                    if rec is None:
+                        continue
+                    n, ts, arrays = rec
+                    for name, arr in arrays.items():
+                        ds[name][row, : arr.shape[0]] = arr
+                    n_ds[row] = n
+                    ts_ds[row] = ts
+                    saved += 1
+            sr.attrs["n_saved"] = saved
+
+
+def build_outputs(out_dir: Path, *, plan: SweepPlan, scenario: Scenario, journal: Journal,
+                  series: SeriesStore | None, final: bool, n_steps_max: int,
+                  plots: bool) -> list[Path]:
+    """Write ``sweep.h5`` and ``summary.csv`` (and the PNGs) atomically from the journal.
+
+    Parameters
+    ----------
+    out_dir : Path
+        Output directory.
+    final : bool
+        Final build (time series included; ``complete`` set when every point is recorded)
+        rather than a periodic one.
+    n_steps_max : int
+        Largest N of any point [-] (rows of the time series).
+    plots : bool
+        Also draw the figures.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    from ..results import atomic_write
+
+    out_dir = Path(out_dir)
+    h5_path, csv_path = out_dir / H5_NAME, out_dir / CSV_NAME
+    atomic_write(csv_path, lambda c: atomic_write(h5_path, lambda h: _write_tables(
+        h, c, plan=plan, scenario=scenario, journal=journal, series=series, final=final,
+        n_steps_max=n_steps_max)))
+    files = [h5_path, csv_path]
+    if plots:
+        from ..sweep_plots import plot_sweep
+
+        files += plot_sweep(h5_path, out_dir, plan=plan, scenario=scenario)
+    return files
