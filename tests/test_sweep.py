@@ -11,6 +11,7 @@ import json
 import os
 import pickle
 import signal
+import struct
 import subprocess
 import sys
 import time
@@ -499,6 +500,127 @@ def test_journal_torn_header_is_a_fresh_start(tmp_path):
     assert r.exit_code == 2 and "not a dobc sweep journal" in r.output
 
 
+def _tree(d: Path) -> dict[str, tuple[int, int]]:
+    return {str(p.relative_to(d)): (p.stat().st_size, p.stat().st_mtime_ns)
+            for p in sorted(d.rglob("*"))}
+
+
+def test_a_held_lock_refuses_a_second_sweep_at_once_touching_nothing(tmp_path):
+    from dobc_cli.sweep.journal import SweepLock
+
+    c = cfg(tmp_path, {"parameters": [{"path": "plant.mass", "values": [0.45, 0.5]}]})
+    out = tmp_path / "o"
+    assert sweep(c, "--out", out, "--workers", "1", "--no-plots").exit_code == 0
+    before = _tree(out)
+    held = SweepLock(out)
+    held.acquire(create=True)  # this process plays the running sweep
+    before = _tree(out)
+    try:
+        for extra in ((), ("--fresh",)):
+            t = time.perf_counter()
+            r = sweep(c, "--out", out, "--workers", "1", "--no-plots", *extra)
+            assert r.exit_code == 2, r.output
+            assert time.perf_counter() - t < 5
+            line = r.output.strip()
+            assert "\n" not in line and f"another dobc sweep (pid {os.getpid()}) is running" \
+                in line
+            assert _tree(out) == before  # nothing touched, not even with --fresh
+    finally:
+        held.release()
+    r = sweep(c, "--out", out, "--workers", "1", "--no-plots")
+    assert r.exit_code == 0 and "resumed 2 of 2" in r.output
+
+
+def test_two_concurrent_sweeps_the_second_exits_2_at_once(tmp_path):
+    n = 600
+    c = cfg(tmp_path, {"parameters": [{"path": "plant.mass", "range": {"start": 0.4, "stop": 0.6,
+                                                                       "num": n}}],
+                       "chunk_size": 5})
+    out = tmp_path / "o"
+    args = ["sweep", str(c), "--out", str(out), "--workers", "1", "--no-plots"]
+    cmd = [sys.executable, "-c", "from dobc_cli.cli import main; main()", *args]
+    first = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                             start_new_session=True)
+    try:
+        deadline = time.monotonic() + 40
+        journal = out / "journal.jsonl"
+        while time.monotonic() < deadline and first.poll() is None:
+            if journal.exists() and journal.read_bytes().count(b"\n") > 2:
+                break
+            time.sleep(0.01)
+        assert first.poll() is None, "the first sweep finished before the second started"
+        t = time.perf_counter()
+        second = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+        took = time.perf_counter() - t
+        assert second.returncode == 2, second.stderr
+        assert f"another dobc sweep (pid {first.pid}) is running" in second.stderr
+        assert second.stderr.count("\n") == 1 and took < 10  # interpreter start-up included
+        assert first.wait(timeout=120) == 0
+    finally:
+        if first.poll() is None:
+            os.killpg(first.pid, signal.SIGKILL)
+            first.wait()
+    recs = journal_records(out)
+    assert sorted(x["i"] for x in recs) == list(range(n))  # one writer: each point once
+
+
+def test_a_write_error_is_one_line_and_the_journal_survives(tmp_path, monkeypatch):
+    import errno
+
+    import dobc_cli.sweep.journal as jmod
+
+    c = cfg(tmp_path, {"parameters": [{"path": "plant.mass", "range": {"start": 0.4, "stop": 0.6,
+                                                                       "num": 6}}],
+                       "chunk_size": 1})
+    out = tmp_path / "o"
+    real, calls = jmod.write_all, [0]
+
+    def full_after_three(f, data):
+        calls[0] += 1
+        if calls[0] > 4:  # the header and three chunks get through
+            real(f, data[: len(data) // 2])  # a torn line, as a full disk leaves it
+            raise OSError(errno.ENOSPC, "No space left on device")
+        real(f, data)
+
+    monkeypatch.setattr(jmod, "write_all", full_after_three)
+    r = sweep(c, "--out", out, "--workers", "1", "--no-plots")
+    assert r.exit_code == 2, r.output
+    err = r.output.strip().splitlines()[-1]  # after the progress bar
+    assert err.startswith("error: ") and "No space left on device" in err
+    assert r.output.count("error: ") == 1 and "Traceback" not in r.output
+    assert len(journal_records(out)) == 3
+    monkeypatch.setattr(jmod, "write_all", real)
+    r = sweep(c, "--out", out, "--workers", "1", "--no-plots")
+    assert r.exit_code == 0 and "resumed 3 of 6" in r.output
+    assert sorted(x["i"] for x in journal_records(out)) == list(range(6))
+
+
+@pytest.mark.skipif(os.geteuid() != 0 or not sys.platform.startswith("linux"),
+                    reason="mounting a small tmpfs needs root on Linux")
+def test_full_disk_on_a_small_tmpfs(tmp_path):
+    mnt = tmp_path / "small"
+    mnt.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=96k", "tmpfs", str(mnt)],
+                      capture_output=True).returncode != 0:
+        pytest.skip("cannot mount a tmpfs here")
+    try:
+        c = cfg(tmp_path, {"parameters": [{"path": "plant.mass",
+                                           "range": {"start": 0.4, "stop": 0.6, "num": 400}}],
+                           "chunk_size": 20})
+        out = mnt / "o"
+        cmd = [sys.executable, "-c", "from dobc_cli.cli import main; main()", "sweep", str(c),
+               "--out", str(out), "--workers", "1", "--no-plots"]
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 2, proc.stderr
+        err = proc.stderr.strip()
+        assert err.startswith("error: ") and "\n" not in err and "No space left" in err, err
+        recs = journal_records(out)  # every whole line parses; a torn tail is dropped
+        assert recs and len({x["i"] for x in recs}) == len(recs)
+        assert not list(out.glob(".*.tmp"))
+    finally:
+        subprocess.run(["umount", str(mnt)], check=False)
+
+
 def test_bad_scheduler_address_exit_2_nothing_written(tmp_path):
     pytest.importorskip("distributed")
     c = cfg(tmp_path, {"parameters": [{"path": "plant.mass", "values": [0.5]}]})
@@ -624,3 +746,72 @@ def test_output_build_memory_is_flat_in_the_number_of_points(tmp_path, monkeypat
     # 4x the points; the per-point index arrays (a few bytes a point) may grow, nothing else.
 
     assert peaks[2_048] < peaks[512] + 40 * 1_536, peaks
+
+
+class _FakeScheduler:
+    """A TCP listener on 127.0.0.1 that is not a Dask scheduler (asyncio, in a thread):
+    ``silent`` accepts and says nothing, ``garbage`` sends a huge length prefix, ``stall``
+    sends a plausible greeting of junk and then nothing."""
+
+    def __init__(self, kind: str):
+        import asyncio
+        import threading
+
+        self.kind, self.loop, self.writers = kind, asyncio.new_event_loop(), []
+        self.stop = asyncio.Event()
+        ready = threading.Event()
+
+        async def handle(reader, writer):
+            self.writers.append(writer)
+            if self.kind == "garbage":
+                writer.write(b"\xff" * 64)
+            elif self.kind == "stall":
+                writer.write(struct.pack("Q", 16) + b"not msgpack junk")
+            await writer.drain()
+
+        async def main():
+            server = await asyncio.start_server(handle, "127.0.0.1", 0)
+            self.port = server.sockets[0].getsockname()[1]
+            ready.set()
+            await self.stop.wait()
+            server.close()
+            await server.wait_closed()
+            for w in self.writers:
+                w.close()
+                try:
+                    await w.wait_closed()
+                except OSError:
+                    pass
+
+        self.thread = threading.Thread(target=lambda: self.loop.run_until_complete(main()),
+                                       daemon=True)
+        self.thread.start()
+        ready.wait(10)
+
+    def close(self):
+        self.loop.call_soon_threadsafe(self.stop.set)
+        self.thread.join(10)
+        self.loop.close()
+
+
+@pytest.mark.parametrize("kind,why", [("silent", "no answer within 1 s"),
+                                      ("garbage", "not a Dask scheduler"),
+                                      ("stall", "cannot connect")])
+def test_a_listener_that_is_not_a_scheduler_is_refused_in_bounded_time(tmp_path, monkeypatch,
+                                                                        kind, why):
+    pytest.importorskip("distributed")
+    import dobc_cli.sweep.executors as ex
+
+    monkeypatch.setattr(ex, "SCHEDULER_TIMEOUT", 1.0)
+    fake = _FakeScheduler(kind)
+    try:
+        c = cfg(tmp_path, {"parameters": [{"path": "plant.mass", "values": [0.5]}]})
+        t = time.perf_counter()
+        r = sweep(c, "--out", tmp_path / "o", "--scheduler", f"tcp://127.0.0.1:{fake.port}")
+        took = time.perf_counter() - t
+    finally:
+        fake.close()
+    assert r.exit_code == 2, r.output
+    assert r.output.count("\n") == 1 and why in r.output and "Traceback" not in r.output
+    assert took < 15, took  # probe 1 s, client backstop 2 s, plus the plan
+    assert not (tmp_path / "o").exists()

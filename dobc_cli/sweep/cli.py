@@ -28,10 +28,12 @@ def progress_bar(console: Any) -> Any:
             s = task.finished_speed or task.speed
             return Text(f"{s:,.0f} pts/s" if s else "- pts/s", style="progress.data.speed")
 
-    # No auto-refresh thread: the local pool may fork while this is live.
+    # No auto-refresh thread: the local pool may fork while this is live. Not on a terminal
+    # (a log, a pipe) no bar: its last frame would sit among the messages.
     return Progress(TextColumn("[bold]sweep"), BarColumn(), MofNCompleteColumn(),
                     TaskProgressColumn(), RateColumn(), TimeElapsedColumn(), TextColumn("ETA"),
-                    TimeRemainingColumn(), console=console, auto_refresh=False)
+                    TimeRemainingColumn(), console=console, auto_refresh=False,
+                    disable=not console.is_terminal)
 
 
 def print_report(outcome: SweepOutcome, console: Any) -> None:

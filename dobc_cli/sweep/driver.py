@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import ConfigError, ResultError
 from ..scenario import Scenario, metric_names
 from .executors import (
     MAX_WORKERS_PER_CORE,
@@ -23,7 +24,15 @@ from .executors import (
     shutdown,
     start_method,
 )
-from .journal import CSV_NAME, H5_NAME, JOURNAL_NAME, SERIES_NAME, Journal, SeriesStore
+from .journal import (
+    CSV_NAME,
+    H5_NAME,
+    JOURNAL_NAME,
+    SERIES_NAME,
+    Journal,
+    SeriesStore,
+    SweepLock,
+)
 from .plan import SweepPlan, expand, point_scenario
 from .tables import build_outputs
 from .worker import DIVERGED, FAILED, OK, STATUS_NAMES, ChunkResult, run_chunk, series_payload_len
@@ -121,6 +130,14 @@ def auto_chunk_size(n_pending: int, workers: int, *, n_steps: int = 0, series: b
     return c
 
 
+def _size(path: Path) -> int:
+    """Size of a file [bytes], -1 if absent."""
+    try:
+        return path.stat().st_size
+    except OSError:
+        return -1
+
+
 def _fresh(out: Path) -> None:
     for name in (JOURNAL_NAME, SERIES_NAME, H5_NAME, CSV_NAME):
         (out / name).unlink(missing_ok=True)
@@ -176,26 +193,39 @@ def run_sweep(scenario: Scenario, *, source: str = "<scenario>", out_dir: Path |
 
     t_start = time.perf_counter()
     console = console if console is not None else Console(stderr=True)
-    plan, n_steps_max = expand(scenario, source)
-    blas = set_blas_threads(1)  # before the pool forks; restored at the end
+    out = Path(out_dir) if out_dir is not None else default_out_dir(scenario)
+    lock = SweepLock(out)
+    # A sweep already running here is refused at once, before the plan is expanded (the lock
+    # file is only opened, nothing is written); a new directory is locked once created.
+    lock.acquire(create=False)
     try:
-        return _run(scenario, plan, n_steps_max, t_start, source=source, out_dir=out_dir,
-                    workers=workers, scheduler=scheduler, save_series=save_series,
-                    plots=plots, fresh=fresh, console=console)
+        plan, n_steps_max = expand(scenario, source)
+        blas = set_blas_threads(1)  # before the pool forks; restored at the end
+        try:
+            return _run(scenario, plan, n_steps_max, t_start, out=out, lock=lock,
+                        workers=workers, scheduler=scheduler, save_series=save_series,
+                        plots=plots, fresh=fresh, console=console)
+        except OSError as e:  # a full disk, an I/O error: one line; the journal is whole
+            raise ResultError(f"sweep in {out}: {e.strerror or e}"
+                              + (f" ({e.filename})" if e.filename else "")
+                              + "; every point recorded before it is kept in the journal: "
+                              "fix the cause and re-run the same command to resume") from None
+        finally:
+            for setter, n in blas:
+                setter(n)
     finally:
-        for setter, n in blas:
-            setter(n)
+        lock.release()
 
 
 def _run(scenario: Scenario, plan: SweepPlan, n_steps_max: int, t_start: float, *,
-         source: str, out_dir: Path | None, workers: int | None, scheduler: str | None,
+         out: Path, lock: SweepLock, workers: int | None, scheduler: str | None,
          save_series: bool, plots: bool, fresh: bool, console: Any) -> SweepOutcome:
     from ..runner import check_output_dir
 
-    out = Path(out_dir) if out_dir is not None else default_out_dir(scenario)
     check_output_dir(out)
     journal = Journal(out / JOURNAL_NAME, plan)
     existing = False if fresh else journal.inspect()
+    size_seen = _size(journal.path)
     pending = np.flatnonzero(~np.isin(journal.state, (OK, DIVERGED)))
     outcome = SweepOutcome(out_dir=out, n_points=plan.n_points,
                            n_resumed=plan.n_points - pending.size)
@@ -221,7 +251,18 @@ def _run(scenario: Scenario, plan: SweepPlan, n_steps_max: int, t_start: float, 
     series = SeriesStore(out / SERIES_NAME, plan.n_points)
     try:
         # --- nothing has been written up to here ---
-        out.mkdir(parents=True, exist_ok=True)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise ConfigError(f"output directory {out}: cannot create "
+                              f"({e.strerror or e})") from None
+        lock.acquire(create=True)
+        if not fresh and _size(journal.path) != size_seen:
+            # Another sweep wrote here between the first look and the lock: read it again.
+            journal = Journal(out / JOURNAL_NAME, plan)
+            existing = journal.inspect()
+            pending = np.flatnonzero(~np.isin(journal.state, (OK, DIVERGED)))
+            outcome.n_resumed = plan.n_points - pending.size
         if fresh:
             _fresh(out)
         if existing:

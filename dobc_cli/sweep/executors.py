@@ -134,7 +134,7 @@ SCHEDULER_TIMEOUT = 10.0
 _MAX_GREETING = 1 << 20
 
 
-def probe_scheduler(address: str, timeout: float = SCHEDULER_TIMEOUT) -> None:
+def probe_scheduler(address: str, timeout: float | None = None) -> None:
     """Check within ``timeout`` that a ``tcp://host:port`` address speaks first like a Dask
     scheduler: it accepts, then sends one length-prefixed frame (8-byte length, native order,
     as ``distributed.comm.tcp`` writes its handshake) of plausible size, within the time.
@@ -152,6 +152,7 @@ def probe_scheduler(address: str, timeout: float = SCHEDULER_TIMEOUT) -> None:
     import struct
     from urllib.parse import urlsplit
 
+    timeout = SCHEDULER_TIMEOUT if timeout is None else timeout
     scheme, sep, _ = address.partition("://")
     if sep and scheme != "tcp":
         return
@@ -196,7 +197,7 @@ def probe_scheduler(address: str, timeout: float = SCHEDULER_TIMEOUT) -> None:
                           f"({e.strerror or e})") from None
 
 
-def dask_executor(address: str, timeout: float = SCHEDULER_TIMEOUT) -> tuple[Any, Executor, int]:
+def dask_executor(address: str, timeout: float | None = None) -> tuple[Any, Executor, int]:
     """A Dask client on ``address``, its executor and its number of worker threads.
 
     The whole connection is bounded in time: :func:`probe_scheduler`, then the client's
@@ -215,6 +216,7 @@ def dask_executor(address: str, timeout: float = SCHEDULER_TIMEOUT) -> tuple[Any
     except ImportError:
         raise ConfigError("--scheduler needs dask.distributed: pip install 'dobc[dask]'"
                           ) from None
+    timeout = SCHEDULER_TIMEOUT if timeout is None else timeout
     probe_scheduler(address, timeout)
     box: dict[str, Any] = {}
 

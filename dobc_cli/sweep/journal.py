@@ -53,6 +53,14 @@ def _fsync_dir(d: Path) -> None:
         os.close(fd)
 
 
+def write_all(f: Any, data: bytes) -> None:
+    """Write all of ``data`` to an unbuffered binary file (raw writes may be partial)."""
+    view = memoryview(data)
+    while view:
+        n = f.write(view)
+        view = view[n:]
+
+
 def _header(plan: SweepPlan) -> dict:
     return {"dobc_sweep_journal": JOURNAL_FORMAT, "config_hash": plan.key,
             "n_points": plan.n_points, "metrics": list(metric_names()),
@@ -150,19 +158,18 @@ class Journal:
     def open_for_append(self, existing: bool) -> None:
         """Truncate a torn tail (existing journal) or create the file with its header."""
         if existing:
-            self._f = open(self.path, "r+b")  # noqa: SIM115 - closed by close()
+            self._f = open(self.path, "r+b", buffering=0)  # noqa: SIM115 - closed by close()
             self._f.truncate(self.end)
             self._f.seek(self.end)
         else:
-            self._f = open(self.path, "wb")  # noqa: SIM115
+            self._f = open(self.path, "wb", buffering=0)  # noqa: SIM115
             head = (json.dumps(_header(self.plan)) + "\n").encode()
-            self._f.write(head)
+            write_all(self._f, head)
             self.end = len(head)
             self._sync()
             _fsync_dir(self.path.parent)
 
     def _sync(self) -> None:
-        self._f.flush()
         os.fsync(self._f.fileno())
 
     def append(self, res: ChunkResult) -> None:
@@ -172,7 +179,9 @@ class Journal:
             rec = {"i": i, "s": int(res.status[j]), "t": float(res.diverged_at[j]),
                    "r": res.reasons.get(j, ""), "m": res.metrics[j].tolist()}
             lines.append((json.dumps(rec, separators=(",", ":")) + "\n").encode())
-        self._f.write(b"".join(lines))
+        # Unbuffered: a failed write (a full disk) leaves at most a torn last line, which the
+        # next run drops, and nothing queued to be written again at close.
+        write_all(self._f, b"".join(lines))
         self._sync()
         pos = self.end
         for j, (i, line) in enumerate(zip(res.indices.tolist(), lines, strict=True)):
@@ -181,9 +190,13 @@ class Journal:
         self.end = pos
 
     def close(self) -> None:
-        """Close the file (after a final fsync)."""
+        """Close the file (after a final fsync; a failing fsync is left to the caller's error,
+        which the write that failed first has raised already)."""
         if self._f is not None:
-            self._sync()
+            try:
+                self._sync()
+            except OSError:
+                pass
             self._f.close()
             self._f = None
 
@@ -227,7 +240,7 @@ class SeriesStore:
     def open_for_append(self) -> None:
         """Open for appending after the last valid record (truncating a torn tail)."""
         mode = "r+b" if self.path.exists() else "wb"
-        self._f = open(self.path, mode)  # noqa: SIM115 - closed by close()
+        self._f = open(self.path, mode, buffering=0)  # noqa: SIM115 - closed by close()
         self._f.truncate(self.end)
         self._f.seek(self.end)
 
@@ -238,10 +251,9 @@ class SeriesStore:
         pos = self.end
         for i, rec in zip(res.indices.tolist(), res.series, strict=True):
             if rec:
-                self._f.write(rec)
+                write_all(self._f, rec)
                 self.offset[i] = pos
                 pos += len(rec)
-        self._f.flush()
         os.fsync(self._f.fileno())
         self.end = pos
 
