@@ -85,10 +85,17 @@ def validate(config: Annotated[Path, typer.Argument(help="Scenario YAML file.")]
         d = design_for(sc)
         points = ""
         if sc.sweep is not None:
-            from .sweep import expand
+            import time
 
+            from .sweep import estimate_seconds, expand, format_duration
+
+            t = time.perf_counter()
             plan, _ = expand(sc, source=str(config))
-            points = f"; sweep: {plan.n_points} points valid"
+            took = time.perf_counter() - t
+            est, flight, nw = estimate_seconds(plan)
+            points = (f"; sweep: {plan.n_points:,} points valid (planned in {took:.1f} s), "
+                      f"estimated {format_duration(est)} on {nw} local worker(s) at "
+                      f"{1e3 * flight:.2g} ms a flight")
     except DesignError as e:
         raise _design_fail(config, e) from None
     except DobcError as e:

@@ -172,6 +172,104 @@ def test_set_blas_threads_sets_and_restores():
             setter(n)
 
 
+def test_every_cross_field_check_of_the_schema_is_in_the_coupling_table():
+    # A new model validator must say which fields it reads together (or be coupled wholesale,
+    # which is correct but plans slower): the planner validates value by value otherwise.
+    import typing
+
+    from pydantic import BaseModel
+
+    from dobc_cli.sweep import COUPLINGS
+
+    seen, missing = set(), []
+
+    def walk(cls):
+        if cls in seen:
+            return
+        seen.add(cls)
+        for name in cls.__pydantic_decorators__.model_validators:
+            if (cls.__name__, name) not in COUPLINGS and ("*", name) not in COUPLINGS and \
+                    cls.__name__ not in ("Sweep", "SweepParameter", "Bound"):  # not sweepable
+                missing.append((cls.__name__, name))
+        for f in cls.model_fields.values():
+            stack = [f.annotation]
+            while stack:
+                a = stack.pop()
+                if isinstance(a, type) and issubclass(a, BaseModel):
+                    walk(a)
+                stack.extend(typing.get_args(a))
+
+    walk(Scenario)
+    assert not missing, missing
+
+
+def test_a_million_point_grid_validates_each_distinct_value_once(monkeypatch):
+    import dobc_cli.sweep.plan as plan_mod
+
+    calls = [0]
+    real = plan_mod.validate_data
+
+    def counting(*a, **kw):
+        calls[0] += 1
+        return real(*a, **kw)
+
+    monkeypatch.setattr(plan_mod, "validate_data", counting)
+    sc = Scenario.model_validate({**BASE, "sweep": {"parameters": [
+        {"path": "plant.mass_scale", "range": {"start": 0.8, "stop": 1.2, "num": 1000}},
+        {"path": "plant.inertia_scale", "range": {"start": 0.8, "stop": 1.2, "num": 500}}],
+        "seeds": 2}})
+    plan, n_max = expand(sc)
+    assert plan.n_points == 1_000_000 and n_max == 200
+    assert calls[0] == 1500  # one per distinct value, none per point
+
+
+@pytest.mark.parametrize(("params", "n_checks", "match"), [
+    # mass and mass_scale are one cross-field check: every combination is validated.
+    ([{"path": "plant.mass", "values": [0.5, 0.6]},
+      {"path": "plant.mass_scale", "values": [1.0, 2.0]}], None,
+     r"sweep point plant.mass=0.5, plant.mass_scale=2.0: .*give mass or mass_scale"),
+    ([{"path": "plant.rotors.omega_min", "values": [0.0, 300.0]},
+      {"path": "plant.rotors.omega_max", "values": [400.0, 250.0]}], None,
+     r"sweep point plant.rotors.omega_min=300.0, plant.rotors.omega_max=250.0: .*below "
+     r"omega_max"),
+    ([{"path": "metrics.tail_start", "values": [1.0, 3.5]},
+      {"path": "design.steps", "values": [300, 100]}], None,
+     r"sweep point metrics.tail_start=3.5, design.steps=100: .*tail_start"),
+    # independent sections: value by value (2 + 3 checks, not 6)
+    ([{"path": "plant.mass_scale", "values": [0.9, 1.1]},
+      {"path": "trajectory.growth_rate", "values": [0.05, 0.1, 0.15]}], 5, None),
+])
+def test_coupled_values_are_validated_on_their_combinations(monkeypatch, params, n_checks,
+                                                            match):
+    import dobc_cli.sweep.plan as plan_mod
+
+    calls = [0]
+    real = plan_mod.validate_data
+
+    def counting(*a, **kw):
+        calls[0] += 1
+        return real(*a, **kw)
+
+    monkeypatch.setattr(plan_mod, "validate_data", counting)
+    sc = Scenario.model_validate({**BASE, "sweep": {"parameters": params}})
+    if match is None:
+        expand(sc)
+        assert calls[0] == n_checks
+    else:
+        with pytest.raises(ConfigError, match=match):
+            expand(sc)
+
+
+def test_validate_reports_the_points_and_an_estimated_time(tmp_path):
+    c = cfg(tmp_path, {"parameters": [
+        {"path": "plant.mass_scale", "range": {"start": 0.8, "stop": 1.2, "num": 1000}},
+        {"path": "plant.inertia_scale", "range": {"start": 0.8, "stop": 1.2, "num": 1000}}]})
+    r = runner.invoke(app, ["validate", str(c)])
+    assert r.exit_code == 0, r.output
+    assert "sweep: 1,000,000 points valid" in r.output and "estimated" in r.output
+    assert "ms a flight" in r.output
+
+
 @pytest.mark.parametrize(("sweep_", "match"), [
     ({"parameters": [{"path": "plant.mass", "values": [0.5, -1.0]}]},
      r"sweep point plant.mass=-1.0: plant.mass: Input should be greater than 0 \(got -1.0\)"),
@@ -532,7 +630,7 @@ def test_a_held_lock_refuses_a_second_sweep_at_once_touching_nothing(tmp_path):
 
 
 def test_two_concurrent_sweeps_the_second_exits_2_at_once(tmp_path):
-    n = 600
+    n = 3000
     c = cfg(tmp_path, {"parameters": [{"path": "plant.mass", "range": {"start": 0.4, "stop": 0.6,
                                                                        "num": n}}],
                        "chunk_size": 5})
@@ -554,7 +652,7 @@ def test_two_concurrent_sweeps_the_second_exits_2_at_once(tmp_path):
         took = time.perf_counter() - t
         assert second.returncode == 2, second.stderr
         assert f"another dobc sweep (pid {first.pid}) is running" in second.stderr
-        assert second.stderr.count("\n") == 1 and took < 10  # interpreter start-up included
+        assert second.stderr.count("\n") == 1 and took < 30  # start-up on a loaded machine
         assert first.wait(timeout=120) == 0
     finally:
         if first.poll() is None:

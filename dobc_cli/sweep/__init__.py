@@ -114,11 +114,21 @@ from .driver import (
     SweepOutcome,
     auto_chunk_size,
     default_out_dir,
+    estimate_seconds,
+    format_duration,
     run_sweep,
 )
 from .executors import MAX_WORKERS_PER_CORE, set_blas_threads, worker_init
 from .journal import CSV_NAME, H5_NAME, JOURNAL_NAME, SERIES_NAME, Journal, SeriesStore
-from .plan import JOURNAL_FORMAT, SweepPlan, config_hash, expand, point_scenario
+from .plan import (
+    COUPLINGS,
+    JOURNAL_FORMAT,
+    SweepPlan,
+    config_hash,
+    coupled_groups,
+    expand,
+    point_scenario,
+)
 from .stats import STATS, seed_stats
 from .tables import build_outputs
 from .worker import (
@@ -134,10 +144,11 @@ from .worker import (
 )
 
 __all__ = [
-    "CRASH_ENV", "CSV_NAME", "DIVERGED", "FAILED", "H5_NAME", "JOURNAL_FORMAT", "JOURNAL_NAME",
-    "MAX_AUTO_CHUNK", "MAX_WORKERS_PER_CORE", "OK", "REBUILD_INTERVAL", "SERIES", "SERIES_NAME",
-    "STATS", "STATUS_NAMES", "ChunkResult", "Journal", "SeriesStore", "SweepOutcome",
-    "SweepPlan", "auto_chunk_size", "build_outputs", "config_hash", "default_out_dir", "expand",
-    "pack_series", "point_scenario", "print_report", "run_chunk", "run_sweep", "seed_stats",
-    "set_blas_threads", "sweep_command", "worker_init",
+    "auto_chunk_size", "build_outputs", "ChunkResult", "config_hash", "coupled_groups",
+    "COUPLINGS", "CRASH_ENV", "CSV_NAME", "default_out_dir", "DIVERGED", "estimate_seconds",
+    "expand", "FAILED", "format_duration", "H5_NAME", "Journal", "JOURNAL_FORMAT",
+    "JOURNAL_NAME", "MAX_AUTO_CHUNK", "MAX_WORKERS_PER_CORE", "OK", "pack_series",
+    "point_scenario", "print_report", "REBUILD_INTERVAL", "run_chunk", "run_sweep",
+    "seed_stats", "SERIES", "SERIES_NAME", "SeriesStore", "set_blas_threads", "STATS",
+    "STATUS_NAMES", "sweep_command", "SweepOutcome", "SweepPlan", "worker_init",
 ]

@@ -448,3 +448,45 @@ def _grid_summary(outcome: SweepOutcome, plan: SweepPlan, scenario: Scenario,
                           int(cnt["failed"][g]), *(float(cols[s][g]) for s in
                                                    ("mean", "std", "min", "max")))
                          for g in sel]
+
+
+def estimate_seconds(plan: SweepPlan, workers: int | None = None) -> tuple[float, float, int]:
+    """Estimated wall time of a sweep on local workers, from one flight of its first point.
+
+    The first point is flown once untimed (the first call loads the compiled kernel), then
+    timed three times (the least counts); its cost times the points over the workers (a
+    point's overhead beyond its flight is small). Different points may fly longer or shorter
+    (their N, plant model), so this is an order of magnitude, not a promise.
+
+    Returns
+    -------
+    seconds : float
+        Estimated compute wall time [s].
+    flight_s : float
+        The measured flight [s].
+    workers : int
+        Local workers assumed (default: the cores).
+    """
+    from ..runner import simulate_scenario
+
+    n_workers = max(1, workers or os.cpu_count() or 1)
+    sc = point_scenario(plan, 0)
+    one = sc.model_copy(update={"controllers": sc.controllers[:1]})
+    simulate_scenario(one)
+    flight = math.inf
+    for _ in range(3):  # the least of a few: a shared machine inflates single calls
+        t = time.perf_counter()
+        simulate_scenario(one)
+        flight = min(flight, time.perf_counter() - t)
+    return plan.n_points * flight / n_workers, flight, n_workers
+
+
+def format_duration(seconds: float) -> str:
+    """``42 s``, ``12 min``, ``3.5 h``, ``2.1 days``."""
+    if seconds < 120:
+        return f"{seconds:.0f} s" if seconds >= 1 else f"{seconds:.2g} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.0f} min"
+    if seconds < 172800:
+        return f"{seconds / 3600:.1f} h"
+    return f"{seconds / 86400:.1f} days"

@@ -6,6 +6,7 @@ import copy
 import hashlib
 import json
 import math
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -121,8 +122,131 @@ class SweepPlan:
         return data
 
 
+#: The schema's cross-field checks (model validators), by class and validator name: the groups
+#: of fields (dotted, relative to the class) each group's check reads together. Parameters in
+#: one group are validated on every combination of their values; parameters in no common group
+#: are validated value by value. A validator missing here couples every field beneath its class
+#: (correct, only slower); ``()`` marks a check of each field on its own. A test walks the schema
+#: and fails on a validator missing here.
+COUPLINGS: dict[tuple[str, str], tuple[tuple[str, ...], ...] | None] = {
+    ("*", "_no_bool_numbers"): (),
+    ("Scenario", "_expect_controllers"): (("expect", "controllers"),),
+    ("Scenario", "_tail"): (("metrics.tail_start", "design.steps", "design.duration",
+                             "design.Ts"),),
+    ("Plant", "_value_or_scale"): (("mass", "mass_scale"), ("inertia", "inertia_scale"),
+                                   ("drag", "drag_scale")),
+    ("Rotors", "_order"): (("omega_min", "omega_max"),),
+    ("Design", "_horizon"): (("steps", "duration", "Ts"),),
+    ("Wind", "_complete"): None,
+}
+#: What a design depends on (:func:`dobc_cli.design.design_key`): these sections, except the
+#: horizon.
+_DESIGN_HEADS = ("design", "controller")
+_NOT_DESIGN = ("design.steps", "design.duration")
+
+
+def _validator_groups(scenario: Scenario) -> list[tuple[tuple[str, ...], tuple | None]]:
+    """``(path of a model in the scenario, field groups)`` for each cross-field check in it."""
+    from pydantic import BaseModel
+
+    out: list[tuple[tuple[str, ...], tuple | None]] = []
+
+    def walk(obj: BaseModel, path: tuple[str, ...]) -> None:
+        cls = type(obj)
+        for name in cls.__pydantic_decorators__.model_validators:
+            key = (cls.__name__, name)
+            groups = COUPLINGS.get(key, COUPLINGS.get(("*", name), None))
+            if groups != ():
+                out.append((path, groups))
+        for f in cls.model_fields:
+            v = getattr(obj, f)
+            if isinstance(v, BaseModel):
+                walk(v, (*path, f))
+
+    walk(scenario, ())
+    return out
+
+
+def _involved(p: tuple[str, ...], at: tuple[str, ...], group: tuple[str, ...] | None) -> bool:
+    """Whether a parameter at path ``p`` feeds ``group`` of a check on the model at ``at``."""
+    if p[: len(at)] != at:
+        return len(p) < len(at) and at[: len(p)] == p  # p replaces an ancestor of the model
+    if group is None or len(p) == len(at):
+        return True
+    r = p[len(at):]
+    return any(f[: len(r)] == r or r[: len(f)] == f for f in (tuple(g.split(".")) for g in group))
+
+
+def coupled_groups(scenario: Scenario, paths: Sequence[str]) -> list[list[int]]:
+    """Parameters (by index) that must be validated together: connected through a common
+    cross-field check (:data:`COUPLINGS`), through the design, or by one path containing
+    another. Singletons are left out."""
+    parent = list(range(len(paths)))
+
+    def find(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    def union(members: list[int]) -> None:
+        for j in members[1:]:
+            parent[find(j)] = find(members[0])
+
+    keys = [tuple(p.split(".")) for p in paths]
+    for at, groups in _validator_groups(scenario):
+        for group in (groups if groups is not None else (None,)):
+            union([i for i, k in enumerate(keys) if _involved(k, at, group)])
+    union([i for i, p in enumerate(paths) if affects_design(p)])
+    for i, a in enumerate(keys):
+        for j, b in enumerate(keys):
+            if i < j and (a[: len(b)] == b or b[: len(a)] == a):
+                union([i, j])
+    groups: dict[int, list[int]] = {}
+    for i in range(len(paths)):
+        groups.setdefault(find(i), []).append(i)
+    return [g for g in groups.values() if len(g) > 1]
+
+
+def affects_design(path: str) -> bool:
+    """Whether a swept path can change the design (:func:`dobc_cli.design.design_key`)."""
+    return path.split(".")[0] in _DESIGN_HEADS and not any(
+        path == n or path.startswith(n + ".") for n in _NOT_DESIGN)
+
+
+def _distinct(values: Sequence[Any]) -> list[int]:
+    """Indices of the first occurrence of each distinct value (by its JSON text)."""
+    seen: dict[str, int] = {}
+    for k, v in enumerate(values):
+        seen.setdefault(json.dumps(v, sort_keys=True), k)
+    return list(seen.values())
+
+
+def _combos(plan: SweepPlan, members: Sequence[int]) -> Iterator[tuple[int, ...]]:
+    """Distinct combinations of value indices of the parameters ``members`` over the plan
+    (grid: the product of their distinct values; zip: the distinct zipped tuples)."""
+    import itertools
+
+    if plan.mode == "zip":
+        seen: set[str] = set()
+        for g in range(plan.n_grid):
+            key = json.dumps([plan.values[i][g] for i in members], sort_keys=True)
+            if key not in seen:
+                seen.add(key)
+                yield (g,) * len(members)
+        return
+    yield from itertools.product(*(_distinct(plan.values[i]) for i in members))
+
+
 def expand(scenario: Scenario, source: str = "<scenario>") -> tuple[SweepPlan, int]:
     """Expand and validate a scenario's sweep; compute each distinct design once.
+
+    Validation scales with the distinct values, not the points: each distinct value of each
+    parameter is validated once in the base scenario, and only parameters that a cross-field
+    check (:data:`COUPLINGS`) or the design joins are validated on every combination of their
+    values (:func:`coupled_groups`); the seeds change only ``disturbance.seed``, checked by
+    ``Sweep``. Nothing is held per point (the plan is the value lists), so a grid of 10^6 points
+    plans in about the time of its distinct values.
 
     Parameters
     ----------
@@ -140,8 +264,9 @@ def expand(scenario: Scenario, source: str = "<scenario>") -> tuple[SweepPlan, i
     Raises
     ------
     ConfigError
-        No sweep section, a path that cannot be swept, or a point that does not validate or
-        whose design fails (the message names the point's values, the path and the reason).
+        No sweep section, a path that cannot be swept, or a value (or combination of coupled
+        values) that does not validate or whose design fails; the message names the swept
+        values, the YAML path and the reason.
     """
     from ..design import design_for
 
@@ -170,16 +295,42 @@ def expand(scenario: Scenario, source: str = "<scenario>") -> tuple[SweepPlan, i
                                   for p in sw.parameters),
                      mode=sw.mode, seeds=tuple(sw.seed_list(scenario.disturbance.seed)),
                      key=config_hash(scenario))
-    n_max = 0
-    for g in range(plan.n_grid):
-        desc = plan.describe(g)
+    base_sc = Scenario.model_validate(base)
+    # N is set by the horizon fields alone (one coupled group): the largest N of the checks
+    # that vary them, else the base's.
+    horizon = {i for i, p in enumerate(paths)
+               if p == "design" or p in ("design.steps", "design.duration", "design.Ts")}
+    n_max = 0 if horizon else base_sc.design.n_steps
+    # Value by value (the members of a coupled group are checked together below).
+    groups = coupled_groups(base_sc, paths)
+    grouped = {i for g in groups for i in g}
+    checks: list[tuple[list[int], Iterator[tuple[int, ...]]]] = [
+        ([i], ((k,) for k in _distinct(plan.values[i]))) for i in range(len(paths))
+        if i not in grouped]
+    checks += [(g, _combos(plan, g)) for g in groups]
+    design_members = [i for i in range(len(paths)) if affects_design(paths[i])]
+    for members, combos in checks:
+        designs = any(i in design_members for i in members)
+        for ks in combos:
+            data = json.loads(plan.base_json)
+            for i, k in zip(members, ks, strict=True):
+                _set_path(data, paths[i], plan.values[i][k])
+            desc = ", ".join(f"{paths[i]}={json.dumps(plan.values[i][k])}"
+                             for i, k in zip(members, ks, strict=True))
+            sc = validate_data(data, source=f"{source}: sweep point {desc}")
+            if horizon.intersection(members):
+                n_max = max(n_max, sc.design.n_steps)
+            if designs:
+                try:
+                    design_for(sc)
+                except DesignError as e:
+                    raise ConfigError(f"{source}: sweep point {desc}: design failed: {e}"
+                                      ) from None
+    if not design_members:
         try:
-            sc = validate_data(plan.point_data(g * plan.n_seeds),
-                               source=f"{source}: sweep point {desc}")
-            design_for(sc)
+            design_for(base_sc)
         except DesignError as e:
-            raise ConfigError(f"{source}: sweep point {desc}: design failed: {e}") from None
-        n_max = max(n_max, sc.design.n_steps)
+            raise ConfigError(f"{source}: sweep: design failed: {e}") from None
     return plan, n_max
 
 
