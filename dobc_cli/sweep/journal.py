@@ -280,6 +280,20 @@ class SeriesStore:
 
 
 LOCK_NAME = "sweep.lock"
+#: Descriptors of the locks this process holds (a forked worker closes its copies, so that a
+#: killed sweep's lingering workers do not keep its directory locked).
+_HELD: set[int] = set()
+
+
+def close_inherited_locks() -> None:
+    """In a forked worker: close the copies of the parent's lock descriptors (the lock stays
+    with the parent's own descriptor)."""
+    for fd in list(_HELD):
+        try:
+            os.close(fd)
+        except OSError:
+            pass
+    _HELD.clear()
 
 
 class SweepLock:
@@ -330,9 +344,11 @@ class SweepLock:
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
         self._fd = fd
+        _HELD.add(fd)
 
     def release(self) -> None:
         """Drop the lock (the file stays)."""
         if self._fd is not None:
+            _HELD.discard(self._fd)
             os.close(self._fd)
             self._fd = None

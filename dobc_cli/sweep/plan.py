@@ -337,7 +337,7 @@ def expand(scenario: Scenario, source: str = "<scenario>") -> tuple[SweepPlan, i
 _GRID_MEMO: dict[str, tuple[int, Scenario]] = {}
 
 
-_BASE_MEMO: dict[str, Scenario] = {}
+_BASE_MEMO: dict[str, tuple[Scenario, dict]] = {}
 
 
 def _grid_scenario(plan: SweepPlan, g: int) -> Scenario:
@@ -351,19 +351,25 @@ def _grid_scenario(plan: SweepPlan, g: int) -> Scenario:
     """
     from pydantic import BaseModel
 
-    base = _BASE_MEMO.get(plan.key)
-    if base is None:
+    memo = _BASE_MEMO.get(plan.key)
+    if memo is None:
         _BASE_MEMO.clear()
-        base = _BASE_MEMO[plan.key] = Scenario.model_validate(json.loads(plan.base_json))
-    data = plan.point_data(g * plan.n_seeds)
+        raw = json.loads(plan.base_json)
+        memo = _BASE_MEMO[plan.key] = (Scenario.model_validate(raw), raw)
+    base, raw = memo
+    # Only the touched sections are copied and set (not the whole base mapping).
+    data = {head: copy.deepcopy(raw[head]) for head in dict.fromkeys(
+        p.split(".")[0] for p in plan.paths)}
+    for path, v in zip(plan.paths, plan.grid_values(g), strict=True):
+        _set_path(data, path, v)
     update = {}
-    for head in dict.fromkeys(p.split(".")[0] for p in plan.paths):
+    for head, sec in data.items():
         section = getattr(base, head)
         same_kind = isinstance(section, BaseModel) and (
-            head != "trajectory" or data[head].get("type") == section.type)
+            head != "trajectory" or sec.get("type") == section.type)
         if not same_kind:
-            return Scenario.model_validate(data)
-        update[head] = type(section).model_validate(data[head])
+            return Scenario.model_validate({**raw, **data})
+        update[head] = type(section).model_validate(sec)
     return base.model_copy(update=update)
 
 

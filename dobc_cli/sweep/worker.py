@@ -92,8 +92,9 @@ def run_chunk(plan: SweepPlan, indices: Sequence[int], save_series: bool) -> Chu
     save_series : bool
         Also return the packed time series.
     """
-    from ..design import compute_design
-    from ..runner import simulate_scenario
+    from ..batch import flight_metrics
+    from ..design import compute_design, design_for
+    from ..simulate import simulate
 
     limit_blas_once()
     hook = _crash_hook()
@@ -112,20 +113,19 @@ def run_chunk(plan: SweepPlan, indices: Sequence[int], save_series: bool) -> Chu
         try:
             sc = point_scenario(plan, p)
             # The sweep maps the primary controller (the first of `controllers`) only.
-            primary = sc.controllers[0]
-            _, runs, metrics = simulate_scenario(sc.model_copy(update={"controllers": (primary,)}))
+            res = simulate(sc, design_for(sc), sc.controllers[0])
+            mets[j] = flight_metrics(res, sc.metrics, sc.duration)
         except Exception as e:  # a point that cannot be evaluated is a result, not a crash
             status[j] = FAILED
             reasons[j] = f"{type(e).__name__}: {e}"
+            mets[j] = math.nan
             if series is not None:
                 series.append(b"")
             continue
-        res, m = runs[primary], metrics[primary]
         status[j] = OK if res.status == "ok" else DIVERGED
         dat[j] = res.diverged_at
         if res.diverged_reason:
             reasons[j] = res.diverged_reason
-        mets[j] = [m.get(k, math.nan) for k in names]
         if series is not None:
             series.append(pack_series(p, res))
     return ChunkResult(indices=np.asarray(indices, dtype=np.int64), status=status,

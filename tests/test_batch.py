@@ -1,0 +1,94 @@
+"""The batched Monte Carlo core (dobc_cli.batch): flights and metrics equal the single-flight
+kernel's and metrics_of's, bit for bit (the claim is 1e-12; the test asks for equality)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dobc_cli.batch import batch_metrics, fly_batch, pairwise_sum, run_batch
+from dobc_cli.design import design_for
+from dobc_cli.metrics import metrics_of
+from dobc_cli.scenario import Scenario, metric_names
+from dobc_cli.simulate import prepare, simulate
+
+FIELDS = ("x", "x_hat", "y", "u", "v", "v_hat", "r", "wind")
+
+
+def _scenario(**extra) -> Scenario:
+    data = {"name": "b", "design": {"steps": 250}, "trajectory": {"type": "conic"},
+            "controller": {"disturbance_model": "integrator_sinusoidal"},
+            "wind": {"enabled": True, "altitude": 10, "w20": 3}, **extra}
+    return Scenario.model_validate(data)
+
+
+def _with_seed(sc: Scenario, seed: int) -> Scenario:
+    return sc.model_copy(update={"disturbance": sc.disturbance.model_copy(update={"seed": seed})})
+
+
+def _assert_same(res, b: int, single) -> None:
+    for f in FIELDS:
+        a, c = getattr(single, f), getattr(res, f)[b]
+        np.testing.assert_array_equal(a, c, err_msg=f)
+    assert res.status[b] == (single.status != "ok")
+    np.testing.assert_array_equal(res.diverged_at[b], single.diverged_at)
+    assert res.reasons[b] == single.diverged_reason
+
+
+@pytest.mark.parametrize("extra", [
+    {"plant": {"model": "nonlinear"}},
+    {"plant": {"model": "linear"}},
+    {"plant": {"model": "nonlinear", "rotors": {"enabled": True}}},
+    {"plant": {"model": "nonlinear"}, "controllers": ["lqr"]},
+])
+def test_a_batch_of_seeds_equals_single_flights(extra):
+    sc = _scenario(**extra)
+    seeds = [0, 5, 11]
+    res = fly_batch(sc, seeds)
+    for b, s in enumerate(seeds):
+        one = _with_seed(sc, s)
+        _assert_same(res, b, simulate(one, design_for(one), sc.controllers[0]))
+
+
+def test_flights_of_different_plants_and_a_divergence_in_one_batch():
+    # A sweep over the true plant shares the design; the tipping flight stops, the others go on.
+    base = _scenario(plant={"model": "nonlinear"},
+                     trajectory={"type": "spiral", "radius": 0.1, "ramp_time": 1.0})
+    tip = base.model_copy(update={"trajectory": base.trajectory.model_copy(
+        update={"radius": 3.0})})
+    heavy = base.model_copy(update={"plant": base.plant.model_copy(update={"mass_scale": 1.1})})
+    scs = [base, tip, heavy]
+    res = fly_batch(scs)
+    assert res.status.tolist() == [0, 1, 0]
+    for b, sc in enumerate(scs):
+        _assert_same(res, b, simulate(sc, design_for(sc)))
+
+
+def test_batch_metrics_equal_metrics_of_bit_for_bit():
+    sc = _scenario(plant={"model": "nonlinear"},
+                   trajectory={"type": "spiral", "radius": 0.1, "ramp_time": 1.0})
+    tip = sc.model_copy(update={"trajectory": sc.trajectory.model_copy(update={"radius": 3.0})})
+    scs = [sc, _with_seed(sc, 9), tip]
+    res = fly_batch(scs)
+    m = batch_metrics(res, 0.5 * sc.duration, sc.metrics.convergence_band)
+    for b, one in enumerate(scs):
+        ref = metrics_of(simulate(one, design_for(one)), one.metrics, one.duration)
+        np.testing.assert_array_equal(m[b], [ref[k] for k in metric_names()])
+
+
+@pytest.mark.parametrize("n", [1, 7, 8, 9, 127, 128, 129, 255, 256, 257, 901, 1000, 4099])
+def test_pairwise_sum_is_numpys(n):
+    rng = np.random.default_rng(n)
+    a = rng.standard_normal(n + 5) * 10.0 ** rng.uniform(-8, 8, n + 5)
+    assert pairwise_sum(a, 0, n) == np.sum(a[:n])
+    assert pairwise_sum(a, 5, n) == np.sum(a[5:])
+
+
+def test_flights_that_cannot_share_a_batch_are_refused():
+    a = _scenario()
+    b = _scenario(design={"steps": 260})
+    with pytest.raises(ValueError, match="do not share"):
+        run_batch([prepare(a, design_for(a)), prepare(b, design_for(b))])
+    pid = _scenario(controllers=["pid"])
+    with pytest.raises(ValueError, match="observer-based"):
+        run_batch([prepare(pid, design_for(pid), "pid")])
