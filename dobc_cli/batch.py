@@ -21,6 +21,7 @@ kernel (:func:`dobc_cli.simulate.simulate`).
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -236,8 +237,13 @@ def _stack_plant(inputs: Sequence[LoopInputs]) -> tuple[np.ndarray, np.ndarray]:
     return col, val
 
 
-def run_batch(inputs: Sequence[LoopInputs]) -> BatchResult:
+def run_batch(inputs: Sequence[LoopInputs], timings: dict[str, float] | None = None
+              ) -> BatchResult:
     """Fly prepared flights (equal :func:`batch_key`) in one compiled call.
+
+    ``timings``, if given, receives the wall time [s] of each stage: ``stack`` (the inputs
+    stacked, the outputs allocated), ``kernel`` (the compiled loop), ``finish`` (divergences
+    masked, the result assembled).
 
     Raises
     ------
@@ -254,6 +260,7 @@ def run_batch(inputs: Sequence[LoopInputs]) -> BatchResult:
         raise ValueError("run_batch: the flights do not share design, plant model, Ts, N, "
                          "limits and rotor model")
     nb, n, nx = len(inputs), first.v.shape[0], first.A.shape[0]
+    t0 = time.perf_counter()
 
     def stack(name: str) -> np.ndarray:
         return np.ascontiguousarray(np.stack([getattr(i, name) for i in inputs], axis=-1))
@@ -271,9 +278,11 @@ def run_batch(inputs: Sequence[LoopInputs]) -> BatchResult:
     sat = np.zeros((n, nb), dtype=np.int64)
     code = np.zeros(nb, dtype=np.int64)
     step = np.zeros(nb, dtype=np.int64)
+    t1 = time.perf_counter()
     closed_loop_batch(first.plant_kind, pcol, pval, du0, params, first.hover_thrust,
                       first.substeps, first.Ts, first.K, first.A, first.B, first.Kob, first.nv,
                       r, v, wind, first.limits, first.rotor, x, xh, y, u, vh, sat, code, step)
+    t2 = time.perf_counter()
     # Flight first, as views (no copy: a batch's outputs are tens of MB).
     xb, xhb, yb = x.transpose(2, 0, 1), xh.transpose(2, 0, 1), y.transpose(2, 0, 1)
     ub, vhb = u.transpose(2, 0, 1), vh.transpose(2, 0, 1)
@@ -298,10 +307,13 @@ def run_batch(inputs: Sequence[LoopInputs]) -> BatchResult:
                                               first.limits))
         else:
             reasons.append("")
-    return BatchResult(t=np.arange(n + 1) * first.Ts, r=r.transpose(2, 0, 1), y=yb, x=xb,
-                       x_hat=xhb, u=ub, v=v.transpose(2, 0, 1), v_hat=vhb,
-                       wind=wind.transpose(2, 0, 1), saturated=sat.T, status=status,
-                       diverged_at=dat, reasons=tuple(reasons))
+    out = BatchResult(t=np.arange(n + 1) * first.Ts, r=r.transpose(2, 0, 1), y=yb, x=xb,
+                      x_hat=xhb, u=ub, v=v.transpose(2, 0, 1), v_hat=vhb,
+                      wind=wind.transpose(2, 0, 1), saturated=sat.T, status=status,
+                      diverged_at=dat, reasons=tuple(reasons))
+    if timings is not None:
+        timings.update(stack=t1 - t0, kernel=t2 - t1, finish=time.perf_counter() - t2)
+    return out
 
 
 @numba.njit(cache=True)
@@ -412,7 +424,8 @@ def _convergence(t, err, band):  # pragma: no cover - jitted
 @numba.njit(cache=True)
 def metrics_kernel(t, r, y, u, v, vh, x, tail0, band, out):  # pragma: no cover - jitted
     """Every metric of each flight into ``out (nb, 33)`` (metric_names order) from flight-first
-    arrays ``r, y (nb, N+1, 4)``, ``u, v, vh (nb, N, 4)``, ``x (nb, N+1, 12)``; ``tail0`` is
+    arrays ``r, y (nb, N+1, 4)``, ``u, v, vh (nb, N, 4)``, ``x (nb, N+1, 2)`` (phi, theta);
+    ``tail0`` is
     the first sample of the tail window. The operations of metrics.compute_metrics with its
     sums replayed by :func:`pairwise_sum`: equal to it bit for bit."""
     nb, n1 = y.shape[0], y.shape[1]
@@ -450,8 +463,8 @@ def metrics_kernel(t, r, y, u, v, vh, x, tail0, band, out):  # pragma: no cover 
                 ucol[i] = v[b, i, c] - vh[b, i, c]
             out[b, 28 + c] = _rms_max_of(ucol, 0, sq)[0]
         for i in range(n1):
-            tilt[2 * i] = x[b, i, 6]
-            tilt[2 * i + 1] = x[b, i, 7]
+            tilt[2 * i] = x[b, i, 0]
+            tilt[2 * i + 1] = x[b, i, 1]
         out[b, 32] = _rms_max_of(tilt, 0, np.empty(2 * n1))[1]
 
 
@@ -471,8 +484,8 @@ def batch_metrics(res: BatchResult, tail_start: float, convergence_band: float
         Band on ``|e_xyz|`` [m].
     """
     c = np.ascontiguousarray  # the kernel reads each flight's rows in order
-    return _metrics(res.t, c(res.r), c(res.y), c(res.u), c(res.v), c(res.v_hat), c(res.x),
-                    tail_start, convergence_band)
+    return _metrics(res.t, c(res.r), c(res.y), c(res.u), c(res.v), c(res.v_hat),
+                    c(res.x[:, :, 6:8]), tail_start, convergence_band)
 
 
 def _metrics(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, v: np.ndarray,
@@ -500,7 +513,7 @@ def flight_metrics(res: object, spec: object, duration: float) -> np.ndarray:
     """
     tail = spec.tail_start if spec.tail_start is not None else 0.5 * duration
     return _metrics(res.t, res.r[None], res.y[None], res.u[None], res.v[None], res.v_hat[None],
-                    res.x[None], tail, spec.convergence_band)[0]
+                    res.x[None, :, 6:8], tail, spec.convergence_band)[0]
 
 
 def fly_batch(scenarios: Scenario | Sequence[Scenario], seeds: Sequence[int] | None = None, *,

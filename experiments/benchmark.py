@@ -76,7 +76,9 @@ SWEEP_INERTIA = (0.9, 1.1)
 
 BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
-TARGETS = {"flight_ms": 1.8, "sweep_vehicle_s_per_s_2w": 20_000.0, "help_s": 0.3, "run_s": 3.0}
+TARGETS = {"flight_ms": 1.8, "sweep_vehicle_s_per_s_2w": 20_000.0, "help_s": 0.3, "run_s": 3.0,
+           "sweep_plan_points_per_s": 50_000.0, "batch_flight_ms": 0.25,
+           "dobc_over_lean_1w": 0.85, "dobc_over_lean_2w": 0.85}
 
 
 def flight_scenario(**plant: float):
@@ -289,18 +291,9 @@ def dobc_sweep(workers: int, side: int) -> dict:
     """The product's own ``dobc sweep`` path (dobc_cli.sweep.run_sweep) on a side x side grid
     of true mass x inertia around the benchmark flight: journal, HDF5 and CSV written, no
     plots. The rate counts the parallel phase (pool start-up, chunks, shut-down)."""
-    import tempfile
-
-    from dobc_cli.scenario import Scenario
     from dobc_cli.sweep import run_sweep
 
-    data = json.loads(json.dumps(FLIGHT))
-    data["sweep"] = {"parameters": [
-        {"path": "plant.mass_scale", "range": {"start": SWEEP_MASS[0], "stop": SWEEP_MASS[1],
-                                               "num": side}},
-        {"path": "plant.inertia_scale", "range": {"start": SWEEP_INERTIA[0],
-                                                  "stop": SWEEP_INERTIA[1], "num": side}}]}
-    sc = Scenario.model_validate(data)
+    sc = _grid_scenario(side, side)
     with tempfile.TemporaryDirectory() as tmp:
         o = run_sweep(sc, out_dir=Path(tmp) / "sw", workers=workers, plots=False,
                       console=_QuietConsole())
@@ -320,6 +313,111 @@ class _QuietConsole:
         from rich.console import Console
 
         return Console(file=io.StringIO())
+
+
+# --------------------------------------------------------------------------------------------
+# Planning, the batched core, a Monte Carlo on Dask and on the local pool (issue 11)
+# --------------------------------------------------------------------------------------------
+
+
+def _grid_scenario(side_a: int, side_b: int, seeds: int = 1):
+    from dobc_cli.scenario import Scenario
+
+    data = json.loads(json.dumps(FLIGHT))
+    data["sweep"] = {"seeds": seeds, "parameters": [
+        {"path": "plant.mass_scale", "range": {"start": SWEEP_MASS[0], "stop": SWEEP_MASS[1],
+                                               "num": side_a}},
+        {"path": "plant.inertia_scale", "range": {"start": SWEEP_INERTIA[0],
+                                                  "stop": SWEEP_INERTIA[1], "num": side_b}}]}
+    return Scenario.model_validate(data)
+
+
+def bench_plan(side: int) -> dict:
+    """Expansion and validation of a side x side grid (``dobc validate``'s plan step)."""
+    from dobc_cli.sweep import expand
+
+    sc = _grid_scenario(side, side)
+    expand(sc)  # the design is computed (and cached) once
+    t = time.perf_counter()
+    plan, _ = expand(sc)
+    dt = time.perf_counter() - t
+    return {"plan_points": plan.n_points, "plan_s": dt,
+            "sweep_plan_points_per_s": plan.n_points / dt}
+
+
+def bench_batch(sizes: tuple[int, ...], repeat: int) -> dict:
+    """The batched kernel (dobc_cli.batch.run_batch) on prepared flights of new seeds, per
+    flight [ms], beside the single-flight kernel (run_loop) on the same inputs; and the largest
+    difference between the two (every array of every flight)."""
+    import numpy as np
+
+    from dobc_cli.batch import batch_metrics, run_batch
+    from dobc_cli.design import design_for
+    from dobc_cli.simulate import prepare, run_loop
+
+    sc = flight_scenario()
+    design = design_for(sc)
+    n = max(sizes)
+    inputs = [prepare(sc.model_copy(update={"disturbance": sc.disturbance.model_copy(
+        update={"seed": 5000 + k})}), design) for k in range(n)]
+    out: dict = {"batch_ms_per_flight": {}, "batch_stages_ms_per_flight": {}}
+    for b in sizes:
+        run_batch(inputs[:b])
+        best: dict[str, float] = {}
+        for _ in range(repeat):
+            st: dict[str, float] = {}
+            run_batch(inputs[:b], timings=st)
+            if not best or sum(st.values()) < sum(best.values()):
+                best = st
+        out["batch_ms_per_flight"][str(b)] = 1e3 * sum(best.values()) / b
+        out["batch_stages_ms_per_flight"][str(b)] = {k: 1e3 * v / b for k, v in best.items()}
+    run_loop(inputs[0])
+    single = [min(timed(lambda i=i: run_loop(i), max(1, repeat // 2))) for i in inputs[:8]]
+    out["single_kernel_ms"] = 1e3 * statistics.median(single)
+    res = run_batch(inputs)
+    worst = 0.0
+    for k, inp in enumerate(inputs):
+        x, xh, y, u, vh, _, _ = run_loop(inp)
+        for a, c in ((x, res.x[k]), (xh, res.x_hat[k]), (y, res.y[k]), (u, res.u[k]),
+                     (vh, res.v_hat[k])):
+            worst = max(worst, float(np.nanmax(np.abs(a - c))))
+    out["batch_max_abs_diff"] = worst
+    tail = 0.5 * sc.duration
+    out["batch_metrics_ms_per_flight"] = 1e3 * min(timed(
+        lambda: batch_metrics(res, tail, sc.metrics.convergence_band), repeat)) / n
+    out["batch_flight_ms"] = out["batch_ms_per_flight"][str(n)]
+    return out
+
+
+def monte_carlo(n_points: int, workers: int, dask: bool) -> dict:
+    """``dobc sweep`` of a Monte Carlo: the benchmark flight over ``n_points`` seeds (new gusts
+    and disturbance per point), on the local pool or on a local Dask cluster (``workers``
+    single-threaded worker processes, started before the clock)."""
+    from dobc_cli.scenario import Scenario
+    from dobc_cli.sweep import run_sweep
+
+    data = json.loads(json.dumps(FLIGHT))
+    data["sweep"] = {"seeds": n_points, "parameters": [
+        {"path": "plant.mass_scale", "values": [1.0]}]}
+    sc = Scenario.model_validate(data)
+    with tempfile.TemporaryDirectory() as tmp:
+        if dask:
+            from distributed import LocalCluster
+
+            with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                              dashboard_address=None, host="127.0.0.1",
+                              local_directory=str(Path(tmp) / "scratch")) as cluster:
+                o = run_sweep(sc, out_dir=Path(tmp) / "mc", scheduler=cluster.scheduler_address,
+                              plots=False, console=_QuietConsole())
+        else:
+            o = run_sweep(sc, out_dir=Path(tmp) / "mc", workers=workers, plots=False,
+                          console=_QuietConsole())
+    flown = o.counts.get("ok", 0) * sc.duration
+    return {"points": o.n_points, "workers": o.workers, "executor": o.executor,
+            "diverged": o.counts.get("diverged", 0), "failed": o.counts.get("failed", 0),
+            "compute_s": o.compute_seconds, "total_s": o.total_seconds,
+            "vehicle_s_per_s": flown / o.compute_seconds,
+            "points_per_s": o.n_points / o.compute_seconds}
 
 
 # --------------------------------------------------------------------------------------------
@@ -414,7 +512,20 @@ def main(argv: list[str] | None = None) -> dict:
     print(f"  first call: cached {out['compile_s']['cached']:.2f} s, cold compile "
           f"{out['compile_s']['cold']:.2f} s (import of dobc_cli.simulate "
           f"{out['import_simulate_s']:.2f} s)")
-    n_flights = 100 if q else 400
+    out.update(bench_plan(side=100 if q else 1000))
+    print(f"  plan of a {out['plan_points']:,}-point grid: {out['plan_s']:.2f} s = "
+          f"{out['sweep_plan_points_per_s']:,.0f} points/s")
+    out.update(bench_batch(sizes=(1, 8, 64) if not q else (1, 8), repeat=2 if q else 5))
+    bm = out["batch_ms_per_flight"]
+    print("  batched kernel, ms per flight by batch size: "
+          + ", ".join(f"{k}: {v:.3f}" for k, v in bm.items())
+          + f" (kernel alone at {max(bm)}: "
+          f"{out['batch_stages_ms_per_flight'][max(bm, key=int)]['kernel']:.3f} ms;"
+          f" single-flight kernel {out['single_kernel_ms']:.3f} ms; largest difference "
+          f"{out['batch_max_abs_diff']:.1e}; batch metrics {out['batch_metrics_ms_per_flight']:.3f}"
+          " ms a flight)")
+    side = 12 if q else 40
+    n_flights = side * side
     runs: dict[int, list[dict]] = {1: [], 2: []}
     for _ in range(1 if q else 3):  # alternate 1 and 2 workers: load bursts hit both alike
         for w in runs:
@@ -431,7 +542,7 @@ def main(argv: list[str] | None = None) -> dict:
     real: dict[int, list[dict]] = {1: [], 2: []}
     for _ in range(1 if q else 3):
         for w in real:
-            real[w].append(dobc_sweep(w, side=10 if q else 20))
+            real[w].append(dobc_sweep(w, side=side))
     for w, rs in real.items():
         rates = [r["vehicle_s_per_s"] for r in rs]
         s = rs[rates.index(statistics.median_low(rates))]
@@ -441,6 +552,30 @@ def main(argv: list[str] | None = None) -> dict:
               f"{out[f'dobc_sweep_vehicle_s_per_s_{w}w']:,.0f} vehicle-s/s median of {len(rs)}"
               f" ({s['points_per_s']:,.0f} points/s; parallel phase {s['compute_s']:.2f} s, "
               f"whole command {s['total_s']:.2f} s)")
+    out["lean_pool_vehicle_s_per_s_1w"] = out["sweep_vehicle_s_per_s_1w"]
+    out["lean_pool_vehicle_s_per_s_2w"] = out["sweep_vehicle_s_per_s_2w"]
+    for w in (1, 2):
+        out[f"dobc_over_lean_{w}w"] = (out[f"dobc_sweep_vehicle_s_per_s_{w}w"]
+                                      / out[f"lean_pool_vehicle_s_per_s_{w}w"])
+    print(f"  dobc sweep / lean pool: {out['dobc_over_lean_1w']:.2f} (1 worker), "
+          f"{out['dobc_over_lean_2w']:.2f} (2 workers)")
+    n_mc = 2_000 if q else 100_000
+    out["monte_carlo_local_2w"] = monte_carlo(n_mc, 2, dask=False)
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        out["monte_carlo_dask_2w"] = None
+        out["dask_vehicle_s_per_s_2w"] = None
+    else:
+        out["monte_carlo_dask_2w"] = monte_carlo(n_mc, 2, dask=True)
+        out["dask_vehicle_s_per_s_2w"] = out["monte_carlo_dask_2w"]["vehicle_s_per_s"]
+    out["local_mc_vehicle_s_per_s_2w"] = out["monte_carlo_local_2w"]["vehicle_s_per_s"]
+    for k in ("monte_carlo_local_2w", "monte_carlo_dask_2w"):
+        r = out[k]
+        if r:
+            print(f"  Monte Carlo {r['points']:,} seeds, {r['executor']}, {r['workers']} "
+                  f"worker(s): {r['vehicle_s_per_s']:,.0f} vehicle-s/s ({r['points_per_s']:,.0f}"
+                  f" points/s; {r['compute_s']:.1f} s; {r['failed']} failed)")
     out.update(bench_cli(help_repeat=3 if q else 5, run_repeat=1 if q else 3))
     print(f"  dobc --help {out['help_s']:.3f} s   dobc run {out['run_s']:.2f} s "
           f"({out['run_config']})")
@@ -460,8 +595,9 @@ def main(argv: list[str] | None = None) -> dict:
         ours = (t.user + t.system + t.children_user + t.children_system - cpu0) * tick
         busy = total - d[3] - d[4] - d[7]
         out["machine"]["other_processes_cpu_fraction"] = max(0.0, busy - ours) / total
+    at_least = ("sweep", "dobc_over")  # rates and ratios; the rest are times
     out["targets"] = {k: {"target": v, "value": out[k],
-                          "met": out[k] >= v if k.startswith("sweep") else out[k] <= v}
+                          "met": out[k] >= v if k.startswith(at_least) else out[k] <= v}
                       for k, v in TARGETS.items()}
     print(json.dumps(out, indent=2))
     if a.json:
