@@ -361,19 +361,27 @@ def bench_batch(sizes: tuple[int, ...], repeat: int) -> dict:
     inputs = [prepare(sc.model_copy(update={"disturbance": sc.disturbance.model_copy(
         update={"seed": 5000 + k})}), design) for k in range(n)]
     out: dict = {"batch_ms_per_flight": {}, "batch_stages_ms_per_flight": {}}
+    best: dict[int, dict[str, float]] = {}
+    single: list[float] = []
     for b in sizes:
         run_batch(inputs[:b])
-        best: dict[str, float] = {}
-        for _ in range(repeat):
+    run_loop(inputs[0])
+    # Round-robin (every batch size, then single flights, per round; the least of each):
+    # a burst of load from the other processes on the machine hits all of them alike.
+    for _ in range(repeat):
+        for b in sizes:
             st: dict[str, float] = {}
             run_batch(inputs[:b], timings=st)
-            if not best or sum(st.values()) < sum(best.values()):
-                best = st
-        out["batch_ms_per_flight"][str(b)] = 1e3 * sum(best.values()) / b
-        out["batch_stages_ms_per_flight"][str(b)] = {k: 1e3 * v / b for k, v in best.items()}
-    run_loop(inputs[0])
-    single = [min(timed(lambda i=i: run_loop(i), max(1, repeat // 2))) for i in inputs[:8]]
-    out["single_kernel_ms"] = 1e3 * statistics.median(single)
+            if b not in best or sum(st.values()) < sum(best[b].values()):
+                best[b] = st
+        t = time.perf_counter()
+        for inp in inputs[:8]:
+            run_loop(inp)
+        single.append((time.perf_counter() - t) / 8)
+    for b in sizes:
+        out["batch_ms_per_flight"][str(b)] = 1e3 * sum(best[b].values()) / b
+        out["batch_stages_ms_per_flight"][str(b)] = {k: 1e3 * v / b for k, v in best[b].items()}
+    out["single_kernel_ms"] = 1e3 * min(single)
     res = run_batch(inputs)
     worst = 0.0
     for k, inp in enumerate(inputs):
@@ -519,7 +527,7 @@ def main(argv: list[str] | None = None) -> dict:
     bm = out["batch_ms_per_flight"]
     print("  batched kernel, ms per flight by batch size: "
           + ", ".join(f"{k}: {v:.3f}" for k, v in bm.items())
-          + f" (kernel alone at {max(bm)}: "
+          + f" (kernel alone at {max(bm, key=int)}: "
           f"{out['batch_stages_ms_per_flight'][max(bm, key=int)]['kernel']:.3f} ms;"
           f" single-flight kernel {out['single_kernel_ms']:.3f} ms; largest difference "
           f"{out['batch_max_abs_diff']:.1e}; batch metrics {out['batch_metrics_ms_per_flight']:.3f}"
@@ -527,9 +535,13 @@ def main(argv: list[str] | None = None) -> dict:
     side = 12 if q else 40
     n_flights = side * side
     runs: dict[int, list[dict]] = {1: [], 2: []}
-    for _ in range(1 if q else 3):  # alternate 1 and 2 workers: load bursts hit both alike
+    real: dict[int, list[dict]] = {1: [], 2: []}
+    # Alternate lean pool and dobc sweep, 1 and 2 workers, within each repetition: load bursts
+    # from the other processes hit all four alike (their ratio is the figure).
+    for _ in range(1 if q else 3):
         for w in runs:
             runs[w].append(sweep(w, n_flights, chunk=10 if q else 20))
+            real[w].append(dobc_sweep(w, side=side))
     for w, rs in runs.items():
         rates = [r["vehicle_s_per_s"] for r in rs]
         s = rs[rates.index(statistics.median_low(rates))]
@@ -539,10 +551,6 @@ def main(argv: list[str] | None = None) -> dict:
               f"{out[f'sweep_vehicle_s_per_s_{w}w']:,.0f} vehicle-s/s median of {len(rs)} "
               f"(best {max(rates):,.0f}; {s['ms_per_flight_per_worker']:.2f} ms/flight/worker;"
               f" pool start-up {s['pool_startup_s']:.2f} s not counted)")
-    real: dict[int, list[dict]] = {1: [], 2: []}
-    for _ in range(1 if q else 3):
-        for w in real:
-            real[w].append(dobc_sweep(w, side=side))
     for w, rs in real.items():
         rates = [r["vehicle_s_per_s"] for r in rs]
         s = rs[rates.index(statistics.median_low(rates))]
@@ -554,9 +562,10 @@ def main(argv: list[str] | None = None) -> dict:
               f"whole command {s['total_s']:.2f} s)")
     out["lean_pool_vehicle_s_per_s_1w"] = out["sweep_vehicle_s_per_s_1w"]
     out["lean_pool_vehicle_s_per_s_2w"] = out["sweep_vehicle_s_per_s_2w"]
-    for w in (1, 2):
-        out[f"dobc_over_lean_{w}w"] = (out[f"dobc_sweep_vehicle_s_per_s_{w}w"]
-                                      / out[f"lean_pool_vehicle_s_per_s_{w}w"])
+    for w in (1, 2):  # the median of the ratios of adjacent runs
+        out[f"dobc_over_lean_{w}w"] = statistics.median(
+            d["vehicle_s_per_s"] / lean["vehicle_s_per_s"]
+            for d, lean in zip(real[w], runs[w], strict=True))
     print(f"  dobc sweep / lean pool: {out['dobc_over_lean_1w']:.2f} (1 worker), "
           f"{out['dobc_over_lean_2w']:.2f} (2 workers)")
     n_mc = 2_000 if q else 100_000

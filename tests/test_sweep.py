@@ -913,3 +913,33 @@ def test_a_listener_that_is_not_a_scheduler_is_refused_in_bounded_time(tmp_path,
     assert r.output.count("\n") == 1 and why in r.output and "Traceback" not in r.output
     assert took < 15, took  # probe 1 s, client backstop 2 s, plus the plan
     assert not (tmp_path / "o").exists()
+
+
+def test_a_long_seed_list_is_stored_as_a_dataset(tmp_path):
+    # An HDF5 attribute must fit its object header (64 kB): 100,000 seeds do not.
+    from dobc_cli.sweep import ChunkResult, Journal, SweepPlan, build_outputs, config_hash
+
+    n_seeds = 10_000
+    sc = Scenario.model_validate({**BASE, "sweep": {"seeds": n_seeds, "parameters": [
+        {"path": "plant.mass_scale", "values": [1.0]}]}})
+    base = sc.model_dump(mode="json")
+    base["sweep"] = None
+    plan = SweepPlan(base_json=json.dumps(base), paths=("plant.mass_scale",), values=((1.0,),),
+                     mode="grid", seeds=tuple(range(3, 3 + n_seeds)), key=config_hash(sc))
+    out = tmp_path / "o"
+    out.mkdir()
+    j = Journal(out / "journal.jsonl", plan)
+    j.inspect()
+    j.open_for_append(False)
+    idx = np.arange(n_seeds)
+    j.append(ChunkResult(indices=idx, status=np.zeros(n_seeds, dtype=np.int8),
+                         diverged_at=np.full(n_seeds, np.nan), reasons={},
+                         metrics=np.ones((n_seeds, len(metric_names()))), series=None,
+                         designs_computed=0, pid=0))
+    j.close()
+    build_outputs(out, plan=plan, scenario=sc, journal=j, series=None, final=True,
+                  n_steps_max=200, plots=False)
+    with h5py.File(out / "sweep.h5", "r") as f:
+        np.testing.assert_array_equal(f["seeds"][()], np.arange(3, 3 + n_seeds))
+        assert "seeds" not in f.attrs and f.attrs["complete"]
+        assert f["stats/n_ok"][()].tolist() == [n_seeds]

@@ -20,18 +20,24 @@ Expansion
     ``p // n_seeds`` with seed number ``p % n_seeds``. A point's scenario is the resolved base
     scenario (``model_dump(mode="json")``, ``sweep: null``, ``plant.model`` from ``sweep.plant``
     when given) with the values set at their paths, validated by ``Scenario.model_validate``.
-    Every grid point is validated, and its design computed, before anything runs or is written,
-    so a bad path or value is a :class:`~dobc_cli.errors.ConfigError` naming the point, the YAML
-    path, the value and the reason (the seeds only change ``disturbance.seed``, an integer >= 0
-    already checked by ``Sweep``, so one seed per grid point validates them all). The base is a
+    Validation (:func:`~dobc_cli.sweep.plan.expand`) runs before anything runs or is written and
+    scales with the distinct values, not the points: each distinct value of each parameter is
+    validated once in the base scenario; parameters joined by a cross-field check of the schema
+    (:data:`~dobc_cli.sweep.plan.COUPLINGS`) or by the design are validated on every
+    combination of their values, and each distinct design is computed once. A bad path or value
+    is a :class:`~dobc_cli.errors.ConfigError` naming the swept values, the YAML path, the value
+    and the reason (the seeds only change ``disturbance.seed``, an integer >= 0 already checked
+    by ``Sweep``). Nothing is held per point (the plan is the value lists). The base is a
     full dump, so ``trajectory.type`` cannot be swept (the other type's keys are unknown to it);
     ``disturbance.seed`` is swept by ``sweep.seeds``.
 
 Execution
-    One code path over :class:`concurrent.futures.Executor`: a local ``ProcessPoolExecutor``
+    At most one sweep per directory (``sweep.lock`` below). One code path over
+    :class:`concurrent.futures.Executor`: a local ``ProcessPoolExecutor``
     (``fork`` when the parent has no other thread, so the workers inherit the imported modules and
     the designs the parent computed; ``spawn`` otherwise) or a Dask cluster's
-    ``Client.get_executor()`` (dask is imported only then). A task is a chunk of point indices
+    ``Client.get_executor()`` (dask is imported only then; the connection is bounded in time,
+    :func:`~dobc_cli.sweep.executors.dask_executor`). A task is a chunk of point indices
     plus the plan (base config and value lists, a few kB); the worker rebuilds each point's
     scenario (revalidating only the swept sections, :func:`point_scenario`), so designs are
     cached per worker process by value in
@@ -73,11 +79,17 @@ Files (output directory, default ``results/<name>_sweep/``; the parent is the on
     ``heatmap_<metric>.png`` (2-D grids, more dimensions averaged) or ``line_<metric>.png``
         (1-D and zipped sweeps), for each of ``sweep.metrics``.
 
+``sweep.lock``
+        The exclusive lock of a running sweep (``flock``; the file holds its pid). A second
+        sweep on the directory is refused at once (exit 2) and writes nothing.
+
 ``sweep.h5`` layout::
 
     /            attrs: config_yaml (resolved scenario incl. sweep), dobc_version, created_utc,
-                 config_hash, name, mode, parameters (JSON), seeds, grid_shape, n_points, n_grid,
-                 complete, n_ok, n_diverged, n_failed, n_missing, status_codes (JSON)
+                 config_hash, name, mode, parameters (JSON), seeds (up to 4,096 of them; an
+                 HDF5 attribute must fit 64 kB), grid_shape, n_points, n_grid, complete, n_ok,
+                 n_diverged, n_failed, n_missing, status_codes (JSON)
+    /seeds                 the seeds of the repetitions (always)
     /grid/<path>           the values of each parameter (float, or JSON text if not numeric)
     /points/<column>       one row per finished point, sorted by point: point, grid, seed,
                            status (0 ok, 1 diverged, 2 failed), diverged_at [s], reason,

@@ -22,6 +22,10 @@ from .worker import SERIES, STATUS_NAMES
 _CHUNK_POINTS = 4096
 
 
+#: Seeds stored in the root attribute ``seeds`` at most (beyond, only the dataset ``/seeds``).
+MAX_SEED_ATTR = 4096
+
+
 def _is_numeric(values: Sequence[Any]) -> bool:
     return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
 
@@ -109,7 +113,12 @@ def _write_tables(h5_path: Path, csv_path: Path, *, plan: SweepPlan, scenario: S
         a["name"] = scenario.name
         a["mode"] = plan.mode
         a["parameters"] = json.dumps(list(plan.paths))
-        a["seeds"] = np.asarray(plan.seeds, dtype=np.int64)
+        seeds_arr = np.asarray(plan.seeds, dtype=np.int64)
+        # An attribute must fit an HDF5 object header (64 kB): a long seed list is a dataset
+        # /seeds only (always written), the attribute holds it when it is short.
+        f.create_dataset("seeds", data=seeds_arr)
+        if seeds_arr.size <= MAX_SEED_ATTR:
+            a["seeds"] = seeds_arr
         a["grid_shape"] = np.asarray(shape, dtype=np.int64)
         a["n_points"] = plan.n_points
         a["n_grid"] = plan.n_grid
