@@ -8,14 +8,14 @@ the input disturbance and the wind.
 
 Layout: structure of arrays with the batch innermost, ``x[i, a, b]`` (sample, state, flight), so
 that each step's loops over the flights run over contiguous memory. Every flight does exactly the
-arithmetic of :func:`dobc_cli.simulate.closed_loop`, in the same order (the same helpers, no
+arithmetic of :func:`dobc_cli.simulation.closed_loop`, in the same order (the same helpers, no
 ``fastmath``), so the batched results equal the single-flight kernel's bit for bit (tested to
 1e-12): batching changes where the time goes, not the numbers. A diverged flight stops being
 integrated (its later rows are NaN, as in the single-flight kernel); the others go on.
 
 :func:`fly_batch` is the front door: scenarios (or seeds of one scenario) in, arrays out.
 Observer-based controllers only (DOBC, the LQR baseline); the PID flies with the single-flight
-kernel (:func:`dobc_cli.simulate.simulate`).
+kernel (:func:`dobc_cli.simulation.simulate`).
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ import numpy as np
 
 from .dynamics import rk4_substeps
 from .scenario import Scenario
-from .simulate import (
+from .simulation import (
     LINEAR,
     OBSERVER,
     OK,
@@ -50,11 +50,11 @@ MAX_BATCH = 64
 def closed_loop_batch(plant_kind, pcol, pval, du0, params, hover_thrust, substeps, Ts, K, A, B,
                       Kob, nv, r, v, wind, limits, rotor, x, xh, y, u, vh, sat, code, step
                       ):  # pragma: no cover - jitted
-    """The closed loop of :func:`dobc_cli.simulate.closed_loop` for ``nb`` flights at once.
+    """The closed loop of :func:`dobc_cli.simulation.closed_loop` for ``nb`` flights at once.
 
     Per-flight arrays have the flight last: ``r (N+1, 4, nb)``, ``v (N, 4, nb)``, ``wind (N+1,
     3, nb)``, ``du0 (4, nb)``, ``params (8, nb)``, the plant's nonzeros ``pcol, pval (12, w,
-    nb)`` (:func:`dobc_cli.simulate.sparse_rows` of its ``[Ad | Bd | Ed]``, padded to a common
+    nb)`` (:func:`dobc_cli.simulation.sparse_rows` of its ``[Ad | Bd | Ed]``, padded to a common
     width with zero entries, which add exact zeros); outputs ``x (N+1, 12, nb)``, ``xh (N+1, nx,
     nb)``, ``y (N+1, 4, nb)``, ``u, vh (N, 4, nb)``, ``sat (N, nb)``, with ``x[0]`` and ``xh[0]``
     set. Writes ``code[b]`` (0 ok, else the divergence reason) and ``step[b]`` (the sample at
@@ -500,7 +500,7 @@ def _metrics(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, v: np.n
 
 
 def flight_metrics(res: object, spec: object, duration: float) -> np.ndarray:
-    """Every metric of one :class:`~dobc_cli.simulate.SimResult` as a ``(M,)`` array in
+    """Every metric of one :class:`~dobc_cli.simulation.SimResult` as a ``(M,)`` array in
     :func:`dobc_cli.scenario.metric_names` order: :func:`dobc_cli.metrics.metrics_of`'s values,
     bit for bit, in one compiled pass (a sweep point's metrics cost 0.03 ms instead of 0.16).
 
@@ -535,7 +535,7 @@ def fly_batch(scenarios: Scenario | Sequence[Scenario], seeds: Sequence[int] | N
     -------
     BatchResult
         Flight ``b`` is the flight of ``scenarios[b]`` (or of ``seeds[b]``); its arrays equal
-        :func:`dobc_cli.simulate.simulate`'s for that scenario.
+        :func:`dobc_cli.simulation.simulate`'s for that scenario.
     """
     from .design import design_for
 

@@ -136,9 +136,12 @@ def _print_metrics(metrics: dict, runs: dict) -> None:
     from rich.console import Console
     from rich.table import Table
 
+    from .metrics import metric_unit
+
     ctrls = list(metrics)
     table = Table(title="metrics", show_lines=False)
     table.add_column("metric")
+    table.add_column("unit")
     for c in ctrls:
         table.add_column(c, justify="right")
     from .scenario import metric_names
@@ -148,8 +151,9 @@ def _print_metrics(metrics: dict, runs: dict) -> None:
     keys = [k for k in metric_names() if k in present]
     keys += sorted(present - set(keys))
     for k in keys:
-        table.add_row(k, *[f"{metrics[c].get(k, float('nan')):.6g}" for c in ctrls])
-    table.add_row("status", *[runs[c].status for c in ctrls])
+        table.add_row(k, metric_unit(k), *[f"{metrics[c].get(k, float('nan')):.6g}"
+                                           for c in ctrls])
+    table.add_row("status", "", *[runs[c].status for c in ctrls])
     Console(width=100).print(table)
 
 
@@ -183,25 +187,129 @@ def run(
         raise typer.Exit(EXIT_DIVERGED)
 
 
+def _print_shown(shown, *, unstable: bool = False) -> None:
+    """Print a :class:`~dobc_cli.show.Shown` table; ``unstable``: rho >= 1 cells in red."""
+    from rich.console import Console
+    from rich.markup import escape
+    from rich.table import Table
+
+    typer.echo(shown.heading)
+    table = Table()
+    for k, col in enumerate(shown.columns):
+        table.add_column(escape(col), justify="left" if k == 0 else "right")
+
+    def cell(k: int, c: str) -> str:
+        try:
+            red = unstable and k > 0 and float(c) >= 1.0
+        except ValueError:
+            red = False
+        return f"[red]{escape(c)}[/red]" if red else escape(c)
+
+    for row in shown.rows:
+        table.add_row(*(cell(k, c) for k, c in enumerate(row)))
+    Console(width=160).print(table)
+    for note in shown.notes:
+        typer.echo(note)
+
+
 @app.command()
-def show(result: Annotated[Path, typer.Argument(help="A result.h5 written by dobc run.")]
-         ) -> None:
-    """Print the stored summary of a result file."""
+def show(result: Annotated[Path, typer.Argument(help="A result.h5, sweep.h5 or robustness.h5 "
+                                                "written by dobc.")]) -> None:
+    """Print the stored summary of a result, sweep or robustness file (metrics with units,
+    controllers in the scenario's order)."""
     from types import SimpleNamespace
 
-    from .results import read_summary
+    from .result_file import open_result
+    from .show import file_kind, show_robustness, show_sweep
 
     try:
-        s = read_summary(result)
+        kind = file_kind(result)
+        if kind != "result":
+            shown = show_sweep(result) if kind == "sweep" else show_robustness(result)
+        else:
+            s = open_result(result)  # controllers in the scenario's order
     except DobcError as e:
         raise _fail(e) from None
-    typer.echo(f"{result}: scenario {s['name']!r}, dobc {s['dobc_version']}, "
-               f"created {s['created_utc']}, seed {s['seed']}")
-    runs = {c: SimpleNamespace(status=v["status"]) for c, v in s["runs"].items()}
-    _print_metrics({c: v["metrics"] for c, v in s["runs"].items()}, runs)
-    for c, v in s["runs"].items():
-        if v["status"] != "ok":
-            typer.echo(f"{c}: diverged at t = {v['diverged_at']:.3f} s: {v['diverged_reason']}")
+    if kind != "result":
+        _print_shown(shown)
+        return
+    a = s.attrs
+    typer.echo(f"{result}: scenario {s.name!r}, dobc {a['dobc_version']}, "
+               f"created {a['created_utc']}, seed {a['seed']}")
+    runs = {c: SimpleNamespace(status=v.status) for c, v in s.runs.items()}
+    _print_metrics({c: dict(v.metrics) for c, v in s.runs.items()}, runs)
+    for c, v in s.runs.items():
+        if v.status != "ok":
+            typer.echo(f"{c}: diverged at t = {v.diverged_at:.3f} s: {v.diverged_reason}")
+
+
+@app.command()
+def compare(
+    results: Annotated[list[Path], typer.Argument(help="Two or more result.h5 files.")],
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="Output directory (default "
+                                             "results/compare/).")] = None,
+    label: Annotated[Optional[list[str]], typer.Option(
+        "--label", "-l", help="A label per file, in order (repeatable; default: scenario "
+        "name and controller).")] = None,
+    controller: Annotated[Optional[str], typer.Option(
+        "--controller", "-c", help="Compare this controller of every file (default: each "
+        "file's first).")] = None,
+    allow_different_references: Annotated[bool, typer.Option(
+        "--allow-different-references", help="Compare runs whose references differ.")] = False,
+) -> None:
+    """Overlay one flight of each result file (tracking and error figures) and print their
+    metrics side by side with units; writes compare_tracking.png, compare_error.png and
+    compare.csv. Exit 2 when the references differ (unless allowed)."""
+    from rich.console import Console
+    from rich.markup import escape
+    from rich.table import Table
+
+    from .compare import load_compared, metric_rows, write_comparison
+    from .runner import check_output_dir
+
+    out_dir = out if out is not None else Path("results") / "compare"
+    try:
+        check_output_dir(out_dir)
+        cmp = load_compared(list(results), labels=label, controller=controller,
+                            allow_different_references=allow_different_references)
+        files = write_comparison(cmp, out_dir)
+    except DobcError as e:
+        raise _fail(e) from None
+    except OSError as e:
+        raise _fail(f"writing to {out_dir} failed: {e}") from None
+    table = Table(title="compare")
+    table.add_column("metric")
+    table.add_column("unit")
+    for lab in cmp.labels:
+        table.add_column(escape(lab), justify="right")
+    table.add_row("controller", "", *cmp.controllers)
+    for k, unit, vals in metric_rows(cmp):
+        table.add_row(k, unit, *(f"{v:.6g}" for v in vals))
+    table.add_row("status", "", *(f.status for f in cmp.flights))
+    Console(width=max(100, 30 + 16 * len(cmp.labels))).print(table)
+    typer.echo(f"wrote {len(files)} files to {out_dir}")
+
+
+@app.command()
+def export(
+    result: Annotated[Path, typer.Argument(help="A result.h5 written by dobc run.")],
+    format_: Annotated[str, typer.Option("--format", "-f", help="csv (one file per "
+                                         "controller), mat (MATLAB struct per controller) or "
+                                         "netcdf (needs the netcdf extra).")] = "csv",
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="Output directory (default: "
+                                             "the result file's directory).")] = None,
+) -> None:
+    """Export every flight of a result file as CSV, MATLAB .mat or NetCDF (units included)."""
+    from .export import export_result
+
+    try:
+        files = export_result(result, format_, out)
+    except DobcError as e:
+        raise _fail(e) from None
+    except OSError as e:
+        raise _fail(f"export to {out or result.parent} failed: {e}") from None
+    for f in files:
+        typer.echo(f"wrote {f}")
 
 
 @app.command()
@@ -217,12 +325,9 @@ def robustness(
     set_: SetOpt = None,
 ) -> None:
     """Spectral radius of the full closed loop (nominal design, perturbed true plant)."""
-    import numpy as np
-    from rich.console import Console
-    from rich.table import Table
-
     from .robustness import parse_axis, plot_map, robustness_map, write_map
     from .runner import check_output_dir
+    from .units import parameter_label
 
     try:
         sc = _load(config, set_)
@@ -243,23 +348,24 @@ def robustness(
     out_dir.mkdir(parents=True, exist_ok=True)
     write_map(out_dir / "robustness.h5", rmap, sc.to_yaml())
     plot_map(out_dir / "robustness.png", rmap, sc.name)
-    table = Table(title=f"spectral radius over {' x '.join(rmap.paths)}")
-    rows, cols = rmap.axes[0], rmap.axes[1] if rmap.rho.ndim == 2 else None
-    table.add_column(rmap.paths[0] + (" \\ " + rmap.paths[1] if cols is not None else ""))
-    if cols is None:
-        table.add_column("rho", justify="right")
-        for v, r in zip(rows, rmap.rho, strict=True):
-            table.add_row(f"{v:.4g}", f"{r:.5f}")
-    else:
-        pick = np.unique(np.linspace(0, cols.size - 1, min(cols.size, 7)).round().astype(int))
-        for j in pick:
-            table.add_column(f"{cols[j]:.4g}", justify="right")
-        for i, v in enumerate(rows):
-            table.add_row(f"{v:.4g}", *[("[red]" if rmap.rho[i, j] >= 1 else "")
-                                        + f"{rmap.rho[i, j]:.4f}" for j in pick])
-    Console(width=120).print(table)
-    typer.echo(f"stable (rho < 1) at {rmap.stable_fraction:.1%} of {rmap.rho.size} points; "
-               f"max rho {rmap.rho.max():.5f}; wrote {out_dir}/robustness.h5 and .png")
+    from .show import show_map
+
+    _print_shown(show_map(rmap, f"spectral radius of the closed loop over "
+                                f"{' x '.join(parameter_label(p) for p in rmap.paths)}"),
+                 unstable=True)
+    typer.echo(f"wrote {out_dir}/robustness.h5 and .png")
+
+
+def _metric_with_unit(name: str) -> str:
+    """``name [unit]``, escaped for a rich table (``[m]`` would read as markup)."""
+    from rich.markup import escape
+
+    from .metrics import metric_unit
+
+    try:
+        return escape(f"{name} [{metric_unit(name)}]")
+    except KeyError:
+        return escape(name)
 
 
 def _fmt(v) -> str:
@@ -318,7 +424,8 @@ def check(
             margin = "-" if r.kind == "status" else (
                 f"{r.margin:+.0%}" if abs(r.margin) < 10 else ("< -999%" if r.margin < 0
                                                                else "> +999%"))
-            table.add_row(r.scenario, r.controller, r.metric, bound, _fmt(r.value), res, margin)
+            metric = r.metric if r.kind == "status" else _metric_with_unit(r.metric)
+            table.add_row(r.scenario, r.controller, metric, bound, _fmt(r.value), res, margin)
     Console(width=120).print(table)
     for rep in reports:
         if rep.error:
@@ -373,6 +480,84 @@ def sweep(
     except DobcError as e:
         raise _fail(e) from None
     raise typer.Exit(code)
+
+
+@app.command()
+def schema(
+    out: Annotated[Path | None, typer.Option("--out", "-o", metavar="FILE",
+                                             help="Write to this file (atomically) instead "
+                                             "of standard output.")] = None,
+    markdown: Annotated[bool, typer.Option("--markdown", help="The Markdown scenario reference "
+                                           "(docs/scenario-reference.md) instead of the JSON "
+                                           "Schema.")] = False,
+) -> None:
+    """Print the JSON Schema of scenario files (for editors: completion, hover help, checks).
+
+    The committed copies (dobc.schema.json, docs/scenario-reference.md) are rewritten by
+    `python experiments/make_scenario_reference.py`.
+    """
+    from .schema_export import reference_markdown, schema_text
+
+    text = reference_markdown() if markdown else schema_text()
+    if out is None:
+        typer.echo(text, nl=False)
+        return
+    from .results import atomic_write_text
+
+    try:
+        if out.is_dir():
+            raise ConfigError(f"{out}: is a directory; give a file name")
+        atomic_write_text(out, text)
+    except OSError as e:
+        raise _fail(f"{out}: cannot write ({e.strerror or e})") from None
+    except DobcError as e:
+        raise _fail(e) from None
+    typer.echo(f"wrote {out}")
+
+
+@app.command()
+def init(
+    name: Annotated[str, typer.Argument(metavar="NAME", help="Scenario name; writes NAME.yaml "
+                                        "(or NAME if it ends in .yaml).")],
+    trajectory: Annotated[str, typer.Option(
+        "--trajectory", "-t", metavar="hover|line|spiral|conic", help="Reference kind.")
+    ] = "conic",
+    plant: Annotated[str, typer.Option("--plant", "-p", metavar="linear|nonlinear",
+                                       help="The paper's Jacobian model or the 6-DOF one.")
+                     ] = "linear",
+    wind: Annotated[bool, typer.Option("--wind", help="Add light Dryden turbulence and a mean "
+                                       "wind.")] = False,
+    baselines: Annotated[bool, typer.Option("--baselines", help="Fly the PID and LQR "
+                                            "baselines beside DOBC.")] = False,
+) -> None:
+    """Write a commented starter scenario that validates and flies as written (never over an
+    existing file: exit 2)."""
+    from .schema_export import SCHEMA_FILE, editor_hint
+    from .starter import (
+        PLANTS,
+        TRAJECTORIES,
+        StarterOptions,
+        find_schema,
+        starter_path,
+        starter_text,
+        write_new,
+    )
+
+    try:
+        for opt, value, allowed in (("--trajectory", trajectory, TRAJECTORIES),
+                                    ("--plant", plant, PLANTS)):
+            if value not in allowed:
+                raise ConfigError(f"{opt}: unknown value {value!r}; one of "
+                                  f"{', '.join(allowed)}")
+        path, stem = starter_path(name)
+        found = find_schema(path.parent, SCHEMA_FILE)
+        hint = editor_hint(path, found) if found is not None else None
+        write_new(path, starter_text(StarterOptions(stem, trajectory, plant, wind, baselines),
+                                     hint))
+    except DobcError as e:
+        raise _fail(e) from None
+    typer.echo(f"wrote {path}: validate it with 'dobc validate {path}', fly it with "
+               f"'dobc run {path}'")
 
 
 def main() -> None:

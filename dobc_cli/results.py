@@ -2,11 +2,14 @@
 
 Layout::
 
-    /                  attrs: dobc_version, created_utc, config_yaml, seed, name
+    /                  attrs: dobc_version, created_utc, config_yaml, seed, name,
+                       provenance (see
+                       dobc_cli.provenance: python/numpy/scipy/control/numba/h5py versions,
+                       git_commit, host, tail_start [s], convergence_band [m])
     /design/           An Bn Cn A B C K Kob D   (+ eig_ctrl, eig_obs as |eigenvalue|)
     /runs/<ctrl>/      t r y x x_hat u v v_hat wind   (+ saturated (N,) with rotor limits on)
                        attrs: status, diverged_at, diverged_reason, controller
-    /runs/<ctrl>/metrics   attrs: one float per metric
+    /runs/<ctrl>/metrics   attrs: one float per metric, and ``units`` (JSON: metric -> unit)
 
 Every dataset carries a ``units`` attribute; ``x``, ``r``, ``y``, ``u``, ``v``, ``v_hat`` and
 ``wind`` carry ``columns``. Files are written to a temporary name in the target directory and
@@ -30,12 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
+from .conventions import IN_UNITS, INPUT_NAMES, OUT_UNITS, OUTPUT_NAMES, STATE_NAMES, STATE_UNITS
 from .errors import ResultError
-from .scenario import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
-
-STATE_UNITS = "m, m, m, m/s, m/s, m/s, rad, rad, rad, rad/s, rad/s, rad/s"
-OUT_UNITS = "m, m, m, rad"
-IN_UNITS = "N, N m, N m, N m"
 
 
 def _umask() -> int:
@@ -67,12 +66,14 @@ def _sigint_deferred() -> Iterator[list]:
         signal.signal(signal.SIGINT, previous)
 
 
-def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
+def atomic_write(path: Path, write: Callable[[Path], None], *, exclusive: bool = False) -> None:
     """Call ``write(tmp)`` on a temporary file beside ``path``, fsync, then rename to ``path``.
 
     An interrupt (SIGINT) during the write removes the temporary file and raises
     KeyboardInterrupt; the previous file at ``path``, if any, is left untouched. After SIGKILL a
-    stale ``.<name>.*.tmp`` may remain beside it; it is never read.
+    stale ``.<name>.*.tmp`` may remain beside it; it is never read. ``exclusive``: never replace
+    an existing ``path`` (FileExistsError); the file is hard-linked into place, which fails if
+    ``path`` exists, so no concurrent writer is overwritten either.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -88,15 +89,20 @@ def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
             os.fsync(f.fileno())
         # mkstemp creates 0600; results get the permissions any new file would get.
         os.chmod(tmp_path, 0o666 & ~_umask())
-        os.replace(tmp_path, path)
+        if exclusive:
+            os.link(tmp_path, path)
+            tmp_path.unlink()
+        else:
+            os.replace(tmp_path, path)
     except BaseException:
         tmp_path.unlink(missing_ok=True)
         raise
 
 
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write text atomically."""
-    atomic_write(path, lambda p: p.write_text(text, encoding="utf-8"))
+def atomic_write_text(path: Path, text: str, *, exclusive: bool = False) -> None:
+    """Write text atomically (``exclusive``: never over an existing file, see
+    :func:`atomic_write`)."""
+    atomic_write(path, lambda p: p.write_text(text, encoding="utf-8"), exclusive=exclusive)
 
 
 def _ds(group, name: str, data: np.ndarray, units: str, columns=None) -> None:
@@ -111,7 +117,8 @@ def _ds(group, name: str, data: np.ndarray, units: str, columns=None) -> None:
 
 
 def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
-                 runs: Mapping[str, object], metrics: Mapping[str, Mapping[str, float]]) -> None:
+                 runs: Mapping[str, object], metrics: Mapping[str, Mapping[str, float]],
+                 attrs: Mapping[str, object] | None = None) -> None:
     """Write one scenario's result file atomically.
 
     Parameters
@@ -130,8 +137,12 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
         One entry per controller.
     metrics : mapping of str to dict
         Metrics per controller.
+    attrs : mapping, optional
+        More root attributes (the provenance).
     """
     import h5py
+
+    from .metrics import metric_unit
 
     def write(tmp: Path) -> None:
         with h5py.File(tmp, "w") as f:
@@ -140,6 +151,8 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
             f.attrs["config_yaml"] = config_yaml
             f.attrs["seed"] = seed
             f.attrs["name"] = name
+            for k, val in (attrs or {}).items():
+                f.attrs[k] = val
             g = f.create_group("design")
             nx = design.A.shape[0]
             for key, units in (("An", "-"), ("Bn", "SI"), ("Cn", "-"), ("A", "-"), ("B", "SI"),
@@ -172,7 +185,8 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
                 _ds(rg, "v_hat", res.v_hat, IN_UNITS, INPUT_NAMES)
                 _ds(rg, "wind", res.wind, "m/s", ("wx", "wy", "wz"))
                 if res.saturated is not None:
-                    _ds(rg, "saturated", res.saturated.astype(np.int8), "rotors at a limit")
+                    _ds(rg, "saturated", res.saturated.astype(np.int8), "-")
+                    rg["saturated"].attrs["description"] = "number of rotors at a speed limit"
                 rg.attrs["controller"] = ctrl
                 rg.attrs["status"] = res.status
                 rg.attrs["diverged_at"] = res.diverged_at
@@ -180,6 +194,7 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
                 mg = rg.create_group("metrics")
                 for k, val in metrics[ctrl].items():
                     mg.attrs[k] = float(val)
+                mg.attrs["units"] = json.dumps({k: metric_unit(k) for k in metrics[ctrl]})
 
     atomic_write(Path(path), write)
 
@@ -189,13 +204,19 @@ def _json_safe(v: float) -> float | None:
 
 
 def metrics_json(name: str, runs: Mapping[str, object],
-                 metrics: Mapping[str, Mapping[str, float]]) -> str:
-    """``metrics.json`` text: per controller, status and metrics, and the same metrics as a
-    side-by-side table (``table.rows[metric]`` in ``table.columns`` order); non-finite values
-    are null."""
+                 metrics: Mapping[str, Mapping[str, float]],
+                 provenance: Mapping[str, object] | None = None) -> str:
+    """``metrics.json`` text: per controller, status and metrics, the same metrics as a
+    side-by-side table (``table.rows[metric]`` in ``table.columns`` order), ``units`` (metric ->
+    unit) and ``provenance``; non-finite values are null."""
+    from .metrics import metric_unit
+
+    names = list(dict.fromkeys(k for m in metrics.values() for k in m))
     doc = {
         "scenario": name,
         "dobc_version": __version__,
+        "provenance": dict(provenance or {}),
+        "units": {k: metric_unit(k) for k in names},
         "controllers": {
             c: {
                 "status": runs[c].status,
@@ -208,8 +229,8 @@ def metrics_json(name: str, runs: Mapping[str, object],
         # The side-by-side table: one row per metric, one column per controller.
         "table": {
             "columns": list(runs),
-            "rows": {k: [_json_safe(float(metrics[c][k])) for c in runs]
-                     for k in next(iter(metrics.values()))},
+            "rows": {k: [_json_safe(float(metrics[c].get(k, math.nan))) for c in runs]
+                     for k in names},
         },
     }
     return json.dumps(doc, indent=2, allow_nan=False) + "\n"
@@ -252,7 +273,9 @@ def read_summary(path: Path) -> dict:
                     "status": str(g.attrs["status"]),
                     "diverged_at": float(g.attrs["diverged_at"]),
                     "diverged_reason": str(g.attrs["diverged_reason"]),
-                    "metrics": {k: float(v) for k, v in g["metrics"].attrs.items()},
+                    "metrics": {k: float(v) for k, v in g["metrics"].attrs.items()
+                                if k != "units"},
+                    "units": json.loads(g["metrics"].attrs.get("units", "{}")),
                 }
             return out
     except (KeyError, TypeError, ValueError) as e:
@@ -268,3 +291,4 @@ def read_run(path: Path, controller: str = "dobc") -> dict[str, np.ndarray]:
     with h5py.File(path, "r") as f:
         g = f["runs"][controller]
         return {k: g[k][()] for k in g if isinstance(g[k], h5py.Dataset)}
+

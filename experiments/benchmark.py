@@ -18,7 +18,7 @@ Figures (wall-clock, ``time.perf_counter``):
   + the numba kernel), ``closed_loop_ms`` the bare kernel, ``prepare_ms`` the rest,
   ``simulate_ms`` the whole of ``simulate`` (with the ``SimResult``).
 * ``reference_flight_ms``: the same flight with the per-step NumPy loop of
-  ``dobc_cli.reference`` (``prepare`` + ``run_loop_reference``); ``ratio`` = reference / fast.
+  ``dobc_cli.oracle`` (``prepare`` + ``run_loop_reference``); ``ratio`` = reference / fast.
 * ``compile_s``: first call of the kernel in a fresh interpreter (imports excluded), with the
   on-disk numba cache (``cached``) and with an empty ``NUMBA_CACHE_DIR`` (``cold``, a compile).
 * ``sweep_vehicle_s_per_s_{1,2}w``: simulated vehicle-seconds per wall-second over a
@@ -120,8 +120,8 @@ def bench_flight(rounds: int, repeat: int, ref_repeat: int) -> dict:
     import numpy as np
 
     from dobc_cli.design import design_for
-    from dobc_cli.reference import run_loop_reference
-    from dobc_cli.simulate import closed_loop, kernel_args, prepare, run_loop, simulate
+    from dobc_cli.oracle import run_loop_reference
+    from dobc_cli.simulation import closed_loop, kernel_args, prepare, run_loop, simulate
 
     sc = flight_scenario()
     design = design_for(sc)
@@ -181,7 +181,7 @@ import json, sys, time
 t0 = time.perf_counter()
 from dobc_cli.design import design_for
 from dobc_cli.scenario import Scenario
-from dobc_cli.simulate import prepare, run_loop
+from dobc_cli.simulation import prepare, run_loop
 t1 = time.perf_counter()
 sc = Scenario.model_validate(json.loads(sys.argv[1]))
 inp = prepare(sc, design_for(sc))
@@ -232,7 +232,7 @@ def _run_chunk(chunk: tuple) -> list[tuple[str, float, float]]:
     """Fly one chunk: (design key, [(mass_scale, inertia_scale), ...]) -> per-flight summary."""
     import numpy as np
 
-    from dobc_cli.simulate import simulate
+    from dobc_cli.simulation import simulate
 
     key, points = chunk
     base, design = _WORKER["base"], _WORKER["designs"][key]
@@ -353,7 +353,7 @@ def bench_batch(sizes: tuple[int, ...], repeat: int) -> dict:
 
     from dobc_cli.batch import batch_metrics, run_batch
     from dobc_cli.design import design_for
-    from dobc_cli.simulate import prepare, run_loop
+    from dobc_cli.simulation import prepare, run_loop
 
     sc = flight_scenario()
     design = design_for(sc)
@@ -518,7 +518,7 @@ def main(argv: list[str] | None = None) -> dict:
           f"{out['ratio']:.0f}x")
     out.update(bench_compile(repeat=1 if q else 3))
     print(f"  first call: cached {out['compile_s']['cached']:.2f} s, cold compile "
-          f"{out['compile_s']['cold']:.2f} s (import of dobc_cli.simulate "
+          f"{out['compile_s']['cold']:.2f} s (import of dobc_cli.simulation "
           f"{out['import_simulate_s']:.2f} s)")
     out.update(bench_plan(side=100 if q else 1000))
     print(f"  plan of a {out['plan_points']:,}-point grid: {out['plan_s']:.2f} s = "

@@ -10,7 +10,7 @@ from dobc_cli.batch import batch_metrics, fly_batch, pairwise_sum, run_batch
 from dobc_cli.design import design_for
 from dobc_cli.metrics import metrics_of
 from dobc_cli.scenario import Scenario, metric_names
-from dobc_cli.simulate import prepare, simulate
+from dobc_cli.simulation import prepare, simulate
 
 FIELDS = ("x", "x_hat", "y", "u", "v", "v_hat", "r", "wind")
 

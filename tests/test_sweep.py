@@ -151,7 +151,7 @@ def test_design_cache_hits_for_scenarios_sent_through_pickle():
 
 
 def test_auto_chunk_size():
-    assert auto_chunk_size(336, 2) == 21
+    assert auto_chunk_size(336, 2) == 11
     assert auto_chunk_size(5, 8) == 1
     assert auto_chunk_size(10**7, 2) == 500
     assert 20 <= auto_chunk_size(10**6, 2, n_steps=900, series=True) <= 40  # ~8 MB

@@ -43,7 +43,7 @@ Execution
     cached per worker process by value in
     :func:`dobc_cli.design.compute_design` (frozen pydantic sections hash by value, so a
     scenario rebuilt from JSON or sent through pickle hits the same cache entry). Automatic chunk
-    size: ``n_pending / (8 workers)`` clamped to [1, 500] (at most ~8 MB of time series per chunk
+    size: ``n_pending / (16 workers)`` clamped to [1, 500] (at most ~8 MB of time series per chunk
     with ``--save-series``), or ``sweep.chunk_size``. At most two chunks per worker are in flight.
     Local workers ignore SIGINT (Ctrl-C stops the parent, which writes what it has, exit 130) and
     exit when their parent dies.

@@ -123,8 +123,12 @@ def warm_up(plan: SweepPlan, p: int) -> None:
 
 def auto_chunk_size(n_pending: int, workers: int, *, n_steps: int = 0, series: bool = False
                     ) -> int:
-    """``n_pending / (8 workers)`` clamped to [1, 500]; with series at most ~8 MB per chunk."""
-    c = min(MAX_AUTO_CHUNK, max(1, math.ceil(n_pending / (8 * max(1, workers)))))
+    """``n_pending / (16 workers)`` clamped to [1, 500]; with series at most ~8 MB per chunk.
+
+    Sixteen chunks per worker keep the tail short (the last chunks leave workers idle for
+    about half a chunk each); a chunk costs the parent a journal write and an fsync.
+    """
+    c = min(MAX_AUTO_CHUNK, max(1, math.ceil(n_pending / (16 * max(1, workers)))))
     if series:
         c = min(c, max(1, SERIES_CHUNK_BYTES // (series_payload_len(max(1, n_steps)) + 64)))
     return c

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from ..errors import ConfigError, DesignError
-from ..scenario import Scenario, metric_names, validate_data
+from ..scenario import Scenario, metric_names, set_path, validate_data
 
 JOURNAL_FORMAT = 1
 
@@ -22,15 +22,12 @@ def _json_value(v: Any) -> Any:
 
 
 def _set_path(data: dict, path: str, value: Any) -> None:
-    keys = path.split(".")
-    node = data
-    for i, k in enumerate(keys[:-1]):
-        nxt = node.get(k)
-        if not isinstance(nxt, dict):
-            raise ConfigError(f"sweep parameter '{path}': '{'.'.join(keys[: i + 1])}' is not a "
-                              f"section (it is {nxt!r})")
-        node = nxt
-    node[keys[-1]] = copy.deepcopy(value)
+    """:func:`dobc_cli.scenario.set_path` of a copy of ``value``, its error naming the
+    parameter."""
+    try:
+        set_path(data, path, copy.deepcopy(value))
+    except ConfigError as e:
+        raise ConfigError(f"sweep parameter '{path}': {e}") from None
 
 
 def config_hash(scenario: Scenario) -> str:

@@ -94,7 +94,7 @@ def run_chunk(plan: SweepPlan, indices: Sequence[int], save_series: bool) -> Chu
     """
     from ..batch import flight_metrics
     from ..design import compute_design, design_for
-    from ..simulate import simulate
+    from ..simulation import simulate
 
     limit_blas_once()
     hook = _crash_hook()
