@@ -133,7 +133,7 @@ COUPLINGS: dict[tuple[str, str], tuple[tuple[str, ...], ...] | None] = {
     ("Plant", "_value_or_scale"): (("mass", "mass_scale"), ("inertia", "inertia_scale"),
                                    ("drag", "drag_scale")),
     ("Rotors", "_order"): (("omega_min", "omega_max"),),
-    ("Design", "_horizon"): (("steps", "duration", "Ts"),),
+    ("DesignSpec", "_horizon"): (("steps", "duration", "Ts"),),
     ("Wind", "_complete"): None,
 }
 #: What a design depends on (:func:`dobc_cli.design.design_key`): these sections, except the
