@@ -307,124 +307,156 @@ def _run(scenario: Scenario, plan: SweepPlan, n_steps_max: int, t_start: float, 
     return outcome
 
 
+class _Loop:
+    """The executor loop of one run (see the package docstring, Execution and Failures): keep
+    up to two chunks per worker in flight, record finished ones in the journal, retry a lost
+    chunk once and alone, rebuild a broken local pool, rebuild the tables now and then."""
+
+    def __init__(self, executor: Executor | None, make: Callable[[], Executor] | None,
+                 plan: SweepPlan, pending: np.ndarray, cs: int, n_workers: int,
+                 save_series: bool, journal: Journal, series: SeriesStore | None,
+                 outcome: SweepOutcome, rebuild: Callable[[], Any]) -> None:
+        self.executor, self.make, self.plan = executor, make, plan
+        self.pending, self.cs, self.save_series = pending, cs, save_series
+        self.journal, self.series, self.outcome, self.rebuild = journal, series, outcome, rebuild
+        self.max_inflight = 2 * n_workers
+        self.inflight: dict[Future, _Chunk] = {}
+        self.retry: deque[_Chunk] = deque()  # lost once: rerun alone
+        self.requeue: deque[_Chunk] = deque()  # refused by a broken pool before they ran
+        self.pos = 0
+        self.last_build, self.interval = time.perf_counter(), REBUILD_INTERVAL
+        self.progress = self.task = None
+
+    def record(self, res: ChunkResult) -> None:
+        if self.series is not None:
+            self.series.append(res)
+        self.journal.append(res)
+        self.outcome.n_computed += res.indices.size
+        self.outcome.designs_computed += res.designs_computed
+        self.progress.advance(self.task, res.indices.size)
+
+    def lost(self, ch: _Chunk, err: BaseException) -> None:
+        ch.attempts += 1
+        if ch.attempts < 2:
+            self.retry.append(ch)
+            self.outcome.retried_chunks += 1
+            return
+        why = "worker process died" if isinstance(err, BrokenExecutor) else "task failed"
+        n = len(ch.indices)
+        self.record(ChunkResult(indices=np.asarray(ch.indices, dtype=np.int64),
+                                status=np.full(n, FAILED, dtype=np.int8),
+                                diverged_at=np.full(n, math.nan),
+                                reasons=dict.fromkeys(range(n), f"{why} twice: "
+                                                      f"{type(err).__name__}: {err}"),
+                                metrics=np.full((n, len(metric_names())), math.nan),
+                                series=None, designs_computed=0, pid=0))
+
+    def submit(self, ch: _Chunk) -> bool:
+        """Submit a chunk; False if the pool is already broken (nothing charged to the chunk)."""
+        try:
+            fut = self.executor.submit(run_chunk, self.plan, ch.indices, self.save_series)
+        except BrokenExecutor:
+            return False
+        self.inflight[fut] = ch
+        return True
+
+    def next_chunk(self) -> _Chunk | None:
+        if self.requeue:
+            return self.requeue.popleft()
+        if self.pos >= self.pending.size:
+            return None
+        self.pos += self.cs
+        return _Chunk(self.pending[self.pos - self.cs:self.pos].tolist())
+
+    def fill(self) -> bool:
+        """Submit what may run now; True if the pool turned out broken."""
+        while True:
+            if self.retry:  # retried chunks run alone (so a second loss is their own)
+                if not self.inflight:
+                    ch = self.retry.popleft()
+                    if not self.submit(ch):
+                        self.retry.appendleft(ch)
+                        return True
+                return False
+            if len(self.inflight) >= self.max_inflight:
+                return False
+            ch = self.next_chunk()
+            if ch is None:
+                return False
+            if not self.submit(ch):
+                self.requeue.appendleft(ch)
+                return True
+
+    def collect(self) -> bool:
+        """Record the chunks that finished within a short wait; True if the pool broke."""
+        broken = False
+        done, _ = wait(list(self.inflight), timeout=0.25, return_when=FIRST_COMPLETED)
+        for fut in done:
+            ch = self.inflight.pop(fut)
+            try:
+                res = fut.result()
+            except BrokenExecutor as e:
+                broken = True
+                self.lost(ch, e)
+            except Exception as e:  # a Dask worker loss, a pickling error, ...
+                self.lost(ch, e)
+            else:
+                self.record(res)
+        return broken
+
+    def renew_pool(self) -> None:
+        """Every chunk in flight is lost with a broken pool: collect them, start a new pool."""
+        for fut in list(self.inflight):
+            ch = self.inflight.pop(fut)
+            try:
+                self.record(fut.result())
+            except Exception as e:
+                self.lost(ch, e)
+        shutdown(self.executor, wait=True)
+        self.executor = self.make()
+
+    def maybe_rebuild(self) -> None:
+        if time.perf_counter() - self.last_build > self.interval:
+            tb = time.perf_counter()
+            self.rebuild()
+            self.last_build = time.perf_counter()
+            # A build slower than a tenth of the interval stretches it (big sweeps).
+            self.interval = max(REBUILD_INTERVAL, 10 * (self.last_build - tb))
+
+    def run(self, console: Any) -> None:
+        from .cli import progress_bar
+
+        self.progress = progress_bar(console)
+        self.task = self.progress.add_task("sweep", total=self.plan.n_points,
+                                           completed=self.outcome.n_resumed)
+        t0 = time.perf_counter()
+        try:
+            with self.progress:
+                while True:
+                    broken = self.fill()
+                    if not self.inflight and not broken:
+                        break
+                    if self.inflight:
+                        broken = self.collect() or broken
+                    if broken and self.make is not None:
+                        self.renew_pool()
+                    self.progress.refresh()
+                    self.maybe_rebuild()
+        except KeyboardInterrupt:
+            self.outcome.interrupted = True
+        finally:
+            self.outcome.compute_seconds = time.perf_counter() - t0
+            if self.executor is not None:
+                shutdown(self.executor, wait=not self.outcome.interrupted)
+
+
 def _drive(executor: Executor | None, make: Callable[[], Executor] | None, plan: SweepPlan,
            pending: np.ndarray, cs: int, n_workers: int, save_series: bool, journal: Journal,
            series: SeriesStore | None, outcome: SweepOutcome, console: Any,
            rebuild: Callable[[], Any]) -> None:
-    """Submit chunks, collect results into the journal, retry lost chunks; see the module doc."""
-    max_inflight = 2 * n_workers
-    inflight: dict[Future, _Chunk] = {}
-    retry: deque[_Chunk] = deque()  # lost once: rerun alone
-    pos = 0
-    names_n = len(metric_names())
-    t0 = time.perf_counter()
-    last_build, interval = time.perf_counter(), REBUILD_INTERVAL
-
-    def record(res: ChunkResult) -> None:
-        if series is not None:
-            series.append(res)
-        journal.append(res)
-        outcome.n_computed += res.indices.size
-        outcome.designs_computed += res.designs_computed
-        progress.advance(task, res.indices.size)
-
-    def lost(ch: _Chunk, err: BaseException) -> None:
-        ch.attempts += 1
-        if ch.attempts < 2:
-            retry.append(ch)
-            outcome.retried_chunks += 1
-            return
-        why = "worker process died" if isinstance(err, BrokenExecutor) else "task failed"
-        n = len(ch.indices)
-        record(ChunkResult(indices=np.asarray(ch.indices, dtype=np.int64),
-                           status=np.full(n, FAILED, dtype=np.int8),
-                           diverged_at=np.full(n, math.nan),
-                           reasons=dict.fromkeys(range(n), f"{why} twice: "
-                                                 f"{type(err).__name__}: {err}"),
-                           metrics=np.full((n, names_n), math.nan),
-                           series=None, designs_computed=0, pid=0))
-
-    def submit(ch: _Chunk) -> bool:
-        """Submit a chunk; False if the pool is already broken (nothing charged to the chunk)."""
-        try:
-            inflight[executor.submit(run_chunk, plan, ch.indices, save_series)] = ch
-        except BrokenExecutor:
-            return False
-        return True
-
-    def next_chunk() -> _Chunk | None:
-        nonlocal pos
-        if requeue:
-            return requeue.popleft()
-        if pos >= pending.size:
-            return None
-        pos += cs
-        return _Chunk(pending[pos - cs:pos].tolist())
-
-    requeue: deque[_Chunk] = deque()  # refused by a broken pool before they ran
-    from .cli import progress_bar
-
-    progress = progress_bar(console)
-    task = progress.add_task("sweep", total=plan.n_points, completed=outcome.n_resumed)
-    try:
-        with progress:
-            while True:
-                broken = False
-                # Fill: retried chunks run alone (so a second loss is their own).
-                while True:
-                    if retry:
-                        if not inflight:
-                            ch = retry.popleft()
-                            if not submit(ch):
-                                retry.appendleft(ch)
-                                broken = True
-                        break
-                    if len(inflight) >= max_inflight:
-                        break
-                    ch = next_chunk()
-                    if ch is None:
-                        break
-                    if not submit(ch):
-                        requeue.appendleft(ch)
-                        broken = True
-                        break
-                if not inflight and not broken:
-                    break
-                if inflight:
-                    done, _ = wait(list(inflight), timeout=0.25, return_when=FIRST_COMPLETED)
-                    for fut in done:
-                        ch = inflight.pop(fut)
-                        try:
-                            res = fut.result()
-                        except BrokenExecutor as e:
-                            broken = True
-                            lost(ch, e)
-                        except Exception as e:  # a Dask worker loss, a pickling error, ...
-                            lost(ch, e)
-                        else:
-                            record(res)
-                if broken and make is not None:
-                    # Every chunk in flight is lost with a broken pool; collect them, rebuild.
-                    for fut in list(inflight):
-                        ch = inflight.pop(fut)
-                        try:
-                            record(fut.result())
-                        except Exception as e:
-                            lost(ch, e)
-                    shutdown(executor, wait=True)
-                    executor = make()
-                progress.refresh()
-                if time.perf_counter() - last_build > interval:
-                    tb = time.perf_counter()
-                    rebuild()
-                    last_build = time.perf_counter()
-                    interval = max(REBUILD_INTERVAL, 10 * (last_build - tb))
-    except KeyboardInterrupt:
-        outcome.interrupted = True
-    finally:
-        outcome.compute_seconds = time.perf_counter() - t0
-        if executor is not None:
-            shutdown(executor, wait=not outcome.interrupted)
+    """Submit chunks, collect results into the journal, retry lost chunks (:class:`_Loop`)."""
+    _Loop(executor, make, plan, pending, cs, n_workers, save_series, journal, series, outcome,
+          rebuild).run(console)
 
 
 def _grid_summary(outcome: SweepOutcome, plan: SweepPlan, scenario: Scenario,
