@@ -494,7 +494,10 @@ def _metrics(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, v: np.n
 
     tail = np.flatnonzero(t >= tail_start - 1e-12)
     tail0 = int(tail[0]) if tail.size else t.size
-    out = np.empty((y.shape[0], len(metric_names())))
+    if len(metric_names()) != 33:  # the kernel's columns; a new metric must be added to it
+        raise RuntimeError("metrics_kernel computes 33 metrics; metric_names() has "
+                           f"{len(metric_names())}")
+    out = np.empty((y.shape[0], 33))
     metrics_kernel(t, r, y, u, v, vh, x, tail0, float(band), out)
     return out
 

@@ -71,6 +71,28 @@ def _load(config: Path, overrides: list[str] | None):
     return load_scenario(config, overrides or ())
 
 
+StrictOpt = Annotated[bool, typer.Option(
+    "--strict", help="Treat the advisor's warnings as errors: exit 2 before flying (for CI).")]
+
+
+def _advice_lines(config: Path | str, findings) -> list[str]:
+    return [f"{f.severity}: {config}: {f.code}: {f.message}" for f in findings]
+
+
+def _advise(config: Path, sc, design, *, strict: bool = False, echo: bool = True):
+    """The advisor's findings, printed on stderr; with ``strict`` a warning exits 2."""
+    from .advise import WARNING, advise
+
+    findings = advise(sc, design)
+    if echo:
+        for line in _advice_lines(config, findings):
+            typer.echo(line, err=True)
+    n_warn = sum(f.severity == WARNING for f in findings)
+    if strict and n_warn:
+        raise _fail(f"{config}: --strict: {n_warn} advisor warning(s), nothing run")
+    return findings
+
+
 @app.command()
 def validate(config: Annotated[Path, typer.Argument(help="Scenario YAML file.")],
              set_: SetOpt = None) -> None:
@@ -96,6 +118,7 @@ def validate(config: Annotated[Path, typer.Argument(help="Scenario YAML file.")]
             points = (f"; sweep: {plan.n_points:,} points valid (planned in {took:.1f} s), "
                       f"estimated {format_duration(est)} on {nw} local worker(s) at "
                       f"{1e3 * flight:.2g} ms a flight")
+        _advise(config, sc, d)
     except DesignError as e:
         raise _design_fail(config, e) from None
     except DobcError as e:
@@ -132,29 +155,43 @@ def design(config: Annotated[Path, typer.Argument(help="Scenario YAML file.")],
     typer.echo(f"observability (A, C): PBH rank {d.obsv_rank} of {d.nx}")
 
 
-def _print_metrics(metrics: dict, runs: dict) -> None:
+def _print_metrics(metrics: dict, status: dict, stats: dict | None = None,
+                   series_seeds: dict | None = None) -> None:
+    """The side-by-side table (statistics when there are seeds) and the best-controller line;
+    ``status[c]`` is ``(status, diverged_at, reason)``."""
     from rich.console import Console
-    from rich.table import Table
 
-    from .metrics import metric_unit
+    from .tables import metrics_table, statistics_table, summary_line
 
-    ctrls = list(metrics)
-    table = Table(title="metrics", show_lines=False)
-    table.add_column("metric")
-    table.add_column("unit")
-    for c in ctrls:
-        table.add_column(c, justify="right")
-    from .scenario import metric_names
+    many = stats is not None and next(iter(stats.values()))["n_seeds"] > 1
+    table = statistics_table(stats, series_seeds) if many else metrics_table(metrics, status)
+    Console(width=120).print(table)
+    typer.echo(summary_line(metrics, status, stats if many else None))
 
-    # Documented order first (HDF5 attributes come back sorted), then anything else.
-    present = set().union(*(m.keys() for m in metrics.values())) if metrics else set()
-    keys = [k for k in metric_names() if k in present]
-    keys += sorted(present - set(keys))
-    for k in keys:
-        table.add_row(k, metric_unit(k), *[f"{metrics[c].get(k, float('nan')):.6g}"
-                                           for c in ctrls])
-    table.add_row("status", "", *[runs[c].status for c in ctrls])
-    Console(width=100).print(table)
+
+def _seed_progress(scenario):
+    """A progress bar (stderr, terminal only) for a long multi-seed run, else None."""
+    from .montecarlo import PROGRESS_MIN_SAMPLES
+
+    n = len(scenario.seed_list())
+    if scenario.seeds is None or not sys.stderr.isatty() or \
+            n * len(scenario.controllers) * scenario.design.n_steps < PROGRESS_MIN_SAMPLES:
+        return None
+    from rich.console import Console
+    from rich.progress import Progress
+
+    # No auto-refresh thread: the process pool of a large study may fork while this is live.
+    bar = Progress(console=Console(stderr=True), transient=True, auto_refresh=False)
+    task = bar.add_task("seeds", total=n)
+    bar.start()
+
+    def update(done: int, total: int) -> None:
+        bar.update(task, completed=done)
+        bar.refresh()
+        if done >= total:
+            bar.stop()
+
+    return update
 
 
 @app.command()
@@ -166,23 +203,48 @@ def run(
                                                 "results/<name>/).")] = None,
     set_: SetOpt = None,
     no_plots: Annotated[bool, typer.Option("--no-plots", help="Skip the PNG figures.")] = False,
+    seeds: Annotated[int | None, typer.Option(
+        "--seeds", min=1, max=100_000, help="Fly N realisations (disturbance.seed + 0..N-1), "
+        "as the scenario key seeds: N.")] = None,
+    strict: StrictOpt = False,
 ) -> None:
-    """Design, simulate and write HDF5 results, metrics.json and plots for one scenario."""
-    from .runner import run_scenario
+    """Design, simulate and write HDF5 results, metrics.json and plots for one scenario.
+
+    With seeds (the scenario key or --seeds) every controller flies the same N realisations
+    and the tables are statistics over them. Exit 3 when any flight diverged. The advisor's
+    findings (see `dobc advise`) are printed on stderr before the flight and stored with the
+    results.
+    """
+    from .design import design_for
+    from .runner import check_output_dir, run_scenario
 
     try:
-        sc = _load(config, set_)
-        outcome = run_scenario(sc, out, plots=not no_plots)
+        sc = _load(config, [*(set_ or ()), *([f"seeds={seeds}"] if seeds is not None else [])])
+        check_output_dir(out if out is not None else sc.output_dir())  # before any output
+        findings = _advise(config, sc, design_for(sc), strict=strict)
+        outcome = run_scenario(sc, out, plots=not no_plots, progress=_seed_progress(sc),
+                               advice=findings)
     except DesignError as e:
         raise _design_fail(config, e) from None
     except DobcError as e:
         raise _fail(e) from None
-    _print_metrics(outcome.metrics, outcome.runs)
+    mc = outcome.montecarlo
+    status = {c: (r.status, r.diverged_at, r.diverged_reason) for c, r in outcome.runs.items()}
+    _print_metrics(outcome.metrics, status, mc.statistics() if mc is not None else None,
+                   {c: t.series_seed for c, t in mc.tables.items()} if mc is not None else None)
     typer.echo(f"wrote {len(outcome.files)} files to {outcome.files[0].parent}")
-    for c, r in outcome.runs.items():
-        if r.status != "ok":
-            typer.echo(f"{c}: diverged at t = {r.diverged_at:.3f} s: {r.diverged_reason}",
-                       err=True)
+    if mc is None:
+        for c, r in outcome.runs.items():
+            if r.status != "ok":
+                typer.echo(f"{c}: diverged at t = {r.diverged_at:.3f} s: {r.diverged_reason}",
+                           err=True)
+    else:
+        from .tables import rate_text
+
+        for c, t in mc.tables.items():
+            if t.n_diverged:
+                typer.echo(f"{c}: diverged in {rate_text(t.statistics())} of the realisations",
+                           err=True)
     if outcome.diverged:
         raise typer.Exit(EXIT_DIVERGED)
 
@@ -213,11 +275,51 @@ def _print_shown(shown, *, unstable: bool = False) -> None:
 
 
 @app.command()
+def advise(
+    config: Annotated[Path, typer.Argument(help="Scenario YAML file.")],
+    set_: SetOpt = None,
+    json_: Annotated[bool, typer.Option("--json", help="Print the findings as a JSON list "
+                                        "of {code, severity, message, predicted}.")] = False,
+    plots: Annotated[Path | None, typer.Option("--plots", metavar="DIR", help="Write "
+                                               "margins.png and sensitivity.png to DIR.")
+                     ] = None,
+) -> None:
+    """Say, without simulating, where the method or the model will mislead: one line per
+    finding (warning or note) with the numbers it predicts. Exit 0, or 2 for invalid input."""
+    from .design import design_for
+
+    try:
+        sc = _load(config, set_)
+        d = design_for(sc)
+        if plots is not None:
+            from .runner import check_output_dir
+
+            check_output_dir(plots)
+        findings = _advise(config, sc, d, echo=False)
+    except DesignError as e:
+        raise _design_fail(config, e) from None
+    except DobcError as e:
+        raise _fail(e) from None
+    if json_:
+        import json
+
+        typer.echo(json.dumps([f.as_dict() for f in findings], indent=2, allow_nan=False))
+    else:
+        for line in _advice_lines(config, findings):
+            typer.echo(line)
+    if plots is not None:
+        from .advise_plots import plot_advice
+
+        plots.mkdir(parents=True, exist_ok=True)
+        written = plot_advice(sc, d, plots)
+        typer.echo(f"wrote {', '.join(str(p) for p in written)}", err=True)
+
+
+@app.command()
 def show(result: Annotated[Path, typer.Argument(help="A result.h5, sweep.h5 or robustness.h5 "
                                                 "written by dobc.")]) -> None:
     """Print the stored summary of a result, sweep or robustness file (metrics with units,
     controllers in the scenario's order)."""
-    from types import SimpleNamespace
 
     from .result_file import open_result
     from .show import file_kind, show_robustness, show_sweep
@@ -236,11 +338,13 @@ def show(result: Annotated[Path, typer.Argument(help="A result.h5, sweep.h5 or r
     a = s.attrs
     typer.echo(f"{result}: scenario {s.name!r}, dobc {a['dobc_version']}, "
                f"created {a['created_utc']}, seed {a['seed']}")
-    runs = {c: SimpleNamespace(status=v.status) for c, v in s.runs.items()}
-    _print_metrics({c: dict(v.metrics) for c, v in s.runs.items()}, runs)
-    for c, v in s.runs.items():
-        if v.status != "ok":
-            typer.echo(f"{c}: diverged at t = {v.diverged_at:.3f} s: {v.diverged_reason}")
+    stats = {c: dict(v.statistics) for c, v in s.runs.items() if v.statistics} or None
+    _print_metrics({c: dict(v.metrics) for c, v in s.runs.items()},
+                   {c: (v.status, v.diverged_at, v.diverged_reason) for c, v in s.runs.items()},
+                   stats, {c: v.attrs.get("seed") for c, v in s.runs.items()} if stats else None)
+    # The advisor's findings stored with the run, warnings first.
+    for a in sorted(s.advice, key=lambda a: a.get("severity") != "warning"):
+        typer.echo(f"{a.get('severity')}: {result}: {a.get('code')}: {a.get('message')}")
 
 
 @app.command()
@@ -382,10 +486,12 @@ def check(
     require_bounds: Annotated[bool, typer.Option(
         "--require-bounds", help="A file without metric bounds fails (a gate that cannot "
         "fail is no gate).")] = False,
+    strict: StrictOpt = False,
 ) -> None:
     """Run scenarios and compare their metrics with their expect bounds (a CI gate).
 
-    Exit 0 when every bound holds, 1 when any is violated, 2 when a file is invalid.
+    Exit 0 when every bound holds, 1 when any is violated, 2 when a file is invalid (or, with
+    --strict, when the advisor warns about a scenario: its warnings are printed).
     """
     from rich.console import Console
     from rich.table import Table
@@ -405,15 +511,19 @@ def check(
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(max_workers=min(jobs, len(files))) as ex:
-            reports = check_files(files, ex)
+            reports = check_files(files, ex, strict=strict)
     else:
-        reports = check_files(files)
+        reports = check_files(files, strict=strict)
     table = Table(title=f"dobc check: {len(files)} scenario file(s)")
     for col in ("scenario", "controller", "metric", "bound", "value", "result", "margin"):
         table.add_column(col, justify="right" if col in ("bound", "value", "margin") else "left")
     for rep in reports:
         if rep.error:
             table.add_row(rep.path, "-", "-", "-", "-", "[red]INVALID[/red]", "-")
+            continue
+        if rep.warnings and not rep.rows:
+            table.add_row(Path(rep.path).stem, "-", "(advisor warnings)", "-", "-",
+                          "[red]STRICT[/red]", "-")
             continue
         if not rep.rows or all(r.kind == "status" for r in rep.rows):
             table.add_row(Path(rep.path).stem, "-", "(no bounds)", "-", "-", "[yellow]none"
@@ -427,9 +537,14 @@ def check(
             metric = r.metric if r.kind == "status" else _metric_with_unit(r.metric)
             table.add_row(r.scenario, r.controller, metric, bound, _fmt(r.value), res, margin)
     Console(width=120).print(table)
+    if any(" ok)" in row.metric for r in reports for row in r.rows):
+        typer.echo("a plain metric bound on a multi-seed scenario must hold in each realisation "
+                   "that did not diverge (value: the worst of them)")
     for rep in reports:
         if rep.error:
             typer.echo(f"error: {rep.error}", err=True)
+        for w in rep.warnings:
+            typer.echo(w, err=True)
     unbounded = [r.path for r in reports
                  if not r.error and all(row.kind == "status" for row in r.rows)]
     if unbounded:
@@ -443,6 +558,10 @@ def check(
     if junit is not None:
         atomic_write_text(junit, junit_xml(reports))
     code = exit_code(reports)
+    if strict and any(r.warnings for r in reports):
+        n_warn = sum(len(r.warnings) for r in reports)
+        typer.echo(f"error: --strict: {n_warn} advisor warning(s)", err=True)
+        code = EXIT_INVALID
     raise typer.Exit(1 if code == 0 and require_bounds and unbounded else code)
 
 
@@ -525,8 +644,8 @@ def init(
     plant: Annotated[str, typer.Option("--plant", "-p", metavar="linear|nonlinear",
                                        help="The paper's Jacobian model or the 6-DOF one.")
                      ] = "linear",
-    wind: Annotated[bool, typer.Option("--wind", help="Add light Dryden turbulence and a mean "
-                                       "wind.")] = False,
+    wind: Annotated[bool, typer.Option("--wind", help="Add weak Dryden turbulence (W20 = 1 m/s, "
+                                       "below the MIL 'light' level) and a mean wind.")] = False,
     baselines: Annotated[bool, typer.Option("--baselines", help="Fly the PID and LQR "
                                             "baselines beside DOBC.")] = False,
 ) -> None:

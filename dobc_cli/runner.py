@@ -7,6 +7,7 @@ atomically, so a failure before that leaves nothing behind.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -15,6 +16,7 @@ from .scenario import Scenario
 
 if TYPE_CHECKING:  # the numerics import scipy/numba: not at CLI start-up
     from .design import Design
+    from .montecarlo import MonteCarlo
     from .simulation import SimResult
 
 
@@ -34,6 +36,9 @@ class RunOutcome:
         Metrics per controller (names: :func:`dobc_cli.scenario.metric_names`; SI units).
     files : tuple of Path
         Files written (empty when ``write=False``).
+    montecarlo : MonteCarlo or None
+        With ``seeds``: every realisation per controller (``runs`` and ``metrics`` then hold
+        the kept, median one); None for a single run.
     """
 
     scenario: Scenario
@@ -41,10 +46,13 @@ class RunOutcome:
     runs: dict[str, SimResult]
     metrics: dict[str, dict[str, float]]
     files: tuple[Path, ...]
+    montecarlo: MonteCarlo | None = None
 
     @property
     def diverged(self) -> bool:
-        """True when any controller's flight diverged."""
+        """True when any controller's flight (any realisation, with seeds) diverged."""
+        if self.montecarlo is not None:
+            return any(t.n_diverged for t in self.montecarlo.tables.values())
         return any(r.status != "ok" for r in self.runs.values())
 
 
@@ -108,8 +116,12 @@ def simulate_scenario(scenario: Scenario
 
 
 def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool = True,
-                 plots: bool = True) -> RunOutcome:
+                 plots: bool = True, progress=None, advice: Sequence | None = None
+                 ) -> RunOutcome:
     """Design, fly every controller and (by default) write the results.
+
+    With ``seeds`` every controller flies every realisation (:mod:`dobc_cli.montecarlo`) and
+    the files hold the per-seed table and the statistics besides the kept realisation's series.
 
     Parameters
     ----------
@@ -121,6 +133,11 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
         False: simulate only, write nothing (``files`` is empty).
     plots : bool
         Also write the PNG figures (when writing).
+    progress : callable, optional
+        ``progress(done, total)`` as the realisations of a multi-seed run finish.
+    advice : sequence of Finding, optional
+        The advisor's findings (:func:`dobc_cli.advise.advise`) stored with the results
+        (``/advice``, metrics.json ``advice``); computed here when not given (and writing).
 
     Returns
     -------
@@ -135,17 +152,33 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
     ResultError
         Writing failed (each file is whole or absent).
     """
-    if not write:
-        design, runs, metrics = simulate_scenario(scenario)
-        return RunOutcome(scenario=scenario, design=design, runs=runs, metrics=metrics,
-                          files=())
     from .metrics import metric_window
     from .provenance import provenance
     from .results import atomic_write_text, metrics_json, write_result
 
     out = Path(out_dir) if out_dir is not None else scenario.output_dir()
-    check_output_dir(out)
-    design, runs, metrics = simulate_scenario(scenario)
+    if write:
+        check_output_dir(out)
+    mc = tables = stats = None
+    if scenario.seeds is None:
+        design, runs, metrics = simulate_scenario(scenario)
+    else:
+        from .montecarlo import run_seeds
+
+        mc = run_seeds(scenario, progress=progress)
+        design, runs, metrics, tables = mc.design, mc.runs, mc.metrics, mc.tables
+        stats = mc.statistics()
+    if not write:
+        return RunOutcome(scenario=scenario, design=design, runs=runs, metrics=metrics,
+                          files=(), montecarlo=mc)
+    from .advise import advise as _advise
+    from .advise import with_measured
+
+    if advice is None:
+        advice = _advise(scenario, design)
+    # After the flight the linear-validity finding also carries the measured tilt.
+    primary = metrics[scenario.controllers[0]]
+    found = [a.as_dict() for a in with_measured(tuple(advice), primary["max_tilt"])]
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
@@ -158,8 +191,10 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
     files = [out / "result.h5", out / "metrics.json", out / "config.yaml"]
     try:
         write_result(files[0], config_yaml=cfg, seed=scenario.disturbance.seed,
-                     name=scenario.name, design=design, runs=runs, metrics=metrics, attrs=prov)
-        atomic_write_text(files[1], metrics_json(scenario.name, runs, metrics, prov))
+                     name=scenario.name, design=design, runs=runs, metrics=metrics, attrs=prov,
+                     seed_tables=tables, advice=found)
+        atomic_write_text(files[1], metrics_json(scenario.name, runs, metrics, prov, stats,
+                                                 found))
         atomic_write_text(files[2], cfg)
         if plots:
             from .plots import plot_all
@@ -170,4 +205,4 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
 
         raise ResultError(f"writing results to {out} failed: {e}") from None
     return RunOutcome(scenario=scenario, design=design, runs=runs, metrics=metrics,
-                      files=tuple(files))
+                      files=tuple(files), montecarlo=mc)
