@@ -185,9 +185,9 @@ def _fly(scenario: Scenario, design: object, seeds: Sequence[int]) -> list[dict[
 
 
 def _pool_fly(args: tuple) -> list[dict[str, _Flight]]:
-    from .sweep import _limit_blas_once
+    from .sweep.executors import limit_blas_once
 
-    _limit_blas_once()
+    limit_blas_once()
     return _fly(*args)
 
 
@@ -238,12 +238,12 @@ def run_seeds(scenario: Scenario, *, workers: int | None = None,
             if progress is not None:
                 progress(len(rows), n)
     else:
-        from .sweep import _local_pool
+        from .sweep.executors import local_pool
 
         _fly(scenario, design, seeds[:1])  # compile/load the kernel before the pool forks
         size = max(1, math.ceil(n / (8 * workers)))
         batches = [seeds[i:i + size] for i in range(0, n, size)]
-        with _local_pool(workers) as ex:
+        with local_pool(workers) as ex:
             for part in ex.map(_pool_fly, [(scenario, design, b) for b in batches]):
                 rows += part
                 if progress is not None:

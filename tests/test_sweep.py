@@ -11,6 +11,7 @@ import json
 import os
 import pickle
 import signal
+import struct
 import subprocess
 import sys
 import time
@@ -150,7 +151,7 @@ def test_design_cache_hits_for_scenarios_sent_through_pickle():
 
 
 def test_auto_chunk_size():
-    assert auto_chunk_size(336, 2) == 21
+    assert auto_chunk_size(336, 2) == 11
     assert auto_chunk_size(5, 8) == 1
     assert auto_chunk_size(10**7, 2) == 500
     assert 20 <= auto_chunk_size(10**6, 2, n_steps=900, series=True) <= 40  # ~8 MB
@@ -171,6 +172,104 @@ def test_set_blas_threads_sets_and_restores():
             setter(n)
 
 
+def test_every_cross_field_check_of_the_schema_is_in_the_coupling_table():
+    # A new model validator must say which fields it reads together (or be coupled wholesale,
+    # which is correct but plans slower): the planner validates value by value otherwise.
+    import typing
+
+    from pydantic import BaseModel
+
+    from dobc_cli.sweep import COUPLINGS
+
+    seen, missing = set(), []
+
+    def walk(cls):
+        if cls in seen:
+            return
+        seen.add(cls)
+        for name in cls.__pydantic_decorators__.model_validators:
+            if (cls.__name__, name) not in COUPLINGS and ("*", name) not in COUPLINGS and \
+                    cls.__name__ not in ("Sweep", "SweepParameter", "Bound"):  # not sweepable
+                missing.append((cls.__name__, name))
+        for f in cls.model_fields.values():
+            stack = [f.annotation]
+            while stack:
+                a = stack.pop()
+                if isinstance(a, type) and issubclass(a, BaseModel):
+                    walk(a)
+                stack.extend(typing.get_args(a))
+
+    walk(Scenario)
+    assert not missing, missing
+
+
+def test_a_million_point_grid_validates_each_distinct_value_once(monkeypatch):
+    import dobc_cli.sweep.plan as plan_mod
+
+    calls = [0]
+    real = plan_mod.validate_data
+
+    def counting(*a, **kw):
+        calls[0] += 1
+        return real(*a, **kw)
+
+    monkeypatch.setattr(plan_mod, "validate_data", counting)
+    sc = Scenario.model_validate({**BASE, "sweep": {"parameters": [
+        {"path": "plant.mass_scale", "range": {"start": 0.8, "stop": 1.2, "num": 1000}},
+        {"path": "plant.inertia_scale", "range": {"start": 0.8, "stop": 1.2, "num": 500}}],
+        "seeds": 2}})
+    plan, n_max = expand(sc)
+    assert plan.n_points == 1_000_000 and n_max == 200
+    assert calls[0] == 1500  # one per distinct value, none per point
+
+
+@pytest.mark.parametrize(("params", "n_checks", "match"), [
+    # mass and mass_scale are one cross-field check: every combination is validated.
+    ([{"path": "plant.mass", "values": [0.5, 0.6]},
+      {"path": "plant.mass_scale", "values": [1.0, 2.0]}], None,
+     r"sweep point plant.mass=0.5, plant.mass_scale=2.0: .*give mass or mass_scale"),
+    ([{"path": "plant.rotors.omega_min", "values": [0.0, 300.0]},
+      {"path": "plant.rotors.omega_max", "values": [400.0, 250.0]}], None,
+     r"sweep point plant.rotors.omega_min=300.0, plant.rotors.omega_max=250.0: .*below "
+     r"omega_max"),
+    ([{"path": "metrics.tail_start", "values": [1.0, 3.5]},
+      {"path": "design.steps", "values": [300, 100]}], None,
+     r"sweep point metrics.tail_start=3.5, design.steps=100: .*tail_start"),
+    # independent sections: value by value (2 + 3 checks, not 6)
+    ([{"path": "plant.mass_scale", "values": [0.9, 1.1]},
+      {"path": "trajectory.growth_rate", "values": [0.05, 0.1, 0.15]}], 5, None),
+])
+def test_coupled_values_are_validated_on_their_combinations(monkeypatch, params, n_checks,
+                                                            match):
+    import dobc_cli.sweep.plan as plan_mod
+
+    calls = [0]
+    real = plan_mod.validate_data
+
+    def counting(*a, **kw):
+        calls[0] += 1
+        return real(*a, **kw)
+
+    monkeypatch.setattr(plan_mod, "validate_data", counting)
+    sc = Scenario.model_validate({**BASE, "sweep": {"parameters": params}})
+    if match is None:
+        expand(sc)
+        assert calls[0] == n_checks
+    else:
+        with pytest.raises(ConfigError, match=match):
+            expand(sc)
+
+
+def test_validate_reports_the_points_and_an_estimated_time(tmp_path):
+    c = cfg(tmp_path, {"parameters": [
+        {"path": "plant.mass_scale", "range": {"start": 0.8, "stop": 1.2, "num": 1000}},
+        {"path": "plant.inertia_scale", "range": {"start": 0.8, "stop": 1.2, "num": 1000}}]})
+    r = runner.invoke(app, ["validate", str(c)])
+    assert r.exit_code == 0, r.output
+    assert "sweep: 1,000,000 points valid" in r.output and "estimated" in r.output
+    assert "ms a flight" in r.output
+
+
 @pytest.mark.parametrize(("sweep_", "match"), [
     ({"parameters": [{"path": "plant.mass", "values": [0.5, -1.0]}]},
      r"sweep point plant.mass=-1.0: plant.mass: Input should be greater than 0 \(got -1.0\)"),
@@ -178,7 +277,8 @@ def test_set_blas_threads_sets_and_restores():
      r"plant.mas: unknown key 'mas'; did you mean 'mass'\?"),
     ({"parameters": [{"path": "trajectory.radius", "values": [1.0]}]},
      r"trajectory.radius=1.0: trajectory.conic.radius: unknown key|trajectory.radius"),
-    ({"parameters": [{"path": "plant.mass.x", "values": [1.0]}]}, r"'plant.mass' is not a section"),
+    ({"parameters": [{"path": "plant.mass.x", "values": [1.0]}]},
+     r"sweep point plant.mass.x=1.0: plant.mass: Input should be a valid number"),
     ({"parameters": [{"path": "disturbance.seed", "values": [1, 2]}]}, r"set by sweep.seeds"),
     ({"parameters": [{"path": "plant.mass", "values": [0.5]}], "metrics": ["rmse_xzy"]},
      r"unknown metric 'rmse_xzy'"),
@@ -371,7 +471,7 @@ def test_submit_to_an_already_broken_pool_requeues_without_charging(tmp_path, mo
     from concurrent.futures import Executor, Future
     from concurrent.futures.process import BrokenProcessPool
 
-    import dobc_cli.sweep as sw
+    import dobc_cli.sweep.driver as sw
 
     made, refused = [], [0]
 
@@ -391,7 +491,7 @@ def test_submit_to_an_already_broken_pool_requeues_without_charging(tmp_path, mo
             f.set_result(fn(*args, **kwargs))
             return f
 
-    monkeypatch.setattr(sw, "_local_pool", lambda n: InlineExecutor())
+    monkeypatch.setattr(sw, "local_pool", lambda n: InlineExecutor())
     c = cfg(tmp_path, {"parameters": [{"path": "plant.mass", "values": [0.4, 0.5, 0.6]}],
                        "chunk_size": 1})
     r = sweep(c, "--out", tmp_path / "o", "--workers", "2", "--no-plots")
@@ -439,7 +539,7 @@ def test_resume_after_sigkill(tmp_path):
 
 
 def test_periodic_rebuilds_are_partial_and_the_last_is_final(tmp_path, monkeypatch):
-    import dobc_cli.sweep as sw
+    import dobc_cli.sweep.driver as sw
 
     monkeypatch.setattr(sw, "REBUILD_INTERVAL", 0.0)
     calls = []
@@ -460,7 +560,7 @@ def test_periodic_rebuilds_are_partial_and_the_last_is_final(tmp_path, monkeypat
 
 
 def test_ctrl_c_writes_partial_files_exit_130_and_resumes(tmp_path, monkeypatch):
-    import dobc_cli.sweep as sw
+    import dobc_cli.sweep.driver as sw
 
     real, n_calls = sw.wait, [0]
 
@@ -497,6 +597,127 @@ def test_journal_torn_header_is_a_fresh_start(tmp_path):
     (out / "journal.jsonl").write_text("this is not a journal\n")
     r = sweep(c, "--out", out, "--workers", "1", "--no-plots")
     assert r.exit_code == 2 and "not a dobc sweep journal" in r.output
+
+
+def _tree(d: Path) -> dict[str, tuple[int, int]]:
+    return {str(p.relative_to(d)): (p.stat().st_size, p.stat().st_mtime_ns)
+            for p in sorted(d.rglob("*"))}
+
+
+def test_a_held_lock_refuses_a_second_sweep_at_once_touching_nothing(tmp_path):
+    from dobc_cli.sweep.journal import SweepLock
+
+    c = cfg(tmp_path, {"parameters": [{"path": "plant.mass", "values": [0.45, 0.5]}]})
+    out = tmp_path / "o"
+    assert sweep(c, "--out", out, "--workers", "1", "--no-plots").exit_code == 0
+    before = _tree(out)
+    held = SweepLock(out)
+    held.acquire(create=True)  # this process plays the running sweep
+    before = _tree(out)
+    try:
+        for extra in ((), ("--fresh",)):
+            t = time.perf_counter()
+            r = sweep(c, "--out", out, "--workers", "1", "--no-plots", *extra)
+            assert r.exit_code == 2, r.output
+            assert time.perf_counter() - t < 5
+            line = r.output.strip()
+            assert "\n" not in line and f"another dobc sweep (pid {os.getpid()}) is running" \
+                in line
+            assert _tree(out) == before  # nothing touched, not even with --fresh
+    finally:
+        held.release()
+    r = sweep(c, "--out", out, "--workers", "1", "--no-plots")
+    assert r.exit_code == 0 and "resumed 2 of 2" in r.output
+
+
+def test_two_concurrent_sweeps_the_second_exits_2_at_once(tmp_path):
+    n = 3000
+    c = cfg(tmp_path, {"parameters": [{"path": "plant.mass", "range": {"start": 0.4, "stop": 0.6,
+                                                                       "num": n}}],
+                       "chunk_size": 5})
+    out = tmp_path / "o"
+    args = ["sweep", str(c), "--out", str(out), "--workers", "1", "--no-plots"]
+    cmd = [sys.executable, "-c", "from dobc_cli.cli import main; main()", *args]
+    first = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                             start_new_session=True)
+    try:
+        deadline = time.monotonic() + 40
+        journal = out / "journal.jsonl"
+        while time.monotonic() < deadline and first.poll() is None:
+            if journal.exists() and journal.read_bytes().count(b"\n") > 2:
+                break
+            time.sleep(0.01)
+        assert first.poll() is None, "the first sweep finished before the second started"
+        t = time.perf_counter()
+        second = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+        took = time.perf_counter() - t
+        assert second.returncode == 2, second.stderr
+        assert f"another dobc sweep (pid {first.pid}) is running" in second.stderr
+        assert second.stderr.count("\n") == 1 and took < 30  # start-up on a loaded machine
+        assert first.wait(timeout=120) == 0
+    finally:
+        if first.poll() is None:
+            os.killpg(first.pid, signal.SIGKILL)
+            first.wait()
+    recs = journal_records(out)
+    assert sorted(x["i"] for x in recs) == list(range(n))  # one writer: each point once
+
+
+def test_a_write_error_is_one_line_and_the_journal_survives(tmp_path, monkeypatch):
+    import errno
+
+    import dobc_cli.sweep.journal as jmod
+
+    c = cfg(tmp_path, {"parameters": [{"path": "plant.mass", "range": {"start": 0.4, "stop": 0.6,
+                                                                       "num": 6}}],
+                       "chunk_size": 1})
+    out = tmp_path / "o"
+    real, calls = jmod.write_all, [0]
+
+    def full_after_three(f, data):
+        calls[0] += 1
+        if calls[0] > 4:  # the header and three chunks get through
+            real(f, data[: len(data) // 2])  # a torn line, as a full disk leaves it
+            raise OSError(errno.ENOSPC, "No space left on device")
+        real(f, data)
+
+    monkeypatch.setattr(jmod, "write_all", full_after_three)
+    r = sweep(c, "--out", out, "--workers", "1", "--no-plots")
+    assert r.exit_code == 2, r.output
+    err = r.output.strip().splitlines()[-1]  # after the progress bar
+    assert err.startswith("error: ") and "No space left on device" in err
+    assert r.output.count("error: ") == 1 and "Traceback" not in r.output
+    assert len(journal_records(out)) == 3
+    monkeypatch.setattr(jmod, "write_all", real)
+    r = sweep(c, "--out", out, "--workers", "1", "--no-plots")
+    assert r.exit_code == 0 and "resumed 3 of 6" in r.output
+    assert sorted(x["i"] for x in journal_records(out)) == list(range(6))
+
+
+@pytest.mark.skipif(os.geteuid() != 0 or not sys.platform.startswith("linux"),
+                    reason="mounting a small tmpfs needs root on Linux")
+def test_full_disk_on_a_small_tmpfs(tmp_path):
+    mnt = tmp_path / "small"
+    mnt.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=96k", "tmpfs", str(mnt)],
+                      capture_output=True).returncode != 0:
+        pytest.skip("cannot mount a tmpfs here")
+    try:
+        c = cfg(tmp_path, {"parameters": [{"path": "plant.mass",
+                                           "range": {"start": 0.4, "stop": 0.6, "num": 400}}],
+                           "chunk_size": 20})
+        out = mnt / "o"
+        cmd = [sys.executable, "-c", "from dobc_cli.cli import main; main()", "sweep", str(c),
+               "--out", str(out), "--workers", "1", "--no-plots"]
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 2, proc.stderr
+        err = proc.stderr.strip()
+        assert err.startswith("error: ") and "\n" not in err and "No space left" in err, err
+        recs = journal_records(out)  # every whole line parses; a torn tail is dropped
+        assert recs and len({x["i"] for x in recs}) == len(recs)
+        assert not list(out.glob(".*.tmp"))
+    finally:
+        subprocess.run(["umount", str(mnt)], check=False)
 
 
 def test_bad_scheduler_address_exit_2_nothing_written(tmp_path):
@@ -539,13 +760,13 @@ def test_worker_started_after_its_parent_died_exits():
     import subprocess
     import sys
 
-    code = ("import os; from dobc_cli.sweep import _worker_init; "
-            "_worker_init(os.getppid() + 10**7); print('still running')")
+    code = ("import os; from dobc_cli.sweep import worker_init; "
+            "worker_init(os.getppid() + 10**7); print('still running')")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=60)
     assert proc.returncode == 1 and "still running" not in proc.stdout
-    ok = ("import os; from dobc_cli.sweep import _worker_init; "
-          "_worker_init(os.getppid()); print('still running')")
+    ok = ("import os; from dobc_cli.sweep import worker_init; "
+          "worker_init(os.getppid()); print('still running')")
     proc = subprocess.run([sys.executable, "-c", ok], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0 and "still running" in proc.stdout
 
@@ -606,8 +827,8 @@ def test_output_build_memory_is_flat_in_the_number_of_points(tmp_path, monkeypat
     # blocks' worth of points.
     import tracemalloc
 
-    from dobc_cli import sweep as sweep_mod
     from dobc_cli.sweep import build_outputs
+    from dobc_cli.sweep import tables as sweep_mod
 
     real_blocks = sweep_mod._blocks
     monkeypatch.setattr(sweep_mod, "_blocks", lambda j, p: real_blocks(j, p, block_points=256))
@@ -624,3 +845,102 @@ def test_output_build_memory_is_flat_in_the_number_of_points(tmp_path, monkeypat
     # 4x the points; the per-point index arrays (a few bytes a point) may grow, nothing else.
 
     assert peaks[2_048] < peaks[512] + 40 * 1_536, peaks
+
+
+class _FakeScheduler:
+    """A TCP listener on 127.0.0.1 that is not a Dask scheduler (asyncio, in a thread):
+    ``silent`` accepts and says nothing, ``garbage`` sends a huge length prefix, ``stall``
+    sends a plausible greeting of junk and then nothing."""
+
+    def __init__(self, kind: str):
+        import asyncio
+        import threading
+
+        self.kind, self.loop, self.writers = kind, asyncio.new_event_loop(), []
+        self.stop = asyncio.Event()
+        ready = threading.Event()
+
+        async def handle(reader, writer):
+            self.writers.append(writer)
+            if self.kind == "garbage":
+                writer.write(b"\xff" * 64)
+            elif self.kind == "stall":
+                writer.write(struct.pack("Q", 16) + b"not msgpack junk")
+            await writer.drain()
+
+        async def main():
+            server = await asyncio.start_server(handle, "127.0.0.1", 0)
+            self.port = server.sockets[0].getsockname()[1]
+            ready.set()
+            await self.stop.wait()
+            server.close()
+            await server.wait_closed()
+            for w in self.writers:
+                w.close()
+                try:
+                    await w.wait_closed()
+                except OSError:
+                    pass
+
+        self.thread = threading.Thread(target=lambda: self.loop.run_until_complete(main()),
+                                       daemon=True)
+        self.thread.start()
+        ready.wait(10)
+
+    def close(self):
+        self.loop.call_soon_threadsafe(self.stop.set)
+        self.thread.join(10)
+        self.loop.close()
+
+
+@pytest.mark.parametrize("kind,why", [("silent", "no answer within 1 s"),
+                                      ("garbage", "not a Dask scheduler"),
+                                      ("stall", "cannot connect")])
+def test_a_listener_that_is_not_a_scheduler_is_refused_in_bounded_time(tmp_path, monkeypatch,
+                                                                        kind, why):
+    pytest.importorskip("distributed")
+    import dobc_cli.sweep.executors as ex
+
+    monkeypatch.setattr(ex, "SCHEDULER_TIMEOUT", 1.0)
+    fake = _FakeScheduler(kind)
+    try:
+        c = cfg(tmp_path, {"parameters": [{"path": "plant.mass", "values": [0.5]}]})
+        t = time.perf_counter()
+        r = sweep(c, "--out", tmp_path / "o", "--scheduler", f"tcp://127.0.0.1:{fake.port}")
+        took = time.perf_counter() - t
+    finally:
+        fake.close()
+    assert r.exit_code == 2, r.output
+    assert r.output.count("\n") == 1 and why in r.output and "Traceback" not in r.output
+    assert took < 15, took  # probe 1 s, client backstop 2 s, plus the plan
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_long_seed_list_is_stored_as_a_dataset(tmp_path):
+    # An HDF5 attribute must fit its object header (64 kB): 100,000 seeds do not.
+    from dobc_cli.sweep import ChunkResult, Journal, SweepPlan, build_outputs, config_hash
+
+    n_seeds = 10_000
+    sc = Scenario.model_validate({**BASE, "sweep": {"seeds": n_seeds, "parameters": [
+        {"path": "plant.mass_scale", "values": [1.0]}]}})
+    base = sc.model_dump(mode="json")
+    base["sweep"] = None
+    plan = SweepPlan(base_json=json.dumps(base), paths=("plant.mass_scale",), values=((1.0,),),
+                     mode="grid", seeds=tuple(range(3, 3 + n_seeds)), key=config_hash(sc))
+    out = tmp_path / "o"
+    out.mkdir()
+    j = Journal(out / "journal.jsonl", plan)
+    j.inspect()
+    j.open_for_append(False)
+    idx = np.arange(n_seeds)
+    j.append(ChunkResult(indices=idx, status=np.zeros(n_seeds, dtype=np.int8),
+                         diverged_at=np.full(n_seeds, np.nan), reasons={},
+                         metrics=np.ones((n_seeds, len(metric_names()))), series=None,
+                         designs_computed=0, pid=0))
+    j.close()
+    build_outputs(out, plan=plan, scenario=sc, journal=j, series=None, final=True,
+                  n_steps_max=200, plots=False)
+    with h5py.File(out / "sweep.h5", "r") as f:
+        np.testing.assert_array_equal(f["seeds"][()], np.arange(3, 3 + n_seeds))
+        assert "seeds" not in f.attrs and f.attrs["complete"]
+        assert f["stats/n_ok"][()].tolist() == [n_seeds]

@@ -1,0 +1,528 @@
+"""Running a sweep: resume bookkeeping, the executor loop, retries of lost chunks."""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections import deque
+from collections.abc import Callable
+from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, Executor, Future, wait
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import ConfigError, ResultError
+from ..scenario import Scenario, metric_names
+from .executors import (
+    MAX_WORKERS_PER_CORE,
+    dask_executor,
+    local_pool,
+    set_blas_threads,
+    shutdown,
+    start_method,
+)
+from .journal import (
+    CSV_NAME,
+    H5_NAME,
+    JOURNAL_NAME,
+    SERIES_NAME,
+    Journal,
+    SeriesStore,
+    SweepLock,
+)
+from .plan import SweepPlan, expand, point_scenario
+from .tables import build_outputs
+from .worker import DIVERGED, FAILED, OK, STATUS_NAMES, ChunkResult, run_chunk, series_payload_len
+
+MAX_AUTO_CHUNK = 500
+
+
+SERIES_CHUNK_BYTES = 8_000_000
+
+
+REBUILD_INTERVAL = 30.0  # [s] shortest time between periodic rebuilds of sweep.h5
+
+
+@dataclass
+class _Chunk:
+    indices: list[int]
+    attempts: int = 0
+
+
+@dataclass
+class SweepOutcome:
+    """What a sweep did.
+
+    Attributes
+    ----------
+    out_dir : Path
+    files : list of Path
+    counts : dict of str to int
+        Recorded points by status (``ok``, ``diverged``, ``failed``) and ``missing``.
+    n_points, n_resumed, n_computed : int
+        Points in the sweep, already in the journal at the start, recorded by this run.
+    compute_seconds : float
+        Wall time of the parallel phase: pool start-up, every chunk, pool shut-down [s].
+    total_seconds : float
+        Wall time of the whole command [s].
+    workers : int
+        Worker processes (local) or threads (Dask cluster).
+    executor : str
+    chunk_size : int
+    retried_chunks : int
+        Chunks lost to a worker and resubmitted.
+    designs_computed : int
+        Designs computed in the workers (cache misses).
+    interrupted : bool
+        Stopped by Ctrl-C (re-run to resume).
+    grid_rows : list of tuple
+        Per-grid-point summary of :attr:`metric`: (description, n_ok, n_diverged, n_failed,
+        mean, std, min, max).
+    grid_rows_note : str
+        Which grid points ``grid_rows`` holds.
+    metric : str
+        The first of ``sweep.metrics``.
+    """
+
+    out_dir: Path
+    files: list[Path] = field(default_factory=list)
+    counts: dict[str, int] = field(default_factory=dict)
+    n_points: int = 0
+    n_resumed: int = 0
+    n_computed: int = 0
+    compute_seconds: float = 0.0
+    total_seconds: float = 0.0
+    workers: int = 0
+    executor: str = ""
+    chunk_size: int = 0
+    retried_chunks: int = 0
+    designs_computed: int = 0
+    interrupted: bool = False
+    grid_rows: list[tuple] = field(default_factory=list)
+    grid_rows_note: str = ""
+    metric: str = ""
+
+    @property
+    def points_per_second(self) -> float:
+        """Points computed by this run per second of compute wall time [1/s]."""
+        return self.n_computed / self.compute_seconds if self.compute_seconds > 0 else math.nan
+
+
+def warm_up(plan: SweepPlan, p: int) -> None:
+    """Load (or compile) the simulation kernel once in the parent, before the pool forks."""
+    from ..runner import simulate_scenario
+
+    try:
+        simulate_scenario(point_scenario(plan, p))
+    except Exception:  # the worker will record the point's error
+        pass
+
+
+def auto_chunk_size(n_pending: int, workers: int, *, n_steps: int = 0, series: bool = False
+                    ) -> int:
+    """``n_pending / (16 workers)`` clamped to [1, 500]; with series at most ~8 MB per chunk.
+
+    Sixteen chunks per worker keep the tail short (the last chunks leave workers idle for
+    about half a chunk each); a chunk costs the parent a journal write and an fsync.
+    """
+    c = min(MAX_AUTO_CHUNK, max(1, math.ceil(n_pending / (16 * max(1, workers)))))
+    if series:
+        c = min(c, max(1, SERIES_CHUNK_BYTES // (series_payload_len(max(1, n_steps)) + 64)))
+    return c
+
+
+def _size(path: Path) -> int:
+    """Size of a file [bytes], -1 if absent."""
+    try:
+        return path.stat().st_size
+    except OSError:
+        return -1
+
+
+def _fresh(out: Path) -> None:
+    for name in (JOURNAL_NAME, SERIES_NAME, H5_NAME, CSV_NAME):
+        (out / name).unlink(missing_ok=True)
+    for png in [*out.glob("heatmap_*.png"), *out.glob("line_*.png")]:
+        png.unlink()
+
+
+def default_out_dir(scenario: Scenario) -> Path:
+    """``output.directory`` if set, else ``results/<name>_sweep``."""
+    d = scenario.output.directory
+    return Path(d) if d is not None else Path("results") / f"{scenario.name}_sweep"
+
+
+def run_sweep(scenario: Scenario, *, source: str = "<scenario>", out_dir: Path | None = None,
+              workers: int | None = None, scheduler: str | None = None,
+              save_series: bool = False, plots: bool = True, fresh: bool = False,
+              console: Any = None) -> SweepOutcome:
+    """Run (or resume) a sweep and write its files.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Resolved scenario with a ``sweep`` section.
+    source : str
+        Scenario file name, for messages.
+    out_dir : Path, optional
+        Output directory (default :func:`default_out_dir`).
+    workers : int, optional
+        Local worker processes (default ``os.cpu_count()``); ignored with ``scheduler``.
+    scheduler : str, optional
+        Address of a Dask scheduler (``tcp://host:8786``) to run on instead.
+    save_series : bool
+        Store every point's time series.
+    plots : bool
+        Draw the figures.
+    fresh : bool
+        Discard an existing sweep in ``out_dir`` instead of resuming it.
+    console : rich.console.Console, optional
+        Where the progress bar goes (default: stderr).
+
+    Returns
+    -------
+    SweepOutcome
+
+    Raises
+    ------
+    ConfigError
+        Invalid sweep (nothing written), or ``out_dir`` holds a different sweep and not
+        ``fresh``.
+    """
+    from rich.console import Console
+
+
+    t_start = time.perf_counter()
+    console = console if console is not None else Console(stderr=True)
+    out = Path(out_dir) if out_dir is not None else default_out_dir(scenario)
+    lock = SweepLock(out)
+    # A sweep already running here is refused at once, before the plan is expanded (the lock
+    # file is only opened, nothing is written); a new directory is locked once created.
+    lock.acquire(create=False)
+    try:
+        plan, n_steps_max = expand(scenario, source)
+        blas = set_blas_threads(1)  # before the pool forks; restored at the end
+        try:
+            return _run(scenario, plan, n_steps_max, t_start, out=out, lock=lock,
+                        workers=workers, scheduler=scheduler, save_series=save_series,
+                        plots=plots, fresh=fresh, console=console)
+        except OSError as e:  # a full disk, an I/O error: one line; the journal is whole
+            raise ResultError(f"sweep in {out}: {e.strerror or e}"
+                              + (f" ({e.filename})" if e.filename else "")
+                              + "; every point recorded before it is kept in the journal: "
+                              "fix the cause and re-run the same command to resume") from None
+        finally:
+            for setter, n in blas:
+                setter(n)
+    finally:
+        lock.release()
+
+
+def _run(scenario: Scenario, plan: SweepPlan, n_steps_max: int, t_start: float, *,
+         out: Path, lock: SweepLock, workers: int | None, scheduler: str | None,
+         save_series: bool, plots: bool, fresh: bool, console: Any) -> SweepOutcome:
+    from ..runner import check_output_dir
+
+    check_output_dir(out)
+    journal = Journal(out / JOURNAL_NAME, plan)
+    existing = False if fresh else journal.inspect()
+    size_seen = _size(journal.path)
+    pending = np.flatnonzero(~np.isin(journal.state, (OK, DIVERGED)))
+    outcome = SweepOutcome(out_dir=out, n_points=plan.n_points,
+                           n_resumed=plan.n_points - pending.size)
+    client = executor = make = None
+    if scheduler:
+        outcome.executor = f"dask {scheduler}"
+        n_workers = 0
+        if pending.size:  # connect before writing anything: a bad address is invalid input
+            client, executor, n_workers = dask_executor(scheduler)
+    else:
+        outcome.executor = "local processes"
+        cores = os.cpu_count() or 1
+        n_workers = max(1, workers or cores)
+        # More processes than cores only adds memory and start-up (the pool starts them all
+        # at once: --workers 100000 would exhaust the machine); more than pending points
+        # have nothing to do.
+        cap = max(1, min(MAX_WORKERS_PER_CORE * cores, int(pending.size) or 1))
+        if workers and n_workers > cap:
+            console.print(f"--workers {n_workers}: using {cap} (at most "
+                          f"{MAX_WORKERS_PER_CORE} per core, one per pending point)",
+                          markup=False, highlight=False)
+        n_workers = min(n_workers, cap)
+    series = SeriesStore(out / SERIES_NAME, plan.n_points)
+    try:
+        # --- nothing has been written up to here ---
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise ConfigError(f"output directory {out}: cannot create "
+                              f"({e.strerror or e})") from None
+        lock.acquire(create=True)
+        if not fresh and _size(journal.path) != size_seen:
+            # Another sweep wrote here between the first look and the lock: read it again.
+            journal = Journal(out / JOURNAL_NAME, plan)
+            existing = journal.inspect()
+            pending = np.flatnonzero(~np.isin(journal.state, (OK, DIVERGED)))
+            outcome.n_resumed = plan.n_points - pending.size
+        if fresh:
+            _fresh(out)
+        if existing:
+            series.scan()
+            console.print(f"resumed {outcome.n_resumed} of {plan.n_points} points from "
+                          f"{journal.path}; {pending.size} to run", markup=False,
+                          highlight=False)
+        journal.open_for_append(existing)
+        if save_series or series.path.exists():
+            series.open_for_append()
+        if not scheduler and pending.size:
+            make = lambda: local_pool(n_workers)  # noqa: E731
+            if start_method() == "fork":
+                warm_up(plan, int(pending[0]))
+            executor = make()
+        outcome.workers = n_workers
+        cs = scenario.sweep.chunk_size or auto_chunk_size(
+            pending.size, n_workers, n_steps=n_steps_max, series=save_series)
+        outcome.chunk_size = cs
+        if pending.size:
+            _drive(executor, make, plan, pending, cs, n_workers, save_series, journal,
+                   series if save_series else None, outcome, console,
+                   rebuild=lambda: build_outputs(out, plan=plan, scenario=scenario,
+                                                 journal=journal, series=None, final=False,
+                                                 n_steps_max=n_steps_max, plots=False))
+    finally:
+        if client is not None:
+            client.close()
+        journal.close()
+        series.close()
+    outcome.counts = journal.counts()
+    outcome.files = build_outputs(out, plan=plan, scenario=scenario, journal=journal,
+                                  series=series if series.path.exists() else None,
+                                  final=True, n_steps_max=n_steps_max, plots=plots)
+    outcome.files.append(journal.path)
+    _grid_summary(outcome, plan, scenario)
+    outcome.total_seconds = time.perf_counter() - t_start
+    return outcome
+
+
+class _Loop:
+    """The executor loop of one run (see the package docstring, Execution and Failures): keep
+    up to two chunks per worker in flight, record finished ones in the journal, retry a lost
+    chunk once and alone, rebuild a broken local pool, rebuild the tables now and then."""
+
+    def __init__(self, executor: Executor | None, make: Callable[[], Executor] | None,
+                 plan: SweepPlan, pending: np.ndarray, cs: int, n_workers: int,
+                 save_series: bool, journal: Journal, series: SeriesStore | None,
+                 outcome: SweepOutcome, rebuild: Callable[[], Any]) -> None:
+        self.executor, self.make, self.plan = executor, make, plan
+        self.pending, self.cs, self.save_series = pending, cs, save_series
+        self.journal, self.series, self.outcome, self.rebuild = journal, series, outcome, rebuild
+        self.max_inflight = 2 * n_workers
+        self.inflight: dict[Future, _Chunk] = {}
+        self.retry: deque[_Chunk] = deque()  # lost once: rerun alone
+        self.requeue: deque[_Chunk] = deque()  # refused by a broken pool before they ran
+        self.pos = 0
+        self.last_build, self.interval = time.perf_counter(), REBUILD_INTERVAL
+        self.progress = self.task = None
+
+    def record(self, res: ChunkResult) -> None:
+        if self.series is not None:
+            self.series.append(res)
+        self.journal.append(res)
+        self.outcome.n_computed += res.indices.size
+        self.outcome.designs_computed += res.designs_computed
+        self.progress.advance(self.task, res.indices.size)
+
+    def lost(self, ch: _Chunk, err: BaseException) -> None:
+        ch.attempts += 1
+        if ch.attempts < 2:
+            self.retry.append(ch)
+            self.outcome.retried_chunks += 1
+            return
+        why = "worker process died" if isinstance(err, BrokenExecutor) else "task failed"
+        n = len(ch.indices)
+        self.record(ChunkResult(indices=np.asarray(ch.indices, dtype=np.int64),
+                                status=np.full(n, FAILED, dtype=np.int8),
+                                diverged_at=np.full(n, math.nan),
+                                reasons=dict.fromkeys(range(n), f"{why} twice: "
+                                                      f"{type(err).__name__}: {err}"),
+                                metrics=np.full((n, len(metric_names())), math.nan),
+                                series=None, designs_computed=0, pid=0))
+
+    def submit(self, ch: _Chunk) -> bool:
+        """Submit a chunk; False if the pool is already broken (nothing charged to the chunk)."""
+        try:
+            fut = self.executor.submit(run_chunk, self.plan, ch.indices, self.save_series)
+        except BrokenExecutor:
+            return False
+        self.inflight[fut] = ch
+        return True
+
+    def next_chunk(self) -> _Chunk | None:
+        if self.requeue:
+            return self.requeue.popleft()
+        if self.pos >= self.pending.size:
+            return None
+        self.pos += self.cs
+        return _Chunk(self.pending[self.pos - self.cs:self.pos].tolist())
+
+    def fill(self) -> bool:
+        """Submit what may run now; True if the pool turned out broken."""
+        while True:
+            if self.retry:  # retried chunks run alone (so a second loss is their own)
+                if not self.inflight:
+                    ch = self.retry.popleft()
+                    if not self.submit(ch):
+                        self.retry.appendleft(ch)
+                        return True
+                return False
+            if len(self.inflight) >= self.max_inflight:
+                return False
+            ch = self.next_chunk()
+            if ch is None:
+                return False
+            if not self.submit(ch):
+                self.requeue.appendleft(ch)
+                return True
+
+    def collect(self) -> bool:
+        """Record the chunks that finished within a short wait; True if the pool broke."""
+        broken = False
+        done, _ = wait(list(self.inflight), timeout=0.25, return_when=FIRST_COMPLETED)
+        for fut in done:
+            ch = self.inflight.pop(fut)
+            try:
+                res = fut.result()
+            except BrokenExecutor as e:
+                broken = True
+                self.lost(ch, e)
+            except Exception as e:  # a Dask worker loss, a pickling error, ...
+                self.lost(ch, e)
+            else:
+                self.record(res)
+        return broken
+
+    def renew_pool(self) -> None:
+        """Every chunk in flight is lost with a broken pool: collect them, start a new pool."""
+        for fut in list(self.inflight):
+            ch = self.inflight.pop(fut)
+            try:
+                self.record(fut.result())
+            except Exception as e:
+                self.lost(ch, e)
+        shutdown(self.executor, wait=True)
+        self.executor = self.make()
+
+    def maybe_rebuild(self) -> None:
+        if time.perf_counter() - self.last_build > self.interval:
+            tb = time.perf_counter()
+            self.rebuild()
+            self.last_build = time.perf_counter()
+            # A build slower than a tenth of the interval stretches it (big sweeps).
+            self.interval = max(REBUILD_INTERVAL, 10 * (self.last_build - tb))
+
+    def run(self, console: Any) -> None:
+        from .cli import progress_bar
+
+        self.progress = progress_bar(console)
+        self.task = self.progress.add_task("sweep", total=self.plan.n_points,
+                                           completed=self.outcome.n_resumed)
+        t0 = time.perf_counter()
+        try:
+            with self.progress:
+                while True:
+                    broken = self.fill()
+                    if not self.inflight and not broken:
+                        break
+                    if self.inflight:
+                        broken = self.collect() or broken
+                    if broken and self.make is not None:
+                        self.renew_pool()
+                    self.progress.refresh()
+                    self.maybe_rebuild()
+        except KeyboardInterrupt:
+            self.outcome.interrupted = True
+        finally:
+            self.outcome.compute_seconds = time.perf_counter() - t0
+            if self.executor is not None:
+                shutdown(self.executor, wait=not self.outcome.interrupted)
+
+
+def _drive(executor: Executor | None, make: Callable[[], Executor] | None, plan: SweepPlan,
+           pending: np.ndarray, cs: int, n_workers: int, save_series: bool, journal: Journal,
+           series: SeriesStore | None, outcome: SweepOutcome, console: Any,
+           rebuild: Callable[[], Any]) -> None:
+    """Submit chunks, collect results into the journal, retry lost chunks (:class:`_Loop`)."""
+    _Loop(executor, make, plan, pending, cs, n_workers, save_series, journal, series, outcome,
+          rebuild).run(console)
+
+
+def _grid_summary(outcome: SweepOutcome, plan: SweepPlan, scenario: Scenario,
+                  small: int = 30, extremes: int = 5) -> None:
+    import h5py
+
+    metric = scenario.sweep.metrics[0] if scenario.sweep and scenario.sweep.metrics \
+        else "rmse_xyz"
+    outcome.metric = metric
+    with h5py.File(outcome.out_dir / H5_NAME, "r") as f:
+        st = f["stats"]
+        cols = {s: st[s][metric][()] for s in ("mean", "std", "min", "max")}
+        cnt = {c: st[f"n_{c}"][()] for c in STATUS_NAMES}
+    n = plan.n_grid
+    if n <= small:
+        sel = list(range(n))
+        outcome.grid_rows_note = "every grid point"
+    else:
+        mean = np.where(np.isfinite(cols["mean"]), cols["mean"], np.inf)
+        order = np.argsort(mean, kind="stable")
+        finite = order[np.isfinite(mean[order])]
+        sel = list(dict.fromkeys([*finite[:extremes].tolist(), *finite[-extremes:].tolist()]))
+        outcome.grid_rows_note = f"the {extremes} best and worst of {n} grid points"
+    outcome.grid_rows = [(plan.describe(g), int(cnt["ok"][g]), int(cnt["diverged"][g]),
+                          int(cnt["failed"][g]), *(float(cols[s][g]) for s in
+                                                   ("mean", "std", "min", "max")))
+                         for g in sel]
+
+
+def estimate_seconds(plan: SweepPlan, workers: int | None = None) -> tuple[float, float, int]:
+    """Estimated wall time of a sweep on local workers, from one flight of its first point.
+
+    The first point is flown once untimed (the first call loads the compiled kernel), then
+    timed three times (the least counts); its cost times the points over the workers (a
+    point's overhead beyond its flight is small). Different points may fly longer or shorter
+    (their N, plant model), so this is an order of magnitude, not a promise.
+
+    Returns
+    -------
+    seconds : float
+        Estimated compute wall time [s].
+    flight_s : float
+        The measured flight [s].
+    workers : int
+        Local workers assumed (default: the cores).
+    """
+    from ..runner import simulate_scenario
+
+    n_workers = max(1, workers or os.cpu_count() or 1)
+    sc = point_scenario(plan, 0)
+    one = sc.model_copy(update={"controllers": sc.controllers[:1]})
+    simulate_scenario(one)
+    flight = math.inf
+    for _ in range(3):  # the least of a few: a shared machine inflates single calls
+        t = time.perf_counter()
+        simulate_scenario(one)
+        flight = min(flight, time.perf_counter() - t)
+    return plan.n_points * flight / n_workers, flight, n_workers
+
+
+def format_duration(seconds: float) -> str:
+    """``42 s``, ``12 min``, ``3.5 h``, ``2.1 days``."""
+    if seconds < 120:
+        return f"{seconds:.0f} s" if seconds >= 1 else f"{seconds:.2g} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.0f} min"
+    if seconds < 172800:
+        return f"{seconds / 3600:.1f} h"
+    return f"{seconds / 86400:.1f} days"
