@@ -34,6 +34,7 @@ from .simulation import (
     LINEAR,
     OBSERVER,
     OK,
+    WORLD,
     LoopInputs,
     _divergence_detail,
     applied_wrench,
@@ -255,6 +256,14 @@ def run_batch(inputs: Sequence[LoopInputs], timings: dict[str, float] | None = N
     first = inputs[0]
     if first.ctrl_kind != OBSERVER:
         raise ValueError("run_batch: observer-based controllers only (dobc, lqr)")
+    for i in inputs:
+        # The batched loop has the single-flight kernel's arithmetic from before the sensor,
+        # motor and heading models: refuse, rather than fly a different model silently.
+        if i.motor[0] != 0.0 or i.meas_noise.any() or i.rate_divider != 1 or i.delay != 0 \
+                or i.frame != WORLD:
+            raise ValueError("run_batch: sensors (noise, rate_divider, delay), motors and "
+                             "controller.frame: heading are modelled by the single-flight "
+                             "kernel only (dobc_cli.simulate)")
     key = batch_key(first)
     if any(batch_key(i) != key for i in inputs[1:]):
         raise ValueError("run_batch: the flights do not share design, plant model, Ts, N, "

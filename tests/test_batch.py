@@ -92,3 +92,18 @@ def test_flights_that_cannot_share_a_batch_are_refused():
     pid = _scenario(controllers=["pid"])
     with pytest.raises(ValueError, match="observer-based"):
         run_batch([prepare(pid, design_for(pid), "pid")])
+
+
+@pytest.mark.parametrize("extra", [
+    {"sensors": {"noise": {"position": [0.001, 0.001, 0.001]}}},
+    {"sensors": {"delay": 1}},
+    {"plant": {"model": "nonlinear", "motors": {"time_constant": 0.03}}},
+    {"plant": {"model": "nonlinear"}, "controller": {"frame": "heading",
+                                                     "disturbance_model": "integrator"}},
+])
+def test_models_the_batched_loop_lacks_are_refused(extra):
+    # The batched loop predates sensors, motors and the heading frame: it must not fly a
+    # different model silently.
+    sc = _scenario(**extra)
+    with pytest.raises(ValueError, match="single-flight kernel only"):
+        run_batch([prepare(sc, design_for(sc))])

@@ -139,6 +139,11 @@ COUPLINGS: dict[tuple[str, str], tuple[tuple[str, ...], ...] | None] = {
     ("Rotors", "_order"): (("omega_min", "omega_max"),),
     ("DesignSpec", "_horizon"): (("steps", "duration", "Ts"),),
     ("Wind", "_complete"): None,
+    ("Scenario", "_heading_needs_rotation"): (("controller.frame", "plant.model"),),
+    ("Scenario", "_file_long_enough"): (("trajectory.path", "design.steps", "design.duration",
+                                         "design.Ts"),),
+    ("*", "_yaw_keys"): (("yaw", "yaw_rate"),),
+    ("Waypoints", "_timing"): (("times", "speed", "points"),),
 }
 #: What a design depends on (:func:`dobc_cli.design.design_key`): these sections, except the
 #: horizon.
