@@ -14,7 +14,7 @@ from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
 
-from .errors import ConfigError, DesignError
+from .errors import ConfigError, DesignError, one_line
 
 
 @dataclass(frozen=True)
@@ -112,12 +112,12 @@ def check_file(path: str | Path) -> FileReport:
         sc = load_scenario(path)
         _, runs, metrics = simulate_scenario(sc)
     except ConfigError as e:
-        return FileReport(str(path), error=str(e), seconds=time.perf_counter() - t0)
+        return FileReport(str(path), error=one_line(str(e)), seconds=time.perf_counter() - t0)
     except DesignError as e:
         from .scenario import locate
 
         where = locate(path, e.path) if e.path else str(path)
-        return FileReport(str(path), error=f"{where}: {e.path}: {e}",
+        return FileReport(str(path), error=one_line(f"{where}: {e.path}: {e}"),
                           seconds=time.perf_counter() - t0)
     rows = compare(sc, metrics, {c: r.status for c, r in runs.items()}, str(path))
     return FileReport(str(path), tuple(rows), seconds=time.perf_counter() - t0)

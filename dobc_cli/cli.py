@@ -14,7 +14,7 @@ from typing import Annotated, Optional
 import typer
 
 from . import __version__
-from .errors import ConfigError, DesignError, DobcError
+from .errors import ConfigError, DesignError, DobcError, one_line
 
 EXIT_OK, EXIT_INVALID, EXIT_DIVERGED = 0, 2, 3
 
@@ -38,7 +38,7 @@ SetOpt = Annotated[
 
 
 def _fail(err: Exception, code: int = EXIT_INVALID) -> typer.Exit:
-    typer.echo(f"error: {err}", err=True)
+    typer.echo(f"error: {one_line(str(err))}", err=True)
     return typer.Exit(code)
 
 
@@ -127,13 +127,14 @@ def design(config: Annotated[Path, typer.Argument(help="Scenario YAML file.")],
 
 def _print_metrics(metrics: dict, runs: dict) -> None:
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
     ctrls = list(metrics)
     table = Table(title="metrics", show_lines=False)
     table.add_column("metric")
     for c in ctrls:
-        table.add_column(c, justify="right")
+        table.add_column(escape(one_line(c)), justify="right")
     from .scenario import metric_names
 
     # Documented order first (HDF5 attributes come back sorted), then anything else.
@@ -141,8 +142,10 @@ def _print_metrics(metrics: dict, runs: dict) -> None:
     keys = [k for k in metric_names() if k in present]
     keys += sorted(present - set(keys))
     for k in keys:
-        table.add_row(k, *[f"{metrics[c].get(k, float('nan')):.6g}" for c in ctrls])
-    table.add_row("status", *[runs[c].status for c in ctrls])
+        # Names and statuses may come from a result file: shown as text, never as markup.
+        table.add_row(escape(one_line(k)),
+                      *[f"{metrics[c].get(k, float('nan')):.6g}" for c in ctrls])
+    table.add_row("status", *[escape(one_line(str(runs[c].status))) for c in ctrls])
     Console(width=100).print(table)
 
 
@@ -161,7 +164,11 @@ def run(
 
     try:
         sc = _load(config, set_)
-        outcome = run_scenario(sc, out, plots=not no_plots)
+        if out is None and set_:
+            from .runner import override_directory
+
+            sc = override_directory(config, set_, sc)
+        outcome = run_scenario(sc, out, plots=not no_plots, overrides=set_ or ())
     except DesignError as e:
         raise _design_fail(config, e) from None
     except DobcError as e:
@@ -188,13 +195,14 @@ def show(result: Annotated[Path, typer.Argument(help="A result.h5 written by dob
         s = read_summary(result)
     except DobcError as e:
         raise _fail(e) from None
-    typer.echo(f"{result}: scenario {s['name']!r}, dobc {s['dobc_version']}, "
-               f"created {s['created_utc']}, seed {s['seed']}")
+    typer.echo(one_line(f"{result}: scenario {s['name']!r}, dobc {s['dobc_version']}, "
+                        f"created {s['created_utc']}, seed {s['seed']}"))
     runs = {c: SimpleNamespace(status=v["status"]) for c, v in s["runs"].items()}
     _print_metrics({c: v["metrics"] for c, v in s["runs"].items()}, runs)
     for c, v in s["runs"].items():
         if v["status"] != "ok":
-            typer.echo(f"{c}: diverged at t = {v['diverged_at']:.3f} s: {v['diverged_reason']}")
+            typer.echo(one_line(f"{c}: diverged at t = {v['diverged_at']:.3f} s: "
+                                f"{v['diverged_reason']}"))
 
 
 @app.command()
@@ -275,6 +283,7 @@ def check(
     Exit 0 when every bound holds, 1 when any is violated, 2 when a file is invalid.
     """
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
     from .check import check_files, exit_code, junit_xml, scenario_files
@@ -300,34 +309,39 @@ def check(
         table.add_column(col, justify="right" if col in ("bound", "value", "margin") else "left")
     for rep in reports:
         if rep.error:
-            table.add_row(rep.path, "-", "-", "-", "-", "[red]INVALID[/red]", "-")
+            table.add_row(escape(one_line(rep.path)), "-", "-", "-", "-", "[red]INVALID[/red]",
+                          "-")
             continue
         if not rep.rows or all(r.kind == "status" for r in rep.rows):
-            table.add_row(Path(rep.path).stem, "-", "(no bounds)", "-", "-", "[yellow]none"
-                          "[/yellow]", "-")
+            table.add_row(escape(one_line(Path(rep.path).stem)), "-", "(no bounds)", "-", "-",
+                          "[yellow]none[/yellow]", "-")
         for r in rep.rows:
             bound = r.bound if r.kind == "status" else f"{r.kind} {_fmt(r.bound)}"
             res = "[green]pass[/green]" if r.passed else "[red]FAIL[/red]"
             margin = "-" if r.kind == "status" else (
                 f"{r.margin:+.0%}" if abs(r.margin) < 10 else ("< -999%" if r.margin < 0
                                                                else "> +999%"))
-            table.add_row(r.scenario, r.controller, r.metric, bound, _fmt(r.value), res, margin)
+            table.add_row(escape(r.scenario), r.controller, r.metric, escape(str(bound)),
+                          _fmt(r.value), res, margin)
     Console(width=120).print(table)
     for rep in reports:
         if rep.error:
-            typer.echo(f"error: {rep.error}", err=True)
+            typer.echo(f"error: {one_line(rep.error)}", err=True)
     unbounded = [r.path for r in reports
                  if not r.error and all(row.kind == "status" for row in r.rows)]
     if unbounded:
-        typer.echo(f"{len(unbounded)} file(s) without metric bounds: {', '.join(unbounded)}",
-                   err=True)
+        typer.echo(one_line(f"{len(unbounded)} file(s) without metric bounds: "
+                            f"{', '.join(unbounded)}"), err=True)
     n_rows = sum(len(r.rows) for r in reports)
     n_fail = sum(not row.passed for r in reports for row in r.rows)
     n_bad = sum(bool(r.error) for r in reports)
     typer.echo(f"dobc check: {n_rows - n_fail} of {n_rows} bounds held, {n_fail} violated, "
                f"{n_bad} invalid file(s)")
     if junit is not None:
-        atomic_write_text(junit, junit_xml(reports))
+        try:
+            atomic_write_text(junit, junit_xml(reports))
+        except OSError as e:  # e.g. a full disk: one line; a previous report stays whole
+            raise _fail(f"{junit}: cannot write the JUnit report ({e.strerror or e})") from None
     code = exit_code(reports)
     raise typer.Exit(1 if code == 0 and require_bounds and unbounded else code)
 

@@ -32,3 +32,11 @@ class DesignError(DobcError, ValueError):
 
 class ResultError(DobcError, ValueError):
     """A result file is missing, unreadable or not in dobc's layout."""
+
+
+def one_line(text: str) -> str:
+    """``text`` with every control character escaped (``\\n``, ``\\x1b``): a message printed
+    from user-controlled strings stays one line and cannot drive the terminal."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)

@@ -16,6 +16,7 @@ previous result intact.
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import os
@@ -134,7 +135,10 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
     import h5py
 
     def write(tmp: Path) -> None:
-        with h5py.File(tmp, "w") as f:
+        # Built in memory, then written with plain file I/O: a full disk is one OSError here,
+        # not a failure inside HDF5 (which leaves h5py printing dealloc errors, or crashing).
+        buf = io.BytesIO()
+        with h5py.File(buf, "w") as f:
             f.attrs["dobc_version"] = __version__
             f.attrs["created_utc"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
             f.attrs["config_yaml"] = config_yaml
@@ -180,6 +184,8 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
                 mg = rg.create_group("metrics")
                 for k, val in metrics[ctrl].items():
                     mg.attrs[k] = float(val)
+        with open(tmp, "wb") as fh:
+            fh.write(buf.getbuffer())
 
     atomic_write(Path(path), write)
 

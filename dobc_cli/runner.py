@@ -1,16 +1,23 @@
 """One scenario end to end: design -> simulate -> metrics -> writers.
 
 The only module that joins the numerical core to the writers; the CLI calls it, and so can
-scripts and tests. Output is written only after the simulation has finished, file by file
-atomically, so a failure before that leaves nothing behind.
+scripts and tests. Every output path is checked before the simulation; the files are written
+after it into a staging directory that replaces the target in one step
+(:class:`dobc_cli.outpaths.RunDirectory`), so a failure or a kill at any moment leaves the
+previous run's directory whole.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from .outpaths import check_output_dir
 from .scenario import Scenario
+
+__all__ = ["RunOutcome", "check_output_dir", "override_directory", "run_scenario",
+           "simulate_scenario"]
 
 
 @dataclass(frozen=True)
@@ -27,42 +34,6 @@ class RunOutcome:
     def diverged(self) -> bool:
         """True when any controller's flight diverged."""
         return any(r.status != "ok" for r in self.runs.values())
-
-
-def check_output_dir(out_dir: Path) -> None:
-    """Fail early (before simulating) if results cannot be written to ``out_dir``.
-
-    Probes by creating (and removing) a file where the results will go; permission bits alone
-    say nothing for root, and some file systems (``/proc``) refuse writes whatever they say.
-    Nothing is left behind: directories created for the probe are removed again.
-    """
-    import tempfile
-
-    from .errors import ConfigError
-
-    p = Path(out_dir)
-    if p.exists() and not p.is_dir():
-        raise ConfigError(f"output directory {p}: exists and is not a directory")
-    created = []
-    probe = p
-    while not probe.exists():
-        created.append(probe)
-        probe = probe.parent
-    if not probe.is_dir():
-        raise ConfigError(f"output directory {p}: {probe} is not a directory (not writable)")
-    try:
-        for d in reversed(created):
-            d.mkdir()
-        with tempfile.NamedTemporaryFile(dir=p, prefix=".dobc-probe-"):
-            pass
-    except OSError as e:
-        raise ConfigError(f"output directory {p}: not writable ({e.strerror or e})") from None
-    finally:
-        for d in created:
-            try:
-                d.rmdir()
-            except OSError:
-                pass
 
 
 def simulate_scenario(scenario: Scenario) -> tuple[object, dict, dict]:
@@ -87,34 +58,85 @@ def simulate_scenario(scenario: Scenario) -> tuple[object, dict, dict]:
     return design, runs, metrics
 
 
-def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, plots: bool = True
-                 ) -> RunOutcome:
-    """Run a scenario and write ``result.h5``, ``metrics.json``, ``config.yaml`` and PNGs."""
+def override_directory(config: Path, overrides: Sequence[str], scenario: Scenario) -> Scenario:
+    """The scenario with its own output directory when ``--set`` overrides change it.
+
+    ``results/conic/`` stays the nominal run's: overrides that change anything but ``name`` and
+    ``output`` send the run to ``<directory>@<hash>``, the first 8 hex digits of the SHA-256 of
+    the overridden keys and their validated values (the same overrides, however written, give
+    the same directory).
+    """
+    import hashlib
+    import json
+
+    from .errors import ConfigError
+    from .scenario import load_scenario, lookup, parse_override
+
+    parsed = [parse_override(o) for o in overrides]
+    # Each overridden key with its validated value, so 0.4 and 4e-1 are one override.
+    resolved = scenario.model_dump(mode="json")
+    relevant = [(".".join(k), lookup(resolved, k) if lookup(resolved, k) is not None else v)
+                for k, v in parsed if k[0] not in ("name", "output")]
+    if not relevant:
+        return scenario
+    try:
+        base = load_scenario(config, [o for o, (k, _) in zip(overrides, parsed, strict=True)
+                                      if k[0] in ("name", "output")])
+    except ConfigError:
+        base = None  # the overrides repair an invalid file: certainly a different scenario
+    skip = {"name", "output"}
+    if base is not None and base.model_dump(exclude=skip) == scenario.model_dump(exclude=skip):
+        return scenario
+    tag = hashlib.sha256(json.dumps(relevant, sort_keys=True, default=str).encode()
+                         ).hexdigest()[:8]
+    from .scenario import Output
+
+    directory = f"{scenario.output_dir()}@{tag}"
+    return scenario.model_copy(update={"output": Output(directory=directory)})
+
+
+def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, plots: bool = True,
+                 overrides: Sequence[str] = ()) -> RunOutcome:
+    """Run a scenario and write ``result.h5``, ``metrics.json``, ``config.yaml`` and PNGs.
+
+    The target directory is checked before simulating and replaced as a whole once every file
+    is written (``overrides``, the ``--set`` items, are listed at the top of config.yaml).
+
+    Raises
+    ------
+    ConfigError
+        The target cannot be a run directory (before any compute).
+    ResultError
+        Writing failed (e.g. a full disk); the previous directory is unchanged.
+    """
+    from .outpaths import RunDirectory, check_run_dir
     from .results import atomic_write_text, metrics_json, write_result
 
-    out = Path(out_dir) if out_dir is not None else scenario.output_dir()
-    check_output_dir(out)
+    out = check_run_dir(Path(out_dir) if out_dir is not None else scenario.output_dir())
     design, runs, metrics = simulate_scenario(scenario)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        from .errors import ConfigError
-
-        raise ConfigError(f"output directory {out}: cannot create ({e.strerror or e})") from None
     cfg = scenario.to_yaml()
-    files = [out / "result.h5", out / "metrics.json", out / "config.yaml"]
+    header = "".join(f"#   --set {o}\n" for o in overrides)
+    if header:
+        header = "# dobc run with overrides (already applied below):\n" + header
+    names = ["result.h5", "metrics.json", "config.yaml"]
+    existed = out.exists()
     try:
-        write_result(files[0], config_yaml=cfg, seed=scenario.disturbance.seed,
-                     name=scenario.name, design=design, runs=runs, metrics=metrics)
-        atomic_write_text(files[1], metrics_json(scenario.name, runs, metrics))
-        atomic_write_text(files[2], cfg)
-        if plots:
-            from .plots import plot_all
+        staging = RunDirectory(out)
+        with staging as stage:
+            write_result(stage / names[0], config_yaml=cfg, seed=scenario.disturbance.seed,
+                         name=scenario.name, design=design, runs=runs, metrics=metrics)
+            atomic_write_text(stage / names[1], metrics_json(scenario.name, runs, metrics))
+            atomic_write_text(stage / names[2], header + cfg)
+            if plots:
+                from .plots import plot_all
 
-            files += plot_all(runs, out, scenario.name)
-    except OSError as e:  # e.g. the disk filled up: each file is whole or absent
+                names += [p.name for p in plot_all(runs, stage, scenario.name)]
+            staging.commit()
+    except OSError as e:  # e.g. the disk filled up
         from .errors import ResultError
 
-        raise ResultError(f"writing results to {out} failed: {e}") from None
+        kept = "the previous results there are unchanged" if existed else "nothing was written"
+        raise ResultError(f"{out}: cannot write the results ({e.strerror or e}); {kept}"
+                          ) from None
     return RunOutcome(scenario=scenario, design=design, runs=runs, metrics=metrics,
-                      files=tuple(files))
+                      files=tuple(out / n for n in names))

@@ -29,6 +29,7 @@ from pydantic import (
 )
 
 from .errors import ConfigError
+from .safe_yaml import YamlLineError, check_structure, read_capped, yaml11_surprise
 
 #: Output channels of the reference and measurement (columns of ``r`` and ``y``).
 OUTPUT_NAMES = ("x", "y", "z", "psi")
@@ -43,6 +44,8 @@ ControllerName = Literal["dobc", "pid", "lqr"]
 MAX_STEPS = 1_000_000
 MAX_FILE_BYTES = 1_000_000
 MAX_YAML_NODES = 100_000
+#: Largest seed: numpy and HDF5 store it as a signed 64-bit integer.
+MAX_SEED = 2**63 - 1
 
 
 def _has_bool(v: Any) -> bool:
@@ -500,7 +503,8 @@ class Disturbance(_Model):
     )
     constant: Vec4 = Field((0.0, 0.0, 0.0, 0.0), description="Constant component [N, N m].")
     step: Step | None = Field(None, description="Optional step component.")
-    seed: int = Field(0, ge=0, description="Seed of the disturbance generator [-].")
+    seed: int = Field(0, ge=0, le=MAX_SEED, description="Seed of the disturbance generator "
+                      "[-] (0 <= seed < 2^63).")
 
     @field_validator("model")
     @classmethod
@@ -536,7 +540,8 @@ class Wind(_Model):
     w20: NonNegFloat | None = Field(None, description="Wind speed at 20 ft, W20 [m/s].")
     mean: Vec3 = Field((0.0, 0.0, 0.0), description="Mean wind velocity (world) [m/s].")
     seed: int | None = Field(
-        None, ge=0, description="Seed of the gusts (default: derived from disturbance.seed).")
+        None, ge=0, le=MAX_SEED,
+        description="Seed of the gusts (default: derived from disturbance.seed) [-] (< 2^63).")
 
     @model_validator(mode="after")
     def _complete(self) -> Wind:
@@ -696,8 +701,8 @@ class Sweep(_Model):
     def _seeds(cls, v: int | tuple[int, ...]) -> int | tuple[int, ...]:
         if isinstance(v, int) and not 1 <= v <= 100_000:
             raise ValueError("a seed count must be 1..100000")
-        if isinstance(v, tuple) and (not v or any(s < 0 for s in v)):
-            raise ValueError("seeds must be a non-empty list of non-negative integers")
+        if isinstance(v, tuple) and (not v or any(not 0 <= s <= MAX_SEED for s in v)):
+            raise ValueError("seeds must be a non-empty list of integers 0 <= seed < 2^63")
         return v
 
     @field_validator("metrics")
@@ -734,15 +739,29 @@ class Output(_Model):
     """Where results go."""
 
     directory: str | None = Field(
-        None, description="Output directory (default: results/<name>/ under the working dir)."
+        None, min_length=1, description="Output directory (default: results/<name>/ under the "
+        "working dir)."
     )
+
+    @field_validator("directory")
+    @classmethod
+    def _path(cls, v: str | None) -> str | None:
+        if v is not None:
+            from .outpaths import path_problem
+
+            problem = path_problem(v)
+            if problem:
+                raise ValueError(problem)
+        return v
 
 
 class Scenario(_Model):
     """A complete, validated scenario: the one object the rest of dobc reads."""
 
-    name: str = Field("scenario", min_length=1, max_length=100, pattern=r"^[A-Za-z0-9_.\-]+$",
-                      description="Scenario name (file stem by default).")
+    name: str = Field("scenario", min_length=1, max_length=100,
+                      pattern=r"^[A-Za-z0-9_][A-Za-z0-9_.\-]*$",
+                      description="Scenario name (file stem by default): letters, digits, _ . -, "
+                      "not starting with . or - (it names the output directory).")
     description: str = Field("", description="Free text.")
     plant: Plant = Field(default_factory=Plant)
     design: Design = Field(default_factory=Design)
@@ -773,6 +792,16 @@ class Scenario(_Model):
         if extra:
             raise ValueError(f"@expect.{extra[0]}: bounds for {', '.join(extra)}, which "
                              f"controllers {list(self.controllers)} does not run")
+        return self
+
+    @model_validator(mode="after")
+    def _seed_range(self) -> Scenario:
+        sw = self.sweep
+        if sw is not None and isinstance(sw.seeds, int) and \
+                self.disturbance.seed + sw.seeds - 1 > MAX_SEED:
+            raise ValueError(f"@sweep.seeds: disturbance.seed {self.disturbance.seed} + "
+                             f"{sw.seeds} seeds passes the largest seed 2^63 - 1 (got "
+                             f"{sw.seeds})")
         return self
 
     @model_validator(mode="after")
@@ -808,12 +837,8 @@ class Scenario(_Model):
 # --------------------------------------------------------------------------------------------
 
 
-class _YamlKeyError(ConfigError):
-    """A structural problem at a known line of the file (reported as ``file:line: ...``)."""
-
-    def __init__(self, line: int, message: str) -> None:
-        super().__init__(message)
-        self.line = line
+# A structural problem at a known line of the file (reported as ``file:line: ...``).
+_YamlKeyError = YamlLineError
 
 
 def _node_lines(node: yaml.Node, path: tuple = (), out: dict | None = None,
@@ -826,6 +851,10 @@ def _node_lines(node: yaml.Node, path: tuple = (), out: dict | None = None,
         raise ConfigError(f"the YAML document expands to more than {MAX_YAML_NODES} nodes "
                           "(an alias bomb?)")
     out.setdefault(path, node.start_mark.line + 1)
+    surprise = yaml11_surprise(node)
+    if surprise:
+        raise _YamlKeyError(node.start_mark.line + 1, f"{_dotted(path) or '<top level>'}: "
+                            f"{surprise} (got {node.value})")
     if isinstance(node, yaml.MappingNode):
         seen: dict[str, int] = {}
         for k, v in node.value:
@@ -853,6 +882,7 @@ def _parse_yaml(text: str, root: tuple = ()) -> tuple[Any, dict]:
     alias-bomb node budget, the line of every path below ``root``) before any Python object
     is constructed from it. An empty document is ``(None, {})``.
     """
+    check_structure(text, MAX_YAML_NODES)  # before the recursive composer
     loader = yaml.SafeLoader(text)
     try:
         node = loader.get_single_node()
@@ -866,18 +896,7 @@ def _parse_yaml(text: str, root: tuple = ()) -> tuple[Any, dict]:
 
 def _read_yaml(path: Path) -> tuple[dict, dict]:
     """Read a scenario file safely: size-limited, safe loader, alias-bomb guard."""
-    if not path.exists():
-        raise ConfigError(f"{path}: no such file")
-    if path.is_dir():
-        raise ConfigError(f"{path}: is a directory, expected a scenario file (.yaml)")
-    try:
-        size = path.stat().st_size
-        if size > MAX_FILE_BYTES:
-            raise ConfigError(f"{path}: {size} bytes; a scenario file is at most "
-                              f"{MAX_FILE_BYTES} bytes")
-        raw = path.read_bytes()
-    except OSError as e:
-        raise ConfigError(f"{path}: cannot read ({e.strerror})") from None
+    raw = read_capped(path, MAX_FILE_BYTES)  # regular files only; the bytes read are counted
     if b"\x00" in raw:
         raise ConfigError(f"{path}: binary file, expected YAML text")
     try:
@@ -894,9 +913,7 @@ def _read_yaml(path: Path) -> tuple[dict, dict]:
         mark = e.problem_mark or e.context_mark
         where = f"{path}:{mark.line + 1}" if mark else str(path)
         problem = e.problem or e.context or "invalid YAML"
-        if isinstance(e, yaml.constructor.ConstructorError):
-            problem = f"{problem} (only plain YAML is allowed: no tags that build objects)"
-        raise ConfigError(f"{where}: YAML error: {problem}") from None
+        raise ConfigError(f"{where}: YAML error: {_yaml_problem(e)}") from None
     except yaml.YAMLError as e:
         raise ConfigError(f"{path}: YAML error: {e}") from None
     if data is None:
@@ -913,17 +930,34 @@ def parse_override(item: str) -> tuple[tuple[str, ...], Any]:
     key, sep, value = item.partition("=")
     key = key.strip()
     if not sep or not key or any(not p for p in key.split(".")):
-        raise ConfigError(f"--set {item!r}: expected KEY=VALUE with a dotted key, e.g. "
+        raise ConfigError(f"--set {_fmt_value(item)}: expected KEY=VALUE with a dotted key, e.g. "
                           "--set plant.mass_scale=0.7")
     try:
         parsed, _ = _parse_yaml(value, tuple(key.split(".")))
     except _YamlKeyError as e:
-        raise ConfigError(f"--set {item!r}: {e}") from None
+        raise ConfigError(f"--set {_fmt_value(item)}: {e}") from None
     except ConfigError as e:
-        raise ConfigError(f"--set {item!r}: {e}") from None
+        raise ConfigError(f"--set {_fmt_value(item)}: {e}") from None
+    except yaml.constructor.ConstructorError as e:
+        raise ConfigError(f"--set {_fmt_value(item)}: {_yaml_problem(e)}") from None
+    except yaml.MarkedYAMLError as e:
+        raise ConfigError(f"--set {_fmt_value(item)}: the value is not valid YAML ({_yaml_problem(e)})"
+                          ) from None
     except yaml.YAMLError:
-        raise ConfigError(f"--set {item!r}: the value is not valid YAML") from None
+        raise ConfigError(f"--set {_fmt_value(item)}: the value is not valid YAML") from None
     return tuple(key.split(".")), parsed
+
+
+def _yaml_problem(e: yaml.MarkedYAMLError) -> str:
+    """The problem of a YAML error, with a hint only where it is due to a tag or a merge key."""
+    problem = e.problem or e.context or "invalid YAML"
+    if isinstance(e, yaml.constructor.ConstructorError):
+        if "merging" in (e.context or "") or "merging" in problem:
+            return (f"{problem} (a merge key '<<' takes an alias of "
+                    "a mapping or a list of them, e.g. '<<: *defaults')")
+        if "constructor for the tag" in problem:
+            return f"{problem} (only plain YAML is allowed: no tags that build objects)"
+    return problem
 
 
 def apply_overrides(data: dict, overrides: Sequence[str]) -> dict:
@@ -939,7 +973,7 @@ def apply_overrides(data: dict, overrides: Sequence[str]) -> dict:
             if nxt is None:
                 nxt = node[k] = {}
             elif not isinstance(nxt, dict):
-                raise ConfigError(f"--set {item!r}: '{'.'.join(keys[: i + 1])}' is not a section")
+                raise ConfigError(f"--set {_fmt_value(item)}: '{'.'.join(keys[: i + 1])}' is not a section")
             node = nxt
         node[keys[-1]] = value
     return out

@@ -1,11 +1,16 @@
-"""Nothing lost: a run killed while writing leaves the previous result intact.
+"""Nothing lost: faults while a run writes leave the previous run directory wholly intact.
 
-The run is started in a subprocess with a long flight (so writing its HDF5 file takes a while),
-killed the moment its temporary file appears, and the previous ``result.h5`` is checked.
+Runs are started in a subprocess and killed (SIGKILL, SIGINT) while they write their HDF5 file,
+while they plot, and at spread-out moments; the target directory must then be byte for byte the
+previous run's, or wholly the new one. A full disk (a small tmpfs, when the tests run as root)
+must give one error line and exit 2 with the previous results intact. A FIFO or a character
+device given as CONFIG must be refused at once.
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
 import signal
 import subprocess
 import sys
@@ -16,62 +21,201 @@ import pytest
 
 from dobc_cli.results import read_summary
 
-RUN = [sys.executable, "-c", "from dobc_cli.cli import main; main()", "run"]
+DOBC = [sys.executable, "-c", "from dobc_cli.cli import main; main()"]
+RUN = [*DOBC, "run"]
 
 
-def _previous(tmp_path: Path) -> Path:
+def _snapshot(d: Path) -> dict[str, str]:
+    """Every entry of a directory with its content hash (hidden temporaries included)."""
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else "dir"
+            for p in sorted(d.iterdir())}
+
+
+def _previous(tmp_path: Path, plots: bool = False) -> Path:
     out = tmp_path / "out"
     cfg = tmp_path / "small.yaml"
     cfg.write_text("name: previous\ntrajectory: {type: hover}\n")
-    subprocess.run([*RUN, str(cfg), "--out", str(out), "--no-plots"], check=True,
-                   capture_output=True)
+    subprocess.run([*RUN, str(cfg), "--out", str(out), *([] if plots else ["--no-plots"])],
+                   check=True, capture_output=True)
     assert read_summary(out / "result.h5")["name"] == "previous"
     return out
 
 
-def _kill_while_writing(tmp_path: Path, out: Path, sig: int) -> subprocess.Popen:
+def _staged(tmp_path: Path, pattern: str) -> list[Path]:
+    return list(tmp_path.glob(f".dobc-run-*/{pattern}"))
+
+
+def _kill_when(tmp_path: Path, out: Path, sig: int, pattern: str, cfg_text: str,
+               plots: bool = False) -> subprocess.Popen:
     big = tmp_path / "big.yaml"
-    big.write_text("name: big\ntrajectory: {type: line}\ndesign: {steps: 250000}\n"
-                   "disturbance: {intensity: [1.0e-3, 1.0e-5, 1.0e-5, 1.0e-5]}\n")
+    big.write_text(cfg_text)
     # A background job may inherit SIGINT as ignored; give the child the default disposition
     # so that Python installs its KeyboardInterrupt handler.
-    proc = subprocess.Popen([*RUN, str(big), "--out", str(out), "--no-plots"],
+    proc = subprocess.Popen([*RUN, str(big), "--out", str(out),
+                             *([] if plots else ["--no-plots"])],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    deadline = time.monotonic() + 60
+    deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
-        if list(out.glob(".result.h5.*.tmp")):
+        if _staged(tmp_path, pattern):
             time.sleep(0.05)  # well inside the write
             proc.send_signal(sig)
             break
         if proc.poll() is not None:
             proc.stderr.close()
-            pytest.fail("the run finished before its result file was being written")
+            pytest.fail(f"the run finished before {pattern} was being written")
         time.sleep(0.002)
     else:
         proc.kill()
         proc.wait()
         proc.stderr.close()
-        pytest.fail("no temporary result file appeared")
+        pytest.fail(f"no staged {pattern} appeared")
     proc.wait(timeout=60)
     proc.err = proc.stderr.read()
     proc.stderr.close()
     return proc
 
 
+BIG = ("name: big\ntrajectory: {type: line}\ndesign: {steps: 250000}\n"
+       "disturbance: {intensity: [1.0e-3, 1.0e-5, 1.0e-5, 1.0e-5]}\n")
+
+
 def test_sigkill_while_writing_keeps_previous_result(tmp_path):
     out = _previous(tmp_path)
-    proc = _kill_while_writing(tmp_path, out, signal.SIGKILL)
+    before = _snapshot(out)
+    proc = _kill_when(tmp_path, out, signal.SIGKILL, ".result.h5.*.tmp", BIG)
     assert proc.returncode == -signal.SIGKILL
-    s = read_summary(out / "result.h5")  # still readable...
-    assert s["name"] == "previous"  # ...and still the previous run
-    assert not (out / "metrics.json").read_text().count('"big"')
+    assert _snapshot(out) == before  # the previous directory, byte for byte
+    assert read_summary(out / "result.h5")["name"] == "previous"
+    # The killed run's staging directory is removed by the next run into the same parent.
+    assert list(tmp_path.glob(".dobc-run-*"))
+    _previous(tmp_path)
+    assert not list(tmp_path.glob(".dobc-run-*"))
 
 
 def test_sigint_while_writing_keeps_previous_and_cleans_up(tmp_path):
     out = _previous(tmp_path)
-    proc = _kill_while_writing(tmp_path, out, signal.SIGINT)
+    before = _snapshot(out)
+    proc = _kill_when(tmp_path, out, signal.SIGINT, ".result.h5.*.tmp", BIG)
     assert proc.returncode != 0
     assert b"Traceback" not in proc.err
-    assert read_summary(out / "result.h5")["name"] == "previous"
-    assert not list(out.glob(".*.tmp"))  # the interrupted writer removed its temporary file
+    assert _snapshot(out) == before
+    assert not list(tmp_path.glob(".dobc-run-*"))  # the interrupted run removed its staging
+
+
+PLOTTED = "name: plotted\ntrajectory: {type: spiral}\ncontrollers: [dobc, pid]\n"
+
+
+def test_sigkill_while_plotting_leaves_the_previous_directory_whole(tmp_path):
+    out = _previous(tmp_path, plots=True)
+    before = _snapshot(out)
+    assert any(n.endswith(".png") for n in before)
+    proc = _kill_when(tmp_path, out, signal.SIGKILL, "*.png", PLOTTED, plots=True)
+    assert proc.returncode == -signal.SIGKILL
+    assert _snapshot(out) == before  # no new result.h5 beside the old PNGs
+
+
+def test_sigkill_at_spread_moments_leaves_one_whole_run(tmp_path):
+    """Killed at moments spread over a plotted run: the directory is wholly old or new."""
+    out = _previous(tmp_path, plots=True)
+    before = _snapshot(out)
+    cfg = tmp_path / "new.yaml"
+    cfg.write_text(PLOTTED)
+    t0 = time.monotonic()
+    subprocess.run([*RUN, str(cfg), "--out", str(tmp_path / "ref")], check=True,
+                   capture_output=True)
+    full = time.monotonic() - t0
+    new_names = set(_snapshot(tmp_path / "ref"))
+    outcomes = set()
+    for frac in (0.5, 0.8, 0.95):
+        proc = subprocess.Popen([*RUN, str(cfg), "--out", str(out)],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(frac * full)
+        proc.kill()
+        proc.wait()
+        now = _snapshot(out)
+        if now == before:
+            outcomes.add("old")
+        else:  # wholly the new run: its complete file set, its result
+            assert set(now) == new_names
+            assert read_summary(out / "result.h5")["name"] == "plotted"
+            outcomes.add("new")
+            before = now
+    assert outcomes  # every moment gave one whole run (asserted above)
+
+
+def test_fifo_and_character_device_as_config_are_refused_at_once(tmp_path):
+    fifo = tmp_path / "pipe.yaml"
+    os.mkfifo(fifo)
+    for path, kind in ((fifo, "a FIFO"), (Path("/dev/zero"), "a character device")):
+        t0 = time.monotonic()
+        r = subprocess.run([*DOBC, "validate", str(path)], capture_output=True, text=True,
+                           timeout=30)
+        assert time.monotonic() - t0 < 30
+        assert r.returncode == 2
+        assert r.stderr.strip() == f"error: {path}: {kind}, not a regular file; a scenario is " \
+            "read only from a regular file"
+
+
+# ---- a full disk: a small tmpfs (root only) ---------------------------------------------------
+
+
+@pytest.fixture
+def small_disk(tmp_path):
+    """A 3 MiB tmpfs mounted in tmp_path (skipped unless root may mount)."""
+    mnt = tmp_path / "disk"
+    mnt.mkdir()
+    if os.geteuid() != 0:  # pragma: no cover - CI runs as root
+        pytest.skip("mounting a tmpfs needs root")
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=3m", "tmpfs", str(mnt)],
+                       capture_output=True)
+    if r.returncode != 0:  # pragma: no cover - a container without CAP_SYS_ADMIN
+        pytest.skip(f"cannot mount a tmpfs: {r.stderr.decode().strip()}")
+    try:
+        yield mnt
+    finally:
+        subprocess.run(["umount", "-l", str(mnt)], check=False)
+
+
+def _fill(disk: Path, leave: int) -> None:
+    """Fill the disk but ``leave`` bytes."""
+    free = os.statvfs(disk).f_bavail * os.statvfs(disk).f_frsize
+    with open(disk / "filler", "wb") as f:
+        f.write(b"\0" * max(0, free - leave))
+
+
+def _one_error_line(r: subprocess.CompletedProcess, needle: str) -> None:
+    err = r.stderr.strip()
+    assert r.returncode == 2, (r.returncode, err)
+    assert len(err.splitlines()) == 1, err
+    assert err.startswith("error: ") and needle in err, err
+    assert "Traceback" not in err and "Exception ignored" not in err
+
+
+def test_full_disk_in_run_is_one_line_and_keeps_previous(small_disk, tmp_path):
+    cfg = tmp_path / "s.yaml"
+    cfg.write_text("name: s\ntrajectory: {type: hover}\n")
+    out = small_disk / "out"
+    subprocess.run([*RUN, str(cfg), "--out", str(out), "--no-plots"], check=True,
+                   capture_output=True)
+    before = _snapshot(out)
+    _fill(small_disk, 40_000)  # room for a little, not for a result file
+    cfg.write_text("name: s\ntrajectory: {type: line}\ndesign: {steps: 5000}\n")
+    r = subprocess.run([*RUN, str(cfg), "--out", str(out)], capture_output=True, text=True)
+    _one_error_line(r, "No space left on device")
+    assert "previous results there are unchanged" in r.stderr
+    assert _snapshot(out) == before
+    assert not list(small_disk.glob(".dobc-run-*"))  # the staging directory is gone
+
+
+def test_full_disk_in_check_junit_is_one_line_and_keeps_previous(small_disk, tmp_path):
+    cfg = tmp_path / "s.yaml"
+    cfg.write_text("name: s\ntrajectory: {type: hover}\ndesign: {steps: 100}\n"
+                   "expect: {dobc: {rmse_xyz: {max: 10}}}\n")
+    junit = small_disk / "junit.xml"
+    junit.write_text("<previous/>\n")
+    _fill(small_disk, 0)
+    r = subprocess.run([*DOBC, "check", str(cfg), "--junit", str(junit)], capture_output=True,
+                       text=True)
+    _one_error_line(r, "cannot write the JUnit report")
+    assert junit.read_text() == "<previous/>\n"
