@@ -174,7 +174,7 @@ def run(
     except DobcError as e:
         raise _fail(e) from None
     _print_metrics(outcome.metrics, outcome.runs)
-    typer.echo(f"wrote {len(outcome.files)} files to {outcome.files[0].parent}")
+    typer.echo(one_line(f"wrote {len(outcome.files)} files to {outcome.files[0].parent}"))
     for c, r in outcome.runs.items():
         if r.status != "ok":
             typer.echo(f"{c}: diverged at t = {r.diverged_at:.3f} s: {r.diverged_reason}",
@@ -241,9 +241,12 @@ def robustness(
         raise _design_fail(config, e) from None
     except DobcError as e:
         raise _fail(e) from None
-    out_dir.mkdir(parents=True, exist_ok=True)
-    write_map(out_dir / "robustness.h5", rmap, sc.to_yaml())
-    plot_map(out_dir / "robustness.png", rmap, sc.name)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        write_map(out_dir / "robustness.h5", rmap, sc.to_yaml())
+        plot_map(out_dir / "robustness.png", rmap, sc.name)
+    except OSError as e:  # e.g. a full disk: one line (each file is written atomically)
+        raise _fail(f"{out_dir}: cannot write the robustness map ({e.strerror or e})") from None
     table = Table(title=f"spectral radius over {' x '.join(rmap.paths)}")
     rows, cols = rmap.axes[0], rmap.axes[1] if rmap.rho.ndim == 2 else None
     table.add_column(rmap.paths[0] + (" \\ " + rmap.paths[1] if cols is not None else ""))

@@ -132,58 +132,69 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
     metrics : mapping of str to dict
         Metrics per controller.
     """
+
+    def build(f) -> None:
+        f.attrs["dobc_version"] = __version__
+        f.attrs["created_utc"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
+        f.attrs["config_yaml"] = config_yaml
+        f.attrs["seed"] = seed
+        f.attrs["name"] = name
+        g = f.create_group("design")
+        nx = design.A.shape[0]
+        for key, units in (("An", "-"), ("Bn", "SI"), ("Cn", "-"), ("A", "-"), ("B", "SI"),
+                           ("C", "-"), ("K", "SI"), ("Kob", "SI"), ("D", "-")):
+            _ds(g, key, np.asarray(getattr(design, key)), units)
+        _ds(g, "eig_ctrl_abs", np.abs(design.eig_ctrl), "-")
+        _ds(g, "eig_obs_abs", np.abs(design.eig_obs), "-")
+        g.attrs["Ts"] = design.Ts
+        g.attrs["nx"] = nx
+        g.attrs["ctrb_rank"] = design.ctrb_rank
+        g.attrs["obsv_rank"] = design.obsv_rank
+        runs_g = f.create_group("runs")
+        for ctrl, res in runs.items():
+            rg = runs_g.create_group(ctrl)
+            _ds(rg, "t", res.t, "s")
+            _ds(rg, "r", res.r, OUT_UNITS, OUTPUT_NAMES)
+            _ds(rg, "y", res.y, OUT_UNITS, OUTPUT_NAMES)
+            _ds(rg, "x", res.x, STATE_UNITS, STATE_NAMES)
+            if ctrl == "pid":
+                # The PID has no observer: its internal state is the error integrals.
+                _ds(rg, "x_hat", res.x_hat, "m s", ("int_ex", "int_ey", "int_ez"))
+            else:
+                nh = res.x_hat.shape[1] - 12
+                xh_cols = [*STATE_NAMES] + [f"h{k}_{c}" for k in range(nh // 4)
+                                            for c in INPUT_NAMES]
+                _ds(rg, "x_hat", res.x_hat, "error coordinates: " + STATE_UNITS
+                    + ("; h: N, N m" if nh else ""), xh_cols)
+            _ds(rg, "u", res.u, IN_UNITS, INPUT_NAMES)
+            _ds(rg, "v", res.v, IN_UNITS, INPUT_NAMES)
+            _ds(rg, "v_hat", res.v_hat, IN_UNITS, INPUT_NAMES)
+            _ds(rg, "wind", res.wind, "m/s", ("wx", "wy", "wz"))
+            if res.saturated is not None:
+                _ds(rg, "saturated", res.saturated.astype(np.int8), "rotors at a limit")
+            rg.attrs["controller"] = ctrl
+            rg.attrs["status"] = res.status
+            rg.attrs["diverged_at"] = res.diverged_at
+            rg.attrs["diverged_reason"] = res.diverged_reason
+            mg = rg.create_group("metrics")
+            for k, val in metrics[ctrl].items():
+                mg.attrs[k] = float(val)
+
+    atomic_write_h5(Path(path), build)
+
+
+def atomic_write_h5(path: Path, build: Callable) -> None:
+    """Write an HDF5 file atomically: ``build(f)`` fills an in-memory ``h5py.File``.
+
+    The image is written with plain file I/O, so a full disk is one OSError here, not a failure
+    inside HDF5 (which leaves h5py printing dealloc errors, or crashing).
+    """
     import h5py
 
     def write(tmp: Path) -> None:
-        # Built in memory, then written with plain file I/O: a full disk is one OSError here,
-        # not a failure inside HDF5 (which leaves h5py printing dealloc errors, or crashing).
         buf = io.BytesIO()
         with h5py.File(buf, "w") as f:
-            f.attrs["dobc_version"] = __version__
-            f.attrs["created_utc"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
-            f.attrs["config_yaml"] = config_yaml
-            f.attrs["seed"] = seed
-            f.attrs["name"] = name
-            g = f.create_group("design")
-            nx = design.A.shape[0]
-            for key, units in (("An", "-"), ("Bn", "SI"), ("Cn", "-"), ("A", "-"), ("B", "SI"),
-                               ("C", "-"), ("K", "SI"), ("Kob", "SI"), ("D", "-")):
-                _ds(g, key, np.asarray(getattr(design, key)), units)
-            _ds(g, "eig_ctrl_abs", np.abs(design.eig_ctrl), "-")
-            _ds(g, "eig_obs_abs", np.abs(design.eig_obs), "-")
-            g.attrs["Ts"] = design.Ts
-            g.attrs["nx"] = nx
-            g.attrs["ctrb_rank"] = design.ctrb_rank
-            g.attrs["obsv_rank"] = design.obsv_rank
-            runs_g = f.create_group("runs")
-            for ctrl, res in runs.items():
-                rg = runs_g.create_group(ctrl)
-                _ds(rg, "t", res.t, "s")
-                _ds(rg, "r", res.r, OUT_UNITS, OUTPUT_NAMES)
-                _ds(rg, "y", res.y, OUT_UNITS, OUTPUT_NAMES)
-                _ds(rg, "x", res.x, STATE_UNITS, STATE_NAMES)
-                if ctrl == "pid":
-                    # The PID has no observer: its internal state is the error integrals.
-                    _ds(rg, "x_hat", res.x_hat, "m s", ("int_ex", "int_ey", "int_ez"))
-                else:
-                    nh = res.x_hat.shape[1] - 12
-                    xh_cols = [*STATE_NAMES] + [f"h{k}_{c}" for k in range(nh // 4)
-                                                for c in INPUT_NAMES]
-                    _ds(rg, "x_hat", res.x_hat, "error coordinates: " + STATE_UNITS
-                        + ("; h: N, N m" if nh else ""), xh_cols)
-                _ds(rg, "u", res.u, IN_UNITS, INPUT_NAMES)
-                _ds(rg, "v", res.v, IN_UNITS, INPUT_NAMES)
-                _ds(rg, "v_hat", res.v_hat, IN_UNITS, INPUT_NAMES)
-                _ds(rg, "wind", res.wind, "m/s", ("wx", "wy", "wz"))
-                if res.saturated is not None:
-                    _ds(rg, "saturated", res.saturated.astype(np.int8), "rotors at a limit")
-                rg.attrs["controller"] = ctrl
-                rg.attrs["status"] = res.status
-                rg.attrs["diverged_at"] = res.diverged_at
-                rg.attrs["diverged_reason"] = res.diverged_reason
-                mg = rg.create_group("metrics")
-                for k, val in metrics[ctrl].items():
-                    mg.attrs[k] = float(val)
+            build(f)
         with open(tmp, "wb") as fh:
             fh.write(buf.getbuffer())
 

@@ -91,24 +91,21 @@ def robustness_map(base: Scenario, axes: dict[str, tuple[float, ...]]) -> Robust
 
 def write_map(path, rmap: RobustnessMap, config_yaml: str) -> None:
     """Write the map to HDF5 atomically: ``/rho`` and one ``/axes/<path>`` per axis."""
-    import h5py
-
     from . import __version__
-    from .results import atomic_write
+    from .results import atomic_write_h5
 
-    def write(tmp) -> None:
-        with h5py.File(tmp, "w") as f:
-            f.attrs["dobc_version"] = __version__
-            f.attrs["config_yaml"] = config_yaml
-            f.attrs["paths"] = ", ".join(rmap.paths)
-            d = f.create_dataset("rho", data=rmap.rho)
-            d.attrs["units"] = "-"
-            d.attrs["description"] = "spectral radius of the full closed loop; stable iff < 1"
-            g = f.create_group("axes")
-            for p, v in zip(rmap.paths, rmap.axes, strict=True):
-                g.create_dataset(p, data=v).attrs["units"] = "SI (as the scenario field)"
+    def build(f) -> None:
+        f.attrs["dobc_version"] = __version__
+        f.attrs["config_yaml"] = config_yaml
+        f.attrs["paths"] = ", ".join(rmap.paths)
+        d = f.create_dataset("rho", data=rmap.rho)
+        d.attrs["units"] = "-"
+        d.attrs["description"] = "spectral radius of the full closed loop; stable iff < 1"
+        g = f.create_group("axes")
+        for p, v in zip(rmap.paths, rmap.axes, strict=True):
+            g.create_dataset(p, data=v).attrs["units"] = "SI (as the scenario field)"
 
-    atomic_write(path, write)
+    atomic_write_h5(path, build)
 
 
 def plot_map(path, rmap: RobustnessMap, title: str) -> None:

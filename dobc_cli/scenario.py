@@ -912,7 +912,6 @@ def _read_yaml(path: Path) -> tuple[dict, dict]:
     except yaml.MarkedYAMLError as e:
         mark = e.problem_mark or e.context_mark
         where = f"{path}:{mark.line + 1}" if mark else str(path)
-        problem = e.problem or e.context or "invalid YAML"
         raise ConfigError(f"{where}: YAML error: {_yaml_problem(e)}") from None
     except yaml.YAMLError as e:
         raise ConfigError(f"{path}: YAML error: {e}") from None
@@ -941,8 +940,8 @@ def parse_override(item: str) -> tuple[tuple[str, ...], Any]:
     except yaml.constructor.ConstructorError as e:
         raise ConfigError(f"--set {_fmt_value(item)}: {_yaml_problem(e)}") from None
     except yaml.MarkedYAMLError as e:
-        raise ConfigError(f"--set {_fmt_value(item)}: the value is not valid YAML ({_yaml_problem(e)})"
-                          ) from None
+        raise ConfigError(f"--set {_fmt_value(item)}: the value is not valid YAML "
+                          f"({_yaml_problem(e)})") from None
     except yaml.YAMLError:
         raise ConfigError(f"--set {_fmt_value(item)}: the value is not valid YAML") from None
     return tuple(key.split(".")), parsed
@@ -973,7 +972,8 @@ def apply_overrides(data: dict, overrides: Sequence[str]) -> dict:
             if nxt is None:
                 nxt = node[k] = {}
             elif not isinstance(nxt, dict):
-                raise ConfigError(f"--set {_fmt_value(item)}: '{'.'.join(keys[: i + 1])}' is not a section")
+                raise ConfigError(f"--set {_fmt_value(item)}: '{'.'.join(keys[: i + 1])}' is not "
+                                  "a section")
             node = nxt
         node[keys[-1]] = value
     return out
@@ -1000,8 +1000,9 @@ def _clean_loc(loc: tuple, data: Any) -> tuple:
     out: list = []
     node = data
     for p in loc:
-        if isinstance(p, str) and ("[" in p or p in ("float", "int", "str", "bool")
-                                   or p.startswith("function-")):
+        # (A key of the data is never a label, even when it holds a '['.)
+        if isinstance(p, str) and not (isinstance(node, dict) and p in node) and (
+                "[" in p or p in ("float", "int", "str", "bool") or p.startswith("function-")):
             continue
         if isinstance(p, str) and p in _TAGS and out == ["trajectory"] and not (
                 isinstance(node, dict) and p in node):

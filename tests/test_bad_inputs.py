@@ -179,3 +179,186 @@ def test_booleans_in_non_numeric_fields_keep_their_own_message(tmp_path, text, n
     cfg = tmp_path / "s.yaml"
     cfg.write_text(text)
     _assert_rejected(["validate", str(cfg)], needle, tmp_path / "o")
+
+
+# ---- round two (issue 13): recursion, non-regular CONFIG, output paths, markup, YAML 1.1 ------
+
+def _cfg(tmp_path: Path, text: str = "name: s\n") -> Path:
+    cfg = tmp_path / "s.yaml"
+    cfg.write_text(text)
+    return cfg
+
+
+_BOMB = "[" + ", ".join(f"&a{i} [" + ", ".join([f"*a{i - 1}"] * 10) + "]" if i else
+                        "&a0 [x, x, x, x, x, x, x, x, x, x]" for i in range(7)) + "]"
+
+
+@pytest.mark.parametrize(("item", "needle"), [
+    ("plant.inertia=" + "[" * 5000 + "]" * 5000, "nested more than 64 levels deep"),
+    ("plant=" + "{a: " * 3000 + "1" + "}" * 3000, "nested more than 64 levels deep"),
+    ("plant=" + "[" * 3000, "nested more than 64 levels deep"),  # unclosed, and deep
+    ("plant.inertia=&a [1, *a]", "a recursive alias"),
+    ("plant=&p {initial_state: *p}", "a recursive alias"),
+    ("plant.inertia=" + _BOMB, "alias bomb"),
+    ("design.steps=0144", "design.steps: octal 100 in YAML 1.1 (dobc's loader) but decimal 144"),
+    ("design.Ts=1:40", "design.Ts: base-60 100 in YAML 1.1"),
+    ("plant.substeps=0b11", "plant.substeps: binary 3 in YAML 1.1"),
+    ("disturbance.seed=9223372036854775808", "disturbance.seed: Input should be less than or "
+     "equal to 9223372036854775807"),
+    ("wind.seed=18446744073709551616", "wind.seed: Input should be less than or equal to"),
+    ("name=..", "name: String should match pattern"),
+    ("output.directory=''", "output.directory: String should have at least 1 character"),
+    ('output.directory="a\\0b"', "output.directory: contains a NUL byte"),
+    ("plant={<<: 1}", "a merge key '<<' takes an alias of a mapping"),
+    ("plant={<<: [1, 2]}", "a merge key '<<' takes an alias of a mapping"),
+    ("plant=!!python/object/apply:os.system [x]", "only plain YAML is allowed: no tags"),
+    ("plant=!!python/name:os.system", "only plain YAML is allowed: no tags"),
+    ("plant.mass=*nowhere", "not valid YAML (found undefined alias 'nowhere')"),
+    ('trajectory.type="a\\nb"', "unknown trajectory type 'a\\nb'"),
+])
+def test_bad_override_round_two(tmp_path, item, needle):
+    text = _assert_rejected(["run", str(_cfg(tmp_path)), "--out", str(tmp_path / "o"),
+                             "--set", item], needle, tmp_path / "o")
+    assert len(text) < 400  # a huge value is shown shortened
+    if "YAML 1.1" in needle or "merge key" in needle or "tags" in needle:
+        assert "not valid YAML" not in text  # the hint names the real problem
+
+
+def test_yaml_budget_holds_for_random_nesting():
+    """Random nesting up to 200 levels, as flow YAML: a value or a ConfigError, never a
+    RecursionError."""
+    from dobc_cli.scenario import _parse_yaml
+
+    for depth in (1, 10, 63, 64, 65, 100, 200):
+        for opener, closer in (("[", "]"), ("{a: ", "}")):
+            text = opener * depth + "1" + closer * depth
+            try:
+                data, _ = _parse_yaml(text)
+            except ConfigError as e:
+                assert depth > 63 and "nested more than 64" in str(e)
+            else:
+                assert depth <= 64 and data is not None
+
+
+def test_size_cap_counts_bytes_not_st_size(tmp_path):
+    from dobc_cli.safe_yaml import read_capped
+
+    # /proc files are regular files whose st_size is 0 whatever they hold.
+    status = Path("/proc/self/status")
+    if not status.exists() or status.stat().st_size != 0:  # pragma: no cover - not Linux
+        pytest.skip("needs a /proc file with st_size 0")
+    with pytest.raises(ConfigError, match="more than 10 bytes"):
+        read_capped(status, 10)
+    big = tmp_path / "big.yaml"
+    big.write_bytes(b"#" * 1_000_001)
+    _assert_rejected(["validate", str(big)], "more than 1000000 bytes", tmp_path / "o")
+
+
+def test_character_device_and_fifo_refused(tmp_path):
+    fifo = tmp_path / "f.yaml"
+    os.mkfifo(fifo)
+    _assert_rejected(["run", str(fifo), "--out", str(tmp_path / "o")], "a FIFO, not a regular "
+                     "file", tmp_path / "o")
+    _assert_rejected(["run", "/dev/zero", "--out", str(tmp_path / "o")], "a character device",
+                     tmp_path / "o")
+    _assert_rejected(["validate", "/dev/null"], "a character device", tmp_path / "o")
+
+
+@pytest.fixture
+def no_compute(monkeypatch):
+    """Any simulation fails the test: path errors must come before compute."""
+    def boom(*a, **k):
+        raise AssertionError("simulated before the output path was checked")
+    monkeypatch.setattr("dobc_cli.runner.simulate_scenario", boom)
+
+
+def _out_case(tmp_path: Path, kind: str) -> tuple[Path, str]:
+    t = tmp_path / "target"
+    if kind == "long_component":
+        return tmp_path / ("x" * 300), "is 300 bytes long; a file name is at most 255 bytes"
+    if kind == "long_nested":
+        return tmp_path / "a" / ("y" * 256) / "b", "is 256 bytes long"
+    if kind == "result_h5_is_dir":
+        t.mkdir()
+        (t / "result.h5").mkdir()
+        return t, "holds 'result.h5', which is not a regular file"
+    if kind == "metrics_json_is_dir":
+        t.mkdir()
+        (t / "result.h5").write_bytes(b"")
+        (t / "metrics.json").mkdir()
+        return t, "holds 'metrics.json', which is not a regular file"
+    if kind == "foreign_file":
+        t.mkdir()
+        (t / "notes.txt").write_text("mine")
+        return t, "holds 'notes.txt'; dobc replaces a run directory as a whole"
+    if kind == "not_a_run":
+        t.mkdir()
+        (t / "data.csv").write_text("1,2")
+        return t, "holds no result.h5"
+    if kind == "symlink_inside":
+        t.mkdir()
+        (t / "result.h5").write_bytes(b"")
+        (t / "plot.png").symlink_to(tmp_path)
+        return t, "holds 'plot.png', which is not a regular file"
+    if kind == "parent_is_file":
+        (tmp_path / "f").write_text("x")
+        return tmp_path / "f" / "sub", "is not a directory (not writable)"
+    raise AssertionError(kind)
+
+
+@pytest.mark.parametrize("kind", ["long_component", "long_nested", "result_h5_is_dir",
+                                  "metrics_json_is_dir", "foreign_file", "not_a_run",
+                                  "symlink_inside", "parent_is_file"])
+def test_output_path_refused_before_compute(tmp_path, no_compute, kind):
+    target, needle = _out_case(tmp_path, kind)
+    before = sorted(p.name for p in tmp_path.rglob("*"))
+    r = runner.invoke(app, ["run", str(_cfg(tmp_path)), "--out", str(target)])
+    text = r.output.strip()
+    assert r.exit_code == 2 and len(text.splitlines()) == 1, text
+    assert text.startswith("error: output directory") and needle in text, text
+    assert sorted(p.name for p in tmp_path.rglob("*")) == [*before, "s.yaml"] or \
+        sorted(p.name for p in tmp_path.rglob("*")) == sorted([*before, "s.yaml"])
+
+
+def test_working_directory_is_never_a_run_target(tmp_path, monkeypatch, no_compute):
+    monkeypatch.chdir(tmp_path)
+    _cfg(tmp_path)
+    for out in (".", str(tmp_path), str(tmp_path.parent)):
+        r = runner.invoke(app, ["run", "s.yaml", "--out", out])
+        assert r.exit_code == 2 and "is the working directory or holds it" in r.output, r.output
+    r = runner.invoke(app, ["run", "s.yaml", "--set", "output.directory=."])
+    assert r.exit_code == 2 and "is the working directory" in r.output, r.output
+
+
+def test_markup_in_file_names_given_to_check(tmp_path):
+    # A '/' is a path separator, so the closing tags '[/]' span a directory and a file name.
+    d = tmp_path / "[bold]a["
+    d.mkdir()
+    bad = d / "]b[red][.yaml"
+    bad.write_text("plant: {mass: -1}\n")
+    r = runner.invoke(app, ["check", str(bad)])
+    assert r.exit_code == 2, r.output
+    assert "MarkupError" not in r.output and "[bold]a[/]b[red][" in r.output
+    good = d / "]ok[red][.yaml"
+    good.write_text("name: ok\ndesign: {steps: 20}\ntrajectory: {type: hover}\n")
+    r = runner.invoke(app, ["check", str(good), str(bad)])
+    assert r.exit_code == 2 and "MarkupError" not in r.output, r.output
+
+
+def test_markup_and_control_characters_in_result_names_given_to_show(tmp_path):
+    import h5py
+
+    from dobc_cli.runner import run_scenario
+    from tests.conftest import make
+
+    sc = make({"name": "s", "design": {"steps": 20}, "trajectory": {"type": "hover"}})
+    run_scenario(sc, tmp_path / "r", plots=False)
+    path = tmp_path / "r" / "result.h5"
+    with h5py.File(path, "a") as f:
+        f["runs/dobc/metrics"].attrs["[/]evil[bold"] = 1.0
+        f["runs/dobc"].attrs["status"] = "[/red]odd\nstatus"
+        f.attrs["name"] = "two\nlines"
+    r = runner.invoke(app, ["show", str(path)])
+    assert r.exit_code == 0, r.output
+    assert "[/]evil[bold" in r.output and "[/red]odd\\nstatus" in r.output
+    assert "two\\nlines" in r.output.splitlines()[0]

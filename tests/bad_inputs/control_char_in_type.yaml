@@ -1,0 +1,4 @@
+# expect: unknown trajectory type 'con\nic'
+name: x
+trajectory:
+  type: "con\nic"

@@ -1,0 +1,4 @@
+# expect: a merge key '<<' takes an alias of a mapping or a list of them
+name: x
+plant:
+  <<: 0.5

@@ -1,0 +1,2 @@
+# expect: name: String should match pattern
+name: -rf

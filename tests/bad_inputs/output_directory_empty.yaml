@@ -1,0 +1,4 @@
+# expect: output.directory: String should have at least 1 character (got '')
+name: x
+output:
+  directory: ''

@@ -1,0 +1,4 @@
+# expect: a recursive alias
+name: rec
+plant: &p
+  initial_state: {position: *p}
