@@ -12,9 +12,14 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .outpaths import check_output_dir
 from .scenario import Scenario
+
+if TYPE_CHECKING:  # the numerics import scipy/numba: not at CLI start-up
+    from .design import Design
+    from .simulation import SimResult
 
 __all__ = ["RunOutcome", "check_output_dir", "override_directory", "run_scenario",
            "simulate_scenario"]
@@ -22,12 +27,26 @@ __all__ = ["RunOutcome", "check_output_dir", "override_directory", "run_scenario
 
 @dataclass(frozen=True)
 class RunOutcome:
-    """What a run produced."""
+    """What a run produced.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The resolved scenario that was flown.
+    design : Design
+        The DOBC design (gains, augmented model, checks).
+    runs : dict of str to SimResult
+        One flight per controller, in ``scenario.controllers`` order.
+    metrics : dict of str to dict of str to float
+        Metrics per controller (names: :func:`dobc_cli.scenario.metric_names`; SI units).
+    files : tuple of Path
+        Files written (empty when ``write=False``).
+    """
 
     scenario: Scenario
-    design: object
-    runs: dict
-    metrics: dict
+    design: Design
+    runs: dict[str, SimResult]
+    metrics: dict[str, dict[str, float]]
     files: tuple[Path, ...]
 
     @property
@@ -36,7 +55,8 @@ class RunOutcome:
         return any(r.status != "ok" for r in self.runs.values())
 
 
-def simulate_scenario(scenario: Scenario) -> tuple[object, dict, dict]:
+def simulate_scenario(scenario: Scenario
+                      ) -> tuple[Design, dict[str, SimResult], dict[str, dict[str, float]]]:
     """Design and simulate every controller of a scenario; no files.
 
     Returns
@@ -46,7 +66,7 @@ def simulate_scenario(scenario: Scenario) -> tuple[object, dict, dict]:
     """
     from .design import design_for
     from .metrics import metrics_of
-    from .simulate import simulate
+    from .simulation import simulate
 
     design = design_for(scenario)
     runs, metrics = {}, {}
@@ -95,20 +115,43 @@ def override_directory(config: Path, overrides: Sequence[str], scenario: Scenari
     return scenario.model_copy(update={"output": Output(directory=directory)})
 
 
-def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, plots: bool = True,
-                 overrides: Sequence[str] = ()) -> RunOutcome:
-    """Run a scenario and write ``result.h5``, ``metrics.json``, ``config.yaml`` and PNGs.
+def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool = True,
+                 plots: bool = True, overrides: Sequence[str] = ()) -> RunOutcome:
+    """Design, fly every controller and (by default) write the results.
 
     The target directory is checked before simulating and replaced as a whole once every file
-    is written (``overrides``, the ``--set`` items, are listed at the top of config.yaml).
+    is written (:class:`dobc_cli.outpaths.RunDirectory`).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        A validated scenario (:func:`dobc_cli.load_scenario`, :meth:`Scenario.with_values`).
+    out_dir : Path, optional
+        Where to write (default ``scenario.output_dir()``).
+    write : bool
+        False: simulate only, write nothing (``files`` is empty).
+    plots : bool
+        Also write the PNG figures (when writing).
+    overrides : sequence of str
+        The ``--set`` items the scenario was loaded with, listed at the top of config.yaml.
+
+    Returns
+    -------
+    RunOutcome
 
     Raises
     ------
     ConfigError
-        The target cannot be a run directory (before any compute).
+        The output directory cannot be a run directory (checked before simulating).
+    DesignError
+        The design fails a check.
     ResultError
         Writing failed (e.g. a full disk); the previous directory is unchanged.
     """
+    if not write:
+        design, runs, metrics = simulate_scenario(scenario)
+        return RunOutcome(scenario=scenario, design=design, runs=runs, metrics=metrics,
+                          files=())
     from .outpaths import RunDirectory, check_run_dir
     from .results import atomic_write_text, metrics_json, write_result
 

@@ -227,7 +227,7 @@ def test_bad_override_round_two(tmp_path, item, needle):
 def test_yaml_budget_holds_for_random_nesting():
     """Random nesting up to 200 levels, as flow YAML: a value or a ConfigError, never a
     RecursionError."""
-    from dobc_cli.scenario import _parse_yaml
+    from dobc_cli.scenario.loading import _parse_yaml
 
     for depth in (1, 10, 63, 64, 65, 100, 200):
         for opener, closer in (("[", "]"), ("{a: ", "}")):
