@@ -222,8 +222,8 @@ def robustness(
     from rich.console import Console
     from rich.table import Table
 
+    from .outpaths import check_output_dir, check_output_file
     from .robustness import parse_axis, plot_map, robustness_map, write_map
-    from .runner import check_output_dir
 
     try:
         sc = _load(config, set_)
@@ -236,6 +236,8 @@ def robustness(
         axes = dict(parsed)
         out_dir = out if out is not None else Path("results") / f"{sc.name}_robustness"
         check_output_dir(out_dir)
+        for name in ("robustness.h5", "robustness.png"):
+            check_output_file(out_dir / name)
         rmap = robustness_map(sc, axes)
     except DesignError as e:
         raise _design_fail(config, e) from None
@@ -295,9 +297,9 @@ def check(
     try:
         files = scenario_files(paths)
         if junit is not None:
-            from .runner import check_output_dir
+            from .outpaths import check_output_file
 
-            check_output_dir(junit.parent)  # fail before running anything
+            check_output_file(junit)  # fail before running anything
     except DobcError as e:
         raise _fail(e) from None
     if jobs > 1 and len(files) > 1:

@@ -115,6 +115,24 @@ def check_output_dir(out_dir: str | os.PathLike, *, for_path: Path | None = None
                 pass
 
 
+def check_output_file(path: str | os.PathLike) -> None:
+    """Fail early if the file ``path`` cannot be written atomically (before any compute).
+
+    Raises
+    ------
+    ConfigError
+        A bad path, a directory (or other non-file) where the file goes, or a parent that
+        cannot be written.
+    """
+    p = Path(path)
+    problem = path_problem(path)
+    if problem:
+        raise ConfigError(f"output file {_shown(p)}: {problem}")
+    if os.path.lexists(p) and not p.is_file():
+        raise ConfigError(f"output file {p}: exists and is not a regular file (a directory?)")
+    check_output_dir(p.parent, for_path=p)
+
+
 def _shown(p: Path) -> str:
     s = str(p)
     return s if len(s) <= 80 else s[:77] + "..."

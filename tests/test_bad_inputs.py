@@ -362,3 +362,27 @@ def test_markup_and_control_characters_in_result_names_given_to_show(tmp_path):
     assert r.exit_code == 0, r.output
     assert "[/]evil[bold" in r.output and "[/red]odd\\nstatus" in r.output
     assert "two\\nlines" in r.output.splitlines()[0]
+
+
+@pytest.mark.parametrize("kind", ["junit_is_dir", "junit_long_name", "robustness_h5_is_dir"])
+def test_other_output_files_refused_before_compute(tmp_path, monkeypatch, kind):
+    def boom(*a, **k):
+        raise AssertionError("computed before the output path was checked")
+    monkeypatch.setattr("dobc_cli.check.check_files", boom)
+    monkeypatch.setattr("dobc_cli.robustness.robustness_map", boom)
+    cfg = _cfg(tmp_path)
+    if kind == "junit_is_dir":
+        (tmp_path / "j.xml").mkdir()
+        args, needle = ["check", str(cfg), "--junit", str(tmp_path / "j.xml")], \
+            "exists and is not a regular file"
+    elif kind == "junit_long_name":
+        args, needle = ["check", str(cfg), "--junit", str(tmp_path / ("j" * 256))], \
+            "is 256 bytes long"
+    else:
+        (tmp_path / "rob" / "robustness.h5").mkdir(parents=True)
+        args, needle = ["robustness", str(cfg), "--out", str(tmp_path / "rob")], \
+            "robustness.h5: exists and is not a regular file"
+    r = runner.invoke(app, args)
+    text = r.output.strip()
+    assert r.exit_code == 2 and len(text.splitlines()) == 1, text
+    assert text.startswith("error: output file") and needle in text, text

@@ -192,15 +192,17 @@ def _one_error_line(r: subprocess.CompletedProcess, needle: str) -> None:
     assert "Traceback" not in err and "Exception ignored" not in err
 
 
-def test_full_disk_in_run_is_one_line_and_keeps_previous(small_disk, tmp_path):
+@pytest.mark.parametrize("stage", ["hdf5", "plots"])
+def test_full_disk_in_run_is_one_line_and_keeps_previous(small_disk, tmp_path, stage):
     cfg = tmp_path / "s.yaml"
     cfg.write_text("name: s\ntrajectory: {type: hover}\n")
     out = small_disk / "out"
     subprocess.run([*RUN, str(cfg), "--out", str(out), "--no-plots"], check=True,
                    capture_output=True)
     before = _snapshot(out)
-    _fill(small_disk, 40_000)  # room for a little, not for a result file
-    cfg.write_text("name: s\ntrajectory: {type: line}\ndesign: {steps: 5000}\n")
+    # hdf5: no room for a result file; plots: room for the same result file, not its figures.
+    h5 = (out / "result.h5").stat().st_size
+    _fill(small_disk, 40_000 if stage == "hdf5" else h5 + 100_000)
     r = subprocess.run([*RUN, str(cfg), "--out", str(out)], capture_output=True, text=True)
     _one_error_line(r, "No space left on device")
     assert "previous results there are unchanged" in r.stderr
