@@ -1,14 +1,12 @@
 """Reading untrusted YAML without surprises: bounded bytes, bounded structure, YAML 1.2 numbers.
 
-Three guards run before the (recursive) PyYAML composer and constructor see a document:
+Three guards, so that no input reaches an unbounded read or recursion:
 
 - :func:`read_capped` reads a scenario only from a regular file and at most ``cap`` bytes,
   counting the bytes it reads (``st_size`` is 0 for a character device and a FIFO, whose reads
   never end or block);
-- :func:`check_structure` walks the parser's *event* stream (the parser is a state machine, it
-  does not recurse) and refuses, at the line where the budget is crossed, nesting deeper than
-  :data:`MAX_YAML_DEPTH`, a document whose aliases expand to more than ``max_nodes`` nodes (an
-  alias bomb) and an alias inside the node it names (a recursive alias);
+- :class:`GuardedLoader` refuses, before recursing into it, a collection nested deeper than
+  :data:`MAX_YAML_DEPTH` and an alias inside the node it names (a recursive alias), at its line;
 - :func:`yaml11_surprise` names a plain scalar that YAML 1.1 (PyYAML) reads differently from
   YAML 1.2: ``0144`` (octal 100, decimal 144 in 1.2), ``1:40`` (base-60 100, a string in 1.2),
   ``0b101`` (binary 5, a string in 1.2). Such a value is an error, not a silent 100.
@@ -92,69 +90,43 @@ def read_capped(path: Path, cap: int) -> bytes:
     return b"".join(chunks)
 
 
-def check_structure(text: str, max_nodes: int, max_depth: int = MAX_YAML_DEPTH) -> None:
-    """Refuse deep nesting, alias bombs and recursive aliases before anything is composed.
+class GuardedLoader(yaml.SafeLoader):
+    """PyYAML's safe loader with a nesting budget checked before each recursive step.
 
-    Every node counts once per place it appears once aliases are expanded, so the count is the
-    size of the constructed data. Parse errors are left to the composer (raised unchanged).
-
-    Raises
-    ------
-    YamlLineError
-        At the line of the event that crosses a budget.
+    The composer recurses once per level of nesting, so a document nested thousands of levels
+    deep ends in a RecursionError; here a collection deeper than :data:`MAX_YAML_DEPTH` is
+    refused before it is composed, and an alias inside the node it names (which would make the
+    node tree a cycle) is refused where it appears. The size of the tree once aliases are
+    expanded (an alias bomb) is counted by the caller's walk over the composed tree.
     """
-    loader = yaml.SafeLoader(text)
-    # Per open collection: [anchor, expanded size, start depth, deepest expanded depth].
-    stack: list[list] = []
-    sizes: dict[str, int] = {}
-    heights: dict[str, int] = {}
-    total = 0
 
-    def add(n: int, reach: int, line: int) -> None:
-        nonlocal total
-        total += n
-        if total > max_nodes:
-            raise YamlLineError(line, f"YAML error: the document expands to more than "
-                                f"{max_nodes} nodes (an alias bomb?)")
-        if reach > max_depth:
-            raise YamlLineError(line, f"YAML error: nested more than {max_depth} levels deep "
-                                "(a scenario needs fewer than 10)")
-        if stack:
-            stack[-1][1] += n
-            stack[-1][3] = max(stack[-1][3], reach)
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._open: list[str | None] = []  # anchors of the collections being composed
 
-    try:
-        while loader.check_event():
-            ev = loader.get_event()
-            line = ev.start_mark.line + 1 if ev.start_mark else 0
-            depth = len(stack)
-            if isinstance(ev, yaml.AliasEvent):
-                if any(f[0] == ev.anchor for f in stack):
-                    raise YamlLineError(line, f"YAML error: alias *{ev.anchor} is inside the "
-                                        f"node &{ev.anchor} it refers to (a recursive alias)")
-                if ev.anchor in sizes:  # an undefined alias is the composer's error
-                    add(sizes[ev.anchor], depth + heights[ev.anchor], line)
-            elif isinstance(ev, yaml.ScalarEvent):
-                add(1, depth, line)
-                if ev.anchor is not None:
-                    sizes[ev.anchor], heights[ev.anchor] = 1, 0
-            elif isinstance(ev, (yaml.SequenceStartEvent, yaml.MappingStartEvent)):
-                add(1, depth, line)
-                stack.append([ev.anchor, 1, depth, depth])
-                if depth + 1 > max_depth:
-                    raise YamlLineError(line, f"YAML error: nested more than {max_depth} "
-                                        "levels deep (a scenario needs fewer than 10)")
-            elif isinstance(ev, (yaml.SequenceEndEvent, yaml.MappingEndEvent)):
-                anchor, size, start, reach = stack.pop()
-                if anchor is not None:
-                    sizes[anchor], heights[anchor] = size, reach - start
-                if stack:  # the collection's own node was counted at its start
-                    stack[-1][1] += size - 1
-                    stack[-1][3] = max(stack[-1][3], reach)
-    except yaml.YAMLError:
-        return  # reported, with its line, by the composer
-    finally:
-        loader.dispose()
+    def compose_node(self, parent: yaml.Node | None, index: object) -> yaml.Node:
+        ev = self.peek_event()
+        line = ev.start_mark.line + 1 if ev.start_mark else 0
+        if isinstance(ev, yaml.AliasEvent):
+            if ev.anchor in self._open:
+                raise YamlLineError(line, f"YAML error: alias *{ev.anchor} is inside the node "
+                                    f"&{ev.anchor} it refers to (a recursive alias)")
+            return super().compose_node(parent, index)
+        if not isinstance(ev, (yaml.SequenceStartEvent, yaml.MappingStartEvent)):
+            return super().compose_node(parent, index)
+        if len(self._open) >= MAX_YAML_DEPTH:
+            raise YamlLineError(line, depth_message())
+        self._open.append(ev.anchor)
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            self._open.pop()
+
+
+def depth_message() -> str:
+    """The one message for nesting past :data:`MAX_YAML_DEPTH` (written or through aliases)."""
+    return f"YAML error: nested more than {MAX_YAML_DEPTH} levels deep (a scenario needs fewer " \
+        "than 10)"
 
 
 _OCTAL = re.compile(r"[-+]?0[0-7_]+")

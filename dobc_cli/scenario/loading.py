@@ -20,7 +20,14 @@ import yaml
 from pydantic import ValidationError
 
 from ..errors import ConfigError
-from ..safe_yaml import YamlLineError, check_structure, read_capped, yaml11_surprise
+from ..safe_yaml import (
+    MAX_YAML_DEPTH,
+    GuardedLoader,
+    YamlLineError,
+    depth_message,
+    read_capped,
+    yaml11_surprise,
+)
 from .messages import dotted, fmt_value, format_validation_error, lookup
 from .schema import Scenario
 
@@ -36,13 +43,19 @@ _YamlKeyError = YamlLineError
 
 def _node_lines(node: yaml.Node, path: tuple = (), out: dict | None = None,
                 budget: list | None = None) -> dict:
-    """Map each YAML path (tuple of keys/indices) to its 1-based line, counting nodes."""
+    """Map each YAML path (tuple of keys/indices) to its 1-based line, counting nodes.
+
+    Aliases are walked into, so the count and the depth are those of the constructed data:
+    both are checked before going deeper (an alias bomb; deep nesting built from aliases).
+    """
     out = {} if out is None else out
-    budget = [0] if budget is None else budget
+    budget = [0, len(path)] if budget is None else budget  # [nodes so far, depth of the root]
     budget[0] += 1
     if budget[0] > MAX_YAML_NODES:
         raise ConfigError(f"the YAML document expands to more than {MAX_YAML_NODES} nodes "
                           "(an alias bomb?)")
+    if len(path) - budget[1] > MAX_YAML_DEPTH:
+        raise _YamlKeyError(node.start_mark.line + 1, depth_message())
     out.setdefault(path, node.start_mark.line + 1)
     surprise = yaml11_surprise(node)
     if surprise:
@@ -74,8 +87,7 @@ def _parse_yaml(text: str, root: tuple = ()) -> tuple[Any, dict]:
     alias-bomb node budget, the line of every path below ``root``) before any Python object
     is constructed from it. An empty document is ``(None, {})``.
     """
-    check_structure(text, MAX_YAML_NODES)  # before the recursive composer
-    loader = yaml.SafeLoader(text)
+    loader = GuardedLoader(text)  # nesting depth and recursive aliases refused while composing
     try:
         node = loader.get_single_node()
         if node is None:
