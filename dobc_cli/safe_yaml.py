@@ -134,6 +134,29 @@ _BASE60 = re.compile(r"[-+]?[0-9][0-9_]*(?::[0-5]?[0-9])+(?:\.[0-9_]*)?")
 _BINARY = re.compile(r"[-+]?0b[0-1_]+")
 
 
+#: Longest integer literal read (an int64 seed has 19 digits; Python refuses to convert more
+#: than 4300 digits and would raise inside the YAML constructor).
+MAX_INT_DIGITS = 100
+#: Tags of data a scenario never holds: bytes, sets (unordered: ``controllers`` is ordered),
+#: ordered pairs.
+_NOT_PLAIN = {"tag:yaml.org,2002:binary": "!!binary", "tag:yaml.org,2002:set": "!!set",
+              "tag:yaml.org,2002:omap": "!!omap", "tag:yaml.org,2002:pairs": "!!pairs"}
+
+
+def node_problem(node: yaml.Node) -> str:
+    """What is wrong with one composed node of a scenario (else empty): a tag that builds
+    something other than plain data, an integer literal too long to read, or a YAML 1.1
+    number (:func:`yaml11_surprise`)."""
+    if node.tag in _NOT_PLAIN:
+        return (f"the tag {_NOT_PLAIN[node.tag]} builds no plain data (a scenario holds only "
+                "mappings, lists, strings, numbers, booleans and null)")
+    if isinstance(node, yaml.ScalarNode) and node.tag == "tag:yaml.org,2002:int":
+        digits = sum(c.isdigit() for c in node.value)
+        if digits > MAX_INT_DIGITS:
+            return f"an integer of {digits} digits; at most {MAX_INT_DIGITS}"
+    return yaml11_surprise(node)
+
+
 def yaml11_surprise(node: yaml.Node) -> str:
     """What a plain scalar means in YAML 1.1 versus YAML 1.2, if they differ (else empty).
 

@@ -214,6 +214,8 @@ _BOMB = "[" + ", ".join(f"&a{i} [" + ", ".join([f"*a{i - 1}"] * 10) + "]" if i e
     ("plant=!!python/object/apply:os.system [x]", "only plain YAML is allowed: no tags"),
     ("plant=!!python/name:os.system", "only plain YAML is allowed: no tags"),
     ("plant.mass=*nowhere", "not valid YAML (found undefined alias 'nowhere')"),
+    ("design.steps=" + "7" * 4400, "design.steps: an integer of 4400 digits; at most 100"),
+    ("controllers=!!set {dobc: null}", "controllers: the tag !!set builds no plain data"),
     ('trajectory.type="a\\nb"', "unknown trajectory type 'a\\nb'"),
 ])
 def test_bad_override_round_two(tmp_path, item, needle):

@@ -25,8 +25,8 @@ from ..safe_yaml import (
     GuardedLoader,
     YamlLineError,
     depth_message,
+    node_problem,
     read_capped,
-    yaml11_surprise,
 )
 from .messages import dotted, fmt_value, format_validation_error, lookup
 from .schema import Scenario
@@ -57,10 +57,11 @@ def _node_lines(node: yaml.Node, path: tuple = (), out: dict | None = None,
     if len(path) - budget[1] > MAX_YAML_DEPTH:
         raise _YamlKeyError(node.start_mark.line + 1, depth_message())
     out.setdefault(path, node.start_mark.line + 1)
-    surprise = yaml11_surprise(node)
-    if surprise:
+    problem = node_problem(node)
+    if problem:
+        got = node.value if isinstance(node, yaml.ScalarNode) else node.tag.rsplit(":", 1)[-1]
         raise _YamlKeyError(node.start_mark.line + 1, f"{dotted(path) or '<top level>'}: "
-                            f"{surprise} (got {node.value})")
+                            f"{problem} (got {fmt_value(got)})")
     if isinstance(node, yaml.MappingNode):
         seen: dict[str, int] = {}
         for k, v in node.value:

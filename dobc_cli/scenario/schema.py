@@ -650,6 +650,15 @@ class Range(_Model):
             self.stop,)
 
 
+def _ints(values: Any) -> Iterable[int]:
+    """Every int (not bool) in a nested list of values."""
+    for v in values:
+        if isinstance(v, (list, tuple)):
+            yield from _ints(v)
+        elif isinstance(v, int) and not isinstance(v, bool):
+            yield v
+
+
 class SweepParameter(_Model):
     """One swept scenario value, by dotted path (``plant.mass_scale``, ``trajectory.radius``)."""
 
@@ -669,6 +678,12 @@ class SweepParameter(_Model):
             hint = difflib.get_close_matches(head, list(Scenario.model_fields), n=1)
             extra = f"; did you mean '{hint[0]}'?" if hint else ""
             raise ValueError(f"unknown section '{head}' in path '{self.path}'{extra}")
+        big = next((v for v in _ints(self.values or ()) if not -MAX_SEED - 1 <= v <= MAX_SEED),
+                   None)
+        if big is not None:
+            raise ValueError(f"@values: integers must lie in -2^63 .. 2^63 - 1 (numpy and HDF5 "
+                             f"store them as int64; write a float, e.g. {float(big):.3g}) (got "
+                             f"{big})")
         return self
 
     def resolved(self) -> tuple[Any, ...]:

@@ -1,0 +1,2 @@
+# expect: name: the tag !!binary builds no plain data
+name: !!binary aGVsbG8=

@@ -1,0 +1,3 @@
+# expect: controllers: the tag !!set builds no plain data
+name: x
+controllers: !!set {dobc: null, pid: null}
