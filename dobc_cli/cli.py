@@ -93,9 +93,9 @@ def validate(config: Annotated[Path, typer.Argument(help="Scenario YAML file.")]
         raise _design_fail(config, e) from None
     except DobcError as e:
         raise _fail(e) from None
-    typer.echo(f"{config}: valid ({sc.name}: {sc.trajectory.type} trajectory, "
-               f"{sc.plant.model} plant, {sc.design.n_steps} steps; design: {d.nx} observer "
-               f"states, closed loop stable{points})")
+    typer.echo(one_line(f"{config}: valid ({sc.name}: {sc.trajectory.type} trajectory, "
+                        f"{sc.plant.model} plant, {sc.design.n_steps} steps; design: {d.nx} "
+                        f"observer states, closed loop stable{points})"))
 
 
 @app.command()

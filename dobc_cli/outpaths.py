@@ -285,6 +285,11 @@ class RunDirectory:
     def commit(self) -> None:
         """Replace the target by the staged directory in one step, then drop the old one."""
         assert self.path is not None
+        # Checked again: what the target holds may have changed while the run computed.
+        problem = replace_problem(self.target)
+        if problem:
+            raise ConfigError(f"output directory {self.target}: {problem} (it changed during "
+                              "the run; nothing was replaced)")
         _fsync_dir(self.path)
         staged, self.path = self.path, None
         try:

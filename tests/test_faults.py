@@ -221,3 +221,42 @@ def test_full_disk_in_check_junit_is_one_line_and_keeps_previous(small_disk, tmp
                        text=True)
     _one_error_line(r, "cannot write the JUnit report")
     assert junit.read_text() == "<previous/>\n"
+
+
+def test_target_filled_with_foreign_files_during_the_run_is_not_replaced(tmp_path):
+    """A directory that stops being a run directory while the run computes stays untouched."""
+    from dobc_cli.errors import ConfigError
+    from dobc_cli.outpaths import RunDirectory
+
+    target = tmp_path / "out"
+    staging = RunDirectory(target)
+    with staging as stage:
+        (stage / "result.h5").write_bytes(b"new")
+        target.mkdir()
+        (target / "notes.txt").write_text("mine")  # appeared meanwhile
+        with pytest.raises(ConfigError, match="holds 'notes.txt'.*changed during the run"):
+            staging.commit()
+    assert _snapshot(target) == {"notes.txt": hashlib.sha256(b"mine").hexdigest()}
+    assert not list(tmp_path.glob(".dobc-run-*"))
+
+
+@pytest.mark.parametrize("exchange", [True, False], ids=["renameat2", "two-renames"])
+def test_exchange_replaces_a_previous_run_in_one_step(tmp_path, monkeypatch, exchange):
+    """The swap itself (and its fallback where RENAME_EXCHANGE is unsupported): the target
+    holds exactly the new files, the old directory is gone."""
+    from dobc_cli import outpaths
+    from dobc_cli.outpaths import RunDirectory
+
+    if not exchange:
+        monkeypatch.setattr(outpaths, "_exchange", lambda a, b: False)
+
+    target = tmp_path / "out"
+    target.mkdir()
+    (target / "result.h5").write_bytes(b"old")
+    (target / "old.png").write_bytes(b"old")
+    staging = RunDirectory(target)
+    with staging as stage:
+        (stage / "result.h5").write_bytes(b"new")
+        staging.commit()
+    assert _snapshot(target) == {"result.h5": hashlib.sha256(b"new").hexdigest()}
+    assert not list(tmp_path.glob(".dobc-run-*"))
