@@ -89,34 +89,48 @@ def robustness_map(base: Scenario, axes: dict[str, tuple[float, ...]]) -> Robust
 def write_map(path, rmap: RobustnessMap, config_yaml: str) -> None:
     """Write the map to HDF5 atomically: ``/rho`` and one ``/axes/<path>`` per axis."""
     from . import __version__
-    from .results import atomic_write_h5
+    from .results import atomic_write, h5_in_memory
+    from .units import parameter_unit
 
-    def build(f) -> None:
-        f.attrs["dobc_version"] = __version__
-        f.attrs["config_yaml"] = config_yaml
-        f.attrs["paths"] = ", ".join(rmap.paths)
-        d = f.create_dataset("rho", data=rmap.rho)
-        d.attrs["units"] = "-"
-        d.attrs["description"] = "spectral radius of the full closed loop; stable iff < 1"
-        g = f.create_group("axes")
-        for p, v in zip(rmap.paths, rmap.axes, strict=True):
-            g.create_dataset(p, data=v).attrs["units"] = "SI (as the scenario field)"
+    def write(tmp) -> None:
+        with h5_in_memory(tmp) as f:
+            f.attrs["dobc_version"] = __version__
+            f.attrs["config_yaml"] = config_yaml
+            f.attrs["paths"] = ", ".join(rmap.paths)
+            d = f.create_dataset("rho", data=rmap.rho)
+            d.attrs["units"] = "-"
+            d.attrs["description"] = "spectral radius of the full closed loop; stable iff < 1"
+            g = f.create_group("axes")
+            for p, v in zip(rmap.paths, rmap.axes, strict=True):
+                g.create_dataset(p, data=v).attrs["units"] = parameter_unit(p)
 
-    atomic_write_h5(path, build)
+    atomic_write(path, write)
+
+
+def read_map(path) -> tuple[RobustnessMap, str]:
+    """Read a map written by :func:`write_map`; returns it and the scenario YAML."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        paths = tuple(p.strip() for p in str(f.attrs["paths"]).split(","))
+        axes = tuple(np.asarray(f["axes"][p][()], dtype=float) for p in paths)
+        return (RobustnessMap(paths=paths, axes=axes, rho=np.asarray(f["rho"][()])),
+                str(f.attrs["config_yaml"]))
 
 
 def plot_map(path, rmap: RobustnessMap, title: str) -> None:
     """Heatmap of rho (2-D) or a line (1-D), with the stability boundary rho = 1."""
     from .plots import _plt, _save
+    from .units import parameter_label
 
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
     if rmap.rho.ndim == 1:
         ax.plot(rmap.axes[0], rmap.rho, marker="o", ms=3)
         ax.axhline(1.0, color="k", ls="--", lw=1, label="stability boundary")
-        ax.set_xlabel(rmap.paths[0])
+        ax.set_xlabel(parameter_label(rmap.paths[0]))
         ax.set_ylabel("spectral radius [-]")
-        ax.legend()
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=8)
     else:
         x, y = rmap.axes[1], rmap.axes[0]
         im = ax.pcolormesh(x, y, rmap.rho, shading="nearest", cmap="viridis")
@@ -128,9 +142,11 @@ def plot_map(path, rmap: RobustnessMap, title: str) -> None:
             yy, xx = np.meshgrid(y, x, indexing="ij")
             ax.scatter(xx[unstable], yy[unstable], marker="x", color="r", s=12,
                        label="unstable (rho >= 1)")
-            ax.legend(loc="upper right", fontsize=8)
-        ax.set_xlabel(rmap.paths[1])
-        ax.set_ylabel(rmap.paths[0])
+            # Below the axes, outside the map.
+            ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.15), fontsize=8,
+                      frameon=False)
+        ax.set_xlabel(parameter_label(rmap.paths[1]))
+        ax.set_ylabel(parameter_label(rmap.paths[0]))
     ax.set_title(f"{title}: nominal design on perturbed plants", fontsize=10)
     fig.tight_layout()
     _save(fig, path)

@@ -152,12 +152,16 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
         design, runs, metrics = simulate_scenario(scenario)
         return RunOutcome(scenario=scenario, design=design, runs=runs, metrics=metrics,
                           files=())
+    from .metrics import metric_window
     from .outpaths import RunDirectory, check_run_dir
+    from .provenance import provenance
     from .results import atomic_write_text, metrics_json, write_result
 
     out = check_run_dir(Path(out_dir) if out_dir is not None else scenario.output_dir())
     design, runs, metrics = simulate_scenario(scenario)
     cfg = scenario.to_yaml()
+    tail, band = metric_window(scenario.metrics, scenario.duration)
+    prov = provenance(tail_start=tail, convergence_band=band)
     header = "".join(f"#   --set {o}\n" for o in overrides)
     if header:
         header = "# dobc run with overrides (already applied below):\n" + header
@@ -167,13 +171,15 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
         staging = RunDirectory(out)
         with staging as stage:
             write_result(stage / names[0], config_yaml=cfg, seed=scenario.disturbance.seed,
-                         name=scenario.name, design=design, runs=runs, metrics=metrics)
-            atomic_write_text(stage / names[1], metrics_json(scenario.name, runs, metrics))
+                         name=scenario.name, design=design, runs=runs, metrics=metrics,
+                         attrs=prov)
+            atomic_write_text(stage / names[1], metrics_json(scenario.name, runs, metrics, prov))
             atomic_write_text(stage / names[2], header + cfg)
             if plots:
                 from .plots import plot_all
 
-                names += [p.name for p in plot_all(runs, stage, scenario.name)]
+                names += [p.name for p in plot_all(runs, stage, scenario.name,
+                                                   scenario=scenario, design=design)]
             staging.commit()
     except OSError as e:  # e.g. the disk filled up
         from .errors import ResultError
