@@ -595,7 +595,7 @@ def main() -> None:
             typer.echo(ctx.get_help())
             sys.exit(EXIT_INVALID)
         hint = f" (see '{ctx.command_path} --help')" if ctx is not None else ""
-        typer.echo(f"error: {e.format_message()}{hint}", err=True)
+        typer.echo(f"error: {one_line(e.format_message())}{hint}", err=True)
         sys.exit(EXIT_INVALID)
     except (typer.Abort, KeyboardInterrupt):  # pragma: no cover - interactive
         sys.exit(130)

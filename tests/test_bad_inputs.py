@@ -388,3 +388,13 @@ def test_other_output_files_refused_before_compute(tmp_path, monkeypatch, kind):
     text = r.output.strip()
     assert r.exit_code == 2 and len(text.splitlines()) == 1, text
     assert text.startswith("error: output file") and needle in text, text
+
+
+def test_usage_error_with_a_control_character_is_one_line():
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-c", "from dobc_cli.cli import main; main()", "run",
+                        "--x\ny"], capture_output=True, text=True)
+    assert r.returncode == 2
+    assert len(r.stderr.strip().splitlines()) == 1 and "No such option" in r.stderr, r.stderr
