@@ -125,39 +125,43 @@ def design(config: Annotated[Path, typer.Argument(help="Scenario YAML file.")],
     typer.echo(f"observability (A, C): PBH rank {d.obsv_rank} of {d.nx}")
 
 
-def _unit_or_unknown(name: str, metric_unit) -> str:
-    """The unit of a metric; '?' for a name dobc does not compute (read from a foreign file)."""
-    try:
-        return metric_unit(name)
-    except KeyError:
-        return "?"
-
-
-def _print_metrics(metrics: dict, runs: dict) -> None:
+def _print_metrics(metrics: dict, status: dict, stats: dict | None = None,
+                   series_seeds: dict | None = None) -> None:
+    """The side-by-side table (statistics when there are seeds) and the best-controller line;
+    ``status[c]`` is ``(status, diverged_at, reason)``."""
     from rich.console import Console
-    from rich.markup import escape
-    from rich.table import Table
 
-    from .metrics import metric_unit
+    from .tables import metrics_table, statistics_table, summary_line
 
-    ctrls = list(metrics)
-    table = Table(title="metrics", show_lines=False)
-    table.add_column("metric")
-    table.add_column("unit")
-    for c in ctrls:
-        table.add_column(escape(one_line(c)), justify="right")
-    from .scenario import metric_names
+    many = stats is not None and next(iter(stats.values()))["n_seeds"] > 1
+    table = statistics_table(stats, series_seeds) if many else metrics_table(metrics, status)
+    Console(width=120).print(table)
+    typer.echo(summary_line(metrics, status, stats if many else None))
 
-    # Documented order first (HDF5 attributes come back sorted), then anything else.
-    present = set().union(*(m.keys() for m in metrics.values())) if metrics else set()
-    keys = [k for k in metric_names() if k in present]
-    keys += sorted(present - set(keys))
-    for k in keys:
-        # Names and statuses may come from a result file: shown as text, never as markup.
-        table.add_row(escape(one_line(k)), _unit_or_unknown(k, metric_unit),
-                      *[f"{metrics[c].get(k, float('nan')):.6g}" for c in ctrls])
-    table.add_row("status", "", *[escape(one_line(str(runs[c].status))) for c in ctrls])
-    Console(width=100).print(table)
+
+def _seed_progress(scenario):
+    """A progress bar (stderr, terminal only) for a long multi-seed run, else None."""
+    from .montecarlo import PROGRESS_MIN_SAMPLES
+
+    n = len(scenario.seed_list())
+    if scenario.seeds is None or not sys.stderr.isatty() or \
+            n * len(scenario.controllers) * scenario.design.n_steps < PROGRESS_MIN_SAMPLES:
+        return None
+    from rich.console import Console
+    from rich.progress import Progress
+
+    # No auto-refresh thread: the process pool of a large study may fork while this is live.
+    bar = Progress(console=Console(stderr=True), transient=True, auto_refresh=False)
+    task = bar.add_task("seeds", total=n)
+    bar.start()
+
+    def update(done: int, total: int) -> None:
+        bar.update(task, completed=done)
+        bar.refresh()
+        if done >= total:
+            bar.stop()
+
+    return update
 
 
 @app.command()
@@ -169,27 +173,47 @@ def run(
                                                 "results/<name>/).")] = None,
     set_: SetOpt = None,
     no_plots: Annotated[bool, typer.Option("--no-plots", help="Skip the PNG figures.")] = False,
+    seeds: Annotated[int | None, typer.Option(
+        "--seeds", min=1, max=100_000, help="Fly N realisations (disturbance.seed + 0..N-1), "
+        "as the scenario key seeds: N.")] = None,
 ) -> None:
-    """Design, simulate and write HDF5 results, metrics.json and plots for one scenario."""
+    """Design, simulate and write HDF5 results, metrics.json and plots for one scenario.
+
+    With seeds (the scenario key or --seeds) every controller flies the same N realisations
+    and the tables are statistics over them. Exit 3 when any flight diverged.
+    """
     from .runner import run_scenario
 
     try:
-        sc = _load(config, set_)
-        if out is None and set_:
+        overrides = [*(set_ or ()), *([f"seeds={seeds}"] if seeds is not None else [])]
+        sc = _load(config, overrides)
+        if out is None and overrides:
             from .runner import override_directory
 
-            sc = override_directory(config, set_, sc)
-        outcome = run_scenario(sc, out, plots=not no_plots, overrides=set_ or ())
+            sc = override_directory(config, overrides, sc)
+        outcome = run_scenario(sc, out, plots=not no_plots, progress=_seed_progress(sc),
+                               overrides=overrides)
     except DesignError as e:
         raise _design_fail(config, e) from None
     except DobcError as e:
         raise _fail(e) from None
-    _print_metrics(outcome.metrics, outcome.runs)
+    mc = outcome.montecarlo
+    status = {c: (r.status, r.diverged_at, r.diverged_reason) for c, r in outcome.runs.items()}
+    _print_metrics(outcome.metrics, status, mc.statistics() if mc is not None else None,
+                   {c: t.series_seed for c, t in mc.tables.items()} if mc is not None else None)
     typer.echo(one_line(f"wrote {len(outcome.files)} files to {outcome.files[0].parent}"))
-    for c, r in outcome.runs.items():
-        if r.status != "ok":
-            typer.echo(f"{c}: diverged at t = {r.diverged_at:.3f} s: {r.diverged_reason}",
-                       err=True)
+    if mc is None:
+        for c, r in outcome.runs.items():
+            if r.status != "ok":
+                typer.echo(f"{c}: diverged at t = {r.diverged_at:.3f} s: {r.diverged_reason}",
+                           err=True)
+    else:
+        from .tables import rate_text
+
+        for c, t in mc.tables.items():
+            if t.n_diverged:
+                typer.echo(f"{c}: diverged in {rate_text(t.statistics())} of the realisations",
+                           err=True)
     if outcome.diverged:
         raise typer.Exit(EXIT_DIVERGED)
 
@@ -224,7 +248,6 @@ def show(result: Annotated[Path, typer.Argument(help="A result.h5, sweep.h5 or r
                                                 "written by dobc.")]) -> None:
     """Print the stored summary of a result, sweep or robustness file (metrics with units,
     controllers in the scenario's order)."""
-    from types import SimpleNamespace
 
     from .result_file import open_result
     from .show import file_kind, show_robustness, show_sweep
@@ -243,12 +266,10 @@ def show(result: Annotated[Path, typer.Argument(help="A result.h5, sweep.h5 or r
     a = s.attrs
     typer.echo(one_line(f"{result}: scenario {s.name!r}, dobc {a['dobc_version']}, "
                         f"created {a['created_utc']}, seed {a['seed']}"))
-    runs = {c: SimpleNamespace(status=v.status) for c, v in s.runs.items()}
-    _print_metrics({c: dict(v.metrics) for c, v in s.runs.items()}, runs)
-    for c, v in s.runs.items():
-        if v.status != "ok":
-            typer.echo(one_line(f"{c}: diverged at t = {v.diverged_at:.3f} s: "
-                                f"{v.diverged_reason}"))
+    stats = {c: dict(v.statistics) for c, v in s.runs.items() if v.statistics} or None
+    _print_metrics({c: dict(v.metrics) for c, v in s.runs.items()},
+                   {c: (v.status, v.diverged_at, v.diverged_reason) for c, v in s.runs.items()},
+                   stats, {c: v.attrs.get("seed") for c, v in s.runs.items()} if stats else None)
 
 
 @app.command()
@@ -290,10 +311,10 @@ def compare(
     table.add_column("unit")
     for lab in cmp.labels:
         table.add_column(escape(lab), justify="right")
-    table.add_row("controller", "", *cmp.controllers)
+    table.add_row("controller", "", *(escape(one_line(c)) for c in cmp.controllers))
     for k, unit, vals in metric_rows(cmp):
-        table.add_row(k, unit, *(f"{v:.6g}" for v in vals))
-    table.add_row("status", "", *(f.status for f in cmp.flights))
+        table.add_row(escape(one_line(k)), escape(unit), *(f"{v:.6g}" for v in vals))
+    table.add_row("status", "", *(escape(one_line(f.status)) for f in cmp.flights))
     Console(width=max(100, 30 + 16 * len(cmp.labels))).print(table)
     typer.echo(f"wrote {len(files)} files to {out_dir}")
 
@@ -443,6 +464,9 @@ def check(
             table.add_row(escape(r.scenario), r.controller, metric, escape(str(bound)),
                           _fmt(r.value), res, margin)
     Console(width=120).print(table)
+    if any(" ok)" in row.metric for r in reports for row in r.rows):
+        typer.echo("a plain metric bound on a multi-seed scenario must hold in each realisation "
+                   "that did not diverge (value: the worst of them)")
     for rep in reports:
         if rep.error:
             typer.echo(f"error: {one_line(rep.error)}", err=True)
@@ -544,8 +568,8 @@ def init(
     plant: Annotated[str, typer.Option("--plant", "-p", metavar="linear|nonlinear",
                                        help="The paper's Jacobian model or the 6-DOF one.")
                      ] = "linear",
-    wind: Annotated[bool, typer.Option("--wind", help="Add light Dryden turbulence and a mean "
-                                       "wind.")] = False,
+    wind: Annotated[bool, typer.Option("--wind", help="Add weak Dryden turbulence (W20 = 1 m/s, "
+                                       "below the MIL 'light' level) and a mean wind.")] = False,
     baselines: Annotated[bool, typer.Option("--baselines", help="Fly the PID and LQR "
                                             "baselines beside DOBC.")] = False,
 ) -> None:

@@ -19,6 +19,7 @@ from .scenario import Scenario
 
 if TYPE_CHECKING:  # the numerics import scipy/numba: not at CLI start-up
     from .design import Design
+    from .montecarlo import MonteCarlo
     from .simulation import SimResult
 
 __all__ = ["RunOutcome", "check_output_dir", "override_directory", "run_scenario",
@@ -41,6 +42,9 @@ class RunOutcome:
         Metrics per controller (names: :func:`dobc_cli.scenario.metric_names`; SI units).
     files : tuple of Path
         Files written (empty when ``write=False``).
+    montecarlo : MonteCarlo or None
+        With ``seeds``: every realisation per controller (``runs`` and ``metrics`` then hold
+        the kept, median one); None for a single run.
     """
 
     scenario: Scenario
@@ -48,10 +52,13 @@ class RunOutcome:
     runs: dict[str, SimResult]
     metrics: dict[str, dict[str, float]]
     files: tuple[Path, ...]
+    montecarlo: MonteCarlo | None = None
 
     @property
     def diverged(self) -> bool:
-        """True when any controller's flight diverged."""
+        """True when any controller's flight (any realisation, with seeds) diverged."""
+        if self.montecarlo is not None:
+            return any(t.n_diverged for t in self.montecarlo.tables.values())
         return any(r.status != "ok" for r in self.runs.values())
 
 
@@ -116,9 +123,12 @@ def override_directory(config: Path, overrides: Sequence[str], scenario: Scenari
 
 
 def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool = True,
-                 plots: bool = True, overrides: Sequence[str] = ()) -> RunOutcome:
+                 plots: bool = True, progress=None, overrides: Sequence[str] = ()
+                 ) -> RunOutcome:
     """Design, fly every controller and (by default) write the results.
 
+    With ``seeds`` every controller flies every realisation (:mod:`dobc_cli.montecarlo`) and
+    the files hold the per-seed table and the statistics besides the kept realisation's series.
     The target directory is checked before simulating and replaced as a whole once every file
     is written (:class:`dobc_cli.outpaths.RunDirectory`).
 
@@ -132,6 +142,8 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
         False: simulate only, write nothing (``files`` is empty).
     plots : bool
         Also write the PNG figures (when writing).
+    progress : callable, optional
+        ``progress(done, total)`` as the realisations of a multi-seed run finish.
     overrides : sequence of str
         The ``--set`` items the scenario was loaded with, listed at the top of config.yaml.
 
@@ -148,17 +160,26 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
     ResultError
         Writing failed (e.g. a full disk); the previous directory is unchanged.
     """
-    if not write:
-        design, runs, metrics = simulate_scenario(scenario)
-        return RunOutcome(scenario=scenario, design=design, runs=runs, metrics=metrics,
-                          files=())
     from .metrics import metric_window
     from .outpaths import RunDirectory, check_run_dir
     from .provenance import provenance
     from .results import atomic_write_text, metrics_json, write_result
 
-    out = check_run_dir(Path(out_dir) if out_dir is not None else scenario.output_dir())
-    design, runs, metrics = simulate_scenario(scenario)
+    out = Path(out_dir) if out_dir is not None else scenario.output_dir()
+    if write:
+        out = check_run_dir(out)
+    mc = tables = stats = None
+    if scenario.seeds is None:
+        design, runs, metrics = simulate_scenario(scenario)
+    else:
+        from .montecarlo import run_seeds
+
+        mc = run_seeds(scenario, progress=progress)
+        design, runs, metrics, tables = mc.design, mc.runs, mc.metrics, mc.tables
+        stats = mc.statistics()
+    if not write:
+        return RunOutcome(scenario=scenario, design=design, runs=runs, metrics=metrics,
+                          files=(), montecarlo=mc)
     cfg = scenario.to_yaml()
     tail, band = metric_window(scenario.metrics, scenario.duration)
     prov = provenance(tail_start=tail, convergence_band=band)
@@ -172,8 +193,9 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
         with staging as stage:
             write_result(stage / names[0], config_yaml=cfg, seed=scenario.disturbance.seed,
                          name=scenario.name, design=design, runs=runs, metrics=metrics,
-                         attrs=prov)
-            atomic_write_text(stage / names[1], metrics_json(scenario.name, runs, metrics, prov))
+                         attrs=prov, seed_tables=tables)
+            atomic_write_text(stage / names[1],
+                              metrics_json(scenario.name, runs, metrics, prov, stats))
             atomic_write_text(stage / names[2], header + cfg)
             if plots:
                 from .plots import plot_all
@@ -188,4 +210,4 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
         raise ResultError(f"{out}: cannot write the results ({e.strerror or e}); {kept}"
                           ) from None
     return RunOutcome(scenario=scenario, design=design, runs=runs, metrics=metrics,
-                      files=tuple(out / n for n in names))
+                      files=tuple(out / n for n in names), montecarlo=mc)

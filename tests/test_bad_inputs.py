@@ -358,11 +358,12 @@ def test_markup_and_control_characters_in_result_names_given_to_show(tmp_path):
     path = tmp_path / "r" / "result.h5"
     with h5py.File(path, "a") as f:
         f["runs/dobc/metrics"].attrs["[/]evil[bold"] = 1.0
-        f["runs/dobc"].attrs["status"] = "[/red]odd\nstatus"
+        f["runs/dobc"].attrs["status"] = "diverged"
+        f["runs/dobc"].attrs["diverged_reason"] = "[/red]x\ny"
         f.attrs["name"] = "two\nlines"
     r = runner.invoke(app, ["show", str(path)])
     assert r.exit_code == 0, r.output
-    assert "[/]evil[bold" in r.output and "[/red]odd\\nstatus" in r.output
+    assert "[/]evil[bold" in r.output and "([/red]x\\ny)" in r.output
     assert "two\\nlines" in r.output.splitlines()[0]
 
 

@@ -25,7 +25,11 @@ from .loading import (
 )
 from .messages import lookup
 from .schema import (
+    AIRSPEED_FLOOR,
+    DIVERGENCE_RATE,
     MAX_STEPS,
+    SEVERITY_W20,
+    STATISTICS,
     Bound,
     Conic,
     Controller,
@@ -52,13 +56,17 @@ from .schema import (
     Trajectory,
     Vehicle,
     Wind,
+    check_bound_names,
     check_metric_names,
     matrix_from_spec,
     metric_names,
+    split_statistic,
 )
 
 __all__ = [
-    "CONTROLLERS", "INPUT_NAMES", "MAX_FILE_BYTES", "MAX_STEPS", "MAX_YAML_NODES", "OUTPUT_NAMES",
+    "AIRSPEED_FLOOR", "DIVERGENCE_RATE", "SEVERITY_W20", "STATISTICS", "check_bound_names",
+    "split_statistic", "CONTROLLERS", "INPUT_NAMES", "MAX_FILE_BYTES", "MAX_STEPS",
+    "MAX_YAML_NODES", "OUTPUT_NAMES",
     "STATE_NAMES", "Bound", "Conic", "Controller", "ControllerName", "DSpec", "DesignSpec",
     "Disturbance", "Expect", "Hover", "InitialState", "Limits", "Line", "MatrixSpec",
     "MetricsSpec", "Output", "PIDGains", "Plant", "Range", "Rotors", "Scenario", "SourceMap",

@@ -1,4 +1,4 @@
-# expect: seeds must be a non-empty list of integers 0 <= seed < 2^63
+# expect: seeds must be a non-empty list of non-negative integers below 2^63
 name: big
 sweep:
   parameters:
