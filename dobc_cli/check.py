@@ -52,6 +52,7 @@ class FileReport:
     rows: tuple[Row, ...] = ()
     error: str = ""  # non-empty: the file is invalid (exit 2)
     seconds: float = 0.0
+    warnings: tuple[str, ...] = ()  # the advisor's warnings (with --strict: exit 2)
 
 
 def scenario_files(paths: Iterable[str | Path]) -> list[Path]:
@@ -147,9 +148,14 @@ def compare(scenario, mc, source: str) -> list[Row]:
     return rows
 
 
-def check_file(path: str | Path, workers: int | None = None) -> FileReport:
+def check_file(path: str | Path, workers: int | None = None, strict: bool = False
+               ) -> FileReport:
     """Load, simulate (every seed) and compare one scenario file (never raises for a bad
-    file); ``workers`` as in :func:`~dobc_cli.montecarlo.run_seeds`."""
+    file); ``workers`` as in :func:`~dobc_cli.montecarlo.run_seeds`.
+
+    With ``strict`` the advisor runs first; a scenario it warns about is not simulated and its
+    report carries the warnings (one ``warning: FILE: CODE: message`` line each).
+    """
     import time
 
     from .montecarlo import run_seeds
@@ -158,6 +164,14 @@ def check_file(path: str | Path, workers: int | None = None) -> FileReport:
     t0 = time.perf_counter()
     try:
         sc = load_scenario(path)
+        if strict:
+            from .advise import WARNING, advise
+            from .design import design_for
+
+            warns = tuple(f"{f.severity}: {path}: {f.code}: {f.message}"
+                          for f in advise(sc, design_for(sc)) if f.severity == WARNING)
+            if warns:
+                return FileReport(str(path), warnings=warns, seconds=time.perf_counter() - t0)
         mc = run_seeds(sc, workers=workers)
     except ConfigError as e:
         return FileReport(str(path), error=one_line(str(e)), seconds=time.perf_counter() - t0)
@@ -171,15 +185,18 @@ def check_file(path: str | Path, workers: int | None = None) -> FileReport:
     return FileReport(str(path), tuple(rows), seconds=time.perf_counter() - t0)
 
 
-def _check_one_process(path: str) -> FileReport:
-    return check_file(path, workers=1)  # already one of several processes
+def _check_one_process(path: str, strict: bool = False) -> FileReport:
+    return check_file(path, workers=1, strict=strict)  # already one of several processes
 
 
-def check_files(paths: Sequence[Path], executor: Executor | None = None) -> list[FileReport]:
-    """Check every file, in order; in parallel when an executor is given."""
+def check_files(paths: Sequence[Path], executor: Executor | None = None, *,
+                strict: bool = False) -> list[FileReport]:
+    """Check every file, in order; in parallel when an executor is given (``strict``: see
+    :func:`check_file`)."""
     if executor is None:
-        return [check_file(p) for p in paths]
-    return list(executor.map(_check_one_process, [str(p) for p in paths]))
+        return [check_file(p, strict=strict) for p in paths]
+    return list(executor.map(_check_one_process, [str(p) for p in paths],
+                             [strict] * len(paths)))
 
 
 def exit_code(reports: Sequence[FileReport]) -> int:

@@ -71,6 +71,28 @@ def _load(config: Path, overrides: list[str] | None):
     return load_scenario(config, overrides or ())
 
 
+StrictOpt = Annotated[bool, typer.Option(
+    "--strict", help="Treat the advisor's warnings as errors: exit 2 before flying (for CI).")]
+
+
+def _advice_lines(config: Path | str, findings) -> list[str]:
+    return [f"{f.severity}: {config}: {f.code}: {f.message}" for f in findings]
+
+
+def _advise(config: Path, sc, design, *, strict: bool = False, echo: bool = True):
+    """The advisor's findings, printed on stderr; with ``strict`` a warning exits 2."""
+    from .advise import WARNING, advise
+
+    findings = advise(sc, design)
+    if echo:
+        for line in _advice_lines(config, findings):
+            typer.echo(line, err=True)
+    n_warn = sum(f.severity == WARNING for f in findings)
+    if strict and n_warn:
+        raise _fail(f"{config}: --strict: {n_warn} advisor warning(s), nothing run")
+    return findings
+
+
 @app.command()
 def validate(config: Annotated[Path, typer.Argument(help="Scenario YAML file.")],
              set_: SetOpt = None) -> None:
@@ -89,6 +111,7 @@ def validate(config: Annotated[Path, typer.Argument(help="Scenario YAML file.")]
 
             plan, _ = expand(sc, source=str(config))
             points = f"; sweep: {plan.n_points} points valid"
+        _advise(config, sc, d)
     except DesignError as e:
         raise _design_fail(config, e) from None
     except DobcError as e:
@@ -176,12 +199,17 @@ def run(
     seeds: Annotated[int | None, typer.Option(
         "--seeds", min=1, max=100_000, help="Fly N realisations (disturbance.seed + 0..N-1), "
         "as the scenario key seeds: N.")] = None,
+    strict: StrictOpt = False,
 ) -> None:
     """Design, simulate and write HDF5 results, metrics.json and plots for one scenario.
 
     With seeds (the scenario key or --seeds) every controller flies the same N realisations
-    and the tables are statistics over them. Exit 3 when any flight diverged.
+    and the tables are statistics over them. Exit 3 when any flight diverged. The advisor's
+    findings (see `dobc advise`) are printed on stderr before the flight and stored with the
+    results.
     """
+    from .design import design_for
+    from .outpaths import check_run_dir
     from .runner import run_scenario
 
     try:
@@ -191,8 +219,10 @@ def run(
             from .runner import override_directory
 
             sc = override_directory(config, overrides, sc)
+        check_run_dir(out if out is not None else sc.output_dir())  # before any output
+        findings = _advise(config, sc, design_for(sc), strict=strict)
         outcome = run_scenario(sc, out, plots=not no_plots, progress=_seed_progress(sc),
-                               overrides=overrides)
+                               advice=findings, overrides=overrides)
     except DesignError as e:
         raise _design_fail(config, e) from None
     except DobcError as e:
@@ -244,6 +274,47 @@ def _print_shown(shown, *, unstable: bool = False) -> None:
 
 
 @app.command()
+def advise(
+    config: Annotated[Path, typer.Argument(help="Scenario YAML file.")],
+    set_: SetOpt = None,
+    json_: Annotated[bool, typer.Option("--json", help="Print the findings as a JSON list "
+                                        "of {code, severity, message, predicted}.")] = False,
+    plots: Annotated[Path | None, typer.Option("--plots", metavar="DIR", help="Write "
+                                               "margins.png and sensitivity.png to DIR.")
+                     ] = None,
+) -> None:
+    """Say, without simulating, where the method or the model will mislead: one line per
+    finding (warning or note) with the numbers it predicts. Exit 0, or 2 for invalid input."""
+    from .design import design_for
+
+    try:
+        sc = _load(config, set_)
+        d = design_for(sc)
+        if plots is not None:
+            from .runner import check_output_dir
+
+            check_output_dir(plots)
+        findings = _advise(config, sc, d, echo=False)
+    except DesignError as e:
+        raise _design_fail(config, e) from None
+    except DobcError as e:
+        raise _fail(e) from None
+    if json_:
+        import json
+
+        typer.echo(json.dumps([f.as_dict() for f in findings], indent=2, allow_nan=False))
+    else:
+        for line in _advice_lines(config, findings):
+            typer.echo(line)
+    if plots is not None:
+        from .advise_plots import plot_advice
+
+        plots.mkdir(parents=True, exist_ok=True)
+        written = plot_advice(sc, d, plots)
+        typer.echo(f"wrote {', '.join(str(p) for p in written)}", err=True)
+
+
+@app.command()
 def show(result: Annotated[Path, typer.Argument(help="A result.h5, sweep.h5 or robustness.h5 "
                                                 "written by dobc.")]) -> None:
     """Print the stored summary of a result, sweep or robustness file (metrics with units,
@@ -270,6 +341,9 @@ def show(result: Annotated[Path, typer.Argument(help="A result.h5, sweep.h5 or r
     _print_metrics({c: dict(v.metrics) for c, v in s.runs.items()},
                    {c: (v.status, v.diverged_at, v.diverged_reason) for c, v in s.runs.items()},
                    stats, {c: v.attrs.get("seed") for c, v in s.runs.items()} if stats else None)
+    # The advisor's findings stored with the run, warnings first.
+    for a in sorted(s.advice, key=lambda a: a.get("severity") != "warning"):
+        typer.echo(f"{a.get('severity')}: {result}: {a.get('code')}: {a.get('message')}")
 
 
 @app.command()
@@ -416,10 +490,12 @@ def check(
     require_bounds: Annotated[bool, typer.Option(
         "--require-bounds", help="A file without metric bounds fails (a gate that cannot "
         "fail is no gate).")] = False,
+    strict: StrictOpt = False,
 ) -> None:
     """Run scenarios and compare their metrics with their expect bounds (a CI gate).
 
-    Exit 0 when every bound holds, 1 when any is violated, 2 when a file is invalid.
+    Exit 0 when every bound holds, 1 when any is violated, 2 when a file is invalid (or, with
+    --strict, when the advisor warns about a scenario: its warnings are printed).
     """
     from rich.console import Console
     from rich.markup import escape
@@ -440,9 +516,9 @@ def check(
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(max_workers=min(jobs, len(files))) as ex:
-            reports = check_files(files, ex)
+            reports = check_files(files, ex, strict=strict)
     else:
-        reports = check_files(files)
+        reports = check_files(files, strict=strict)
     table = Table(title=f"dobc check: {len(files)} scenario file(s)")
     for col in ("scenario", "controller", "metric", "bound", "value", "result", "margin"):
         table.add_column(col, justify="right" if col in ("bound", "value", "margin") else "left")
@@ -450,6 +526,10 @@ def check(
         if rep.error:
             table.add_row(escape(one_line(rep.path)), "-", "-", "-", "-", "[red]INVALID[/red]",
                           "-")
+            continue
+        if rep.warnings and not rep.rows:
+            table.add_row(escape(one_line(Path(rep.path).stem)), "-", "(advisor warnings)", "-",
+                          "-", "[red]STRICT[/red]", "-")
             continue
         if not rep.rows or all(r.kind == "status" for r in rep.rows):
             table.add_row(escape(one_line(Path(rep.path).stem)), "-", "(no bounds)", "-", "-",
@@ -470,6 +550,8 @@ def check(
     for rep in reports:
         if rep.error:
             typer.echo(f"error: {one_line(rep.error)}", err=True)
+        for w in rep.warnings:
+            typer.echo(w, err=True)
     unbounded = [r.path for r in reports
                  if not r.error and all(row.kind == "status" for row in r.rows)]
     if unbounded:
@@ -486,6 +568,10 @@ def check(
         except OSError as e:  # e.g. a full disk: one line; a previous report stays whole
             raise _fail(f"{junit}: cannot write the JUnit report ({e.strerror or e})") from None
     code = exit_code(reports)
+    if strict and any(r.warnings for r in reports):
+        n_warn = sum(len(r.warnings) for r in reports)
+        typer.echo(f"error: --strict: {n_warn} advisor warning(s)", err=True)
+        code = EXIT_INVALID
     raise typer.Exit(1 if code == 0 and require_bounds and unbounded else code)
 
 

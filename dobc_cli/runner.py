@@ -123,7 +123,8 @@ def override_directory(config: Path, overrides: Sequence[str], scenario: Scenari
 
 
 def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool = True,
-                 plots: bool = True, progress=None, overrides: Sequence[str] = ()
+                 plots: bool = True, progress=None, advice: Sequence | None = None,
+                 overrides: Sequence[str] = ()
                  ) -> RunOutcome:
     """Design, fly every controller and (by default) write the results.
 
@@ -144,6 +145,9 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
         Also write the PNG figures (when writing).
     progress : callable, optional
         ``progress(done, total)`` as the realisations of a multi-seed run finish.
+    advice : sequence of Finding, optional
+        The advisor's findings (:func:`dobc_cli.advise.advise`) stored with the results
+        (``/advice``, metrics.json ``advice``); computed here when not given (and writing).
     overrides : sequence of str
         The ``--set`` items the scenario was loaded with, listed at the top of config.yaml.
 
@@ -180,6 +184,14 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
     if not write:
         return RunOutcome(scenario=scenario, design=design, runs=runs, metrics=metrics,
                           files=(), montecarlo=mc)
+    from .advise import advise as _advise
+    from .advise import with_measured
+
+    if advice is None:
+        advice = _advise(scenario, design)
+    # After the flight the linear-validity finding also carries the measured tilt.
+    primary = metrics[scenario.controllers[0]]
+    found = [a.as_dict() for a in with_measured(tuple(advice), primary["max_tilt"])]
     cfg = scenario.to_yaml()
     tail, band = metric_window(scenario.metrics, scenario.duration)
     prov = provenance(tail_start=tail, convergence_band=band)
@@ -193,9 +205,9 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
         with staging as stage:
             write_result(stage / names[0], config_yaml=cfg, seed=scenario.disturbance.seed,
                          name=scenario.name, design=design, runs=runs, metrics=metrics,
-                         attrs=prov, seed_tables=tables)
+                         attrs=prov, seed_tables=tables, advice=found)
             atomic_write_text(stage / names[1],
-                              metrics_json(scenario.name, runs, metrics, prov, stats))
+                              metrics_json(scenario.name, runs, metrics, prov, stats, found))
             atomic_write_text(stage / names[2], header + cfg)
             if plots:
                 from .plots import plot_all

@@ -185,7 +185,9 @@ def _fill(disk: Path, leave: int) -> None:
 
 
 def _one_error_line(r: subprocess.CompletedProcess, needle: str) -> None:
-    err = r.stderr.strip()
+    # The advisor's findings ('warning: ...', 'note: ...') come first, by design.
+    err = "\n".join(ln for ln in r.stderr.strip().splitlines()
+                    if not ln.startswith(("warning: ", "note: ")))
     assert r.returncode == 2, (r.returncode, err)
     assert len(err.splitlines()) == 1, err
     assert err.startswith("error: ") and needle in err, err
