@@ -9,12 +9,15 @@ sample times of a flight reproduces that flight's reference to the digits stored
 from __future__ import annotations
 
 import os
+import stat
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
 COLUMNS = ("t", "x", "y", "z", "psi")
+#: Largest reference file read [bytes] (10^6 samples of five columns as CSV: ~100 MB).
+MAX_REFERENCE_BYTES = 200_000_000
 
 
 def load_reference_file(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
@@ -30,6 +33,12 @@ def load_reference_file(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         st = os.stat(p)
     except OSError as e:
         raise ValueError(f"cannot read {p}: {e.strerror or e}") from None
+    # A FIFO would block the read, a character device never end it (as for CONFIG).
+    if not stat.S_ISREG(st.st_mode):
+        raise ValueError(f"{p}: not a regular file; a reference is read only from a regular file")
+    if st.st_size > MAX_REFERENCE_BYTES:
+        raise ValueError(f"{p}: {st.st_size} bytes; a reference file is at most "
+                         f"{MAX_REFERENCE_BYTES} bytes")
     t, r = _load(str(p), st.st_size, st.st_mtime_ns)
     return t, r
 

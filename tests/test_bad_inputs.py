@@ -399,3 +399,13 @@ def test_usage_error_with_a_control_character_is_one_line():
                         "--x\ny"], capture_output=True, text=True)
     assert r.returncode == 2
     assert len(r.stderr.strip().splitlines()) == 1 and "No such option" in r.stderr, r.stderr
+
+
+def test_reference_file_that_is_a_fifo_or_a_device_is_refused(tmp_path):
+    """A trajectory file is an input like CONFIG: a FIFO would block, /dev/zero never end."""
+    fifo = tmp_path / "ref.csv"
+    os.mkfifo(fifo)
+    for path in (fifo, "/dev/zero"):
+        cfg = _cfg(tmp_path, f"name: r\ntrajectory: {{type: file, path: '{path}'}}\n")
+        _assert_rejected(["validate", str(cfg)], "not a regular file; a reference is read "
+                         "only from a regular file", tmp_path / "o")
