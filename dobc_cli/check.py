@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ConfigError, DesignError
+from .errors import ConfigError, DesignError, one_line
 
 
 @dataclass(frozen=True)
@@ -174,12 +174,12 @@ def check_file(path: str | Path, workers: int | None = None, strict: bool = Fals
                 return FileReport(str(path), warnings=warns, seconds=time.perf_counter() - t0)
         mc = run_seeds(sc, workers=workers)
     except ConfigError as e:
-        return FileReport(str(path), error=str(e), seconds=time.perf_counter() - t0)
+        return FileReport(str(path), error=one_line(str(e)), seconds=time.perf_counter() - t0)
     except DesignError as e:
         from .scenario import locate
 
         where = locate(path, e.path) if e.path else str(path)
-        return FileReport(str(path), error=f"{where}: {e.path}: {e}",
+        return FileReport(str(path), error=one_line(f"{where}: {e.path}: {e}"),
                           seconds=time.perf_counter() - t0)
     rows = compare(sc, mc, str(path))
     return FileReport(str(path), tuple(rows), seconds=time.perf_counter() - t0)

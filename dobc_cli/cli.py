@@ -14,7 +14,7 @@ from typing import Annotated, Optional
 import typer
 
 from . import __version__
-from .errors import ConfigError, DesignError, DobcError
+from .errors import ConfigError, DesignError, DobcError, one_line
 
 EXIT_OK, EXIT_INVALID, EXIT_DIVERGED = 0, 2, 3
 
@@ -38,7 +38,7 @@ SetOpt = Annotated[
 
 
 def _fail(err: Exception, code: int = EXIT_INVALID) -> typer.Exit:
-    typer.echo(f"error: {err}", err=True)
+    typer.echo(f"error: {one_line(str(err))}", err=True)
     return typer.Exit(code)
 
 
@@ -123,9 +123,9 @@ def validate(config: Annotated[Path, typer.Argument(help="Scenario YAML file.")]
         raise _design_fail(config, e) from None
     except DobcError as e:
         raise _fail(e) from None
-    typer.echo(f"{config}: valid ({sc.name}: {sc.trajectory.type} trajectory, "
-               f"{sc.plant.model} plant, {sc.design.n_steps} steps; design: {d.nx} observer "
-               f"states, closed loop stable{points})")
+    typer.echo(one_line(f"{config}: valid ({sc.name}: {sc.trajectory.type} trajectory, "
+                        f"{sc.plant.model} plant, {sc.design.n_steps} steps; design: {d.nx} "
+                        f"observer states, closed loop stable{points})"))
 
 
 @app.command()
@@ -216,14 +216,20 @@ def run(
     results.
     """
     from .design import design_for
-    from .runner import check_output_dir, run_scenario
+    from .outpaths import check_run_dir
+    from .runner import run_scenario
 
     try:
-        sc = _load(config, [*(set_ or ()), *([f"seeds={seeds}"] if seeds is not None else [])])
-        check_output_dir(out if out is not None else sc.output_dir())  # before any output
+        overrides = [*(set_ or ()), *([f"seeds={seeds}"] if seeds is not None else [])]
+        sc = _load(config, overrides)
+        if out is None and overrides:
+            from .runner import override_directory
+
+            sc = override_directory(config, overrides, sc)
+        check_run_dir(out if out is not None else sc.output_dir())  # before any output
         findings = _advise(config, sc, design_for(sc), strict=strict)
         outcome = run_scenario(sc, out, plots=not no_plots, progress=_seed_progress(sc),
-                               advice=findings)
+                               advice=findings, overrides=overrides)
     except DesignError as e:
         raise _design_fail(config, e) from None
     except DobcError as e:
@@ -232,7 +238,7 @@ def run(
     status = {c: (r.status, r.diverged_at, r.diverged_reason) for c, r in outcome.runs.items()}
     _print_metrics(outcome.metrics, status, mc.statistics() if mc is not None else None,
                    {c: t.series_seed for c, t in mc.tables.items()} if mc is not None else None)
-    typer.echo(f"wrote {len(outcome.files)} files to {outcome.files[0].parent}")
+    typer.echo(one_line(f"wrote {len(outcome.files)} files to {outcome.files[0].parent}"))
     if mc is None:
         for c, r in outcome.runs.items():
             if r.status != "ok":
@@ -336,8 +342,8 @@ def show(result: Annotated[Path, typer.Argument(help="A result.h5, sweep.h5 or r
         _print_shown(shown)
         return
     a = s.attrs
-    typer.echo(f"{result}: scenario {s.name!r}, dobc {a['dobc_version']}, "
-               f"created {a['created_utc']}, seed {a['seed']}")
+    typer.echo(one_line(f"{result}: scenario {s.name!r}, dobc {a['dobc_version']}, "
+                        f"created {a['created_utc']}, seed {a['seed']}"))
     stats = {c: dict(v.statistics) for c, v in s.runs.items() if v.statistics} or None
     _print_metrics({c: dict(v.metrics) for c, v in s.runs.items()},
                    {c: (v.status, v.diverged_at, v.diverged_reason) for c, v in s.runs.items()},
@@ -386,10 +392,10 @@ def compare(
     table.add_column("unit")
     for lab in cmp.labels:
         table.add_column(escape(lab), justify="right")
-    table.add_row("controller", "", *cmp.controllers)
+    table.add_row("controller", "", *(escape(one_line(c)) for c in cmp.controllers))
     for k, unit, vals in metric_rows(cmp):
-        table.add_row(k, unit, *(f"{v:.6g}" for v in vals))
-    table.add_row("status", "", *(f.status for f in cmp.flights))
+        table.add_row(escape(one_line(k)), escape(unit), *(f"{v:.6g}" for v in vals))
+    table.add_row("status", "", *(escape(one_line(f.status)) for f in cmp.flights))
     Console(width=max(100, 30 + 16 * len(cmp.labels))).print(table)
     typer.echo(f"wrote {len(files)} files to {out_dir}")
 
@@ -429,8 +435,8 @@ def robustness(
     set_: SetOpt = None,
 ) -> None:
     """Spectral radius of the full closed loop (nominal design, perturbed true plant)."""
+    from .outpaths import check_output_dir, check_output_file
     from .robustness import parse_axis, plot_map, robustness_map, write_map
-    from .runner import check_output_dir
     from .units import parameter_label
 
     try:
@@ -444,14 +450,19 @@ def robustness(
         axes = dict(parsed)
         out_dir = out if out is not None else Path("results") / f"{sc.name}_robustness"
         check_output_dir(out_dir)
+        for name in ("robustness.h5", "robustness.png"):
+            check_output_file(out_dir / name)
         rmap = robustness_map(sc, axes)
     except DesignError as e:
         raise _design_fail(config, e) from None
     except DobcError as e:
         raise _fail(e) from None
-    out_dir.mkdir(parents=True, exist_ok=True)
-    write_map(out_dir / "robustness.h5", rmap, sc.to_yaml())
-    plot_map(out_dir / "robustness.png", rmap, sc.name)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        write_map(out_dir / "robustness.h5", rmap, sc.to_yaml())
+        plot_map(out_dir / "robustness.png", rmap, sc.name)
+    except OSError as e:  # e.g. a full disk: one line (each file is written atomically)
+        raise _fail(f"{out_dir}: cannot write the robustness map ({e.strerror or e})") from None
     from .show import show_map
 
     _print_shown(show_map(rmap, f"spectral radius of the closed loop over "
@@ -494,6 +505,7 @@ def check(
     --strict, when the advisor warns about a scenario: its warnings are printed).
     """
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
     from .check import check_files, exit_code, junit_xml, scenario_files
@@ -502,9 +514,9 @@ def check(
     try:
         files = scenario_files(paths)
         if junit is not None:
-            from .runner import check_output_dir
+            from .outpaths import check_output_file
 
-            check_output_dir(junit.parent)  # fail before running anything
+            check_output_file(junit)  # fail before running anything
     except DobcError as e:
         raise _fail(e) from None
     if jobs > 1 and len(files) > 1:
@@ -519,15 +531,16 @@ def check(
         table.add_column(col, justify="right" if col in ("bound", "value", "margin") else "left")
     for rep in reports:
         if rep.error:
-            table.add_row(rep.path, "-", "-", "-", "-", "[red]INVALID[/red]", "-")
+            table.add_row(escape(one_line(rep.path)), "-", "-", "-", "-", "[red]INVALID[/red]",
+                          "-")
             continue
         if rep.warnings and not rep.rows:
-            table.add_row(Path(rep.path).stem, "-", "(advisor warnings)", "-", "-",
-                          "[red]STRICT[/red]", "-")
+            table.add_row(escape(one_line(Path(rep.path).stem)), "-", "(advisor warnings)", "-",
+                          "-", "[red]STRICT[/red]", "-")
             continue
         if not rep.rows or all(r.kind == "status" for r in rep.rows):
-            table.add_row(Path(rep.path).stem, "-", "(no bounds)", "-", "-", "[yellow]none"
-                          "[/yellow]", "-")
+            table.add_row(escape(one_line(Path(rep.path).stem)), "-", "(no bounds)", "-", "-",
+                          "[yellow]none[/yellow]", "-")
         for r in rep.rows:
             bound = r.bound if r.kind == "status" else f"{r.kind} {_fmt(r.bound)}"
             res = "[green]pass[/green]" if r.passed else "[red]FAIL[/red]"
@@ -535,28 +548,32 @@ def check(
                 f"{r.margin:+.0%}" if abs(r.margin) < 10 else ("< -999%" if r.margin < 0
                                                                else "> +999%"))
             metric = r.metric if r.kind == "status" else _metric_with_unit(r.metric)
-            table.add_row(r.scenario, r.controller, metric, bound, _fmt(r.value), res, margin)
+            table.add_row(escape(r.scenario), r.controller, metric, escape(str(bound)),
+                          _fmt(r.value), res, margin)
     Console(width=120).print(table)
     if any(" ok)" in row.metric for r in reports for row in r.rows):
         typer.echo("a plain metric bound on a multi-seed scenario must hold in each realisation "
                    "that did not diverge (value: the worst of them)")
     for rep in reports:
         if rep.error:
-            typer.echo(f"error: {rep.error}", err=True)
+            typer.echo(f"error: {one_line(rep.error)}", err=True)
         for w in rep.warnings:
             typer.echo(w, err=True)
     unbounded = [r.path for r in reports
                  if not r.error and all(row.kind == "status" for row in r.rows)]
     if unbounded:
-        typer.echo(f"{len(unbounded)} file(s) without metric bounds: {', '.join(unbounded)}",
-                   err=True)
+        typer.echo(one_line(f"{len(unbounded)} file(s) without metric bounds: "
+                            f"{', '.join(unbounded)}"), err=True)
     n_rows = sum(len(r.rows) for r in reports)
     n_fail = sum(not row.passed for r in reports for row in r.rows)
     n_bad = sum(bool(r.error) for r in reports)
     typer.echo(f"dobc check: {n_rows - n_fail} of {n_rows} bounds held, {n_fail} violated, "
                f"{n_bad} invalid file(s)")
     if junit is not None:
-        atomic_write_text(junit, junit_xml(reports))
+        try:
+            atomic_write_text(junit, junit_xml(reports))
+        except OSError as e:  # e.g. a full disk: one line; a previous report stays whole
+            raise _fail(f"{junit}: cannot write the JUnit report ({e.strerror or e})") from None
     code = exit_code(reports)
     if strict and any(r.warnings for r in reports):
         n_warn = sum(len(r.warnings) for r in reports)
@@ -695,7 +712,7 @@ def main() -> None:
             typer.echo(ctx.get_help())
             sys.exit(EXIT_INVALID)
         hint = f" (see '{ctx.command_path} --help')" if ctx is not None else ""
-        typer.echo(f"error: {e.format_message()}{hint}", err=True)
+        typer.echo(f"error: {one_line(e.format_message())}{hint}", err=True)
         sys.exit(EXIT_INVALID)
     except (typer.Abort, KeyboardInterrupt):  # pragma: no cover - interactive
         sys.exit(130)

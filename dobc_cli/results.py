@@ -28,6 +28,7 @@ previous result intact.
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import os
@@ -108,6 +109,22 @@ def atomic_write(path: Path, write: Callable[[Path], None], *, exclusive: bool =
         raise
 
 
+@contextmanager
+def h5_in_memory(path: Path) -> Iterator:
+    """An ``h5py.File`` built in memory, written to ``path`` with plain file I/O on exit.
+
+    A full disk is then one OSError from ``write``, not a failure inside HDF5 (which leaves
+    h5py printing dealloc errors, or crashing); an exception in the body writes nothing.
+    """
+    import h5py
+
+    buf = io.BytesIO()
+    with h5py.File(buf, "w") as f:
+        yield f
+    with open(path, "wb") as fh:
+        fh.write(buf.getbuffer())
+
+
 def atomic_write_text(path: Path, text: str, *, exclusive: bool = False) -> None:
     """Write text atomically (``exclusive``: never over an existing file, see
     :func:`atomic_write`)."""
@@ -180,12 +197,11 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
         The advisor's findings (``Finding.as_dict()``): ``/advice`` gets one attribute per
         finding, named by its code, holding the finding as a JSON string.
     """
-    import h5py
 
     from .metrics import metric_unit
 
     def write(tmp: Path) -> None:
-        with h5py.File(tmp, "w") as f:
+        with h5_in_memory(tmp) as f:
             f.attrs["dobc_version"] = __version__
             f.attrs["created_utc"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
             f.attrs["config_yaml"] = config_yaml

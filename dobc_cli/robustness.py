@@ -151,14 +151,12 @@ def robustness_map(base: Scenario, axes: dict[str, tuple[float, ...]]) -> Robust
 
 def write_map(path, rmap: RobustnessMap, config_yaml: str) -> None:
     """Write the map to HDF5 atomically: ``/rho`` and one ``/axes/<path>`` per axis."""
-    import h5py
-
     from . import __version__
-    from .results import atomic_write
+    from .results import atomic_write, h5_in_memory
     from .units import parameter_unit
 
     def write(tmp) -> None:
-        with h5py.File(tmp, "w") as f:
+        with h5_in_memory(tmp) as f:
             f.attrs["dobc_version"] = __version__
             f.attrs["config_yaml"] = config_yaml
             f.attrs["paths"] = ", ".join(rmap.paths)

@@ -13,9 +13,23 @@ from collections.abc import Mapping
 
 from rich.markup import escape
 
+from .errors import one_line
 from .metrics import metric_unit
 from .montecarlo import PRIMARY_METRIC, best_controller
 from .scenario import DIVERGENCE_RATE, metric_names
+
+
+def _text(name: str) -> str:
+    """A name read from a file, shown as text: never rich markup, never two lines."""
+    return escape(one_line(str(name)))
+
+
+def _unit(name: str) -> str:
+    """The unit of a metric; '?' for a name dobc does not compute (from a foreign file)."""
+    try:
+        return metric_unit(name)
+    except KeyError:
+        return "?"
 
 
 def diverged_text(t: float, reason: str) -> str:
@@ -48,14 +62,14 @@ def metrics_table(metrics: Mapping[str, Mapping[str, float]],
     table.add_column("metric")
     table.add_column("unit")
     for c in ctrls:
-        table.add_column(c, justify="right")
+        table.add_column(_text(c), justify="right")
     ok = {c: status[c][0] == "ok" for c in ctrls}
     present = set().union(*(m.keys() for m in metrics.values())) if metrics else set()
     for k in _ordered(present):
-        table.add_row(escape(k), metric_unit(k),
+        table.add_row(_text(k), _unit(k),
                       *[f"{metrics[c].get(k, math.nan):.6g}" if ok[c] else "-" for c in ctrls])
     table.add_row("status", "",
-                  *["ok" if ok[c] else escape(diverged_text(*status[c][1:])) for c in ctrls])
+                  *["ok" if ok[c] else _text(diverged_text(*status[c][1:])) for c in ctrls])
     return table
 
 
@@ -71,7 +85,7 @@ def statistics_table(stats: Mapping[str, Mapping[str, float]],
     table.add_column("metric")
     table.add_column("unit")
     for c in ctrls:
-        table.add_column(c, justify="right")
+        table.add_column(_text(c), justify="right")
     table.add_row("diverged [95% CI]", "-", *[rate_text(stats[c]) for c in ctrls])
     names = {k.partition("_")[2] for s in stats.values() for k in s if k.startswith("p50_")}
     for k in _ordered(names):
@@ -79,7 +93,7 @@ def statistics_table(stats: Mapping[str, Mapping[str, float]],
         for c in ctrls:
             p50, p95 = stats[c][f"p50_{k}"], stats[c][f"p95_{k}"]
             cells.append("-" if math.isnan(p50) else f"{p50:.4g} / {p95:.4g}")
-        table.add_row(escape(k), metric_unit(k), *cells)
+        table.add_row(_text(k), _unit(k), *cells)
     if series_seeds:
         table.add_row(f"series (median {PRIMARY_METRIC})", "",
                       *[f"seed {series_seeds[c]}" for c in ctrls])

@@ -20,7 +20,15 @@ import yaml
 from pydantic import ValidationError
 
 from ..errors import ConfigError
-from .messages import dotted, format_validation_error, lookup
+from ..safe_yaml import (
+    MAX_YAML_DEPTH,
+    GuardedLoader,
+    YamlLineError,
+    depth_message,
+    node_problem,
+    read_capped,
+)
+from .messages import dotted, fmt_value, format_validation_error, lookup
 from .schema import Scenario
 
 MAX_FILE_BYTES = 1_000_000
@@ -29,24 +37,31 @@ MAX_YAML_NODES = 100_000
 __all__ = ["MAX_FILE_BYTES", "MAX_YAML_NODES", "SourceMap", "apply_overrides", "load_scenario",
            "load_with_source", "locate", "lookup", "parse_override", "set_path", "validate_data"]
 
-class _YamlKeyError(ConfigError):
-    """A structural problem at a known line of the file (reported as ``file:line: ...``)."""
-
-    def __init__(self, line: int, message: str) -> None:
-        super().__init__(message)
-        self.line = line
+# A structural problem at a known line of the file (reported as ``file:line: ...``).
+_YamlKeyError = YamlLineError
 
 
 def _node_lines(node: yaml.Node, path: tuple = (), out: dict | None = None,
                 budget: list | None = None) -> dict:
-    """Map each YAML path (tuple of keys/indices) to its 1-based line, counting nodes."""
+    """Map each YAML path (tuple of keys/indices) to its 1-based line, counting nodes.
+
+    Aliases are walked into, so the count and the depth are those of the constructed data:
+    both are checked before going deeper (an alias bomb; deep nesting built from aliases).
+    """
     out = {} if out is None else out
-    budget = [0] if budget is None else budget
+    budget = [0, len(path)] if budget is None else budget  # [nodes so far, depth of the root]
     budget[0] += 1
     if budget[0] > MAX_YAML_NODES:
         raise ConfigError(f"the YAML document expands to more than {MAX_YAML_NODES} nodes "
                           "(an alias bomb?)")
+    if len(path) - budget[1] > MAX_YAML_DEPTH:
+        raise _YamlKeyError(node.start_mark.line + 1, depth_message())
     out.setdefault(path, node.start_mark.line + 1)
+    problem = node_problem(node)
+    if problem:
+        got = node.value if isinstance(node, yaml.ScalarNode) else node.tag.rsplit(":", 1)[-1]
+        raise _YamlKeyError(node.start_mark.line + 1, f"{dotted(path) or '<top level>'}: "
+                            f"{problem} (got {fmt_value(got)})")
     if isinstance(node, yaml.MappingNode):
         seen: dict[str, int] = {}
         for k, v in node.value:
@@ -73,7 +88,7 @@ def _parse_yaml(text: str, root: tuple = ()) -> tuple[Any, dict]:
     alias-bomb node budget, the line of every path below ``root``) before any Python object
     is constructed from it. An empty document is ``(None, {})``.
     """
-    loader = yaml.SafeLoader(text)
+    loader = GuardedLoader(text)  # nesting depth and recursive aliases refused while composing
     try:
         node = loader.get_single_node()
         if node is None:
@@ -86,18 +101,7 @@ def _parse_yaml(text: str, root: tuple = ()) -> tuple[Any, dict]:
 
 def _read_yaml(path: Path) -> tuple[dict, dict]:
     """Read a scenario file safely: size-limited, safe loader, alias-bomb guard."""
-    if not path.exists():
-        raise ConfigError(f"{path}: no such file")
-    if path.is_dir():
-        raise ConfigError(f"{path}: is a directory, expected a scenario file (.yaml)")
-    try:
-        size = path.stat().st_size
-        if size > MAX_FILE_BYTES:
-            raise ConfigError(f"{path}: {size} bytes; a scenario file is at most "
-                              f"{MAX_FILE_BYTES} bytes")
-        raw = path.read_bytes()
-    except OSError as e:
-        raise ConfigError(f"{path}: cannot read ({e.strerror})") from None
+    raw = read_capped(path, MAX_FILE_BYTES)  # regular files only; the bytes read are counted
     if b"\x00" in raw:
         raise ConfigError(f"{path}: binary file, expected YAML text")
     try:
@@ -113,10 +117,7 @@ def _read_yaml(path: Path) -> tuple[dict, dict]:
     except yaml.MarkedYAMLError as e:
         mark = e.problem_mark or e.context_mark
         where = f"{path}:{mark.line + 1}" if mark else str(path)
-        problem = e.problem or e.context or "invalid YAML"
-        if isinstance(e, yaml.constructor.ConstructorError):
-            problem = f"{problem} (only plain YAML is allowed: no tags that build objects)"
-        raise ConfigError(f"{where}: YAML error: {problem}") from None
+        raise ConfigError(f"{where}: YAML error: {_yaml_problem(e)}") from None
     except yaml.YAMLError as e:
         raise ConfigError(f"{path}: YAML error: {e}") from None
     if data is None:
@@ -133,17 +134,34 @@ def parse_override(item: str) -> tuple[tuple[str, ...], Any]:
     key, sep, value = item.partition("=")
     key = key.strip()
     if not sep or not key or any(not p for p in key.split(".")):
-        raise ConfigError(f"--set {item!r}: expected KEY=VALUE with a dotted key, e.g. "
+        raise ConfigError(f"--set {fmt_value(item)}: expected KEY=VALUE with a dotted key, e.g. "
                           "--set plant.mass_scale=0.7")
     try:
         parsed, _ = _parse_yaml(value, tuple(key.split(".")))
     except _YamlKeyError as e:
-        raise ConfigError(f"--set {item!r}: {e}") from None
+        raise ConfigError(f"--set {fmt_value(item)}: {e}") from None
     except ConfigError as e:
-        raise ConfigError(f"--set {item!r}: {e}") from None
+        raise ConfigError(f"--set {fmt_value(item)}: {e}") from None
+    except yaml.constructor.ConstructorError as e:
+        raise ConfigError(f"--set {fmt_value(item)}: {_yaml_problem(e)}") from None
+    except yaml.MarkedYAMLError as e:
+        raise ConfigError(f"--set {fmt_value(item)}: the value is not valid YAML "
+                          f"({_yaml_problem(e)})") from None
     except yaml.YAMLError:
-        raise ConfigError(f"--set {item!r}: the value is not valid YAML") from None
+        raise ConfigError(f"--set {fmt_value(item)}: the value is not valid YAML") from None
     return tuple(key.split(".")), parsed
+
+
+def _yaml_problem(e: yaml.MarkedYAMLError) -> str:
+    """The problem of a YAML error, with a hint only where it is due to a tag or a merge key."""
+    problem = e.problem or e.context or "invalid YAML"
+    if isinstance(e, yaml.constructor.ConstructorError):
+        if "merging" in (e.context or "") or "merging" in problem:
+            return (f"{problem} (a merge key '<<' takes an alias of a mapping or a list of "
+                    "them, e.g. '<<: *defaults')")
+        if "constructor for the tag" in problem:
+            return f"{problem} (only plain YAML is allowed: no tags that build objects)"
+    return problem
 
 
 def set_path(data: dict, path: str | Sequence[str], value: Any) -> None:
@@ -189,7 +207,7 @@ def apply_overrides(data: dict, overrides: Sequence[str]) -> dict:
         try:
             set_path(out, keys, value)
         except ConfigError as e:
-            raise ConfigError(f"--set {item!r}: {e}") from None
+            raise ConfigError(f"--set {fmt_value(item)}: {e}") from None
     return out
 
 

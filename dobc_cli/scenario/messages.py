@@ -40,8 +40,9 @@ def _clean_loc(loc: tuple, data: Any) -> tuple:
     out: list = []
     node = data
     for p in loc:
-        if isinstance(p, str) and ("[" in p or p in ("float", "int", "str", "bool")
-                                   or p.startswith("function-")):
+        # (A key of the data is never a label, even when it holds a '['.)
+        if isinstance(p, str) and not (isinstance(node, dict) and p in node) and (
+                "[" in p or p in ("float", "int", "str", "bool") or p.startswith("function-")):
             continue
         if isinstance(p, str) and p in _tags() and out == ["trajectory"] and not (
                 isinstance(node, dict) and p in node):

@@ -35,6 +35,8 @@ from .messages import fmt_value
 __all__ = ["CONTROLLERS", "INPUT_NAMES", "OUTPUT_NAMES", "STATE_NAMES", "ControllerName"]
 
 MAX_STEPS = 1_000_000
+#: Largest seed: numpy and HDF5 store it as a signed 64-bit integer.
+MAX_SEED = 2**63 - 1
 
 
 def _has_bool(v: Any) -> bool:
@@ -719,7 +721,8 @@ class Disturbance(_Model):
     )
     constant: Vec4 = Field((0.0, 0.0, 0.0, 0.0), description="Constant component [N, N m].")
     step: Step | None = Field(None, description="Optional step component.")
-    seed: int = Field(0, ge=0, description="Seed of the disturbance generator [-].")
+    seed: int = Field(0, ge=0, le=MAX_SEED, description="Seed of the disturbance generator "
+                      "[-] (0 <= seed < 2^63).")
 
     @field_validator("model")
     @classmethod
@@ -787,7 +790,8 @@ class Wind(_Model):
         "45 kt (7.72, 15.4, 23.2 m/s).")
     mean: Vec3 = Field((0.0, 0.0, 0.0), description="Mean wind velocity (world) [m/s].")
     seed: int | None = Field(
-        None, ge=0, description="Seed of the gusts (default: derived from disturbance.seed).")
+        None, ge=0, le=MAX_SEED,
+        description="Seed of the gusts (default: derived from disturbance.seed) [-] (< 2^63).")
 
     @model_validator(mode="after")
     def _complete(self) -> Wind:
@@ -975,6 +979,15 @@ class Range(_Model):
             self.stop,)
 
 
+def _ints(values: Any) -> Iterable[int]:
+    """Every int (not bool) in a nested list of values."""
+    for v in values:
+        if isinstance(v, (list, tuple)):
+            yield from _ints(v)
+        elif isinstance(v, int) and not isinstance(v, bool):
+            yield v
+
+
 class SweepParameter(_Model):
     """One swept scenario value, by dotted path (``plant.mass_scale``, ``trajectory.radius``)."""
 
@@ -994,6 +1007,12 @@ class SweepParameter(_Model):
             hint = difflib.get_close_matches(head, list(Scenario.model_fields), n=1)
             extra = f"; did you mean '{hint[0]}'?" if hint else ""
             raise ValueError(f"unknown section '{head}' in path '{self.path}'{extra}")
+        big = next((v for v in _ints(self.values or ()) if not -MAX_SEED - 1 <= v <= MAX_SEED),
+                   None)
+        if big is not None:
+            raise ValueError(f"@values: integers must lie in -2^63 .. 2^63 - 1 (numpy and HDF5 "
+                             f"store them as int64; write a float, e.g. {float(big):.3g}) (got "
+                             f"{big})")
         return self
 
     def resolved(self) -> tuple[Any, ...]:
@@ -1023,8 +1042,8 @@ class Sweep(_Model):
     def _seeds(cls, v: int | tuple[int, ...]) -> int | tuple[int, ...]:
         if isinstance(v, int) and not 1 <= v <= 100_000:
             raise ValueError("a seed count must be 1..100000")
-        if isinstance(v, tuple) and (not v or any(s < 0 for s in v)):
-            raise ValueError("seeds must be a non-empty list of non-negative integers")
+        if isinstance(v, tuple) and (not v or any(not 0 <= s <= MAX_SEED for s in v)):
+            raise ValueError("seeds must be a non-empty list of non-negative integers below 2^63")
         return v
 
     @field_validator("metrics")
@@ -1061,15 +1080,29 @@ class Output(_Model):
     """Where results go."""
 
     directory: str | None = Field(
-        None, description="Output directory (default: results/<name>/ under the working dir)."
+        None, min_length=1, description="Output directory (default: results/<name>/ under the "
+        "working dir)."
     )
+
+    @field_validator("directory")
+    @classmethod
+    def _path(cls, v: str | None) -> str | None:
+        if v is not None:
+            from ..outpaths import path_problem
+
+            problem = path_problem(v)
+            if problem:
+                raise ValueError(problem)
+        return v
 
 
 class Scenario(_Model):
     """A complete, validated scenario: the one object the rest of dobc reads."""
 
-    name: str = Field("scenario", min_length=1, max_length=100, pattern=r"^[A-Za-z0-9_.\-]+$",
-                      description="Scenario name (file stem by default).")
+    name: str = Field("scenario", min_length=1, max_length=100,
+                      pattern=r"^[A-Za-z0-9_][A-Za-z0-9_.\-]*$",
+                      description="Scenario name (file stem by default): letters, digits, _ . -, "
+                      "not starting with . or - (it names the output directory).")
     description: str = Field("", description="Free text.")
     plant: Plant = Field(default_factory=Plant)
     design: DesignSpec = Field(default_factory=DesignSpec)
@@ -1122,8 +1155,9 @@ class Scenario(_Model):
         if isinstance(v, int) and not 1 <= v <= 100_000:
             raise ValueError("a seed count must be 1..100000")
         if isinstance(v, tuple):
-            if not v or any(s < 0 for s in v):
-                raise ValueError("seeds must be a non-empty list of non-negative integers")
+            if not v or any(not 0 <= s <= MAX_SEED for s in v):
+                raise ValueError("seeds must be a non-empty list of non-negative integers "
+                                 "below 2^63")
             if len(set(v)) != len(v):
                 raise ValueError("seeds must be distinct (a repeated seed is the same flight)")
         return v
@@ -1158,6 +1192,15 @@ class Scenario(_Model):
         if extra:
             raise ValueError(f"@expect.{extra[0]}: bounds for {', '.join(extra)}, which "
                              f"controllers {list(self.controllers)} does not run")
+        return self
+
+    @model_validator(mode="after")
+    def _seed_range(self) -> Scenario:
+        for key, count in (("sweep.seeds", self.sweep.seeds if self.sweep else None),
+                           ("seeds", self.seeds)):
+            if isinstance(count, int) and self.disturbance.seed + count - 1 > MAX_SEED:
+                raise ValueError(f"@{key}: disturbance.seed {self.disturbance.seed} + {count} "
+                                 f"seeds passes the largest seed 2^63 - 1 (got {count})")
         return self
 
     @model_validator(mode="after")

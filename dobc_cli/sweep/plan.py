@@ -144,6 +144,7 @@ COUPLINGS: dict[tuple[str, str], tuple[tuple[str, ...], ...] | None] = {
                                          "design.Ts"),),
     ("*", "_yaw_keys"): (("yaw", "yaw_rate"),),
     ("Waypoints", "_timing"): (("times", "speed", "points"),),
+    ("Scenario", "_seed_range"): (("seeds", "sweep.seeds", "disturbance.seed"),),
 }
 #: What a design depends on (:func:`dobc_cli.design.design_key`): these sections, except the
 #: horizon.
