@@ -349,9 +349,9 @@ def test_markup_in_file_names_given_to_check(tmp_path):
 
 def test_markup_and_control_characters_in_result_names_given_to_show(tmp_path):
     import h5py
+    from conftest import make
 
     from dobc_cli.runner import run_scenario
-    from conftest import make
 
     sc = make({"name": "s", "design": {"steps": 20}, "trajectory": {"type": "hover"}})
     run_scenario(sc, tmp_path / "r", plots=False)
