@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from .dynamics import rk4_substeps
+from .dynamics import LANE_ROWS, LANES, rk4_lanes
 from .scenario import Scenario
 from .simulation import (
     LINEAR,
@@ -43,7 +43,8 @@ from .simulation import (
     sparse_rows,
 )
 
-#: Flights per compiled call at most (the outputs of 64 flights of 900 samples take ~20 MB).
+#: Flights per compiled call at most (the outputs of 64 flights of 900 samples take ~20 MB; the
+#: RK4 runs them in lanes of dynamics.LANES = 64).
 MAX_BATCH = 64
 
 
@@ -78,6 +79,10 @@ def closed_loop_batch(plant_kind, pcol, pval, du0, params, hover_thrust, substep
     max_tilt, max_pos = limits[0], limits[1]
     rot = (rotor[0], rotor[1], rotor[2], rotor[3], rotor[4], rotor[5])
     live = np.ones(nb, dtype=np.bool_)
+    lanes = np.zeros(((nb + LANES - 1) // LANES, LANE_ROWS * LANES))
+    for b in range(nb):
+        for a in range(8):
+            lanes[b // LANES, (31 + a) * LANES + b % LANES] = params[a, b]
     for b in range(nb):
         code[b] = 0
         step[b] = -1
@@ -120,16 +125,23 @@ def closed_loop_batch(plant_kind, pcol, pval, du0, params, hover_thrust, substep
                 for b in range(nb):
                     x[i + 1, a, b] = acc[b]
         else:
-            for b in range(nb):
-                xs = rk4_substeps(
-                    (x[i, 0, b], x[i, 1, b], x[i, 2, b], x[i, 3, b], x[i, 4, b], x[i, 5, b],
-                     x[i, 6, b], x[i, 7, b], x[i, 8, b], x[i, 9, b], x[i, 10, b], x[i, 11, b]),
-                    (zp[12, b], zp[13, b], zp[14, b], zp[15, b]),
-                    (wind[i, 0, b], wind[i, 1, b], wind[i, 2, b]),
-                    (params[0, b], params[1, b], params[2, b], params[3, b], params[4, b],
-                     params[5, b], params[6, b], params[7, b]), h, substeps)
+            # The RK4 in lanes (dynamics.rk4_lanes: vectorised over the flights), LANES at a
+            # time; the parameters are held in the buffer from the start.
+            for b0 in range(0, nb, LANES):
+                S = lanes[b0 // LANES]
+                nl = min(LANES, nb - b0)
+                for k in range(nl):
+                    b = b0 + k
+                    for a in range(12):
+                        S[a * LANES + k] = x[i, a, b]
+                    for a in range(4):
+                        S[(24 + a) * LANES + k] = zp[12 + a, b]
+                    for a in range(3):
+                        S[(28 + a) * LANES + k] = wind[i, a, b]
+                rk4_lanes(S, h, substeps, nl)
                 for a in range(12):
-                    x[i + 1, a, b] = xs[a]
+                    for k in range(nl):
+                        x[i + 1, a, b0 + k] = S[a * LANES + k]
         # The observer: [A | B | K_ob] [x_hat; u; e], nonzeros in column order.
         for j in range(nx):
             for b in range(nb):

@@ -19,6 +19,7 @@ import numba
 import numpy as np
 
 from .conventions import OUTPUT_IDX
+from .trig import sincos
 
 #: Indices of the packed parameter vector used by the kernels.
 P_M, P_G, P_KX, P_KY, P_KZ, P_IX, P_IY, P_IZ = range(8)
@@ -108,9 +109,10 @@ def rhs(vx, vy, vz, phi, theta, psi, pr, qr, rr, thrust, tphi, ttheta, tpsi, wx,
     written; :func:`rk4_substeps` calls it (inlined into the caller by numba,
     so the state, parameters and stage values stay in registers).
     """
-    sphi, cphi = math.sin(phi), math.cos(phi)
-    sth, cth = math.sin(theta), math.cos(theta)
-    sps, cps = math.sin(psi), math.cos(psi)
+    # trig.sincos rather than math.sin/cos: straight-line code, which vectorises over flights.
+    sphi, cphi = sincos(phi)
+    sth, cth = sincos(theta)
+    sps, cps = sincos(psi)
     tm = thrust / m
     ax = -kx / m * (vx - wx) + tm * (sth * cps * cphi + sphi * sps)
     ay = -ky / m * (vy - wy) + tm * (sth * sps * cphi - sphi * cps)
@@ -126,6 +128,63 @@ def rhs(vx, vy, vz, phi, theta, psi, pr, qr, rr, thrust, tphi, ttheta, tpsi, wx,
     dq = ttheta / iy + rr * pr * ((iz - ix) / iy)
     dr = tpsi / iz + qr * pr * ((ix - iy) / iz)
     return ax, ay, az, dphi, dtheta, dpsi, dp, dq, dr
+
+
+@numba.njit(cache=True, inline="always")
+def rk4_step(x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, T, t1, t2, t3, wx, wy, wz,
+             m, g, kx, ky, kz, ix, iy, iz, h):  # pragma: no cover - jitted
+    """One classical RK4 step of length ``h`` [s] of eqs. 8-11 on scalars (the state, the
+    wrench, the wind and the packed parameters, as :func:`rk4_substeps`); returns the new
+    state as 12 floats. The one place the step is written: :func:`rk4_substeps` and
+    :func:`rk4_lanes` inline it.
+
+    Legend of the scalars below (classical RK4, ``x' = f(x)``, state in
+    :data:`~dobc_cli.conventions.STATE_NAMES` order)::
+
+        x0..x11            the state x: position 0-2, velocity 3-5, angles 6-8, rates 9-11
+        a3..a11            k1 = f(x)            rows 3-11 (rates of velocity, angles, body rates)
+        v3, v4, v5         velocity at stage 2  (x + h/2 k1); k1's position rows are x3, x4, x5
+        b3..b11            k2 = f(x + h/2 k1)   whose position rows are v3, v4, v5
+        w3, w4, w5         velocity at stage 3  (x + h/2 k2)
+        c3..c11            k3 = f(x + h/2 k2)   position rows w3, w4, w5
+        z3, z4, z5         velocity at stage 4  (x + h k3)
+        d3..d11            k4 = f(x + h k3)     position rows z3, z4, z5
+        x <- x + h/6 (k1 + 2 k2 + 2 k3 + k4)
+    """
+    hh = 0.5 * h
+    h6 = h / 6.0
+    # k1 = f(x); the position rows of each k are the stage velocities (v_, w_, z_ below).
+    a3, a4, a5, a6, a7, a8, a9, a10, a11 = rhs(
+        x3, x4, x5, x6, x7, x8, x9, x10, x11, T, t1, t2, t3, wx, wy, wz,
+        m, g, kx, ky, kz, ix, iy, iz)
+    v3, v4, v5 = x3 + hh * a3, x4 + hh * a4, x5 + hh * a5
+    b3, b4, b5, b6, b7, b8, b9, b10, b11 = rhs(
+        v3, v4, v5, x6 + hh * a6, x7 + hh * a7, x8 + hh * a8,
+        x9 + hh * a9, x10 + hh * a10, x11 + hh * a11, T, t1, t2, t3, wx, wy, wz,
+        m, g, kx, ky, kz, ix, iy, iz)
+    w3, w4, w5 = x3 + hh * b3, x4 + hh * b4, x5 + hh * b5
+    c3, c4, c5, c6, c7, c8, c9, c10, c11 = rhs(
+        w3, w4, w5, x6 + hh * b6, x7 + hh * b7, x8 + hh * b8,
+        x9 + hh * b9, x10 + hh * b10, x11 + hh * b11, T, t1, t2, t3, wx, wy, wz,
+        m, g, kx, ky, kz, ix, iy, iz)
+    z3, z4, z5 = x3 + h * c3, x4 + h * c4, x5 + h * c5
+    d3, d4, d5, d6, d7, d8, d9, d10, d11 = rhs(
+        z3, z4, z5, x6 + h * c6, x7 + h * c7, x8 + h * c8,
+        x9 + h * c9, x10 + h * c10, x11 + h * c11, T, t1, t2, t3, wx, wy, wz,
+        m, g, kx, ky, kz, ix, iy, iz)
+    x0 = x0 + h6 * (x3 + 2.0 * v3 + 2.0 * w3 + z3)
+    x1 = x1 + h6 * (x4 + 2.0 * v4 + 2.0 * w4 + z4)
+    x2 = x2 + h6 * (x5 + 2.0 * v5 + 2.0 * w5 + z5)
+    x3 = x3 + h6 * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
+    x4 = x4 + h6 * (a4 + 2.0 * b4 + 2.0 * c4 + d4)
+    x5 = x5 + h6 * (a5 + 2.0 * b5 + 2.0 * c5 + d5)
+    x6 = x6 + h6 * (a6 + 2.0 * b6 + 2.0 * c6 + d6)
+    x7 = x7 + h6 * (a7 + 2.0 * b7 + 2.0 * c7 + d7)
+    x8 = x8 + h6 * (a8 + 2.0 * b8 + 2.0 * c8 + d8)
+    x9 = x9 + h6 * (a9 + 2.0 * b9 + 2.0 * c9 + d9)
+    x10 = x10 + h6 * (a10 + 2.0 * b10 + 2.0 * c10 + d10)
+    x11 = x11 + h6 * (a11 + 2.0 * b11 + 2.0 * c11 + d11)
+    return x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11
 
 
 @numba.njit(cache=True)
@@ -152,56 +211,56 @@ def rk4_substeps(s, wrench, wind, p, h, n):  # pragma: no cover - jitted
     an atomic reference-count increment and decrement per call unless numba's pruning of them
     succeeds, which it does not reliably (they were a third of the kernel's time). Between the
     stages the state lives in scalars (no scratch arrays).
-
-    Legend of the scalars below (classical RK4, ``x' = f(x)``, state in
-    :data:`~dobc_cli.conventions.STATE_NAMES` order)::
-
-        x0..x11            the state x: position 0-2, velocity 3-5, angles 6-8, rates 9-11
-        a3..a11            k1 = f(x)            rows 3-11 (rates of velocity, angles, body rates)
-        v3, v4, v5         velocity at stage 2  (x + h/2 k1); k1's position rows are x3, x4, x5
-        b3..b11            k2 = f(x + h/2 k1)   whose position rows are v3, v4, v5
-        w3, w4, w5         velocity at stage 3  (x + h/2 k2)
-        c3..c11            k3 = f(x + h/2 k2)   position rows w3, w4, w5
-        z3, z4, z5         velocity at stage 4  (x + h k3)
-        d3..d11            k4 = f(x + h k3)     position rows z3, z4, z5
-        x <- x + h/6 (k1 + 2 k2 + 2 k3 + k4)
     """
     m, g, kx, ky, kz, ix, iy, iz = p
     T, t1, t2, t3 = wrench
     wx, wy, wz = wind
     x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11 = s
-    hh = 0.5 * h
-    h6 = h / 6.0
     for _ in range(n):
-        # k1 = f(x); the position rows of each k are the stage velocities (v_, w_, z_ below).
-        a3, a4, a5, a6, a7, a8, a9, a10, a11 = rhs(
-            x3, x4, x5, x6, x7, x8, x9, x10, x11, T, t1, t2, t3, wx, wy, wz,
-            m, g, kx, ky, kz, ix, iy, iz)
-        v3, v4, v5 = x3 + hh * a3, x4 + hh * a4, x5 + hh * a5
-        b3, b4, b5, b6, b7, b8, b9, b10, b11 = rhs(
-            v3, v4, v5, x6 + hh * a6, x7 + hh * a7, x8 + hh * a8,
-            x9 + hh * a9, x10 + hh * a10, x11 + hh * a11, T, t1, t2, t3, wx, wy, wz,
-            m, g, kx, ky, kz, ix, iy, iz)
-        w3, w4, w5 = x3 + hh * b3, x4 + hh * b4, x5 + hh * b5
-        c3, c4, c5, c6, c7, c8, c9, c10, c11 = rhs(
-            w3, w4, w5, x6 + hh * b6, x7 + hh * b7, x8 + hh * b8,
-            x9 + hh * b9, x10 + hh * b10, x11 + hh * b11, T, t1, t2, t3, wx, wy, wz,
-            m, g, kx, ky, kz, ix, iy, iz)
-        z3, z4, z5 = x3 + h * c3, x4 + h * c4, x5 + h * c5
-        d3, d4, d5, d6, d7, d8, d9, d10, d11 = rhs(
-            z3, z4, z5, x6 + h * c6, x7 + h * c7, x8 + h * c8,
-            x9 + h * c9, x10 + h * c10, x11 + h * c11, T, t1, t2, t3, wx, wy, wz,
-            m, g, kx, ky, kz, ix, iy, iz)
-        x0 = x0 + h6 * (x3 + 2.0 * v3 + 2.0 * w3 + z3)
-        x1 = x1 + h6 * (x4 + 2.0 * v4 + 2.0 * w4 + z4)
-        x2 = x2 + h6 * (x5 + 2.0 * v5 + 2.0 * w5 + z5)
-        x3 = x3 + h6 * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
-        x4 = x4 + h6 * (a4 + 2.0 * b4 + 2.0 * c4 + d4)
-        x5 = x5 + h6 * (a5 + 2.0 * b5 + 2.0 * c5 + d5)
-        x6 = x6 + h6 * (a6 + 2.0 * b6 + 2.0 * c6 + d6)
-        x7 = x7 + h6 * (a7 + 2.0 * b7 + 2.0 * c7 + d7)
-        x8 = x8 + h6 * (a8 + 2.0 * b8 + 2.0 * c8 + d8)
-        x9 = x9 + h6 * (a9 + 2.0 * b9 + 2.0 * c9 + d9)
-        x10 = x10 + h6 * (a10 + 2.0 * b10 + 2.0 * c10 + d10)
-        x11 = x11 + h6 * (a11 + 2.0 * b11 + 2.0 * c11 + d11)
+        x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11 = rk4_step(
+            x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, T, t1, t2, t3, wx, wy, wz,
+            m, g, kx, ky, kz, ix, iy, iz, h)
     return x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11
+
+
+#: Lanes of :func:`rk4_lanes`' buffer: flights of one batch at most (a compile-time stride).
+LANES = 64
+#: Rows of that buffer: the state (0-11), the next state (12-23), the wrench (24-27), the wind
+#: (28-30) and the packed parameters (31-38).
+LANE_ROWS = 39
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _rk4_lane_step(S, h, nb):  # pragma: no cover - jitted
+    """One RK4 step of flights ``0..nb-1`` of the buffer ``S`` (:func:`rk4_lanes`): rows 0-11
+    in, rows 12-23 out. One flat buffer with a constant row stride, so that LLVM proves the
+    rows apart without run-time checks and vectorises the loop over the flights (with the
+    ``numpy`` error model, as a division by zero raising would be an exit from the loop)."""
+    L = LANES
+    for b in range(nb):
+        # Unpacked by name: a tuple indexed in a loop compiles to a switch (no vectorising).
+        y0, y1, y2, y3, y4, y5, y6, y7, y8, y9, y10, y11 = rk4_step(
+            S[b], S[L + b], S[2 * L + b], S[3 * L + b], S[4 * L + b], S[5 * L + b],
+            S[6 * L + b], S[7 * L + b], S[8 * L + b], S[9 * L + b], S[10 * L + b],
+            S[11 * L + b], S[24 * L + b], S[25 * L + b], S[26 * L + b], S[27 * L + b],
+            S[28 * L + b], S[29 * L + b], S[30 * L + b], S[31 * L + b], S[32 * L + b],
+            S[33 * L + b], S[34 * L + b], S[35 * L + b], S[36 * L + b], S[37 * L + b],
+            S[38 * L + b], h)
+        S[12 * L + b], S[13 * L + b], S[14 * L + b], S[15 * L + b] = y0, y1, y2, y3
+        S[16 * L + b], S[17 * L + b], S[18 * L + b], S[19 * L + b] = y4, y5, y6, y7
+        S[20 * L + b], S[21 * L + b], S[22 * L + b], S[23 * L + b] = y8, y9, y10, y11
+
+
+@numba.njit(cache=True)
+def rk4_lanes(S, h, n, nb):  # pragma: no cover - jitted
+    """:func:`rk4_substeps` for ``nb <= LANES`` flights at once, bit for bit.
+
+    ``S`` is a flat buffer of ``LANE_ROWS * LANES`` floats, row ``k`` of flight ``b`` at
+    ``S[k * LANES + b]`` (rows: :data:`LANE_ROWS`); the caller fills the state, wrench, wind and
+    parameters; on return rows 0-11 hold the state after ``n h`` seconds [s].
+    """
+    L = LANES
+    for _ in range(n):
+        _rk4_lane_step(S, h, nb)
+        for j in range(12 * L):
+            S[j] = S[12 * L + j]

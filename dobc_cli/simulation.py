@@ -61,6 +61,8 @@ from .dynamics import P_G, P_IX, P_IY, P_IZ, P_M, linearise_hover, pack_params, 
 from .scenario import Disturbance, Scenario, Vehicle, Wind
 from .trajectory import reference
 
+# numba's cache of the kernels below is keyed on this file only: after a change to a jitted
+# helper they call (dynamics, trig), touch this file or clear __pycache__ (*.nbi, *.nbc).
 LINEAR, NONLINEAR = 0, 1
 #: Controller kinds of the kernels: observer-based state feedback (DOBC, and LQR with nv = 0),
 #: and the cascade PID.

@@ -1,0 +1,76 @@
+"""sin and cos of one angle in straight-line arithmetic, so that compiled loops over flights
+vectorise.
+
+``math.sin`` and ``math.cos`` compile to calls into the C library, which LLVM cannot vectorise
+without a vector math library (numba's SVML needs an llvmlite built with Intel's patch; the
+PyPI wheels are not: ``llvmlite.binding.targets.has_svml()`` is False). The RK4 evaluates six
+of them per stage, 86,400 per flight, the larger part of a flight's time. :func:`sincos` is
+fdlibm's kernels (``__kernel_sin``, ``__kernel_cos``, as in FreeBSD's msun) after a Cody-Waite
+reduction by pi/2 in three parts, the quadrant chosen by selects instead of branches: pure
+arithmetic, which LLVM vectorises across the flights of a batch.
+
+Accuracy (measured against glibc 2.36, which rounds correctly, over 2 million uniform samples
+per range; ``tests/test_trig.py``): within 1 ulp for ``|x| <= 100`` rad, 2 ulp up to
+``1e6`` rad, at most 1.1e-16 absolute; about 15 % of results differ from glibc's in the last
+bit. The reduction is exact while ``|x| * 2/pi < 2^20`` (about 1.6e6 rad); beyond, the
+reduced angle loses bits (an attitude there has diverged long before). NaN and infinities
+give NaN, as the C library.
+
+Both flight kernels (single and batched) take their trigonometry from here through
+:func:`dobc_cli.dynamics.rhs`, so they agree bit for bit.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+_INVPIO2 = 6.36619772367581382433e-01  # 2/pi
+# pi/2 in three parts of 33 bits: n * _PIO2_1 and n * _PIO2_2 are exact for |n| < 2^20.
+_PIO2_1 = 1.57079632673412561417e+00
+_PIO2_2 = 6.07710050630396597660e-11
+_PIO2_3 = 2.02226624871116645580e-21
+# fdlibm k_sin.c: sin(y) ~ y + y^3 (S1 + y^2 S2 + ...) on [-pi/4, pi/4].
+_S1 = -1.66666666666666324348e-01
+_S2 = 8.33333333332248946124e-03
+_S3 = -1.98412698298579493134e-04
+_S4 = 2.75573137070700676789e-06
+_S5 = -2.50507602534068634195e-08
+_S6 = 1.58969099521155010221e-10
+# fdlibm k_cos.c (FreeBSD's branch-free form).
+_C1 = 4.16666666666666019037e-02
+_C2 = -1.38888888888741095749e-03
+_C3 = 2.48015872894767294178e-05
+_C4 = -2.75573143513906633035e-07
+_C5 = 2.08757232129817482790e-09
+_C6 = -1.13596475577881948265e-11
+
+
+@numba.njit(cache=True, inline="always")
+def sincos(x):  # pragma: no cover - jitted
+    """``(sin(x), cos(x))`` of an angle ``x`` [rad], within 1 ulp of the C library's for
+    ``|x| <= 100`` (module docstring); branch-free, so vectorisable.
+
+    Parameters
+    ----------
+    x : float
+        Angle [rad].
+
+    Returns
+    -------
+    tuple of 2 float
+        sin(x), cos(x).
+    """
+    # n = round(x 2/pi) (floor of x + 1/2: ties do not matter, either quadrant is exact).
+    n = np.floor(x * _INVPIO2 + 0.5)  # a float: no int conversion to overflow
+    y = ((x - n * _PIO2_1) - n * _PIO2_2) - n * _PIO2_3
+    z = y * y
+    s = y + (z * y) * (_S1 + z * (_S2 + z * (_S3 + z * (_S4 + z * (_S5 + z * _S6)))))
+    r = z * (_C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6)))))
+    hz = 0.5 * z
+    w = 1.0 - hz
+    c = w + (((1.0 - w) - hz) + z * r)
+    q = n - 4.0 * np.floor(0.25 * n)  # the quadrant, 0..3 (exact: n is an integer)
+    sn = s if q == 0.0 else (c if q == 1.0 else (-s if q == 2.0 else -c))
+    cs = c if q == 0.0 else (-s if q == 1.0 else (-c if q == 2.0 else s))
+    return sn, cs
