@@ -54,13 +54,16 @@ def closed_loop_batch(plant_kind, pcol, pval, du0, params, hover_thrust, substep
                       ):  # pragma: no cover - jitted
     """The closed loop of :func:`dobc_cli.simulation.closed_loop` for ``nb`` flights at once.
 
-    Per-flight arrays have the flight last: ``r (N+1, 4, nb)``, ``v (N, 4, nb)``, ``wind (N+1,
-    3, nb)``, ``du0 (4, nb)``, ``params (8, nb)``, the plant's nonzeros ``pcol, pval (12, w,
+    The per-flight inputs read a few values per sample are flight first, as stacked: ``r (nb,
+    N+1, 4)``, ``v (nb, N, 4)``, ``wind (nb, N+1, 3)``; the others have the flight last:
+    ``du0 (4, nb)``, ``params (8, nb)``, the plant's nonzeros ``pcol, pval (12, w,
     nb)`` (:func:`dobc_cli.simulation.sparse_rows` of its ``[Ad | Bd | Ed]``, padded to a common
     width with zero entries, which add exact zeros); outputs ``x (N+1, 12, nb)``, ``xh (N+1, nx,
     nb)``, ``y (N+1, 4, nb)``, ``u, vh (N, 4, nb)``, ``sat (N, nb)``, with ``x[0]`` and ``xh[0]``
-    set. Writes ``code[b]`` (0 ok, else the divergence reason) and ``step[b]`` (the sample at
-    which the state left the limits, -1 if none).
+    set; every other entry is written (``y[N]`` of a diverged flight excepted: the caller
+    masks it), so the caller may allocate them uninitialised. Writes ``code[b]`` (0 ok, else
+    the divergence reason) and ``step[b]`` (the sample at which the state left the limits, -1
+    if none).
 
     Each stage loops over the flights innermost (contiguous), with the per-flight sums in the
     single-flight kernel's order. A diverged flight is carried on (its values are discarded by
@@ -106,7 +109,7 @@ def closed_loop_batch(plant_kind, pcol, pval, du0, params, hover_thrust, substep
         for b in range(nb):
             W0, W1, W2, W3, sat[i, b] = applied_wrench(
                 plant_kind, (u[i, 0, b], u[i, 1, b], u[i, 2, b], u[i, 3, b]),
-                (v[i, 0, b], v[i, 1, b], v[i, 2, b], v[i, 3, b]),
+                (v[b, i, 0], v[b, i, 1], v[b, i, 2], v[b, i, 3]),
                 (du0[0, b], du0[1, b], du0[2, b], du0[3, b]), hover_thrust, rot)
             zp[12, b], zp[13, b], zp[14, b], zp[15, b] = W0, W1, W2, W3
         if plant_kind == LINEAR:
@@ -115,7 +118,7 @@ def closed_loop_batch(plant_kind, pcol, pval, du0, params, hover_thrust, substep
                     zp[a, b] = x[i, a, b]
             for a in range(3):
                 for b in range(nb):
-                    zp[16 + a, b] = wind[i, a, b]
+                    zp[16 + a, b] = wind[b, i, a]
             for a in range(12):
                 for b in range(nb):
                     acc[b] = 0.0
@@ -137,7 +140,7 @@ def closed_loop_batch(plant_kind, pcol, pval, du0, params, hover_thrust, substep
                     for a in range(4):
                         S[(24 + a) * LANES + k] = zp[12 + a, b]
                     for a in range(3):
-                        S[(28 + a) * LANES + k] = wind[i, a, b]
+                        S[(28 + a) * LANES + k] = wind[b, i, a]
                 rk4_lanes(S, h, substeps, nl)
                 for a in range(12):
                     for k in range(nl):
@@ -151,7 +154,7 @@ def closed_loop_batch(plant_kind, pcol, pval, du0, params, hover_thrust, substep
                 zo[nx + c, b] = u[i, c, b]
         for c, a in ((0, 0), (1, 1), (2, 2), (3, 8)):
             for b in range(nb):
-                zo[nx + 4 + c, b] = y[i, c, b] - r[i, c, b] - xh[i, a, b]
+                zo[nx + 4 + c, b] = y[i, c, b] - r[b, i, c] - xh[i, a, b]
         for a in range(nx):
             for b in range(nb):
                 acc[b] = 0.0
@@ -170,7 +173,7 @@ def closed_loop_batch(plant_kind, pcol, pval, du0, params, hover_thrust, substep
                 (x[i + 1, 0, b], x[i + 1, 1, b], x[i + 1, 2, b], x[i + 1, 3, b], x[i + 1, 4, b],
                  x[i + 1, 5, b], x[i + 1, 6, b], x[i + 1, 7, b], x[i + 1, 8, b], x[i + 1, 9, b],
                  x[i + 1, 10, b], x[i + 1, 11, b]),
-                r[i + 1, 0, b], r[i + 1, 1, b], r[i + 1, 2, b], max_tilt, max_pos)
+                r[b, i + 1, 0], r[b, i + 1, 1], r[b, i + 1, 2], max_tilt, max_pos)
             if cd == 0:
                 for j in range(nx):
                     if not math.isfinite(xh[i + 1, j, b]):
@@ -187,8 +190,8 @@ def closed_loop_batch(plant_kind, pcol, pval, du0, params, hover_thrust, substep
 
 @dataclass(frozen=True)
 class BatchResult:
-    """Flights of one batch, flight first (``[b]`` is flight ``b``; views of the kernel's
-    flight-last arrays, so not contiguous).
+    """Flights of one batch, flight first (``[b]`` is flight ``b``; ``r, v, wind`` contiguous,
+    the outputs views of the kernel's flight-last arrays, so not contiguous).
 
     Attributes
     ----------
@@ -283,20 +286,23 @@ def run_batch(inputs: Sequence[LoopInputs], timings: dict[str, float] | None = N
     nb, n, nx = len(inputs), first.v.shape[0], first.A.shape[0]
     t0 = time.perf_counter()
 
-    def stack(name: str) -> np.ndarray:
+    def stack(name: str, last: bool = True) -> np.ndarray:
+        if not last:  # flight first: one contiguous copy per flight
+            return np.stack([getattr(i, name) for i in inputs])
         return np.ascontiguousarray(np.stack([getattr(i, name) for i in inputs], axis=-1))
 
-    r, v, wind = stack("r"), stack("v"), stack("wind")
+    r, v, wind = stack("r", False), stack("v", False), stack("wind", False)
     du0, params = stack("du0"), stack("params")
     pcol, pval = _stack_plant(inputs)
-    x = np.full((n + 1, 12, nb), np.nan)
-    xh = np.full((n + 1, nx, nb), np.nan)
+    # Uninitialised: the kernel writes every entry (np.full cost 0.06 ms per flight).
+    x = np.empty((n + 1, 12, nb))
+    xh = np.empty((n + 1, nx, nb))
     x[0] = stack("x0")
     xh[0] = stack("xhat0")
-    y = np.full((n + 1, 4, nb), np.nan)
-    u = np.full((n, 4, nb), np.nan)
-    vh = np.full((n, 4, nb), np.nan)
-    sat = np.zeros((n, nb), dtype=np.int64)
+    y = np.empty((n + 1, 4, nb))
+    u = np.empty((n, 4, nb))
+    vh = np.empty((n, 4, nb))
+    sat = np.empty((n, nb), dtype=np.int64)
     code = np.zeros(nb, dtype=np.int64)
     step = np.zeros(nb, dtype=np.int64)
     t1 = time.perf_counter()
@@ -328,9 +334,8 @@ def run_batch(inputs: Sequence[LoopInputs], timings: dict[str, float] | None = N
                                               first.limits))
         else:
             reasons.append("")
-    out = BatchResult(t=np.arange(n + 1) * first.Ts, r=r.transpose(2, 0, 1), y=yb, x=xb,
-                      x_hat=xhb, u=ub, v=v.transpose(2, 0, 1), v_hat=vhb,
-                      wind=wind.transpose(2, 0, 1), saturated=sat.T, status=status,
+    out = BatchResult(t=np.arange(n + 1) * first.Ts, r=r, y=yb, x=xb,
+                      x_hat=xhb, u=ub, v=v, v_hat=vhb, wind=wind, saturated=sat.T, status=status,
                       diverged_at=dat, reasons=tuple(reasons))
     if timings is not None:
         timings.update(stack=t1 - t0, kernel=t2 - t1, finish=time.perf_counter() - t2)
