@@ -19,7 +19,7 @@ import numba
 import numpy as np
 
 from .conventions import OUTPUT_IDX
-from .trig import sincos
+from .trig import sincos, sincos_lanes
 
 #: Indices of the packed parameter vector used by the kernels.
 P_M, P_G, P_KX, P_KY, P_KZ, P_IX, P_IY, P_IZ = range(8)
@@ -102,17 +102,23 @@ def zoh(Ac: np.ndarray, Bc: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarr
 
 @numba.njit(cache=True, inline="always")
 def rhs(vx, vy, vz, phi, theta, psi, pr, qr, rr, thrust, tphi, ttheta, tpsi, wx, wy, wz,
-        m, g, kx, ky, kz, ix, iy, iz):  # pragma: no cover - jitted
+        m, g, kx, ky, kz, ix, iy, iz, lanes=False):  # pragma: no cover - jitted
     """Eqs. 8-11 on scalars: returns the derivatives of (vx, vy, vz, phi, theta, psi, p, q, r).
 
     The derivative of the position is the velocity. This is the one place the equations are
     written; :func:`rk4_substeps` calls it (inlined into the caller by numba,
     so the state, parameters and stage values stay in registers).
     """
-    # trig.sincos rather than math.sin/cos: straight-line code, which vectorises over flights.
-    sphi, cphi = sincos(phi)
-    sth, cth = sincos(theta)
-    sps, cps = sincos(psi)
+    # trig rather than math.sin/cos: its branch-free form vectorises over flights (``lanes``,
+    # a constant where inlined, so the compiler keeps one branch); both give the same bits.
+    if lanes:
+        sphi, cphi = sincos_lanes(phi)
+        sth, cth = sincos_lanes(theta)
+        sps, cps = sincos_lanes(psi)
+    else:
+        sphi, cphi = sincos(phi)
+        sth, cth = sincos(theta)
+        sps, cps = sincos(psi)
     tm = thrust / m
     ax = -kx / m * (vx - wx) + tm * (sth * cps * cphi + sphi * sps)
     ay = -ky / m * (vy - wy) + tm * (sth * sps * cphi - sphi * cps)
@@ -132,11 +138,11 @@ def rhs(vx, vy, vz, phi, theta, psi, pr, qr, rr, thrust, tphi, ttheta, tpsi, wx,
 
 @numba.njit(cache=True, inline="always")
 def rk4_step(x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, T, t1, t2, t3, wx, wy, wz,
-             m, g, kx, ky, kz, ix, iy, iz, h):  # pragma: no cover - jitted
+             m, g, kx, ky, kz, ix, iy, iz, h, lanes=False):  # pragma: no cover - jitted
     """One classical RK4 step of length ``h`` [s] of eqs. 8-11 on scalars (the state, the
     wrench, the wind and the packed parameters, as :func:`rk4_substeps`); returns the new
     state as 12 floats. The one place the step is written: :func:`rk4_substeps` and
-    :func:`rk4_lanes` inline it.
+    :func:`rk4_lanes` (``lanes=True``: the branch-free trigonometry) inline it.
 
     Legend of the scalars below (classical RK4, ``x' = f(x)``, state in
     :data:`~dobc_cli.conventions.STATE_NAMES` order)::
@@ -156,22 +162,22 @@ def rk4_step(x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, T, t1, t2, t3, wx
     # k1 = f(x); the position rows of each k are the stage velocities (v_, w_, z_ below).
     a3, a4, a5, a6, a7, a8, a9, a10, a11 = rhs(
         x3, x4, x5, x6, x7, x8, x9, x10, x11, T, t1, t2, t3, wx, wy, wz,
-        m, g, kx, ky, kz, ix, iy, iz)
+        m, g, kx, ky, kz, ix, iy, iz, lanes)
     v3, v4, v5 = x3 + hh * a3, x4 + hh * a4, x5 + hh * a5
     b3, b4, b5, b6, b7, b8, b9, b10, b11 = rhs(
         v3, v4, v5, x6 + hh * a6, x7 + hh * a7, x8 + hh * a8,
         x9 + hh * a9, x10 + hh * a10, x11 + hh * a11, T, t1, t2, t3, wx, wy, wz,
-        m, g, kx, ky, kz, ix, iy, iz)
+        m, g, kx, ky, kz, ix, iy, iz, lanes)
     w3, w4, w5 = x3 + hh * b3, x4 + hh * b4, x5 + hh * b5
     c3, c4, c5, c6, c7, c8, c9, c10, c11 = rhs(
         w3, w4, w5, x6 + hh * b6, x7 + hh * b7, x8 + hh * b8,
         x9 + hh * b9, x10 + hh * b10, x11 + hh * b11, T, t1, t2, t3, wx, wy, wz,
-        m, g, kx, ky, kz, ix, iy, iz)
+        m, g, kx, ky, kz, ix, iy, iz, lanes)
     z3, z4, z5 = x3 + h * c3, x4 + h * c4, x5 + h * c5
     d3, d4, d5, d6, d7, d8, d9, d10, d11 = rhs(
         z3, z4, z5, x6 + h * c6, x7 + h * c7, x8 + h * c8,
         x9 + h * c9, x10 + h * c10, x11 + h * c11, T, t1, t2, t3, wx, wy, wz,
-        m, g, kx, ky, kz, ix, iy, iz)
+        m, g, kx, ky, kz, ix, iy, iz, lanes)
     x0 = x0 + h6 * (x3 + 2.0 * v3 + 2.0 * w3 + z3)
     x1 = x1 + h6 * (x4 + 2.0 * v4 + 2.0 * w4 + z4)
     x2 = x2 + h6 * (x5 + 2.0 * v5 + 2.0 * w5 + z5)
@@ -245,7 +251,7 @@ def _rk4_lane_step(S, h, nb):  # pragma: no cover - jitted
             S[11 * L + b], S[24 * L + b], S[25 * L + b], S[26 * L + b], S[27 * L + b],
             S[28 * L + b], S[29 * L + b], S[30 * L + b], S[31 * L + b], S[32 * L + b],
             S[33 * L + b], S[34 * L + b], S[35 * L + b], S[36 * L + b], S[37 * L + b],
-            S[38 * L + b], h)
+            S[38 * L + b], h, True)
         S[12 * L + b], S[13 * L + b], S[14 * L + b], S[15 * L + b] = y0, y1, y2, y3
         S[16 * L + b], S[17 * L + b], S[18 * L + b], S[19 * L + b] = y4, y5, y6, y7
         S[20 * L + b], S[21 * L + b], S[22 * L + b], S[23 * L + b] = y8, y9, y10, y11

@@ -47,9 +47,36 @@ _C6 = -1.13596475577881948265e-11
 
 
 @numba.njit(cache=True, inline="always")
+def _kernels(y):  # pragma: no cover - jitted
+    """fdlibm's sin and cos polynomials of a reduced angle ``|y| <= pi/4`` [rad]."""
+    z = y * y
+    z2 = z * z
+    # Estrin's form (pairs, then powers of z^2): a shorter chain of dependent operations
+    # than Horner's, which bounds the scalar kernel's latency.
+    s = y + (z * y) * ((_S1 + z * _S2) + z2 * ((_S3 + z * _S4) + z2 * (_S5 + z * _S6)))
+    r = z * ((_C1 + z * _C2) + z2 * ((_C3 + z * _C4) + z2 * (_C5 + z * _C6)))
+    hz = 0.5 * z
+    w = 1.0 - hz
+    return s, w + (((1.0 - w) - hz) + z * r)
+
+
+@numba.njit(cache=True, inline="always")
+def sincos_lanes(x):  # pragma: no cover - jitted
+    """:func:`sincos` without its branch: pure arithmetic, which vectorises over the flights
+    of a batch (:func:`dobc_cli.dynamics.rk4_lanes`); equal to it bit for bit."""
+    # n = round(x 2/pi) (floor of x + 1/2: ties do not matter, either quadrant is exact).
+    n = np.floor(x * _INVPIO2 + 0.5)  # a float: no int conversion to overflow
+    s, c = _kernels(((x - n * _PIO2_1) - n * _PIO2_2) - n * _PIO2_3)
+    q = n - 4.0 * np.floor(0.25 * n)  # the quadrant, 0..3 (exact: n is an integer)
+    sn = s if q == 0.0 else (c if q == 1.0 else (-s if q == 2.0 else -c))
+    cs = c if q == 0.0 else (-s if q == 1.0 else (-c if q == 2.0 else s))
+    return sn, cs
+
+
+@numba.njit(cache=True, inline="always")
 def sincos(x):  # pragma: no cover - jitted
     """``(sin(x), cos(x))`` of an angle ``x`` [rad], within 1 ulp of the C library's for
-    ``|x| <= 100`` (module docstring); branch-free, so vectorisable.
+    ``|x| <= 100`` (module docstring).
 
     Parameters
     ----------
@@ -61,16 +88,9 @@ def sincos(x):  # pragma: no cover - jitted
     tuple of 2 float
         sin(x), cos(x).
     """
-    # n = round(x 2/pi) (floor of x + 1/2: ties do not matter, either quadrant is exact).
-    n = np.floor(x * _INVPIO2 + 0.5)  # a float: no int conversion to overflow
-    y = ((x - n * _PIO2_1) - n * _PIO2_2) - n * _PIO2_3
-    z = y * y
-    s = y + (z * y) * (_S1 + z * (_S2 + z * (_S3 + z * (_S4 + z * (_S5 + z * _S6)))))
-    r = z * (_C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6)))))
-    hz = 0.5 * z
-    w = 1.0 - hz
-    c = w + (((1.0 - w) - hz) + z * r)
-    q = n - 4.0 * np.floor(0.25 * n)  # the quadrant, 0..3 (exact: n is an integer)
-    sn = s if q == 0.0 else (c if q == 1.0 else (-s if q == 2.0 else -c))
-    cs = c if q == 0.0 else (-s if q == 1.0 else (-c if q == 2.0 else s))
-    return sn, cs
+    t = x * _INVPIO2 + 0.5
+    if 0.0 <= t < 1.0:
+        # n = 0, where :func:`sincos_lanes` reduces exactly (x - 0 = x, quadrant 0): the
+        # same bits by a shorter chain, for the common small angle of the scalar kernel.
+        return _kernels(x)
+    return sincos_lanes(x)

@@ -11,13 +11,19 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dobc_cli.trig import sincos
+from dobc_cli.trig import sincos, sincos_lanes
 
 
 @numba.njit(cache=True)
 def _many(xs, s, c):  # pragma: no cover - jitted
     for i in range(xs.size):
         s[i], c[i] = sincos(xs[i])
+
+
+@numba.njit(cache=True)
+def _many_lanes(xs, s, c):  # pragma: no cover - jitted
+    for i in range(xs.size):
+        s[i], c[i] = sincos_lanes(xs[i])
 
 
 def _ulps(got: np.ndarray, ref: np.ndarray) -> float:
@@ -52,3 +58,20 @@ def test_exact_points_and_non_finite_input():
                                         round(math.cos(k * math.pi / 2)))
     for x in (math.nan, math.inf, -math.inf):
         assert all(math.isnan(v) for v in sincos(x))
+
+
+def test_the_branch_free_form_gives_the_same_bits():
+    # sincos skips the reduction where it is exact (n = 0); the boundary x 2/pi + 1/2 = 1 too.
+    q = np.pi / 4
+    edge = np.concatenate([np.nextafter(q, 0) - np.arange(50) * 1e-17,
+                           q + np.arange(-50, 50) * 2e-17])
+    rng = np.random.default_rng(3)
+    xs = np.concatenate([rng.normal(0, 0.5, 100_000), rng.uniform(-50, 50, 100_000), edge,
+                         -edge, [0.0, -0.0]])
+    a, b = (np.empty_like(xs) for _ in range(2))
+    c, d = (np.empty_like(xs) for _ in range(2))
+    _many(xs, a, b)
+    _many_lanes(xs, c, d)
+    np.testing.assert_array_equal(a, c)
+    np.testing.assert_array_equal(b, d)
+    assert np.array_equal(np.signbit(a), np.signbit(c))
