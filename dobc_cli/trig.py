@@ -1,20 +1,22 @@
-"""sin and cos of one angle in straight-line arithmetic, so that compiled loops over flights
+"""sin and cos of one angle in plain arithmetic, so that compiled loops over flights
 vectorise.
 
 ``math.sin`` and ``math.cos`` compile to calls into the C library, which LLVM cannot vectorise
 without a vector math library (numba's SVML needs an llvmlite built with Intel's patch; the
-PyPI wheels are not: ``llvmlite.binding.targets.has_svml()`` is False). The RK4 evaluates six
-of them per stage, 86,400 per flight, the larger part of a flight's time. :func:`sincos` is
-fdlibm's kernels (``__kernel_sin``, ``__kernel_cos``, as in FreeBSD's msun) after a Cody-Waite
-reduction by pi/2 in three parts, the quadrant chosen by selects instead of branches: pure
-arithmetic, which LLVM vectorises across the flights of a batch.
+PyPI wheels are not: ``llvmlite.binding.targets.has_svml()`` is False even with Intel's
+runtime installed). The RK4 evaluates six of them per stage, 86,400 per flight, most of a
+flight's time. :func:`sincos_lanes` is fdlibm's kernels (``__kernel_sin``, ``__kernel_cos``, as
+in FreeBSD's msun; the polynomials in Estrin's form) after a Cody-Waite reduction by pi/2 in
+three parts, the quadrant chosen by selects instead of branches: pure arithmetic, which LLVM
+vectorises across the flights of a batch. :func:`sincos`, for the scalar kernels, skips the
+reduction where it is exact (``|x| < pi/4``): the same bits by a shorter chain.
 
 Accuracy (measured against glibc 2.36, which rounds correctly, over 2 million uniform samples
-per range; ``tests/test_trig.py``): within 1 ulp for ``|x| <= 100`` rad, 2 ulp up to
-``1e6`` rad, at most 1.1e-16 absolute; about 15 % of results differ from glibc's in the last
-bit. The reduction is exact while ``|x| * 2/pi < 2^20`` (about 1.6e6 rad); beyond, the
-reduced angle loses bits (an attitude there has diverged long before). NaN and infinities
-give NaN, as the C library.
+per range; ``tests/test_trig.py`` checks 200,000): within 1 ulp for ``|x| <= 100`` rad, 2 ulp
+up to ``1e6`` rad, at most 1.1e-16 absolute; 3 to 20 % of results (by range) differ from
+glibc's in the last bit. The reduction is exact while ``|x| * 2/pi < 2^20`` (about 1.6e6 rad);
+beyond, the reduced angle loses bits (an attitude there has diverged long before). NaN and
+infinities give NaN, as the C library.
 
 Both flight kernels (single and batched) take their trigonometry from here through
 :func:`dobc_cli.dynamics.rhs`, so they agree bit for bit.
