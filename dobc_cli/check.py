@@ -229,3 +229,97 @@ def junit_xml(reports: Sequence[FileReport]) -> str:
                 ET.SubElement(case, "failure",
                               message=f"{r.metric} = {r.value} violates {r.kind} {r.bound}")
     return ET.tostring(root, encoding="unicode", xml_declaration=True) + "\n"
+
+
+def run_checks(files: Sequence[Path], *, jobs: int = 1, strict: bool = False
+               ) -> list[FileReport]:
+    """Check ``files``, in ``jobs`` processes when there are several files."""
+    if jobs > 1 and len(files) > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=min(jobs, len(files))) as ex:
+            return check_files(files, ex, strict=strict)
+    return check_files(files, strict=strict)
+
+
+def unbounded(reports: Sequence[FileReport]) -> list[str]:
+    """Valid files that bound no metric (status rows only): a gate that cannot fail."""
+    return [r.path for r in reports if not r.error and all(row.kind == "status" for row in r.rows)]
+
+
+def gate_exit_code(reports: Sequence[FileReport], *, strict: bool = False,
+                   require_bounds: bool = False) -> int:
+    """``dobc check``'s exit code: :func:`exit_code`; 2 with ``strict`` when the advisor
+    warned; 1 with ``require_bounds`` when a file bounds nothing (and nothing else failed)."""
+    code = exit_code(reports)
+    if strict and any(r.warnings for r in reports):
+        code = 2
+    return 1 if code == 0 and require_bounds and unbounded(reports) else code
+
+
+def _fmt(v: object) -> str:
+    return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+
+def _metric_with_unit(name: str) -> str:
+    """``name [unit]`` (the name alone when it has none)."""
+    from .metrics import metric_unit
+
+    try:
+        return f"{name} [{metric_unit(name)}]"
+    except KeyError:
+        return name
+
+
+def report_table(reports: Sequence[FileReport], *, strict: bool = False
+                 ) -> tuple[object, list[str], list[str]]:
+    """The gate's report: a rich table (one row per bound; names escaped, they come from
+    files), the lines for standard output (notes, the count) and those for standard error
+    (invalid files, advisor warnings, files without bounds; with ``strict``, that the
+    warnings fail the gate)."""
+    from rich.markup import escape
+    from rich.table import Table
+
+    table = Table(title=f"dobc check: {len(reports)} scenario file(s)")
+    for col in ("scenario", "controller", "metric", "bound", "value", "result", "margin"):
+        table.add_column(col, justify="right" if col in ("bound", "value", "margin") else "left")
+    for rep in reports:
+        stem = escape(one_line(Path(rep.path).stem))
+        if rep.error:
+            table.add_row(escape(one_line(rep.path)), "-", "-", "-", "-", "[red]INVALID[/red]",
+                          "-")
+            continue
+        if rep.warnings and not rep.rows:
+            table.add_row(stem, "-", "(advisor warnings)", "-", "-", "[red]STRICT[/red]", "-")
+            continue
+        if not rep.rows or all(r.kind == "status" for r in rep.rows):
+            table.add_row(stem, "-", "(no bounds)", "-", "-", "[yellow]none[/yellow]", "-")
+        for r in rep.rows:
+            bound = r.bound if r.kind == "status" else f"{r.kind} {_fmt(r.bound)}"
+            res = "[green]pass[/green]" if r.passed else "[red]FAIL[/red]"
+            margin = "-" if r.kind == "status" else (
+                f"{r.margin:+.0%}" if abs(r.margin) < 10 else ("< -999%" if r.margin < 0
+                                                               else "> +999%"))
+            metric = r.metric if r.kind == "status" else _metric_with_unit(r.metric)
+            table.add_row(escape(r.scenario), r.controller, escape(metric), escape(str(bound)),
+                          _fmt(r.value), res, margin)
+    notes, errors = [], []
+    if any(" ok)" in row.metric for r in reports for row in r.rows):
+        notes.append("a plain metric bound on a multi-seed scenario must hold in each "
+                     "realisation that did not diverge (value: the worst of them)")
+    for rep in reports:
+        if rep.error:
+            errors.append(f"error: {one_line(rep.error)}")
+        errors.extend(rep.warnings)
+    free = unbounded(reports)
+    if free:
+        errors.append(one_line(f"{len(free)} file(s) without metric bounds: {', '.join(free)}"))
+    n_rows = sum(len(r.rows) for r in reports)
+    n_fail = sum(not row.passed for r in reports for row in r.rows)
+    n_bad = sum(bool(r.error) for r in reports)
+    notes.append(f"dobc check: {n_rows - n_fail} of {n_rows} bounds held, {n_fail} violated, "
+                 f"{n_bad} invalid file(s)")
+    if strict and any(r.warnings for r in reports):
+        errors.append(f"error: --strict: {sum(len(r.warnings) for r in reports)} advisor "
+                      "warning(s)")
+    return table, notes, errors

@@ -56,19 +56,44 @@ def _main(
     """dobc: an experiment runner for DOBC of quadrotors."""
 
 
-def _design_fail(config: Path, err: DesignError) -> typer.Exit:
-    """A design error as one line that names the file, the line and the key it is due to."""
-    from .scenario import locate
+class _Errors:
+    """The one place the project's errors become one ``error:`` line and exit code 2.
 
-    where = locate(config, err.path) if err.path else str(config)
-    key = f" {err.path}:" if err.path else ""
-    return _fail(f"{where}:{key} {err}")
+    ``with _Errors(config) as err:`` around a command's library calls; ``err.load`` reads the
+    scenario and keeps where each key came from, so a :class:`DesignError` names
+    ``file:line: key`` without reading the file again. ``OSError`` while writing is the
+    command's own message (``writing=``), e.g. a full disk; anything else is a bug and keeps its
+    traceback.
+    """
 
+    def __init__(self, config: Path | None = None, *, writing: str | None = None) -> None:
+        self.config = config
+        self.writing = writing
+        self.source = None
 
-def _load(config: Path, overrides: list[str] | None):
-    from .scenario import load_scenario
+    def load(self, overrides: list[str] | None):
+        """Load ``config`` with ``--set`` overrides (a validated Scenario)."""
+        from .scenario import load_with_source
 
-    return load_scenario(config, overrides or ())
+        sc, self.source = load_with_source(self.config, overrides or ())
+        return sc
+
+    def __enter__(self) -> _Errors:
+        return self
+
+    def __exit__(self, kind, err, tb) -> bool:
+        if err is None or isinstance(err, typer.Exit):
+            return False
+        if isinstance(err, DesignError):
+            where = (self.source.locate(err.path) if self.source is not None
+                     else str(self.config or ""))
+            key = f" {err.path}:" if err.path else ""
+            raise _fail(f"{where}:{key} {err}") from None
+        if isinstance(err, DobcError):
+            raise _fail(err) from None
+        if isinstance(err, OSError) and self.writing is not None:
+            raise _fail(f"{self.writing}: cannot write ({err.strerror or err})") from None
+        return False
 
 
 StrictOpt = Annotated[bool, typer.Option(
@@ -102,8 +127,8 @@ def validate(config: Annotated[Path, typer.Argument(help="Scenario YAML file.")]
     `dobc run` and `dobc sweep` accept."""
     from .design import design_for
 
-    try:
-        sc = _load(config, set_)
+    with _Errors(config) as err:
+        sc = err.load(set_)
         d = design_for(sc)
         points = ""
         if sc.sweep is not None:
@@ -119,10 +144,6 @@ def validate(config: Annotated[Path, typer.Argument(help="Scenario YAML file.")]
                       f"estimated {format_duration(est)} on {nw} local worker(s) at "
                       f"{1e3 * flight:.2g} ms a flight")
         _advise(config, sc, d)
-    except DesignError as e:
-        raise _design_fail(config, e) from None
-    except DobcError as e:
-        raise _fail(e) from None
     typer.echo(one_line(f"{config}: valid ({sc.name}: {sc.trajectory.type} trajectory, "
                         f"{sc.plant.model} plant, {sc.design.n_steps} steps; design: {d.nx} "
                         f"observer states, closed loop stable{points})"))
@@ -136,13 +157,9 @@ def design(config: Annotated[Path, typer.Argument(help="Scenario YAML file.")],
 
     from .design import design_for
 
-    try:
-        sc = _load(config, set_)
+    with _Errors(config) as err:
+        sc = err.load(set_)
         d = design_for(sc)
-    except DesignError as e:
-        raise _design_fail(config, e) from None
-    except DobcError as e:
-        raise _fail(e) from None
     with np.printoptions(precision=4, suppress=True, linewidth=160):
         typer.echo(f"D(z^-1) coefficients: {np.round(d.D, 6).tolist()}   nx = {d.nx}")
         typer.echo(f"K (4 x 12; the paper prints K^T):\n{d.K}")
@@ -219,9 +236,9 @@ def run(
     from .outpaths import check_run_dir
     from .runner import run_scenario
 
-    try:
+    with _Errors(config) as err:
         overrides = [*(set_ or ()), *([f"seeds={seeds}"] if seeds is not None else [])]
-        sc = _load(config, overrides)
+        sc = err.load(overrides)
         if out is None and overrides:
             from .runner import override_directory
 
@@ -230,10 +247,6 @@ def run(
         findings = _advise(config, sc, design_for(sc), strict=strict)
         outcome = run_scenario(sc, out, plots=not no_plots, progress=_seed_progress(sc),
                                advice=findings, overrides=overrides)
-    except DesignError as e:
-        raise _design_fail(config, e) from None
-    except DobcError as e:
-        raise _fail(e) from None
     mc = outcome.montecarlo
     status = {c: (r.status, r.diverged_at, r.diverged_reason) for c, r in outcome.runs.items()}
     _print_metrics(outcome.metrics, status, mc.statistics() if mc is not None else None,
@@ -294,18 +307,14 @@ def advise(
     finding (warning or note) with the numbers it predicts. Exit 0, or 2 for invalid input."""
     from .design import design_for
 
-    try:
-        sc = _load(config, set_)
+    with _Errors(config) as err:
+        sc = err.load(set_)
         d = design_for(sc)
         if plots is not None:
             from .runner import check_output_dir
 
             check_output_dir(plots)
         findings = _advise(config, sc, d, echo=False)
-    except DesignError as e:
-        raise _design_fail(config, e) from None
-    except DobcError as e:
-        raise _fail(e) from None
     if json_:
         import json
 
@@ -330,14 +339,12 @@ def show(result: Annotated[Path, typer.Argument(help="A result.h5, sweep.h5 or r
     from .result_file import open_result
     from .show import file_kind, show_robustness, show_sweep
 
-    try:
+    with _Errors():
         kind = file_kind(result)
         if kind != "result":
             shown = show_sweep(result) if kind == "sweep" else show_robustness(result)
         else:
             s = open_result(result)  # controllers in the scenario's order
-    except DobcError as e:
-        raise _fail(e) from None
     if kind != "result":
         _print_shown(shown)
         return
@@ -378,15 +385,11 @@ def compare(
     from .runner import check_output_dir
 
     out_dir = out if out is not None else Path("results") / "compare"
-    try:
+    with _Errors(writing=str(out_dir)):
         check_output_dir(out_dir)
         cmp = load_compared(list(results), labels=label, controller=controller,
                             allow_different_references=allow_different_references)
         files = write_comparison(cmp, out_dir)
-    except DobcError as e:
-        raise _fail(e) from None
-    except OSError as e:
-        raise _fail(f"writing to {out_dir} failed: {e}") from None
     table = Table(title="compare")
     table.add_column("metric")
     table.add_column("unit")
@@ -412,14 +415,45 @@ def export(
     """Export every flight of a result file as CSV, MATLAB .mat or NetCDF (units included)."""
     from .export import export_result
 
-    try:
+    with _Errors(writing=f"export to {out or result.parent}"):
         files = export_result(result, format_, out)
-    except DobcError as e:
-        raise _fail(e) from None
-    except OSError as e:
-        raise _fail(f"export to {out or result.parent} failed: {e}") from None
     for f in files:
         typer.echo(f"wrote {f}")
+
+
+#: The default robustness grid: the paper's mass x inertia study.
+ROBUSTNESS_AXES = ("plant.mass=0.35:1.5:24", "plant.inertia_scale=0.85:1.15:13")
+
+
+def parse_axis(spec: str) -> tuple[str, tuple[float, ...]]:
+    """Parse ``path=start:stop:num`` or ``path=v1,v2,...`` into (path, values).
+
+    Raises
+    ------
+    ConfigError
+        With an example of the expected form.
+    """
+    import numpy as np
+
+    path, sep, rhs = spec.partition("=")
+    example = "e.g. --axis plant.mass=0.35:1.5:24 or --axis plant.inertia_scale=0.85,1,1.15"
+    try:
+        if not sep or not path:
+            raise ValueError
+        if ":" in rhs:
+            a, b, n = rhs.split(":")
+            n_i = int(n)
+            if n_i < 1 or n_i > 10_000:
+                raise ValueError
+            vals = tuple(float(v) for v in np.linspace(float(a), float(b), n_i))
+        else:
+            vals = tuple(float(v) for v in rhs.split(","))
+    except ValueError:
+        raise ConfigError(f"--axis {spec!r}: expected PATH=START:STOP:NUM (NUM 1..10000) or "
+                          f"PATH=V1,V2,...; {example}") from None
+    if not all(np.isfinite(vals)):
+        raise ConfigError(f"--axis {spec!r}: values must be finite")
+    return path.strip(), vals
 
 
 @app.command()
@@ -436,55 +470,31 @@ def robustness(
 ) -> None:
     """Spectral radius of the full closed loop (nominal design, perturbed true plant)."""
     from .outpaths import check_output_dir, check_output_file
-    from .robustness import parse_axis, plot_map, robustness_map, write_map
+    from .results import write_map
+    from .robustness import plot_map, robustness_map
+    from .show import show_map
     from .units import parameter_label
 
-    try:
-        sc = _load(config, set_)
-        specs = axis or ["plant.mass=0.35:1.5:24", "plant.inertia_scale=0.85:1.15:13"]
-        if len(specs) > 2:
+    with _Errors(config) as err:
+        sc = err.load(set_)
+        parsed = [parse_axis(s) for s in axis or ROBUSTNESS_AXES]
+        if len(parsed) > 2:
             raise ConfigError("--axis: at most two axes (a map)")
-        parsed = [parse_axis(s) for s in specs]
         if len({p for p, _ in parsed}) != len(parsed):
             raise ConfigError(f"--axis: each path at most once, got {[p for p, _ in parsed]}")
-        axes = dict(parsed)
         out_dir = out if out is not None else Path("results") / f"{sc.name}_robustness"
         check_output_dir(out_dir)
         for name in ("robustness.h5", "robustness.png"):
             check_output_file(out_dir / name)
-        rmap = robustness_map(sc, axes)
-    except DesignError as e:
-        raise _design_fail(config, e) from None
-    except DobcError as e:
-        raise _fail(e) from None
-    try:
+        rmap = robustness_map(sc, dict(parsed))
+    with _Errors(writing=f"{out_dir}: the robustness map"):  # each file written atomically
         out_dir.mkdir(parents=True, exist_ok=True)
         write_map(out_dir / "robustness.h5", rmap, sc.to_yaml())
         plot_map(out_dir / "robustness.png", rmap, sc.name)
-    except OSError as e:  # e.g. a full disk: one line (each file is written atomically)
-        raise _fail(f"{out_dir}: cannot write the robustness map ({e.strerror or e})") from None
-    from .show import show_map
-
     _print_shown(show_map(rmap, f"spectral radius of the closed loop over "
                                 f"{' x '.join(parameter_label(p) for p in rmap.paths)}"),
                  unstable=True)
     typer.echo(f"wrote {out_dir}/robustness.h5 and .png")
-
-
-def _metric_with_unit(name: str) -> str:
-    """``name [unit]``, escaped for a rich table (``[m]`` would read as markup)."""
-    from rich.markup import escape
-
-    from .metrics import metric_unit
-
-    try:
-        return escape(f"{name} [{metric_unit(name)}]")
-    except KeyError:
-        return escape(name)
-
-
-def _fmt(v) -> str:
-    return f"{v:.4g}" if isinstance(v, float) else str(v)
 
 
 @app.command()
@@ -505,81 +515,27 @@ def check(
     --strict, when the advisor warns about a scenario: its warnings are printed).
     """
     from rich.console import Console
-    from rich.markup import escape
-    from rich.table import Table
 
-    from .check import check_files, exit_code, junit_xml, scenario_files
+    from .check import gate_exit_code, junit_xml, report_table, run_checks, scenario_files
     from .results import atomic_write_text
 
-    try:
+    with _Errors():
         files = scenario_files(paths)
         if junit is not None:
             from .outpaths import check_output_file
 
             check_output_file(junit)  # fail before running anything
-    except DobcError as e:
-        raise _fail(e) from None
-    if jobs > 1 and len(files) > 1:
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(max_workers=min(jobs, len(files))) as ex:
-            reports = check_files(files, ex, strict=strict)
-    else:
-        reports = check_files(files, strict=strict)
-    table = Table(title=f"dobc check: {len(files)} scenario file(s)")
-    for col in ("scenario", "controller", "metric", "bound", "value", "result", "margin"):
-        table.add_column(col, justify="right" if col in ("bound", "value", "margin") else "left")
-    for rep in reports:
-        if rep.error:
-            table.add_row(escape(one_line(rep.path)), "-", "-", "-", "-", "[red]INVALID[/red]",
-                          "-")
-            continue
-        if rep.warnings and not rep.rows:
-            table.add_row(escape(one_line(Path(rep.path).stem)), "-", "(advisor warnings)", "-",
-                          "-", "[red]STRICT[/red]", "-")
-            continue
-        if not rep.rows or all(r.kind == "status" for r in rep.rows):
-            table.add_row(escape(one_line(Path(rep.path).stem)), "-", "(no bounds)", "-", "-",
-                          "[yellow]none[/yellow]", "-")
-        for r in rep.rows:
-            bound = r.bound if r.kind == "status" else f"{r.kind} {_fmt(r.bound)}"
-            res = "[green]pass[/green]" if r.passed else "[red]FAIL[/red]"
-            margin = "-" if r.kind == "status" else (
-                f"{r.margin:+.0%}" if abs(r.margin) < 10 else ("< -999%" if r.margin < 0
-                                                               else "> +999%"))
-            metric = r.metric if r.kind == "status" else _metric_with_unit(r.metric)
-            table.add_row(escape(r.scenario), r.controller, metric, escape(str(bound)),
-                          _fmt(r.value), res, margin)
+    reports = run_checks(files, jobs=jobs, strict=strict)
+    table, notes, errors = report_table(reports, strict=strict)
     Console(width=120).print(table)
-    if any(" ok)" in row.metric for r in reports for row in r.rows):
-        typer.echo("a plain metric bound on a multi-seed scenario must hold in each realisation "
-                   "that did not diverge (value: the worst of them)")
-    for rep in reports:
-        if rep.error:
-            typer.echo(f"error: {one_line(rep.error)}", err=True)
-        for w in rep.warnings:
-            typer.echo(w, err=True)
-    unbounded = [r.path for r in reports
-                 if not r.error and all(row.kind == "status" for row in r.rows)]
-    if unbounded:
-        typer.echo(one_line(f"{len(unbounded)} file(s) without metric bounds: "
-                            f"{', '.join(unbounded)}"), err=True)
-    n_rows = sum(len(r.rows) for r in reports)
-    n_fail = sum(not row.passed for r in reports for row in r.rows)
-    n_bad = sum(bool(r.error) for r in reports)
-    typer.echo(f"dobc check: {n_rows - n_fail} of {n_rows} bounds held, {n_fail} violated, "
-               f"{n_bad} invalid file(s)")
+    for line in notes:
+        typer.echo(line)
+    for line in errors:
+        typer.echo(line, err=True)
     if junit is not None:
-        try:
+        with _Errors(writing=f"{junit}: the JUnit report"):  # a previous report stays whole
             atomic_write_text(junit, junit_xml(reports))
-        except OSError as e:  # e.g. a full disk: one line; a previous report stays whole
-            raise _fail(f"{junit}: cannot write the JUnit report ({e.strerror or e})") from None
-    code = exit_code(reports)
-    if strict and any(r.warnings for r in reports):
-        n_warn = sum(len(r.warnings) for r in reports)
-        typer.echo(f"error: --strict: {n_warn} advisor warning(s)", err=True)
-        code = EXIT_INVALID
-    raise typer.Exit(1 if code == 0 and require_bounds and unbounded else code)
+    raise typer.Exit(gate_exit_code(reports, strict=strict, require_bounds=require_bounds))
 
 
 @app.command()
@@ -609,12 +565,10 @@ def sweep(
     """
     from .sweep import sweep_command
 
-    try:
+    with _Errors(config):
         code = sweep_command(config, overrides=set_ or (), out=out, workers=workers,
                              scheduler=scheduler, save_series=save_series, plots=not no_plots,
                              fresh=fresh)
-    except DobcError as e:
-        raise _fail(e) from None
     raise typer.Exit(code)
 
 
@@ -640,14 +594,10 @@ def schema(
         return
     from .results import atomic_write_text
 
-    try:
+    with _Errors(writing=str(out)):
         if out.is_dir():
             raise ConfigError(f"{out}: is a directory; give a file name")
         atomic_write_text(out, text)
-    except OSError as e:
-        raise _fail(f"{out}: cannot write ({e.strerror or e})") from None
-    except DobcError as e:
-        raise _fail(e) from None
     typer.echo(f"wrote {out}")
 
 
@@ -679,7 +629,7 @@ def init(
         write_new,
     )
 
-    try:
+    with _Errors():
         for opt, value, allowed in (("--trajectory", trajectory, TRAJECTORIES),
                                     ("--plant", plant, PLANTS)):
             if value not in allowed:
@@ -690,8 +640,6 @@ def init(
         hint = editor_hint(path, found) if found is not None else None
         write_new(path, starter_text(StarterOptions(stem, trajectory, plant, wind, baselines),
                                      hint))
-    except DobcError as e:
-        raise _fail(e) from None
     typer.echo(f"wrote {path}: validate it with 'dobc validate {path}', fly it with "
                f"'dobc run {path}'")
 

@@ -39,12 +39,16 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from datetime import datetime, timezone
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from . import __version__
 from .conventions import IN_UNITS, INPUT_NAMES, OUT_UNITS, OUTPUT_NAMES, STATE_NAMES, STATE_UNITS
 from .errors import ResultError
+
+if TYPE_CHECKING:
+    from .robustness import RobustnessMap
 
 
 def _umask() -> int:
@@ -386,3 +390,39 @@ def read_run(path: Path, controller: str = "dobc") -> dict[str, np.ndarray]:
         g = f["runs"][controller]
         return {k: g[k][()] for k in g if isinstance(g[k], h5py.Dataset)}
 
+
+# ------------------------------------------------------------------------------------------
+# robustness.h5 (dobc robustness)
+# ------------------------------------------------------------------------------------------
+
+
+def write_map(path, rmap: RobustnessMap, config_yaml: str) -> None:
+    """Write the map to HDF5 atomically: ``/rho`` and one ``/axes/<path>`` per axis."""
+    from .units import parameter_unit
+
+    def write(tmp) -> None:
+        with h5_in_memory(tmp) as f:
+            f.attrs["dobc_version"] = __version__
+            f.attrs["config_yaml"] = config_yaml
+            f.attrs["paths"] = ", ".join(rmap.paths)
+            d = f.create_dataset("rho", data=rmap.rho)
+            d.attrs["units"] = "-"
+            d.attrs["description"] = "spectral radius of the full closed loop; stable iff < 1"
+            g = f.create_group("axes")
+            for p, v in zip(rmap.paths, rmap.axes, strict=True):
+                g.create_dataset(p, data=v).attrs["units"] = parameter_unit(p)
+
+    atomic_write(path, write)
+
+
+def read_map(path) -> tuple[RobustnessMap, str]:
+    """Read a map written by :func:`write_map`; returns it and the scenario YAML."""
+    import h5py
+
+    from .robustness import RobustnessMap
+
+    with h5py.File(path, "r") as f:
+        paths = tuple(p.strip() for p in str(f.attrs["paths"]).split(","))
+        axes = tuple(np.asarray(f["axes"][p][()], dtype=float) for p in paths)
+        return (RobustnessMap(paths=paths, axes=axes, rho=np.asarray(f["rho"][()])),
+                str(f.attrs["config_yaml"]))

@@ -149,38 +149,6 @@ def robustness_map(base: Scenario, axes: dict[str, tuple[float, ...]]) -> Robust
     return RobustnessMap(paths=paths, axes=vals, rho=rho)
 
 
-def write_map(path, rmap: RobustnessMap, config_yaml: str) -> None:
-    """Write the map to HDF5 atomically: ``/rho`` and one ``/axes/<path>`` per axis."""
-    from . import __version__
-    from .results import atomic_write, h5_in_memory
-    from .units import parameter_unit
-
-    def write(tmp) -> None:
-        with h5_in_memory(tmp) as f:
-            f.attrs["dobc_version"] = __version__
-            f.attrs["config_yaml"] = config_yaml
-            f.attrs["paths"] = ", ".join(rmap.paths)
-            d = f.create_dataset("rho", data=rmap.rho)
-            d.attrs["units"] = "-"
-            d.attrs["description"] = "spectral radius of the full closed loop; stable iff < 1"
-            g = f.create_group("axes")
-            for p, v in zip(rmap.paths, rmap.axes, strict=True):
-                g.create_dataset(p, data=v).attrs["units"] = parameter_unit(p)
-
-    atomic_write(path, write)
-
-
-def read_map(path) -> tuple[RobustnessMap, str]:
-    """Read a map written by :func:`write_map`; returns it and the scenario YAML."""
-    import h5py
-
-    with h5py.File(path, "r") as f:
-        paths = tuple(p.strip() for p in str(f.attrs["paths"]).split(","))
-        axes = tuple(np.asarray(f["axes"][p][()], dtype=float) for p in paths)
-        return (RobustnessMap(paths=paths, axes=axes, rho=np.asarray(f["rho"][()])),
-                str(f.attrs["config_yaml"]))
-
-
 def plot_map(path, rmap: RobustnessMap, title: str) -> None:
     """Heatmap of rho (2-D) or a line (1-D), with the stability boundary rho = 1."""
     from .plots import _plt, _save
@@ -214,34 +182,3 @@ def plot_map(path, rmap: RobustnessMap, title: str) -> None:
     fig.tight_layout()
     _save(fig, path)
     plt.close(fig)
-
-
-def parse_axis(spec: str) -> tuple[str, tuple[float, ...]]:
-    """Parse ``path=start:stop:num`` or ``path=v1,v2,...`` into (path, values).
-
-    Raises
-    ------
-    ConfigError
-        With an example of the expected form.
-    """
-    from .errors import ConfigError
-
-    path, sep, rhs = spec.partition("=")
-    example = "e.g. --axis plant.mass=0.35:1.5:24 or --axis plant.inertia_scale=0.85,1,1.15"
-    try:
-        if not sep or not path:
-            raise ValueError
-        if ":" in rhs:
-            a, b, n = rhs.split(":")
-            n_i = int(n)
-            if n_i < 1 or n_i > 10_000:
-                raise ValueError
-            vals = tuple(float(v) for v in np.linspace(float(a), float(b), n_i))
-        else:
-            vals = tuple(float(v) for v in rhs.split(","))
-    except ValueError:
-        raise ConfigError(f"--axis {spec!r}: expected PATH=START:STOP:NUM (NUM 1..10000) or "
-                          f"PATH=V1,V2,...; {example}") from None
-    if not all(np.isfinite(vals)):
-        raise ConfigError(f"--axis {spec!r}: values must be finite")
-    return path.strip(), vals

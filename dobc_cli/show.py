@@ -130,7 +130,7 @@ def show_map(rmap, heading: str) -> Shown:
 
 def show_robustness(path: Path) -> Shown:
     """:func:`show_map` of a ``robustness.h5``."""
-    from .robustness import read_map
+    from .results import read_map
     from .units import parameter_label
 
     rmap, _ = read_map(path)
