@@ -180,3 +180,16 @@ def test_usage_errors_are_one_line_exit_2(args, needle, tmp_path):
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and needle in lines[0], p.stderr
     assert "Traceback" not in p.stderr and not p.stdout
+
+
+@pytest.mark.parametrize("cmd", ["validate", "design", "run", "advise"])
+def test_design_error_names_file_line_and_key(tmp_path, cmd):
+    # Qo's length is checked against nx only at design time: the error is a DesignError, and
+    # the message still names the file and line of design.Qo (from the loader's source map).
+    cfg = write(tmp_path, "name: t\ndesign:\n  steps: 20\n  Qo: [1, 2, 3]\n")
+    args = [cmd, str(cfg)] + (["--out", str(tmp_path / "o")] if cmd == "run" else [])
+    r = runner.invoke(app, args)
+    assert r.exit_code == 2, r.output
+    assert f"{cfg}:4: design.Qo: " in r.output and "Traceback" not in r.output
+    r = runner.invoke(app, [cmd, str(cfg), "--set", "design.Qo=[1, 2]", *args[2:]])
+    assert r.exit_code == 2 and f"{cfg} (--set): design.Qo: " in r.output, r.output
