@@ -29,19 +29,9 @@ import numba
 import numpy as np
 
 from .dynamics import rk4_substeps
+from .kernel import LINEAR, OBSERVER, OK, WORLD, applied_wrench, check_state, sparse_rows
 from .scenario import Scenario
-from .simulation import (
-    LINEAR,
-    OBSERVER,
-    OK,
-    WORLD,
-    LoopInputs,
-    _divergence_detail,
-    applied_wrench,
-    check_state,
-    prepare,
-    sparse_rows,
-)
+from .simulation import LoopInputs, _divergence_detail, prepare
 
 #: Flights per compiled call at most (the outputs of 64 flights of 900 samples take ~20 MB).
 MAX_BATCH = 64

@@ -28,15 +28,9 @@ import numpy as np
 from .conventions import OUTPUT_IDX
 from .design import Design
 from .dynamics import P_G, P_IX, P_IY, P_IZ, P_M
+from .kernel import HEADING, LINEAR, NONFINITE, OBSERVER, OK, POSITION, TILT
 from .scenario import Scenario
 from .simulation import (
-    HEADING,
-    LINEAR,
-    NONFINITE,
-    OBSERVER,
-    OK,
-    POSITION,
-    TILT,
     LoopInputs,
     SimResult,
     _divergence_detail,
