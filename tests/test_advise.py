@@ -16,11 +16,9 @@ from dobc_cli.advise import (
     Finding,
     advise,
     linear_validity,
-    loop_at_input,
     margins,
     observer_gain,
     omega_detuned,
-    siso_margins,
     stable_yaw_range,
     steady_error,
     tail_samples,
@@ -28,6 +26,7 @@ from dobc_cli.advise import (
 )
 from dobc_cli.cli import app
 from dobc_cli.design import design_for
+from dobc_cli.margins import loop_at_input, siso_margins
 from dobc_cli.metrics import metrics_of
 from dobc_cli.robustness import loop_system
 from dobc_cli.scenario import load_scenario
