@@ -215,7 +215,7 @@ def open_result(path: str | Path) -> StoredResult:
     """
     import h5py
 
-    from .results import read_summary
+    from .results import controller_order, read_summary
 
     path = Path(path)
     summary = read_summary(path)  # checks the layout, one clear ResultError if it is not
@@ -256,18 +256,7 @@ def open_result(path: str | Path) -> StoredResult:
         raise ResultError(f"{path}: not in dobc's result layout ({e})") from None
     except OSError as e:
         raise ResultError(f"{path}: not a readable HDF5 file ({e})") from None
-    order = _controller_order(summary["config_yaml"], list(runs))
+    order = controller_order(summary["config_yaml"], list(runs))
     return StoredResult(path=path, name=summary["name"], config_yaml=summary["config_yaml"],
                         attrs=attrs, design=design, design_attrs=design_attrs,
                         runs={c: runs[c] for c in order}, advice=tuple(advice))
-
-
-def _controller_order(config_yaml: str, stored: list[str]) -> list[str]:
-    """The scenario's ``controllers`` order (HDF5 lists groups alphabetically)."""
-    import yaml
-
-    try:
-        listed = yaml.safe_load(config_yaml).get("controllers") or []
-    except (yaml.YAMLError, AttributeError):
-        listed = []
-    return [c for c in listed if c in stored] + [c for c in stored if c not in listed]

@@ -326,6 +326,17 @@ def metrics_json(name: str, runs: Mapping[str, object],
     return json.dumps(doc, indent=2, allow_nan=False) + "\n"
 
 
+def controller_order(config_yaml: str, stored: list[str]) -> list[str]:
+    """The scenario's ``controllers`` order (HDF5 lists groups alphabetically)."""
+    import yaml
+
+    try:
+        listed = yaml.safe_load(config_yaml).get("controllers") or []
+    except (yaml.YAMLError, AttributeError):
+        listed = []
+    return [c for c in listed if c in stored] + [c for c in stored if c not in listed]
+
+
 def read_summary(path: Path) -> dict:
     """Read the summary of a result file: attrs, status and metrics per controller.
 
@@ -356,9 +367,7 @@ def read_summary(path: Path) -> dict:
                 "config_yaml": str(f.attrs["config_yaml"]),
                 "runs": {},
             }
-            from .result_file import _controller_order
-
-            for c in _controller_order(out["config_yaml"], list(runs)):
+            for c in controller_order(out["config_yaml"], list(runs)):
                 g = runs[c]
                 if not isinstance(g, h5py.Group) or not isinstance(g.get("metrics"), h5py.Group):
                     raise ResultError(f"{path}: /runs/{c} is not a dobc run (no metrics group)")
