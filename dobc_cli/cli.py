@@ -61,9 +61,9 @@ class _Errors:
 
     ``with _Errors(config) as err:`` around a command's library calls; ``err.load`` reads the
     scenario and keeps where each key came from, so a :class:`DesignError` names
-    ``file:line: key`` without reading the file again. ``OSError`` while writing is the
-    command's own message (``writing=``), e.g. a full disk; anything else is a bug and keeps its
-    traceback.
+    ``file:line: key`` without reading the file again. An ``OSError`` (a full disk) becomes
+    ``writing`` plus its reason when the block writes files; anything else is a bug and keeps
+    its traceback.
     """
 
     def __init__(self, config: Path | None = None, *, writing: str | None = None) -> None:
@@ -92,7 +92,7 @@ class _Errors:
         if isinstance(err, DobcError):
             raise _fail(err) from None
         if isinstance(err, OSError) and self.writing is not None:
-            raise _fail(f"{self.writing}: cannot write ({err.strerror or err})") from None
+            raise _fail(f"{self.writing} ({err.strerror or err})") from None
         return False
 
 
@@ -385,7 +385,7 @@ def compare(
     from .runner import check_output_dir
 
     out_dir = out if out is not None else Path("results") / "compare"
-    with _Errors(writing=str(out_dir)):
+    with _Errors(writing=f"{out_dir}: cannot write the comparison"):
         check_output_dir(out_dir)
         cmp = load_compared(list(results), labels=label, controller=controller,
                             allow_different_references=allow_different_references)
@@ -415,7 +415,7 @@ def export(
     """Export every flight of a result file as CSV, MATLAB .mat or NetCDF (units included)."""
     from .export import export_result
 
-    with _Errors(writing=f"export to {out or result.parent}"):
+    with _Errors(writing=f"{out or result.parent}: cannot write the export"):
         files = export_result(result, format_, out)
     for f in files:
         typer.echo(f"wrote {f}")
@@ -487,7 +487,7 @@ def robustness(
         for name in ("robustness.h5", "robustness.png"):
             check_output_file(out_dir / name)
         rmap = robustness_map(sc, dict(parsed))
-    with _Errors(writing=f"{out_dir}: the robustness map"):  # each file written atomically
+    with _Errors(writing=f"{out_dir}: cannot write the robustness map"):  # files atomic
         out_dir.mkdir(parents=True, exist_ok=True)
         write_map(out_dir / "robustness.h5", rmap, sc.to_yaml())
         plot_map(out_dir / "robustness.png", rmap, sc.name)
@@ -533,7 +533,7 @@ def check(
     for line in errors:
         typer.echo(line, err=True)
     if junit is not None:
-        with _Errors(writing=f"{junit}: the JUnit report"):  # a previous report stays whole
+        with _Errors(writing=f"{junit}: cannot write the JUnit report"):  # old one stays whole
             atomic_write_text(junit, junit_xml(reports))
     raise typer.Exit(gate_exit_code(reports, strict=strict, require_bounds=require_bounds))
 
@@ -594,7 +594,7 @@ def schema(
         return
     from .results import atomic_write_text
 
-    with _Errors(writing=str(out)):
+    with _Errors(writing=f"{out}: cannot write"):
         if out.is_dir():
             raise ConfigError(f"{out}: is a directory; give a file name")
         atomic_write_text(out, text)

@@ -208,8 +208,8 @@ def export_result(path: Path, fmt: str, out_dir: Path | None = None) -> list[Pat
     ResultError
         Unreadable result, unknown format, missing optional dependency.
     """
+    from .outpaths import check_output_dir
     from .result_file import open_result
-    from .runner import check_output_dir
 
     if fmt not in FORMATS:
         raise ResultError(f"--format {fmt!r}: one of {', '.join(FORMATS)}")

@@ -23,6 +23,9 @@ import numpy as np
 
 from .scenario import INPUT_NAMES, OUTPUT_NAMES, metric_names
 
+#: The metric a comparison ranks by and a multi-seed run keeps the median series of [m].
+PRIMARY_METRIC = "rmse_xyz"
+
 
 def _unit_of(name: str) -> str:
     # Input-channel metrics first: rms_u_tau_psi is a torque, not an angle.
@@ -173,3 +176,17 @@ def metrics_of(result, spec, duration: float) -> dict[str, float]:
     tail, band = metric_window(spec, duration)
     return compute_metrics(result.t, result.r, result.y, result.u, result.v, result.v_hat,
                            result.x, tail_start=tail, convergence_band=band)
+
+
+def best_controller(statistics: dict[str, dict[str, float]], metric: str = PRIMARY_METRIC,
+                    stat: str = "p50") -> str | None:
+    """The controller with the lowest ``<stat>_<metric>`` among those with the lowest divergence
+    rate (None when every realisation of those diverged)."""
+    from .scenario import DIVERGENCE_RATE
+
+    if not statistics:
+        return None
+    low = min(s[DIVERGENCE_RATE] for s in statistics.values())
+    cands = {c: s[f"{stat}_{metric}"] for c, s in statistics.items()
+             if s[DIVERGENCE_RATE] == low and not math.isnan(s[f"{stat}_{metric}"])}
+    return min(cands, key=cands.__getitem__) if cands else None

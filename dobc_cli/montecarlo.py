@@ -22,10 +22,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .metrics import PRIMARY_METRIC, best_controller
 from .scenario import DIVERGENCE_RATE, STATISTICS, Scenario, metric_names
 
+__all__ = ["PRIMARY_METRIC", "best_controller", "run_seeds", "wilson_interval"]
+
 #: The metric whose median realisation keeps its time series in ``/runs/<c>/``.
-PRIMARY_METRIC = "rmse_xyz"
 #: Above this many simulated samples (flights x steps) a local process pool is used.
 POOL_MIN_SAMPLES = 1_000_000
 #: Above this many samples a progress bar is shown (on a terminal).
@@ -266,15 +268,3 @@ def run_seeds(scenario: Scenario, *, workers: int | None = None,
         metrics[c] = metrics_of(runs[c], sc.metrics, sc.duration)
     return MonteCarlo(scenario=scenario, design=design, seeds=tuple(seeds), tables=tables,
                       runs=runs, metrics=metrics)
-
-
-def best_controller(statistics: dict[str, dict[str, float]], metric: str = PRIMARY_METRIC,
-                    stat: str = "p50") -> str | None:
-    """The controller with the lowest ``<stat>_<metric>`` among those with the lowest divergence
-    rate (None when every realisation of those diverged)."""
-    if not statistics:
-        return None
-    low = min(s[DIVERGENCE_RATE] for s in statistics.values())
-    cands = {c: s[f"{stat}_{metric}"] for c, s in statistics.items()
-             if s[DIVERGENCE_RATE] == low and not math.isnan(s[f"{stat}_{metric}"])}
-    return min(cands, key=cands.__getitem__) if cands else None

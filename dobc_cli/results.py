@@ -150,8 +150,7 @@ def _write_seeds(rg, table) -> None:
     """``/runs/<c>/seeds`` and ``/runs/<c>/statistics`` of a multi-seed run."""
     import h5py
 
-    from .metrics import metric_unit
-    from .montecarlo import PRIMARY_METRIC
+    from .metrics import PRIMARY_METRIC, metric_unit
 
     n = len(table.status)
     rg.attrs["seed"] = int(table.series_seed)

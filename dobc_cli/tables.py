@@ -14,8 +14,7 @@ from collections.abc import Mapping
 from rich.markup import escape
 
 from .errors import one_line
-from .metrics import metric_unit
-from .montecarlo import PRIMARY_METRIC, best_controller
+from .metrics import PRIMARY_METRIC, best_controller, metric_unit
 from .scenario import DIVERGENCE_RATE, metric_names
 
 
