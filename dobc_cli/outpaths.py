@@ -233,7 +233,7 @@ def _remove_stale(parent: Path) -> None:
 _AT_FDCWD, _RENAME_EXCHANGE = -100, 2
 
 
-def _exchange(a: Path, b: Path) -> bool:
+def exchange(a: Path, b: Path) -> bool:
     """Swap two paths atomically (Linux renameat2); False where the system cannot."""
     try:
         fn = ctypes.CDLL(None, use_errno=True).renameat2
@@ -295,7 +295,7 @@ class RunDirectory:
         try:
             if not os.path.lexists(self.target):
                 os.rename(staged, self.target)
-            elif _exchange(staged, self.target):
+            elif exchange(staged, self.target):
                 shutil.rmtree(staged, ignore_errors=True)  # staged now holds the old run
             else:  # no atomic exchange here: two renames, the old one kept until the second
                 old = Path(tempfile.mkdtemp(prefix=f"{_STAGE_PREFIX}{os.getpid()}-old-",

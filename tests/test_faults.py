@@ -250,7 +250,7 @@ def test_exchange_replaces_a_previous_run_in_one_step(tmp_path, monkeypatch, exc
     from dobc_cli.outpaths import RunDirectory
 
     if not exchange:
-        monkeypatch.setattr(outpaths, "_exchange", lambda a, b: False)
+        monkeypatch.setattr(outpaths, "exchange", lambda a, b: False)
 
     target = tmp_path / "out"
     target.mkdir()

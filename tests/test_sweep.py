@@ -830,8 +830,7 @@ def test_output_build_memory_is_flat_in_the_number_of_points(tmp_path, monkeypat
     from dobc_cli.sweep import build_outputs
     from dobc_cli.sweep import tables as sweep_mod
 
-    real_blocks = sweep_mod._blocks
-    monkeypatch.setattr(sweep_mod, "_blocks", lambda j, p: real_blocks(j, p, block_points=256))
+    monkeypatch.setattr(sweep_mod, "BLOCK_POINTS", 256)
     peaks = {}
     for n in (512, 2_048):
         sc, plan, j, out = _synthetic_sweep(tmp_path, n)

@@ -44,11 +44,17 @@ class _Block:
     metrics: np.ndarray
 
 
-def _blocks(journal: Journal, plan: SweepPlan, block_points: int = 2048) -> Iterator[_Block]:
+#: Points per block when the tables are built from the journal: the build's memory is bounded
+#: by a block, whatever the number of points.
+BLOCK_POINTS = 2048
+
+
+def _blocks(journal: Journal, plan: SweepPlan, block_points: int | None = None
+            ) -> Iterator[_Block]:
     """Stream the recorded points in point order, in blocks of whole grid points."""
     present = np.flatnonzero(journal.state >= 0)
     s, nm = plan.n_seeds, len(metric_names())
-    gstep = max(1, block_points // s)
+    gstep = max(1, (block_points or BLOCK_POINTS) // s)
     with open(journal.path, "rb") as f:
         for g0 in range(0, plan.n_grid, gstep):
             g1 = min(plan.n_grid, g0 + gstep)
