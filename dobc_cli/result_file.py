@@ -188,7 +188,9 @@ def _read_group(g: Any) -> tuple[dict, dict, dict]:
     arrays, units, columns = {}, {}, {}
     for k, d in g.items():
         if isinstance(d, h5py.Dataset):
-            arrays[k] = _readonly(d[()])
+            # Text datasets (a multi-seed run's status and reasons) come back as str, not bytes.
+            text = h5py.check_string_dtype(d.dtype) is not None
+            arrays[k] = _readonly(d.asstr()[()] if text else d[()])
             units[k] = str(_attr(d.attrs.get("units", "")))
             if "columns" in d.attrs:
                 columns[k] = tuple(c.strip() for c in str(_attr(d.attrs["columns"])).split(","))

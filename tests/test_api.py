@@ -41,7 +41,8 @@ def test_with_values_revalidates_and_leaves_the_original():
     assert sc.plant.mass == 0.6 and sc.true_vehicle().mass == 0.6
     assert sc.trajectory.angular_rate == 2.0
     assert base.plant.mass is None  # frozen, unchanged
-    with pytest.raises(dobc.ConfigError, match=r"design\.Ts: .*greater than 0.*\(got -1\)"):
+    with pytest.raises(dobc.ConfigError,
+                       match=r"^with_values: design\.Ts: .*greater than 0.*\(got -1\)"):
         base.with_values({"design.Ts": -1})
     with pytest.raises(dobc.ConfigError, match="unknown key 'mas'"):
         base.with_values({"plant.mas": 0.6})
@@ -110,3 +111,16 @@ def test_api_example_runs(tmp_path, capsys):
     # The sinusoidal D cannot hold a mass error: the heavier vehicle tracks much worse.
     assert results["mass 0.6 kg"] > 10 * results["mass 0.5 kg"]
     assert "refused: " in capsys.readouterr().out
+
+
+def test_open_result_reads_a_multi_seed_run(tmp_path):
+    sc = dobc.load_scenario(CONIC, ["seeds=4", "design.steps=200"])
+    dobc.run_scenario(sc, tmp_path / "mc", plots=False)
+    stored = dobc.open_result(tmp_path / "mc" / "result.h5")
+    run = stored.runs["dobc"]
+    base = sc.disturbance.seed  # seeds: N flies disturbance.seed + 0..N-1
+    assert run.seeds["seed"].tolist() == [base + k for k in range(4)]
+    assert set(run.seeds["status"].tolist()) <= {"ok", "diverged"}  # str, not bytes
+    n_div = sum(s == "diverged" for s in run.seeds["status"])
+    assert stored.statistics["dobc"]["divergence_rate"] == n_div / 4
+    assert stored.statistics["dobc"]["n_seeds"] == 4

@@ -1274,12 +1274,10 @@ class Scenario(_Model):
         from .loading import set_path, validate_data
 
         data = self.model_dump(mode="json", exclude_unset=False)
-        paths = []
         for path, value in values.items():
-            keys = tuple(path.split("."))
-            set_path(data, keys, value)
-            paths.append(keys)
-        return validate_data(data, source="with_values", overridden=paths)
+            set_path(data, tuple(path.split(".")), value)
+        # No file lines: every problem is reported as "with_values: path: message".
+        return validate_data(data, source="with_values")
 
     # Effective values: each fact derived from several fields is derived here, once.
 
