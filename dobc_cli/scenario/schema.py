@@ -289,7 +289,7 @@ class Plant(_Model):
     substeps: int = Field(
         4, ge=1, le=1000, description="RK4 substeps per Ts (nonlinear) [-]. 4 (h = 5 ms at "
         "Ts = 0.02 s) keeps the integration error below 1e-7 m against 100 substeps on the "
-        "shipped nonlinear scenarios, wind included (README, tests/test_simulate.py).")
+        "shipped nonlinear scenarios, wind included (README, tests/test_simulation.py).")
     limits: Limits = Field(default_factory=Limits)
     rotors: Rotors = Field(default_factory=Rotors)
     motors: Motors = Field(default_factory=Motors, description="Rotor-speed lag (actuator "
