@@ -14,7 +14,9 @@ per step; its helpers take and return scalars and tuples only (see
 :func:`dobc_cli.dynamics.rk4_substeps` on reference counting). Arrays come from
 :func:`dobc_cli.simulation.prepare` (:class:`~dobc_cli.simulation.LoopInputs`), which is the
 only caller besides the batched core and the benchmark. numba caches the compiled kernel beside
-the package; it notices edits in this file only (README, Caches).
+the package; it notices edits in this file only (README, Caches): the RK4 and its trigonometry
+(:mod:`dobc_cli.dynamics`, :mod:`dobc_cli.trig`) are compiled into it, so after editing them
+clear the cache.
 """
 
 from __future__ import annotations
