@@ -16,13 +16,13 @@ from pathlib import Path
 import numpy as np
 
 from .conventions import INPUT_NAMES
-from .plots import _figure, _save
+from .figures import new_figure, save_figure
 from .scenario import Scenario
 
 
 def plot_margins(path: Path, resp, title: str) -> Path:
     """Bode (magnitude [dB], phase [deg]) and Nyquist of the per-channel loops at the input."""
-    fig = _figure((10, 6.5))
+    fig = new_figure((10, 6.5))
     gs = fig.add_gridspec(2, 2, width_ratios=(1.4, 1))
     ax_m, ax_p, ax_n = fig.add_subplot(gs[0, 0]), fig.add_subplot(gs[1, 0]), \
         fig.add_subplot(gs[:, 1])
@@ -55,7 +55,7 @@ def plot_margins(path: Path, resp, title: str) -> Path:
         ax.grid(True, which="both", alpha=0.3)
     fig.suptitle(f"{title}: loop broken at the plant input, one channel at a time", fontsize=10)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
     return path
 
 
@@ -63,7 +63,7 @@ def plot_sensitivity(path: Path, omega: np.ndarray, gains: dict[str, np.ndarray]
                      marks: dict[str, float], title: str) -> Path:
     """Gain [dB] from each input (label -> |G(e^{jwTs})|) to the tracking error vs frequency,
     with vertical lines at ``marks`` (label -> frequency [rad/s])."""
-    fig = _figure((8, 4.8))
+    fig = new_figure((8, 4.8))
     ax = fig.add_subplot(1, 1, 1)
     for label, g in gains.items():
         ax.semilogx(omega, 20 * np.log10(np.maximum(g, 1e-300)), label=label)
@@ -77,7 +77,7 @@ def plot_sensitivity(path: Path, omega: np.ndarray, gains: dict[str, np.ndarray]
     ax.set_title(f"{title}: disturbance and reference to tracking error (true plant, nominal "
                  "design)", fontsize=9)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
     return path
 
 

@@ -436,7 +436,8 @@ def robustness(
 ) -> None:
     """Spectral radius of the full closed loop (nominal design, perturbed true plant)."""
     from .outpaths import check_output_dir, check_output_file
-    from .robustness import parse_axis, plot_map, robustness_map, write_map
+    from .robustness import parse_axis, robustness_map, write_map
+    from .robustness_plots import plot_map
     from .units import parameter_label
 
     try:

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from .conventions import INPUT_NAMES, INPUT_UNITS_LIST, OUTPUT_NAMES, OUTPUT_UNITS_LIST
+from .figures import new_figure, save_figure
 
 #: Data spans below this (in the axis unit: m, rad, N, N m, m/s) are drawn flat as ≡ 0.
 FLAT_FLOOR = 1e-9
@@ -36,7 +37,6 @@ _EXTRA_COLOURS = ("#9467bd", "#ff7f0e", "#17becf", "#8c564b", "#e377c2", "#7f7f7
 #: Injected disturbance and lumped disturbance in the disturbance figure.
 V_STYLE = {"color": "#8B4513", "ls": "-", "lw": 1.4}
 LUMPED_STYLE = {"color": "#000000", "ls": "-.", "lw": 0.9, "zorder": 6}
-DPI = 90
 
 
 def controller_colour(name: str, index: int = 0) -> str:
@@ -44,32 +44,6 @@ def controller_colour(name: str, index: int = 0) -> str:
     if name in CTRL_COLOURS:
         return CTRL_COLOURS[name]
     return _EXTRA_COLOURS[index % len(_EXTRA_COLOURS)]
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _figure(figsize: tuple[float, float]):
-    """A bare Agg :class:`~matplotlib.figure.Figure` (no pyplot: its import and figure
-    manager cost a third of a second and are not needed to write PNG files)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=figsize)
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _save(fig, path: Path, dpi: int = DPI) -> None:
-    from .results import atomic_write
-
-    atomic_write(path, lambda p: fig.savefig(p, dpi=dpi, format="png"))
 
 
 def flat_span(*arrays: np.ndarray) -> tuple[bool, float]:
@@ -129,7 +103,7 @@ def _stack(ylabels: tuple[str, ...], *, left: float, height: float = 8.0, head: 
     Margins are fixed: tight_layout measures every tick label, which was most of the drawing
     time.
     """
-    fig = _figure((7, height))
+    fig = new_figure((7, height))
     axes = fig.subplots(len(ylabels), 1, sharex=True, squeeze=False)[:, 0]
     top = 1.0 - head / height
     fig.subplots_adjust(left=left, right=0.97, top=top, bottom=0.55 / height, hspace=0.2)
@@ -158,7 +132,7 @@ def _finish(fig, axes, title: str, path: Path, *, ncol: int | None = None) -> Pa
     _legend(fig, axes, ncol=ncol)
     fig.suptitle(title, y=0.995, va="top", fontsize=10)
     axes[-1].set_xlabel("t [s]")
-    _save(fig, path)
+    save_figure(fig, path)
     return path
 
 
@@ -185,7 +159,7 @@ def tracking_figure(runs: Mapping[str, object], path: Path, title: str) -> Path:
 def path3d_figure(runs: Mapping[str, object], path: Path, title: str) -> Path:
     """The 3-D path; an axis with no motion above the floor is drawn flat and says so."""
     first = next(iter(runs.values()))
-    fig = _figure((6, 5.4))
+    fig = new_figure((6, 5.4))
     ax = fig.add_subplot(projection="3d")
     fig.subplots_adjust(left=0.02, right=0.92, top=0.86, bottom=0.04)
     ax.plot(first.r[:, 0], first.r[:, 1], first.r[:, 2], label="reference", **REF_STYLE)
@@ -203,7 +177,7 @@ def path3d_figure(runs: Mapping[str, object], path: Path, title: str) -> Path:
         flatten_if_noise(ax, first.r[:, k], *(res.y[:, k] for res in runs.values()), axis=name)
     _legend(fig, [ax], ncol=4)
     fig.suptitle(f"{title}: 3-D path", y=0.995, va="top", fontsize=10)
-    _save(fig, path)
+    save_figure(fig, path)
     return path
 
 

@@ -181,41 +181,6 @@ def read_map(path) -> tuple[RobustnessMap, str]:
                 str(f.attrs["config_yaml"]))
 
 
-def plot_map(path, rmap: RobustnessMap, title: str) -> None:
-    """Heatmap of rho (2-D) or a line (1-D), with the stability boundary rho = 1."""
-    from .plots import _plt, _save
-    from .units import parameter_label
-
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(6.5, 4.5))
-    if rmap.rho.ndim == 1:
-        ax.plot(rmap.axes[0], rmap.rho, marker="o", ms=3)
-        ax.axhline(1.0, color="k", ls="--", lw=1, label="stability boundary")
-        ax.set_xlabel(parameter_label(rmap.paths[0]))
-        ax.set_ylabel("spectral radius [-]")
-        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=8)
-    else:
-        x, y = rmap.axes[1], rmap.axes[0]
-        im = ax.pcolormesh(x, y, rmap.rho, shading="nearest", cmap="viridis")
-        fig.colorbar(im, ax=ax, label="spectral radius of the closed loop [-]")
-        if rmap.rho.min() < 1.0 < rmap.rho.max():
-            ax.contour(x, y, rmap.rho, levels=[1.0], colors="r", linewidths=1.5)
-        unstable = rmap.rho >= 1.0
-        if unstable.any():
-            yy, xx = np.meshgrid(y, x, indexing="ij")
-            ax.scatter(xx[unstable], yy[unstable], marker="x", color="r", s=12,
-                       label="unstable (rho >= 1)")
-            # Below the axes, outside the map.
-            ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.15), fontsize=8,
-                      frameon=False)
-        ax.set_xlabel(parameter_label(rmap.paths[1]))
-        ax.set_ylabel(parameter_label(rmap.paths[0]))
-    ax.set_title(f"{title}: nominal design on perturbed plants", fontsize=10)
-    fig.tight_layout()
-    _save(fig, path)
-    plt.close(fig)
-
-
 def parse_axis(spec: str) -> tuple[str, tuple[float, ...]]:
     """Parse ``path=start:stop:num`` or ``path=v1,v2,...`` into (path, values).
 

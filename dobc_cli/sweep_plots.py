@@ -15,30 +15,15 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .figures import colormap, new_figure, save_figure
 from .metrics import metric_label
 
 if TYPE_CHECKING:
     from .scenario import Scenario
     from .sweep.plan import SweepPlan
 
-DPI = 100
 #: Cells annotated with their value up to this many cells.
 ANNOTATE_MAX_CELLS = 400
-
-
-def _plt() -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save(fig: Any, path: Path) -> None:
-    from .results import atomic_write
-
-    atomic_write(Path(path), lambda p: fig.savefig(p, dpi=DPI, format="png"))
 
 
 def _to_scale(values: Sequence[Any]) -> bool:
@@ -121,7 +106,6 @@ def heatmap(path: Path, *, x_label: str, x_values: Sequence[Any], y_label: str,
     from matplotlib.colors import LogNorm, Normalize
     from matplotlib.patches import Rectangle
 
-    plt = _plt()
     xc, xe, xt = _axis(x_values)
     yc, ye, yt = _axis(y_values)
     zz = np.where(missing | ~np.isfinite(z), np.nan, z).T  # rows: y
@@ -132,10 +116,10 @@ def heatmap(path: Path, *, x_label: str, x_values: Sequence[Any], y_label: str,
         norm = Normalize(vmin=finite.min(), vmax=finite.max())
     else:
         norm = Normalize(0, 1)
-    cmap = plt.get_cmap("viridis").with_extremes(bad="#bbbbbb")
+    cmap = colormap("viridis").with_extremes(bad="#bbbbbb")
     nx, ny = len(xc), len(yc)
-    fig, ax = plt.subplots(figsize=(min(16, max(6.0, 0.42 * nx + 2.5)),
-                                    min(12, max(3.8, 0.42 * ny + 2.0))))
+    fig = new_figure((min(16, max(6.0, 0.42 * nx + 2.5)), min(12, max(3.8, 0.42 * ny + 2.0))))
+    ax = fig.subplots()
     mesh = ax.pcolormesh(xe, ye, np.ma.masked_invalid(zz), cmap=cmap, norm=norm,
                          shading="flat")
     cb = fig.colorbar(mesh, ax=ax)
@@ -168,8 +152,7 @@ def heatmap(path: Path, *, x_label: str, x_values: Sequence[Any], y_label: str,
         ax.set_yticks(yc, yt)
     ax.set_title(f"{title}\n{note}", fontsize=9)
     fig.tight_layout()
-    _save(fig, path)
-    plt.close(fig)
+    save_figure(fig, path)
     return Path(path)
 
 
@@ -195,9 +178,9 @@ def line_plot(path: Path, *, x_label: str, x_values: Sequence[Any], mean: np.nda
     -------
     Path
     """
-    plt = _plt()
     xc, _, xt = _axis(x_values)
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig = new_figure((7, 4))
+    ax = fig.subplots()
     ax.fill_between(xc, lo, hi, color="#1f4fd8", alpha=0.2, lw=0, label="min-max over seeds")
     ax.plot(xc, mean, color="#1f4fd8", marker="o", ms=3, lw=1.2, label="mean")
     finite = mean[np.isfinite(mean) & (mean > 0)]
@@ -215,8 +198,7 @@ def line_plot(path: Path, *, x_label: str, x_values: Sequence[Any], mean: np.nda
     # Outside the data, right of the axes.
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     fig.tight_layout()
-    _save(fig, path)
-    plt.close(fig)
+    save_figure(fig, path)
     return Path(path)
 
 

@@ -138,13 +138,14 @@ def test_lumped_thrust_under_a_mass_mismatch_closed_form():
 # --- plots ------------------------------------------------------------------------------------
 
 def test_flat_axis_is_labelled_and_not_autoscaled():
-    from dobc_cli.plots import FLAT_FLOOR, _figure, flat_label, flat_span, flatten_if_noise
+    from dobc_cli.figures import new_figure
+    from dobc_cli.plots import FLAT_FLOOR, flat_label, flat_span, flatten_if_noise
 
     noise = 3e-14 * np.sin(np.arange(100))
     assert flat_span(noise) == (True, pytest.approx(np.max(np.abs(noise))))
     assert flat_span(np.linspace(0, 10 * FLAT_FLOOR, 5))[0] is False
     assert flat_label(3.1e-14) == "≡ 0 (|max| = 3.1e-14)"
-    fig = _figure((4, 3))
+    fig = new_figure((4, 3))
     ax = fig.add_subplot()
     ax.plot(noise)
     assert flatten_if_noise(ax, noise)
@@ -166,9 +167,10 @@ def test_run_figures(two_runs):
 def test_divergence_marker_and_saturation_panel(tmp_path):
     from types import SimpleNamespace
 
-    from dobc_cli.plots import _figure, control_figure, mark_divergence
+    from dobc_cli.figures import new_figure
+    from dobc_cli.plots import control_figure, mark_divergence
 
-    fig = _figure((4, 3))
+    fig = new_figure((4, 3))
     axes = [fig.add_subplot(2, 1, 1), fig.add_subplot(2, 1, 2)]
     res = SimpleNamespace(status="diverged", diverged_at=1.25)
     mark_divergence(axes, res, "#d62728", "pid")
@@ -376,3 +378,21 @@ def test_vhat_tracks_the_lumped_disturbance_on_the_conic():
         return np.sqrt(np.nanmean(a[tail, 1:3] ** 2, axis=0))
 
     assert np.all(rms(res.v_hat - d) < 0.1 * rms(res.v_hat - res.v))
+
+
+def test_one_figure_helper_sizes_png_by_the_dpi_policy(tmp_path):
+    """Screen figures are written at SCREEN_DPI, paper figures at PAPER_DPI: the PNG's pixel
+    size is figsize x dpi; no temporary file is left beside it."""
+    import struct
+
+    from dobc_cli.figures import PAPER_DPI, SCREEN_DPI, new_figure, save_figure
+
+    for dpi in (SCREEN_DPI, PAPER_DPI):
+        fig = new_figure((4.0, 3.0))
+        fig.subplots().plot([0, 1], [0, 1])
+        out = save_figure(fig, tmp_path / f"f{dpi}.png", dpi=dpi)
+        head = out.read_bytes()[:24]
+        assert head[:8] == b"\x89PNG\r\n\x1a\n"
+        assert struct.unpack(">II", head[16:24]) == (4 * dpi, 3 * dpi)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [f"f{PAPER_DPI}.png",
+                                                          f"f{SCREEN_DPI}.png"]

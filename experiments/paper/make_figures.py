@@ -21,14 +21,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from dobc_cli.plots import (
-    REF_STYLE,
-    _figure,
-    controller_colour,
-    flatten_if_noise,
-    mark_divergence,
-)
-from dobc_cli.results import atomic_write
+from dobc_cli.figures import PAPER_DPI, new_figure, save_figure
+from dobc_cli.plots import REF_STYLE, controller_colour, flatten_if_noise, mark_divergence
 from dobc_cli.runner import simulate_scenario
 from dobc_cli.scenario import load_scenario
 
@@ -38,7 +32,7 @@ FIGS = ("fig1_line", "fig2_spiral", "fig3_conic", "fig4_conic_mismatch", "fig5a_
         "fig5b_inertia_minus15", "fig5c_mass_1p5kg")
 CYCLE = 2 * math.pi / 2.5  # one oscillation at 2.5 rad/s [s]
 #: Publication size: 7 in wide at 300 dpi, no text below 8 pt.
-WIDTH, DPI, FONT = 7.0, 300, 8.5
+WIDTH, FONT = 7.0, 8.5
 
 
 def run(path: Path, *overrides: str):
@@ -55,7 +49,7 @@ def _columns(panels: list[tuple[str, object]], title: str, out: Path) -> Path:
     lines = title.count("\n") + 1
     head = 0.85 + 0.17 * lines  # [in]: title lines, the legend, the panel titles
     height = 4.9 + head
-    fig = _figure((WIDTH, height))
+    fig = new_figure((WIDTH, height))
     axes = fig.subplots(3, len(panels), sharex=True, squeeze=False)
     fig.subplots_adjust(left=0.1, right=0.98, top=1 - head / height, bottom=0.5 / height,
                         hspace=0.15, wspace=0.3)
@@ -78,8 +72,7 @@ def _columns(panels: list[tuple[str, object]], title: str, out: Path) -> Path:
                bbox_to_anchor=(0.5, 1 - (head - 0.3) / height), ncol=2, fontsize=FONT,
                frameon=False)
     fig.suptitle(title, y=0.995, va="top", fontsize=FONT + 1.5)
-    atomic_write(out, lambda p: fig.savefig(p, dpi=DPI, format="png"))
-    return out
+    return save_figure(fig, out, dpi=PAPER_DPI)
 
 
 def figures(name: str, lin, same, twin_sc, twin) -> list[Path]:
