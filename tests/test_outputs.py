@@ -394,5 +394,4 @@ def test_one_figure_helper_sizes_png_by_the_dpi_policy(tmp_path):
         head = out.read_bytes()[:24]
         assert head[:8] == b"\x89PNG\r\n\x1a\n"
         assert struct.unpack(">II", head[16:24]) == (4 * dpi, 3 * dpi)
-    assert sorted(p.name for p in tmp_path.iterdir()) == [f"f{PAPER_DPI}.png",
-                                                          f"f{SCREEN_DPI}.png"]
+    assert {p.name for p in tmp_path.iterdir()} == {f"f{PAPER_DPI}.png", f"f{SCREEN_DPI}.png"}
