@@ -30,6 +30,11 @@ PRIMARY_METRIC = "rmse_xyz"
 POOL_MIN_SAMPLES = 1_000_000
 #: Above this many samples a progress bar is shown (on a terminal).
 PROGRESS_MIN_SAMPLES = 500_000
+#: The |e_xyz| band (:data:`BAND_PERCENTILES` per sample) is taken over at most this many
+#: realisations, the first in seed order (memory: one series of N+1 samples each).
+BAND_MAX_REALISATIONS = 1000
+#: Percentiles [%] of the |e_xyz| band: its lower edge, middle and upper edge.
+BAND_PERCENTILES = (5.0, 50.0, 95.0)
 #: Two-sided 95 % standard-normal quantile of the Wilson interval.
 Z95 = 1.959963984540054
 
@@ -70,6 +75,13 @@ class SeedTable:
         Every metric, NaN where the flight diverged.
     series_seed : int
         Seed of the realisation whose series is kept (the median of :data:`PRIMARY_METRIC`).
+    exyz_band : (N_steps+1, 3) ndarray or None
+        Per sample, the :data:`BAND_PERCENTILES` (p5, p50, p95) of the position error norm
+        |e_xyz| [m] over the realisations that did not diverge (among the first
+        :data:`BAND_MAX_REALISATIONS`); NaN where none survived.
+    band_realisations : int
+        How many realisations the band is over (the survivors among the first
+        :data:`BAND_MAX_REALISATIONS`).
     """
 
     seeds: np.ndarray
@@ -78,6 +90,8 @@ class SeedTable:
     reasons: tuple[str, ...]
     metrics: dict[str, np.ndarray]
     series_seed: int
+    exyz_band: np.ndarray | None = None
+    band_realisations: int = 0
 
     @property
     def n_diverged(self) -> int:
@@ -161,27 +175,44 @@ class MonteCarlo:
         return {c: t.statistics() for c, t in self.tables.items()}
 
 
-# One flight's outcome: status, diverged_at [s], reason, metric vector in metric_names() order.
-_Flight = tuple[str, float, str, np.ndarray]
+# One flight's outcome: status, diverged_at [s], reason, metric vector in metric_names() order,
+# and its |e_xyz| series [m] (None beyond the band's first realisations).
+_Flight = tuple[str, float, str, np.ndarray, "np.ndarray | None"]
 
 
-def _fly(scenario: Scenario, design: object, seeds: Sequence[int]) -> list[dict[str, _Flight]]:
-    """Simulate every controller on each seed; metrics only (no series kept)."""
+def error_norm(res) -> np.ndarray:
+    """|e_xyz| = ||y_xyz - r_xyz|| per sample [m], (N_steps+1,)."""
+    return np.sqrt(np.sum((res.y[:, :3] - res.r[:, :3]) ** 2, axis=1))
+
+
+def _fly(scenario: Scenario, design: object, seeds: Sequence[int],
+         n_series: int = 0) -> list[dict[str, _Flight]]:
+    """Simulate every controller on each seed: metrics, and the |e_xyz| series of the first
+    ``n_series`` seeds (for the band)."""
     from .metrics import metrics_of
     from .simulation import simulate
 
     names = metric_names()
     out = []
-    for s in seeds:
+    for i, s in enumerate(seeds):
         sc = realisation(scenario, s)
         row = {}
         for c in sc.controllers:
             res = simulate(sc, design, c)
             m = metrics_of(res, sc.metrics, sc.duration)
             row[c] = (res.status, float(res.diverged_at), res.diverged_reason,
-                      np.array([m[k] for k in names]))
+                      np.array([m[k] for k in names]), error_norm(res) if i < n_series else None)
         out.append(row)
     return out
+
+
+def exyz_band(series: Sequence[np.ndarray], n_samples: int) -> np.ndarray:
+    """Per sample, the :data:`BAND_PERCENTILES` of |e_xyz| over ``series`` (each (n_samples,),
+    of a realisation that did not diverge) [m], (n_samples, 3); NaN when there is none."""
+    if not series:
+        return np.full((n_samples, len(BAND_PERCENTILES)), np.nan)
+    arr = np.vstack(series)
+    return np.column_stack([nanpercentile(arr, q) for q in BAND_PERCENTILES])
 
 
 def _pool_fly(args: tuple) -> list[dict[str, _Flight]]:
@@ -231,10 +262,11 @@ def run_seeds(scenario: Scenario, *, workers: int | None = None,
     samples = n * len(scenario.controllers) * scenario.design.n_steps
     workers = workers if workers is not None else (os.cpu_count() or 1)
     rows: list[dict[str, _Flight]] = []
+    n_band = min(n, BAND_MAX_REALISATIONS)
     if n == 1 or workers <= 1 or samples < POOL_MIN_SAMPLES:
         step = max(1, math.ceil(n / 50))
         for i in range(0, n, step):
-            rows += _fly(scenario, design, seeds[i:i + step])
+            rows += _fly(scenario, design, seeds[i:i + step], max(0, n_band - i))
             if progress is not None:
                 progress(len(rows), n)
     else:
@@ -242,9 +274,10 @@ def run_seeds(scenario: Scenario, *, workers: int | None = None,
 
         _fly(scenario, design, seeds[:1])  # compile/load the kernel before the pool forks
         size = max(1, math.ceil(n / (8 * workers)))
-        batches = [seeds[i:i + size] for i in range(0, n, size)]
+        starts = range(0, n, size)
         with local_pool(workers) as ex:
-            for part in ex.map(_pool_fly, [(scenario, design, b) for b in batches]):
+            for part in ex.map(_pool_fly, [(scenario, design, seeds[i:i + size],
+                                            max(0, n_band - i)) for i in starts]):
                 rows += part
                 if progress is not None:
                     progress(len(rows), n)
@@ -258,8 +291,11 @@ def run_seeds(scenario: Scenario, *, workers: int | None = None,
         dat = np.array([r[c][1] if r[c][0] != "ok" else math.nan for r in rows])
         m = {k: vals[:, j].copy() for j, k in enumerate(names)}
         keep = _median_seed(seed_arr, m[PRIMARY_METRIC], dat)
+        kept = [r[c][4] for r in rows[:n_band] if r[c][0] == "ok"]
         tables[c] = SeedTable(seeds=seed_arr, status=status, diverged_at=dat,
-                              reasons=tuple(r[c][2] for r in rows), metrics=m, series_seed=keep)
+                              reasons=tuple(r[c][2] for r in rows), metrics=m, series_seed=keep,
+                              exyz_band=exyz_band(kept, scenario.design.n_steps + 1),
+                              band_realisations=len(kept))
         # The kept series is flown again (deterministic, ~1 ms) rather than held for every seed.
         sc = realisation(scenario, keep)
         runs[c] = simulate(sc, design, c)

@@ -181,23 +181,36 @@ def path3d_figure(runs: Mapping[str, object], path: Path, title: str) -> Path:
     return path
 
 
-def error_figure(runs: Mapping[str, object], path: Path, title: str) -> Path:
-    """|e_xyz| (log, cut at the floor) and the per-axis errors, one colour per run."""
+def error_figure(runs: Mapping[str, object], path: Path, title: str,
+                 bands: Mapping[str, tuple[np.ndarray, int]] | None = None) -> Path:
+    """|e_xyz| (log, cut at the floor) and the per-axis errors, one colour per run.
+
+    ``bands`` (multi-seed runs): per controller, its (N_steps+1, 3) p5/p50/p95 of |e_xyz| [m]
+    over the realisations that did not diverge and how many they are; the p5-p95 band is
+    shaded in the controller's colour behind its kept (median-rmse) flight.
+    """
     fig, axes = _stack(("|e_xyz| [m]", "e [m]"), left=0.13, height=5.5)
     styles = ("-", "--", ":")
-    e_all = []
+    e_all, norms = [], []  # per-axis errors; |e_xyz| and the bands' edges (the y range)
     for i, (c, res) in enumerate(runs.items()):
         col = controller_colour(c, i)
         e = res.y - res.r
         e_all.append(e[:, :3])
-        axes[0].plot(res.t, np.sqrt(np.sum(e[:, :3] ** 2, axis=1)), color=col, lw=1.0,
+        enorm = np.sqrt(np.sum(e[:, :3] ** 2, axis=1))
+        norms.append(enorm)
+        band, n_band = (bands or {}).get(c, (None, 0))
+        if band is not None and np.isfinite(band).any():
+            axes[0].fill_between(res.t, band[:, 0], band[:, 2], color=col, alpha=0.2, lw=0,
+                                 label=f"{c} p5-p95 ({n_band} seeds)")
+            norms.append(band[:, [0, 2]].ravel())
+        axes[0].plot(res.t, enorm, color=col, lw=1.0,
                      label=_label(c, res))
         for k in range(3):
             axes[1].plot(res.t, e[:, k], color=col, ls=styles[k], lw=0.9)
     # Line styles name the axes once (black handles), colours the runs.
     for k in range(3):
         axes[1].plot([], [], color="k", ls=styles[k], lw=0.9, label=f"e_{OUTPUT_NAMES[k]}")
-    norm = np.sqrt(np.sum(np.concatenate(e_all) ** 2, axis=1))
+    norm = np.concatenate(norms)
     if not flatten_if_noise(axes[0], norm):
         axes[0].set_yscale("log")
         top = np.nanmax(norm)
@@ -274,7 +287,7 @@ def wind_figure(t: np.ndarray, wind: np.ndarray, mean: Sequence[float], path: Pa
 
 
 def plot_all(runs: Mapping[str, object], out_dir: Path, title: str, *, scenario=None,
-             design=None) -> list[Path]:
+             design=None, seed_tables: Mapping[str, object] | None = None) -> list[Path]:
     """Write every figure of a result; returns the paths written.
 
     Parameters
@@ -289,14 +302,19 @@ def plot_all(runs: Mapping[str, object], out_dir: Path, title: str, *, scenario=
         Gives the mean wind (``wind.png`` is drawn whenever its wind is on).
     design : Design, optional
         With ``scenario``: the nominal model for the lumped disturbance.
+    seed_tables : mapping of str to SeedTable, optional
+        A multi-seed run's tables (:mod:`dobc_cli.montecarlo`): their |e_xyz| bands are shaded
+        in ``error.png``.
 
     Files: ``tracking.png``, ``path3d.png``, ``error.png``, ``control.png``,
     ``disturbance.png`` (of DOBC, or the first controller), ``wind.png`` (wind on).
     """
     out_dir = Path(out_dir)
+    bands = {c: (t.exyz_band, t.band_realisations) for c, t in (seed_tables or {}).items()
+             if getattr(t, "exyz_band", None) is not None}
     paths = [tracking_figure(runs, out_dir / "tracking.png", title),
              path3d_figure(runs, out_dir / "path3d.png", title),
-             error_figure(runs, out_dir / "error.png", title),
+             error_figure(runs, out_dir / "error.png", title, bands),
              control_figure(runs, out_dir / "control.png", title)]
     name = "dobc" if "dobc" in runs else next(iter(runs))
     est = runs[name]

@@ -161,6 +161,9 @@ def _write_seeds(rg, table) -> None:
     for k, arr in table.metrics.items():
         _ds(sg, k, arr, metric_unit(k))
     sg.attrs["note"] = "metrics are NaN where the flight diverged"
+    if getattr(table, "exyz_band", None) is not None:  # p5/p50/p95 of |e_xyz| per sample
+        _ds(sg, "exyz_band", table.exyz_band, "m", ("p5", "p50", "p95"))
+        sg["exyz_band"].attrs["realisations"] = int(table.band_realisations)
     st = rg.create_group("statistics")
     for k, v in table.statistics().items():  # over the realisations that did not diverge
         st.attrs[k] = v

@@ -213,7 +213,8 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
                 from .plots import plot_all
 
                 names += [p.name for p in plot_all(runs, stage, scenario.name,
-                                                   scenario=scenario, design=design)]
+                                                   scenario=scenario, design=design,
+                                                   seed_tables=tables)]
             staging.commit()
     except OSError as e:  # e.g. the disk filled up
         from .errors import ResultError

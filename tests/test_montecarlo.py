@@ -288,3 +288,52 @@ def test_process_pool_gives_the_in_process_tables(monkeypatch):
         assert a.status == b.status and a.series_seed == b.series_seed
         for m in metric_names():
             assert np.array_equal(a.metrics[m], b.metrics[m], equal_nan=True), m
+        assert np.array_equal(a.exyz_band, b.exyz_band, equal_nan=True)
+
+
+def test_exyz_band_is_the_percentile_over_single_runs(tmp_path, monkeypatch):
+    """/runs/<c>/seeds/exyz_band: per sample, p5/p50/p95 of |e_xyz| over the realisations that
+    did not diverge, equal to a direct percentile over the single runs; the kept (median-rmse)
+    flight is one of them, so it lies in their envelope; the band is capped at
+    BAND_MAX_REALISATIONS (the first in seed order)."""
+    import dobc_cli.montecarlo as mcm
+    from dobc_cli.design import design_for
+    from dobc_cli.results import write_result
+    from dobc_cli.simulation import simulate
+
+    sc = load_scenario(STRONG, ["seeds=6", "controllers=[dobc, pid]", "expect={}"])
+    mc = mcm.run_seeds(sc, workers=1)
+    design = design_for(sc)
+    n = sc.design.n_steps + 1
+    for c in ("dobc", "pid"):
+        tab = mc.tables[c]
+        flights = [simulate(mcm.realisation(sc, int(s)), design, c) for s in tab.seeds]
+        by_seed = {int(s): mcm.error_norm(r) for s, r in zip(tab.seeds, flights, strict=True)
+                   if r.status == "ok"}
+        ok = list(by_seed.values())
+        assert tab.band_realisations == len(ok) == sum(st == "ok" for st in tab.status)
+        assert tab.exyz_band.shape == (n, 3)
+        if not ok:
+            assert np.isnan(tab.exyz_band).all()
+            continue
+        direct = np.percentile(np.vstack(ok), [5, 50, 95], axis=0).T
+        np.testing.assert_allclose(tab.exyz_band, direct, rtol=1e-12, atol=1e-15)
+        assert (tab.exyz_band[:, 0] <= tab.exyz_band[:, 1]).all()
+        assert (tab.exyz_band[:, 1] <= tab.exyz_band[:, 2]).all()
+        kept = mcm.error_norm(mc.runs[c])
+        assert np.array_equal(kept, by_seed[tab.series_seed])
+        assert (np.min(ok, axis=0) <= kept).all() and (kept <= np.max(ok, axis=0)).all()
+    assert 0 < mc.tables["dobc"].band_realisations < mc.tables["pid"].band_realisations == 6
+    write_result(tmp_path / "r.h5", config_yaml=sc.to_yaml(), seed=0, name=sc.name,
+                 design=mc.design, runs=mc.runs, metrics=mc.metrics, seed_tables=mc.tables)
+    with h5py.File(tmp_path / "r.h5") as f:
+        d = f["runs"]["pid"]["seeds"]["exyz_band"]
+        assert d.attrs["units"] == "m" and d.attrs["realisations"] == 6
+        assert np.array_equal(d[()], mc.tables["pid"].exyz_band)
+    monkeypatch.setattr(mcm, "BAND_MAX_REALISATIONS", 3)
+    capped = mcm.run_seeds(sc, workers=1).tables["pid"]
+    first = [mcm.error_norm(simulate(mcm.realisation(sc, int(s)), design, "pid"))
+             for s in capped.seeds[:3]]
+    assert capped.band_realisations == 3
+    np.testing.assert_allclose(capped.exyz_band[:, 2], np.percentile(first, 95, axis=0),
+                               rtol=1e-12, atol=1e-15)
