@@ -477,8 +477,8 @@ def metrics_kernel(t, r, y, u, v, vh, x, tail0, band, out):  # pragma: no cover 
         out[b, 32] = _rms_max_of(tilt, 0, np.empty(2 * n1))[1]
 
 
-def batch_metrics(res: BatchResult, tail_start: float, convergence_band: float
-                  ) -> np.ndarray:
+def batch_metrics(res: BatchResult, tail_start: float, convergence_band: float,
+                  controller: str = "dobc") -> np.ndarray:
     """Every metric of each flight, ``(B, len(metric_names()))`` in
     :func:`dobc_cli.scenario.metric_names` order, equal bit for bit to
     :func:`dobc_cli.metrics.compute_metrics` flight by flight (tested) at a fraction of its cost
@@ -491,10 +491,25 @@ def batch_metrics(res: BatchResult, tail_start: float, convergence_band: float
         Start of the tail window [s].
     convergence_band : float
         Band on ``|e_xyz|`` [m].
+    controller : str
+        The controller flown (``rmse_vhat_<c>`` is NaN for one without a disturbance estimate).
     """
     c = np.ascontiguousarray  # the kernel reads each flight's rows in order
-    return _metrics(res.t, c(res.r), c(res.y), c(res.u), c(res.v), c(res.v_hat),
-                    c(res.x[:, :, 6:8]), tail_start, convergence_band)
+    return _not_applicable(_metrics(res.t, c(res.r), c(res.y), c(res.u), c(res.v),
+                                    c(res.v_hat), c(res.x[:, :, 6:8]), tail_start,
+                                    convergence_band), controller)
+
+
+def _not_applicable(out: np.ndarray, controller: str) -> np.ndarray:
+    """NaN in the ``rmse_vhat_<c>`` columns of a controller without a disturbance estimate
+    (as :func:`dobc_cli.metrics.compute_metrics`)."""
+    from .metrics import VHAT_METRICS, estimates_disturbance
+    from .scenario import metric_names
+
+    if not estimates_disturbance(controller):
+        names = metric_names()
+        out[..., [names.index(k) for k in VHAT_METRICS]] = np.nan
+    return out
 
 
 def _metrics(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, v: np.ndarray,
@@ -524,8 +539,9 @@ def flight_metrics(res: object, spec: object, duration: float) -> np.ndarray:
         Flight duration [s] (the default tail starts at half of it).
     """
     tail = spec.tail_start if spec.tail_start is not None else 0.5 * duration
-    return _metrics(res.t, res.r[None], res.y[None], res.u[None], res.v[None], res.v_hat[None],
-                    res.x[None, :, 6:8], tail, spec.convergence_band)[0]
+    return _not_applicable(_metrics(res.t, res.r[None], res.y[None], res.u[None], res.v[None],
+                                    res.v_hat[None], res.x[None, :, 6:8], tail,
+                                    spec.convergence_band)[0], res.controller)
 
 
 def fly_batch(scenarios: Scenario | Sequence[Scenario], seeds: Sequence[int] | None = None, *,

@@ -49,3 +49,6 @@ V_HAT = N_STATES
 #: Controllers known to the tool: DOBC and the two baselines.
 CONTROLLERS = ("dobc", "pid", "lqr")
 ControllerName = Literal["dobc", "pid", "lqr"]
+#: Controllers with an input-disturbance estimate v_hat (the LQR baseline's observer has no
+#: disturbance state and the PID no observer): only theirs have ``rmse_vhat_<input>``.
+ESTIMATES_DISTURBANCE = frozenset({"dobc"})

@@ -8,7 +8,9 @@ Names (all floats): ``rmse_<a>``, ``max_<a>``, ``tail_rmse_<a>``, ``tail_max_<a>
 a in x, y, z, psi, xyz; ``convergence_time`` [s] (the first sample time after which
 ``|e_xyz|`` stays inside the band; ``inf`` when it never settles) and ``convergence_time_<a>``
 for a in x, y, z (the same on ``|e_a|``); ``rms_u_<c>`` per input
-channel; ``rmse_vhat_<c>``, the RMS disturbance-estimation error ``v - v_hat``; ``max_tilt``
+channel; ``rmse_vhat_<c>``, the RMS disturbance-estimation error ``v - v_hat``, NaN (not
+applicable) for a controller without a disturbance estimate (:data:`ESTIMATES_DISTURBANCE`:
+the PID and the LQR baseline's v_hat is 0, so the error would be just rms(v)); ``max_tilt``
 [rad], the largest |phi| or |theta|.
 
 :data:`METRIC_UNITS` is the one table of their units; every writer and figure takes a metric's
@@ -21,6 +23,7 @@ import math
 
 import numpy as np
 
+from .conventions import ESTIMATES_DISTURBANCE
 from .scenario import INPUT_NAMES, OUTPUT_NAMES, metric_names
 
 
@@ -33,6 +36,15 @@ def _unit_of(name: str) -> str:
     if name == "max_tilt" or name.endswith("_psi"):
         return "rad"
     return "m"
+
+
+#: The disturbance-estimation metrics, NaN for the other controllers.
+VHAT_METRICS = tuple(f"rmse_vhat_{c}" for c in INPUT_NAMES)
+
+
+def estimates_disturbance(controller: str) -> bool:
+    """Whether ``controller`` estimates the input disturbance (has a meaningful v_hat)."""
+    return controller in ESTIMATES_DISTURBANCE
 
 
 #: The unit of every metric (the only table of them): printed tables, metrics.json ``units``,
@@ -115,7 +127,7 @@ def convergence_time(t: np.ndarray, err: np.ndarray, band: float) -> float:
 
 def compute_metrics(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, v: np.ndarray,
                     v_hat: np.ndarray, x: np.ndarray, *, tail_start: float,
-                    convergence_band: float) -> dict[str, float]:
+                    convergence_band: float, estimates: bool = True) -> dict[str, float]:
     """Compute every metric of one flight.
 
     Parameters
@@ -132,6 +144,9 @@ def compute_metrics(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, 
         Start of the tail window [s].
     convergence_band : float
         Band on ``|e_xyz|`` [m].
+    estimates : bool
+        The controller estimates the disturbance; else ``rmse_vhat_<c>`` is NaN (not
+        applicable).
 
     Returns
     -------
@@ -156,7 +171,7 @@ def compute_metrics(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, 
     urms, _ = _rms_max(np.vstack([u.T, (v - v_hat).T]))
     for k, c in enumerate(INPUT_NAMES):
         out[f"rms_u_{c}"] = float(urms[k])
-        out[f"rmse_vhat_{c}"] = float(urms[4 + k])
+        out[f"rmse_vhat_{c}"] = float(urms[4 + k]) if estimates else math.nan
     out["max_tilt"] = float(_rms_max(x[:, 6:8].reshape(1, -1))[1][0])
     return out
 
@@ -172,4 +187,5 @@ def metrics_of(result, spec, duration: float) -> dict[str, float]:
     """Metrics of a :class:`~dobc_cli.simulation.SimResult` under a ``MetricsSpec``."""
     tail, band = metric_window(spec, duration)
     return compute_metrics(result.t, result.r, result.y, result.u, result.v, result.v_hat,
-                           result.x, tail_start=tail, convergence_band=band)
+                           result.x, tail_start=tail, convergence_band=band,
+                           estimates=estimates_disturbance(result.controller))

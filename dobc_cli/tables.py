@@ -32,6 +32,21 @@ def _unit(name: str) -> str:
         return "?"
 
 
+#: A metric cell of a controller it does not apply to (NaN in an ok flight: ``rmse_vhat_*`` of a
+#: controller without a disturbance estimate).
+NOT_APPLICABLE = "n/a"
+#: A metric cell of a diverged flight (not a score).
+NOT_SCORED = "-"
+
+
+def metric_cell(v: float, scored: bool = True, fmt: str = ".6g") -> str:
+    """One metric value as a table cell: "-" when the flight is not scored (it diverged),
+    "n/a" for NaN (the metric does not apply), else ``v`` in ``fmt``."""
+    if not scored:
+        return NOT_SCORED
+    return NOT_APPLICABLE if math.isnan(v) else format(v, fmt)
+
+
 def diverged_text(t: float, reason: str) -> str:
     """``diverged at t = 6.100 s (reason)``."""
     return f"diverged at t = {t:.3f} s ({reason})" if reason else f"diverged at t = {t:.3f} s"
@@ -67,7 +82,7 @@ def metrics_table(metrics: Mapping[str, Mapping[str, float]],
     present = set().union(*(m.keys() for m in metrics.values())) if metrics else set()
     for k in _ordered(present):
         table.add_row(_text(k), _unit(k),
-                      *[f"{metrics[c].get(k, math.nan):.6g}" if ok[c] else "-" for c in ctrls])
+                      *[metric_cell(metrics[c].get(k, math.nan), ok[c]) for c in ctrls])
     table.add_row("status", "",
                   *["ok" if ok[c] else _text(diverged_text(*status[c][1:])) for c in ctrls])
     return table
@@ -91,13 +106,21 @@ def statistics_table(stats: Mapping[str, Mapping[str, float]],
     for k in _ordered(names):
         cells = []
         for c in ctrls:
-            p50, p95 = stats[c][f"p50_{k}"], stats[c][f"p95_{k}"]
-            cells.append("-" if math.isnan(p50) else f"{p50:.4g} / {p95:.4g}")
+            cells.append(stat_cell(stats[c], k))
         table.add_row(_text(k), _unit(k), *cells)
     if series_seeds:
         table.add_row(f"series (median {PRIMARY_METRIC})", "",
                       *[f"seed {series_seeds[c]}" for c in ctrls])
     return table
+
+
+def stat_cell(stats: Mapping[str, float], metric: str) -> str:
+    """``p50 / p95`` of ``metric`` over the realisations that did not diverge; "-" when every
+    realisation diverged, "n/a" when the metric does not apply."""
+    p50, p95 = stats.get(f"p50_{metric}", math.nan), stats.get(f"p95_{metric}", math.nan)
+    if math.isnan(p50):
+        return NOT_SCORED if stats.get(DIVERGENCE_RATE, 0.0) >= 1.0 else NOT_APPLICABLE
+    return f"{p50:.4g} / {p95:.4g}"
 
 
 def summary_line(metrics: Mapping[str, Mapping[str, float]] | None = None,

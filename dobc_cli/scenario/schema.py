@@ -19,12 +19,14 @@ from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
+    ValidationInfo,
     field_validator,
     model_validator,
 )
 
 from ..conventions import (
     CONTROLLERS,
+    ESTIMATES_DISTURBANCE,
     INPUT_NAMES,
     OUTPUT_NAMES,
     STATE_NAMES,
@@ -957,8 +959,13 @@ class Expect(_Model):
 
     @field_validator("dobc", "pid", "lqr")
     @classmethod
-    def _names(cls, v: dict[str, Bound]) -> dict[str, Bound]:
+    def _names(cls, v: dict[str, Bound], info: ValidationInfo) -> dict[str, Bound]:
         check_bound_names(v)
+        if info.field_name not in ESTIMATES_DISTURBANCE:
+            for k in v:
+                if "rmse_vhat_" in k:  # NaN for it: a bound could only fail
+                    raise ValueError(f"@{k}: {info.field_name} has no disturbance estimate "
+                                     "(rmse_vhat_* is not applicable to it)")
         return v
 
 
