@@ -78,7 +78,10 @@ def test_multi_seed_run_storage_and_bit_identity(tmp_path):
             lo, hi = wilson_interval(int(div.sum()), 6)
             assert (st["divergence_rate_low"], st["divergence_rate_high"]) == (lo, hi)
             for m in metric_names():
-                assert np.isnan(s[m][div]).all() and not np.isnan(s[m][~div]).any()
+                assert np.isnan(s[m][div]).all()
+                # rmse_vhat_* does not apply to the PID (no disturbance estimate): NaN.
+                assert np.isnan(s[m][~div]).all() if (c == "pid" and "vhat" in m) else \
+                    not np.isnan(s[m][~div]).any(), m
             assert np.isnan(s["diverged_at"][~div]).all() and (s["diverged_at"][div] > 0).all()
             if (~div).any():
                 ok = s["rmse_xyz"][~div]
@@ -134,7 +137,11 @@ def test_single_diverged_flight_is_not_scored(tmp_path):
     doc = json.loads((out / "metrics.json").read_text())
     assert all(row[0] is None for row in doc["table"]["rows"].values())  # dobc column
     assert all(row[1] is not None for k, row in doc["table"]["rows"].items()
-               if not k.startswith("convergence_time"))
+               if not k.startswith(("convergence_time", "rmse_vhat_")))
+    # The PID has no disturbance estimate: rmse_vhat_* is null (not applicable), "n/a".
+    assert all(row[1] is None for k, row in doc["table"]["rows"].items()
+               if k.startswith("rmse_vhat_"))
+    assert "n/a" in r.output
 
 
 def _strong(tmp_path, bounds: str) -> Path:

@@ -395,3 +395,37 @@ def test_one_figure_helper_sizes_png_by_the_dpi_policy(tmp_path):
         assert head[:8] == b"\x89PNG\r\n\x1a\n"
         assert struct.unpack(">II", head[16:24]) == (4 * dpi, 3 * dpi)
     assert {p.name for p in tmp_path.iterdir()} == {f"f{PAPER_DPI}.png", f"f{SCREEN_DPI}.png"}
+
+
+def test_rmse_vhat_is_not_applicable_without_a_disturbance_estimate():
+    """PID and the LQR baseline have no v_hat (it is 0): their rmse_vhat_* would be rms(v), so
+    it is NaN, printed "n/a", equal in the compiled sweep metrics, and a bound on it refused."""
+    from rich.console import Console
+
+    from dobc_cli.batch import flight_metrics
+    from dobc_cli.errors import ConfigError
+    from dobc_cli.tables import metrics_table
+
+    sc = make({**SHORT, "controllers": ["dobc", "pid", "lqr"]})
+    _, runs, metrics = simulate_scenario(sc)
+    vhat = [k for k in metric_names() if k.startswith("rmse_vhat_")]
+    assert len(vhat) == 4
+    rms_v = np.sqrt(np.mean(runs["dobc"].v ** 2, axis=0))  # what PID/LQR would have shown
+    k = int(np.argmax(rms_v))
+    # DOBC's is of its estimate (of the lumped disturbance, so not small on a moving
+    # reference), not rms(v).
+    assert rms_v[k] > 0 and metrics["dobc"][vhat[k]] != pytest.approx(rms_v[k])
+    for c in ("pid", "lqr"):
+        assert all(np.isnan(metrics[c][k]) for k in vhat), c
+        assert not np.isnan(metrics[c]["rmse_xyz"])
+        np.testing.assert_array_equal(flight_metrics(runs[c], sc.metrics, sc.duration),
+                                      [metrics[c][k] for k in metric_names()])
+    assert all(np.isfinite(metrics["dobc"][k]) for k in vhat)
+    con = Console(width=200, record=True)
+    con.print(metrics_table(metrics, {c: ("ok", np.nan, "") for c in metrics}))
+    row = next(line for line in con.export_text().splitlines() if "rmse_vhat_T" in line)
+    assert row.count("n/a") == 2 and "nan" not in row
+    for c in ("pid", "lqr"):
+        with pytest.raises(ConfigError, match="no disturbance estimate"):
+            sc.with_values({f"expect.{c}": {"p95_rmse_vhat_T": {"max": 1.0}}})
+    sc.with_values({"expect.dobc": {"rmse_vhat_T": {"max": 1.0}}})
