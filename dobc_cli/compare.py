@@ -3,9 +3,12 @@
 One flight per file (its primary controller, the first of its scenario, or the one named) is
 overlaid in ``compare_tracking.png`` and ``compare_error.png`` (the conventions of
 :mod:`dobc_cli.plots`: one colour per run, the reference black and dashed), and their metrics
-are tabulated with units (``compare.csv``; the CLI prints the same table). Runs whose references
-differ are refused unless the caller allows it: a tracking error is only comparable on the same
-reference.
+are tabulated with units (``compare.csv``; :func:`comparison_table` for the terminal). A diverged
+flight is not a score: its metric cells read "-" and its status "diverged at t = ... s
+(reason)". A multi-seed run is compared by its statistics over the realisations that did not
+diverge (p50 / p95 per metric, the divergence rate with its Wilson 95 % interval) and its
+|e_xyz| band is shaded in ``compare_error.png``. Runs whose references differ are refused unless
+the caller allows it: a tracking error is only comparable on the same reference.
 """
 
 from __future__ import annotations
@@ -13,8 +16,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
+from typing import Any
 
 import numpy as np
+from rich.markup import escape
 
 from .errors import ConfigError, ResultError
 
@@ -39,6 +44,8 @@ class Compared:
     same_reference : bool
     statistics : tuple of dict
         Monte Carlo statistics of each run (empty for single-seed runs).
+    bands : tuple
+        Per run, ``(exyz_band (N+1, 3) [m], realisations)`` of a multi-seed run, else None.
     """
 
     labels: tuple[str, ...]
@@ -48,6 +55,11 @@ class Compared:
     metrics: tuple[dict, ...]
     same_reference: bool
     statistics: tuple[dict, ...] = ()
+    bands: tuple = ()
+
+    def multi_seed(self, i: int) -> bool:
+        """Whether run ``i`` is a multi-seed run (compared by its statistics)."""
+        return bool(self.statistics) and self.statistics[i].get("n_seeds", 1) > 1
 
 
 def _flight(run) -> SimpleNamespace:
@@ -96,7 +108,7 @@ def load_compared(paths: list[Path], *, labels: list[str] | None = None,
 
     if len(paths) < 2:
         raise ConfigError("compare: give at least two result files")
-    flights, metrics, stats, ctrls, names = [], [], [], [], []
+    flights, metrics, stats, ctrls, names, bands = [], [], [], [], [], []
     for p in paths:
         stored = open_result(Path(p))
         c = controller or next(iter(stored.runs))
@@ -105,6 +117,7 @@ def load_compared(paths: list[Path], *, labels: list[str] | None = None,
         flights.append(_flight(stored.runs[c]))
         metrics.append(dict(stored.runs[c].metrics))
         stats.append(dict(stored.runs[c].statistics))
+        bands.append(_band(stored.runs[c].seeds))
         ctrls.append(c)
         names.append(stored.name + ("" if controller else f" {c}"))
     same = True
@@ -120,7 +133,18 @@ def load_compared(paths: list[Path], *, labels: list[str] | None = None,
     return Compared(labels=tuple(_labels([Path(p) for p in paths], names, labels)),
                     paths=tuple(Path(p) for p in paths), controllers=tuple(ctrls),
                     flights=tuple(flights), metrics=tuple(metrics), same_reference=same,
-                    statistics=tuple(stats))
+                    statistics=tuple(stats), bands=tuple(bands))
+
+
+def _band(seeds: dict) -> tuple[np.ndarray, int] | None:
+    """``(exyz_band, realisations)`` from a run's ``/seeds`` arrays (None without a band)."""
+    from .montecarlo import BAND_MAX_REALISATIONS
+
+    band = seeds.get("exyz_band")
+    if band is None or "status" not in seeds:
+        return None
+    status = [s.decode() if isinstance(s, bytes) else str(s) for s in seeds["status"]]
+    return np.asarray(band), sum(s == "ok" for s in status[:BAND_MAX_REALISATIONS])
 
 
 def _unit(name: str) -> str:
@@ -132,14 +156,31 @@ def _unit(name: str) -> str:
         return "-"
 
 
-def metric_rows(cmp: Compared) -> list[tuple[str, str, list[float]]]:
-    """``(metric, unit, values per run)`` in the documented metric order, then the Monte Carlo
-    statistics (``<name> (seeds)``) of multi-seed runs."""
+def _metric_keys(cmp: Compared) -> list[str]:
+    """Every metric of the runs, in the documented order, then any other name."""
     from .scenario import metric_names
 
     present = set().union(*(m.keys() for m in cmp.metrics))
-    keys = [k for k in metric_names() if k in present] + sorted(present - set(metric_names()))
-    rows = [(k, _unit(k), [float(m.get(k, np.nan)) for m in cmp.metrics]) for k in keys]
+    return [k for k in metric_names() if k in present] + sorted(present - set(metric_names()))
+
+
+def status_text(flight) -> str:
+    """``ok`` or ``diverged at t = ... s (reason)`` of one compared flight."""
+    from .tables import diverged_text
+
+    if flight.status == "ok":
+        return "ok"
+    return diverged_text(float(flight.diverged_at), str(flight.diverged_reason or ""))
+
+
+def metric_rows(cmp: Compared) -> list[tuple[str, str, list[float]]]:
+    """``(metric, unit, values per run)`` in the documented metric order (NaN for a diverged
+    flight: not a score), then the Monte Carlo statistics (``<name> (seeds)``) of multi-seed
+    runs."""
+
+    rows = [(k, _unit(k), [float(m.get(k, np.nan)) if f.status == "ok" else np.nan
+                           for m, f in zip(cmp.metrics, cmp.flights, strict=True)])
+            for k in _metric_keys(cmp)]
     stat_keys = sorted(set().union(set(), *(s.keys() for s in cmp.statistics)))
     for k in stat_keys:
         vals = []
@@ -150,6 +191,49 @@ def metric_rows(cmp: Compared) -> list[tuple[str, str, list[float]]]:
                 vals.append(np.nan)
         rows.append((f"{k} (seeds)", _unit(k), vals))
     return rows
+
+
+def comparison_table(cmp: Compared) -> Any:
+    """The side-by-side table of a comparison (a rich Table): per run its controller, each
+    metric with its unit ("-" for a diverged flight, "n/a" where the metric does not apply;
+    ``p50 / p95`` over the realisations that did not diverge for a multi-seed run, with its
+    divergence rate) and its status."""
+    from rich.table import Table
+
+    from .errors import one_line
+    from .tables import metric_cell, rate_text, stat_cell
+
+    many = [cmp.multi_seed(i) for i in range(len(cmp.labels))]
+    title = "compare"
+    if any(many):
+        title += ": multi-seed runs as p50 / p95 over the realisations that did not diverge"
+    table = Table(title=title)
+    table.add_column("metric")
+    table.add_column("unit")
+    for lab in cmp.labels:
+        table.add_column(escape(one_line(lab)), justify="right")
+    table.add_row("controller", "", *(escape(one_line(c)) for c in cmp.controllers))
+    if any(many):
+        table.add_row("diverged [95% CI]", "-", *(
+            rate_text(cmp.statistics[i]) if many[i] else
+            ("0/1" if cmp.flights[i].status == "ok" else "1/1") for i in range(len(many))))
+    for k in _metric_keys(cmp):
+        cells = []
+        for i, (m, f) in enumerate(zip(cmp.metrics, cmp.flights, strict=True)):
+            cells.append(stat_cell(cmp.statistics[i], k) if many[i]
+                         else metric_cell(float(m.get(k, np.nan)), f.status == "ok"))
+        table.add_row(escape(one_line(k)), escape(_unit(k)), *cells)
+    table.add_row("status" + (" (shown flight)" if any(many) else ""), "",
+                  *(escape(one_line(status_text(f))) for f in cmp.flights))
+    return table
+
+
+def _csv_cell(v: float, scored: bool) -> str:
+    """A metric in compare.csv: "-" for a diverged flight, "n/a" where it does not apply."""
+    from .tables import metric_cell
+
+    cell = metric_cell(v, scored)
+    return cell if cell in ("-", "n/a") else repr(v)
 
 
 def write_comparison(cmp: Compared, out_dir: Path) -> list[Path]:
@@ -164,14 +248,20 @@ def write_comparison(cmp: Compared, out_dir: Path) -> list[Path]:
     runs = dict(zip(cmp.labels, cmp.flights, strict=True))
     note = "" if cmp.same_reference else " (references differ: the first run's is drawn)"
     paths = [tracking_figure(runs, out_dir / "compare_tracking.png", f"compare{note}"),
-             error_figure(runs, out_dir / "compare_error.png", "compare")]
+             error_figure(runs, out_dir / "compare_error.png", "compare",
+                          {lab: b for lab, b in zip(cmp.labels, cmp.bands, strict=False)
+                           if b is not None})]
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["metric", "unit", *cmp.labels])
     w.writerow(["controller", "", *cmp.controllers])
-    w.writerow(["status", "", *(f.status for f in cmp.flights)])
+    w.writerow(["status", "", *(status_text(f) for f in cmp.flights)])
     for k, unit, vals in metric_rows(cmp):
-        w.writerow([k, unit, *(repr(v) for v in vals)])
+        if k.endswith(" (seeds)"):  # statistics: NaN when no realisation survived
+            w.writerow([k, unit, *(repr(v) for v in vals)])
+        else:
+            w.writerow([k, unit, *(_csv_cell(v, f.status == "ok")
+                                   for v, f in zip(vals, cmp.flights, strict=True))])
     atomic_write_text(out_dir / "compare.csv", buf.getvalue())
     paths.append(out_dir / "compare.csv")
     return paths

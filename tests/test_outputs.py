@@ -429,3 +429,47 @@ def test_rmse_vhat_is_not_applicable_without_a_disturbance_estimate():
         with pytest.raises(ConfigError, match="no disturbance estimate"):
             sc.with_values({f"expect.{c}": {"p95_rmse_vhat_T": {"max": 1.0}}})
     sc.with_values({"expect.dobc": {"rmse_vhat_T": {"max": 1.0}}})
+
+
+def test_compare_does_not_score_a_diverged_flight_and_uses_seed_statistics(tmp_path):
+    """A diverged flight's metric cells read "-" and its status the divergence; a multi-seed run
+    is compared by p50 / p95 over its surviving realisations and its divergence rate."""
+    from pathlib import Path
+
+    from rich.console import Console
+
+    from dobc_cli.compare import comparison_table, load_compared, write_comparison
+    from dobc_cli.tables import diverged_text, rate_text
+
+    strong = Path(__file__).resolve().parents[1] / "configs" / "wind_strong.yaml"
+    sets = ["--set", "controllers=[dobc, pid]", "--set", "expect={}", "--no-plots"]
+    one, many = tmp_path / "one", tmp_path / "many"
+    r = runner.invoke(app, ["run", str(strong), "-o", str(one), *sets, "--set", "seeds=null"])
+    assert r.exit_code == 3, r.output
+    r = runner.invoke(app, ["run", str(strong), "-o", str(many), *sets, "--set", "seeds=4"])
+    assert r.exit_code in (0, 3), r.output
+    cmp = load_compared([one / "result.h5", many / "result.h5"], labels=["single", "seeds"])
+    dobc = cmp.flights[0]
+    assert dobc.status == "diverged" and not cmp.multi_seed(0) and cmp.multi_seed(1)
+    stats = cmp.statistics[1]
+    con = Console(width=250, record=True)
+    con.print(comparison_table(cmp))
+    text = con.export_text()
+    rows = {line.split("│")[1].strip(): [c.strip() for c in line.split("│")[2:-1]]
+            for line in text.splitlines() if line.count("│") == 5}
+    assert rows["rmse_xyz"][1:] == ["-", f"{stats['p50_rmse_xyz']:.4g} / "
+                                         f"{stats['p95_rmse_xyz']:.4g}"]
+    assert rows["diverged [95% CI]"][1:] == ["1/1", rate_text(stats)]
+    want = diverged_text(dobc.diverged_at, dobc.diverged_reason)
+    assert want.startswith("diverged at t = 7.160 s (")
+    assert rows["status (shown flight)"][1:] == [want, "ok"]
+    paths = write_comparison(cmp, tmp_path / "cmp")
+    assert all(p.exists() for p in paths)
+    lines = (tmp_path / "cmp" / "compare.csv").read_text().splitlines()
+    table = {row[0]: row for row in csv.reader(lines)}
+    assert table["rmse_xyz"][2] == "-" and table["status"][2] == want
+    assert float(table["p50_rmse_xyz (seeds)"][3]) == stats["p50_rmse_xyz"]
+    assert cmp.bands[0] is None and cmp.bands[1][0].shape == (dobc.t.size, 3)
+    r = runner.invoke(app, ["compare", str(one / "result.h5"), str(many / "result.h5"),
+                            "--out", str(tmp_path / "cli")])
+    assert r.exit_code == 0, r.output
