@@ -201,7 +201,7 @@ def error_figure(runs: Mapping[str, object], path: Path, title: str,
         band, n_band = (bands or {}).get(c, (None, 0))
         if band is not None and np.isfinite(band).any():
             axes[0].fill_between(res.t, band[:, 0], band[:, 2], color=col, alpha=0.2, lw=0,
-                                 label=f"{c} p5-p95 ({n_band} seeds)")
+                                 label=f"{c} p5-p95, {n_band} seeds")
             norms.append(band[:, [0, 2]].ravel())
         axes[0].plot(res.t, enorm, color=col, lw=1.0,
                      label=_label(c, res))
@@ -220,7 +220,9 @@ def error_figure(runs: Mapping[str, object], path: Path, title: str,
     flatten_if_noise(axes[1], *e_all)
     for i, (c, res) in enumerate(runs.items()):
         mark_divergence(axes, res, controller_colour(c, i), c)
-    return _finish(fig, axes, f"{title}: tracking error", path, ncol=6)
+    # With bands: a column per controller (band over line), then the axes' line styles.
+    ncol = len(runs) + 2 if len(norms) > len(runs) else 6
+    return _finish(fig, axes, f"{title}: tracking error", path, ncol=ncol)
 
 
 def control_figure(runs: Mapping[str, object], path: Path, title: str) -> Path:
