@@ -117,7 +117,7 @@ def load_compared(paths: list[Path], *, labels: list[str] | None = None,
         flights.append(_flight(stored.runs[c]))
         metrics.append(dict(stored.runs[c].metrics))
         stats.append(dict(stored.runs[c].statistics))
-        bands.append(_band(stored.runs[c].seeds))
+        bands.append(_band(Path(p), c))
         ctrls.append(c)
         names.append(stored.name + ("" if controller else f" {c}"))
     same = True
@@ -136,15 +136,15 @@ def load_compared(paths: list[Path], *, labels: list[str] | None = None,
                     statistics=tuple(stats), bands=tuple(bands))
 
 
-def _band(seeds: dict) -> tuple[np.ndarray, int] | None:
-    """``(exyz_band, realisations)`` from a run's ``/seeds`` arrays (None without a band)."""
-    from .montecarlo import BAND_MAX_REALISATIONS
+def _band(path: Path, controller: str) -> tuple[np.ndarray, int] | None:
+    """``(exyz_band, realisations)`` of a multi-seed run's controller (None without a band)."""
+    import h5py
 
-    band = seeds.get("exyz_band")
-    if band is None or "status" not in seeds:
-        return None
-    status = [s.decode() if isinstance(s, bytes) else str(s) for s in seeds["status"]]
-    return np.asarray(band), sum(s == "ok" for s in status[:BAND_MAX_REALISATIONS])
+    with h5py.File(path, "r") as f:
+        d = f.get(f"runs/{controller}/seeds/exyz_band")
+        if not isinstance(d, h5py.Dataset):
+            return None
+        return np.asarray(d[()]), int(d.attrs.get("realisations", 0))
 
 
 def _unit(name: str) -> str:
