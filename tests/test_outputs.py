@@ -473,3 +473,23 @@ def test_compare_does_not_score_a_diverged_flight_and_uses_seed_statistics(tmp_p
     r = runner.invoke(app, ["compare", str(one / "result.h5"), str(many / "result.h5"),
                             "--out", str(tmp_path / "cli")])
     assert r.exit_code == 0, r.output
+
+
+def test_error_figure_shades_the_seed_band(monkeypatch, tmp_path):
+    """error.png of a multi-seed run: the p5-p95 band of each controller is shaded (between
+    exactly the stored p5 and p95 series) and named in the legend with its realisation count."""
+    import dobc_cli.plots as plots
+
+    sc = make({**SHORT, "controllers": ["dobc", "pid"]})
+    _, runs, _ = simulate_scenario(sc)
+    n = runs["dobc"].t.size
+    band = np.column_stack([np.full(n, 1e-3), np.full(n, 2e-3), np.linspace(3e-3, 4e-3, n)])
+    drawn = []
+    monkeypatch.setattr(plots, "save_figure", lambda fig, path, **kw: drawn.append(fig))
+    plots.error_figure(runs, tmp_path / "e.png", "t", {"dobc": (band, 7)})
+    ax = drawn[0].axes[0]
+    (poly,) = ax.collections  # one band: pid has none
+    xy = poly.get_paths()[0].vertices
+    assert np.isclose(xy[:, 1].min(), 1e-3) and np.isclose(xy[:, 1].max(), 4e-3)
+    labels = [t.get_text() for t in drawn[0].legends[0].get_texts()]
+    assert "dobc p5-p95, 7 seeds" in labels and "pid" in labels
