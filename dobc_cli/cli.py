@@ -378,10 +378,8 @@ def compare(
     metrics side by side with units; writes compare_tracking.png, compare_error.png and
     compare.csv. Exit 2 when the references differ (unless allowed)."""
     from rich.console import Console
-    from rich.markup import escape
-    from rich.table import Table
 
-    from .compare import load_compared, metric_rows, write_comparison
+    from .compare import comparison_table, load_compared, write_comparison
     from .runner import check_output_dir
 
     out_dir = out if out is not None else Path("results") / "compare"
@@ -390,16 +388,7 @@ def compare(
         cmp = load_compared(list(results), labels=label, controller=controller,
                             allow_different_references=allow_different_references)
         files = write_comparison(cmp, out_dir)
-    table = Table(title="compare")
-    table.add_column("metric")
-    table.add_column("unit")
-    for lab in cmp.labels:
-        table.add_column(escape(lab), justify="right")
-    table.add_row("controller", "", *(escape(one_line(c)) for c in cmp.controllers))
-    for k, unit, vals in metric_rows(cmp):
-        table.add_row(escape(one_line(k)), escape(unit), *(f"{v:.6g}" for v in vals))
-    table.add_row("status", "", *(escape(one_line(f.status)) for f in cmp.flights))
-    Console(width=max(100, 30 + 16 * len(cmp.labels))).print(table)
+    Console(width=max(100, 30 + 16 * len(cmp.labels))).print(comparison_table(cmp))
     typer.echo(f"wrote {len(files)} files to {out_dir}")
 
 
