@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from .conventions import INPUT_NAMES, INPUT_UNITS_LIST, OUTPUT_NAMES, OUTPUT_UNITS_LIST
+from .figures import new_figure, save_figure
 
 #: Data spans below this (in the axis unit: m, rad, N, N m, m/s) are drawn flat as ≡ 0.
 FLAT_FLOOR = 1e-9
@@ -36,7 +37,6 @@ _EXTRA_COLOURS = ("#9467bd", "#ff7f0e", "#17becf", "#8c564b", "#e377c2", "#7f7f7
 #: Injected disturbance and lumped disturbance in the disturbance figure.
 V_STYLE = {"color": "#8B4513", "ls": "-", "lw": 1.4}
 LUMPED_STYLE = {"color": "#000000", "ls": "-.", "lw": 0.9, "zorder": 6}
-DPI = 90
 
 
 def controller_colour(name: str, index: int = 0) -> str:
@@ -44,32 +44,6 @@ def controller_colour(name: str, index: int = 0) -> str:
     if name in CTRL_COLOURS:
         return CTRL_COLOURS[name]
     return _EXTRA_COLOURS[index % len(_EXTRA_COLOURS)]
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _figure(figsize: tuple[float, float]):
-    """A bare Agg :class:`~matplotlib.figure.Figure` (no pyplot: its import and figure
-    manager cost a third of a second and are not needed to write PNG files)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=figsize)
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _save(fig, path: Path, dpi: int = DPI) -> None:
-    from .results import atomic_write
-
-    atomic_write(path, lambda p: fig.savefig(p, dpi=dpi, format="png"))
 
 
 def flat_span(*arrays: np.ndarray) -> tuple[bool, float]:
@@ -129,7 +103,7 @@ def _stack(ylabels: tuple[str, ...], *, left: float, height: float = 8.0, head: 
     Margins are fixed: tight_layout measures every tick label, which was most of the drawing
     time.
     """
-    fig = _figure((7, height))
+    fig = new_figure((7, height))
     axes = fig.subplots(len(ylabels), 1, sharex=True, squeeze=False)[:, 0]
     top = 1.0 - head / height
     fig.subplots_adjust(left=left, right=0.97, top=top, bottom=0.55 / height, hspace=0.2)
@@ -158,7 +132,7 @@ def _finish(fig, axes, title: str, path: Path, *, ncol: int | None = None) -> Pa
     _legend(fig, axes, ncol=ncol)
     fig.suptitle(title, y=0.995, va="top", fontsize=10)
     axes[-1].set_xlabel("t [s]")
-    _save(fig, path)
+    save_figure(fig, path)
     return path
 
 
@@ -185,7 +159,7 @@ def tracking_figure(runs: Mapping[str, object], path: Path, title: str) -> Path:
 def path3d_figure(runs: Mapping[str, object], path: Path, title: str) -> Path:
     """The 3-D path; an axis with no motion above the floor is drawn flat and says so."""
     first = next(iter(runs.values()))
-    fig = _figure((6, 5.4))
+    fig = new_figure((6, 5.4))
     ax = fig.add_subplot(projection="3d")
     fig.subplots_adjust(left=0.02, right=0.92, top=0.86, bottom=0.04)
     ax.plot(first.r[:, 0], first.r[:, 1], first.r[:, 2], label="reference", **REF_STYLE)
@@ -203,27 +177,40 @@ def path3d_figure(runs: Mapping[str, object], path: Path, title: str) -> Path:
         flatten_if_noise(ax, first.r[:, k], *(res.y[:, k] for res in runs.values()), axis=name)
     _legend(fig, [ax], ncol=4)
     fig.suptitle(f"{title}: 3-D path", y=0.995, va="top", fontsize=10)
-    _save(fig, path)
+    save_figure(fig, path)
     return path
 
 
-def error_figure(runs: Mapping[str, object], path: Path, title: str) -> Path:
-    """|e_xyz| (log, cut at the floor) and the per-axis errors, one colour per run."""
+def error_figure(runs: Mapping[str, object], path: Path, title: str,
+                 bands: Mapping[str, tuple[np.ndarray, int]] | None = None) -> Path:
+    """|e_xyz| (log, cut at the floor) and the per-axis errors, one colour per run.
+
+    ``bands`` (multi-seed runs): per controller, its (N_steps+1, 3) p5/p50/p95 of |e_xyz| [m]
+    over the realisations that did not diverge and how many they are; the p5-p95 band is
+    shaded in the controller's colour behind its kept (median-rmse) flight.
+    """
     fig, axes = _stack(("|e_xyz| [m]", "e [m]"), left=0.13, height=5.5)
     styles = ("-", "--", ":")
-    e_all = []
+    e_all, norms = [], []  # per-axis errors; |e_xyz| and the bands' edges (the y range)
     for i, (c, res) in enumerate(runs.items()):
         col = controller_colour(c, i)
         e = res.y - res.r
         e_all.append(e[:, :3])
-        axes[0].plot(res.t, np.sqrt(np.sum(e[:, :3] ** 2, axis=1)), color=col, lw=1.0,
+        enorm = np.sqrt(np.sum(e[:, :3] ** 2, axis=1))
+        norms.append(enorm)
+        band, n_band = (bands or {}).get(c, (None, 0))
+        if band is not None and np.isfinite(band).any():
+            axes[0].fill_between(res.t, band[:, 0], band[:, 2], color=col, alpha=0.2, lw=0,
+                                 label=f"{c} p5-p95, {n_band} seeds")
+            norms.append(band[:, [0, 2]].ravel())
+        axes[0].plot(res.t, enorm, color=col, lw=1.0,
                      label=_label(c, res))
         for k in range(3):
             axes[1].plot(res.t, e[:, k], color=col, ls=styles[k], lw=0.9)
     # Line styles name the axes once (black handles), colours the runs.
     for k in range(3):
         axes[1].plot([], [], color="k", ls=styles[k], lw=0.9, label=f"e_{OUTPUT_NAMES[k]}")
-    norm = np.sqrt(np.sum(np.concatenate(e_all) ** 2, axis=1))
+    norm = np.concatenate(norms)
     if not flatten_if_noise(axes[0], norm):
         axes[0].set_yscale("log")
         top = np.nanmax(norm)
@@ -233,7 +220,9 @@ def error_figure(runs: Mapping[str, object], path: Path, title: str) -> Path:
     flatten_if_noise(axes[1], *e_all)
     for i, (c, res) in enumerate(runs.items()):
         mark_divergence(axes, res, controller_colour(c, i), c)
-    return _finish(fig, axes, f"{title}: tracking error", path, ncol=6)
+    # With bands: a column per controller (band over line), then the axes' line styles.
+    ncol = len(runs) + 2 if len(norms) > len(runs) else 6
+    return _finish(fig, axes, f"{title}: tracking error", path, ncol=ncol)
 
 
 def control_figure(runs: Mapping[str, object], path: Path, title: str) -> Path:
@@ -300,7 +289,7 @@ def wind_figure(t: np.ndarray, wind: np.ndarray, mean: Sequence[float], path: Pa
 
 
 def plot_all(runs: Mapping[str, object], out_dir: Path, title: str, *, scenario=None,
-             design=None) -> list[Path]:
+             design=None, seed_tables: Mapping[str, object] | None = None) -> list[Path]:
     """Write every figure of a result; returns the paths written.
 
     Parameters
@@ -315,14 +304,19 @@ def plot_all(runs: Mapping[str, object], out_dir: Path, title: str, *, scenario=
         Gives the mean wind (``wind.png`` is drawn whenever its wind is on).
     design : Design, optional
         With ``scenario``: the nominal model for the lumped disturbance.
+    seed_tables : mapping of str to SeedTable, optional
+        A multi-seed run's tables (:mod:`dobc_cli.montecarlo`): their |e_xyz| bands are shaded
+        in ``error.png``.
 
     Files: ``tracking.png``, ``path3d.png``, ``error.png``, ``control.png``,
     ``disturbance.png`` (of DOBC, or the first controller), ``wind.png`` (wind on).
     """
     out_dir = Path(out_dir)
+    bands = {c: (t.exyz_band, t.band_realisations) for c, t in (seed_tables or {}).items()
+             if getattr(t, "exyz_band", None) is not None}
     paths = [tracking_figure(runs, out_dir / "tracking.png", title),
              path3d_figure(runs, out_dir / "path3d.png", title),
-             error_figure(runs, out_dir / "error.png", title),
+             error_figure(runs, out_dir / "error.png", title, bands),
              control_figure(runs, out_dir / "control.png", title)]
     name = "dobc" if "dobc" in runs else next(iter(runs))
     est = runs[name]

@@ -138,13 +138,14 @@ def test_lumped_thrust_under_a_mass_mismatch_closed_form():
 # --- plots ------------------------------------------------------------------------------------
 
 def test_flat_axis_is_labelled_and_not_autoscaled():
-    from dobc_cli.plots import FLAT_FLOOR, _figure, flat_label, flat_span, flatten_if_noise
+    from dobc_cli.figures import new_figure
+    from dobc_cli.plots import FLAT_FLOOR, flat_label, flat_span, flatten_if_noise
 
     noise = 3e-14 * np.sin(np.arange(100))
     assert flat_span(noise) == (True, pytest.approx(np.max(np.abs(noise))))
     assert flat_span(np.linspace(0, 10 * FLAT_FLOOR, 5))[0] is False
     assert flat_label(3.1e-14) == "≡ 0 (|max| = 3.1e-14)"
-    fig = _figure((4, 3))
+    fig = new_figure((4, 3))
     ax = fig.add_subplot()
     ax.plot(noise)
     assert flatten_if_noise(ax, noise)
@@ -166,9 +167,10 @@ def test_run_figures(two_runs):
 def test_divergence_marker_and_saturation_panel(tmp_path):
     from types import SimpleNamespace
 
-    from dobc_cli.plots import _figure, control_figure, mark_divergence
+    from dobc_cli.figures import new_figure
+    from dobc_cli.plots import control_figure, mark_divergence
 
-    fig = _figure((4, 3))
+    fig = new_figure((4, 3))
     axes = [fig.add_subplot(2, 1, 1), fig.add_subplot(2, 1, 2)]
     res = SimpleNamespace(status="diverged", diverged_at=1.25)
     mark_divergence(axes, res, "#d62728", "pid")
@@ -376,3 +378,118 @@ def test_vhat_tracks_the_lumped_disturbance_on_the_conic():
         return np.sqrt(np.nanmean(a[tail, 1:3] ** 2, axis=0))
 
     assert np.all(rms(res.v_hat - d) < 0.1 * rms(res.v_hat - res.v))
+
+
+def test_one_figure_helper_sizes_png_by_the_dpi_policy(tmp_path):
+    """Screen figures are written at SCREEN_DPI, paper figures at PAPER_DPI: the PNG's pixel
+    size is figsize x dpi; no temporary file is left beside it."""
+    import struct
+
+    from dobc_cli.figures import PAPER_DPI, SCREEN_DPI, new_figure, save_figure
+
+    for dpi in (SCREEN_DPI, PAPER_DPI):
+        fig = new_figure((4.0, 3.0))
+        fig.subplots().plot([0, 1], [0, 1])
+        out = save_figure(fig, tmp_path / f"f{dpi}.png", dpi=dpi)
+        head = out.read_bytes()[:24]
+        assert head[:8] == b"\x89PNG\r\n\x1a\n"
+        assert struct.unpack(">II", head[16:24]) == (4 * dpi, 3 * dpi)
+    assert {p.name for p in tmp_path.iterdir()} == {f"f{PAPER_DPI}.png", f"f{SCREEN_DPI}.png"}
+
+
+def test_rmse_vhat_is_not_applicable_without_a_disturbance_estimate():
+    """PID and the LQR baseline have no v_hat (it is 0): their rmse_vhat_* would be rms(v), so
+    it is NaN, printed "n/a", equal in the compiled sweep metrics, and a bound on it refused."""
+    from rich.console import Console
+
+    from dobc_cli.batch import flight_metrics
+    from dobc_cli.errors import ConfigError
+    from dobc_cli.tables import metrics_table
+
+    sc = make({**SHORT, "controllers": ["dobc", "pid", "lqr"]})
+    _, runs, metrics = simulate_scenario(sc)
+    vhat = [k for k in metric_names() if k.startswith("rmse_vhat_")]
+    assert len(vhat) == 4
+    rms_v = np.sqrt(np.mean(runs["dobc"].v ** 2, axis=0))  # what PID/LQR would have shown
+    k = int(np.argmax(rms_v))
+    # DOBC's is of its estimate (of the lumped disturbance, so not small on a moving
+    # reference), not rms(v).
+    assert rms_v[k] > 0 and metrics["dobc"][vhat[k]] != pytest.approx(rms_v[k])
+    for c in ("pid", "lqr"):
+        assert all(np.isnan(metrics[c][k]) for k in vhat), c
+        assert not np.isnan(metrics[c]["rmse_xyz"])
+        np.testing.assert_array_equal(flight_metrics(runs[c], sc.metrics, sc.duration),
+                                      [metrics[c][k] for k in metric_names()])
+    assert all(np.isfinite(metrics["dobc"][k]) for k in vhat)
+    con = Console(width=200, record=True)
+    con.print(metrics_table(metrics, {c: ("ok", np.nan, "") for c in metrics}))
+    row = next(line for line in con.export_text().splitlines() if "rmse_vhat_T" in line)
+    assert row.count("n/a") == 2 and "nan" not in row
+    for c in ("pid", "lqr"):
+        with pytest.raises(ConfigError, match="no disturbance estimate"):
+            sc.with_values({f"expect.{c}": {"p95_rmse_vhat_T": {"max": 1.0}}})
+    sc.with_values({"expect.dobc": {"rmse_vhat_T": {"max": 1.0}}})
+
+
+def test_compare_does_not_score_a_diverged_flight_and_uses_seed_statistics(tmp_path):
+    """A diverged flight's metric cells read "-" and its status the divergence; a multi-seed run
+    is compared by p50 / p95 over its surviving realisations and its divergence rate."""
+    from pathlib import Path
+
+    from rich.console import Console
+
+    from dobc_cli.compare import comparison_table, load_compared, write_comparison
+    from dobc_cli.tables import diverged_text, rate_text
+
+    strong = Path(__file__).resolve().parents[1] / "configs" / "wind_strong.yaml"
+    sets = ["--set", "controllers=[dobc, pid]", "--set", "expect={}", "--no-plots"]
+    one, many = tmp_path / "one", tmp_path / "many"
+    r = runner.invoke(app, ["run", str(strong), "-o", str(one), *sets, "--set", "seeds=null"])
+    assert r.exit_code == 3, r.output
+    r = runner.invoke(app, ["run", str(strong), "-o", str(many), *sets, "--set", "seeds=4"])
+    assert r.exit_code in (0, 3), r.output
+    cmp = load_compared([one / "result.h5", many / "result.h5"], labels=["single", "seeds"])
+    dobc = cmp.flights[0]
+    assert dobc.status == "diverged" and not cmp.multi_seed(0) and cmp.multi_seed(1)
+    stats = cmp.statistics[1]
+    con = Console(width=250, record=True)
+    con.print(comparison_table(cmp))
+    text = con.export_text()
+    rows = {line.split("│")[1].strip(): [c.strip() for c in line.split("│")[2:-1]]
+            for line in text.splitlines() if line.count("│") == 5}
+    assert rows["rmse_xyz"][1:] == ["-", f"{stats['p50_rmse_xyz']:.4g} / "
+                                         f"{stats['p95_rmse_xyz']:.4g}"]
+    assert rows["diverged [95% CI]"][1:] == ["1/1", rate_text(stats)]
+    want = diverged_text(dobc.diverged_at, dobc.diverged_reason)
+    assert want.startswith("diverged at t = 7.160 s (")
+    assert rows["status (shown flight)"][1:] == [want, "ok"]
+    paths = write_comparison(cmp, tmp_path / "cmp")
+    assert all(p.exists() for p in paths)
+    lines = (tmp_path / "cmp" / "compare.csv").read_text().splitlines()
+    table = {row[0]: row for row in csv.reader(lines)}
+    assert table["rmse_xyz"][2] == "-" and table["status"][2] == want
+    assert float(table["p50_rmse_xyz (seeds)"][3]) == stats["p50_rmse_xyz"]
+    assert cmp.bands[0] is None and cmp.bands[1][0].shape == (dobc.t.size, 3)
+    r = runner.invoke(app, ["compare", str(one / "result.h5"), str(many / "result.h5"),
+                            "--out", str(tmp_path / "cli")])
+    assert r.exit_code == 0, r.output
+
+
+def test_error_figure_shades_the_seed_band(monkeypatch, tmp_path):
+    """error.png of a multi-seed run: the p5-p95 band of each controller is shaded (between
+    exactly the stored p5 and p95 series) and named in the legend with its realisation count."""
+    import dobc_cli.plots as plots
+
+    sc = make({**SHORT, "controllers": ["dobc", "pid"]})
+    _, runs, _ = simulate_scenario(sc)
+    n = runs["dobc"].t.size
+    band = np.column_stack([np.full(n, 1e-3), np.full(n, 2e-3), np.linspace(3e-3, 4e-3, n)])
+    drawn = []
+    monkeypatch.setattr(plots, "save_figure", lambda fig, path, **kw: drawn.append(fig))
+    plots.error_figure(runs, tmp_path / "e.png", "t", {"dobc": (band, 7)})
+    ax = drawn[0].axes[0]
+    (poly,) = ax.collections  # one band: pid has none
+    xy = poly.get_paths()[0].vertices
+    assert np.isclose(xy[:, 1].min(), 1e-3) and np.isclose(xy[:, 1].max(), 4e-3)
+    labels = [t.get_text() for t in drawn[0].legends[0].get_texts()]
+    assert "dobc p5-p95, 7 seeds" in labels and "pid" in labels
