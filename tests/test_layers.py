@@ -12,7 +12,7 @@ LAYERS = [
     ("foundations", {"errors", "conventions", "safe_yaml", "outpaths", "dryden",
                      "reference_file"}),
     ("scenario", {"scenario"}),
-    ("numerics", {"dynamics", "disturbance", "trajectory", "design", "baselines", "kernel",
+    ("numerics", {"dynamics", "trig", "disturbance", "trajectory", "design", "baselines", "kernel",
                   "simulation", "batch", "oracle", "metrics", "lumped", "robustness", "margins",
                   "advise"}),
     ("writers", {"results", "result_file", "plots", "advise_plots", "sweep_plots", "tables",
