@@ -15,8 +15,9 @@ Accuracy (measured against glibc 2.36, which rounds correctly, over 2 million un
 per range; ``tests/test_trig.py`` checks 200,000): within 1 ulp for ``|x| <= 100`` rad, 2 ulp
 up to ``1e6`` rad, at most 1.1e-16 absolute; 3 to 20 % of results (by range) differ from
 glibc's in the last bit. The reduction is exact while ``|x| * 2/pi < 2^20`` (about 1.6e6 rad);
-beyond, the reduced angle loses bits (an attitude there has diverged long before). NaN and
-infinities give NaN, as the C library.
+beyond it both functions return NaN rather than a wrong value, so a flight whose attitude got
+there (it has diverged long before) is reported as a non-finite state. NaN and infinities give
+NaN, as the C library.
 
 Both flight kernels (single and batched) take their trigonometry from here through
 :func:`dobc_cli.dynamics.rhs`, so they agree bit for bit.
@@ -28,6 +29,8 @@ import numba
 import numpy as np
 
 _INVPIO2 = 6.36619772367581382433e-01  # 2/pi
+#: Quadrant count from which the reduction is inexact (|x| >= 2^20 pi/2 ~ 1.6e6 rad).
+_N_EXACT = 1048576.0
 # pi/2 in three parts of 33 bits: n * _PIO2_1 and n * _PIO2_2 are exact for |n| < 2^20.
 _PIO2_1 = 1.57079632673412561417e+00
 _PIO2_2 = 6.07710050630396597660e-11
@@ -72,7 +75,10 @@ def sincos_lanes(x):  # pragma: no cover - jitted
     q = n - 4.0 * np.floor(0.25 * n)  # the quadrant, 0..3 (exact: n is an integer)
     sn = s if q == 0.0 else (c if q == 1.0 else (-s if q == 2.0 else -c))
     cs = c if q == 0.0 else (-s if q == 1.0 else (-c if q == 2.0 else s))
-    return sn, cs
+    # Past 2^20 quadrants the three-part reduction is no longer exact and its result can leave
+    # [-1, 1]: NaN there, never a wrong finite value (the flight is reported non-finite).
+    big = abs(n) >= _N_EXACT
+    return (np.nan if big else sn), (np.nan if big else cs)
 
 
 @numba.njit(cache=True, inline="always")

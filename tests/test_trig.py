@@ -75,3 +75,16 @@ def test_the_branch_free_form_gives_the_same_bits():
     np.testing.assert_array_equal(a, c)
     np.testing.assert_array_equal(b, d)
     assert np.array_equal(np.signbit(a), np.signbit(c))
+
+
+def test_beyond_the_exact_reduction_is_nan_not_a_wrong_value():
+    # The Cody-Waite reduction is exact below 2^20 quadrants; past it the result is NaN (a
+    # diverged attitude), never a finite value outside [-1, 1].
+    from dobc_cli.trig import sincos, sincos_lanes
+
+    for x in (1.7e6, -2e6, 1e22, 1e300, float("inf"), float("nan")):
+        for f in (sincos, sincos_lanes):
+            s, c = f(x)
+            assert math.isnan(s) and math.isnan(c), (f, x)
+    s, c = sincos(1.6e6)
+    assert abs(s - math.sin(1.6e6)) < 1e-9 and abs(c - math.cos(1.6e6)) < 1e-9
