@@ -248,7 +248,8 @@ def exchange(a: Path, b: Path) -> bool:
     raise OSError(err, os.strerror(err), str(b))
 
 
-def _fsync_dir(d: Path) -> None:
+def fsync_dir(d: Path) -> None:
+    """fsync a directory (its entries: a rename is durable after it); best effort."""
     try:
         fd = os.open(d, os.O_RDONLY)
     except OSError:
@@ -290,7 +291,7 @@ class RunDirectory:
         if problem:
             raise ConfigError(f"output directory {self.target}: {problem} (it changed during "
                               "the run; nothing was replaced)")
-        _fsync_dir(self.path)
+        fsync_dir(self.path)
         staged, self.path = self.path, None
         try:
             if not os.path.lexists(self.target):
@@ -307,7 +308,7 @@ class RunDirectory:
             if staged.exists() and staged != self.target:
                 shutil.rmtree(staged, ignore_errors=True)
             raise
-        _fsync_dir(self.target.parent)
+        fsync_dir(self.target.parent)
 
     def __exit__(self, *exc: object) -> None:
         if self.path is not None:

@@ -13,6 +13,7 @@ import numpy as np
 
 from .. import __version__
 from ..errors import ConfigError
+from ..outpaths import fsync_dir
 from ..scenario import metric_names
 from .plan import JOURNAL_FORMAT, SweepPlan
 from .worker import (
@@ -38,19 +39,6 @@ JOURNAL_NAME, SERIES_NAME, H5_NAME, CSV_NAME = ("journal.jsonl", "series.bin", "
 
 
 
-
-
-def _fsync_dir(d: Path) -> None:
-    try:
-        fd = os.open(d, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
 
 
 def write_all(f: Any, data: bytes) -> None:
@@ -167,7 +155,7 @@ class Journal:
             write_all(self._f, head)
             self.end = len(head)
             self._sync()
-            _fsync_dir(self.path.parent)
+            fsync_dir(self.path.parent)
 
     def _sync(self) -> None:
         os.fsync(self._f.fileno())
