@@ -224,11 +224,6 @@ def particular_solution(M: np.ndarray, z0: complex, b: list[np.ndarray]) -> list
     return p
 
 
-def steady_error_signal(sys: LoopSystem, mode: Mode, i: np.ndarray) -> np.ndarray:
-    """Steady-state tracking error ``(len(i), 4)`` [m, rad] caused by one mode."""
-    return steady_signals(sys, mode, i)[0]
-
-
 def steady_signals(sys: LoopSystem, mode: Mode, i: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Steady-state tracking error ``(len(i), 4)`` and true plant state ``(len(i), 12)`` caused

@@ -29,8 +29,6 @@ import numpy as np
 from .errors import ResultError
 
 FORMATS = ("csv", "mat", "netcdf")
-#: Datasets held over a sample (N rows, one fewer than t).
-HELD = ("u", "v", "v_hat", "saturated")
 
 
 def column_units(name: str, units: str, columns: list[str]) -> list[str]:
