@@ -203,7 +203,9 @@ def test_every_cross_field_check_of_the_schema_is_in_the_coupling_table():
     assert not missing, missing
 
 
-def test_a_million_point_grid_validates_each_distinct_value_once(monkeypatch):
+@pytest.fixture
+def validations(monkeypatch) -> list[int]:
+    """``[n]``: how many times the planner validates a scenario (sweep.plan.validate_data)."""
     import dobc_cli.sweep.plan as plan_mod
 
     calls = [0]
@@ -214,6 +216,11 @@ def test_a_million_point_grid_validates_each_distinct_value_once(monkeypatch):
         return real(*a, **kw)
 
     monkeypatch.setattr(plan_mod, "validate_data", counting)
+    return calls
+
+
+def test_a_million_point_grid_validates_each_distinct_value_once(validations):
+    calls = validations
     sc = Scenario.model_validate({**BASE, "sweep": {"parameters": [
         {"path": "plant.mass_scale", "range": {"start": 0.8, "stop": 1.2, "num": 1000}},
         {"path": "plant.inertia_scale", "range": {"start": 0.8, "stop": 1.2, "num": 500}}],
@@ -239,18 +246,9 @@ def test_a_million_point_grid_validates_each_distinct_value_once(monkeypatch):
     ([{"path": "plant.mass_scale", "values": [0.9, 1.1]},
       {"path": "trajectory.growth_rate", "values": [0.05, 0.1, 0.15]}], 5, None),
 ])
-def test_coupled_values_are_validated_on_their_combinations(monkeypatch, params, n_checks,
+def test_coupled_values_are_validated_on_their_combinations(validations, params, n_checks,
                                                             match):
-    import dobc_cli.sweep.plan as plan_mod
-
-    calls = [0]
-    real = plan_mod.validate_data
-
-    def counting(*a, **kw):
-        calls[0] += 1
-        return real(*a, **kw)
-
-    monkeypatch.setattr(plan_mod, "validate_data", counting)
+    calls = validations
     sc = Scenario.model_validate({**BASE, "sweep": {"parameters": params}})
     if match is None:
         expand(sc)
