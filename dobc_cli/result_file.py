@@ -217,48 +217,39 @@ def open_result(path: str | Path) -> StoredResult:
     """
     import h5py
 
-    from .results import controller_order, read_summary
+    from .results import result_errors, summary_of
 
     path = Path(path)
-    summary = read_summary(path)  # checks the layout, one clear ResultError if it is not
-    try:
-        with h5py.File(path, "r") as f:
-            attrs = {k: _attr(v) for k, v in f.attrs.items()}
-            design, design_attrs = {}, {}
-            if isinstance(f.get("design"), h5py.Group):
-                design = _read_group(f["design"])[0]
-                design_attrs = {k: _attr(v) for k, v in f["design"].attrs.items()}
-            runs = {}
-            for c, g in f["runs"].items():
-                arrays, units, columns = _read_group(g)
-                stats = g.get("statistics")
-                seeds = g.get("seeds")
-                runs[c] = StoredRun(
-                    controller=c,
-                    status=summary["runs"][c]["status"],
-                    diverged_at=summary["runs"][c]["diverged_at"],
-                    diverged_reason=summary["runs"][c]["diverged_reason"],
-                    arrays=arrays, units=units, columns=columns,
-                    metrics=summary["runs"][c]["metrics"],
-                    statistics={k: _attr(v) for k, v in stats.attrs.items()}
-                    if stats is not None else {},
-                    seeds=_read_group(seeds)[0] if isinstance(seeds, h5py.Group) else {},
-                    attrs={k: _attr(v) for k, v in g.attrs.items()},
-                )
-            advice: list[dict] = []
-            adv = f.get("advice")
-            if adv is not None:
-                for _, v in sorted(adv.attrs.items()):
-                    try:
-                        item = json.loads(_attr(v))
-                    except (TypeError, ValueError):
-                        continue
-                    advice.extend(item if isinstance(item, list) else [item])
-    except (KeyError, TypeError, ValueError) as e:
-        raise ResultError(f"{path}: not in dobc's result layout ({e})") from None
-    except OSError as e:
-        raise ResultError(f"{path}: not a readable HDF5 file ({e})") from None
-    order = controller_order(summary["config_yaml"], list(runs))
+    if not path.is_file():
+        raise ResultError(f"{path}: no such result file")
+    with result_errors(path), h5py.File(path, "r") as f:  # one open, one clear ResultError
+        summary = summary_of(f, path)  # the layout check; controllers in the scenario's order
+        attrs = {k: _attr(v) for k, v in f.attrs.items()}
+        design, design_attrs = {}, {}
+        if isinstance(f.get("design"), h5py.Group):
+            design = _read_group(f["design"])[0]
+            design_attrs = {k: _attr(v) for k, v in f["design"].attrs.items()}
+        runs = {}
+        for c, s in summary["runs"].items():
+            g = f["runs"][c]
+            arrays, units, columns = _read_group(g)
+            seeds = g.get("seeds")
+            runs[c] = StoredRun(
+                controller=c, status=s["status"], diverged_at=s["diverged_at"],
+                diverged_reason=s["diverged_reason"], arrays=arrays, units=units,
+                columns=columns, metrics=s["metrics"], statistics=s.get("statistics", {}),
+                seeds=_read_group(seeds)[0] if isinstance(seeds, h5py.Group) else {},
+                attrs={k: _attr(v) for k, v in g.attrs.items()},
+            )
+        advice: list[dict] = []
+        adv = f.get("advice")
+        if adv is not None:
+            for _, v in sorted(adv.attrs.items()):
+                try:
+                    item = json.loads(_attr(v))
+                except (TypeError, ValueError):
+                    continue
+                advice.extend(item if isinstance(item, list) else [item])
     return StoredResult(path=path, name=summary["name"], config_yaml=summary["config_yaml"],
-                        attrs=attrs, design=design, design_attrs=design_attrs,
-                        runs={c: runs[c] for c in order}, advice=tuple(advice))
+                        attrs=attrs, design=design, design_attrs=design_attrs, runs=runs,
+                        advice=tuple(advice))

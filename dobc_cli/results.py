@@ -352,45 +352,60 @@ def read_summary(path: Path) -> dict:
     path = Path(path)
     if not path.is_file():
         raise ResultError(f"{path}: no such result file")
+    with result_errors(path), h5py.File(path, "r") as f:
+        return summary_of(f, path)
+
+
+@contextmanager
+def result_errors(path: Path) -> Iterator[None]:
+    """Reading ``path``: a missing key or bad value is "not in dobc's result layout", an
+    unreadable file "not a readable HDF5 file" (one ResultError each)."""
     try:
-        with h5py.File(path, "r") as f:
-            runs = f.get("runs")
-            missing = [k for k in ("dobc_version", "created_utc", "config_yaml", "seed")
-                       if k not in f.attrs]
-            if not isinstance(runs, h5py.Group) or missing or not len(runs):
-                raise ResultError(f"{path}: not a dobc result file (needs /runs with at least "
-                                  "one controller and the root attributes dobc_version, "
-                                  "created_utc, config_yaml, seed)")
-            out = {
-                "name": str(f.attrs.get("name", "")),
-                "dobc_version": str(f.attrs["dobc_version"]),
-                "created_utc": str(f.attrs["created_utc"]),
-                "seed": int(f.attrs["seed"]),
-                "config_yaml": str(f.attrs["config_yaml"]),
-                "runs": {},
-            }
-            for c in controller_order(out["config_yaml"], list(runs)):
-                g = runs[c]
-                if not isinstance(g, h5py.Group) or not isinstance(g.get("metrics"), h5py.Group):
-                    raise ResultError(f"{path}: /runs/{c} is not a dobc run (no metrics group)")
-                out["runs"][c] = {
-                    "status": str(g.attrs["status"]),
-                    "diverged_at": float(g.attrs["diverged_at"]),
-                    "diverged_reason": str(g.attrs["diverged_reason"]),
-                    "metrics": {k: float(v) for k, v in g["metrics"].attrs.items()
-                                if k != "units"},
-                    "units": json.loads(g["metrics"].attrs.get("units", "{}")),
-                }
-                if isinstance(g.get("statistics"), h5py.Group):
-                    out["runs"][c]["statistics"] = {
-                        k: float(v) for k, v in g["statistics"].attrs.items()}
-                    out["runs"][c]["series_seed"] = int(g.attrs["seed"]) if "seed" in g.attrs \
-                        else None
-            return out
+        yield
+    except ResultError:
+        raise
     except (KeyError, TypeError, ValueError) as e:
         raise ResultError(f"{path}: not in dobc's result layout ({e})") from None
     except OSError as e:
         raise ResultError(f"{path}: not a readable HDF5 file ({e})") from None
+
+
+def summary_of(f, path: Path) -> dict:
+    """:func:`read_summary` of an open ``h5py.File`` ``f`` (``path`` for messages)."""
+    import h5py
+
+    runs = f.get("runs")
+    missing = [k for k in ("dobc_version", "created_utc", "config_yaml", "seed")
+               if k not in f.attrs]
+    if not isinstance(runs, h5py.Group) or missing or not len(runs):
+        raise ResultError(f"{path}: not a dobc result file (needs /runs with at least "
+                          "one controller and the root attributes dobc_version, "
+                          "created_utc, config_yaml, seed)")
+    out = {
+        "name": str(f.attrs.get("name", "")),
+        "dobc_version": str(f.attrs["dobc_version"]),
+        "created_utc": str(f.attrs["created_utc"]),
+        "seed": int(f.attrs["seed"]),
+        "config_yaml": str(f.attrs["config_yaml"]),
+        "runs": {},
+    }
+    for c in controller_order(out["config_yaml"], list(runs)):
+        g = runs[c]
+        if not isinstance(g, h5py.Group) or not isinstance(g.get("metrics"), h5py.Group):
+            raise ResultError(f"{path}: /runs/{c} is not a dobc run (no metrics group)")
+        out["runs"][c] = {
+            "status": str(g.attrs["status"]),
+            "diverged_at": float(g.attrs["diverged_at"]),
+            "diverged_reason": str(g.attrs["diverged_reason"]),
+            "metrics": {k: float(v) for k, v in g["metrics"].attrs.items() if k != "units"},
+            "units": json.loads(g["metrics"].attrs.get("units", "{}")),
+        }
+        if isinstance(g.get("statistics"), h5py.Group):
+            out["runs"][c]["statistics"] = {
+                k: float(v) for k, v in g["statistics"].attrs.items()}
+            out["runs"][c]["series_seed"] = int(g.attrs["seed"]) if "seed" in g.attrs \
+                else None
+    return out
 
 
 def read_run(path: Path, controller: str = "dobc") -> dict[str, np.ndarray]:
