@@ -35,8 +35,8 @@ _API = {
     # design and simulation
     "design_for": "dobc_cli.design",
     "Design": "dobc_cli.design",
-    "simulate": "dobc_cli.simulation",
-    "SimResult": "dobc_cli.simulation",
+    "simulate": "dobc_cli.core.simulation",
+    "SimResult": "dobc_cli.core.simulation",
     "compute_metrics": "dobc_cli.metrics",
     "metrics_of": "dobc_cli.metrics",
     # the advisor
@@ -45,9 +45,9 @@ _API = {
     # whole runs, stored results, sweeps
     "run_scenario": "dobc_cli.runner",
     "RunOutcome": "dobc_cli.runner",
-    "open_result": "dobc_cli.result_file",
-    "StoredResult": "dobc_cli.result_file",
-    "StoredRun": "dobc_cli.result_file",
+    "open_result": "dobc_cli.results.stored",
+    "StoredResult": "dobc_cli.results.stored",
+    "StoredRun": "dobc_cli.results.stored",
     "run_sweep": "dobc_cli.sweep",
     # errors
     "DobcError": "dobc_cli.errors",
@@ -81,11 +81,11 @@ def __dir__() -> list[str]:
 
 if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazily
     from .advise import Finding, advise
+    from .core.simulation import SimResult, simulate
     from .design import Design, design_for
     from .errors import ConfigError, DesignError, DobcError, ResultError
     from .metrics import compute_metrics, metrics_of
-    from .result_file import StoredResult, StoredRun, open_result
+    from .results.stored import StoredResult, StoredRun, open_result
     from .runner import RunOutcome, run_scenario
     from .scenario import Scenario, load_scenario, metric_names, set_path, validate_data
-    from .simulation import SimResult, simulate
     from .sweep import run_sweep

@@ -95,8 +95,8 @@ def _holds(kind: str, bound: float, v: float) -> bool:
 
 def compare(scenario, mc, source: str) -> list[Row]:
     """Compare a :class:`~dobc_cli.montecarlo.MonteCarlo` outcome with ``expect``."""
+    from .results.tables import diverged_text, rate_text
     from .scenario import DIVERGENCE_RATE, split_statistic
-    from .tables import diverged_text, rate_text
 
     rows: list[Row] = []
     exp = scenario.expect

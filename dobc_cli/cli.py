@@ -178,7 +178,7 @@ def _print_metrics(metrics: dict, status: dict, stats: dict | None = None,
     ``status[c]`` is ``(status, diverged_at, reason)``."""
     from rich.console import Console
 
-    from .tables import metrics_table, statistics_table, summary_line
+    from .results.tables import metrics_table, statistics_table, summary_line
 
     many = stats is not None and next(iter(stats.values()))["n_seeds"] > 1
     table = statistics_table(stats, series_seeds) if many else metrics_table(metrics, status)
@@ -258,7 +258,7 @@ def run(
                 typer.echo(f"{c}: diverged at t = {r.diverged_at:.3f} s: {r.diverged_reason}",
                            err=True)
     else:
-        from .tables import rate_text
+        from .results.tables import rate_text
 
         for c, t in mc.tables.items():
             if t.n_diverged:
@@ -269,7 +269,7 @@ def run(
 
 
 def _print_shown(shown, *, unstable: bool = False) -> None:
-    """Print a :class:`~dobc_cli.show.Shown` table; ``unstable``: rho >= 1 cells in red."""
+    """Print a :class:`~dobc_cli.results.show.Shown` table; ``unstable``: rho >= 1 cells in red."""
     from rich.console import Console
     from rich.markup import escape
     from rich.table import Table
@@ -323,7 +323,7 @@ def advise(
         for line in _advice_lines(config, findings):
             typer.echo(line)
     if plots is not None:
-        from .advise_plots import plot_advice
+        from .plots.advice import plot_advice
 
         plots.mkdir(parents=True, exist_ok=True)
         written = plot_advice(sc, d, plots)
@@ -336,8 +336,8 @@ def show(result: Annotated[Path, typer.Argument(help="A result.h5, sweep.h5 or r
     """Print the stored summary of a result, sweep or robustness file (metrics with units,
     controllers in the scenario's order)."""
 
-    from .result_file import open_result
-    from .show import file_kind, show_robustness, show_sweep
+    from .results.show import file_kind, show_robustness, show_sweep
+    from .results.stored import open_result
 
     with _Errors():
         kind = file_kind(result)
@@ -379,7 +379,7 @@ def compare(
     compare.csv. Exit 2 when the references differ (unless allowed)."""
     from rich.console import Console
 
-    from .compare import comparison_table, load_compared, write_comparison
+    from .results.compare import comparison_table, load_compared, write_comparison
     from .runner import check_output_dir
 
     out_dir = out if out is not None else Path("results") / "compare"
@@ -402,7 +402,7 @@ def export(
                                              "the result file's directory).")] = None,
 ) -> None:
     """Export every flight of a result file as CSV, MATLAB .mat or NetCDF (units included)."""
-    from .export import export_result
+    from .results.export import export_result
 
     with _Errors(writing=f"{out or result.parent}: cannot write the export"):
         files = export_result(result, format_, out)
@@ -459,11 +459,11 @@ def robustness(
 ) -> None:
     """Spectral radius of the full closed loop (nominal design, perturbed true plant)."""
     from .outpaths import check_output_dir, check_output_file
-    from .results import write_map
+    from .plots.robustness import plot_map
+    from .results.layout import write_map
+    from .results.show import show_map
+    from .results.units import parameter_label
     from .robustness import robustness_map
-    from .robustness_plots import plot_map
-    from .show import show_map
-    from .units import parameter_label
 
     with _Errors(config) as err:
         sc = err.load(set_)
@@ -507,7 +507,7 @@ def check(
     from rich.console import Console
 
     from .check import gate_exit_code, junit_xml, report_table, run_checks, scenario_files
-    from .results import atomic_write_text
+    from .results.layout import atomic_write_text
 
     with _Errors():
         files = scenario_files(paths)
@@ -582,7 +582,7 @@ def schema(
     if out is None:
         typer.echo(text, nl=False)
         return
-    from .results import atomic_write_text
+    from .results.layout import atomic_write_text
 
     with _Errors(writing=f"{out}: cannot write"):
         if out.is_dir():

@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .core.dynamics import linearise_hover, zoh
 from .disturbance import companion
-from .dynamics import linearise_hover, zoh
 from .errors import DesignError
 from .scenario import Scenario, Vehicle, matrix_from_spec
 

@@ -100,7 +100,7 @@ def input_equivalent(x: np.ndarray, r: np.ndarray, u: np.ndarray, An: np.ndarray
 
 
 def lumped_of(result, design, model) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`input_equivalent` of a :class:`~dobc_cli.simulation.SimResult` under a design and
+    """:func:`input_equivalent` of a :class:`~dobc_cli.core.simulation.SimResult` under a design and
     its nominal :class:`~dobc_cli.scenario.Vehicle` ``model``."""
     return input_equivalent(result.x, result.r, result.u, design.An, design.Bn, Ts=design.Ts,
                             mass=model.mass, g=model.g, drag=model.drag)

@@ -2,7 +2,7 @@
 
 Pure numerics on a :class:`~dobc_cli.robustness.LoopSystem` (the true plant closed with the
 nominal design); :mod:`dobc_cli.advise` turns the numbers into its ``margins`` finding and
-:mod:`dobc_cli.advise_plots` draws them. Margins are read off a frequency grid up to Nyquist
+:mod:`dobc_cli.plots.advice` draws them. Margins are read off a frequency grid up to Nyquist
 (python-control's ``stability_margins`` and ``disk_margins`` agree with them, tests/test_advise.py,
 but importing python-control costs ~1 s).
 """

@@ -187,7 +187,7 @@ def metric_window(spec, duration: float) -> tuple[float, float]:
 
 
 def metrics_of(result, spec, duration: float) -> dict[str, float]:
-    """Metrics of a :class:`~dobc_cli.simulation.SimResult` under a ``MetricsSpec``."""
+    """Metrics of a :class:`~dobc_cli.core.simulation.SimResult` under a ``MetricsSpec``."""
     tail, band = metric_window(spec, duration)
     return compute_metrics(result.t, result.r, result.y, result.u, result.v, result.v_hat,
                            result.x, tail_start=tail, convergence_band=band,

@@ -22,8 +22,8 @@ from itertools import product
 
 import numpy as np
 
+from .core.dynamics import linearise_hover, zoh
 from .design import Design, design_for
-from .dynamics import linearise_hover, zoh
 from .scenario import Scenario, Vehicle
 
 

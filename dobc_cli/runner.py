@@ -18,9 +18,9 @@ from .outpaths import check_output_dir
 from .scenario import Scenario
 
 if TYPE_CHECKING:  # the numerics import scipy/numba: not at CLI start-up
+    from .core.simulation import SimResult
     from .design import Design
     from .montecarlo import MonteCarlo
-    from .simulation import SimResult
 
 __all__ = ["RunOutcome", "check_output_dir", "override_directory", "run_scenario",
            "simulate_scenario"]
@@ -71,9 +71,9 @@ def simulate_scenario(scenario: Scenario
     design, runs, metrics
         ``runs`` and ``metrics`` are keyed by controller name.
     """
+    from .core.simulation import simulate
     from .design import design_for
     from .metrics import metrics_of
-    from .simulation import simulate
 
     design = design_for(scenario)
     runs, metrics = {}, {}
@@ -166,8 +166,8 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
     """
     from .metrics import metric_window
     from .outpaths import RunDirectory, check_run_dir
-    from .provenance import provenance
-    from .results import atomic_write_text, metrics_json, write_result
+    from .results.layout import atomic_write_text, metrics_json, write_result
+    from .results.provenance import provenance
 
     out = Path(out_dir) if out_dir is not None else scenario.output_dir()
     if write:
@@ -210,7 +210,7 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
                               metrics_json(scenario.name, runs, metrics, prov, stats, found))
             atomic_write_text(stage / names[2], header + cfg)
             if plots:
-                from .plots import plot_all
+                from .plots.flight import plot_all
 
                 names += [p.name for p in plot_all(runs, stage, scenario.name,
                                                    scenario=scenario, design=design,

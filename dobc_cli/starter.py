@@ -214,7 +214,7 @@ def write_new(path: Path, text: str) -> None:
         ``path`` exists (it is left untouched), or its directory does not exist or is not
         writable.
     """
-    from .results import atomic_write_text
+    from .results.layout import atomic_write_text
 
     exists = f"{path}: already exists; not overwritten (choose another name or delete it)"
     if path.exists() or path.is_symlink():

@@ -18,7 +18,7 @@ Figures (wall-clock, ``time.perf_counter``):
   + the numba kernel), ``closed_loop_ms`` the bare kernel, ``prepare_ms`` the rest,
   ``simulate_ms`` the whole of ``simulate`` (with the ``SimResult``).
 * ``reference_flight_ms``: the same flight with the per-step NumPy loop of
-  ``dobc_cli.oracle`` (``prepare`` + ``run_loop_reference``); ``ratio`` = reference / fast.
+  ``dobc_cli.core.oracle`` (``prepare`` + ``run_loop_reference``); ``ratio`` = reference / fast.
 * ``compile_s``: first call of the kernel in a fresh interpreter (imports excluded), with the
   on-disk numba cache (``cached``) and with an empty ``NUMBA_CACHE_DIR`` (``cold``, a compile).
 * ``sweep_vehicle_s_per_s_{1,2}w``: simulated vehicle-seconds per wall-second over a
@@ -119,9 +119,8 @@ def bench_flight(rounds: int, repeat: int, ref_repeat: int) -> dict:
     """
     import numpy as np
 
-    from dobc_cli.design import design_for
-    from dobc_cli.oracle import run_loop_reference
-    from dobc_cli.simulation import (
+    from dobc_cli.core.oracle import run_loop_reference
+    from dobc_cli.core.simulation import (
         allocate_extra,
         closed_loop,
         kernel_args,
@@ -129,6 +128,7 @@ def bench_flight(rounds: int, repeat: int, ref_repeat: int) -> dict:
         run_loop,
         simulate,
     )
+    from dobc_cli.design import design_for
 
     sc = flight_scenario()
     design = design_for(sc)
@@ -187,7 +187,7 @@ import json, sys, time
 t0 = time.perf_counter()
 from dobc_cli.design import design_for
 from dobc_cli.scenario import Scenario
-from dobc_cli.simulation import prepare, run_loop
+from dobc_cli.core.simulation import prepare, run_loop
 t1 = time.perf_counter()
 sc = Scenario.model_validate(json.loads(sys.argv[1]))
 inp = prepare(sc, design_for(sc))
@@ -238,7 +238,7 @@ def _run_chunk(chunk: tuple) -> list[tuple[str, float, float]]:
     """Fly one chunk: (design key, [(mass_scale, inertia_scale), ...]) -> per-flight summary."""
     import numpy as np
 
-    from dobc_cli.simulation import simulate
+    from dobc_cli.core.simulation import simulate
 
     key, points = chunk
     base, design = _WORKER["base"], _WORKER["designs"][key]
@@ -352,14 +352,14 @@ def bench_plan(side: int) -> dict:
 
 
 def bench_batch(sizes: tuple[int, ...], repeat: int) -> dict:
-    """The batched kernel (dobc_cli.batch.run_batch) on prepared flights of new seeds, per
+    """The batched kernel (dobc_cli.core.batch.run_batch) on prepared flights of new seeds, per
     flight [ms], beside the single-flight kernel (run_loop) on the same inputs; and the largest
     difference between the two (every array of every flight)."""
     import numpy as np
 
-    from dobc_cli.batch import batch_metrics, run_batch
+    from dobc_cli.core.batch import batch_metrics, run_batch
+    from dobc_cli.core.simulation import prepare, run_loop
     from dobc_cli.design import design_for
-    from dobc_cli.simulation import prepare, run_loop
 
     sc = flight_scenario()
     design = design_for(sc)
@@ -524,7 +524,7 @@ def main(argv: list[str] | None = None) -> dict:
           f"{out['ratio']:.0f}x")
     out.update(bench_compile(repeat=1 if q else 3))
     print(f"  first call: cached {out['compile_s']['cached']:.2f} s, cold compile "
-          f"{out['compile_s']['cold']:.2f} s (import of dobc_cli.simulation "
+          f"{out['compile_s']['cold']:.2f} s (import of dobc_cli.core.simulation "
           f"{out['import_simulate_s']:.2f} s)")
     out.update(bench_plan(side=100 if q else 1000))
     print(f"  plan of a {out['plan_points']:,}-point grid: {out['plan_s']:.2f} s = "

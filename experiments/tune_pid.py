@@ -18,10 +18,10 @@ import itertools
 from pathlib import Path
 
 from dobc_cli.baselines import pid_gains
+from dobc_cli.core.simulation import simulate
 from dobc_cli.design import design_for
 from dobc_cli.metrics import metrics_of
 from dobc_cli.scenario import load_scenario
-from dobc_cli.simulation import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 FLIGHTS = ("configs/conic_nonlinear.yaml", "configs/line_nonlinear.yaml")

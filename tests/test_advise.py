@@ -25,12 +25,12 @@ from dobc_cli.advise import (
     yaw_unstable,
 )
 from dobc_cli.cli import app
+from dobc_cli.core.simulation import simulate
 from dobc_cli.design import design_for
 from dobc_cli.margins import loop_at_input, siso_margins
 from dobc_cli.metrics import metrics_of
 from dobc_cli.robustness import loop_system
 from dobc_cli.scenario import load_scenario
-from dobc_cli.simulation import simulate
 
 runner = CliRunner()
 QUIET = {"intensity": 0.0}  # the deterministic part only: the random part is not predicted

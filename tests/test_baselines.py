@@ -8,10 +8,10 @@ import pytest
 from conftest import make
 
 from dobc_cli.baselines import pid_gains
+from dobc_cli.core.simulation import simulate
 from dobc_cli.design import design_for
 from dobc_cli.runner import run_scenario, simulate_scenario
 from dobc_cli.scenario import PIDGains, Vehicle
-from dobc_cli.simulation import simulate
 
 QUIET = {"intensity": [0, 0, 0, 0]}
 
@@ -107,7 +107,7 @@ def test_rotor_limits_record_saturation():
 
 
 def test_rotor_mixing_round_trip():
-    from dobc_cli.oracle import mixing_matrix, rotor_limits
+    from dobc_cli.core.oracle import mixing_matrix, rotor_limits
 
     rotor = np.array([1.0, 3.13e-5, 7.5e-7, 0.23, 0.0, 330.0**2])
     wrench = np.array([4.9, 0.01, -0.02, 0.001])

@@ -1,4 +1,4 @@
-"""The batched Monte Carlo core (dobc_cli.batch): flights and metrics equal the single-flight
+"""The batched Monte Carlo core (dobc_cli.core.batch): flights and metrics equal the single-flight
 kernel's and metrics_of's, bit for bit (the claim is 1e-12; the test asks for equality)."""
 
 from __future__ import annotations
@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dobc_cli.batch import batch_metrics, fly_batch, pairwise_sum, run_batch
+from dobc_cli.core.batch import batch_metrics, fly_batch, pairwise_sum, run_batch
+from dobc_cli.core.simulation import prepare, simulate
 from dobc_cli.design import design_for
 from dobc_cli.metrics import metrics_of
 from dobc_cli.scenario import Scenario, metric_names
-from dobc_cli.simulation import prepare, simulate
 
 FIELDS = ("x", "x_hat", "y", "u", "v", "v_hat", "r", "wind")
 

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from conftest import make
 
+from dobc_cli.core.dynamics import linearise_hover, zoh
 from dobc_cli.design import augment, compute_design, design_for, pbh_rank
 from dobc_cli.disturbance import companion, d_coefficients
-from dobc_cli.dynamics import linearise_hover, zoh
 from dobc_cli.errors import DesignError
 from dobc_cli.scenario import Vehicle
 

@@ -1,4 +1,4 @@
-"""The numba closed loop (dobc_cli.simulation) against the per-step NumPy oracle (dobc_cli.oracle).
+"""The numba closed loop (dobc_cli.core) against the per-step NumPy oracle (core.oracle).
 
 How a difference is measured: for each output array (x, x_hat, y, u, v_hat, y_meas, wrench,
 shape (samples, channels)), the *normwise* error
@@ -31,9 +31,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dobc_cli import simulation as fast
+from dobc_cli.core import simulation as fast
+from dobc_cli.core.oracle import run_loop_reference, simulate_reference
 from dobc_cli.design import design_for
-from dobc_cli.oracle import run_loop_reference, simulate_reference
 from dobc_cli.scenario import Scenario
 
 LINEAR_TOL = 1e-12
@@ -200,9 +200,9 @@ def test_simresult_mirrors_simulate() -> None:
 
 
 def test_prepare_caches_are_exact_and_private() -> None:
+    from dobc_cli.core.dynamics import linearise_hover, zoh
     from dobc_cli.disturbance import d_coefficients, input_disturbance
     from dobc_cli.dryden import DrydenParams, generate
-    from dobc_cli.dynamics import linearise_hover, zoh
     from dobc_cli.trajectory import reference
 
     # The linear plant: its prepare() also computes (and caches) the ZOH of the true plant.

@@ -12,12 +12,12 @@ import h5py
 import numpy as np
 import pytest
 from conftest import make
+from dobc_cli.results.layout.layout import read_run
 from typer.testing import CliRunner
 
 from dobc_cli.check import check_files, exit_code
 from dobc_cli.cli import app
 from dobc_cli.montecarlo import best_controller, nanpercentile, wilson_interval
-from dobc_cli.results import read_run
 from dobc_cli.scenario import SEVERITY_W20, load_scenario, metric_names
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -120,7 +120,7 @@ def test_multi_seed_run_storage_and_bit_identity(tmp_path):
         assert np.array_equal(a[key], b[key], equal_nan=True), key
     r = runner.invoke(app, ["show", str(out / "result.h5")])
     assert r.exit_code == 0 and "diverged [95% CI]" in r.output
-    from dobc_cli.result_file import open_result
+    from dobc_cli.results.layout.stored import open_result
 
     stored = open_result(out / "result.h5")
     assert list(stored.runs) == ["dobc", "pid"]
@@ -217,7 +217,7 @@ def test_seeds_key_validation(tmp_path):
 # ---- wind -----------------------------------------------------------------------------------
 
 def _wind(mean, **kw):
-    from dobc_cli.simulation import wind_samples
+    from dobc_cli.core.simulation import wind_samples
 
     w = {"enabled": True, "scale_lengths": [10.0, 10.0, 10.0], "intensities": [1.0, 1.0, 1.0],
          "airspeed": 5.0, "mean": mean, "seed": 3, **kw}
@@ -250,7 +250,7 @@ def test_zero_and_x_mean_wind_keep_the_world_axes():
                    np.random.default_rng(3))
     for mean in ([0.0, 0.0, 0.0], [3.0, 0.0, 1.0]):
         sc, _ = _wind(mean)
-        from dobc_cli.simulation import wind_samples
+        from dobc_cli.core.simulation import wind_samples
 
         assert np.array_equal(wind_samples(sc, 400_000, 0.02), np.asarray(mean) + ref)
     _, g = _wind([-3.0, 0.0, 0.0])  # u points along -x
@@ -258,7 +258,7 @@ def test_zero_and_x_mean_wind_keep_the_world_axes():
 
 
 def test_airspeed_auto():
-    from dobc_cli.simulation import auto_airspeed
+    from dobc_cli.core.simulation import auto_airspeed
 
     hover = make({"trajectory": {"type": "hover"},
                   "wind": {"enabled": True, "airspeed": "auto", "intensities": [0, 0, 0]}})
@@ -303,10 +303,11 @@ def test_exyz_band_is_the_percentile_over_single_runs(tmp_path, monkeypatch):
     did not diverge, equal to a direct percentile over the single runs; the kept (median-rmse)
     flight is one of them, so it lies in their envelope; the band is capped at
     BAND_MAX_REALISATIONS (the first in seed order)."""
+    from dobc_cli.results.layout.layout import write_result
+
     import dobc_cli.montecarlo as mcm
+    from dobc_cli.core.simulation import simulate
     from dobc_cli.design import design_for
-    from dobc_cli.results import write_result
-    from dobc_cli.simulation import simulate
 
     sc = load_scenario(STRONG, ["seeds=6", "controllers=[dobc, pid]", "expect={}"])
     mc = mcm.run_seeds(sc, workers=1)

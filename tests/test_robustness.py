@@ -9,10 +9,10 @@ from conftest import make
 from typer.testing import CliRunner
 
 from dobc_cli.cli import app, parse_axis
+from dobc_cli.core.simulation import simulate
 from dobc_cli.design import design_for
 from dobc_cli.errors import ConfigError
 from dobc_cli.robustness import loop_matrix, robustness_map, spectral_radius
-from dobc_cli.simulation import simulate
 
 
 def test_nominal_loop_is_the_separated_design():

@@ -10,11 +10,11 @@ import h5py
 import numpy as np
 import pytest
 
+from dobc_cli.core.oracle import run_loop_reference
+from dobc_cli.core.simulation import allocate_extra, prepare, run_loop_full, simulate
 from dobc_cli.design import design_for
-from dobc_cli.oracle import run_loop_reference
 from dobc_cli.runner import run_scenario, simulate_scenario
 from dobc_cli.scenario import Scenario
-from dobc_cli.simulation import allocate_extra, prepare, run_loop_full, simulate
 
 SIGMA = (0.01, 0.02, 0.005)
 SIGMA_YAW = 0.003

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from conftest import make
 
+from dobc_cli.core.simulation import simulate
 from dobc_cli.design import design_for
-from dobc_cli.simulation import simulate
 
 QUIET = {"intensity": [0, 0, 0, 0]}
 
@@ -168,7 +168,7 @@ def test_wind_does_not_depend_on_the_rk4_substeps():
 def test_nonlinear_model_linearises_to_the_design_model():
     # The Jacobian of eqs. 8-11 (dynamics.rhs) at hover, by central differences, is the
     # analytic hover linearisation the design uses; and hover thrust m g is an equilibrium.
-    from dobc_cli.dynamics import linearise_hover, rhs
+    from dobc_cli.core.dynamics import linearise_hover, rhs
 
     m, g, inertia, drag = 0.5, 9.80122, (0.0075, 0.0075, 0.013), (0.25, 0.25, 0.25)
     Ac, Bc, _, Ec = linearise_hover(m, g, inertia, drag)
@@ -196,7 +196,7 @@ def test_kernel_arguments_follow_loop_inputs():
     # stated once; every kernel input must be a LoopInputs field (x0, xhat0 seed the outputs).
     import dataclasses
 
-    from dobc_cli.simulation import KERNEL_INPUTS, LoopInputs, closed_loop
+    from dobc_cli.core.simulation import KERNEL_INPUTS, LoopInputs, closed_loop
 
     fields = {f.name for f in dataclasses.fields(LoopInputs)}
     assert set(KERNEL_INPUTS) <= fields

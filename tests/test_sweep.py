@@ -770,7 +770,7 @@ def test_worker_started_after_its_parent_died_exits():
 
 
 def test_heatmap_marks_the_diverged_cell(tmp_path, monkeypatch):
-    from dobc_cli import sweep_plots
+    from dobc_cli.plots import sweep as sweep_plots
 
     seen = {}
     real = sweep_plots.heatmap

@@ -9,9 +9,9 @@ import pytest
 from typer.testing import CliRunner
 
 from dobc_cli.cli import app
+from dobc_cli.core.simulation import prepare
 from dobc_cli.errors import ConfigError
 from dobc_cli.scenario import Scenario, load_scenario
-from dobc_cli.simulation import prepare
 from dobc_cli.trajectory import raw_reference, reference, spline_eval
 
 

@@ -1,4 +1,4 @@
-"""dobc_cli.trig.sincos against the C library (glibc rounds sin and cos correctly): within the
+"""dobc_cli.core.trig.sincos against the C library (glibc rounds sin and cos correctly): within the
 ulp bounds its docstring states, exact at the quadrant points, NaN for NaN and infinities."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dobc_cli.trig import sincos, sincos_lanes
+from dobc_cli.core.trig import sincos, sincos_lanes
 
 
 @numba.njit(cache=True)
@@ -80,7 +80,7 @@ def test_the_branch_free_form_gives_the_same_bits():
 def test_beyond_the_exact_reduction_is_nan_not_a_wrong_value():
     # The Cody-Waite reduction is exact below 2^20 quadrants; past it the result is NaN (a
     # diverged attitude), never a finite value outside [-1, 1].
-    from dobc_cli.trig import sincos, sincos_lanes
+    from dobc_cli.core.trig import sincos, sincos_lanes
 
     for x in (1.7e6, -2e6, 1e22, 1e300, float("inf"), float("nan")):
         for f in (sincos, sincos_lanes):

@@ -98,9 +98,9 @@ def _write_tables(h5_path: Path, csv_path: Path, *, plan: SweepPlan, scenario: S
     import h5py
 
     from ..metrics import metric_label, metric_unit
-    from ..results import IN_UNITS, OUT_UNITS, STATE_UNITS
+    from ..results.layout import IN_UNITS, OUT_UNITS, STATE_UNITS
+    from ..results.units import parameter_label, parameter_unit
     from ..scenario import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
-    from ..units import parameter_label, parameter_unit
 
     names = metric_names()
     n_rows = int(np.sum(journal.state >= 0))
@@ -161,7 +161,7 @@ def _write_tables(h5_path: Path, csv_path: Path, *, plan: SweepPlan, scenario: S
                    for s in STATS for m in names}
         count_ds = {c: _dataset(sg, f"n_{c}", (plan.n_grid,), np.int32) for c in STATUS_NAMES}
         w = csv.writer(fc)
-        # Units in the header (one lookup each: dobc_cli.units, dobc_cli.metrics).
+        # Units in the header (one lookup each: dobc_cli.results.units, dobc_cli.metrics).
         w.writerow(["point", "grid", *(parameter_label(p) for p in plan.paths), "seed",
                     "status", "diverged_at [s]", "reason", *(metric_label(m) for m in names)])
         seeds = np.asarray(plan.seeds, dtype=np.int64)
@@ -249,7 +249,7 @@ def build_outputs(out_dir: Path, *, plan: SweepPlan, scenario: Scenario, journal
     list of Path
         The files written.
     """
-    from ..results import atomic_write
+    from ..results.layout import atomic_write
 
     out_dir = Path(out_dir)
     h5_path, csv_path = out_dir / H5_NAME, out_dir / CSV_NAME
@@ -258,7 +258,7 @@ def build_outputs(out_dir: Path, *, plan: SweepPlan, scenario: Scenario, journal
         n_steps_max=n_steps_max)))
     files = [h5_path, csv_path]
     if plots:
-        from ..sweep_plots import plot_sweep
+        from ..plots.sweep import plot_sweep
 
         files += plot_sweep(h5_path, out_dir, plan=plan, scenario=scenario)
     return files

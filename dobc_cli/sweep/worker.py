@@ -92,9 +92,9 @@ def run_chunk(plan: SweepPlan, indices: Sequence[int], save_series: bool) -> Chu
     save_series : bool
         Also return the packed time series.
     """
-    from ..batch import flight_metrics
+    from ..core.batch import flight_metrics
+    from ..core.simulation import simulate
     from ..design import compute_design, design_for
-    from ..simulation import simulate
 
     limit_blas_once()
     hook = _crash_hook()

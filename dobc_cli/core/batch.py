@@ -8,14 +8,14 @@ the input disturbance and the wind.
 
 Layout: structure of arrays with the batch innermost, ``x[i, a, b]`` (sample, state, flight), so
 that each step's loops over the flights run over contiguous memory. Every flight does exactly the
-arithmetic of :func:`dobc_cli.simulation.closed_loop`, in the same order (the same helpers, no
+arithmetic of :func:`dobc_cli.core.simulation.closed_loop`, in the same order (the same helpers, no
 ``fastmath``), so the batched results equal the single-flight kernel's bit for bit (tested to
 1e-12): batching changes where the time goes, not the numbers. A diverged flight stops being
 integrated (its later rows are NaN, as in the single-flight kernel); the others go on.
 
 :func:`fly_batch` is the front door: scenarios (or seeds of one scenario) in, arrays out.
 Observer-based controllers only (DOBC, the LQR baseline); the PID flies with the single-flight
-kernel (:func:`dobc_cli.simulation.simulate`).
+kernel (:func:`dobc_cli.core.simulation.simulate`).
 """
 
 from __future__ import annotations
@@ -28,9 +28,9 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from ..scenario import Scenario
 from .dynamics import LANE_ROWS, LANES, rk4_lanes
 from .kernel import LINEAR, OBSERVER, OK, WORLD, applied_wrench, check_state, sparse_rows
-from .scenario import Scenario
 from .simulation import LoopInputs, _divergence_detail, prepare
 
 #: Flights per compiled call at most (the outputs of 64 flights of 900 samples take ~20 MB; the
@@ -42,12 +42,12 @@ MAX_BATCH = 64
 def closed_loop_batch(plant_kind, pcol, pval, du0, params, hover_thrust, substeps, Ts, K, A, B,
                       Kob, nv, r, v, wind, limits, rotor, x, xh, y, u, vh, sat, code, step
                       ):  # pragma: no cover - jitted
-    """The closed loop of :func:`dobc_cli.simulation.closed_loop` for ``nb`` flights at once.
+    """The closed loop of :func:`dobc_cli.core.simulation.closed_loop` for ``nb`` flights at once.
 
     The per-flight inputs read a few values per sample are flight first, as stacked: ``r (nb,
     N+1, 4)``, ``v (nb, N, 4)``, ``wind (nb, N+1, 3)``; the others have the flight last:
     ``du0 (4, nb)``, ``params (8, nb)``, the plant's nonzeros ``pcol, pval (12, w,
-    nb)`` (:func:`dobc_cli.simulation.sparse_rows` of its ``[Ad | Bd | Ed]``, padded to a common
+    nb)`` (:func:`~dobc_cli.core.kernel.sparse_rows` of its ``[Ad | Bd | Ed]``, padded to a common
     width with zero entries, which add exact zeros); outputs ``x (N+1, 12, nb)``, ``xh (N+1, nx,
     nb)``, ``y (N+1, 4, nb)``, ``u, vh (N, 4, nb)``, ``sat (N, nb)``, with ``x[0]`` and ``xh[0]``
     set; every other entry is written (``y[N]`` of a diverged flight excepted: the caller
@@ -510,8 +510,8 @@ def batch_metrics(res: BatchResult, tail_start: float, convergence_band: float,
 def _not_applicable(out: np.ndarray, controller: str) -> np.ndarray:
     """NaN in the ``rmse_vhat_<c>`` columns of a controller without a disturbance estimate
     (as :func:`dobc_cli.metrics.compute_metrics`)."""
-    from .metrics import VHAT_METRICS, estimates_disturbance
-    from .scenario import metric_names
+    from ..metrics import VHAT_METRICS, estimates_disturbance
+    from ..scenario import metric_names
 
     if not estimates_disturbance(controller):
         names = metric_names()
@@ -521,7 +521,7 @@ def _not_applicable(out: np.ndarray, controller: str) -> np.ndarray:
 
 def _metrics(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, v: np.ndarray,
              vh: np.ndarray, x: np.ndarray, tail_start: float, band: float) -> np.ndarray:
-    from .scenario import metric_names
+    from ..scenario import metric_names
 
     tail = np.flatnonzero(t >= tail_start - 1e-12)
     tail0 = int(tail[0]) if tail.size else t.size
@@ -534,7 +534,7 @@ def _metrics(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, v: np.n
 
 
 def flight_metrics(res: object, spec: object, duration: float) -> np.ndarray:
-    """Every metric of one :class:`~dobc_cli.simulation.SimResult` as a ``(M,)`` array in
+    """Every metric of one :class:`~dobc_cli.core.simulation.SimResult` as a ``(M,)`` array in
     :func:`dobc_cli.scenario.metric_names` order: :func:`dobc_cli.metrics.metrics_of`'s values,
     bit for bit, in one compiled pass (a sweep point's metrics cost 0.03 ms instead of 0.16).
 
@@ -570,9 +570,9 @@ def fly_batch(scenarios: Scenario | Sequence[Scenario], seeds: Sequence[int] | N
     -------
     BatchResult
         Flight ``b`` is the flight of ``scenarios[b]`` (or of ``seeds[b]``); its arrays equal
-        :func:`dobc_cli.simulation.simulate`'s for that scenario.
+        :func:`dobc_cli.core.simulation.simulate`'s for that scenario.
     """
-    from .design import design_for
+    from ..design import design_for
 
     if isinstance(scenarios, Scenario):
         sc = scenarios

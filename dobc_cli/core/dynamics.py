@@ -18,7 +18,7 @@ import math
 import numba
 import numpy as np
 
-from .conventions import OUTPUT_IDX
+from ..conventions import OUTPUT_IDX
 from .trig import sincos, sincos_lanes
 
 #: Indices of the packed parameter vector used by the kernels.

@@ -19,7 +19,7 @@ fixed-step RK4, ``substeps`` per Ts. Divergence (non-finite state, tilt past the
 error past the limit) stops the run; samples after it are NaN and the status says when and why.
 
 This module prepares arrays (reference, disturbance, wind, sensor noise, matrices) with NumPy
-and runs the loop in one numba-compiled kernel (:func:`dobc_cli.kernel.closed_loop`, which
+and runs the loop in one numba-compiled kernel (:func:`dobc_cli.core.kernel.closed_loop`, which
 allocates nothing per step). It knows nothing of YAML, HDF5, plots or the CLI beyond the frozen
 :class:`Scenario` it is given.
 
@@ -41,7 +41,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .conventions import (
+from ..conventions import (
     N_STATES,
     OUTPUT_IDX,
     PSI,
@@ -49,8 +49,10 @@ from .conventions import (
     Y,
     Z,
 )
-from .design import Design
-from .disturbance import d_coefficients, input_disturbance
+from ..design import Design
+from ..disturbance import d_coefficients, input_disturbance
+from ..scenario import Disturbance, Scenario, Vehicle, Wind
+from ..trajectory import reference
 from .dynamics import linearise_hover, pack_params, zoh
 from .kernel import (
     HEADING,
@@ -66,8 +68,6 @@ from .kernel import (
     WORLD,
     closed_loop,
 )
-from .scenario import Disturbance, Scenario, Vehicle, Wind
-from .trajectory import reference
 
 
 @dataclass(frozen=True)
@@ -215,7 +215,7 @@ def auto_airspeed(scenario: Scenario) -> float:
     meaningful Dryden airspeed, and the filters' time constants ``L/V`` grow without bound as
     V -> 0.
     """
-    from .scenario import AIRSPEED_FLOOR
+    from ..scenario import AIRSPEED_FLOOR
 
     dsg = scenario.design
     n, Ts = dsg.n_steps, float(dsg.Ts)
@@ -243,7 +243,7 @@ def _wind(w: Wind, gust: int | tuple | None, n_samples: int, Ts: float) -> np.nd
     if not w.enabled:
         return np.zeros((n_samples, 3))
     out = np.tile(np.asarray(w.mean, dtype=float), (n_samples, 1))
-    from .dryden import DrydenParams, generate
+    from ..dryden import DrydenParams, generate
 
     L, sig = w.resolved()
     seed = gust if isinstance(gust, int) else np.random.SeedSequence(list(gust))
@@ -391,7 +391,7 @@ def prepare(scenario: Scenario, design: Design, controller: str = "dobc") -> Loo
         xhat0 = np.zeros(12)
         extra["nv"] = 0
     elif controller == "pid":
-        from .baselines import pid_vector
+        from ..baselines import pid_vector
 
         extra.update(ctrl_kind=PID, nv=0, pid=pid_vector(scenario.pid),
                      nominal=pack_params(nominal.mass, nominal.g, nominal.inertia,

@@ -36,7 +36,7 @@ def parameter_unit(path: str) -> str:
     Vector components (``plant.inertia.0``) have the vector's unit. Returns ``""`` when the
     schema documents none (or the path is not a schema field).
     """
-    from .scenario import Scenario
+    from ..scenario import Scenario
 
     models: list[type] = [Scenario]
     unit = ""

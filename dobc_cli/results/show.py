@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ResultError
+from ..errors import ResultError
 
 #: Rows of a sweep or robustness table printed at most (the file holds them all).
 MAX_ROWS = 40
@@ -66,7 +66,7 @@ def show_sweep(path: Path) -> Shown:
     import h5py
     import yaml
 
-    from .metrics import metric_label
+    from ..metrics import metric_label
     from .units import parameter_label
 
     with h5py.File(path, "r") as f:
@@ -130,7 +130,7 @@ def show_map(rmap, heading: str) -> Shown:
 
 def show_robustness(path: Path) -> Shown:
     """:func:`show_map` of a ``robustness.h5``."""
-    from .results import read_map
+    from .layout import read_map
     from .units import parameter_label
 
     rmap, _ = read_map(path)

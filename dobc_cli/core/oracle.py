@@ -1,8 +1,8 @@
 """Reference implementation of the closed loop: a plain per-step NumPy loop.
 
-This is the oracle for the numba kernel :func:`dobc_cli.simulation.closed_loop` and the baseline
+This is the oracle for the numba kernel :func:`~dobc_cli.core.kernel.closed_loop` and the baseline
 of ``experiments/benchmark.py``. It is written independently of the kernel and of
-:mod:`dobc_cli.dynamics`' kernels: matrix products are ``@`` on whole vectors, and the
+:mod:`dobc_cli.core.dynamics`' kernels: matrix products are ``@`` on whole vectors, and the
 nonlinear plant (paper eqs. 8-11) is written with its matrices,
 
 * translational: ``m v' = R(phi, theta, psi) [0, 0, T] - [0, 0, m g] - k (v - v_wind)`` with
@@ -12,9 +12,9 @@ nonlinear plant (paper eqs. 8-11) is written with its matrices,
 
 integrated with the classical RK4, ``substeps`` steps per Ts, input and wind held over Ts.
 
-It takes the same inputs (:class:`~dobc_cli.simulation.LoopInputs` from
-:func:`dobc_cli.simulation.prepare`) and gives the same outputs as
-:func:`dobc_cli.simulation.run_loop`, including where a divergence stops the run. It is slow
+It takes the same inputs (:class:`~dobc_cli.core.simulation.LoopInputs` from
+:func:`dobc_cli.core.simulation.prepare`) and gives the same outputs as
+:func:`dobc_cli.core.simulation.run_loop`, including where a divergence stops the run. It is slow
 (a Python loop of small NumPy operations: about a second for a 900-step nonlinear flight) and
 is meant for tests and benchmarks, not for experiments.
 """
@@ -25,11 +25,11 @@ import math
 
 import numpy as np
 
-from .conventions import OUTPUT_IDX
-from .design import Design
+from ..conventions import OUTPUT_IDX
+from ..design import Design
+from ..scenario import Scenario
 from .dynamics import P_G, P_IX, P_IY, P_IZ, P_M
 from .kernel import HEADING, LINEAR, NONFINITE, OBSERVER, OK, POSITION, TILT
-from .scenario import Scenario
 from .simulation import (
     LoopInputs,
     SimResult,
@@ -103,7 +103,7 @@ def derivative(state: np.ndarray, wrench: np.ndarray, wind: np.ndarray, params: 
     wind : (3,) ndarray
         Wind velocity, world frame [m/s].
     params : (8,) ndarray
-        ``m, g, kx, ky, kz, Ix, Iy, Iz`` as packed by :func:`dobc_cli.dynamics.pack_params`.
+        ``m, g, kx, ky, kz, Ix, Iy, Iz`` as packed by :func:`dobc_cli.core.dynamics.pack_params`.
 
     Returns
     -------
@@ -173,7 +173,7 @@ def pid_reference(x: np.ndarray, r: np.ndarray, rdot: np.ndarray, integ: np.ndar
     gains : (11,) ndarray
         :func:`dobc_cli.baselines.pid_vector`.
     nominal : (8,) ndarray
-        The design model packed by :func:`dobc_cli.dynamics.pack_params`
+        The design model packed by :func:`dobc_cli.core.dynamics.pack_params`
         (``m, g, kx, ky, kz, Ix, Iy, Iz``).
     """
     kp = np.array([gains[0], gains[0], gains[3]])
@@ -231,7 +231,7 @@ def motors_over_sample(state: np.ndarray, speeds: np.ndarray, wrench: np.ndarray
 
 
 def run_loop_reference(inp: LoopInputs) -> tuple[np.ndarray, ...]:
-    """Run the closed loop step by step; same contract as :func:`dobc_cli.simulation.run_loop`.
+    """Run the closed loop step by step; same contract as :func:`dobc_cli.core.simulation.run_loop`.
 
     Per sample i: ``y = x[MEASURED]``; the controller holds the output measurement of sample
     ``j = max(0, floor((i - delay) / rate_divider) rate_divider)``, ``(x(j) +
@@ -248,7 +248,7 @@ def run_loop_reference(inp: LoopInputs) -> tuple[np.ndarray, ...]:
     Parameters
     ----------
     inp : LoopInputs
-        From :func:`dobc_cli.simulation.prepare`.
+        From :func:`dobc_cli.core.simulation.prepare`.
 
     Returns
     -------
@@ -261,7 +261,7 @@ def run_loop_reference(inp: LoopInputs) -> tuple[np.ndarray, ...]:
     u, v_hat : (N, 4) ndarray
         Control and disturbance estimate; NaN from the stop on.
     status : int
-        :data:`~dobc_cli.simulation.OK` or the divergence reason code.
+        :data:`~dobc_cli.core.simulation.OK` or the divergence reason code.
     step : int
         Sample index where the state left the limits, -1 when ok.
     y_meas : (N+1, 4) ndarray
@@ -344,19 +344,19 @@ def _loop(inp, n, C, h, hover, max_tilt, max_pos, x, xh, y, u, vh, ym, wr) -> tu
 
 def simulate_reference(scenario: Scenario, design: Design, controller: str = "dobc"
                        ) -> SimResult:
-    """One flight with the reference loop; mirrors :func:`dobc_cli.simulation.simulate`.
+    """One flight with the reference loop; mirrors :func:`dobc_cli.core.simulation.simulate`.
 
     Parameters
     ----------
     scenario : Scenario
-        The scenario (its inputs are prepared by :func:`dobc_cli.simulation.prepare`).
+        The scenario (its inputs are prepared by :func:`dobc_cli.core.simulation.prepare`).
     design : Design
         Its DOBC design.
 
     Returns
     -------
     SimResult
-        As from :func:`dobc_cli.simulation.simulate`: samples from a divergence on are NaN
+        As from :func:`dobc_cli.core.simulation.simulate`: samples from a divergence on are NaN
         (``x`` and ``y`` keep the divergent sample) and the status says when and why.
     """
     inp = prepare(scenario, design, controller)

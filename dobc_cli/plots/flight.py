@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .conventions import INPUT_NAMES, INPUT_UNITS_LIST, OUTPUT_NAMES, OUTPUT_UNITS_LIST
-from .figures import new_figure, save_figure
+from ..conventions import INPUT_NAMES, INPUT_UNITS_LIST, OUTPUT_NAMES, OUTPUT_UNITS_LIST
+from .factory import new_figure, save_figure
 
 #: Data spans below this (in the axis unit: m, rad, N, N m, m/s) are drawn flat as ≡ 0.
 FLAT_FLOOR = 1e-9
@@ -321,7 +321,7 @@ def plot_all(runs: Mapping[str, object], out_dir: Path, title: str, *, scenario=
     est = runs[name]
     lumped = None
     if scenario is not None and design is not None:
-        from .lumped import lumped_of
+        from ..lumped import lumped_of
 
         lumped = lumped_of(est, design, scenario.design.model)[0]
     paths.append(disturbance_figure(est, out_dir / "disturbance.png", title, lumped, name))

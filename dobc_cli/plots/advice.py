@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .conventions import INPUT_NAMES
-from .figures import new_figure, save_figure
-from .scenario import Scenario
+from ..conventions import INPUT_NAMES
+from ..scenario import Scenario
+from .factory import new_figure, save_figure
 
 
 def plot_margins(path: Path, resp, title: str) -> Path:
@@ -83,9 +83,9 @@ def plot_sensitivity(path: Path, omega: np.ndarray, gains: dict[str, np.ndarray]
 
 def plot_advice(scenario: Scenario, design, out_dir: Path) -> list[Path]:
     """Write ``margins.png`` and ``sensitivity.png`` for a scenario to ``out_dir``."""
-    from .advise import unit_circle_roots
-    from .margins import frequency_response, loop_at_input
-    from .robustness import loop_system
+    from ..advise import unit_circle_roots
+    from ..margins import frequency_response, loop_at_input
+    from ..robustness import loop_system
 
     sys = loop_system(design, scenario.true_vehicle())
     Ts = design.Ts

@@ -4,7 +4,7 @@ Layout::
 
     /                  attrs: dobc_version, created_utc, config_yaml, seed, name,
                        provenance (see
-                       dobc_cli.provenance: python/numpy/scipy/control/numba/h5py versions,
+                       dobc_cli.results.provenance: python/numpy/scipy/control/numba/h5py versions,
                        git_commit, host, tail_start [s], convergence_band [m])
     /design/           An Bn Cn A B C K Kob D   (+ eig_ctrl, eig_obs as |eigenvalue|)
     /runs/<ctrl>/      t r y y_meas x x_hat u wrench v v_hat wind   (+ saturated (N,) with
@@ -43,12 +43,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import __version__
-from .conventions import IN_UNITS, INPUT_NAMES, OUT_UNITS, OUTPUT_NAMES, STATE_NAMES, STATE_UNITS
-from .errors import ResultError
+from .. import __version__
+from ..conventions import IN_UNITS, INPUT_NAMES, OUT_UNITS, OUTPUT_NAMES, STATE_NAMES, STATE_UNITS
+from ..errors import ResultError
 
 if TYPE_CHECKING:
-    from .robustness import RobustnessMap
+    from ..robustness import RobustnessMap
 
 
 def _umask() -> int:
@@ -150,7 +150,7 @@ def _write_seeds(rg, table) -> None:
     """``/runs/<c>/seeds`` and ``/runs/<c>/statistics`` of a multi-seed run."""
     import h5py
 
-    from .metrics import PRIMARY_METRIC, metric_unit
+    from ..metrics import PRIMARY_METRIC, metric_unit
 
     n = len(table.status)
     rg.attrs["seed"] = int(table.series_seed)
@@ -204,7 +204,7 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
         finding, named by its code, holding the finding as a JSON string.
     """
 
-    from .metrics import metric_unit
+    from ..metrics import metric_unit
 
     def write(tmp: Path) -> None:
         with h5_in_memory(tmp) as f:
@@ -292,7 +292,7 @@ def metrics_json(name: str, runs: Mapping[str, object],
     describe the flight up to the divergence). With ``statistics`` (a multi-seed run) the
     document has ``"statistics"`` per controller and the table is built from them.
     """
-    from .metrics import metric_unit
+    from ..metrics import metric_unit
 
     ctrls = list(runs)
     names = list(dict.fromkeys(k for m in metrics.values() for k in m))
@@ -445,7 +445,7 @@ def read_map(path) -> tuple[RobustnessMap, str]:
     """Read a map written by :func:`write_map`; returns it and the scenario YAML."""
     import h5py
 
-    from .robustness import RobustnessMap
+    from ..robustness import RobustnessMap
 
     with h5py.File(path, "r") as f:
         paths = tuple(p.strip() for p in str(f.attrs["paths"]).split(","))

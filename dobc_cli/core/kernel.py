@@ -11,11 +11,11 @@ simulation does)::
 
 :func:`closed_loop` runs a whole flight in place on preallocated arrays and allocates nothing
 per step; its helpers take and return scalars and tuples only (see
-:func:`dobc_cli.dynamics.rk4_substeps` on reference counting). Arrays come from
-:func:`dobc_cli.simulation.prepare` (:class:`~dobc_cli.simulation.LoopInputs`), which is the
+:func:`dobc_cli.core.dynamics.rk4_substeps` on reference counting). Arrays come from
+:func:`dobc_cli.core.simulation.prepare` (:class:`LoopInputs`), which is the
 only caller besides the batched core and the benchmark. numba caches the compiled kernel beside
 the package; it notices edits in this file only (README, Caches): the RK4 and its trigonometry
-(:mod:`dobc_cli.dynamics`, :mod:`dobc_cli.trig`) are compiled into it, so after editing them
+(:mod:`.dynamics`, :mod:`.trig`) are compiled into it, so after editing them
 clear the cache.
 """
 
@@ -26,7 +26,7 @@ import math
 import numba
 import numpy as np
 
-from .conventions import (
+from ..conventions import (
     N_INPUTS,
     N_STATES,
     PHI,
@@ -246,7 +246,7 @@ def pid_law(x, r, rdot, integ, gains, nominal):  # pragma: no cover - jitted
 
     ``x``: the measured state (12), ``r, rdot``: reference and its derivative (4), ``integ``:
     the integrals of the x, y, z position errors [m s] (3), ``gains`` (:data:`PID_LEN`),
-    ``nominal``: the design model packed by :func:`~dobc_cli.dynamics.pack_params`. Tuples
+    ``nominal``: the design model packed by :func:`~dobc_cli.core.dynamics.pack_params`. Tuples
     only (reference counting, see dynamics.rk4_substeps).
     """
     kp, ki, kd = gains[0], gains[1], gains[2]
@@ -293,7 +293,7 @@ def closed_loop(ctrl_kind, plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, su
 
     The matrix-vector products run over the nonzero entries only (:func:`sparse_rows`, built
     once per call): each row sums ``A[a, j] x_hat[j]`` in column order, then the ``B u`` terms,
-    then the ``K_ob e`` terms (the reference, dobc_cli.oracle, sums the three products
+    then the ``K_ob e`` terms (the reference, dobc_cli.core.oracle, sums the three products
     separately: the results agree to rounding, 1e-12 relative over a flight, tested). Array
     access stays in this body: the per-sample helpers take and return tuples (see
     dynamics.rk4_substeps on reference counting).

@@ -20,7 +20,7 @@ there (it has diverged long before) is reported as a non-finite state. NaN and i
 NaN, as the C library.
 
 Both flight kernels (single and batched) take their trigonometry from here through
-:func:`dobc_cli.dynamics.rhs`, so they agree bit for bit.
+:func:`dobc_cli.core.dynamics.rhs`, so they agree bit for bit.
 """
 
 from __future__ import annotations
@@ -68,7 +68,7 @@ def _kernels(y):  # pragma: no cover - jitted
 @numba.njit(cache=True, inline="always")
 def sincos_lanes(x):  # pragma: no cover - jitted
     """:func:`sincos` without its branch: pure arithmetic, which vectorises over the flights
-    of a batch (:func:`dobc_cli.dynamics.rk4_lanes`); equal to it bit for bit."""
+    of a batch (:func:`dobc_cli.core.dynamics.rk4_lanes`); equal to it bit for bit."""
     # n = round(x 2/pi) (floor of x + 1/2: ties do not matter, either quadrant is exact).
     n = np.floor(x * _INVPIO2 + 0.5)  # a float: no int conversion to overflow
     s, c = _kernels(((x - n * _PIO2_1) - n * _PIO2_2) - n * _PIO2_3)

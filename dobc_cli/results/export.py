@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ResultError
+from ..errors import ResultError
 
 FORMATS = ("csv", "mat", "netcdf")
 
@@ -98,7 +98,7 @@ ORDER = ("t", "r", "y", "x", "x_hat", "wind", "u", "v", "v_hat", "saturated")
 
 
 def _datasets(run) -> dict[str, tuple[np.ndarray, str, list]]:
-    """``name -> (array, units, columns)`` of a :class:`~dobc_cli.result_file.StoredRun`,
+    """``name -> (array, units, columns)`` of a :class:`~dobc_cli.results.stored.StoredRun`,
     in :data:`ORDER`."""
     names = [k for k in ORDER if k in run.arrays] + [k for k in run.arrays if k not in ORDER]
     return {k: (run.arrays[k], run.units.get(k, ""), list(run.columns.get(k, ())))
@@ -106,7 +106,7 @@ def _datasets(run) -> dict[str, tuple[np.ndarray, str, list]]:
 
 
 def export_csv(stored, out_dir: Path, stem: str) -> list[Path]:
-    from .results import atomic_write_text
+    from .layout import atomic_write_text
 
     paths = []
     for c, run in stored.runs.items():
@@ -123,8 +123,8 @@ def _mat_safe(v: float) -> float:
 def export_mat(stored, out_dir: Path, stem: str) -> list[Path]:
     from scipy.io import savemat
 
-    from .metrics import metric_unit
-    from .results import atomic_write
+    from ..metrics import metric_unit
+    from .layout import atomic_write
 
     doc: dict[str, object] = {
         "scenario": stored.name,
@@ -155,7 +155,7 @@ def export_netcdf(stored, out_dir: Path, stem: str) -> list[Path]:
     except ImportError:
         raise ResultError("--format netcdf needs xarray and netCDF4: pip install "
                           "'dobc[netcdf]'") from None
-    from .results import atomic_write
+    from .layout import atomic_write
 
     def write(tmp: Path) -> None:
         mode = "w"
@@ -206,8 +206,8 @@ def export_result(path: Path, fmt: str, out_dir: Path | None = None) -> list[Pat
     ResultError
         Unreadable result, unknown format, missing optional dependency.
     """
-    from .outpaths import check_output_dir
-    from .result_file import open_result
+    from ..outpaths import check_output_dir
+    from .stored import open_result
 
     if fmt not in FORMATS:
         raise ResultError(f"--format {fmt!r}: one of {', '.join(FORMATS)}")

@@ -2,7 +2,7 @@
 
 One flight per file (its primary controller, the first of its scenario, or the one named) is
 overlaid in ``compare_tracking.png`` and ``compare_error.png`` (the conventions of
-:mod:`dobc_cli.plots`: one colour per run, the reference black and dashed), and their metrics
+:mod:`dobc_cli.plots.flight`: one colour per run, the reference black and dashed), and their metrics
 are tabulated with units (``compare.csv``; :func:`comparison_table` for the terminal). A diverged
 flight is not a score: its metric cells read "-" and its status "diverged at t = ... s
 (reason)". A multi-seed run is compared by its statistics over the realisations that did not
@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 from rich.markup import escape
 
-from .errors import ConfigError, ResultError
+from ..errors import ConfigError, ResultError
 
 #: References equal to this (absolute, [m] / [rad]) are "the same reference".
 REFERENCE_TOL = 1e-9
@@ -63,7 +63,7 @@ class Compared:
 
 
 def _flight(run) -> SimpleNamespace:
-    """A SimResult-like view of a :class:`~dobc_cli.result_file.StoredRun` (for the plots)."""
+    """A SimResult-like view of a :class:`~dobc_cli.results.stored.StoredRun` (for the plots)."""
     return SimpleNamespace(**run.arrays, status=run.status, diverged_at=run.diverged_at,
                            diverged_reason=run.diverged_reason, controller=run.controller,
                            saturated=run.arrays.get("saturated"))
@@ -104,7 +104,7 @@ def load_compared(paths: list[Path], *, labels: list[str] | None = None,
     ConfigError
         References differ (and that is not allowed), or bad labels.
     """
-    from .result_file import open_result
+    from .stored import open_result
 
     if len(paths) < 2:
         raise ConfigError("compare: give at least two result files")
@@ -148,7 +148,7 @@ def _band(path: Path, controller: str) -> tuple[np.ndarray, int] | None:
 
 
 def _unit(name: str) -> str:
-    from .metrics import metric_unit
+    from ..metrics import metric_unit
 
     try:
         return metric_unit(name)
@@ -158,7 +158,7 @@ def _unit(name: str) -> str:
 
 def _metric_keys(cmp: Compared) -> list[str]:
     """Every metric of the runs, in the documented order, then any other name."""
-    from .scenario import metric_names
+    from ..scenario import metric_names
 
     present = set().union(*(m.keys() for m in cmp.metrics))
     return [k for k in metric_names() if k in present] + sorted(present - set(metric_names()))
@@ -200,7 +200,7 @@ def comparison_table(cmp: Compared) -> Any:
     divergence rate) and its status."""
     from rich.table import Table
 
-    from .errors import one_line
+    from ..errors import one_line
     from .tables import metric_cell, rate_text, stat_cell
 
     many = [cmp.multi_seed(i) for i in range(len(cmp.labels))]
@@ -241,8 +241,8 @@ def write_comparison(cmp: Compared, out_dir: Path) -> list[Path]:
     import csv
     import io
 
-    from .plots import error_figure, tracking_figure
-    from .results import atomic_write_text
+    from ..plots.flight import error_figure, tracking_figure
+    from .layout import atomic_write_text
 
     out_dir = Path(out_dir)
     runs = dict(zip(cmp.labels, cmp.flights, strict=True))

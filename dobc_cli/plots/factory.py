@@ -39,7 +39,7 @@ def colormap(name: str) -> Any:
 
 def save_figure(fig: Any, path: Path, *, dpi: int = SCREEN_DPI) -> Path:
     """Write ``fig`` as a PNG at ``path`` atomically (temp + rename) at ``dpi`` [1/in]."""
-    from .results import atomic_write
+    from ..results.layout import atomic_write
 
     path = Path(path)
     atomic_write(path, lambda p: fig.savefig(p, dpi=dpi, format="png"))

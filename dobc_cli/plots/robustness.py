@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .figures import new_figure, save_figure
-from .robustness import RobustnessMap
-from .units import parameter_label
+from ..results.units import parameter_label
+from ..robustness import RobustnessMap
+from .factory import new_figure, save_figure
 
 
 def plot_map(path: Path, rmap: RobustnessMap, title: str) -> Path:

@@ -15,12 +15,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .figures import colormap, new_figure, save_figure
-from .metrics import metric_label
+from ..metrics import metric_label
+from .factory import colormap, new_figure, save_figure
 
 if TYPE_CHECKING:
-    from .scenario import Scenario
-    from .sweep.plan import SweepPlan
+    from ..scenario import Scenario
+    from ..sweep.plan import SweepPlan
 
 #: Cells annotated with their value up to this many cells.
 ANNOTATE_MAX_CELLS = 400
@@ -66,7 +66,7 @@ def _position(value: float | None, values: Sequence[Any], centres: np.ndarray,
 
 def _axis_label(label: str) -> str:
     """A parameter path with its unit; a trailing note (``"p (zipped with q)"``) is kept."""
-    from .units import parameter_label
+    from ..results.units import parameter_label
 
     path, sep, rest = label.partition(" (")
     return parameter_label(path) + (sep + rest if sep else "")
@@ -205,7 +205,7 @@ def line_plot(path: Path, *, x_label: str, x_values: Sequence[Any], mean: np.nda
 def _nominal(plan: SweepPlan, path: str) -> float | None:
     """The base scenario's value at ``path`` (the unperturbed point), if numeric."""
     base = json.loads(plan.base_json)
-    from .scenario import lookup
+    from ..scenario import lookup
 
     v = lookup(base, path.split("."))
     if v is None and path == "plant.mass":

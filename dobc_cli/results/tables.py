@@ -13,9 +13,9 @@ from collections.abc import Mapping
 
 from rich.markup import escape
 
-from .errors import one_line
-from .metrics import PRIMARY_METRIC, best_controller, metric_unit
-from .scenario import DIVERGENCE_RATE, metric_names
+from ..errors import one_line
+from ..metrics import PRIMARY_METRIC, best_controller, metric_unit
+from ..scenario import DIVERGENCE_RATE, metric_names
 
 
 def _text(name: str) -> str:

@@ -18,10 +18,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .errors import ResultError
+from ..errors import ResultError
 
 if TYPE_CHECKING:
-    from .scenario import Scenario
+    from ..scenario import Scenario
 
 #: Datasets of a run that share the time axis ``t`` (N+1 rows) or the input axis (N rows).
 _SAMPLE_AXES = {"r": "output", "y": "output", "y_meas": "output", "x": "state",
@@ -139,7 +139,7 @@ class StoredResult:
         """The stored, resolved scenario, validated again."""
         import yaml
 
-        from .scenario import validate_data
+        from ..scenario import validate_data
 
         return validate_data(yaml.safe_load(self.config_yaml), source=f"{self.path}:config_yaml")
 
@@ -217,7 +217,7 @@ def open_result(path: str | Path) -> StoredResult:
     """
     import h5py
 
-    from .results import result_errors, summary_of
+    from .layout import result_errors, summary_of
 
     path = Path(path)
     if not path.is_file():
