@@ -86,7 +86,7 @@ def test_diverged_exit_3_results_written(tmp_path):
     r = runner.invoke(app, ["run", str(cfg), "--out", str(out), "--no-plots"])
     assert r.exit_code == 3
     assert "diverged at t =" in r.output
-    from dobc_cli.results.layout.layout import read_summary
+    from dobc_cli.results.layout import read_summary
 
     s = read_summary(out / "result.h5")
     assert s["runs"]["dobc"]["status"] == "diverged"

@@ -18,7 +18,8 @@ import time
 from pathlib import Path
 
 import pytest
-from dobc_cli.results.layout.layout import read_summary
+
+from dobc_cli.results.layout import read_summary
 
 DOBC = [sys.executable, "-c", "from dobc_cli.cli import main; main()"]
 RUN = [*DOBC, "run"]

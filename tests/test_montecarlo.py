@@ -12,12 +12,12 @@ import h5py
 import numpy as np
 import pytest
 from conftest import make
-from dobc_cli.results.layout.layout import read_run
 from typer.testing import CliRunner
 
 from dobc_cli.check import check_files, exit_code
 from dobc_cli.cli import app
 from dobc_cli.montecarlo import best_controller, nanpercentile, wilson_interval
+from dobc_cli.results.layout import read_run
 from dobc_cli.scenario import SEVERITY_W20, load_scenario, metric_names
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -120,7 +120,7 @@ def test_multi_seed_run_storage_and_bit_identity(tmp_path):
         assert np.array_equal(a[key], b[key], equal_nan=True), key
     r = runner.invoke(app, ["show", str(out / "result.h5")])
     assert r.exit_code == 0 and "diverged [95% CI]" in r.output
-    from dobc_cli.results.layout.stored import open_result
+    from dobc_cli.results.stored import open_result
 
     stored = open_result(out / "result.h5")
     assert list(stored.runs) == ["dobc", "pid"]
@@ -303,11 +303,10 @@ def test_exyz_band_is_the_percentile_over_single_runs(tmp_path, monkeypatch):
     did not diverge, equal to a direct percentile over the single runs; the kept (median-rmse)
     flight is one of them, so it lies in their envelope; the band is capped at
     BAND_MAX_REALISATIONS (the first in seed order)."""
-    from dobc_cli.results.layout.layout import write_result
-
     import dobc_cli.montecarlo as mcm
     from dobc_cli.core.simulation import simulate
     from dobc_cli.design import design_for
+    from dobc_cli.results.layout import write_result
 
     sc = load_scenario(STRONG, ["seeds=6", "controllers=[dobc, pid]", "expect={}"])
     mc = mcm.run_seeds(sc, workers=1)

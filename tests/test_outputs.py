@@ -11,11 +11,11 @@ import h5py
 import numpy as np
 import pytest
 from conftest import make
-from dobc_cli.results.layout.units import parameter_label, parameter_unit
 from typer.testing import CliRunner
 
 from dobc_cli.cli import app
 from dobc_cli.metrics import METRIC_UNITS, metric_label, metric_unit
+from dobc_cli.results.units import parameter_label, parameter_unit
 from dobc_cli.runner import run_scenario, simulate_scenario
 from dobc_cli.scenario import metric_names
 
@@ -138,8 +138,8 @@ def test_lumped_thrust_under_a_mass_mismatch_closed_form():
 # --- plots ------------------------------------------------------------------------------------
 
 def test_flat_axis_is_labelled_and_not_autoscaled():
-    from dobc_cli.plots.flight.factory import new_figure
-    from dobc_cli.plots.flight.flight import FLAT_FLOOR, flat_label, flat_span, flatten_if_noise
+    from dobc_cli.plots.factory import new_figure
+    from dobc_cli.plots.flight import FLAT_FLOOR, flat_label, flat_span, flatten_if_noise
 
     noise = 3e-14 * np.sin(np.arange(100))
     assert flat_span(noise) == (True, pytest.approx(np.max(np.abs(noise))))
@@ -167,8 +167,8 @@ def test_run_figures(two_runs):
 def test_divergence_marker_and_saturation_panel(tmp_path):
     from types import SimpleNamespace
 
-    from dobc_cli.plots.flight.factory import new_figure
-    from dobc_cli.plots.flight.flight import control_figure, mark_divergence
+    from dobc_cli.plots.factory import new_figure
+    from dobc_cli.plots.flight import control_figure, mark_divergence
 
     fig = new_figure((4, 3))
     axes = [fig.add_subplot(2, 1, 1), fig.add_subplot(2, 1, 2)]
@@ -207,7 +207,7 @@ def test_export_mat_equals_hdf5(two_runs, tmp_path):
 
 
 def test_export_csv_columns_equal_hdf5(two_runs, tmp_path):
-    from dobc_cli.results.layout.export import csv_header
+    from dobc_cli.results.export import csv_header
 
     base, *_ = two_runs
     r = runner.invoke(app, ["export", str(base / "a" / "result.h5"), "--out", str(tmp_path)])
@@ -335,7 +335,7 @@ def test_show_reads_robustness_and_sweep(tmp_path):
 def test_compare_lists_monte_carlo_statistics(two_runs, tmp_path):
     import shutil
 
-    from dobc_cli.results.layout.compare import load_compared, metric_rows
+    from dobc_cli.results.compare import load_compared, metric_rows
 
     base, *_ = two_runs
     files = []
@@ -385,7 +385,7 @@ def test_one_figure_helper_sizes_png_by_the_dpi_policy(tmp_path):
     size is figsize x dpi; no temporary file is left beside it."""
     import struct
 
-    from dobc_cli.plots.flight.factory import PAPER_DPI, SCREEN_DPI, new_figure, save_figure
+    from dobc_cli.plots.factory import PAPER_DPI, SCREEN_DPI, new_figure, save_figure
 
     for dpi in (SCREEN_DPI, PAPER_DPI):
         fig = new_figure((4.0, 3.0))
@@ -400,11 +400,11 @@ def test_one_figure_helper_sizes_png_by_the_dpi_policy(tmp_path):
 def test_rmse_vhat_is_not_applicable_without_a_disturbance_estimate():
     """PID and the LQR baseline have no v_hat (it is 0): their rmse_vhat_* would be rms(v), so
     it is NaN, printed "n/a", equal in the compiled sweep metrics, and a bound on it refused."""
-    from dobc_cli.results.layout.tables import metrics_table
     from rich.console import Console
 
     from dobc_cli.core.batch import flight_metrics
     from dobc_cli.errors import ConfigError
+    from dobc_cli.results.tables import metrics_table
 
     sc = make({**SHORT, "controllers": ["dobc", "pid", "lqr"]})
     _, runs, metrics = simulate_scenario(sc)
@@ -436,9 +436,10 @@ def test_compare_does_not_score_a_diverged_flight_and_uses_seed_statistics(tmp_p
     is compared by p50 / p95 over its surviving realisations and its divergence rate."""
     from pathlib import Path
 
-    from dobc_cli.results.layout.compare import comparison_table, load_compared, write_comparison
-    from dobc_cli.results.layout.tables import diverged_text, rate_text
     from rich.console import Console
+
+    from dobc_cli.results.compare import comparison_table, load_compared, write_comparison
+    from dobc_cli.results.tables import diverged_text, rate_text
 
     strong = Path(__file__).resolve().parents[1] / "configs" / "wind_strong.yaml"
     sets = ["--set", "controllers=[dobc, pid]", "--set", "expect={}", "--no-plots"]

@@ -9,9 +9,9 @@ import h5py
 import numpy as np
 import pytest
 from conftest import make
-from dobc_cli.results.layout.layout import atomic_write, read_run, read_summary
 
 from dobc_cli.metrics import compute_metrics
+from dobc_cli.results.layout import atomic_write, read_run, read_summary
 from dobc_cli.runner import run_scenario
 from dobc_cli.scenario import Scenario, metric_names
 

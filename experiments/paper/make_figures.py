@@ -21,14 +21,13 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from dobc_cli.plots.flight.factory import PAPER_DPI, new_figure, save_figure
-from dobc_cli.plots.flight.flight import (
+from dobc_cli.plots.factory import PAPER_DPI, new_figure, save_figure
+from dobc_cli.plots.flight import (
     REF_STYLE,
     controller_colour,
     flatten_if_noise,
     mark_divergence,
 )
-
 from dobc_cli.runner import simulate_scenario
 from dobc_cli.scenario import load_scenario
 
