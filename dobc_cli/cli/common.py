@@ -1,0 +1,119 @@
+"""The ``dobc`` command line's shared parts: the app, options, error translation, advice.
+
+Exit codes: 0 ok; 2 invalid input (scenario file, override, path, design); 3 a simulation
+diverged (results are still written and say so). Heavy modules (scipy, control, numba,
+matplotlib, h5py) are imported inside the commands, so ``dobc --help`` starts fast.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from .. import __version__
+from ..errors import DesignError, DobcError, one_line
+
+EXIT_OK, EXIT_INVALID, EXIT_DIVERGED = 0, 2, 3
+
+app = typer.Typer(
+    name="dobc",
+    help="Disturbance-observer-based state-feedback control (DOBC) of quadrotors: "
+    "design, simulate, sweep and check scenarios.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    # Plain (click) help: rendering it with rich costs ~0.1 s of imports on every --help.
+    rich_markup_mode=None,
+)
+
+SetOpt = Annotated[
+    list[str] | None,
+    typer.Option("--set", "-s", metavar="KEY=VALUE",
+                 help="Override a scenario value before validation, e.g. plant.mass_scale=0.7 "
+                 "(repeatable; the value is read as YAML)."),
+]
+
+
+def _fail(err: Exception, code: int = EXIT_INVALID) -> typer.Exit:
+    typer.echo(f"error: {one_line(str(err))}", err=True)
+    return typer.Exit(code)
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"dobc {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(
+    version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
+                                          help="Print the version and exit.")] = False,
+) -> None:
+    """dobc: an experiment runner for DOBC of quadrotors."""
+
+
+class _Errors:
+    """The one place the project's errors become one ``error:`` line and exit code 2.
+
+    ``with _Errors(config) as err:`` around a command's library calls; ``err.load`` reads the
+    scenario and keeps where each key came from, so a :class:`DesignError` names
+    ``file:line: key`` without reading the file again. An ``OSError`` (a full disk) becomes
+    ``writing`` plus its reason when the block writes files; anything else is a bug and keeps
+    its traceback.
+    """
+
+    def __init__(self, config: Path | None = None, *, writing: str | None = None) -> None:
+        self.config = config
+        self.writing = writing
+        self.source = None
+
+    def load(self, overrides: list[str] | None):
+        """Load ``config`` with ``--set`` overrides (a validated Scenario)."""
+        from ..scenario import load_with_source
+
+        sc, self.source = load_with_source(self.config, overrides or ())
+        return sc
+
+    def __enter__(self) -> _Errors:
+        return self
+
+    def __exit__(self, kind, err, tb) -> bool:
+        if err is None or isinstance(err, typer.Exit):
+            return False
+        if isinstance(err, DesignError):
+            where = (self.source.locate(err.path) if self.source is not None
+                     else str(self.config or ""))
+            key = f" {err.path}:" if err.path else ""
+            raise _fail(f"{where}:{key} {err}") from None
+        if isinstance(err, DobcError):
+            raise _fail(err) from None
+        if isinstance(err, OSError) and self.writing is not None:
+            raise _fail(f"{self.writing} ({err.strerror or err})") from None
+        return False
+
+
+StrictOpt = Annotated[bool, typer.Option(
+    "--strict", help="Treat the advisor's warnings as errors: exit 2 before flying (for CI).")]
+
+
+def _advice_lines(config: Path | str, findings) -> list[str]:
+    return [f"{f.severity}: {config}: {f.code}: {f.message}" for f in findings]
+
+
+def _advise(config: Path, sc, design, *, strict: bool = False, echo: bool = True):
+    """The advisor's findings, printed on stderr; with ``strict`` a warning exits 2."""
+    from ..advise import WARNING, advise
+
+    findings = advise(sc, design)
+    if echo:
+        for line in _advice_lines(config, findings):
+            typer.echo(line, err=True)
+    n_warn = sum(f.severity == WARNING for f in findings)
+    if strict and n_warn:
+        raise _fail(f"{config}: --strict: {n_warn} advisor warning(s), nothing run")
+    return findings
+
+
