@@ -24,10 +24,10 @@ from dobc_cli.advise import (
     tail_samples,
     yaw_unstable,
 )
+from dobc_cli.advise.margins import loop_at_input, siso_margins
 from dobc_cli.cli import app
 from dobc_cli.core.simulation import simulate
 from dobc_cli.design import design_for
-from dobc_cli.margins import loop_at_input, siso_margins
 from dobc_cli.metrics import metrics_of
 from dobc_cli.robustness import loop_system
 from dobc_cli.scenario import load_scenario

@@ -98,7 +98,7 @@ def test_provenance_attrs(two_runs):
 # --- the lumped disturbance -------------------------------------------------------------------
 
 def test_lumped_is_v_on_the_nominal_plant_at_hover():
-    from dobc_cli.lumped import EDGE, lumped_of
+    from dobc_cli.advise.lumped import EDGE, lumped_of
 
     sc = make({"design": {"steps": 200}, "trajectory": {"type": "hover"},
                "disturbance": {"constant": [0.05, 0.001, -0.002, 0.0005]}})
@@ -114,7 +114,7 @@ def test_lumped_thrust_under_a_mass_mismatch_closed_form():
     """True mass m, design m_n, at hover: the thrust channel of the plant moves the state as
     (m_n/m)(u + v + (m_n - m) g) in the nominal model's units, so d_T = that - u (no drag:
     with drag the true -k/m differs from the nominal one too)."""
-    from dobc_cli.lumped import EDGE, lumped_of
+    from dobc_cli.advise.lumped import EDGE, lumped_of
 
     sc = make({"design": {"steps": 600, "model": {"drag": [0, 0, 0]}},
                "controller": {"disturbance_model": "integrator"},
@@ -366,7 +366,7 @@ def test_readme_figures_are_shipped():
 def test_vhat_tracks_the_lumped_disturbance_on_the_conic():
     """On the paper's conic (linear plant) v_hat is far from the injected v but follows d:
     the difference is the reference's feed-forward demand."""
-    from dobc_cli.lumped import lumped_of
+    from dobc_cli.advise.lumped import lumped_of
 
     sc = make({"design": {"steps": 450}})
     design, runs, _ = simulate_scenario(sc)

@@ -84,7 +84,7 @@ def plot_sensitivity(path: Path, omega: np.ndarray, gains: dict[str, np.ndarray]
 def plot_advice(scenario: Scenario, design, out_dir: Path) -> list[Path]:
     """Write ``margins.png`` and ``sensitivity.png`` for a scenario to ``out_dir``."""
     from ..advise import unit_circle_roots
-    from ..margins import frequency_response, loop_at_input
+    from ..advise.margins import frequency_response, loop_at_input
     from ..robustness import loop_system
 
     sys = loop_system(design, scenario.true_vehicle())

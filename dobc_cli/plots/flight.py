@@ -12,7 +12,7 @@ Conventions shared by every figure (and by ``dobc compare`` and the paper figure
 
 Each function takes arrays / SimResult-like objects (attributes ``t, r, y, u, v, v_hat, wind,
 status, diverged_at``, optional ``saturated``) and a path. What the disturbance figure shows
-beyond v and v_hat is computed in :mod:`dobc_cli.lumped`, not here.
+beyond v and v_hat is computed in :mod:`dobc_cli.advise.lumped`, not here.
 """
 
 from __future__ import annotations
@@ -254,7 +254,7 @@ def control_figure(runs: Mapping[str, object], path: Path, title: str) -> Path:
 def disturbance_figure(res, path: Path, title: str, lumped: np.ndarray | None = None,
                        name: str = "dobc") -> Path:
     """Injected v, the estimate v_hat and (when given) the lumped input-equivalent disturbance
-    that v_hat really estimates (:mod:`dobc_cli.lumped`), per input channel."""
+    that v_hat really estimates (:mod:`dobc_cli.advise.lumped`), per input channel."""
     fig, axes = _stack(tuple(f"{INPUT_NAMES[k]} [{INPUT_UNITS_LIST[k]}]" for k in range(4)),
                        left=0.15, height=8.6, head=1.1)
     t = res.t[:-1]
@@ -321,7 +321,7 @@ def plot_all(runs: Mapping[str, object], out_dir: Path, title: str, *, scenario=
     est = runs[name]
     lumped = None
     if scenario is not None and design is not None:
-        from ..lumped import lumped_of
+        from ..advise.lumped import lumped_of
 
         lumped = lumped_of(est, design, scenario.design.model)[0]
     paths.append(disturbance_figure(est, out_dir / "disturbance.png", title, lumped, name))

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .conventions import N_STATES
-from .robustness import LoopSystem
+from ..conventions import N_STATES
+from ..robustness import LoopSystem
 
 #: Frequencies of the margins grid: points, lowest frequency [rad/s].
 N_FREQ, W_MIN = 1500, 1e-3

@@ -22,8 +22,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .conventions import N_STATES, PHI, PSI, THETA, VX, VY, VZ, P, Q, X, Y, Z
-from .conventions import R as R_
+from ..conventions import N_STATES, PHI, PSI, THETA, VX, VY, VZ, P, Q, X, Y, Z
+from ..conventions import R as R_
 
 #: Samples at each end of a flight where ``d`` is left undefined (NaN): the finite differences
 #: of R there are one-sided and too coarse for the derivatives of the rates.
