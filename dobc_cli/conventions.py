@@ -46,9 +46,10 @@ OUTPUT_IDX = (X, Y, Z, PSI)
 #: Offset of the disturbance estimate v_hat = h_1 in the augmented observer state.
 V_HAT = N_STATES
 
-#: Controllers known to the tool: DOBC and the two baselines.
-CONTROLLERS = ("dobc", "pid", "lqr")
-ControllerName = Literal["dobc", "pid", "lqr"]
+#: Controllers known to the tool: DOBC and the baselines (PID, LQR without and LQI with
+#: integral action).
+CONTROLLERS = ("dobc", "pid", "lqr", "lqi")
+ControllerName = Literal["dobc", "pid", "lqr", "lqi"]
 #: Controllers with an input-disturbance estimate v_hat (the LQR baseline's observer has no
 #: disturbance state and the PID no observer): only theirs have ``rmse_vhat_<input>``.
 ESTIMATES_DISTURBANCE = frozenset({"dobc"})

@@ -29,6 +29,42 @@ STABILITY_MARGIN = 1.0 - 1e-9
 
 
 @dataclass(frozen=True)
+class DesignOptions:
+    """The design-space options of a design, resolved (hashable; docs/design-space.md).
+
+    ``qo_blocks``: ``(plant, disturbance, model)`` weight specs or None (use design.Qo);
+    ``ltr``: q of ``Qo + q Bbar Bbar^T``; ``form``: ``"predictor"`` or ``"current"``;
+    ``delay``: output-delay states N [samples]; ``motor_lag``: actuator time constant [s]
+    (0: none); ``lqi``: ``(Q, Qi, R)`` of the LQI baseline.
+    """
+
+    qo_blocks: tuple | None = None
+    ltr: float = 0.0
+    form: str = "predictor"
+    delay: int = 0
+    motor_lag: float = 0.0
+    lqi: tuple = (1.0, 1.0, 1.0)
+
+
+@dataclass(frozen=True)
+class LQIDesign:
+    """The LQI baseline in the kernel's observer form (docs/design-space.md, "LQI").
+
+    ``u = -Kx x_hat - Ki z`` with ``z(i+1) = z(i) + Ts (y_m(i) - r(i))``; the kernel holds
+    ``w = Ki z`` in the observer's 4-entry disturbance block, so its state is
+    ``[x_hat (12); w (4)]``, ``A = [[An, 0], [Ts Ki Cn, I]]``, ``B = [Bn; 0]``,
+    ``K_ob = [L0; Ts Ki]`` and the law ``u = -Kx x_hat - w`` is the DOBC's.
+    """
+
+    Kx: np.ndarray
+    Ki: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    Kob: np.ndarray
+    eig_ctrl: np.ndarray
+
+
+@dataclass(frozen=True)
 class Design:
     """A checked DOBC design. Arrays are read-only.
 
@@ -75,11 +111,64 @@ class Design:
     obsv_rank: int
     L0: np.ndarray | None = None
     L0_error: str = ""
+    F: np.ndarray | None = None
+    Dfb: np.ndarray | None = None
+    A_kernel: np.ndarray | None = None
+    options: DesignOptions | None = None
+    lqi: LQIDesign | None = None
+    lqi_error: str = ""
+
+    @property
+    def law(self) -> np.ndarray:
+        """``F`` (4 x nx): the control law on the observer state, ``u = -F x_hat - Dfb e``;
+        ``[K, I, 0]`` for the paper's design."""
+        if self.F is not None:
+            return self.F
+        return np.hstack([self.K, np.eye(4), np.zeros((4, self.nx - 16))])
+
+    @property
+    def feedthrough(self) -> np.ndarray:
+        """``Dfb`` (4 x 4): the current-estimator form's direct term, zero in the predictor
+        form."""
+        return np.zeros((4, 4)) if self.Dfb is None else self.Dfb
+
+    @property
+    def model_delay(self) -> int:
+        """Output-delay states N of the design model [samples]."""
+        return 0 if self.options is None else self.options.delay
+
+    @property
+    def kernel_A(self) -> np.ndarray:
+        """The observer's state matrix as the kernel applies it: the kernel's innovation is
+        ``y_m - r - x_hat[x, y, z, psi]``, so with delay states (C != [Cn, 0])
+        ``A + K_ob (Cout - C)`` gives the same update ``A x_hat + B u + K_ob (y_m - r - C
+        x_hat)``."""
+        return self.A if self.A_kernel is None else self.A_kernel
+
+    @property
+    def flyable(self) -> str:
+        """Empty if today's kernel flies this design, else why not."""
+        F = self.law
+        extra = F[:, 12:].copy()
+        extra[:, :4] -= np.eye(4)
+        if np.any(extra != 0):
+            return ("the design model's actuator states (design.model.motor_lag) need a "
+                    "control law on states past the twelfth, which the kernel does not have yet")
+        if np.any(self.feedthrough != 0):
+            return ("the current-estimator form (controller.observer.form: current) needs the "
+                    "kernel's feedthrough Dfb, which it does not have yet")
+        return ""
 
     @property
     def nx(self) -> int:
         """Augmented state dimension."""
         return self.A.shape[0]
+
+    def lqi_design(self) -> LQIDesign:
+        """The LQI baseline's design, or the :class:`DesignError` of its failed design."""
+        if self.lqi is None:
+            raise DesignError(self.lqi_error or "no LQI design", path="lqi")
+        return self.lqi
 
     def lqr_observer(self) -> np.ndarray:
         """``L0``, or the :class:`DesignError` of its failed design."""
@@ -128,10 +217,13 @@ def _readonly(*arrays: np.ndarray) -> None:
 
 
 _ARRAYS = ("An", "Bn", "Cn", "A", "B", "C", "K", "Kob", "D", "eig_ctrl", "eig_obs")
+#: Optional arrays (stored empty when None) and the LQI's.
+_OPTIONAL = ("L0", "F", "Dfb", "A_kernel")
+_LQI = ("Kx", "Ki", "A", "B", "Kob", "eig_ctrl")
 
 
 def _cache_file(model: Vehicle, Ts: float, d: tuple, Q: object, R: object, Qo: object,
-                Ro: object) -> Path | None:
+                Ro: object, opts: DesignOptions | None = None) -> Path | None:
     """Where the on-disk copy of a design lives, or None when the disk cache is off.
 
     The key hashes every design input together with the source of the modules that compute a
@@ -147,41 +239,50 @@ def _cache_file(model: Vehicle, Ts: float, d: tuple, Q: object, R: object, Qo: o
 
     h = hashlib.sha256()
     here = Path(__file__).parent
-    for mod in ("design.py", "disturbance.py", "dynamics.py", "scenario/schema.py",
+    for mod in ("design.py", "disturbance.py", "core/dynamics.py", "scenario/schema.py",
                 "conventions.py"):
         h.update((here / mod).read_bytes())
     try:
         versions = [version(p) for p in ("numpy", "scipy", "control")]
     except PackageNotFoundError:  # pragma: no cover - broken installation
         return None
+    opts = opts or DesignOptions()
     h.update(json.dumps([__version__, versions, model.model_dump(mode="json"), Ts, list(d),
-                         Q, R, Qo, Ro], sort_keys=True).encode())
+                         Q, R, Qo, Ro, repr(opts)], sort_keys=True).encode())
     base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
     return base / "dobc" / "designs" / f"{h.hexdigest()[:32]}.npz"
 
 
-def _load_cached(path: Path, Ts: float) -> Design | None:
+def _load_cached(path: Path, Ts: float, opts: DesignOptions) -> Design | None:
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: np.ascontiguousarray(z[k]) for k in _ARRAYS}
             ranks = z["ranks"]
-            L0 = np.ascontiguousarray(z["L0"])
-            L0_error = str(z["L0_error"])
+            opt = {k: np.ascontiguousarray(z[k]) for k in _OPTIONAL}
+            lqi = {k: np.ascontiguousarray(z["lqi_" + k]) for k in _LQI}
+            L0_error, lqi_error = str(z["L0_error"]), str(z["lqi_error"])
     except (OSError, KeyError, ValueError):
         return None  # missing or damaged: recompute (and rewrite)
-    _readonly(*arrays.values(), L0)
-    return Design(**arrays, Ts=float(Ts), ctrb_rank=int(ranks[0]), obsv_rank=int(ranks[1]),
-                  L0=L0 if L0.size else None, L0_error=L0_error)
+    _readonly(*arrays.values(), *opt.values(), *lqi.values())
+    opt = {k: (v if v.size else None) for k, v in opt.items()}
+    return Design(**arrays, **opt, Ts=float(Ts), ctrb_rank=int(ranks[0]),
+                  obsv_rank=int(ranks[1]), L0_error=L0_error, options=opts,
+                  lqi=LQIDesign(**lqi) if lqi["Kx"].size else None, lqi_error=lqi_error)
 
 
 def _store(path: Path, design: Design) -> None:
+    def arr(a):
+        return np.zeros(0) if a is None else a
+
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.npz")
+        lqi = {"lqi_" + k: (getattr(design.lqi, k) if design.lqi is not None else np.zeros(0))
+               for k in _LQI}
         np.savez(tmp, **{k: getattr(design, k) for k in _ARRAYS},
+                 **{k: arr(getattr(design, k)) for k in _OPTIONAL}, **lqi,
                  ranks=np.array([design.ctrb_rank, design.obsv_rank]),
-                 L0=design.L0 if design.L0 is not None else np.zeros(0),
-                 L0_error=np.array(design.L0_error))
+                 L0_error=np.array(design.L0_error), lqi_error=np.array(design.lqi_error))
         os.replace(tmp, path)
     except OSError:  # a read-only home is no reason to fail a run
         pass
@@ -189,7 +290,7 @@ def _store(path: Path, design: Design) -> None:
 
 @lru_cache(maxsize=64)
 def compute_design(model: Vehicle, Ts: float, d: tuple[float, ...], Q: object, R: object,
-                   Qo: object, Ro: object) -> Design:
+                   Qo: object, Ro: object, opts: DesignOptions | None = None) -> Design:
     """Design the DOBC for a nominal model; cached per distinct design (all arguments hashable).
 
     Cached in memory per process and on disk (see :func:`_cache_file`): a repeated ``dobc run``
@@ -205,38 +306,118 @@ def compute_design(model: Vehicle, Ts: float, d: tuple[float, ...], Q: object, R
         D(z^-1) coefficients ``(1, d1, ..., d_gamma)``.
     Q, R, Qo, Ro : weight specs
         See :func:`dobc_cli.scenario.matrix_from_spec`.
+    opts : DesignOptions, optional
+        Observer options, the design model's delay and lag, the LQI weights (default: the
+        paper's design).
 
     Raises
     ------
     DesignError
         Uncontrollable, unobservable, dlqr failure, or an eigenvalue on/outside the unit circle.
     """
-    path = _cache_file(model, Ts, d, Q, R, Qo, Ro)
+    opts = DesignOptions() if opts is None else opts
+    if hasattr(model, "vehicle"):
+        model = model.vehicle()
+    path = _cache_file(model, Ts, d, Q, R, Qo, Ro, opts)
     if path is not None and path.exists():
-        cached = _load_cached(path, Ts)
+        cached = _load_cached(path, Ts, opts)
         if cached is not None:
             return cached
-    design = _compute(model, Ts, d, Q, R, Qo, Ro)
+    design = _compute(model, Ts, d, Q, R, Qo, Ro, opts)
     if path is not None:
         _store(path, design)
     return design
 
 
+def extended_plant(model: Vehicle, Ts: float, motor_lag: float
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(An, Bn, Cn) of the hover model, with four first-order actuator states when
+    ``motor_lag`` tau > 0: ``a' = (u - a) / tau`` feeds the plant in place of u, and the ZOH of
+    the continuous pair ``[[Ac, Bc], [0, -I/tau]]``, ``[0; I/tau]`` is exact for a held u.
+    State ``[x (12); a (4)]``."""
+    Ac, Bc, Cc, _ = linearise_hover(model.mass, model.g, model.inertia, model.drag)
+    if motor_lag <= 0:
+        An, Bn = zoh(Ac, Bc, Ts)
+        return An, Bn, Cc
+    Ae = np.zeros((16, 16))
+    Ae[:12, :12] = Ac
+    Ae[:12, 12:] = Bc
+    Ae[12:, 12:] = -np.eye(4) / motor_lag
+    Be = np.vstack([np.zeros((12, 4)), np.eye(4) / motor_lag])
+    An, Bn = zoh(Ae, Be, Ts)
+    return An, Bn, np.hstack([Cc, np.zeros((4, 4))])
+
+
+def augment_design_model(An: np.ndarray, Bn: np.ndarray, Cn: np.ndarray, d: np.ndarray,
+                         delay: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """The observer's model in the kernel's state order ``[x (12); h (4 gamma); a (0 or 4);
+    y_1, ..., y_N (4 each)]`` and the number of actuator states.
+
+    ``[x; a]`` is the (possibly lag-extended) plant (An, Bn, Cn), h the disturbance model of
+    eqs. 16-18 entering where u does, and the delay states ``y_1(i+1) = Cn x(i)``,
+    ``y_k(i+1) = y_(k-1)(i)``: the measured output is ``y_N = Cn x(i - N)``."""
+    A0, B0, C0 = augment(An, Bn, Cn, d)  # [x; a; h]
+    n_p = An.shape[0]
+    na = n_p - 12
+    nh = A0.shape[0] - n_p
+    order = [*range(12), *range(n_p, n_p + nh), *range(12, n_p)]  # [x; h; a]
+    A1 = A0[np.ix_(order, order)]
+    B1 = B0[order]
+    C1 = C0[:, order]
+    if delay <= 0:
+        return A1, B1, C1, na
+    n1 = A1.shape[0]
+    n = n1 + 4 * delay
+    A = np.zeros((n, n))
+    A[:n1, :n1] = A1
+    A[n1:n1 + 4, :n1] = C1
+    for k in range(1, delay):
+        A[n1 + 4 * k:n1 + 4 * k + 4, n1 + 4 * (k - 1):n1 + 4 * k] = np.eye(4)
+    B = np.vstack([B1, np.zeros((4 * delay, 4))])
+    C = np.zeros((4, n))
+    C[:, n - 4:] = np.eye(4)
+    return A, B, C, na
+
+
+def observer_weight(Qo: object, opts: DesignOptions, nx_dobc: int, nx: int,
+                    B: np.ndarray) -> np.ndarray:
+    """The observer's state weight (nx x nx): ``design.Qo`` on ``[x; h]`` (identity on the
+    design model's actuator and delay states) or the blocks ``diag(plant, disturbance, model)``,
+    plus ``ltr * B B^T``."""
+    if opts.qo_blocks is None:
+        base = matrix_from_spec(Qo, nx_dobc)
+        W = np.eye(nx)
+        W[:nx_dobc, :nx_dobc] = base
+    else:
+        W = np.zeros((nx, nx))
+        blocks = ((opts.qo_blocks[0], 0, 12, "plant"),
+                  (opts.qo_blocks[1], 12, nx_dobc, "disturbance"),
+                  (opts.qo_blocks[2], nx_dobc, nx, "model"))
+        for spec, a, b, name in blocks:
+            if b == a:
+                continue
+            if isinstance(spec, tuple) and len(spec) != b - a:
+                raise DesignError(f"{name}: a scalar or {b - a} diagonal entries, got "
+                                  f"{len(spec)}", path=f"controller.observer.Qo.{name}")
+            W[a:b, a:b] = np.diag(np.broadcast_to(np.asarray(spec, float), (b - a,)))
+    return W + opts.ltr * (B @ B.T)
+
+
 def _compute(model: Vehicle, Ts: float, d: tuple[float, ...], Q: object, R: object,
-             Qo: object, Ro: object) -> Design:
+             Qo: object, Ro: object, opts: DesignOptions) -> Design:
     import control
 
-    Ac, Bc, Cc, _ = linearise_hover(model.mass, model.g, model.inertia, model.drag)
-    An, Bn = zoh(Ac, Bc, Ts)
-    Cn = Cc
+    An, Bn, Cn = extended_plant(model, Ts, opts.motor_lag)
+    n_p = An.shape[0]
     dvec = np.asarray(d, dtype=float)
-    A, B, C = augment(An, Bn, Cn, dvec)
+    A, B, C, na = augment_design_model(An, Bn, Cn, dvec, opts.delay)
     nx = A.shape[0]
+    nx_dobc = 12 + 4 * (dvec.size - 1)
 
     ctrb_rank, lam_c = pbh_rank(An, Bn, observe=False)
-    if ctrb_rank < 12:
+    if ctrb_rank < n_p:
         raise DesignError(f"(An, Bn) is not controllable, at least numerically: PBH rank "
-                          f"{ctrb_rank} < 12 at eigenvalue {lam_c:.6g} (relative tolerance "
+                          f"{ctrb_rank} < {n_p} at eigenvalue {lam_c:.6g} (relative tolerance "
                           "1e-9; check design.model and design.Ts)", path="design.model")
     obsv_rank, lam_o = pbh_rank(A, C, observe=True)
     if obsv_rank < nx:
@@ -256,26 +437,47 @@ def _compute(model: Vehicle, Ts: float, d: tuple[float, ...], Q: object, R: obje
                           f"at very small Ts the test is ill-conditioned): {why}", path=where)
 
     weights = []
-    for name, spec, dim in (("Q", Q, 12), ("R", R, 4), ("Qo", Qo, nx), ("Ro", Ro, 4)):
+    for name, spec, dim in (("Q", Q, 12), ("R", R, 4), ("Ro", Ro, 4)):
         try:
             weights.append(matrix_from_spec(spec, dim))
         except ValueError as e:
-            raise DesignError(f"{e} (the augmented state has nx = {nx} for D of degree "
-                              f"{dvec.size - 1})", path=f"design.{name}") from None
-    Qm, Rm, Qom, Rom = weights
+            raise DesignError(str(e), path=f"design.{name}") from None
+    Qm, Rm, Rom = weights
+    try:
+        Qom = observer_weight(Qo, opts, nx_dobc, nx, B)
+    except ValueError as e:
+        raise DesignError(f"{e} (the augmented state has nx = {nx_dobc} for D of degree "
+                          f"{dvec.size - 1})", path="design.Qo") from None
     if np.linalg.eigvalsh((Qom + Qom.T) / 2).min() < -1e-12 * max(1.0, np.abs(Qom).max()):
         raise DesignError("must be positive semidefinite", path="design.Qo")
+    Qe = np.zeros((n_p, n_p))
+    Qe[:12, :12] = Qm  # no weight on the actuator states
     try:
-        K, _, eig_ctrl = control.dlqr(An, Bn, Qm, Rm)
+        Ke, _, _ = control.dlqr(An, Bn, Qe, Rm)
     except Exception as e:  # python-control raises several types (ControlArgument, ValueError)
         raise DesignError(f"controller dlqr failed: {e}", path="design.Q") from None
     try:
-        L, _, _ = control.dlqr(A.T, C.T, Qom, Rom)
+        L, P, _ = control.dlqr(A.T, C.T, Qom, Rom)
     except Exception as e:
         raise DesignError(f"observer dlqr failed: {e}", path="design.Qo") from None
-    K = np.asarray(K, dtype=float)
-    Kob = np.ascontiguousarray(np.asarray(L, dtype=float).T)
-    eig_ctrl = np.linalg.eigvals(An - Bn @ K)
+    Ke = np.asarray(Ke, dtype=float)
+    K = Ke[:, :12]
+    Kob = np.asarray(L, dtype=float).T
+    F = np.zeros((4, nx))
+    F[:, :12] = K
+    F[:, 12:16] = np.eye(4)  # v_hat = h_1 (eq. 25)
+    F[:, nx_dobc:nx_dobc + na] = Ke[:, 12:]
+    Dfb = None
+    if opts.form == "current":
+        # x_hat(i|i) = x_bar + Lc (y - C x_bar), Lc = P C^T (C P C^T + Ro)^-1; K_ob = A Lc.
+        P = np.asarray(P, float)
+        Lc = P @ C.T @ np.linalg.inv(C @ P @ C.T + Rom)
+        Dfb = F @ Lc
+    Cout = np.zeros((4, nx))
+    for row, col in enumerate((0, 1, 2, 8)):
+        Cout[row, col] = 1.0
+    A_kernel = A + Kob @ (Cout - C) if opts.delay > 0 else None
+    eig_ctrl = np.linalg.eigvals(An - Bn @ Ke)
     eig_obs = np.linalg.eigvals(A - Kob @ C)
     for label, eig in (("An - Bn K", eig_ctrl), ("A - K_ob C", eig_obs)):
         rho = float(np.max(np.abs(eig)))
@@ -283,17 +485,63 @@ def _compute(model: Vehicle, Ts: float, d: tuple[float, ...], Q: object, R: obje
             raise DesignError(f"{label} has an eigenvalue of magnitude {rho:.9f}, not strictly "
                               "inside the unit circle",
                               path="design.Q" if label.startswith("An") else "design.Qo")
-    arrays = (An, Bn, Cn, A, B, C, K, Kob, dvec, eig_ctrl, eig_obs)
+    An12, Bn12 = (An, Bn) if n_p == 12 else zoh(*linearise_hover(
+        model.mass, model.g, model.inertia, model.drag)[:2], Ts)
+    Cn12 = Cn[:, :12]
+    arrays = (An12, Bn12, Cn12, A, B, C, K, Kob, dvec, eig_ctrl, eig_obs)
     arrays = tuple(np.ascontiguousarray(a) for a in arrays)
-    _readonly(*arrays)
-    An, Bn, Cn, A, B, C, K, Kob, dvec, eig_ctrl, eig_obs = arrays
+    extra = tuple(None if a is None else np.ascontiguousarray(a) for a in (F, Dfb, A_kernel))
+    _readonly(*arrays, *(a for a in extra if a is not None))
+    An12, Bn12, Cn12, A, B, C, K, Kob, dvec, eig_ctrl, eig_obs = arrays
+    F, Dfb, A_kernel = extra
     try:
-        L0, L0_error = _lqr_observer(An, Cn, Qo, Ro), ""
+        L0, L0_error = _lqr_observer(An12, Cn12, Qo, Ro), ""
     except DesignError as e:
         L0, L0_error = None, str(e)
-    return Design(An=An, Bn=Bn, Cn=Cn, A=A, B=B, C=C, K=K, Kob=Kob, D=dvec, Ts=float(Ts),
+    try:
+        lqi, lqi_error = (lqi_design(An12, Bn12, Cn12, Ts, L0, *opts.lqi), "") \
+            if L0 is not None else (None, L0_error)
+    except DesignError as e:
+        lqi, lqi_error = None, str(e)
+    return Design(An=An12, Bn=Bn12, Cn=Cn12, A=A, B=B, C=C, K=K, Kob=Kob, D=dvec, Ts=float(Ts),
                   eig_ctrl=eig_ctrl, eig_obs=eig_obs, ctrb_rank=ctrb_rank, obsv_rank=obsv_rank,
-                  L0=L0, L0_error=L0_error)
+                  L0=L0, L0_error=L0_error, F=F, Dfb=Dfb, A_kernel=A_kernel, options=opts,
+                  lqi=lqi, lqi_error=lqi_error)
+
+
+def lqi_design(An: np.ndarray, Bn: np.ndarray, Cn: np.ndarray, Ts: float, L0: np.ndarray,
+               Q: object, Qi: object, R: object) -> LQIDesign:
+    """The LQI baseline (see :class:`LQIDesign`): ``[Kx, Ki] = dlqr([[An, 0], [Ts Cn, I]],
+    [Bn; 0], diag(Q, Qi), R)`` (python-control) and the LQR baseline's observer L0."""
+    import control
+
+    A_i = np.zeros((16, 16))
+    A_i[:12, :12] = An
+    A_i[12:, :12] = Ts * Cn
+    A_i[12:, 12:] = np.eye(4)
+    B_i = np.vstack([Bn, np.zeros((4, 4))])
+    W = np.zeros((16, 16))
+    try:
+        W[:12, :12] = matrix_from_spec(Q, 12)
+        W[12:, 12:] = np.diag(np.broadcast_to(np.asarray(Qi, float), (4,)))
+        Rm = matrix_from_spec(R, 4)
+        Kfull, _, _ = control.dlqr(A_i, B_i, W, Rm)
+    except Exception as e:  # python-control raises several types
+        raise DesignError(f"LQI dlqr failed: {e}", path="lqi") from None
+    Kfull = np.asarray(Kfull, float)
+    Kx, Ki = Kfull[:, :12], Kfull[:, 12:]
+    eig = np.linalg.eigvals(A_i - B_i @ Kfull)
+    if not np.max(np.abs(eig)) < STABILITY_MARGIN:
+        raise DesignError("the LQI loop is not stable", path="lqi")
+    A = np.zeros((16, 16))
+    A[:12, :12] = An
+    A[12:, :12] = Ts * Ki @ Cn
+    A[12:, 12:] = np.eye(4)
+    B = np.vstack([Bn, np.zeros((4, 4))])
+    Kob = np.vstack([L0, Ts * Ki])
+    arrays = tuple(np.ascontiguousarray(a) for a in (Kx, Ki, A, B, Kob, eig))
+    _readonly(*arrays)
+    return LQIDesign(*arrays)
 
 
 def _lqr_observer(An: np.ndarray, Cn: np.ndarray, Qo: object, Ro: object) -> np.ndarray:
@@ -321,18 +569,37 @@ def _lqr_observer(An: np.ndarray, Cn: np.ndarray, Qo: object, Ro: object) -> np.
     return L0
 
 
+def design_options(scenario: Scenario) -> DesignOptions:
+    """The scenario's design-space options, ``auto`` resolved (delay: sensors.delay; motor
+    lag: plant.motors.time_constant)."""
+    m = scenario.design.model
+    obs = scenario.controller.observer
+    delay = scenario.sensors.delay if m.delay == "auto" else int(m.delay)
+    lag = scenario.plant.motors.time_constant if m.motor_lag == "auto" else float(m.motor_lag)
+    blocks = None if obs.Qo is None else (obs.Qo.plant, obs.Qo.disturbance, obs.Qo.model)
+    lq = scenario.lqi
+    return DesignOptions(qo_blocks=blocks, ltr=float(obs.ltr), form=obs.form, delay=int(delay),
+                         motor_lag=float(lag), lqi=(lq.Q, lq.Qi, lq.R))
+
+
 def design_key(scenario: Scenario) -> tuple:
     """Everything a scenario's design depends on: the arguments of :func:`compute_design`
-    (nominal model, Ts, D coefficients, Q, R, Qo, Ro). Scenarios with equal keys share a
-    design."""
+    (nominal model, Ts, D coefficients, Q, R, Qo, Ro, the options). Scenarios with equal keys
+    share a design."""
     from .disturbance import d_coefficients
 
     dsg = scenario.design
     ctl = scenario.controller
     d = tuple(float(c) for c in d_coefficients(ctl.disturbance_model, ctl.omega_d))
-    return (dsg.model, float(dsg.Ts), d, dsg.Q, dsg.R, dsg.Qo, dsg.Ro)
+    return (dsg.model.vehicle(), float(dsg.Ts), d, dsg.Q, dsg.R, dsg.Qo, dsg.Ro,
+            design_options(scenario))
 
 
 def design_for(scenario: Scenario) -> Design:
     """The (cached) design of a scenario's controller on its nominal model."""
+    if scenario.controller.frame == "heading" and design_options(scenario).delay > 0:
+        raise DesignError("the heading frame rotates the plant estimates only, not the design "
+                          "model's delay states: use controller.frame: world with "
+                          "design.model.delay (got delay "
+                          f"{design_options(scenario).delay})", path="design.model.delay")
     return compute_design(*design_key(scenario))

@@ -35,7 +35,9 @@ class LoopSystem:
     + Br r + Bn n``: ``w`` adds to the plant input (input disturbance, hover-thrust mismatch)
     [N, N m], ``wind`` the wind velocity [m/s], ``r`` the reference, ``n`` noise on the
     measured outputs [m, rad]. Outputs: the tracking error ``e = Ce z - r`` and the control
-    ``u = Cu z``. ``F = [K, Ceps]`` is the control law on the observer state (``u = -F x_hat``).
+    ``u = Cu z``. ``F = [K, Ceps]`` is the control law on the observer state (``u = -F x_hat``;
+    with the current form's feedthrough, ``F - Dfb C``). ``At, Bt, Cn``: the true plant with its
+    measurement-delay states, Cn its measured output.
     """
 
     M: np.ndarray
@@ -49,6 +51,12 @@ class LoopSystem:
     Bt: np.ndarray
     Cn: np.ndarray
     F: np.ndarray
+    Dfb: np.ndarray | None = None
+
+    @property
+    def nplant(self) -> int:
+        """States of the true plant in ``z`` (12, plus the measurement-delay states)."""
+        return self.At.shape[0]
 
 
 @lru_cache(maxsize=64)
@@ -79,23 +87,61 @@ def _hover_zoh(true: Vehicle, Ts: float, psi0: float) -> tuple[np.ndarray, ...]:
     return out
 
 
-def loop_system(design: Design, true: Vehicle, psi0: float = 0.0) -> LoopSystem:
-    """The closed loop of the true plant, linearised at hover and yaw ``psi0`` [rad], with the
-    nominal design (designed at psi = 0)."""
-    At, Bt, Et, Cc = _hover_zoh(true, float(design.Ts), float(psi0))
-    nx = design.nx
-    F = np.hstack([design.K, np.eye(4), np.zeros((4, nx - 16))])
-    n = 12 + nx
-    M = np.zeros((n, n))
-    M[:12, :12] = At
-    M[:12, 12:] = -Bt @ F
-    M[12:, :12] = design.Kob @ Cc
-    M[12:, 12:] = design.A - design.B @ F - design.Kob @ design.C
+def true_delay_plant(At: np.ndarray, Bt: np.ndarray, Et: np.ndarray, Cc: np.ndarray,
+                     delay: int) -> tuple[np.ndarray, ...]:
+    """The true plant with ``delay`` samples of measurement delay: ``delay`` blocks of four
+    output-delay states appended, the measured output ``y_m(i) = Cc x(i - delay)``.
+    Returns ``(At, Bt, Et, Cm, Ce)``: Cm the measured output, Ce the current (true) output."""
+    if delay <= 0:
+        return At, Bt, Et, Cc, Cc
+    n0 = At.shape[0]
+    n = n0 + 4 * delay
+    A = np.zeros((n, n))
+    A[:n0, :n0] = At
+    A[n0:n0 + 4, :n0] = Cc
+    for k in range(1, delay):
+        A[n0 + 4 * k:n0 + 4 * k + 4, n0 + 4 * (k - 1):n0 + 4 * k] = np.eye(4)
+    pad = np.zeros((4 * delay, 4))
+    Cm = np.zeros((4, n))
+    Cm[:, n - 4:] = np.eye(4)
+    return (A, np.vstack([Bt, pad]), np.vstack([Et, pad[:, :3]]), Cm,
+            np.hstack([Cc, np.zeros((4, 4 * delay))]))
+
+
+def loop_from_plant(design: Design, At: np.ndarray, Bt: np.ndarray, Et: np.ndarray,
+                    Cc: np.ndarray, delay: int = 0) -> LoopSystem:
+    """The closed loop of a discrete true plant (At, Bt, Et, Cc; ``delay`` samples of
+    measurement delay) with the design's controller, ``u = -F xi - Dfb e_m``,
+    ``xi(i+1) = A xi + B u + K_ob e_m``, ``e_m = y_m - r - C xi`` (docs/design-space.md).
+
+    With ``Fe = F - Dfb C`` and ``Le = K_ob - B Dfb``::
+
+        M = [[At - Bt Dfb Cm, -Bt Fe], [Le Cm, A - B Fe - K_ob C]]
+    """
+    At, Bt, Et, Cm, Ce = true_delay_plant(At, Bt, Et, Cc, delay)
+    nx, n_p = design.nx, At.shape[0]
+    F, Dfb = design.law, design.feedthrough
+    Fe = F - Dfb @ design.C
+    Le = design.Kob - design.B @ Dfb
+    M = np.zeros((n_p + nx, n_p + nx))
+    M[:n_p, :n_p] = At - Bt @ Dfb @ Cm
+    M[:n_p, n_p:] = -Bt @ Fe
+    M[n_p:, :n_p] = Le @ Cm
+    M[n_p:, n_p:] = design.A - design.B @ Fe - design.Kob @ design.C
     zeros = np.zeros((nx, 4))
-    Bn = np.vstack([np.zeros((12, 4)), design.Kob])
+    Bn = np.vstack([-Bt @ Dfb, Le])
     return LoopSystem(M=M, Bv=np.vstack([Bt, zeros]), Bwind=np.vstack([Et, zeros[:, :3]]),
-                      Br=-Bn, Bn=Bn, Ce=np.hstack([Cc, np.zeros((4, nx))]),
-                      Cu=np.hstack([np.zeros((4, 12)), -F]), At=At, Bt=Bt, Cn=Cc, F=F)
+                      Br=-Bn, Bn=Bn, Ce=np.hstack([Ce, np.zeros((4, nx))]),
+                      Cu=np.hstack([-Dfb @ Cm, -Fe]), At=At, Bt=Bt, Cn=Cm, F=Fe, Dfb=Dfb)
+
+
+def loop_system(design: Design, true: Vehicle, psi0: float = 0.0, delay: int = 0
+                ) -> LoopSystem:
+    """The closed loop of the true plant, linearised at hover and yaw ``psi0`` [rad], with the
+    nominal design (designed at psi = 0); ``delay`` samples of measurement delay
+    (``sensors.delay``)."""
+    At, Bt, Et, Cc = _hover_zoh(true, float(design.Ts), float(psi0))
+    return loop_from_plant(design, At, Bt, Et, Cc, delay)
 
 
 def loop_matrix(design: Design, true: Vehicle, psi0: float = 0.0) -> np.ndarray:

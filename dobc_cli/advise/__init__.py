@@ -59,7 +59,8 @@ from .finding import (
     WARNING,
     Finding,
 )
-from .stability import margins
+from .plausibility import plausibility
+from .stability import is_stable, margins, spectral_radius, stability, verdict
 from .steady import (
     Mode,
     disturbance_modes,
@@ -70,8 +71,21 @@ from .steady import (
     steady_signals,
     tail_samples,
 )
+from .tilt import linearise_tilted, needed_tilt, rho_tilted, tilt_limit, tilt_unstable
 
 __all__ = [
+    "loop_verdict",
+    "design_summary",
+    "tilt_unstable",
+    "tilt_limit",
+    "rho_tilted",
+    "needed_tilt",
+    "linearise_tilted",
+    "verdict",
+    "stability",
+    "spectral_radius",
+    "is_stable",
+    "plausibility",
     "DETUNE_TOL",
     "Finding",
     "KOB_WARN",
@@ -116,9 +130,33 @@ def with_measured(findings: tuple[Finding, ...], max_tilt: float) -> tuple[Findi
 
 def advise(scenario: Scenario, design: Design) -> tuple[Finding, ...]:
     """Every finding for a scenario and its design, warnings first (order otherwise fixed)."""
-    sys = loop_system(design, scenario.true_vehicle())
-    found = [steady_error(scenario, design, sys), omega_detuned(scenario, design),
+    sys = loop_system(design, scenario.true_vehicle(), delay=scenario.sensors.delay)
+    found = [plausibility(scenario), stability(scenario, design, sys),
+             steady_error(scenario, design, sys), omega_detuned(scenario, design),
              d_roots(design), observer_gain(design, sys), yaw_unstable(scenario, design),
-             linear_validity(scenario, sys), margins(scenario, design, sys)]
+             tilt_unstable(scenario, design), linear_validity(scenario, sys),
+             margins(scenario, design, sys)]
     found = [f for f in found if f is not None]
     return tuple(sorted(found, key=lambda f: f.severity != WARNING))
+
+
+def loop_verdict(scenario: Scenario, design: Design) -> str:
+    """The one stability verdict of the loop of the true plant with the nominal design
+    (:func:`dobc_cli.advise.stability.verdict`), as `dobc validate` prints it."""
+    sys = loop_system(design, scenario.true_vehicle(), delay=scenario.sensors.delay)
+    return verdict(spectral_radius(sys))
+
+
+def design_summary(scenario: Scenario, design: Design) -> list[str]:
+    """What `dobc design` prints after the gains: the options, the verdict, the margins."""
+    sys = loop_system(design, scenario.true_vehicle(), delay=scenario.sensors.delay)
+    o = design.options
+    lines = []
+    if o is not None:
+        lines.append(f"options: observer form {o.form}, ltr {o.ltr:g}, Qo "
+                     + ("by blocks " + str(list(o.qo_blocks)) if o.qo_blocks else "design.Qo")
+                     + f", design model delay {o.delay} sample(s), motor lag {o.motor_lag:g} s"
+                     + (f"; not flyable yet: {design.flyable}" if design.flyable else ""))
+    st = stability(scenario, design, sys)
+    mg = margins(scenario, design, sys)
+    return [*lines, f"{st.severity}: {st.message}", f"{mg.severity}: {mg.message}"]

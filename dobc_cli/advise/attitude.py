@@ -7,27 +7,32 @@ import math
 import numpy as np
 
 from ..conventions import N_STATES, PHI, THETA
-from ..design import Design
+from ..design import STABILITY_MARGIN, Design
 from ..robustness import LoopSystem, loop_system
 from ..scenario import Scenario
 from .finding import NOTE, SMALL_ANGLE_LIMIT, WARNING, Finding
 
 
-def _rho(design: Design, true, psi0: float) -> float:
-    return float(np.max(np.abs(np.linalg.eigvals(loop_system(design, true, psi0).M))))
+def _rho(design: Design, true, psi0: float, delay: int = 0) -> float:
+    return float(np.max(np.abs(np.linalg.eigvals(loop_system(design, true, psi0, delay).M))))
 
 
-def stable_yaw_range(design: Design, true, limit: float = math.pi) -> tuple[float, float]:
+def _unstable(rho: float) -> bool:
+    return not rho < STABILITY_MARGIN
+
+
+def stable_yaw_range(design: Design, true, limit: float = math.pi, delay: int = 0
+                     ) -> tuple[float, float]:
     """The interval of constant yaws psi0 around 0 where rho(M(psi0)) < 1 [rad] (clipped to
     +-limit; (nan, nan) if unstable at 0)."""
-    if _rho(design, true, 0.0) >= 1:
+    if _unstable(_rho(design, true, 0.0, delay)):
         return math.nan, math.nan
     ends = []
     for sgn in (1.0, -1.0):
         step, lo, hi = 0.05, 0.0, None
         x = step
         while x <= limit + 1e-12:
-            if _rho(design, true, sgn * x) >= 1:
+            if _unstable(_rho(design, true, sgn * x, delay)):
                 hi = x
                 break
             lo = x
@@ -37,7 +42,8 @@ def stable_yaw_range(design: Design, true, limit: float = math.pi) -> tuple[floa
             continue
         for _ in range(20):  # bisection to ~5e-8 rad
             mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if _rho(design, true, sgn * mid) < 1 else (lo, mid)
+            lo, hi = (lo, mid) if _unstable(_rho(design, true, sgn * mid, delay)) \
+                else (mid, hi)
         ends.append(sgn * lo)
     return ends[1], ends[0]
 
@@ -53,12 +59,16 @@ def yaw_unstable(scenario: Scenario, design: Design) -> Finding:
                                                                 ini.attitude[2]]))[:, 3]
     lo_v, hi_v = float(psi_ref.min()), float(psi_ref.max())
     samples = np.unique(np.concatenate([np.linspace(lo_v, hi_v, 13), [ini.attitude[2]]]))
-    rhos = np.array([_rho(design, true, float(p)) for p in samples])
-    lo, hi = stable_yaw_range(design, true)
+    delay = scenario.sensors.delay
+    rhos = np.array([_rho(design, true, float(p), delay) for p in samples])
+    lo, hi = stable_yaw_range(design, true, delay=delay)
     pred = {"psi_visited": [lo_v, hi_v], "max_rho": float(rhos.max()),
-            "psi_at_max_rho": float(samples[np.argmax(rhos)]), "stable_psi": [lo, hi]}
-    rng = f"stable for psi0 in [{lo:.4g}, {hi:.4g}] rad"
-    if rhos.max() < 1:
+            "psi_at_max_rho": float(samples[np.argmax(rhos)]),
+            "stable_psi": None if math.isnan(lo) else [lo, hi]}
+    rng = (f"unstable already at psi0 = 0 (rho {_rho(design, true, 0.0, delay):.5f} >= 1), so "
+           "no yaw range is stable" if math.isnan(lo) else
+           f"stable for psi0 in [{lo:.4g}, {hi:.4g}] rad")
+    if not _unstable(float(rhos.max())):
         return Finding("yaw-unstable", NOTE, f"the loop linearised at the yaws the reference "
                        f"visits ([{lo_v:.4g}, {hi_v:.4g}] rad) has rho <= {rhos.max():.5f}; "
                        f"this design is {rng}", pred)
@@ -68,7 +78,10 @@ def yaw_unstable(scenario: Scenario, design: Design) -> Finding:
                        f"{hi_v:.4g}] rad; the world-frame design is {rng}, and "
                        "controller.frame: heading carries the psi = 0 design to these yaws",
                        pred)
-    first = float(samples[np.argmax(rhos >= 1)])
+    if math.isnan(lo):
+        return Finding("yaw-unstable", WARNING, f"the loop (designed at psi = 0) is {rng}; "
+                       "see the stability finding", pred)
+    first = float(samples[np.argmax(~(rhos < STABILITY_MARGIN))])
     hidden = (" The linear plant is linearised at psi = 0 and hides this; the nonlinear plant "
               "will diverge (controller.frame: heading avoids it there)."
               if scenario.plant.model == "linear" else
@@ -76,7 +89,8 @@ def yaw_unstable(scenario: Scenario, design: Design) -> Finding:
     return Finding("yaw-unstable", WARNING,
                    f"the reference's yaw reaches [{lo_v:.4g}, {hi_v:.4g}] rad, but the loop "
                    f"(designed at psi = 0) is {rng}: at psi0 = {first:.4g} rad rho = "
-                   f"{_rho(design, true, first):.5f} >= 1 (max {rhos.max():.5f}).{hidden}",
+                   f"{_rho(design, true, first, delay):.5f} >= 1 (max {rhos.max():.5f})."
+                   f"{hidden}",
                    pred)
 
 

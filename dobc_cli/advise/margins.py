@@ -14,7 +14,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..conventions import N_STATES
 from ..robustness import LoopSystem
 
 #: Frequencies of the margins grid: points, lowest frequency [rad/s].
@@ -63,11 +62,14 @@ def loop_at_input(sys: LoopSystem, Ts: float, omega: np.ndarray | None = None
     zs = np.exp(1j * omega * Ts)
     # The plant has Jordan blocks at z = 1 (integrators): a batched solve on its 12 states;
     # the controller part goes through frequency_response.
-    lhs = zs[:, None, None] * np.eye(N_STATES) - sys.At
+    n_p = sys.nplant
+    lhs = zs[:, None, None] * np.eye(n_p) - sys.At
     P = sys.Cn @ np.linalg.solve(lhs, np.broadcast_to(sys.Bt.astype(complex),
                                                        (zs.size, *sys.Bt.shape)))
-    Kob = sys.Bn[N_STATES:]
-    K = frequency_response(sys.M[N_STATES:, N_STATES:], Kob, sys.F, zs)
+    Kob = sys.Bn[n_p:]
+    K = frequency_response(sys.M[n_p:, n_p:], Kob, sys.F, zs)
+    if sys.Dfb is not None:
+        K = K + sys.Dfb
     mimo = K @ P
     chans = np.empty((4, omega.size), complex)
     for j in range(4):

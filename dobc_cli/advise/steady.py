@@ -196,7 +196,8 @@ def tail_samples(scenario: Scenario) -> np.ndarray:
 
 def steady_error(scenario: Scenario, design: Design, sys: LoopSystem | None = None) -> Finding:
     """``steady-error``: predicted tail-mean tracking error per output [m, rad]."""
-    sys = loop_system(design, scenario.true_vehicle()) if sys is None else sys
+    sys = loop_system(design, scenario.true_vehicle(), delay=scenario.sensors.delay) \
+        if sys is None else sys
     rho = float(np.max(np.abs(np.linalg.eigvals(sys.M))))
     if not rho < 1.0:
         return Finding("steady-error", WARNING, f"no steady state: the loop of the true plant "

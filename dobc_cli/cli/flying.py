@@ -27,6 +27,7 @@ def validate(config: Annotated[Path, typer.Argument(help="Scenario YAML file.")]
     design checks (weight shapes for the augmented model, controllability, observability,
     stability), and every point of a sweep section, so a file that passes here is one
     `dobc run` and `dobc sweep` accept."""
+    from ..advise import loop_verdict
     from ..design import design_for
 
     with _Errors(config) as err:
@@ -48,7 +49,8 @@ def validate(config: Annotated[Path, typer.Argument(help="Scenario YAML file.")]
         _advise(config, sc, d)
     typer.echo(one_line(f"{config}: valid ({sc.name}: {sc.trajectory.type} trajectory, "
                         f"{sc.plant.model} plant, {sc.design.n_steps} steps; design: {d.nx} "
-                        f"observer states, closed loop stable{points})"))
+                        f"observer states, closed loop with the true plant "
+                        f"{loop_verdict(sc, d)}{points})"))
 
 
 @app.command()
@@ -72,6 +74,10 @@ def design(config: Annotated[Path, typer.Argument(help="Scenario YAML file.")],
                    f"{np.sort(np.abs(d.eig_obs))[::-1]}")
     typer.echo(f"controllability (An, Bn): PBH rank {d.ctrb_rank} of 12")
     typer.echo(f"observability (A, C): PBH rank {d.obsv_rank} of {d.nx}")
+    from ..advise import design_summary
+
+    for line in design_summary(sc, d):
+        typer.echo(line)
 
 
 def _print_metrics(metrics: dict, status: dict, stats: dict | None = None,

@@ -382,10 +382,20 @@ def prepare(scenario: Scenario, design: Design, controller: str = "dobc") -> Loo
                    "meas_noise": measurement_noise(scenario, n + 1),
                    "rate_divider": sen.rate_divider, "delay": sen.delay,
                    "frame": HEADING if scenario.controller.frame == "heading" else WORLD}
-    K, A, B, Kob = (_readonly_view(design.K), _readonly_view(design.A),
+    K, A, B, Kob = (_readonly_view(design.K), _readonly_view(design.kernel_A),
                     _readonly_view(design.B), _readonly_view(design.Kob))
     xhat0 = np.zeros(design.nx)
-    if controller == "lqr":
+    if controller == "dobc" and design.flyable:
+        from ..errors import DesignError
+
+        raise DesignError(design.flyable, path="controller.observer")
+    if controller == "lqi":
+        # LQR with integral action: w = Ki z in the 4-entry disturbance block (design.LQIDesign).
+        lqi = design.lqi_design()
+        K, A, B, Kob = (_readonly_view(lqi.Kx), _readonly_view(lqi.A), _readonly_view(lqi.B),
+                        _readonly_view(lqi.Kob))
+        xhat0 = np.zeros(16)
+    elif controller == "lqr":
         A, B = _readonly_view(design.An), _readonly_view(design.Bn)
         Kob = _readonly_view(design.lqr_observer())
         xhat0 = np.zeros(12)
@@ -399,7 +409,7 @@ def prepare(scenario: Scenario, design: Design, controller: str = "dobc") -> Loo
                      rdot=np.ascontiguousarray(np.gradient(r, Ts, axis=0)))
         xhat0 = np.zeros(3)
     elif controller != "dobc":
-        raise ValueError(f"unknown controller {controller!r}; one of dobc, pid, lqr")
+        raise ValueError(f"unknown controller {controller!r}; one of dobc, pid, lqr, lqi")
     return LoopInputs(
         plant_kind=LINEAR if scenario.plant.model == "linear" else NONLINEAR,
         Ad=Ad.copy(), Bd=Bd.copy(), Ed=Ed.copy(),

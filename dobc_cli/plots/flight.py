@@ -31,7 +31,7 @@ REF_COLOUR = "#000000"
 #: The reference line: black, dashed, on top of the responses.
 REF_STYLE = {"color": REF_COLOUR, "ls": "--", "lw": 1.3, "zorder": 5}
 #: Colour of each controller, the same in every figure (paper: response in blue).
-CTRL_COLOURS = {"dobc": "#1f4fd8", "pid": "#2ca02c", "lqr": "#d62728"}
+CTRL_COLOURS = {"dobc": "#1f4fd8", "pid": "#2ca02c", "lqr": "#d62728", "lqi": "#ff7f0e"}
 _EXTRA_COLOURS = ("#9467bd", "#ff7f0e", "#17becf", "#8c564b", "#e377c2", "#7f7f7f")
 #: Injected disturbance and lumped disturbance in the disturbance figure.
 V_STYLE = {"color": "#8B4513", "ls": "-", "lw": 1.4}

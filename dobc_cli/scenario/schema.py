@@ -328,6 +328,86 @@ class Plant(_Model):
 # --------------------------------------------------------------------------------------------
 
 
+# ---- design space (issue 21): the design model's delay and lag, observer options, LQI ----
+#: A diagonal weight block: a scalar (times identity) or its diagonal.
+DiagSpec = Union[NonNegFloat, tuple[NonNegFloat, ...]]
+
+
+class DesignModel(Vehicle):
+    """The nominal (design) model: the vehicle, and optionally the sensor delay and the
+    actuator lag the design accounts for (docs/design-space.md)."""
+
+    delay: Union[Literal["auto"], Annotated[int, Field(ge=0, le=20)]] = Field(
+        0, description="Output-delay states in the design model [samples]: the measurement "
+        "y_m(i) = C x(i - N) is modelled by N delay states appended to the augmented model; "
+        "'auto': sensors.delay. 0: none (the paper's design).")
+    motor_lag: Union[Literal["auto"], NonNegFloat] = Field(
+        0.0, description="First-order actuator time constant of the design model [s]: four "
+        "actuator states, a' = (u - a) / tau, feed the plant; 'auto': "
+        "plant.motors.time_constant. 0: none (the paper's design).")
+
+    def vehicle(self) -> Vehicle:
+        """The rigid-body and drag parameters alone."""
+        return Vehicle(mass=self.mass, g=self.g, inertia=self.inertia, drag=self.drag)
+
+
+class QoBlocks(_Model):
+    """The observer's state weight by blocks, ``Qo = diag(plant, disturbance, model)``."""
+
+    plant: DiagSpec = Field(1.0, description="Weight on the 12 plant states: a scalar or 12 "
+                            "diagonal entries [-].")
+    disturbance: DiagSpec = Field(1.0, description="Weight on the 4 gamma disturbance "
+                                  "states: a scalar or 4 gamma diagonal entries [-].")
+    model: DiagSpec = Field(1.0, description="Weight on the design model's actuator and "
+                            "delay states (design.model.motor_lag, design.model.delay): a "
+                            "scalar or their diagonal [-].")
+
+
+class ObserverSpec(_Model):
+    """Observer design options of the DOBC (docs/design-space.md)."""
+
+    Qo: QoBlocks | None = Field(None, description="State weight by blocks; replaces "
+                                "design.Qo when given.")
+    ltr: NonNegFloat = Field(0.0, description="Loop-transfer recovery at the plant input: "
+                             "Qo + ltr * Bbar Bbar^T, Bbar the augmented input matrix [-] "
+                             "(0: off; 1e6 recovers most of the state-feedback margins).")
+    form: Literal["predictor", "current"] = Field(
+        "predictor", description="'predictor' (eq. 19: u(i) uses y up to i-1, one sample of "
+        "delay inside the loop) or 'current' (u(i) uses the estimate updated with y(i): "
+        "u = -F x_bar - Dfb (y_m - r - C x_bar)).")
+
+
+class LQISpec(_Model):
+    """Weights of the LQI baseline: LQR with integral action on the x, y, z, psi tracking
+    error, ``z(i+1) = z(i) + Ts (y_m(i) - r(i))``, ``u = -Kx x_hat - Ki z``."""
+
+    Q: MatrixSpec = Field(
+        (1e5, 1e5, 1e5, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0),
+        description="Weight on the 12 plant states [-] (default: 1e5 on x, y, z -- Bryson's "
+        "rule for a 3 mm error -- and 1 elsewhere).")
+    Qi: DiagSpec = Field(100.0, description="Weight on the 4 integral states (x, y, z, psi) "
+                         "[1/s^2]: a scalar or 4 diagonal entries.")
+    R: MatrixSpec = Field(1.0, description="Input weight (4x4) [-].")
+
+    @field_validator("Q")
+    @classmethod
+    def _q(cls, v: MatrixSpec) -> MatrixSpec:
+        return _check_weight(v, 12, definite=False)
+
+    @field_validator("R")
+    @classmethod
+    def _r(cls, v: MatrixSpec) -> MatrixSpec:
+        return _check_weight(v, 4, definite=True)
+
+    @field_validator("Qi")
+    @classmethod
+    def _qi(cls, v: DiagSpec) -> DiagSpec:
+        if isinstance(v, tuple) and len(v) != 4:
+            raise ValueError(f"a scalar or 4 entries (x, y, z, psi), got {len(v)}")
+        return v
+# ---- end of the design-space block ----
+
+
 class DesignSpec(_Model):
     """The ``design:`` section: sampling, horizon, LQR weights and the nominal (design) model.
 
@@ -342,7 +422,8 @@ class DesignSpec(_Model):
     duration: PosFloat | None = Field(
         None, description="Flight duration [s]; alternative to steps (N = round(duration/Ts))."
     )
-    model: Vehicle = Field(default_factory=Vehicle, description="Nominal design model.")
+    model: DesignModel = Field(default_factory=DesignModel, description="Nominal design "
+                               "model (the vehicle, and the delay and lag it models).")
     Q: MatrixSpec = Field(1.0, description="Controller state weight (12x12) [-].")
     R: MatrixSpec = Field(1.0, description="Controller input weight (4x4) [-].")
     Qo: MatrixSpec = Field(1.0, description="Observer weight on the augmented state (nx x nx).")
@@ -413,6 +494,8 @@ class Controller(_Model):
         "estimates and commanded tilt rotated by the measured yaw, so the psi = 0 design holds "
         "at any heading; needs the nonlinear plant. (The PID always works in the heading "
         "frame.)")
+    observer: ObserverSpec = Field(default_factory=ObserverSpec, description="Observer "
+                                   "design options (weights by blocks, ltr, form).")
     omega_d_rad_s: PosFloat | None = Field(
         None, description="Disturbance frequency in rad/s [rad/s], instead of omega_d (not "
         "both): resolved to omega_d = omega_d_rad_s * design.Ts, so it stays tuned when Ts "
@@ -947,8 +1030,10 @@ class Expect(_Model):
                                         json_schema_extra=_metric_keys)
     pid: dict[str, Bound] = Field(default_factory=dict, description="Bounds for the PID.",
                                        json_schema_extra=_metric_keys)
-    lqr: dict[str, Bound] = Field(default_factory=dict, description="Bounds for the LQR.",
-                                       json_schema_extra=_metric_keys)
+    lqr: dict[str, Bound] = Field(default_factory=dict, description="Bounds for the LQR "
+                                  "(no integral action).", json_schema_extra=_metric_keys)
+    lqi: dict[str, Bound] = Field(default_factory=dict, description="Bounds for the LQI "
+                                  "(LQR with integral action).", json_schema_extra=_metric_keys)
     status: dict[ControllerName, Literal["ok", "diverged"]] = Field(
         default_factory=dict, description="Expected run status per controller (default ok): "
         "a run that diverges fails every check unless 'diverged' is expected here.")
@@ -957,7 +1042,7 @@ class Expect(_Model):
         """Bounds keyed by controller (only controllers with bounds)."""
         return {c: getattr(self, c) for c in CONTROLLERS if getattr(self, c)}
 
-    @field_validator("dobc", "pid", "lqr")
+    @field_validator("dobc", "pid", "lqr", "lqi")
     @classmethod
     def _names(cls, v: dict[str, Bound], info: ValidationInfo) -> dict[str, Bound]:
         check_bound_names(v)
@@ -1117,8 +1202,10 @@ class Scenario(_Model):
     controllers: tuple[ControllerName, ...] = Field(
         ("dobc",), min_length=1, json_schema_extra={"uniqueItems": True},
         description="Controllers run on the identical disturbance and "
-        "wind realisation: any of dobc, pid, lqr (the first is the primary one).")
+        "wind realisation: any of dobc, pid, lqr, lqi (the first is the primary one).")
     pid: PIDGains = Field(default_factory=PIDGains, description="Gains of the PID baseline.")
+    lqi: LQISpec = Field(default_factory=LQISpec, description="Weights of the LQI baseline "
+                         "(LQR with integral action).")
     trajectory: Trajectory = Field(default_factory=lambda: Conic(type="conic"),
                                    description="The reference r(t); 'type' selects its kind.")
     disturbance: Disturbance = Field(default_factory=Disturbance)
