@@ -1,15 +1,22 @@
 # yaml-language-server: $schema=../dobc.schema.json
-# DOBC against the baselines a reader would pick instead -- a cascade PID and an LQR with a
-# plain state observer (the same K, no disturbance model) -- under Dryden turbulence on the
-# nonlinear plant, over 20 realisations of the disturbance and the gusts; every controller flies
-# the same 20. Wind: MIL-F-8785C low-altitude model at h = 10 m with W20 = 3 m/s (sigma_w =
-# 0.3 m/s, sigma_u = sigma_v = 0.57 m/s; well below the standard's "light" level, W20 = 15 kt =
-# 7.72 m/s, wind.severity: light), airspeed 5 m/s, plus a 2 m/s mean wind along x (so the
-# turbulence axes u, v, w are world x, y, z). The gusts act through drag on the air-relative
-# velocity. Measured (README, "Wind"): the DOBC diverges in 15 of the 20 realisations; the PID
-# and the LQR in none. A comparison here is a statistic, not one draw.
+# DOBC against the baselines a reader would pick instead -- a cascade PID, an LQR with a plain
+# state observer (the same K, no disturbance model, NO integral action) and an LQI (LQR with
+# integral action on the x, y, z, psi error: the fair state-feedback baseline) -- under Dryden
+# turbulence on the nonlinear plant, over 20 realisations of the disturbance and the gusts;
+# every controller flies the same 20. The paper reports no wind experiment (it gives no sigma, L,
+# V, altitude, nor how gusts enter): this scenario is ours. Wind: MIL-F-8785C low-altitude model
+# at h = 10 m with W20 = 3 m/s (sigma_w = 0.3 m/s, sigma_u = sigma_v = 0.57 m/s; well below the
+# standard's "light" level, W20 = 15 kt = 7.72 m/s, wind.severity: light), airspeed 5 m/s, plus a
+# 2 m/s mean wind along x (so the turbulence axes u, v, w are world x, y, z). The gusts act
+# through drag on the air-relative velocity.
+# Measured over 100 seeds (docs/wind.md; dobc run configs/wind.yaml --seeds 100 --set
+# 'controllers=[dobc,pid,lqr,lqi]'): the paper's DOBC design diverges in 70/100 (Wilson 95 %
+# [60 %, 78 %]); PID, LQR and LQI in 0/100 each ([0 %, 4 %]: zero seen, not "never"). Tail error
+# p50 tail_rmse_xyz: LQR 2.65 m, LQI 0.128 m, PID 0.074 m, surviving DOBC flights 4.6 mm. The
+# advisor warns before flying (tilt-unstable: stable up to 0.167 rad, the flight needs 0.289).
+# The same wind with a recovered observer (controller.observer.ltr: 1e6): configs/wind_ltr.yaml.
 name: wind
-description: DOBC vs PID vs LQR, Dryden wind, nonlinear plant, spiral.
+description: DOBC vs PID vs LQR (no integral action), Dryden wind, nonlinear plant, spiral.
 controllers: [dobc, pid, lqr]
 plant:
   model: nonlinear

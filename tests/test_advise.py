@@ -344,3 +344,101 @@ def test_strict_turns_warnings_into_exit_2(tmp_path):
     assert r.exit_code == 2 and f"warning: {cfg}: steady-error" in r.stderr
     r = runner.invoke(app, ["check", str(cfg)])
     assert r.exit_code == 0, r.output
+
+
+# ---- advisor round two (issue 21) ----
+
+def _fd_linearise(true, phi0, theta0):
+    """Finite-difference Jacobian of dobc_cli.core.dynamics' 6-DOF right-hand side at the
+    static tilt (thrust m g / (cos phi0 cos theta0)), independent of advise.tilt's algebra."""
+    from dobc_cli.core.dynamics import rhs
+
+    f = rhs.py_func
+    m, g = true.mass, true.g
+    T0 = m * g / (math.cos(phi0) * math.cos(theta0))
+    x0 = np.zeros(12)
+    x0[6], x0[7] = phi0, theta0
+    w0 = np.zeros(4)
+
+    def full(x, w, wind=(0.0, 0.0, 0.0)):
+        d = f(x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11], T0 + w[0], w[1], w[2],
+              w[3], *wind, m, g, *true.drag, *true.inertia)
+        return np.concatenate([x[3:6], d])
+
+    h = 1e-6
+    A = np.column_stack([(full(x0 + h * e, w0) - full(x0 - h * e, w0)) / (2 * h)
+                         for e in np.eye(12)])
+    B = np.column_stack([(full(x0, w0 + h * e) - full(x0, w0 - h * e)) / (2 * h)
+                         for e in np.eye(4)])
+    E = np.column_stack([(full(x0, w0, tuple(h * e)) - full(x0, w0, tuple(-h * e))) / (2 * h)
+                         for e in np.eye(3)])
+    C = np.zeros((4, 12))
+    C[[0, 1, 2, 3], [0, 1, 2, 8]] = 1.0
+    return A, B, C, E
+
+
+@pytest.mark.parametrize("over", [{}, {"controller.observer.ltr": 1e6},
+                                  {"controller.disturbance_model": "sinusoidal"},
+                                  {"plant.mass_scale": 1.2}])
+@pytest.mark.parametrize("direction", ["pitch", "diagonal"])
+def test_tilt_limit_agrees_with_a_finite_difference_linearisation(over, direction):
+    from dobc_cli.advise import tilt_limit
+    from dobc_cli.advise.tilt import DIRECTIONS, linearise_tilted
+
+    sc = load_scenario("configs/wind.yaml").with_values(over)
+    d, true = design_for(sc), sc.true_vehicle()
+    dirn = DIRECTIONS[direction]
+    np.testing.assert_allclose(linearise_tilted(true, 0.1, 0.2)[0],
+                               _fd_linearise(true, 0.1, 0.2)[0], atol=1e-6)
+    mine = tilt_limit(d, true, dirn)
+    fd = tilt_limit(d, true, dirn, linearise=_fd_linearise)
+    assert mine == pytest.approx(fd, rel=0.02)
+    assert 0 < mine < 1.2
+
+
+def test_advisor_warns_on_wind_yaml_before_flying():
+    sc = load_scenario("configs/wind.yaml")
+    f = {x.code: x for x in advise(sc, design_for(sc))}["tilt-unstable"]
+    assert f.severity == "warning"
+    assert f.predicted["tilt_limit"] == pytest.approx(0.167, abs=0.002)
+    assert f.predicted["needed"] > f.predicted["tilt_limit"]
+    sc = load_scenario("configs/wind_ltr.yaml")
+    f = {x.code: x for x in advise(sc, design_for(sc))}["tilt-unstable"]
+    assert f.severity == "note" and f.predicted["tilt_limit"] > f.predicted["needed"]
+
+
+def test_one_stability_verdict_and_no_nan():
+    sc = make({"plant": {"mass": 500}})
+    found = advise(sc, design_for(sc))
+    codes = {f.code: f for f in found}
+    assert codes["stability"].predicted["rho"] >= 1
+    assert "UNSTABLE" in codes["stability"].message
+    assert codes["plausibility"].severity == "warning"
+    for f in found:
+        assert "nan" not in f.message.lower(), f.message
+    r = runner.invoke(app, ["validate", "configs/conic.yaml", "--set", "plant.mass=500"])
+    assert "UNSTABLE (rho 1.0000" in r.output and "closed loop stable" not in r.output
+
+
+def test_gain_margin_sign_is_explained():
+    sc = load_scenario("configs/wind.yaml")
+    m = {x.code: x for x in advise(sc, design_for(sc))}["margins"]
+    assert "negative: the loop goes unstable if its gain DROPS" in m.message
+    assert m.predicted["delay_margin_samples"] > 0
+
+
+@pytest.mark.parametrize("over, key", [({"trajectory": {"type": "hover", "yaw": 90}}, "yaw"),
+                                       ({"plant": {"inertia_scale": 20}}, "inertia_ratio"),
+                                       ({"controller": {"omega_d": 2.5}}, "omega_d")])
+def test_plausibility_warnings(over, key):
+    from dobc_cli.advise import plausibility
+
+    f = plausibility(make(over))
+    assert f is not None and key in f.predicted
+    assert plausibility(make()) is None
+
+
+def test_off_by_one_delay_is_reported():
+    sc = make({"sensors": {"delay": 1}, "design": {"model": {"delay": "auto"}}})
+    f = {x.code: x for x in advise(sc, design_for(sc))}["stability"]
+    assert f.predicted["stable"] and set(f.predicted["rho_at_delay"]) == {"0", "2"}

@@ -128,3 +128,33 @@ def test_wind_scenario_contrast():
     _, runs, m = simulate_scenario(sc)
     assert all(r.status == "ok" for r in runs.values())
     assert m["dobc"]["tail_max_xyz"] < m["pid"]["tail_max_xyz"] < m["lqr"]["tail_max_xyz"]
+
+
+def test_lqi_survives_the_wind_with_ten_times_less_tail_error_than_lqr():
+    import math
+    from pathlib import Path
+
+    from dobc_cli.scenario import load_scenario
+
+    sc = load_scenario(Path(__file__).resolve().parents[1] / "configs" / "wind.yaml")
+    sc = sc.with_values({"controllers": ["lqi", "lqr"], "expect": {}})
+    for seed in (4, 5, 6):
+        _, runs, m = simulate_scenario(sc.with_values({"disturbance.seed": seed}))
+        assert runs["lqi"].status == "ok" and runs["lqr"].status == "ok"
+        assert m["lqi"]["tail_rmse_xyz"] * 10 < m["lqr"]["tail_rmse_xyz"]
+        # No disturbance estimate: w = Ki z is not one.
+        assert math.isnan(m["lqi"]["rmse_vhat_T"])
+
+
+def test_lqi_rejects_a_constant_disturbance_lqr_does_not():
+    errs = {}
+    for dur in (18.0, 60.0):
+        sc = make({"controllers": ["lqi", "lqr"], "trajectory": {"type": "hover"},
+                   "design": {"duration": dur},
+                   "disturbance": {"intensity": 0.0, "constant": [0.2, 0.001, -0.001, 0.001]}})
+        _, runs, _ = simulate_scenario(sc)
+        errs[dur] = {c: np.abs(runs[c].y[-1] - runs[c].r[-1]).max() for c in runs}
+    # LQR keeps a constant offset; LQI's integral action drives it to zero (slowly: its
+    # integral mode is the slowest pole with the default weights).
+    assert errs[60.0]["lqr"] == pytest.approx(errs[18.0]["lqr"], rel=1e-3)
+    assert errs[60.0]["lqi"] < 0.3 * errs[18.0]["lqi"] < 0.03 * errs[18.0]["lqr"]

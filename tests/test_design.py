@@ -138,3 +138,108 @@ def test_disk_cache_round_trip(tmp_path, monkeypatch):
     third = compute_design(*args)
     np.testing.assert_array_equal(third.K, first.K)
     compute_design.cache_clear()
+
+
+# ---- design space (issue 21): each option against an independent computation ----
+
+def _dobc(over: dict):
+    from dobc_cli.scenario import load_scenario
+
+    sc = load_scenario("configs/wind.yaml").with_values(over)
+    return sc, design_for(sc)
+
+
+def test_ltr_is_the_kalman_gain_of_the_recovered_weight():
+    import control
+
+    q = 1e6
+    _, d = _dobc({"controller.observer.ltr": q})
+    Qo = np.eye(d.nx) + q * d.B @ d.B.T
+    L, _, _ = control.dlqe(d.A, np.eye(d.nx), d.C, Qo, np.eye(4))
+    np.testing.assert_allclose(d.Kob, L, rtol=1e-6, atol=1e-8 * np.abs(L).max())
+
+
+def test_qo_by_blocks_is_the_block_diagonal_weight():
+    import control
+
+    _, d = _dobc({"controller.observer.Qo": {"plant": 2.0, "disturbance": 0.5}})
+    W = np.diag([2.0] * 12 + [0.5] * (d.nx - 12))
+    L, _, _ = control.dlqe(d.A, np.eye(d.nx), d.C, W, np.eye(4))
+    np.testing.assert_allclose(d.Kob, L, rtol=1e-6, atol=1e-9)
+    with pytest.raises(DesignError, match="disturbance"):
+        _dobc({"controller.observer.Qo": {"disturbance": [1.0, 2.0]}})
+
+
+def test_current_form_feedthrough_is_f_times_the_measurement_update():
+    import control
+
+    _, pred = _dobc({})
+    _, d = _dobc({"controller.observer.form": "current"})
+    np.testing.assert_allclose(d.Kob, pred.Kob, rtol=1e-9)  # the same filter
+    _, P, _ = control.dlqe(d.A, np.eye(d.nx), d.C, np.eye(d.nx), np.eye(4))
+    Lc = P @ d.C.T @ np.linalg.inv(d.C @ P @ d.C.T + np.eye(4))
+    np.testing.assert_allclose(d.A @ Lc, d.Kob, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(d.feedthrough, d.law @ Lc, rtol=1e-6, atol=1e-12)
+    assert "feedthrough" in d.flyable
+
+
+def test_delay_model_states_shift_the_measured_output():
+    _, d = _dobc({"design.model.delay": 2})
+    n0 = d.nx - 8
+    rng = np.random.default_rng(1)
+    xi = np.zeros(d.nx)
+    xi[:n0] = rng.normal(size=n0)
+    ys = []
+    for _ in range(4):
+        ys.append((d.C @ xi, d.Cn @ xi[:12]))
+        xi = d.A @ xi
+    # y_m(i) = Cn x(i - 2): the measurement two samples later is today's output.
+    for i in range(2, 4):
+        np.testing.assert_allclose(ys[i][0], ys[i - 2][1], atol=1e-12)
+    # The controller weights no delay state: they do not move the plant.
+    np.testing.assert_array_equal(d.law[:, n0:], 0.0)
+    # The kernel's innovation y_m - r - x_hat[x, y, z, psi] with A_kernel gives the same update.
+    Cout = np.zeros((4, d.nx))
+    Cout[[0, 1, 2, 3], [0, 1, 2, 8]] = 1.0
+    np.testing.assert_allclose(d.kernel_A - d.Kob @ Cout, d.A - d.Kob @ d.C, atol=1e-12)
+
+
+def test_delay_auto_matches_sensors_delay():
+    sc, d = _dobc({"design.model.delay": "auto", "sensors.delay": 3})
+    assert d.model_delay == 3 and d.nx == 24 + 12
+
+
+def test_motor_lag_states_are_the_exact_first_order_hold():
+    tau, Ts = 0.03, 0.02
+    _, d = _dobc({"design.model.motor_lag": tau})
+    from dobc_cli.design import extended_plant
+
+    An, Bn, _ = extended_plant(Vehicle(), Ts, tau)
+    a = np.exp(-Ts / tau)
+    np.testing.assert_allclose(An[12:, 12:], a * np.eye(4), atol=1e-12)
+    np.testing.assert_allclose(Bn[12:, :], (1 - a) * np.eye(4), atol=1e-12)
+    assert d.nx == 28 and np.any(d.law[:, 24:] != 0)
+    assert "motor_lag" in d.flyable
+
+
+def test_lqi_gains_and_kernel_form():
+    import control
+
+    sc, d = _dobc({})
+    lq = d.lqi_design()
+    Ts = d.Ts
+    Ai = np.block([[d.An, np.zeros((12, 4))], [Ts * d.Cn, np.eye(4)]])
+    Bi = np.vstack([d.Bn, np.zeros((4, 4))])
+    W = np.diag([1e5] * 3 + [1.0] * 9 + [100.0] * 4)
+    K, _, _ = control.dlqr(Ai, Bi, W, np.eye(4))
+    np.testing.assert_allclose(np.hstack([lq.Kx, lq.Ki]), K, rtol=1e-6, atol=1e-9)
+    # The kernel form (w = Ki z in the disturbance block) closed with the nominal plant has
+    # the LQI's eigenvalues and the observer's (separation), computed independently.
+    Cout = np.zeros((4, 16))
+    Cout[[0, 1, 2, 3], [0, 1, 2, 8]] = 1.0
+    F = np.hstack([lq.Kx, np.eye(4)])
+    M = np.block([[d.An, -d.Bn @ F], [lq.Kob @ d.Cn, lq.A - lq.B @ F - lq.Kob @ Cout]])
+    got = np.sort_complex(np.round(np.linalg.eigvals(M), 6))
+    want = np.sort_complex(np.round(np.concatenate([
+        np.linalg.eigvals(Ai - Bi @ K), np.linalg.eigvals(d.An - d.L0 @ d.Cn)]), 6))
+    np.testing.assert_allclose(got, want, atol=2e-5)

@@ -103,3 +103,36 @@ def test_cli_writes_map(tmp_path):
                                    "plant.mass=-1:1:3"])
     assert bad.exit_code == 2 and "plant.mass" in bad.output
     assert not (tmp_path / "b").exists()
+
+
+def test_loop_with_delay_matches_a_direct_simulation():
+    """The loop of loop_system(delay=1) against a step-by-step closed loop built by hand."""
+    from dobc_cli.robustness import loop_system
+    from dobc_cli.scenario import Vehicle
+
+    d = design_for(make())
+    sys = loop_system(d, Vehicle(), delay=1)
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=12) * 1e-3
+    xh = np.zeros(d.nx)
+    ym = d.Cn @ x  # y_m(0) = y(0) (the kernel holds sample 0 before the delay has passed)
+    z = np.concatenate([x, ym, xh])
+    for _ in range(50):
+        u = -d.law @ xh
+        e = ym - d.C @ xh
+        x, xh, ym = d.An @ x + d.Bn @ u, d.A @ xh + d.B @ u + d.Kob @ e, d.Cn @ x
+        z = sys.M @ z
+        np.testing.assert_allclose(z, np.concatenate([x, ym, xh]), atol=1e-12)
+
+
+def test_matched_delay_model_is_stable_where_the_paper_design_is_not():
+    from dobc_cli.robustness import loop_system
+
+    sc = make({"sensors": {"delay": 1}})
+    true = sc.true_vehicle()
+    rho = float(np.max(np.abs(np.linalg.eigvals(loop_system(design_for(sc), true,
+                                                               delay=1).M))))
+    sc2 = make({"sensors": {"delay": 1}, "design": {"model": {"delay": "auto"}}})
+    rho2 = float(np.max(np.abs(np.linalg.eigvals(loop_system(design_for(sc2), true,
+                                                                delay=1).M))))
+    assert rho >= 1.0 > rho2
