@@ -147,7 +147,7 @@ def _cache_file(model: Vehicle, Ts: float, d: tuple, Q: object, R: object, Qo: o
 
     h = hashlib.sha256()
     here = Path(__file__).parent
-    for mod in ("design.py", "disturbance.py", "dynamics.py", "scenario/schema.py",
+    for mod in ("design.py", "disturbance.py", "core/dynamics.py", "scenario/schema.py",
                 "conventions.py"):
         h.update((here / mod).read_bytes())
     try:
