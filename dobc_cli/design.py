@@ -457,7 +457,7 @@ def _compute(model: Vehicle, Ts: float, d: tuple[float, ...], Q: object, R: obje
     except Exception as e:  # python-control raises several types (ControlArgument, ValueError)
         raise DesignError(f"controller dlqr failed: {e}", path="design.Q") from None
     try:
-        L, P, _ = control.dlqr(A.T, C.T, Qom, Rom)
+        L, P = _observer_dare(A, C, Qom, Rom)
     except Exception as e:
         raise DesignError(f"observer dlqr failed: {e}", path="design.Qo") from None
     Ke = np.asarray(Ke, dtype=float)
@@ -507,6 +507,27 @@ def _compute(model: Vehicle, Ts: float, d: tuple[float, ...], Q: object, R: obje
                   eig_ctrl=eig_ctrl, eig_obs=eig_obs, ctrb_rank=ctrb_rank, obsv_rank=obsv_rank,
                   L0=L0, L0_error=L0_error, F=F, Dfb=Dfb, A_kernel=A_kernel, options=opts,
                   lqi=lqi, lqi_error=lqi_error)
+
+
+def _observer_dare(A: np.ndarray, C: np.ndarray, Qo: np.ndarray, Ro: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """``(L^T, P)`` of ``dlqr(A^T, C^T, Qo, Ro)`` (python-control). The gain depends on the
+    ratio of the weights only, so both are divided by ``max(1, max |Qo|)`` (a large ltr weight
+    otherwise makes the Riccati solver's reordering fail); P is scaled back. If python-control
+    still fails, SciPy's balanced ``solve_discrete_are`` is the fallback."""
+    import control
+
+    s = max(1.0, float(np.abs(Qo).max()))
+    Qs, Rs = (Qo + Qo.T) / (2 * s), Ro / s
+    try:
+        L, P, _ = control.dlqr(A.T, C.T, Qs, Rs)
+        return np.asarray(L, float), s * np.asarray(P, float)
+    except Exception:  # python-control raises several types
+        from scipy.linalg import solve_discrete_are
+
+        P = solve_discrete_are(A.T, C.T, Qs, Rs, balanced=True)
+        L = np.linalg.solve(C @ P @ C.T + Rs, C @ P @ A.T)
+        return L, s * P
 
 
 def lqi_design(An: np.ndarray, Bn: np.ndarray, Cn: np.ndarray, Ts: float, L0: np.ndarray,
