@@ -1,13 +1,15 @@
 # yaml-language-server: $schema=../dobc.schema.json
 # As wind.yaml with stronger turbulence: W20 = 5 m/s (sigma_w = 0.5 m/s, sigma_u = sigma_v =
-# 0.94 m/s; still below the standard's "light" level, W20 = 7.72 m/s), 20 realisations. Measured
-# (README, "Wind"): the DOBC loop (high-gain observer, |K_ob| ~ 2e3 with the integrator x
-# sinusoidal D) tilts past 1.2 rad and diverges in 19 of the 20 realisations, while the PID and
-# the LQR stay up in all. A divergence is a result: the divergence_rate bound below makes it a
-# regression check.
+# 0.94 m/s; still below the standard's "light" level, W20 = 7.72 m/s), 20 realisations. The paper
+# reports no wind experiment: this scenario is ours. Measured over 100 seeds (docs/wind.md;
+# dobc run configs/wind_strong.yaml --seeds 100 --set 'controllers=[dobc,pid,lqr,lqi]'): the
+# paper's DOBC design diverges in 96/100 (Wilson 95 % [90 %, 98 %]); PID, LQR (no integral
+# action) and LQI in 0/100 each ([0 %, 4 %]); p50 tail_rmse_xyz LQR 2.73 m, LQI 0.129 m. With
+# controller.observer.ltr: 1e6 the DOBC diverges in 0/100 ([0 %, 4 %], p50 tail_max_xyz 6.7 mm).
+# A divergence is a result: the divergence_rate bound below makes it a regression check.
 name: wind_strong
 description: "As wind.yaml with W20 = 5 m/s: the DOBC loop diverges in most realisations."
-controllers: [dobc, pid, lqr]
+controllers: [dobc, pid, lqr]   # lqr: no integral action (add lqi for the fair one)
 plant:
   model: nonlinear
 controller:

@@ -50,6 +50,9 @@ V_HAT = N_STATES
 #: integral action).
 CONTROLLERS = ("dobc", "pid", "lqr", "lqi")
 ControllerName = Literal["dobc", "pid", "lqr", "lqi"]
+#: How tables and figures name a controller (the plain LQR is not the fair baseline: say so).
+CONTROLLER_LABELS = {"dobc": "dobc", "pid": "pid", "lqr": "lqr (no integral action)",
+                     "lqi": "lqi (LQR + integral)"}
 #: Controllers with an input-disturbance estimate v_hat (the LQR baseline's observer has no
 #: disturbance state and the PID no observer): only theirs have ``rmse_vhat_<input>``.
 ESTIMATES_DISTURBANCE = frozenset({"dobc"})

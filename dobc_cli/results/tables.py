@@ -14,6 +14,7 @@ from collections.abc import Mapping
 from rich.markup import escape
 
 from ..errors import one_line
+from ..conventions import CONTROLLER_LABELS
 from ..metrics import PRIMARY_METRIC, best_controller, metric_unit
 from ..scenario import DIVERGENCE_RATE, metric_names
 
@@ -76,7 +77,7 @@ def metrics_table(metrics: Mapping[str, Mapping[str, float]],
     table.add_column("metric")
     table.add_column("unit")
     for c in ctrls:
-        table.add_column(_text(c), justify="right")
+        table.add_column(_text(CONTROLLER_LABELS.get(c, c)), justify="right")
     ok = {c: status[c][0] == "ok" for c in ctrls}
     present = set().union(*(m.keys() for m in metrics.values())) if metrics else set()
     for k in _ordered(present):
@@ -99,7 +100,7 @@ def statistics_table(stats: Mapping[str, Mapping[str, float]],
     table.add_column("metric")
     table.add_column("unit")
     for c in ctrls:
-        table.add_column(_text(c), justify="right")
+        table.add_column(_text(CONTROLLER_LABELS.get(c, c)), justify="right")
     table.add_row("diverged [95% CI]", "-", *[rate_text(stats[c]) for c in ctrls])
     names = {k.partition("_")[2] for s in stats.values() for k in s if k.startswith("p50_")}
     for k in _ordered(names):
