@@ -107,3 +107,26 @@ def test_models_the_batched_loop_lacks_are_refused(extra):
     sc = _scenario(**extra)
     with pytest.raises(ValueError, match="single-flight kernel only"):
         run_batch([prepare(sc, design_for(sc))])
+
+
+def test_extra_gain_columns_and_feedthrough_fly_batched_as_single():
+    # The law's contract (kernel.closed_loop): K (4, nk > 12) and the feedthrough Dfb.
+    from dobc_cli.core.simulation import run_loop
+
+    sc = _scenario(plant={"model": "nonlinear"})
+    d = design_for(sc)
+
+    class Augmented:
+        K_full = np.hstack([d.K, 1e-3 * np.ones((4, d.nx - 12))])
+        Dfb = 1e-2 * np.arange(16.0).reshape(4, 4) / 16.0
+
+        def __getattr__(self, name):
+            return getattr(d, name)
+
+    inputs = [prepare(_with_seed(sc, s), Augmented()) for s in (0, 4)]
+    res = run_batch(inputs)
+    for b, inp in enumerate(inputs):
+        x, xh, y, u, vh, status, _ = run_loop(inp)
+        assert status == 0
+        for name, one in (("x", x), ("x_hat", xh), ("u", u), ("v_hat", vh)):
+            np.testing.assert_array_equal(getattr(res, name)[b], one, err_msg=name)

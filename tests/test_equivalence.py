@@ -283,3 +283,61 @@ def test_dobc_with_rotor_limits_saturating(model, tol):
     assert max(errors.values()) <= tol, errors
     res = fast.simulate(sc, design_for(sc))
     assert res.saturated is not None and res.saturated.max() > 0  # the limits were active
+
+
+# --------------------------------------------------------------------------------------------
+# The law's contract for augmented designs: K (4, nk) with nk >= 12 and the feedthrough Dfb.
+# --------------------------------------------------------------------------------------------
+
+
+class _Augmented:
+    """A design with the optional attributes ``K_full`` and ``Dfb`` that prepare() reads."""
+
+    def __init__(self, design: object, K_full: np.ndarray | None, Dfb: np.ndarray | None
+                 ) -> None:
+        self._design, self.K_full, self.Dfb = design, K_full, Dfb
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self._design, name)
+
+
+def _augmented(sc: Scenario, seed: int = 0) -> _Augmented:
+    d = design_for(sc)
+    rng = np.random.default_rng(seed)
+    extra = 1e-3 * rng.standard_normal((4, d.nx - 12))
+    return _Augmented(d, np.hstack([d.K, extra]), 1e-2 * rng.standard_normal((4, 4)))
+
+
+@pytest.mark.parametrize("model,tol,extra", [
+    ("linear", LINEAR_TOL, {}),
+    ("nonlinear", NONLINEAR_TOL, {"controller": {"disturbance_model": "integrator",
+                                                 "frame": "heading"}}),
+], ids=["linear", "nonlinear-heading"])
+def test_extra_gain_columns_and_feedthrough_against_the_oracle(model, tol, extra):
+    traj = {**TRAJECTORIES["spiral"], "yaw": {"mode": "rate", "value": 0.2}}
+    sc = make({"model": model}, traj, "integrator", **extra)
+    aug = _augmented(sc)
+    inp = fast.prepare(sc, aug)
+    assert inp.K.shape == (4, design_for(sc).nx) and inp.use_dfb == 1
+    a, b = fast.run_loop_full(inp), run_loop_reference(inp)
+    assert a[5:7] == b[5:7] and a[5] == fast.OK
+    errors = {name: normwise(fa, rb)
+              for name, fa, rb in zip(FIELDS, (*a[:5], *a[8:]), (*b[:5], *b[7:]), strict=True)}
+    assert max(errors.values()) <= tol, errors
+    # The extra terms act: the flight differs from the plain design's.
+    plain = fast.run_loop_full(fast.prepare(sc, design_for(sc)))
+    assert not np.array_equal(plain[3], a[3])
+
+
+def test_default_contract_is_todays_law_bit_for_bit():
+    sc = make({"model": "nonlinear"}, TRAJECTORIES["conic"], "integrator")
+    d = design_for(sc)
+    base = fast.run_loop_full(fast.prepare(sc, d))
+    # K_full = K (nk = 12) and no Dfb: the same bits; a zero Dfb is skipped by its flag.
+    same = fast.run_loop_full(fast.prepare(sc, _Augmented(d, d.K.copy(), None)))
+    for p, q in zip(base, same, strict=True):
+        assert np.array_equal(p, q)
+    inp = fast.prepare(sc, d)
+    assert inp.use_dfb == 0 and not inp.Dfb.any()
+    with pytest.raises(ValueError, match="K_full"):
+        fast.prepare(sc, _Augmented(d, d.K[:, :11], None))

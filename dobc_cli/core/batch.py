@@ -40,8 +40,8 @@ MAX_BATCH = 64
 
 @numba.njit(cache=True)
 def closed_loop_batch(plant_kind, pcol, pval, du0, params, hover_thrust, substeps, Ts, K, A, B,
-                      Kob, nv, r, v, wind, limits, rotor, x, xh, y, u, vh, sat, code, step
-                      ):  # pragma: no cover - jitted
+                      Kob, nv, Dfb, use_dfb, r, v, wind, limits, rotor, x, xh, y, u, vh, sat,
+                      code, step):  # pragma: no cover - jitted
     """The closed loop of :func:`dobc_cli.core.simulation.closed_loop` for ``nb`` flights at once.
 
     The per-flight inputs read a few values per sample are flight first, as stacked: ``r (nb,
@@ -56,11 +56,14 @@ def closed_loop_batch(plant_kind, pcol, pval, du0, params, hover_thrust, substep
     if none).
 
     Each stage loops over the flights innermost (contiguous), with the per-flight sums in the
-    single-flight kernel's order. A diverged flight is carried on (its values are discarded by
-    the caller from its divergence on), so that the loops keep their shape.
+    single-flight kernel's order (the law with the kernel's ``K (4, nk)`` and ``Dfb``
+    contract, :func:`dobc_cli.core.kernel.closed_loop`). A diverged flight is carried on (its
+    values are discarded by the caller from its divergence on), so that the loops keep their
+    shape.
     """
     n = u.shape[0]
     nx = A.shape[0]
+    nk = K.shape[1]
     nb = x.shape[2]
     ocol, oval = sparse_rows(A, B, Kob)
     ow = oval.shape[1]
@@ -93,6 +96,15 @@ def closed_loop_batch(plant_kind, pcol, pval, du0, params, hover_thrust, substep
                 kc = K[c, j]
                 for b in range(nb):
                     acc[b] -= kc * xh[i, j, b]
+            for j in range(12, nk):
+                kc = K[c, j]
+                for b in range(nb):
+                    acc[b] -= kc * xh[i, j, b]
+            if use_dfb != 0:
+                for j, a in ((0, 0), (1, 1), (2, 2), (3, 8)):
+                    dc = Dfb[c, j]
+                    for b in range(nb):
+                        acc[b] -= dc * (x[i, a, b] - r[b, i, j])
             for b in range(nb):
                 u[i, c, b] = acc[b]
         # The plant.
@@ -228,7 +240,7 @@ def batch_key(inp: LoopInputs) -> tuple:
     return (inp.ctrl_kind, inp.plant_kind, inp.substeps, float(inp.Ts), inp.v.shape[0],
             inp.nv, float(inp.hover_thrust), tuple(inp.limits.tolist()),
             tuple(inp.rotor.tolist()), inp.K.tobytes(), inp.A.tobytes(), inp.B.tobytes(),
-            inp.Kob.tobytes(), inp.A.shape)
+            inp.Kob.tobytes(), inp.A.shape, inp.K.shape, inp.use_dfb, inp.Dfb.tobytes())
 
 
 def _stack_plant(inputs: Sequence[LoopInputs]) -> tuple[np.ndarray, np.ndarray]:
@@ -298,7 +310,8 @@ def run_batch(inputs: Sequence[LoopInputs], timings: dict[str, float] | None = N
     t1 = time.perf_counter()
     closed_loop_batch(first.plant_kind, pcol, pval, du0, params, first.hover_thrust,
                       first.substeps, first.Ts, first.K, first.A, first.B, first.Kob, first.nv,
-                      r, v, wind, first.limits, first.rotor, x, xh, y, u, vh, sat, code, step)
+                      first.Dfb, first.use_dfb, r, v, wind, first.limits, first.rotor, x, xh, y,
+                      u, vh, sat, code, step)
     t2 = time.perf_counter()
     # Flight first, as views (no copy: a batch's outputs are tens of MB).
     xb, xhb, yb = x.transpose(2, 0, 1), xh.transpose(2, 0, 1), y.transpose(2, 0, 1)

@@ -271,7 +271,7 @@ def pid_law(x, r, rdot, integ, gains, nominal):  # pragma: no cover - jitted
 @numba.njit(cache=True)
 def closed_loop(ctrl_kind, plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, substeps, Ts, K, A,
                 B, Kob, nv, pid, nominal, rdot, r, v, wind, limits, rotor, motor, meas_noise,
-                rate_divider, delay, frame, x, xh, y, u, vh, sat, ym, wr
+                rate_divider, delay, frame, Dfb, use_dfb, x, xh, y, u, vh, sat, ym, wr
                 ):  # pragma: no cover - jitted
     """The closed loop in place on preallocated outputs (``x[0]``, ``xh[0]`` set by the caller).
 
@@ -298,12 +298,25 @@ def closed_loop(ctrl_kind, plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, su
     access stays in this body: the per-sample helpers take and return tuples (see
     dynamics.rk4_substeps on reference counting).
 
+    Control law of the observer-based controllers (the contract for augmented designs)::
+
+        u(i) = -v_hat(i) - K[:, :12] x_hat[:12] - K[:, 12:nk] x_hat[12:nk]  [- Dfb e(i)]
+
+    ``K`` is ``(4, nk)`` with ``12 <= nk <= nx``: the columns past 12 multiply the later
+    entries of x_hat (in the observer's frame; only x, y, vx, vy are turned by the heading
+    frame), summed after the first 12 terms, so ``nk = 12`` is today's law bit for bit.
+    ``use_dfb != 0`` subtracts the feedthrough ``Dfb (4, 4)`` times the measured error ``e(i) =
+    y_m(i) - r(i)`` in the observer's frame (ex, ey turned by Rz(-psi_m) in the heading frame;
+    z, psi as they are), in the order ``e0, e1, e2, e3``; ``use_dfb = 0`` skips it. The u(i)
+    so formed is what the plant receives and what the observer update uses.
+
     The inputs before ``x`` are the fields of :class:`LoopInputs` of the same names
     (:func:`kernel_args` passes them by these names); ``x, xh, y, u, vh, sat, ym, wr`` are
     the outputs.
     """
     n = u.shape[0]
     nx = A.shape[0]
+    nk = K.shape[1]
     # Linear plant input vector [x (12); applied wrench W (4); wind (3)] for [Ad | Bd | Ed].
     zp = np.empty(N_STATES + N_INPUTS + 3)
     # Observer input vector [x_hat; u; e] and its matrix [A | B | K_ob], nonzeros only.
@@ -353,6 +366,13 @@ def closed_loop(ctrl_kind, plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, su
                 acc = -vhat
                 for k in range(12):
                     acc -= K[c, k] * zo[k]
+                for k in range(12, nk):
+                    acc -= K[c, k] * zo[k]
+                if use_dfb != 0:
+                    acc -= Dfb[c, 0] * ex
+                    acc -= Dfb[c, 1] * ey
+                    acc -= Dfb[c, 2] * (m2 - r[i, 2])
+                    acc -= Dfb[c, 3] * (m3 - r[i, 3])
                 u[i, c] = acc
         else:
             # The PID's further states come from the onboard (IMU) estimate of this sample:

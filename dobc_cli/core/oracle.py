@@ -233,17 +233,17 @@ def motors_over_sample(state: np.ndarray, speeds: np.ndarray, wrench: np.ndarray
 def run_loop_reference(inp: LoopInputs) -> tuple[np.ndarray, ...]:
     """Run the closed loop step by step; same contract as :func:`dobc_cli.core.simulation.run_loop`.
 
-    Per sample i: ``y = x[MEASURED]``; the controller holds the output measurement of sample
-    ``j = max(0, floor((i - delay) / rate_divider) rate_divider)``, ``(x(j) +
+    Per sample i: ``y = x[MEASURED]``; the controller holds the output measurement of sample ``j
+    = max(0, floor((i - delay) / rate_divider) rate_divider)``, ``(x(j) +
     meas_noise(j))[MEASURED]`` (``y_meas``), the PID its other states from ``x(i) +
-    meas_noise(i)``; ``v_hat = h_hat`` (the first disturbance block of
-    ``x_hat``), ``u = -K x_hat[:12] - v_hat``, the plant over Ts with ``u + v`` held (plus the
-    nominal hover thrust on the nonlinear plant, the hover-thrust mismatch ``du0`` on the
-    linear one), and ``x_hat(i+1) = A x_hat + B u + K_ob (y_meas - r - C x_hat)``. In the
-    heading frame the horizontal estimates and error are rotated by ``Rz(-psi_meas)`` for the
-    law and the update, and back. The run stops at the first new sample with a non-finite
-    state, a tilt past ``limits[0]`` (inf on the linear plant unless set) or a position error
-    past ``limits[1]``.
+    meas_noise(i)``; ``v_hat = h_hat`` (the first disturbance block of ``x_hat``), ``u = -K
+    x_hat[:nk] - v_hat`` (K is (4, nk)) minus ``Dfb e`` with the measured error e in the
+    observer's frame when ``use_dfb``, the plant over Ts with ``u + v`` held (plus the nominal
+    hover thrust on the nonlinear plant, the hover-thrust mismatch ``du0`` on the linear one),
+    and ``x_hat(i+1) = A x_hat + B u + K_ob (y_meas - r - C x_hat)``. In the heading frame the
+    horizontal estimates and error are rotated by ``Rz(-psi_meas)`` for the law and the update,
+    and back. The run stops at the first new sample with a non-finite state, a tilt past
+    ``limits[0]`` (inf on the linear plant unless set) or a position error past ``limits[1]``.
 
     Parameters
     ----------
@@ -306,7 +306,10 @@ def _loop(inp, n, C, h, hover, max_tilt, max_pos, x, xh, y, u, vh, ym, wr) -> tu
                 Rt = rot2(ym[i, 3]).T
                 xr[0:2], xr[3:5], e[hv] = Rt @ xr[0:2], Rt @ xr[3:5], Rt @ e[hv]
             vh[i] = xh[i, 12:16] if inp.nv else 0.0
-            u[i] = -inp.K @ xr[:12] - vh[i]
+            nk = inp.K.shape[1]
+            u[i] = -inp.K[:, :12] @ xr[:12] - vh[i] - inp.K[:, 12:] @ xr[12:nk]
+            if inp.use_dfb:
+                u[i] = u[i] - inp.Dfb @ e
         else:
             vh[i] = 0.0
             u[i] = pid_reference(meas, inp.r[i], inp.rdot[i], xh[i], inp.pid, inp.nominal)

@@ -135,6 +135,9 @@ class LoopInputs:
     noise plus bias of each sample in state order (the observer-based controllers read the
     x, y, z, psi columns, the PID all); ``motor`` is ``(enabled, exp(-h/(2 tau)),
     exp(-h/tau), rate_limit h/2, rate_limit h, initial rotor speed)`` with h the RK4 substep.
+
+    ``K`` is ``(4, nk)``, ``12 <= nk <= nx`` (columns past 12 multiply x_hat[12:nk]); ``Dfb``
+    ``(4, 4)`` with ``use_dfb = 1`` feeds the measured error through (the kernel docstring).
     """
 
     plant_kind: int
@@ -169,6 +172,10 @@ class LoopInputs:
     rate_divider: int = 1
     delay: int = 0
     frame: int = WORLD
+    #: Feedthrough of the measured error into the law, ``u -= Dfb e`` (``use_dfb != 0``; see
+    #: dobc_cli.core.kernel.closed_loop). Zeros and 0: today's law.
+    Dfb: np.ndarray = field(default_factory=lambda: np.zeros((4, 4)))
+    use_dfb: int = 0
 
 
 #: Longest flight [samples] whose prepared arrays are memoised. An entry holds about 32 kB per
@@ -348,6 +355,13 @@ def prepare(scenario: Scenario, design: Design, controller: str = "dobc") -> Loo
     :mod:`dobc_cli.baselines`). Every controller gets the identical reference, disturbance and
     wind arrays.
 
+    The observer-based law reads two optional attributes of ``design`` (for ``"dobc"``; the
+    ``"lqr"`` baseline keeps ``design.K`` and no feedthrough): ``design.K_full``, a ``(4, nk)``
+    gain with ``12 <= nk <= design.nx`` whose columns past 12 multiply ``x_hat[12:nk]``
+    (used instead of ``design.K`` when present and not None), and ``design.Dfb``, a ``(4, 4)``
+    feedthrough ``u -= Dfb (y_m - r)`` (in the observer's frame; used when present and not
+    None). Without them the law is today's, bit for bit.
+
     Every array is freshly allocated, contiguous and writable except ``K, A, B, Kob``: read-only
     views of the design's arrays. (Read-only whatever the design's own flags, e.g. after a
     pickle round trip, which drops them: the kernel is compiled per array type, and a writable
@@ -385,6 +399,18 @@ def prepare(scenario: Scenario, design: Design, controller: str = "dobc") -> Loo
     K, A, B, Kob = (_readonly_view(design.K), _readonly_view(design.A),
                     _readonly_view(design.B), _readonly_view(design.Kob))
     xhat0 = np.zeros(design.nx)
+    if controller == "dobc":
+        K_full, Dfb = getattr(design, "K_full", None), getattr(design, "Dfb", None)
+        if K_full is not None:
+            K = _readonly_view(np.asarray(K_full, dtype=float))
+            if K.ndim != 2 or K.shape[0] != 4 or not 12 <= K.shape[1] <= design.nx:
+                raise ValueError(f"design.K_full must be (4, nk) with 12 <= nk <= nx = "
+                                 f"{design.nx} (got {K.shape})")
+        if Dfb is not None:
+            Dfb = np.ascontiguousarray(Dfb, dtype=float)
+            if Dfb.shape != (4, 4):
+                raise ValueError(f"design.Dfb must be (4, 4) (got {Dfb.shape})")
+            extra.update(Dfb=Dfb.copy(), use_dfb=1)
     if controller == "lqr":
         A, B = _readonly_view(design.An), _readonly_view(design.Bn)
         Kob = _readonly_view(design.lqr_observer())
