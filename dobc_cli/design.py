@@ -113,6 +113,7 @@ class Design:
     L0_error: str = ""
     F: np.ndarray | None = None
     Dfb: np.ndarray | None = None
+    K_full: np.ndarray | None = None
     A_kernel: np.ndarray | None = None
     options: DesignOptions | None = None
     lqi: LQIDesign | None = None
@@ -144,25 +145,6 @@ class Design:
         ``A + K_ob (Cout - C)`` gives the same update ``A x_hat + B u + K_ob (y_m - r - C
         x_hat)``."""
         return self.A if self.A_kernel is None else self.A_kernel
-
-    @property
-    def flyable(self) -> str:
-        """Empty if today's kernel flies this design, else why not."""
-        F = self.law
-        extra = F[:, 12:].copy()
-        extra[:, :4] -= np.eye(4)
-        if np.any(extra != 0):
-            return ("the design model's actuator states (design.model.motor_lag) need a "
-                    "control law on states past the twelfth, which the kernel does not have yet")
-        if np.any(self.feedthrough != 0):
-            return ("the current-estimator form (controller.observer.form: current) needs the "
-                    "kernel's feedthrough Dfb, which it does not have yet")
-        return ""
-
-    @property
-    def nx(self) -> int:
-        """Augmented state dimension."""
-        return self.A.shape[0]
 
     def lqi_design(self) -> LQIDesign:
         """The LQI baseline's design, or the :class:`DesignError` of its failed design."""
@@ -218,7 +200,7 @@ def _readonly(*arrays: np.ndarray) -> None:
 
 _ARRAYS = ("An", "Bn", "Cn", "A", "B", "C", "K", "Kob", "D", "eig_ctrl", "eig_obs")
 #: Optional arrays (stored empty when None) and the LQI's.
-_OPTIONAL = ("L0", "F", "Dfb", "A_kernel")
+_OPTIONAL = ("L0", "F", "Dfb", "A_kernel", "K_full")
 _LQI = ("Kx", "Ki", "A", "B", "Kob", "eig_ctrl")
 
 
@@ -477,6 +459,12 @@ def _compute(model: Vehicle, Ts: float, d: tuple[float, ...], Q: object, R: obje
     for row, col in enumerate((0, 1, 2, 8)):
         Cout[row, col] = 1.0
     A_kernel = A + Kob @ (Cout - C) if opts.delay > 0 else None
+    # The kernel's law (kernel contract): u = -v_hat - K_full x_hat - Dfb (y_m - r), so
+    # K_full = F - Dfb C without the identity on v_hat; None where design.K says it all.
+    K_full = None
+    if na or Dfb is not None:
+        K_full = F - (0.0 if Dfb is None else Dfb @ C)
+        K_full[:, 12:16] -= np.eye(4)
     eig_ctrl = np.linalg.eigvals(An - Bn @ Ke)
     eig_obs = np.linalg.eigvals(A - Kob @ C)
     for label, eig in (("An - Bn K", eig_ctrl), ("A - K_ob C", eig_obs)):
@@ -490,10 +478,11 @@ def _compute(model: Vehicle, Ts: float, d: tuple[float, ...], Q: object, R: obje
     Cn12 = Cn[:, :12]
     arrays = (An12, Bn12, Cn12, A, B, C, K, Kob, dvec, eig_ctrl, eig_obs)
     arrays = tuple(np.ascontiguousarray(a) for a in arrays)
-    extra = tuple(None if a is None else np.ascontiguousarray(a) for a in (F, Dfb, A_kernel))
+    extra = tuple(None if a is None else np.ascontiguousarray(a)
+                  for a in (F, Dfb, A_kernel, K_full))
     _readonly(*arrays, *(a for a in extra if a is not None))
     An12, Bn12, Cn12, A, B, C, K, Kob, dvec, eig_ctrl, eig_obs = arrays
-    F, Dfb, A_kernel = extra
+    F, Dfb, A_kernel, K_full = extra
     try:
         L0, L0_error = _lqr_observer(An12, Cn12, Qo, Ro), ""
     except DesignError as e:
@@ -505,7 +494,8 @@ def _compute(model: Vehicle, Ts: float, d: tuple[float, ...], Q: object, R: obje
         lqi, lqi_error = None, str(e)
     return Design(An=An12, Bn=Bn12, Cn=Cn12, A=A, B=B, C=C, K=K, Kob=Kob, D=dvec, Ts=float(Ts),
                   eig_ctrl=eig_ctrl, eig_obs=eig_obs, ctrb_rank=ctrb_rank, obsv_rank=obsv_rank,
-                  L0=L0, L0_error=L0_error, F=F, Dfb=Dfb, A_kernel=A_kernel, options=opts,
+                  L0=L0, L0_error=L0_error, F=F, Dfb=Dfb, A_kernel=A_kernel, K_full=K_full,
+                  options=opts,
                   lqi=lqi, lqi_error=lqi_error)
 
 

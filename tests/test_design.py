@@ -180,7 +180,10 @@ def test_current_form_feedthrough_is_f_times_the_measurement_update():
     Lc = P @ d.C.T @ np.linalg.inv(d.C @ P @ d.C.T + np.eye(4))
     np.testing.assert_allclose(d.A @ Lc, d.Kob, rtol=1e-6, atol=1e-9)
     np.testing.assert_allclose(d.feedthrough, d.law @ Lc, rtol=1e-6, atol=1e-12)
-    assert "feedthrough" in d.flyable
+    # The kernel's law: u = -v_hat - K_full x_hat - Dfb (y_m - r) is -F x_hat - Dfb e.
+    E = np.zeros((4, d.nx))
+    E[:, 12:16] = np.eye(4)
+    np.testing.assert_allclose(d.K_full + E, d.law - d.Dfb @ d.C, atol=1e-12)
 
 
 def test_delay_model_states_shift_the_measured_output():
@@ -219,7 +222,8 @@ def test_motor_lag_states_are_the_exact_first_order_hold():
     np.testing.assert_allclose(An[12:, 12:], a * np.eye(4), atol=1e-12)
     np.testing.assert_allclose(Bn[12:, :], (1 - a) * np.eye(4), atol=1e-12)
     assert d.nx == 28 and np.any(d.law[:, 24:] != 0)
-    assert "motor_lag" in d.flyable
+    np.testing.assert_allclose(d.K_full[:, 24:], d.law[:, 24:])
+    np.testing.assert_array_equal(d.K_full[:, 12:16], 0.0)
 
 
 def test_lqi_gains_and_kernel_form():

@@ -155,8 +155,7 @@ def design_summary(scenario: Scenario, design: Design) -> list[str]:
     if o is not None:
         lines.append(f"options: observer form {o.form}, ltr {o.ltr:g}, Qo "
                      + ("by blocks " + str(list(o.qo_blocks)) if o.qo_blocks else "design.Qo")
-                     + f", design model delay {o.delay} sample(s), motor lag {o.motor_lag:g} s"
-                     + (f"; not flyable yet: {design.flyable}" if design.flyable else ""))
+                     + f", design model delay {o.delay} sample(s), motor lag {o.motor_lag:g} s")
     st = stability(scenario, design, sys)
     mg = margins(scenario, design, sys)
     return [*lines, f"{st.severity}: {st.message}", f"{mg.severity}: {mg.message}"]
