@@ -146,6 +146,11 @@ class Design:
         x_hat)``."""
         return self.A if self.A_kernel is None else self.A_kernel
 
+    @property
+    def nx(self) -> int:
+        """Augmented state dimension."""
+        return self.A.shape[0]
+
     def lqi_design(self) -> LQIDesign:
         """The LQI baseline's design, or the :class:`DesignError` of its failed design."""
         if self.lqi is None:

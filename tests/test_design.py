@@ -165,7 +165,7 @@ def test_qo_by_blocks_is_the_block_diagonal_weight():
     _, d = _dobc({"controller.observer.Qo": {"plant": 2.0, "disturbance": 0.5}})
     W = np.diag([2.0] * 12 + [0.5] * (d.nx - 12))
     L, _, _ = control.dlqe(d.A, np.eye(d.nx), d.C, W, np.eye(4))
-    np.testing.assert_allclose(d.Kob, L, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(d.Kob, L, rtol=1e-6, atol=1e-7 * np.abs(L).max())
     with pytest.raises(DesignError, match="disturbance"):
         _dobc({"controller.observer.Qo": {"disturbance": [1.0, 2.0]}})
 

@@ -136,3 +136,33 @@ def test_matched_delay_model_is_stable_where_the_paper_design_is_not():
     rho2 = float(np.max(np.abs(np.linalg.eigvals(loop_system(design_for(sc2), true,
                                                                 delay=1).M))))
     assert rho >= 1.0 > rho2
+
+
+@pytest.mark.parametrize("over", [
+    {"controller": {"observer": {"form": "current"}}},
+    {"sensors": {"delay": 2}, "design": {"model": {"delay": "auto"}}},
+    {"design": {"model": {"motor_lag": 0.03}}},
+    {"controller": {"observer": {"form": "current", "ltr": 1e4}}, "sensors": {"delay": 1},
+     "design": {"model": {"delay": 1}}},
+])
+def test_flown_loop_is_the_analysed_loop(over):
+    """The compiled kernel (K_full, Dfb, A_kernel of the design) flies exactly the loop the
+    advisor analyses (robustness.loop_system), on the linear plant with a moving reference."""
+    from dobc_cli.robustness import loop_system
+
+    sc = make({**over, "plant": {"initial_state": {"position": [0.05, -0.03, 0.02]}},
+               "trajectory": {"type": "line", "velocity": [0.1, 0.05, 0.0]},
+               "disturbance": {"intensity": 0.0}, "design": {**over.get("design", {}),
+                                                             "steps": 200}})
+    d = design_for(sc)
+    res = simulate(sc, d)
+    assert res.status == "ok"
+    sys = loop_system(d, sc.true_vehicle(), delay=sc.sensors.delay)
+    z = np.zeros(sys.M.shape[0])
+    z[:12] = res.x[0]
+    z[12:sys.nplant] = np.tile(res.x[0][[0, 1, 2, 8]], (sys.nplant - 12) // 4)  # y(-k) = y(0)
+    Dr = sys.Dfb if sys.Dfb is not None else np.zeros((4, 4))  # u = Cu z + Dfb r
+    for i in range(200):
+        np.testing.assert_allclose(z[:12], res.x[i], atol=1e-9)
+        np.testing.assert_allclose(sys.Cu @ z + Dr @ res.r[i], res.u[i], atol=1e-8)
+        z = sys.M @ z + sys.Br @ res.r[i]
