@@ -135,13 +135,47 @@ def loop_from_plant(design: Design, At: np.ndarray, Bt: np.ndarray, Et: np.ndarr
                       Cu=np.hstack([-Dfb @ Cm, -Fe]), At=At, Bt=Bt, Cn=Cm, F=Fe, Dfb=Dfb)
 
 
-def loop_system(design: Design, true: Vehicle, psi0: float = 0.0, delay: int = 0
-                ) -> LoopSystem:
+def lagged_zoh(Ac: np.ndarray, Bc: np.ndarray, Ec: np.ndarray, Cc: np.ndarray, Ts: float,
+               motor_lag: float) -> tuple[np.ndarray, ...]:
+    """(At, Bt, Et, Cc) of a continuous plant, with four first-order actuator states
+    ``a' = (u - a) / tau`` between the input and the plant when ``motor_lag`` tau > 0 (the
+    rotor-speed lag of ``plant.motors``, linearised: thrust and torques follow the speeds with
+    the same tau), ZOH-discretised at Ts."""
+    if motor_lag <= 0:
+        At, BE = zoh(Ac, np.hstack([Bc, Ec]), Ts)
+        return At, BE[:, :4], BE[:, 4:], Cc
+    n = Ac.shape[0]
+    A = np.zeros((n + 4, n + 4))
+    A[:n, :n] = Ac
+    A[:n, n:] = Bc
+    A[n:, n:] = -np.eye(4) / motor_lag
+    B = np.vstack([np.zeros((n, 4)), np.eye(4) / motor_lag])
+    E = np.vstack([Ec, np.zeros((4, 3))])
+    At, BE = zoh(A, np.hstack([B, E]), Ts)
+    return At, BE[:, :4], BE[:, 4:], np.hstack([Cc, np.zeros((4, 4))])
+
+
+def loop_system(design: Design, true: Vehicle, psi0: float = 0.0, delay: int = 0,
+                motor_lag: float = 0.0) -> LoopSystem:
     """The closed loop of the true plant, linearised at hover and yaw ``psi0`` [rad], with the
     nominal design (designed at psi = 0); ``delay`` samples of measurement delay
-    (``sensors.delay``)."""
-    At, Bt, Et, Cc = _hover_zoh(true, float(design.Ts), float(psi0))
+    (``sensors.delay``) and the rotors' lag ``motor_lag`` [s] (``plant.motors.time_constant``;
+    its actuator states sit after the 12 plant states)."""
+    if motor_lag > 0:
+        Ac, Bc, Cc, Ec = linearise_hover(true.mass, true.g, true.inertia, true.drag, psi0)
+        At, Bt, Et, Cc = lagged_zoh(Ac, Bc, Ec, Cc, float(design.Ts), motor_lag)
+    else:
+        At, Bt, Et, Cc = _hover_zoh(true, float(design.Ts), float(psi0))
     return loop_from_plant(design, At, Bt, Et, Cc, delay)
+
+
+def scenario_loop(design: Design, scenario: Scenario, psi0: float = 0.0,
+                  delay: int | None = None) -> LoopSystem:
+    """:func:`loop_system` of a scenario's true plant: its ``sensors.delay`` (unless ``delay``
+    is given) and its rotors' lag."""
+    return loop_system(design, scenario.true_vehicle(), psi0,
+                       scenario.sensors.delay if delay is None else delay,
+                       scenario.plant.motors.time_constant)
 
 
 def loop_matrix(design: Design, true: Vehicle, psi0: float = 0.0) -> np.ndarray:

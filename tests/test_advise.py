@@ -283,7 +283,7 @@ def test_finding_is_frozen_and_json_plain():
     doc = json.loads(json.dumps([f.as_dict() for f in found], allow_nan=False))
     assert {d["code"] for d in doc} == {"steady-error", "omega-detuned", "d-roots",
                                         "observer-gain", "yaw-unstable", "linear-validity",
-                                        "margins"}
+                                        "margins", "stability", "tilt-unstable"}
     assert isinstance(found[0], Finding)
 
 

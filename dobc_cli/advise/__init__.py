@@ -37,7 +37,19 @@ so the separation principle is not assumed. The codes and their formulas (README
     :data:`SMALL_ANGLE_LIMIT` and the rotors' attainable torque ``d_mm b_t omega_max^2``.
 ``margins``
     The loop broken at the plant input, per channel (the others closed) and all at once:
-    gain, phase and (balanced, skew 0) disk margins on a frequency grid up to Nyquist.
+    gain, phase and (balanced, skew 0) disk margins on a frequency grid up to Nyquist, the
+    gain margin's sign explained, the delay margin ``min PM / w_pm``.
+``stability``
+    One verdict, ``rho < 1 - 1e-9``, for validate, design and advise; rho for a measurement
+    delay one sample off the design model's (:mod:`.stability`).
+``tilt-unstable``
+    The largest static tilt with rho < 1 on the nonlinear plant's linearisation against the
+    tilt the reference and the mean wind need (:mod:`.tilt`).
+``plausibility``
+    Probable unit slips: mass or inertia beyond 10x the design model's, yaw beyond 2 pi, an
+    omega_d that reads as rad/s (:mod:`.plausibility`).
+
+The loop includes ``sensors.delay`` samples of measurement delay.
 """
 
 from __future__ import annotations
@@ -45,7 +57,7 @@ from __future__ import annotations
 import math
 
 from ..design import Design
-from ..robustness import loop_system
+from ..robustness import scenario_loop
 from ..scenario import Scenario
 from .attitude import linear_response, linear_validity, stable_yaw_range, yaw_unstable
 from .dmodel import d_roots, observer_gain, omega_detuned, unit_circle_roots
@@ -130,7 +142,7 @@ def with_measured(findings: tuple[Finding, ...], max_tilt: float) -> tuple[Findi
 
 def advise(scenario: Scenario, design: Design) -> tuple[Finding, ...]:
     """Every finding for a scenario and its design, warnings first (order otherwise fixed)."""
-    sys = loop_system(design, scenario.true_vehicle(), delay=scenario.sensors.delay)
+    sys = scenario_loop(design, scenario)
     found = [plausibility(scenario), stability(scenario, design, sys),
              steady_error(scenario, design, sys), omega_detuned(scenario, design),
              d_roots(design), observer_gain(design, sys), yaw_unstable(scenario, design),
@@ -143,13 +155,13 @@ def advise(scenario: Scenario, design: Design) -> tuple[Finding, ...]:
 def loop_verdict(scenario: Scenario, design: Design) -> str:
     """The one stability verdict of the loop of the true plant with the nominal design
     (:func:`dobc_cli.advise.stability.verdict`), as `dobc validate` prints it."""
-    sys = loop_system(design, scenario.true_vehicle(), delay=scenario.sensors.delay)
+    sys = scenario_loop(design, scenario)
     return verdict(spectral_radius(sys))
 
 
 def design_summary(scenario: Scenario, design: Design) -> list[str]:
     """What `dobc design` prints after the gains: the options, the verdict, the margins."""
-    sys = loop_system(design, scenario.true_vehicle(), delay=scenario.sensors.delay)
+    sys = scenario_loop(design, scenario)
     o = design.options
     lines = []
     if o is not None:

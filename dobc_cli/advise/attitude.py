@@ -13,26 +13,27 @@ from ..scenario import Scenario
 from .finding import NOTE, SMALL_ANGLE_LIMIT, WARNING, Finding
 
 
-def _rho(design: Design, true, psi0: float, delay: int = 0) -> float:
-    return float(np.max(np.abs(np.linalg.eigvals(loop_system(design, true, psi0, delay).M))))
+def _rho(design: Design, true, psi0: float, delay: int = 0, lag: float = 0.0) -> float:
+    return float(np.max(np.abs(np.linalg.eigvals(loop_system(design, true, psi0, delay,
+                                                             lag).M))))
 
 
 def _unstable(rho: float) -> bool:
     return not rho < STABILITY_MARGIN
 
 
-def stable_yaw_range(design: Design, true, limit: float = math.pi, delay: int = 0
-                     ) -> tuple[float, float]:
+def stable_yaw_range(design: Design, true, limit: float = math.pi, delay: int = 0,
+                     lag: float = 0.0) -> tuple[float, float]:
     """The interval of constant yaws psi0 around 0 where rho(M(psi0)) < 1 [rad] (clipped to
     +-limit; (nan, nan) if unstable at 0)."""
-    if _unstable(_rho(design, true, 0.0, delay)):
+    if _unstable(_rho(design, true, 0.0, delay, lag)):
         return math.nan, math.nan
     ends = []
     for sgn in (1.0, -1.0):
         step, lo, hi = 0.05, 0.0, None
         x = step
         while x <= limit + 1e-12:
-            if _unstable(_rho(design, true, sgn * x, delay)):
+            if _unstable(_rho(design, true, sgn * x, delay, lag)):
                 hi = x
                 break
             lo = x
@@ -42,7 +43,7 @@ def stable_yaw_range(design: Design, true, limit: float = math.pi, delay: int = 
             continue
         for _ in range(20):  # bisection to ~5e-8 rad
             mid = 0.5 * (lo + hi)
-            lo, hi = (lo, mid) if _unstable(_rho(design, true, sgn * mid, delay)) \
+            lo, hi = (lo, mid) if _unstable(_rho(design, true, sgn * mid, delay, lag)) \
                 else (mid, hi)
         ends.append(sgn * lo)
     return ends[1], ends[0]
@@ -59,13 +60,13 @@ def yaw_unstable(scenario: Scenario, design: Design) -> Finding:
                                                                 ini.attitude[2]]))[:, 3]
     lo_v, hi_v = float(psi_ref.min()), float(psi_ref.max())
     samples = np.unique(np.concatenate([np.linspace(lo_v, hi_v, 13), [ini.attitude[2]]]))
-    delay = scenario.sensors.delay
-    rhos = np.array([_rho(design, true, float(p), delay) for p in samples])
-    lo, hi = stable_yaw_range(design, true, delay=delay)
+    delay, lag = scenario.sensors.delay, scenario.plant.motors.time_constant
+    rhos = np.array([_rho(design, true, float(p), delay, lag) for p in samples])
+    lo, hi = stable_yaw_range(design, true, delay=delay, lag=lag)
     pred = {"psi_visited": [lo_v, hi_v], "max_rho": float(rhos.max()),
             "psi_at_max_rho": float(samples[np.argmax(rhos)]),
             "stable_psi": None if math.isnan(lo) else [lo, hi]}
-    rng = (f"unstable already at psi0 = 0 (rho {_rho(design, true, 0.0, delay):.5f} >= 1), so "
+    rng = (f"unstable already at psi0 = 0 (rho {_rho(design, true, 0.0, delay, lag):.5f} >= 1), so "
            "no yaw range is stable" if math.isnan(lo) else
            f"stable for psi0 in [{lo:.4g}, {hi:.4g}] rad")
     if not _unstable(float(rhos.max())):
@@ -89,7 +90,7 @@ def yaw_unstable(scenario: Scenario, design: Design) -> Finding:
     return Finding("yaw-unstable", WARNING,
                    f"the reference's yaw reaches [{lo_v:.4g}, {hi_v:.4g}] rad, but the loop "
                    f"(designed at psi = 0) is {rng}: at psi0 = {first:.4g} rad rho = "
-                   f"{_rho(design, true, first, delay):.5f} >= 1 (max {rhos.max():.5f})."
+                   f"{_rho(design, true, first, delay, lag):.5f} >= 1 (max {rhos.max():.5f})."
                    f"{hidden}",
                    pred)
 
@@ -129,7 +130,7 @@ def linear_validity(scenario: Scenario, sys: LoopSystem) -> Finding:
     against the small-angle limit and the rotors' attainable torques."""
     x, u = linear_response(scenario, sys)
     Ts = scenario.design.Ts
-    tilt = np.nanmax(np.abs(x[:, [PHI, THETA]]), axis=1)
+    tilt = np.abs(x[:, [PHI, THETA]]).max(axis=1)  # NaN after a divergence, no warning
     k = int(np.nanargmax(tilt))
     rot = scenario.plant.rotors
     tau_max = rot.d_mm * rot.b_t * rot.omega_max ** 2

@@ -32,7 +32,8 @@ class Finding:
     ----------
     code : str
         ``steady-error``, ``omega-detuned``, ``d-roots``, ``observer-gain``, ``yaw-unstable``,
-        ``linear-validity`` or ``margins``.
+        ``tilt-unstable``, ``linear-validity``, ``margins``, ``stability`` or
+        ``plausibility``.
     severity : str
         ``"warning"`` or ``"note"``.
     message : str

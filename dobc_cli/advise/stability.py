@@ -1,8 +1,9 @@
 """``stability`` and ``margins``: one verdict on the loop of the true plant, and the loop broken
 at the plant input.
 
-The verdict is the spectral radius rho of :func:`dobc_cli.robustness.loop_system` (the true
-plant linearised at hover with ``sensors.delay`` samples of measurement delay, closed with the
+The verdict is the spectral radius rho of :func:`dobc_cli.robustness.scenario_loop` (the true
+plant linearised at hover with ``sensors.delay`` samples of measurement delay and the rotors'
+lag, closed with the
 nominal design): stable iff ``rho < 1 - 1e-9`` (:data:`dobc_cli.design.STABILITY_MARGIN`), the
 same test the design applies to its own eigenvalues; ``dobc validate``, ``dobc design`` and the
 advisor print this one verdict (:func:`verdict`).
@@ -44,10 +45,12 @@ def stability(scenario: Scenario, design: Design, sys: LoopSystem) -> Finding:
     the same loop with a measurement delay one sample off the design model's."""
     rho = spectral_radius(sys)
     true = scenario.true_vehicle()
+    lag = scenario.plant.motors.time_constant
     delay, model = scenario.sensors.delay, design.model_delay
     off = {}
     for dd in sorted({model - 1, model + 1} - {-1}):
-        off[str(dd)] = spectral_radius(loop_system(design, true, delay=dd))
+        off[str(dd)] = spectral_radius(loop_system(design, true, delay=dd,
+                                                   motor_lag=lag))
     pred = {"rho": rho, "stable": is_stable(rho), "sensors_delay": delay,
             "model_delay": model, "rho_at_delay": off}
     offs = ", ".join(f"{k} sample(s) {verdict(v)}" for k, v in off.items())

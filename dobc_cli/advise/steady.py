@@ -9,7 +9,7 @@ import numpy as np
 
 from ..conventions import N_STATES, OUTPUT_NAMES, PHI, THETA
 from ..design import Design
-from ..robustness import LoopSystem, loop_system
+from ..robustness import LoopSystem, scenario_loop
 from ..scenario import Scenario
 from .dmodel import unit_circle_roots
 from .finding import NOTE, STEADY_ERROR_WARN, WARNING, Finding, _axes
@@ -196,8 +196,7 @@ def tail_samples(scenario: Scenario) -> np.ndarray:
 
 def steady_error(scenario: Scenario, design: Design, sys: LoopSystem | None = None) -> Finding:
     """``steady-error``: predicted tail-mean tracking error per output [m, rad]."""
-    sys = loop_system(design, scenario.true_vehicle(), delay=scenario.sensors.delay) \
-        if sys is None else sys
+    sys = scenario_loop(design, scenario) if sys is None else sys
     rho = float(np.max(np.abs(np.linalg.eigvals(sys.M))))
     if not rho < 1.0:
         return Finding("steady-error", WARNING, f"no steady state: the loop of the true plant "

@@ -25,9 +25,8 @@ import math
 
 import numpy as np
 
-from ..core.dynamics import zoh
 from ..design import STABILITY_MARGIN, Design
-from ..robustness import loop_from_plant
+from ..robustness import lagged_zoh, loop_from_plant
 from ..scenario import Scenario, Vehicle
 from .finding import NOTE, WARNING, Finding
 
@@ -69,21 +68,21 @@ def linearise_tilted(true: Vehicle, phi0: float, theta0: float
 
 
 def rho_tilted(design: Design, true: Vehicle, phi0: float, theta0: float, delay: int = 0,
-               linearise=linearise_tilted) -> float:
-    """Spectral radius of the loop linearised at the static tilt [-]."""
+               linearise=linearise_tilted, motor_lag: float = 0.0) -> float:
+    """Spectral radius of the loop linearised at the static tilt [-] (``delay`` samples of
+    measurement delay, rotor lag ``motor_lag`` [s])."""
     Ac, Bc, Cc, Ec = linearise(true, phi0, theta0)
-    Ad, BE = zoh(Ac, np.hstack([Bc, Ec]), design.Ts)
-    sys = loop_from_plant(design, Ad, BE[:, :4], BE[:, 4:], Cc, delay)
+    sys = loop_from_plant(design, *lagged_zoh(Ac, Bc, Ec, Cc, design.Ts, motor_lag), delay)
     return float(np.max(np.abs(np.linalg.eigvals(sys.M))))
 
 
 def tilt_limit(design: Design, true: Vehicle, direction: tuple[float, float] = (0.0, 1.0),
-               delay: int = 0, linearise=linearise_tilted) -> float:
+               delay: int = 0, linearise=linearise_tilted, motor_lag: float = 0.0) -> float:
     """The largest static tilt [rad] along ``direction`` (phi, theta) with rho < 1: 0 when
     unstable at hover, :data:`TILT_MAX` when stable up to it."""
     def unstable(t: float) -> bool:
         return not rho_tilted(design, true, direction[0] * t, direction[1] * t, delay,
-                              linearise) < STABILITY_MARGIN
+                              linearise, motor_lag) < STABILITY_MARGIN
 
     if unstable(0.0):
         return 0.0
@@ -136,7 +135,9 @@ def tilt_unstable(scenario: Scenario, design: Design) -> Finding:
     """``tilt-unstable``: the tilt limit of the loop against the tilt the flight needs."""
     true = scenario.true_vehicle()
     delay = scenario.sensors.delay
-    limits = {name: tilt_limit(design, true, dirn, delay) for name, dirn in DIRECTIONS.items()}
+    lag = scenario.plant.motors.time_constant
+    limits = {name: tilt_limit(design, true, dirn, delay, motor_lag=lag)
+              for name, dirn in DIRECTIONS.items()}
     worst = min(limits, key=limits.get)
     lim = limits[worst]
     total, ref, wind = needed_tilt(scenario)
