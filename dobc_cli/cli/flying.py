@@ -68,6 +68,11 @@ def design(config: Annotated[Path, typer.Argument(help="Scenario YAML file.")],
         typer.echo(f"D(z^-1) coefficients: {np.round(d.D, 6).tolist()}   nx = {d.nx}")
         typer.echo(f"K (4 x 12; the paper prints K^T):\n{d.K}")
         typer.echo(f"K_ob ({d.nx} x 4):\n{d.Kob}")
+        if d.K_full is not None:
+            typer.echo(f"K_full (4 x {d.K_full.shape[1]}; the kernel's law u = -v_hat - K_full "
+                       f"x_hat - Dfb (y_m - r)):\n{d.K_full}")
+        if d.Dfb is not None:
+            typer.echo(f"Dfb (4 x 4; current-estimator feedthrough):\n{d.Dfb}")
         typer.echo(f"|eig(An - Bn K)|  max {np.abs(d.eig_ctrl).max():.6f}:\n"
                    f"{np.sort(np.abs(d.eig_ctrl))[::-1]}")
         typer.echo(f"|eig(A - K_ob C)| max {np.abs(d.eig_obs).max():.6f}:\n"
