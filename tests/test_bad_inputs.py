@@ -173,7 +173,7 @@ def test_override_with_a_repeated_key(tmp_path):
 @pytest.mark.parametrize(("text", "needle"), [
     ("name: true\n", "name: Input should be a valid string"),
     ("plant: true\n", "plant: Input should be a valid dictionary"),
-    ("controllers: [true]\n", "controllers.0: Input should be 'dobc', 'pid' or 'lqr'"),
+    ("controllers: [true]\n", "controllers.0: Input should be 'dobc', 'pid', 'lqr' or 'lqi'"),
 ])
 def test_booleans_in_non_numeric_fields_keep_their_own_message(tmp_path, text, needle):
     cfg = tmp_path / "s.yaml"

@@ -1,3 +1,3 @@
-# expect: controllers.0: Input should be 'dobc', 'pid' or 'lqr' (got 'dobc\r')
+# expect: controllers.0: Input should be 'dobc', 'pid', 'lqr' or 'lqi' (got 'dobc\r')
 name: x
 controllers: ["dobc\r"]

@@ -1,2 +1,2 @@
-# expect: controllers.0: Input should be 'dobc', 'pid' or 'lqr'
+# expect: controllers.0: Input should be 'dobc', 'pid', 'lqr' or 'lqi'
 controllers: [mpc]
