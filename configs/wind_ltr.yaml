@@ -35,3 +35,14 @@ wind:
   w20: 3.0            # [m/s]
   airspeed: 5.0       # [m/s]
   mean: [2.0, 0.0, 0.0]
+# Bounds from the statistics over the 20 seeds (experiments/calibrate_bounds.py): 1.5 x measured
+# + 1e-4 m on statistics of the flights that did not diverge; no controller may diverge.
+expect:
+  dobc:
+    mean_rmse_xyz: {max: 0.005}   # measured 0.003216
+    p95_tail_rmse_xyz: {max: 0.0035}   # measured 0.002259
+    p95_tail_max_xyz: {max: 0.0075}   # measured 0.004874
+  lqi:
+    mean_rmse_xyz: {max: 0.18}   # measured 0.1167
+    p95_tail_rmse_xyz: {max: 0.24}   # measured 0.1561
+    p95_tail_max_xyz: {max: 0.34}   # measured 0.2257
