@@ -301,24 +301,12 @@ def dobc_sweep(workers: int, side: int) -> dict:
 
     sc = _grid_scenario(side, side)
     with tempfile.TemporaryDirectory() as tmp:
-        o = run_sweep(sc, out_dir=Path(tmp) / "sw", workers=workers, plots=False,
-                      console=_QuietConsole())
+        o = run_sweep(sc, out_dir=Path(tmp) / "sw", workers=workers, plots=False)
     flown = o.counts.get("ok", 0) * sc.duration
     return {"workers": workers, "points": o.n_points, "diverged": o.counts.get("diverged", 0),
             "compute_s": o.compute_seconds, "total_s": o.total_seconds,
             "vehicle_s_per_s": flown / o.compute_seconds,
             "points_per_s": o.n_points / o.compute_seconds}
-
-
-class _QuietConsole:
-    """A rich Console that prints nothing (the progress bar is not part of the figure)."""
-
-    def __new__(cls):
-        import io
-
-        from rich.console import Console
-
-        return Console(file=io.StringIO())
 
 
 # --------------------------------------------------------------------------------------------
@@ -422,10 +410,9 @@ def monte_carlo(n_points: int, workers: int, dask: bool) -> dict:
                               dashboard_address=None, host="127.0.0.1",
                               local_directory=str(Path(tmp) / "scratch")) as cluster:
                 o = run_sweep(sc, out_dir=Path(tmp) / "mc", scheduler=cluster.scheduler_address,
-                              plots=False, console=_QuietConsole())
+                              plots=False)
         else:
-            o = run_sweep(sc, out_dir=Path(tmp) / "mc", workers=workers, plots=False,
-                          console=_QuietConsole())
+            o = run_sweep(sc, out_dir=Path(tmp) / "mc", workers=workers, plots=False)
     flown = o.counts.get("ok", 0) * sc.duration
     return {"points": o.n_points, "workers": o.workers, "executor": o.executor,
             "diverged": o.counts.get("diverged", 0), "failed": o.counts.get("failed", 0),

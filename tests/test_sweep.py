@@ -603,7 +603,7 @@ def _tree(d: Path) -> dict[str, tuple[int, int]]:
 
 
 def test_a_held_lock_refuses_a_second_sweep_at_once_touching_nothing(tmp_path):
-    from dobc_cli.sweep.journal import SweepLock
+    from dobc_cli.sweep.lock import SweepLock
 
     c = cfg(tmp_path, {"parameters": [{"path": "plant.mass", "values": [0.45, 0.5]}]})
     out = tmp_path / "o"

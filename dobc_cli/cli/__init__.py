@@ -7,7 +7,8 @@ matplotlib, h5py) are imported inside the commands, so ``dobc --help`` starts fa
 ``common`` holds the app, the shared options and the one translation of the project's errors
 into an ``error:`` line and exit 2; the commands live in ``flying`` (validate, design, run,
 advise), ``files`` (show, compare, export, schema, init) and ``studies`` (robustness, check,
-sweep). Importing this package registers them all on :data:`app`.
+sweep; its progress bar and report tables in ``sweep_report``). Importing this package
+registers them all on :data:`app`.
 
 May import: everything below it (the library); nothing in the library imports it.
 """

@@ -159,7 +159,7 @@ def sweep(
     2: invalid input or another sweep in the output directory (nothing written);
     4: some points failed (re-run to retry them); 130: interrupted (re-run to resume).
     """
-    from ..sweep import sweep_command
+    from .sweep_report import sweep_command
 
     with _Errors(config):
         code = sweep_command(config, overrides=set_ or (), out=out, workers=workers,

@@ -4,8 +4,11 @@
 
 - :mod:`.schema`: the pydantic models (:class:`Scenario` and its sections), frozen, SI units;
 - :mod:`.loading`: YAML reading (safe loader, node budget, line of every key), ``--set``
-  overrides and :func:`set_path`, :func:`load_scenario`;
+  overrides, :func:`load_scenario`;
+- :mod:`.paths`: raw mappings by dotted path (:func:`set_path`, :func:`lookup`);
 - :mod:`.messages`: pydantic errors turned into ``file:line: yaml.path: problem (got value)``.
+
+Imports run one way: ``paths`` <- ``messages`` <- ``schema`` <- ``loading``.
 """
 
 from __future__ import annotations
@@ -20,10 +23,9 @@ from .loading import (
     load_with_source,
     locate,
     parse_override,
-    set_path,
     validate_data,
 )
-from .messages import lookup
+from .paths import lookup, set_path
 from .schema import (
     AIRSPEED_FLOOR,
     DIVERGENCE_RATE,

@@ -28,14 +28,15 @@ from ..safe_yaml import (
     node_problem,
     read_capped,
 )
-from .messages import dotted, fmt_value, format_validation_error, lookup
+from .messages import dotted, fmt_value, format_validation_error
+from .paths import set_path
 from .schema import Scenario
 
 MAX_FILE_BYTES = 1_000_000
 MAX_YAML_NODES = 100_000
 
 __all__ = ["MAX_FILE_BYTES", "MAX_YAML_NODES", "SourceMap", "apply_overrides", "load_scenario",
-           "load_with_source", "locate", "lookup", "parse_override", "set_path", "validate_data"]
+           "load_with_source", "locate", "parse_override", "validate_data"]
 
 # A structural problem at a known line of the file (reported as ``file:line: ...``).
 _YamlKeyError = YamlLineError
@@ -164,39 +165,6 @@ def _yaml_problem(e: yaml.MarkedYAMLError) -> str:
     return problem
 
 
-def set_path(data: dict, path: str | Sequence[str], value: Any) -> None:
-    """Set ``value`` at a dotted path of a raw scenario mapping, in place.
-
-    The one way dobc writes a value by path: ``--set`` overrides, sweep points and robustness
-    grid points all come through here, so each reports a path into a value that is not a
-    section the same way.
-
-    Parameters
-    ----------
-    data : dict
-        Raw (not yet validated) scenario mapping; missing sections are created.
-    path : str or sequence of str
-        ``"plant.mass"`` or ``("plant", "mass")``.
-    value : Any
-        The raw value (validated later, with the whole scenario).
-
-    Raises
-    ------
-    ConfigError
-        A part of the path other than the last names a value that is not a section.
-    """
-    keys = tuple(path.split(".")) if isinstance(path, str) else tuple(path)
-    node = data
-    for i, k in enumerate(keys[:-1]):
-        nxt = node.get(k)
-        if nxt is None:
-            nxt = node[k] = {}
-        elif not isinstance(nxt, dict):
-            raise ConfigError(f"'{'.'.join(keys[: i + 1])}' is not a section")
-        node = nxt
-    node[keys[-1]] = value
-
-
 def apply_overrides(data: dict, overrides: Sequence[str]) -> dict:
     """Return a copy of ``data`` with each ``--set`` override applied in order."""
     import copy
@@ -223,8 +191,8 @@ def validate_data(data: dict, *, source: str = "<scenario>", lines: dict | None 
     try:
         return Scenario.model_validate(data)
     except ValidationError as e:
-        raise ConfigError(format_validation_error(e, data, source=source, lines=lines,
-                                                  overridden=overridden)) from None
+        raise ConfigError(format_validation_error(e, data, model=Scenario, source=source,
+                                                  lines=lines, overridden=overridden)) from None
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,8 @@
 
 pydantic reports a list of located errors; :func:`format_validation_error` turns them into the
 one line the CLI prints (``file:line: yaml.path: message (got value)``), with did-you-mean hints
-for misspelt keys and the allowed values of unions.
+for misspelt keys and the allowed values of unions. It reads the model it is given (the keys of
+each section, the tags of a tagged union), so it imports nothing of the schema.
 """
 
 from __future__ import annotations
@@ -12,6 +13,8 @@ from collections.abc import Sequence
 from typing import Any
 
 from pydantic import BaseModel, ValidationError
+
+from .paths import lookup
 
 _UNION_HINTS = {
     "disturbance_model": "one of 'integrator', 'sinusoidal', 'integrator_sinusoidal', "
@@ -28,14 +31,27 @@ _TYPE_ERRORS = ("float_type", "float_parsing", "int_type", "int_parsing", "tuple
                 "dict_type", "model_type", "model_attributes_type")
 
 
-def _tags() -> dict[str, type[BaseModel]]:
-    """Trajectory models by their ``type`` tag."""
-    from .schema import Conic, Hover, Line, Spiral
+def _models(annotation: Any) -> list[type[BaseModel]]:
+    """The models a field's annotation admits (through unions and ``Optional``)."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return [annotation]
+    return [m for a in getattr(annotation, "__args__", ()) for m in _models(a)]
 
-    return {"hover": Hover, "line": Line, "spiral": Spiral, "conic": Conic}
+
+def _tags(model: type[BaseModel], key: Any) -> dict[str, type[BaseModel]]:
+    """The members of a tagged union field ``key`` of ``model`` by their ``type`` tag (empty
+    if the field is not one)."""
+    field = model.model_fields.get(key) if isinstance(key, str) else None
+    out: dict[str, type[BaseModel]] = {}
+    for m in _models(field.annotation) if field is not None else ():
+        tag = m.model_fields.get("type")
+        for t in getattr(tag.annotation, "__args__", ()) if tag is not None else ():
+            if isinstance(t, str):
+                out[t] = m
+    return out if len(out) > 1 else {}
 
 
-def _clean_loc(loc: tuple, data: Any) -> tuple:
+def _clean_loc(loc: tuple, data: Any, model: type[BaseModel]) -> tuple:
     """YAML path of a pydantic location: drop union-branch labels and discriminator tags."""
     out: list = []
     node = data
@@ -44,7 +60,7 @@ def _clean_loc(loc: tuple, data: Any) -> tuple:
         if isinstance(p, str) and not (isinstance(node, dict) and p in node) and (
                 "[" in p or p in ("float", "int", "str", "bool") or p.startswith("function-")):
             continue
-        if isinstance(p, str) and p in _tags() and out == ["trajectory"] and not (
+        if isinstance(p, str) and len(out) == 1 and p in _tags(model, out[0]) and not (
                 isinstance(node, dict) and p in node):
             continue
         out.append(p)
@@ -57,11 +73,9 @@ def _clean_loc(loc: tuple, data: Any) -> tuple:
     return tuple(out)
 
 
-def _parent_model(ypath: tuple, data: Any) -> type[BaseModel] | None:
+def _parent_model(ypath: tuple, data: Any, root: type[BaseModel]) -> type[BaseModel] | None:
     """Model that owns the key at ``ypath`` (for did-you-mean), following the data's tags."""
-    from .schema import Scenario
-
-    model: Any = Scenario
+    model: Any = root
     node = data
     for part in ypath[:-1]:
         if not (isinstance(model, type) and issubclass(model, BaseModel)):
@@ -71,9 +85,10 @@ def _parent_model(ypath: tuple, data: Any) -> type[BaseModel] | None:
             return None
         node = node.get(part) if isinstance(node, dict) else None
         ann = field.annotation
-        if part == "trajectory" and model is Scenario:
+        tags = _tags(model, part)
+        if tags:
             tag = node.get("type") if isinstance(node, dict) else None
-            model = _tags().get(tag) if isinstance(tag, str) else None
+            model = tags.get(tag) if isinstance(tag, str) else None
             continue
         model = ann if isinstance(ann, type) and issubclass(ann, BaseModel) else next(
             (a for a in getattr(ann, "__args__", ()) if isinstance(a, type)
@@ -108,7 +123,7 @@ def _where(ypath: tuple, lines: dict, source: str, overridden: set[tuple]) -> st
 
 
 def _format_group(ypath: tuple, errs: list, data: dict, lines: dict, source: str,
-                  overridden: set[tuple]) -> str:
+                  overridden: set[tuple], model: type[BaseModel]) -> str:
     # A value error beats the type errors of the other branches of a union.
     informative = [e for e in errs if e["type"] not in _TYPE_ERRORS]
     err = informative[0] if informative else errs[0]
@@ -124,7 +139,7 @@ def _format_group(ypath: tuple, errs: list, data: dict, lines: dict, source: str
         return f"{where}: {dotted(ypath)}: {msg}"
     if etype == "missing" and ypath and isinstance(ypath[-1], int):
         # A tuple given too few values: report the whole list, not its first missing index.
-        need = max(int(_clean_loc(tuple(e["loc"]), data)[-1]) for e in errs) + 1
+        need = max(int(_clean_loc(tuple(e["loc"]), data, model)[-1]) for e in errs) + 1
         ypath = ypath[:-1]
         value = lookup(data, ypath)
         got = len(value) if isinstance(value, list) else 1
@@ -139,7 +154,7 @@ def _format_group(ypath: tuple, errs: list, data: dict, lines: dict, source: str
     dpath = dotted(ypath) or "<top level>"
     where = _where(ypath, lines, source, overridden)
     if etype == "extra_forbidden":
-        owner = _parent_model(ypath, data)
+        owner = _parent_model(ypath, data, model)
         allowed = sorted(owner.model_fields) if owner is not None else []
         hint = difflib.get_close_matches(str(ypath[-1]), allowed, n=1) if allowed else []
         msg = f"unknown key {_key(ypath[-1])}"
@@ -148,13 +163,15 @@ def _format_group(ypath: tuple, errs: list, data: dict, lines: dict, source: str
         if allowed:
             msg += f" (allowed: {', '.join(allowed)})"
         return f"{where}: {dpath}: {msg}"
-    if etype == "union_tag_invalid":
+    if etype in ("union_tag_invalid", "union_tag_not_found"):
+        owner = _parent_model(ypath, data, model)
+        tags = _tags(owner, ypath[-1]) if owner is not None and ypath else {}
+        kinds = ", ".join(f"'{t}'" for t in tags)
+        if etype == "union_tag_not_found":
+            return f"{where}: {dpath}: missing 'type'; one of {kinds}"
         where = _where((*ypath, "type"), lines, source, overridden)
-        return f"{where}: {dpath}.type: unknown trajectory type " \
-               f"{fmt_value(err.get('ctx', {}).get('tag'))}; one of 'hover', 'line', " \
-               "'spiral', 'conic'"
-    if etype == "union_tag_not_found":
-        return f"{where}: {dpath}: missing 'type'; one of 'hover', 'line', 'spiral', 'conic'"
+        return f"{where}: {dpath}.type: unknown {ypath[-1]} type " \
+               f"{fmt_value(err.get('ctx', {}).get('tag'))}; one of {kinds}"
     key = str(ypath[-1]) if ypath else ""
     hint_key = f"{key}@{ypath[0]}" if len(ypath) == 2 and f"{key}@{ypath[0]}" in _UNION_HINTS \
         else key
@@ -167,29 +184,19 @@ def _format_group(ypath: tuple, errs: list, data: dict, lines: dict, source: str
 
 
 
-
-def lookup(data: Any, ypath: Sequence[Any]) -> Any:
-    """The value at a path (keys, list indices) of a raw mapping; None where it is absent."""
-    for p in ypath:
-        if isinstance(data, dict):
-            data = data.get(p)
-        elif isinstance(data, list) and isinstance(p, int) and p < len(data):
-            data = data[p]
-        else:
-            return None
-    return data
-
-
-def format_validation_error(e: ValidationError, data: Any, *, source: str = "<scenario>",
-                            lines: dict | None = None, overridden: Sequence[tuple] = ()) -> str:
+def format_validation_error(e: ValidationError, data: Any, *, model: type[BaseModel],
+                            source: str = "<scenario>", lines: dict | None = None,
+                            overridden: Sequence[tuple] = ()) -> str:
     """The one-line message for a pydantic error on the raw mapping ``data``.
 
     Parameters
     ----------
     e : pydantic.ValidationError
-        The error of ``Scenario.model_validate(data)``.
+        The error of ``model.model_validate(data)``.
     data : mapping
         The raw mapping that was validated.
+    model : pydantic model class
+        The model it was validated against (:class:`~dobc_cli.scenario.Scenario`).
     source : str
         File name (or ``<scenario>``) the message starts with.
     lines : dict, optional
@@ -204,7 +211,7 @@ def format_validation_error(e: ValidationError, data: Any, *, source: str = "<sc
     """
     groups: dict[tuple, list] = {}
     for er in e.errors(include_url=False):
-        ypath = _clean_loc(tuple(er["loc"]), data)
+        ypath = _clean_loc(tuple(er["loc"]), data, model)
         # Errors inside one element of a union collapse onto the union's own path, and
         # the missing items of a short tuple onto the tuple's.
         key = ypath[:-1] + (-1,) if er["type"] == "missing" and ypath and isinstance(
@@ -215,6 +222,6 @@ def format_validation_error(e: ValidationError, data: Any, *, source: str = "<sc
                 break
         groups.setdefault(key, []).append(er)
     ypath, errs = next(iter(groups.items()))
-    first = _format_group(ypath, errs, data, lines or {}, source, set(overridden))
+    first = _format_group(ypath, errs, data, lines or {}, source, set(overridden), model)
     more = f" [and {len(groups) - 1} more problem(s)]" if len(groups) > 1 else ""
     return first + more

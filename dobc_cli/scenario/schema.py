@@ -1278,13 +1278,21 @@ class Scenario(_Model):
             One line naming the path and the problem, e.g. ``design.Ts: Input should be
             greater than 0 (got -1)``.
         """
-        from .loading import set_path, validate_data
+        from pydantic import ValidationError
+
+        from ..errors import ConfigError
+        from .messages import format_validation_error
+        from .paths import set_path
 
         data = self.model_dump(mode="json", exclude_unset=False)
         for path, value in values.items():
             set_path(data, tuple(path.split(".")), value)
         # No file lines: every problem is reported as "with_values: path: message".
-        return validate_data(data, source="with_values")
+        try:
+            return type(self).model_validate(data)
+        except ValidationError as e:
+            raise ConfigError(format_validation_error(e, data, model=type(self),
+                                                      source="with_values")) from None
 
     # Effective values: each fact derived from several fields is derived here, once.
 

@@ -4,12 +4,15 @@ Modules (one job each)
     :mod:`~dobc_cli.sweep.plan` expansion and validation of the plan, each point's scenario;
     :mod:`~dobc_cli.sweep.worker` the chunk worker and its array results;
     :mod:`~dobc_cli.sweep.executors` the local pool and the Dask client;
-    :mod:`~dobc_cli.sweep.journal` journal, series store and the directory lock;
+    :mod:`~dobc_cli.sweep.journal` journal and series store;
+    :mod:`~dobc_cli.sweep.lock` the directory lock;
     :mod:`~dobc_cli.sweep.stats` statistics over seeds;
     :mod:`~dobc_cli.sweep.tables` ``sweep.h5`` and ``summary.csv``;
-    :mod:`~dobc_cli.sweep.driver` the run: resume, executor loop, retries;
-    :mod:`~dobc_cli.sweep.cli` progress, report and exit codes of ``dobc sweep``.
+    :mod:`~dobc_cli.sweep.driver` the run: resume, executor loop, retries; it reports
+    through ``progress(done, total)`` and ``note(message)`` callbacks.
     The names below are re-exported here, so ``from dobc_cli.sweep import X`` keeps working.
+    The progress bar, report tables and exit codes of ``dobc sweep`` are the command line's
+    (:mod:`dobc_cli.cli.sweep_report`); nothing here imports :mod:`dobc_cli.cli`.
 
 Expansion
     The scenario's ``sweep`` section names parameters by dotted path (``plant.mass``). ``mode:
@@ -119,10 +122,11 @@ Test hook
 
 from __future__ import annotations
 
-from .cli import print_report, sweep_command
 from .driver import (
     MAX_AUTO_CHUNK,
     REBUILD_INTERVAL,
+    NoteFn,
+    ProgressFn,
     SweepOutcome,
     auto_chunk_size,
     default_out_dir,
@@ -160,7 +164,7 @@ __all__ = [
     "COUPLINGS", "CRASH_ENV", "CSV_NAME", "default_out_dir", "DIVERGED", "estimate_seconds",
     "expand", "FAILED", "format_duration", "H5_NAME", "Journal", "JOURNAL_FORMAT",
     "JOURNAL_NAME", "MAX_AUTO_CHUNK", "MAX_WORKERS_PER_CORE", "OK", "pack_series",
-    "point_scenario", "print_report", "REBUILD_INTERVAL", "run_chunk", "run_sweep",
+    "NoteFn", "point_scenario", "ProgressFn", "REBUILD_INTERVAL", "run_chunk", "run_sweep",
     "seed_stats", "SERIES", "SERIES_NAME", "SeriesStore", "set_blas_threads", "STATS",
-    "STATUS_NAMES", "sweep_command", "SweepOutcome", "SweepPlan", "worker_init",
+    "STATUS_NAMES", "SweepOutcome", "SweepPlan", "worker_init",
 ]

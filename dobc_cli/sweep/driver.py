@@ -31,8 +31,8 @@ from .journal import (
     SERIES_NAME,
     Journal,
     SeriesStore,
-    SweepLock,
 )
+from .lock import SweepLock
 from .plan import SweepPlan, expand, point_scenario
 from .tables import build_outputs
 from .worker import DIVERGED, FAILED, OK, STATUS_NAMES, ChunkResult, run_chunk, series_payload_len
@@ -44,6 +44,23 @@ SERIES_CHUNK_BYTES = 8_000_000
 
 
 REBUILD_INTERVAL = 30.0  # [s] shortest time between periodic rebuilds of sweep.h5
+
+
+#: ``progress(done, total)``: points recorded so far (resumed ones included) of the sweep's
+#: ``total``; called before the first chunk, after every chunk and about every 0.25 s while
+#: chunks run (a front end redraws its bar and rate). The convention of
+#: :func:`dobc_cli.montecarlo.run_seeds`.
+ProgressFn = Callable[[int, int], None]
+
+
+#: ``note(message)``: one line for the user (a resumed sweep, a capped ``--workers``).
+NoteFn = Callable[[str], None]
+
+
+def _stderr_note(message: str) -> None:
+    import sys
+
+    print(message, file=sys.stderr)
 
 
 @dataclass
@@ -158,7 +175,7 @@ def default_out_dir(scenario: Scenario) -> Path:
 def run_sweep(scenario: Scenario, *, source: str = "<scenario>", out_dir: Path | None = None,
               workers: int | None = None, scheduler: str | None = None,
               save_series: bool = False, plots: bool = True, fresh: bool = False,
-              console: Any = None) -> SweepOutcome:
+              progress: ProgressFn | None = None, note: NoteFn | None = None) -> SweepOutcome:
     """Run (or resume) a sweep and write its files.
 
     Parameters
@@ -179,8 +196,11 @@ def run_sweep(scenario: Scenario, *, source: str = "<scenario>", out_dir: Path |
         Draw the figures.
     fresh : bool
         Discard an existing sweep in ``out_dir`` instead of resuming it.
-    console : rich.console.Console, optional
-        Where the progress bar goes (default: stderr).
+    progress : callable, optional
+        ``progress(done, total)`` (:data:`ProgressFn`); default: none.
+    note : callable, optional
+        ``note(message)`` for the user's information (:data:`NoteFn`); default: a line on
+        stderr.
 
     Returns
     -------
@@ -192,11 +212,8 @@ def run_sweep(scenario: Scenario, *, source: str = "<scenario>", out_dir: Path |
         Invalid sweep (nothing written), or ``out_dir`` holds a different sweep and not
         ``fresh``.
     """
-    from rich.console import Console
-
-
     t_start = time.perf_counter()
-    console = console if console is not None else Console(stderr=True)
+    note = note if note is not None else _stderr_note
     out = Path(out_dir) if out_dir is not None else default_out_dir(scenario)
     lock = SweepLock(out)
     # A sweep already running here is refused at once, before the plan is expanded (the lock
@@ -208,7 +225,7 @@ def run_sweep(scenario: Scenario, *, source: str = "<scenario>", out_dir: Path |
         try:
             return _run(scenario, plan, n_steps_max, t_start, out=out, lock=lock,
                         workers=workers, scheduler=scheduler, save_series=save_series,
-                        plots=plots, fresh=fresh, console=console)
+                        plots=plots, fresh=fresh, progress=progress, note=note)
         except OSError as e:  # a full disk, an I/O error: one line; the journal is whole
             raise ResultError(f"sweep in {out}: {e.strerror or e}"
                               + (f" ({e.filename})" if e.filename else "")
@@ -223,7 +240,8 @@ def run_sweep(scenario: Scenario, *, source: str = "<scenario>", out_dir: Path |
 
 def _run(scenario: Scenario, plan: SweepPlan, n_steps_max: int, t_start: float, *,
          out: Path, lock: SweepLock, workers: int | None, scheduler: str | None,
-         save_series: bool, plots: bool, fresh: bool, console: Any) -> SweepOutcome:
+         save_series: bool, plots: bool, fresh: bool, progress: ProgressFn | None,
+         note: NoteFn) -> SweepOutcome:
     from ..runner import check_output_dir
 
     check_output_dir(out)
@@ -248,9 +266,8 @@ def _run(scenario: Scenario, plan: SweepPlan, n_steps_max: int, t_start: float, 
         # have nothing to do.
         cap = max(1, min(MAX_WORKERS_PER_CORE * cores, int(pending.size) or 1))
         if workers and n_workers > cap:
-            console.print(f"--workers {n_workers}: using {cap} (at most "
-                          f"{MAX_WORKERS_PER_CORE} per core, one per pending point)",
-                          markup=False, highlight=False)
+            note(f"--workers {n_workers}: using {cap} (at most {MAX_WORKERS_PER_CORE} per "
+                 "core, one per pending point)")
         n_workers = min(n_workers, cap)
     series = SeriesStore(out / SERIES_NAME, plan.n_points)
     try:
@@ -271,9 +288,8 @@ def _run(scenario: Scenario, plan: SweepPlan, n_steps_max: int, t_start: float, 
             _fresh(out)
         if existing:
             series.scan()
-            console.print(f"resumed {outcome.n_resumed} of {plan.n_points} points from "
-                          f"{journal.path}; {pending.size} to run", markup=False,
-                          highlight=False)
+            note(f"resumed {outcome.n_resumed} of {plan.n_points} points from "
+                 f"{journal.path}; {pending.size} to run")
         journal.open_for_append(existing)
         if save_series or series.path.exists():
             series.open_for_append()
@@ -288,7 +304,7 @@ def _run(scenario: Scenario, plan: SweepPlan, n_steps_max: int, t_start: float, 
         outcome.chunk_size = cs
         if pending.size:
             _drive(executor, make, plan, pending, cs, n_workers, save_series, journal,
-                   series if save_series else None, outcome, console,
+                   series if save_series else None, outcome, progress,
                    rebuild=lambda: build_outputs(out, plan=plan, scenario=scenario,
                                                  journal=journal, series=None, final=False,
                                                  n_steps_max=n_steps_max, plots=False))
@@ -325,7 +341,8 @@ class _Loop:
         self.requeue: deque[_Chunk] = deque()  # refused by a broken pool before they ran
         self.pos = 0
         self.last_build, self.interval = time.perf_counter(), REBUILD_INTERVAL
-        self.progress = self.task = None
+        self.progress: ProgressFn = lambda done, total: None
+        self.done = outcome.n_resumed
 
     def record(self, res: ChunkResult) -> None:
         if self.series is not None:
@@ -333,7 +350,8 @@ class _Loop:
         self.journal.append(res)
         self.outcome.n_computed += res.indices.size
         self.outcome.designs_computed += res.designs_computed
-        self.progress.advance(self.task, res.indices.size)
+        self.done += res.indices.size
+        self.progress(self.done, self.plan.n_points)
 
     def lost(self, ch: _Chunk, err: BaseException) -> None:
         ch.attempts += 1
@@ -423,25 +441,22 @@ class _Loop:
             # A build slower than a tenth of the interval stretches it (big sweeps).
             self.interval = max(REBUILD_INTERVAL, 10 * (self.last_build - tb))
 
-    def run(self, console: Any) -> None:
-        from .cli import progress_bar
-
-        self.progress = progress_bar(console)
-        self.task = self.progress.add_task("sweep", total=self.plan.n_points,
-                                           completed=self.outcome.n_resumed)
+    def run(self, progress: ProgressFn | None) -> None:
+        if progress is not None:
+            self.progress = progress
+        self.progress(self.done, self.plan.n_points)
         t0 = time.perf_counter()
         try:
-            with self.progress:
-                while True:
-                    broken = self.fill()
-                    if not self.inflight and not broken:
-                        break
-                    if self.inflight:
-                        broken = self.collect() or broken
-                    if broken and self.make is not None:
-                        self.renew_pool()
-                    self.progress.refresh()
-                    self.maybe_rebuild()
+            while True:
+                broken = self.fill()
+                if not self.inflight and not broken:
+                    break
+                if self.inflight:
+                    broken = self.collect() or broken
+                if broken and self.make is not None:
+                    self.renew_pool()
+                self.progress(self.done, self.plan.n_points)
+                self.maybe_rebuild()
         except KeyboardInterrupt:
             self.outcome.interrupted = True
         finally:
@@ -452,11 +467,11 @@ class _Loop:
 
 def _drive(executor: Executor | None, make: Callable[[], Executor] | None, plan: SweepPlan,
            pending: np.ndarray, cs: int, n_workers: int, save_series: bool, journal: Journal,
-           series: SeriesStore | None, outcome: SweepOutcome, console: Any,
+           series: SeriesStore | None, outcome: SweepOutcome, progress: ProgressFn | None,
            rebuild: Callable[[], Any]) -> None:
     """Submit chunks, collect results into the journal, retry lost chunks (:class:`_Loop`)."""
     _Loop(executor, make, plan, pending, cs, n_workers, save_series, journal, series, outcome,
-          rebuild).run(console)
+          rebuild).run(progress)
 
 
 def _grid_summary(outcome: SweepOutcome, plan: SweepPlan, scenario: Scenario,

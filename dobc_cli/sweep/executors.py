@@ -92,7 +92,7 @@ def worker_init(parent: int) -> None:
     import signal
     import threading
 
-    from .journal import close_inherited_locks
+    from .lock import close_inherited_locks
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     close_inherited_locks()

@@ -1,13 +1,18 @@
-"""``dobc sweep`` on the command line: progress bar, report tables, exit codes."""
+"""``dobc sweep`` on the command line: progress bar, report tables, exit codes.
+
+The library's :func:`dobc_cli.sweep.run_sweep` reports through two callbacks
+(``progress(done, total)`` and ``note(message)``); this module draws them with rich.
+"""
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from .driver import SweepOutcome, run_sweep
+from ..sweep import SweepOutcome, run_sweep
 
 
 def progress_bar(console: Any) -> Any:
@@ -34,6 +39,23 @@ def progress_bar(console: Any) -> Any:
                     TaskProgressColumn(), RateColumn(), TimeElapsedColumn(), TextColumn("ETA"),
                     TimeRemainingColumn(), console=console, auto_refresh=False,
                     disable=not console.is_terminal)
+
+
+@contextmanager
+def sweep_progress(console: Any) -> Iterator[Callable[[int, int], None]]:
+    """A live progress bar on ``console`` as a ``progress(done, total)`` callback."""
+    bar = progress_bar(console)
+    task = None
+    with bar:
+        def update(done: int, total: int) -> None:
+            nonlocal task
+            if task is None:
+                task = bar.add_task("sweep", total=total, completed=done)
+            else:
+                bar.update(task, completed=done)
+            bar.refresh()
+
+        yield update
 
 
 def print_report(outcome: SweepOutcome, console: Any) -> None:
@@ -82,9 +104,12 @@ def sweep_command(config: Path, *, overrides: Sequence[str] = (), out: Path | No
     from ..scenario import load_scenario
 
     sc = load_scenario(config, overrides)
-    outcome = run_sweep(sc, source=str(config), out_dir=out, workers=workers,
-                        scheduler=scheduler, save_series=save_series, plots=plots, fresh=fresh,
-                        console=Console(stderr=True))
+    err = Console(stderr=True)
+    with sweep_progress(err) as progress:
+        outcome = run_sweep(sc, source=str(config), out_dir=out, workers=workers,
+                            scheduler=scheduler, save_series=save_series, plots=plots,
+                            fresh=fresh, progress=progress,
+                            note=lambda m: err.print(m, markup=False, highlight=False))
     print_report(outcome, Console(width=110))
     if outcome.interrupted:
         Console(stderr=True).print("interrupted: re-run the same command to resume")
