@@ -24,7 +24,7 @@ def main(argv: list[str] | None = None) -> int:
     """Rewrite (or, with ``--check``, list) the stale generated files; the exit code."""
     sys.path.insert(0, str(ROOT))  # this checkout's dobc_cli, whatever is installed
     from dobc_cli.results.layout import atomic_write_text
-    from dobc_cli.schema_export import expected_files, stale_files
+    from dobc_cli.scenario.schema_export import expected_files, stale_files
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--check", action="store_true", help="write nothing; exit 1 if stale")

@@ -1,4 +1,4 @@
-"""The JSON Schema and the Markdown reference of scenario files (dobc_cli/schema_export.py).
+"""The JSON Schema and the Markdown reference of scenario files (scenario/schema_export.py).
 
 The schema is checked with a real JSON-Schema validator (``jsonschema``, draft 2020-12) against
 every shipped scenario, against what the pydantic validator accepts, and against misspelt keys
@@ -21,7 +21,7 @@ from typer.testing import CliRunner
 from dobc_cli.cli import app
 from dobc_cli.errors import ConfigError
 from dobc_cli.scenario import load_scenario, validate_data
-from dobc_cli.schema_export import (
+from dobc_cli.scenario.schema_export import (
     HINT_PREFIX,
     REFERENCE_FILE,
     REGENERATE,

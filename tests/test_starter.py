@@ -17,8 +17,14 @@ from typer.testing import CliRunner
 from dobc_cli.cli import app
 from dobc_cli.runner import simulate_scenario
 from dobc_cli.scenario import load_scenario, validate_data
-from dobc_cli.schema_export import HINT_PREFIX, SCHEMA_FILE, schema_text
-from dobc_cli.starter import PLANTS, TRAJECTORIES, StarterOptions, find_schema, starter_text
+from dobc_cli.scenario.schema_export import HINT_PREFIX, SCHEMA_FILE, schema_text
+from dobc_cli.scenario.starter import (
+    PLANTS,
+    TRAJECTORIES,
+    StarterOptions,
+    find_schema,
+    starter_text,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 runner = CliRunner()

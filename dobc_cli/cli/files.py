@@ -109,7 +109,7 @@ def schema(
     The committed copies (dobc.schema.json, docs/scenario-reference.md) are rewritten by
     `python experiments/make_scenario_reference.py`.
     """
-    from ..schema_export import reference_markdown, schema_text
+    from ..scenario.schema_export import reference_markdown, schema_text
 
     text = reference_markdown() if markdown else schema_text()
     if out is None:
@@ -141,15 +141,14 @@ def init(
 ) -> None:
     """Write a commented starter scenario that validates and flies as written (never over an
     existing file: exit 2)."""
-    from ..schema_export import SCHEMA_FILE, editor_hint
-    from ..starter import (
+    from ..scenario.schema_export import SCHEMA_FILE, editor_hint
+    from ..scenario.starter import (
         PLANTS,
         TRAJECTORIES,
         StarterOptions,
         find_schema,
         starter_path,
         starter_text,
-        write_new,
     )
 
     with _Errors():
@@ -161,9 +160,31 @@ def init(
         path, stem = starter_path(name)
         found = find_schema(path.parent, SCHEMA_FILE)
         hint = editor_hint(path, found) if found is not None else None
-        write_new(path, starter_text(StarterOptions(stem, trajectory, plant, wind, baselines),
+        _write_new(path, starter_text(StarterOptions(stem, trajectory, plant, wind, baselines),
                                      hint))
     typer.echo(f"wrote {path}: validate it with 'dobc validate {path}', fly it with "
                f"'dobc run {path}'")
 
 
+def _write_new(path: Path, text: str) -> None:
+    """Write a new file atomically, never over an existing one (``dobc init``).
+
+    Raises
+    ------
+    ConfigError
+        ``path`` exists (it is left untouched), or its directory does not exist or is not
+        writable.
+    """
+    from ..results.layout import atomic_write_text
+
+    exists = f"{path}: already exists; not overwritten (choose another name or delete it)"
+    if path.exists() or path.is_symlink():
+        raise ConfigError(exists)
+    if not path.parent.is_dir():
+        raise ConfigError(f"{path}: directory {path.parent} does not exist")
+    try:
+        atomic_write_text(path, text, exclusive=True)
+    except FileExistsError:
+        raise ConfigError(exists) from None
+    except OSError as e:
+        raise ConfigError(f"{path}: cannot write ({e.strerror or e})") from None

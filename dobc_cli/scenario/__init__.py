@@ -8,7 +8,14 @@
 - :mod:`.paths`: raw mappings by dotted path (:func:`set_path`, :func:`lookup`);
 - :mod:`.messages`: pydantic errors turned into ``file:line: yaml.path: problem (got value)``.
 
-Imports run one way: ``paths`` <- ``messages`` <- ``schema`` <- ``loading``.
+Imports run one way: ``paths`` <- ``messages`` <- ``schema`` <- ``loading``. Two more modules
+are about the scenario language and are imported on their own (not from here):
+:mod:`.schema_export` (the JSON Schema and the Markdown reference) and :mod:`.starter` (the
+starter files of ``dobc init``); :mod:`.couplings` reads which fields each cross-field check of
+the schema reads (for the sweep planner).
+
+May import: the foundations (errors, conventions, safe_yaml, outpaths, dryden, reference_file)
+and pydantic, yaml; never the numerics, writers, orchestration or the command line.
 """
 
 from __future__ import annotations

@@ -14,6 +14,9 @@ Modules (one job each)
     The progress bar, report tables and exit codes of ``dobc sweep`` are the command line's
     (:mod:`dobc_cli.cli.sweep_report`); nothing here imports :mod:`dobc_cli.cli`.
 
+May import: everything below the orchestration (foundations, scenario, numerics, the core,
+results and plots) and ``runner``; never the command line.
+
 Expansion
     The scenario's ``sweep`` section names parameters by dotted path (``plant.mass``). ``mode:
     grid`` takes their cartesian product (the first parameter varies slowest, C order), ``mode:

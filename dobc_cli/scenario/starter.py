@@ -19,7 +19,7 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from .errors import ConfigError
+from ..errors import ConfigError
 
 TRAJECTORIES = ("hover", "line", "spiral", "conic")
 PLANTS = ("linear", "nonlinear")
@@ -203,27 +203,3 @@ def find_schema(start: Path, filename: str) -> Path | None:
         if (d / filename).is_file():
             return d / filename
     return None
-
-
-def write_new(path: Path, text: str) -> None:
-    """Write a new file atomically, never over an existing one.
-
-    Raises
-    ------
-    ConfigError
-        ``path`` exists (it is left untouched), or its directory does not exist or is not
-        writable.
-    """
-    from .results.layout import atomic_write_text
-
-    exists = f"{path}: already exists; not overwritten (choose another name or delete it)"
-    if path.exists() or path.is_symlink():
-        raise ConfigError(exists)
-    if not path.parent.is_dir():
-        raise ConfigError(f"{path}: directory {path.parent} does not exist")
-    try:
-        atomic_write_text(path, text, exclusive=True)
-    except FileExistsError:
-        raise ConfigError(exists) from None
-    except OSError as e:
-        raise ConfigError(f"{path}: cannot write ({e.strerror or e})") from None

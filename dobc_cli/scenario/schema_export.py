@@ -72,7 +72,7 @@ def scenario_schema() -> dict[str, Any]:
         schema of :class:`~dobc_cli.scenario.Scenario` (keywords sorted, properties in field
         order, ``$defs`` sorted by name).
     """
-    from .scenario import Scenario
+    from .schema import Scenario
 
     raw = _tidy(Scenario.model_json_schema(schema_generator=_Generator))
     defs = raw.pop("$defs", {})
@@ -301,7 +301,7 @@ class _Renderer:
         self.out += [f"{'#' * level} {_label(heading)}", ""]
         if obj.get("description"):
             self.out += [_escape(" ".join(obj["description"].split())), ""]
-        from .scenario import CONTROLLERS
+        from ..conventions import CONTROLLERS
 
         props = dict(obj.get("properties", {}))
         if tag:  # the discriminator first
@@ -354,7 +354,7 @@ def reference_markdown() -> str:
     metric names and the complete preset, all read from :func:`scenario_schema`."""
     import yaml
 
-    from .scenario import Scenario, metric_names
+    from .schema import Scenario, metric_names
 
     schema = scenario_schema()
     preset = Scenario().model_dump(mode="json")
