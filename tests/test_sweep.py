@@ -172,37 +172,6 @@ def test_set_blas_threads_sets_and_restores():
             setter(n)
 
 
-def test_every_cross_field_check_of_the_schema_is_in_the_coupling_table():
-    # A new model validator must say which fields it reads together (or be coupled wholesale,
-    # which is correct but plans slower): the planner validates value by value otherwise.
-    import typing
-
-    from pydantic import BaseModel
-
-    from dobc_cli.sweep import COUPLINGS
-
-    seen, missing = set(), []
-
-    def walk(cls):
-        if cls in seen:
-            return
-        seen.add(cls)
-        for name in cls.__pydantic_decorators__.model_validators:
-            if (cls.__name__, name) not in COUPLINGS and ("*", name) not in COUPLINGS and \
-                    cls.__name__ not in ("Sweep", "SweepParameter", "Bound"):  # not sweepable
-                missing.append((cls.__name__, name))
-        for f in cls.model_fields.values():
-            stack = [f.annotation]
-            while stack:
-                a = stack.pop()
-                if isinstance(a, type) and issubclass(a, BaseModel):
-                    walk(a)
-                stack.extend(typing.get_args(a))
-
-    walk(Scenario)
-    assert not missing, missing
-
-
 @pytest.fixture
 def validations(monkeypatch) -> list[int]:
     """``[n]``: how many times the planner validates a scenario (sweep.plan.validate_data)."""

@@ -29,7 +29,8 @@ Expansion
     Validation (:func:`~dobc_cli.sweep.plan.expand`) runs before anything runs or is written and
     scales with the distinct values, not the points: each distinct value of each parameter is
     validated once in the base scenario; parameters joined by a cross-field check of the schema
-    (:data:`~dobc_cli.sweep.plan.COUPLINGS`) or by the design are validated on every
+    (the fields each check reads, read from its code by
+    :mod:`dobc_cli.scenario.couplings`) or by the design are validated on every
     combination of their values, and each distinct design is computed once. A bad path or value
     is a :class:`~dobc_cli.errors.ConfigError` naming the swept values, the YAML path, the value
     and the reason (the seeds only change ``disturbance.seed``, an integer >= 0 already checked
@@ -140,7 +141,6 @@ from .driver import (
 from .executors import MAX_WORKERS_PER_CORE, set_blas_threads, worker_init
 from .journal import CSV_NAME, H5_NAME, JOURNAL_NAME, SERIES_NAME, Journal, SeriesStore
 from .plan import (
-    COUPLINGS,
     JOURNAL_FORMAT,
     SweepPlan,
     config_hash,
@@ -164,7 +164,7 @@ from .worker import (
 
 __all__ = [
     "auto_chunk_size", "build_outputs", "ChunkResult", "config_hash", "coupled_groups",
-    "COUPLINGS", "CRASH_ENV", "CSV_NAME", "default_out_dir", "DIVERGED", "estimate_seconds",
+    "CRASH_ENV", "CSV_NAME", "default_out_dir", "DIVERGED", "estimate_seconds",
     "expand", "FAILED", "format_duration", "H5_NAME", "Journal", "JOURNAL_FORMAT",
     "JOURNAL_NAME", "MAX_AUTO_CHUNK", "MAX_WORKERS_PER_CORE", "OK", "pack_series",
     "NoteFn", "point_scenario", "ProgressFn", "REBUILD_INTERVAL", "run_chunk", "run_sweep",

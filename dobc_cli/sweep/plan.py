@@ -119,33 +119,6 @@ class SweepPlan:
         return data
 
 
-#: The schema's cross-field checks (model validators), by class and validator name: the groups
-#: of fields (dotted, relative to the class) each group's check reads together. Parameters in
-#: one group are validated on every combination of their values; parameters in no common group
-#: are validated value by value. A validator missing here couples every field beneath its class
-#: (correct, only slower); ``()`` marks a check of each field on its own. A test walks the schema
-#: and fails on a validator missing here.
-COUPLINGS: dict[tuple[str, str], tuple[tuple[str, ...], ...] | None] = {
-    ("*", "_no_bool_numbers"): (),
-    ("Scenario", "_expect_controllers"): (("expect", "controllers"),),
-    ("Scenario", "_tail"): (("metrics.tail_start", "design.steps", "design.duration",
-                             "design.Ts"),),
-    ("Scenario", "_omega_per_sample"): (("controller.omega_d_rad_s", "controller.omega_d",
-                                         "design.Ts"),),
-    ("Scenario", "_seeds_or_sweep"): (("seeds", "sweep"),),
-    ("Controller", "_one_omega"): (("omega_d_rad_s", "omega_d"),),
-    ("Plant", "_value_or_scale"): (("mass", "mass_scale"), ("inertia", "inertia_scale"),
-                                   ("drag", "drag_scale")),
-    ("Rotors", "_order"): (("omega_min", "omega_max"),),
-    ("DesignSpec", "_horizon"): (("steps", "duration", "Ts"),),
-    ("Wind", "_complete"): None,
-    ("Scenario", "_heading_needs_rotation"): (("controller.frame", "plant.model"),),
-    ("Scenario", "_file_long_enough"): (("trajectory.path", "design.steps", "design.duration",
-                                         "design.Ts"),),
-    ("*", "_yaw_keys"): (("yaw", "yaw_rate"),),
-    ("Waypoints", "_timing"): (("times", "speed", "points"),),
-    ("Scenario", "_seed_range"): (("seeds", "sweep.seeds", "disturbance.seed"),),
-}
 #: What a design depends on (:func:`dobc_cli.design.design_key`): these sections, except the
 #: horizon.
 _DESIGN_HEADS = ("design", "controller")
@@ -153,16 +126,22 @@ _NOT_DESIGN = ("design.steps", "design.duration")
 
 
 def _validator_groups(scenario: Scenario) -> list[tuple[tuple[str, ...], tuple | None]]:
-    """``(path of a model in the scenario, field groups)`` for each cross-field check in it."""
+    """``(path of a model in the scenario, field groups)`` for each cross-field check in it.
+
+    The groups are read from the checks' own code
+    (:func:`dobc_cli.scenario.couplings.cross_field_checks`): a validator added to the schema
+    is coupled here without a second entry; ``None`` (a check that cannot be read) couples
+    every field beneath its model.
+    """
     from pydantic import BaseModel
+
+    from ..scenario.couplings import cross_field_checks
 
     out: list[tuple[tuple[str, ...], tuple | None]] = []
 
     def walk(obj: BaseModel, path: tuple[str, ...]) -> None:
         cls = type(obj)
-        for name in cls.__pydantic_decorators__.model_validators:
-            key = (cls.__name__, name)
-            groups = COUPLINGS.get(key, COUPLINGS.get(("*", name), None))
+        for _, groups in cross_field_checks(cls):
             if groups != ():
                 out.append((path, groups))
         for f in cls.model_fields:
@@ -186,8 +165,8 @@ def _involved(p: tuple[str, ...], at: tuple[str, ...], group: tuple[str, ...] | 
 
 def coupled_groups(scenario: Scenario, paths: Sequence[str]) -> list[list[int]]:
     """Parameters (by index) that must be validated together: connected through a common
-    cross-field check (:data:`COUPLINGS`), through the design, or by one path containing
-    another. Singletons are left out."""
+    cross-field check (:func:`_validator_groups`), through the design, or by one path
+    containing another. Singletons are left out."""
     parent = list(range(len(paths)))
 
     def find(i: int) -> int:
@@ -250,10 +229,10 @@ def expand(scenario: Scenario, source: str = "<scenario>") -> tuple[SweepPlan, i
 
     Validation scales with the distinct values, not the points: each distinct value of each
     parameter is validated once in the base scenario, and only parameters that a cross-field
-    check (:data:`COUPLINGS`) or the design joins are validated on every combination of their
-    values (:func:`coupled_groups`); the seeds change only ``disturbance.seed``, checked by
-    ``Sweep``. Nothing is held per point (the plan is the value lists), so a grid of 10^6 points
-    plans in about the time of its distinct values.
+    check (read from its code, :func:`_validator_groups`) or the design joins are validated on
+    every combination of their values (:func:`coupled_groups`); the seeds change only
+    ``disturbance.seed``, checked by ``Sweep``. Nothing is held per point (the plan is the
+    value lists), so a grid of 10^6 points plans in about the time of its distinct values.
 
     Parameters
     ----------
