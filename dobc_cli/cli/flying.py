@@ -42,7 +42,9 @@ def validate(config: Annotated[Path, typer.Argument(help="Scenario YAML file.")]
             plan, _ = expand(sc, source=str(config))
             took = time.perf_counter() - t
             est, flight, nw = estimate_seconds(plan)
-            points = (f"; sweep: {plan.n_points:,} points valid (planned in {took:.1f} s), "
+            flown = f" x {plan.n_controllers} controllers" if plan.n_controllers > 1 else ""
+            points = (f"; sweep: {plan.n_points:,} points{flown} valid (planned in {took:.1f} "
+                      "s), "
                       f"estimated {format_duration(est)} on {nw} local worker(s) at "
                       f"{1e3 * flight:.2g} ms a flight")
         _advise(config, sc, d)
@@ -141,6 +143,9 @@ def run(
     with _Errors(config) as err:
         overrides = [*(set_ or ()), *([f"seeds={seeds}"] if seeds is not None else [])]
         sc = err.load(overrides)
+        if sc.sweep is not None:  # decided in docs/sweeps.md: fly the base, say so
+            typer.echo(f"{config}: 'dobc run' flies the base scenario; its sweep section is "
+                       f"flown by 'dobc sweep {config}'", err=True)
         if out is None and overrides:
             from ..runner import override_directory
 

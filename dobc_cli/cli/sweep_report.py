@@ -81,11 +81,14 @@ def print_report(outcome: SweepOutcome, console: Any) -> None:
     for k, v in rows:
         t.add_row(k, escape(str(v)))
     console.print(t)
-    if outcome.grid_rows:
-        g = Table(title=f"{outcome.metric} over seeds ({outcome.grid_rows_note})")
+    per = outcome.controller_rows or ({"": outcome.grid_rows} if outcome.grid_rows else {})
+    for controller, rows in per.items():
+        # One table per controller flown (a point's counts above: its worst controller).
+        who = f"{controller}: " if len(per) > 1 else ""
+        g = Table(title=escape(f"{who}{outcome.metric} over seeds ({outcome.grid_rows_note})"))
         for col in ("grid point", "ok", "div", "fail", "mean", "std", "min", "max"):
             g.add_column(col, justify="left" if col == "grid point" else "right")
-        for desc, nok, ndiv, nf, *vals in outcome.grid_rows:
+        for desc, nok, ndiv, nf, *vals in rows:
             g.add_row(escape(desc), str(nok), str(ndiv), str(nf), *(f"{v:.4g}" for v in vals))
         console.print(g)
 

@@ -224,41 +224,56 @@ def plot_sweep(h5_path: Path, out_dir: Path, *, plan: SweepPlan, scenario: Scena
     """
     import h5py
 
+    from ..results.sweep_file import controller_groups
+
     metrics = scenario.sweep.metrics if scenario.sweep is not None else ()
     shape = plan.grid_shape
     out: list[Path] = []
     with h5py.File(h5_path, "r") as f:
-        st = f["stats"]
-        n_div = st["n_diverged"][()].reshape(shape)
-        n_ok = st["n_ok"][()].reshape(shape)
-        for m in metrics:
-            mean = st["mean"][m][()].reshape(shape)
-            if plan.mode == "grid" and len(shape) >= 2:
-                extra = tuple(range(2, len(shape)))
-                import warnings
+        groups = controller_groups(f)
+        for k, (controller, _, st) in enumerate(groups):
+            # The primary controller's figures keep their names; each other controller's
+            # carry its name (heatmap_<metric>_<controller>.png).
+            suffix = f"_{controller}" if k else ""
+            who = f" ({controller})" if len(groups) > 1 else ""
+            out += _plot_controller(st, out_dir, suffix, who, metrics, shape, plan, scenario)
+    return out
 
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore", RuntimeWarning)
-                    z = np.nanmean(mean, axis=extra) if extra else mean
-                div = np.any(n_div > 0, axis=extra) if extra else n_div > 0
-                none_ok = np.all(n_ok == 0, axis=extra) if extra else n_ok == 0
-                others = ", ".join(plan.paths[2:])
-                path = out_dir / f"heatmap_{m}.png"
-                heatmap(
-                    path, x_label=plan.paths[0], x_values=plan.values[0],
-                    y_label=plan.paths[1], y_values=plan.values[1], z=z, diverged=div,
-                    missing=none_ok, metric=m,
-                    title=f"{scenario.name}: {m}, mean over {plan.n_seeds} seed(s)"
-                    + (f" and {others}" if others else ""),
-                    nominal=(_nominal(plan, plan.paths[0]), _nominal(plan, plan.paths[1])))
-            else:
-                path = out_dir / f"line_{m}.png"
-                lo, hi = st["min"][m][()], st["max"][m][()]
-                label = plan.paths[0] + (f" (zipped with {', '.join(plan.paths[1:])})"
-                                         if len(plan.paths) > 1 else "")
-                line_plot(
-                    path, x_label=label, x_values=plan.values[0], mean=mean.ravel(), lo=lo,
-                    hi=hi, diverged=n_div.ravel() > 0, metric=m,
-                    title=f"{scenario.name}: {m} over {plan.n_seeds} seed(s)")
-            out.append(path)
+
+def _plot_controller(st: Any, out_dir: Path, suffix: str, who: str, metrics: Sequence[str],
+                     shape: tuple[int, ...], plan: SweepPlan, scenario: Scenario) -> list[Path]:
+    """The figures of one controller's statistics group ``st``."""
+    out: list[Path] = []
+    n_div = st["n_diverged"][()].reshape(shape)
+    n_ok = st["n_ok"][()].reshape(shape)
+    for m in metrics:
+        mean = st["mean"][m][()].reshape(shape)
+        if plan.mode == "grid" and len(shape) >= 2:
+            extra = tuple(range(2, len(shape)))
+            import warnings
+
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)
+                z = np.nanmean(mean, axis=extra) if extra else mean
+            div = np.any(n_div > 0, axis=extra) if extra else n_div > 0
+            none_ok = np.all(n_ok == 0, axis=extra) if extra else n_ok == 0
+            others = ", ".join(plan.paths[2:])
+            path = out_dir / f"heatmap_{m}{suffix}.png"
+            heatmap(
+                path, x_label=plan.paths[0], x_values=plan.values[0],
+                y_label=plan.paths[1], y_values=plan.values[1], z=z, diverged=div,
+                missing=none_ok, metric=m,
+                title=f"{scenario.name}{who}: {m}, mean over {plan.n_seeds} seed(s)"
+                + (f" and {others}" if others else ""),
+                nominal=(_nominal(plan, plan.paths[0]), _nominal(plan, plan.paths[1])))
+        else:
+            path = out_dir / f"line_{m}{suffix}.png"
+            lo, hi = st["min"][m][()], st["max"][m][()]
+            label = plan.paths[0] + (f" (zipped with {', '.join(plan.paths[1:])})"
+                                     if len(plan.paths) > 1 else "")
+            line_plot(
+                path, x_label=label, x_values=plan.values[0], mean=mean.ravel(), lo=lo,
+                hi=hi, diverged=n_div.ravel() > 0, metric=m,
+                title=f"{scenario.name}{who}: {m} over {plan.n_seeds} seed(s)")
+        out.append(path)
     return out

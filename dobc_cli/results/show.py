@@ -46,8 +46,9 @@ def file_kind(path: Path) -> str:
         with h5py.File(path, "r") as f:
             if isinstance(f.get("runs"), h5py.Group):
                 return "result"
-            if isinstance(f.get("points"), h5py.Group) and isinstance(f.get("stats"),
-                                                                       h5py.Group):
+            if isinstance(f.get("points"), h5py.Group) and (
+                    isinstance(f.get("stats"), h5py.Group)
+                    or isinstance(f.get("controllers"), h5py.Group)):
                 return "sweep"
             if isinstance(f.get("rho"), h5py.Dataset) and isinstance(f.get("axes"), h5py.Group):
                 return "robustness"
@@ -62,11 +63,13 @@ def _g(v: float) -> str:
 
 
 def show_sweep(path: Path) -> Shown:
-    """Per grid point: the parameters, seeds ok/diverged and the mean of the sweep's metrics."""
+    """Per grid point: the parameters, seeds ok/diverged and the mean of the sweep's metrics;
+    with several controllers, one row per grid point and controller."""
     import h5py
     import yaml
 
     from ..metrics import metric_label
+    from .sweep_file import controller_groups
     from .units import parameter_label
 
     with h5py.File(path, "r") as f:
@@ -75,18 +78,24 @@ def show_sweep(path: Path) -> Shown:
         shape = tuple(int(s) for s in a["grid_shape"])
         cfg = yaml.safe_load(str(a.get("config_yaml", ""))) or {}
         metrics = list((cfg.get("sweep") or {}).get("metrics") or ("rmse_xyz", "tail_max_xyz"))
-        metrics = [m for m in metrics if m in f["stats"]["mean"]]
+        groups = controller_groups(f)
+        metrics = [m for m in metrics if m in groups[0][2]["mean"]]
         grid = [f["grid"][p][()] for p in params]
-        st = f["stats"]
-        n_ok, n_div = st["n_ok"][()], st["n_diverged"][()]
-        means = [st["mean"][m][()] for m in metrics]
+        per = [(c, st["n_ok"][()], st["n_diverged"][()], [st["mean"][m][()] for m in metrics])
+               for c, _, st in groups]
+        n_seeds = int(f["seeds"].shape[0]) if "seeds" in f else len(a["seeds"])
+        several = len(per) > 1
         heading = (f"{path}: sweep {str(a.get('name', ''))!r} ({a['mode']}), "
                    f"{int(a['n_points'])} points = {int(a['n_grid'])} grid points x "
-                   f"{len(a['seeds'])} seed(s); ok {int(a['n_ok'])}, diverged "
+                   f"{n_seeds} seed(s)"
+                   + (f", each flown by {', '.join(c for c, *_ in per)}" if several else "")
+                   + f"; ok {int(a['n_ok'])}, diverged "
                    f"{int(a['n_diverged'])}, failed {int(a['n_failed'])}, missing "
-                   f"{int(a['n_missing'])}; complete: {bool(a['complete'])}")
+                   f"{int(a['n_missing'])}" + (" (a point: its worst controller)"
+                                               if several else "")
+                   + f"; complete: {bool(a['complete'])}")
         mode = str(a["mode"])
-    n_grid = int(n_ok.size)
+    n_grid = int(per[0][1].size)
     rows = []
     for g in range(min(n_grid, MAX_ROWS)):
         idx = [g] * len(params) if mode == "zip" else list(np.unravel_index(g, shape))
@@ -95,10 +104,12 @@ def show_sweep(path: Path) -> Shown:
             v = vs[i]
             vals.append(_g(float(v)) if isinstance(v, (float, np.floating)) else
                         (v.decode() if isinstance(v, bytes) else str(v)))
-        rows.append([str(g), *vals, str(int(n_ok[g])), str(int(n_div[g])),
-                     *(_g(float(m[g])) for m in means)])
+        for c, n_ok, n_div, means in per:
+            rows.append([str(g), *vals, *([c] if several else []), str(int(n_ok[g])),
+                         str(int(n_div[g])), *(_g(float(m[g])) for m in means)])
     notes = [f"... {n_grid - MAX_ROWS} more grid points in {path}"] if n_grid > MAX_ROWS else []
-    return Shown("sweep", heading, ["grid", *(parameter_label(p) for p in params), "n_ok",
+    return Shown("sweep", heading, ["grid", *(parameter_label(p) for p in params),
+                                    *(["controller"] if several else []), "n_ok",
                                     "n_diverged", *(f"mean {metric_label(m)}" for m in metrics)],
                  rows, notes)
 

@@ -96,8 +96,10 @@ class SweepOutcome:
     interrupted : bool
         Stopped by Ctrl-C (re-run to resume).
     grid_rows : list of tuple
-        Per-grid-point summary of :attr:`metric`: (description, n_ok, n_diverged, n_failed,
-        mean, std, min, max).
+        Per-grid-point summary of :attr:`metric` for the primary controller (the first):
+        (description, n_ok, n_diverged, n_failed, mean, std, min, max).
+    controller_rows : dict of str to list of tuple
+        The same for every controller flown, in the scenario's order.
     grid_rows_note : str
         Which grid points ``grid_rows`` holds.
     metric : str
@@ -119,6 +121,7 @@ class SweepOutcome:
     designs_computed: int = 0
     interrupted: bool = False
     grid_rows: list[tuple] = field(default_factory=list)
+    controller_rows: dict[str, list[tuple]] = field(default_factory=dict)
     grid_rows_note: str = ""
     metric: str = ""
 
@@ -269,7 +272,7 @@ def _run(scenario: Scenario, plan: SweepPlan, n_steps_max: int, t_start: float, 
             note(f"--workers {n_workers}: using {cap} (at most {MAX_WORKERS_PER_CORE} per "
                  "core, one per pending point)")
         n_workers = min(n_workers, cap)
-    series = SeriesStore(out / SERIES_NAME, plan.n_points)
+    series = SeriesStore(out / SERIES_NAME, plan.n_points * plan.n_controllers)
     try:
         # --- nothing has been written up to here ---
         try:
@@ -360,13 +363,14 @@ class _Loop:
             self.outcome.retried_chunks += 1
             return
         why = "worker process died" if isinstance(err, BrokenExecutor) else "task failed"
-        n = len(ch.indices)
+        n, nc = len(ch.indices), self.plan.n_controllers
         self.record(ChunkResult(indices=np.asarray(ch.indices, dtype=np.int64),
-                                status=np.full(n, FAILED, dtype=np.int8),
-                                diverged_at=np.full(n, math.nan),
-                                reasons=dict.fromkeys(range(n), f"{why} twice: "
-                                                      f"{type(err).__name__}: {err}"),
-                                metrics=np.full((n, len(metric_names())), math.nan),
+                                status=np.full((n, nc), FAILED, dtype=np.int8),
+                                diverged_at=np.full((n, nc), math.nan),
+                                reasons=dict.fromkeys(
+                                    ((j, c) for j in range(n) for c in range(nc)),
+                                    f"{why} twice: {type(err).__name__}: {err}"),
+                                metrics=np.full((n, nc, len(metric_names())), math.nan),
                                 series=None, designs_computed=0, pid=0))
 
     def submit(self, ch: _Chunk) -> bool:
@@ -478,14 +482,19 @@ def _grid_summary(outcome: SweepOutcome, plan: SweepPlan, scenario: Scenario,
                   small: int = 30, extremes: int = 5) -> None:
     import h5py
 
+    from ..results.sweep_file import controller_groups
+
     metric = scenario.sweep.metrics[0] if scenario.sweep and scenario.sweep.metrics \
         else "rmse_xyz"
     outcome.metric = metric
     with h5py.File(outcome.out_dir / H5_NAME, "r") as f:
-        st = f["stats"]
-        cols = {s: st[s][metric][()] for s in ("mean", "std", "min", "max")}
-        cnt = {c: st[f"n_{c}"][()] for c in STATUS_NAMES}
+        per = {}
+        for name, _, st in controller_groups(f):
+            per[name] = ({s: st[s][metric][()] for s in ("mean", "std", "min", "max")},
+                         {c: st[f"n_{c}"][()] for c in STATUS_NAMES})
     n = plan.n_grid
+    # The grid points shown are chosen by the primary controller's mean (the first).
+    cols, _ = next(iter(per.values()))
     if n <= small:
         sel = list(range(n))
         outcome.grid_rows_note = "every grid point"
@@ -495,19 +504,22 @@ def _grid_summary(outcome: SweepOutcome, plan: SweepPlan, scenario: Scenario,
         finite = order[np.isfinite(mean[order])]
         sel = list(dict.fromkeys([*finite[:extremes].tolist(), *finite[-extremes:].tolist()]))
         outcome.grid_rows_note = f"the {extremes} best and worst of {n} grid points"
-    outcome.grid_rows = [(plan.describe(g), int(cnt["ok"][g]), int(cnt["diverged"][g]),
-                          int(cnt["failed"][g]), *(float(cols[s][g]) for s in
-                                                   ("mean", "std", "min", "max")))
-                         for g in sel]
+    outcome.controller_rows = {
+        name: [(plan.describe(g), int(cnt["ok"][g]), int(cnt["diverged"][g]),
+                int(cnt["failed"][g]), *(float(cols[s][g]) for s in
+                                         ("mean", "std", "min", "max"))) for g in sel]
+        for name, (cols, cnt) in per.items()}
+    outcome.grid_rows = next(iter(outcome.controller_rows.values()))
 
 
 def estimate_seconds(plan: SweepPlan, workers: int | None = None) -> tuple[float, float, int]:
     """Estimated wall time of a sweep on local workers, from one flight of its first point.
 
     The first point is flown once untimed (the first call loads the compiled kernel), then
-    timed three times (the least counts); its cost times the points over the workers (a
-    point's overhead beyond its flight is small). Different points may fly longer or shorter
-    (their N, plant model), so this is an order of magnitude, not a promise.
+    timed three times (the least counts); its cost times the points and the controllers
+    flown at each over the workers (a point's overhead beyond its flights is small).
+    Different points may fly longer or shorter (their N, plant model), so this is an order of
+    magnitude, not a promise.
 
     Returns
     -------
@@ -529,7 +541,7 @@ def estimate_seconds(plan: SweepPlan, workers: int | None = None) -> tuple[float
         t = time.perf_counter()
         simulate_scenario(one)
         flight = min(flight, time.perf_counter() - t)
-    return plan.n_points * flight / n_workers, flight, n_workers
+    return plan.n_points * plan.n_controllers * flight / n_workers, flight, n_workers
 
 
 def format_duration(seconds: float) -> str:

@@ -56,8 +56,13 @@ def _header(plan: SweepPlan) -> dict:
             "created_utc": datetime.now(timezone.utc).isoformat(timespec="seconds")}
 
 
-def _parse_record(line: bytes, n_points: int, n_metrics: int) -> dict | None:
-    """A journal record, or None if the line is torn or not a valid record."""
+def _parse_record(line: bytes, n_points: int, n_metrics: int, n_controllers: int = 1
+                  ) -> dict | None:
+    """A journal record, or None if the line is torn or not a valid record.
+
+    One controller: ``{"i", "s", "t", "r", "m": [M]}``; C > 1: ``"s"`` the point's status
+    over its controllers, ``"c"`` each controller's, and ``"t"``, ``"r"``, ``"m"`` lists of C.
+    """
     if not line.endswith(b"\n"):
         return None
     try:
@@ -65,10 +70,26 @@ def _parse_record(line: bytes, n_points: int, n_metrics: int) -> dict | None:
     except ValueError:
         return None
     if not (isinstance(rec, dict) and isinstance(rec.get("i"), int) and 0 <= rec["i"] < n_points
-            and rec.get("s") in (OK, DIVERGED, FAILED) and isinstance(rec.get("m"), list)
-            and len(rec["m"]) == n_metrics):
+            and rec.get("s") in (OK, DIVERGED, FAILED) and isinstance(rec.get("m"), list)):
+        return None
+    if n_controllers == 1:
+        return rec if len(rec["m"]) == n_metrics else None
+    c, m = rec.get("c"), rec["m"]
+    if not (isinstance(c, list) and len(c) == n_controllers and all(x in (OK, DIVERGED, FAILED)
+                                                                    for x in c)
+            and len(m) == n_controllers and all(isinstance(r, list) and len(r) == n_metrics
+                                                for r in m)
+            and isinstance(rec.get("t"), list) and len(rec["t"]) == n_controllers
+            and isinstance(rec.get("r"), list) and len(rec["r"]) == n_controllers):
         return None
     return rec
+
+
+def record_arrays(rec: dict) -> tuple[list[int], list[float], list[str], list[list[float]]]:
+    """``(status, diverged_at, reason, metrics)`` of a record, one entry per controller."""
+    if "c" not in rec:
+        return [rec["s"]], [rec["t"]], [rec["r"]], [rec["m"]]
+    return rec["c"], rec["t"], rec["r"], rec["m"]
 
 
 class Journal:
@@ -124,7 +145,7 @@ class Journal:
                     "--out to choose another directory")
             pos = self.end = len(first)
             for line in f:
-                rec = _parse_record(line, n, nm)
+                rec = _parse_record(line, n, nm, self.plan.n_controllers)
                 if rec is None:
                     self.skipped_lines += 1
                 else:
@@ -163,9 +184,17 @@ class Journal:
     def append(self, res: ChunkResult) -> None:
         """Append one line per point of a chunk result; flush and fsync."""
         lines = []
+        point_status = res.point_status
+        nc = res.status.shape[1]
         for j, i in enumerate(res.indices.tolist()):
-            rec = {"i": i, "s": int(res.status[j]), "t": float(res.diverged_at[j]),
-                   "r": res.reasons.get(j, ""), "m": res.metrics[j].tolist()}
+            if nc == 1:
+                rec = {"i": i, "s": int(res.status[j, 0]), "t": float(res.diverged_at[j, 0]),
+                       "r": res.reasons.get((j, 0), ""), "m": res.metrics[j, 0].tolist()}
+            else:
+                rec = {"i": i, "s": int(point_status[j]), "c": res.status[j].tolist(),
+                       "t": res.diverged_at[j].tolist(),
+                       "r": [res.reasons.get((j, c), "") for c in range(nc)],
+                       "m": res.metrics[j].tolist()}
             lines.append((json.dumps(rec, separators=(",", ":")) + "\n").encode())
         # Unbuffered: a failed write (a full disk) leaves at most a torn last line, which the
         # next run drops, and nothing queued to be written again at close.
@@ -173,7 +202,7 @@ class Journal:
         self._sync()
         pos = self.end
         for j, (i, line) in enumerate(zip(res.indices.tolist(), lines, strict=True)):
-            self._index(i, int(res.status[j]), pos)
+            self._index(i, int(point_status[j]), pos)
             pos += len(line)
         self.end = pos
 
@@ -196,7 +225,8 @@ class Journal:
 
 
 class SeriesStore:
-    """The append-only ``series.bin`` and its index (offset of each point's last record)."""
+    """The append-only ``series.bin`` and its index (offset of each flight's last record;
+    flight ``p C + c`` is point ``p`` flown by controller ``c`` of C)."""
 
     def __init__(self, path: Path, n_points: int) -> None:
         self.path = Path(path)
@@ -237,7 +267,9 @@ class SeriesStore:
         if self._f is None or not res.series:
             return
         pos = self.end
-        for i, rec in zip(res.indices.tolist(), res.series, strict=True):
+        nc = res.status.shape[1]
+        flights = [p * nc + c for p in res.indices.tolist() for c in range(nc)]
+        for i, rec in zip(flights, res.series, strict=True):
             if rec:
                 write_all(self._f, rec)
                 self.offset[i] = pos
@@ -246,7 +278,7 @@ class SeriesStore:
         self.end = pos
 
     def read(self, p: int, f: Any) -> tuple[int, float, dict[str, np.ndarray]] | None:
-        """``(N, Ts, arrays)`` of point ``p`` read from the open file ``f``, or None."""
+        """``(N, Ts, arrays)`` of flight ``p`` read from the open file ``f``, or None."""
         off = int(self.offset[p])
         if off < 0:
             return None

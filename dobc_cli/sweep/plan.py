@@ -7,7 +7,7 @@ import hashlib
 import json
 import math
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from ..errors import ConfigError, DesignError
@@ -39,6 +39,10 @@ def config_hash(scenario: Scenario) -> str:
         data["sweep"].pop("metrics", None)
         data["sweep"].pop("chunk_size", None)
     doc = {"format": JOURNAL_FORMAT, "scenario": data, "metrics": list(metric_names())}
+    if len(scenario.controllers) > 1:
+        # Every listed controller is flown (before, the first only, under the same scenario):
+        # a journal of the older, first-controller-only sweep is refused, not mixed in.
+        doc["controllers_flown"] = list(scenario.controllers)
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
 
 
@@ -59,6 +63,9 @@ class SweepPlan:
         Disturbance seeds of the repetitions.
     key : str
         :func:`config_hash` of the scenario.
+    controllers : tuple of str
+        The controllers each point flies, in the scenario's order (default: the base's
+        ``controllers``); the first is the primary one.
     """
 
     base_json: str
@@ -67,6 +74,17 @@ class SweepPlan:
     mode: str
     seeds: tuple[int, ...]
     key: str
+    controllers: tuple[str, ...] = field(default=())
+
+    def __post_init__(self) -> None:
+        if not self.controllers:
+            object.__setattr__(self, "controllers",
+                               tuple(json.loads(self.base_json).get("controllers") or ("dobc",)))
+
+    @property
+    def n_controllers(self) -> int:
+        """Controllers flown at each point."""
+        return len(self.controllers)
 
     @property
     def grid_shape(self) -> tuple[int, ...]:
@@ -280,7 +298,7 @@ def expand(scenario: Scenario, source: str = "<scenario>") -> tuple[SweepPlan, i
                      values=tuple(tuple(_json_value(v) for v in p.resolved())
                                   for p in sw.parameters),
                      mode=sw.mode, seeds=tuple(sw.seed_list(scenario.disturbance.seed)),
-                     key=config_hash(scenario))
+                     key=config_hash(scenario), controllers=tuple(scenario.controllers))
     base_sc = Scenario.model_validate(base)
     # N is set by the horizon fields alone (one coupled group): the largest N of the checks
     # that vary them, else the base's.

@@ -13,7 +13,7 @@ import numpy as np
 
 from .. import __version__
 from ..scenario import Scenario, metric_names
-from .journal import CSV_NAME, H5_NAME, Journal, SeriesStore
+from .journal import CSV_NAME, H5_NAME, Journal, SeriesStore, record_arrays
 from .plan import SweepPlan
 from .stats import STATS, seed_stats
 from .worker import SERIES, STATUS_NAMES
@@ -32,7 +32,8 @@ def _is_numeric(values: Sequence[Any]) -> bool:
 
 @dataclass(frozen=True)
 class _Block:
-    """Recorded points of the grid points ``g0 <= g < g1`` (rows ``r0 ...``)."""
+    """Recorded points of the grid points ``g0 <= g < g1`` (rows ``r0 ...``), per controller:
+    ``status``, ``diverged_at`` (n, C), ``reasons`` n lists of C, ``metrics`` (n, C, M)."""
 
     g0: int
     g1: int
@@ -40,7 +41,7 @@ class _Block:
     points: np.ndarray
     status: np.ndarray
     diverged_at: np.ndarray
-    reasons: list[str]
+    reasons: list[list[str]]
     metrics: np.ndarray
 
 
@@ -53,24 +54,22 @@ def _blocks(journal: Journal, plan: SweepPlan, block_points: int | None = None
             ) -> Iterator[_Block]:
     """Stream the recorded points in point order, in blocks of whole grid points."""
     present = np.flatnonzero(journal.state >= 0)
-    s, nm = plan.n_seeds, len(metric_names())
+    s, nm, nc = plan.n_seeds, len(metric_names()), plan.n_controllers
     gstep = max(1, (block_points or BLOCK_POINTS) // s)
     with open(journal.path, "rb") as f:
         for g0 in range(0, plan.n_grid, gstep):
             g1 = min(plan.n_grid, g0 + gstep)
             a, b = (int(x) for x in np.searchsorted(present, [g0 * s, g1 * s]))
             pts = present[a:b]
-            status = np.empty(pts.size, dtype=np.int8)
-            dat = np.empty(pts.size)
-            mets = np.empty((pts.size, nm))
+            status = np.empty((pts.size, nc), dtype=np.int8)
+            dat = np.empty((pts.size, nc))
+            mets = np.empty((pts.size, nc, nm))
             reasons = []
             for j, p in enumerate(pts.tolist()):
                 f.seek(int(journal.offset[p]))
-                rec = json.loads(f.readline())
-                status[j] = journal.state[p]
-                dat[j] = rec["t"]
-                reasons.append(rec["r"])
-                mets[j] = rec["m"]
+                st, dat[j], why, mets[j] = record_arrays(json.loads(f.readline()))
+                status[j] = st
+                reasons.append(why)
             yield _Block(g0=g0, g1=g1, r0=a, points=pts, status=status, diverged_at=dat,
                          reasons=reasons, metrics=mets)
 
@@ -98,9 +97,7 @@ def _write_tables(h5_path: Path, csv_path: Path, *, plan: SweepPlan, scenario: S
     import h5py
 
     from ..metrics import metric_label, metric_unit
-    from ..results.layout import IN_UNITS, OUT_UNITS, STATE_UNITS
     from ..results.units import parameter_label, parameter_unit
-    from ..scenario import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
 
     names = metric_names()
     n_rows = int(np.sum(journal.state >= 0))
@@ -140,30 +137,47 @@ def _write_tables(h5_path: Path, csv_path: Path, *, plan: SweepPlan, scenario: S
                               np.asarray([json.dumps(v) for v in vals], dtype=object),
                               dtype=float if num else str_t).attrs["units"] = \
                 parameter_unit(path)
+        a["controllers"] = json.dumps(list(plan.controllers))
+        nc = plan.n_controllers
         pg = f.create_group("points")
         cols = {"point": _dataset(pg, "point", (n_rows,), np.int64),
                 "grid": _dataset(pg, "grid", (n_rows,), np.int64),
-                "seed": _dataset(pg, "seed", (n_rows,), np.int64),
-                "status": _dataset(pg, "status", (n_rows,), np.int8),
-                "diverged_at": _dataset(pg, "diverged_at", (n_rows,), float, units="s"),
-                "reason": _dataset(pg, "reason", (n_rows,), str_t, compress=False)}
-        cols["status"].attrs["codes"] = json.dumps(dict(enumerate(STATUS_NAMES)))
+                "seed": _dataset(pg, "seed", (n_rows,), np.int64)}
         for path, num in zip(plan.paths, numeric, strict=True):
             cols[path] = _dataset(pg, path, (n_rows,), float if num else str_t, compress=num,
                                   units=parameter_unit(path))
-        for m in names:
-            cols[m] = _dataset(pg, m, (n_rows,), float, units=metric_unit(m))
-        sg = f.create_group("stats")
-        sg.attrs["grid_shape"] = np.asarray(shape, dtype=np.int64)
-        sg.attrs["over"] = "seeds of each grid point whose flight is ok"
-        stat_ds = {(s, m): _dataset(sg.require_group(s), m, (plan.n_grid,), float,
-                                    units=metric_unit(m))
-                   for s in STATS for m in names}
-        count_ds = {c: _dataset(sg, f"n_{c}", (plan.n_grid,), np.int32) for c in STATUS_NAMES}
+        # One controller: its columns and statistics at /points and /stats (the layout of
+        # every single-controller sweep); several: under /controllers/<name>/ each.
+        if nc > 1:
+            cg = f.create_group("controllers")
+            cg.attrs["order"] = json.dumps(list(plan.controllers))
+            homes = [cg.create_group(c) for c in plan.controllers]
+        else:
+            homes = [f]
+        per = []
+        for home in homes:
+            hp = home.require_group("points")
+            ccols = {"status": _dataset(hp, "status", (n_rows,), np.int8),
+                     "diverged_at": _dataset(hp, "diverged_at", (n_rows,), float, units="s"),
+                     "reason": _dataset(hp, "reason", (n_rows,), str_t, compress=False)}
+            ccols["status"].attrs["codes"] = json.dumps(dict(enumerate(STATUS_NAMES)))
+            for m in names:
+                ccols[m] = _dataset(hp, m, (n_rows,), float, units=metric_unit(m))
+            sg = home.create_group("stats")
+            sg.attrs["grid_shape"] = np.asarray(shape, dtype=np.int64)
+            sg.attrs["over"] = "seeds of each grid point whose flight is ok"
+            stat_ds = {(s, m): _dataset(sg.require_group(s), m, (plan.n_grid,), float,
+                                        units=metric_unit(m))
+                       for s in STATS for m in names}
+            count_ds = {c: _dataset(sg, f"n_{c}", (plan.n_grid,), np.int32)
+                        for c in STATUS_NAMES}
+            per.append((ccols, stat_ds, count_ds))
         w = csv.writer(fc)
         # Units in the header (one lookup each: dobc_cli.results.units, dobc_cli.metrics).
+        # Several controllers: one row per point and controller, a controller column.
         w.writerow(["point", "grid", *(parameter_label(p) for p in plan.paths), "seed",
-                    "status", "diverged_at [s]", "reason", *(metric_label(m) for m in names)])
+                    *(["controller"] if nc > 1 else []), "status", "diverged_at [s]",
+                    "reason", *(metric_label(m) for m in names)])
         seeds = np.asarray(plan.seeds, dtype=np.int64)
         for blk in _blocks(journal, plan):
             g = blk.points // plan.n_seeds
@@ -172,9 +186,6 @@ def _write_tables(h5_path: Path, csv_path: Path, *, plan: SweepPlan, scenario: S
                 cols["point"][r0:r1] = blk.points
                 cols["grid"][r0:r1] = g
                 cols["seed"][r0:r1] = seeds[blk.points % plan.n_seeds]
-                cols["status"][r0:r1] = blk.status
-                cols["diverged_at"][r0:r1] = blk.diverged_at
-                cols["reason"][r0:r1] = np.asarray(blk.reasons, dtype=object)
                 coords = [g] * len(plan.paths) if plan.mode == "zip" else \
                     list(np.unravel_index(g, shape))
                 pcols = []
@@ -184,47 +195,66 @@ def _write_tables(h5_path: Path, csv_path: Path, *, plan: SweepPlan, scenario: S
                         np.asarray([json.dumps(v) for v in vals], dtype=object)[c]
                     cols[path][r0:r1] = col
                     pcols.append(col.tolist())
-                for k, m in enumerate(names):
-                    cols[m][r0:r1] = blk.metrics[:, k]
+                for c, (ccols, _, _) in enumerate(per):
+                    ccols["status"][r0:r1] = blk.status[:, c]
+                    ccols["diverged_at"][r0:r1] = blk.diverged_at[:, c]
+                    ccols["reason"][r0:r1] = np.asarray([r[c] for r in blk.reasons],
+                                                        dtype=object)
+                    for k, m in enumerate(names):
+                        ccols[m][r0:r1] = blk.metrics[:, c, k]
                 for j, p in enumerate(blk.points.tolist()):
-                    w.writerow([p, int(g[j]), *(pc[j] for pc in pcols),
-                                int(seeds[p % plan.n_seeds]), STATUS_NAMES[blk.status[j]],
-                                repr(float(blk.diverged_at[j])), blk.reasons[j],
-                                *(repr(v) for v in blk.metrics[j].tolist())])
-            stats, cnt = seed_stats(blk.points, blk.status, blk.metrics, blk.g0,
-                                    blk.g1, plan.n_seeds)
-            for s in STATS:
-                for k, m in enumerate(names):
-                    stat_ds[(s, m)][blk.g0:blk.g1] = stats[s][:, k]
-            for c in STATUS_NAMES:
-                count_ds[c][blk.g0:blk.g1] = cnt[f"n_{c}"]
+                    for c in range(nc):
+                        w.writerow([p, int(g[j]), *(pc[j] for pc in pcols),
+                                    int(seeds[p % plan.n_seeds]),
+                                    *([plan.controllers[c]] if nc > 1 else []),
+                                    STATUS_NAMES[blk.status[j, c]],
+                                    repr(float(blk.diverged_at[j, c])), blk.reasons[j][c],
+                                    *(repr(v) for v in blk.metrics[j, c].tolist())])
+            for c, (_, stat_ds, count_ds) in enumerate(per):
+                stats, cnt = seed_stats(blk.points, blk.status[:, c], blk.metrics[:, c],
+                                        blk.g0, blk.g1, plan.n_seeds)
+                for s in STATS:
+                    for k, m in enumerate(names):
+                        stat_ds[(s, m)][blk.g0:blk.g1] = stats[s][:, k]
+                for st in STATUS_NAMES:
+                    count_ds[st][blk.g0:blk.g1] = cnt[f"n_{st}"]
         if series is not None and final and np.any(series.offset >= 0):
-            units = {"r": OUT_UNITS, "y": OUT_UNITS, "x": STATE_UNITS, "u": IN_UNITS,
-                     "v": IN_UNITS, "v_hat": IN_UNITS}
-            columns = {"r": OUTPUT_NAMES, "y": OUTPUT_NAMES, "x": STATE_NAMES, "u": INPUT_NAMES,
-                       "v": INPUT_NAMES, "v_hat": INPUT_NAMES}
-            sr = f.create_group("series")
-            sr.attrs["rows"] = "aligned with /points (NaN where no series was saved)"
-            ds = {}
-            for name, k, full in SERIES:
-                ds[name] = _dataset(sr, name, (n_rows, n_steps_max + (1 if full else 0), k),
-                                    float, units=units[name], fill=np.nan)
-                ds[name].attrs["columns"] = ", ".join(columns[name])
-            n_ds = _dataset(sr, "n_steps", (n_rows,), np.int64, fill=-1)
-            ts_ds = _dataset(sr, "Ts", (n_rows,), float, units="s", fill=np.nan)
-            saved = 0
-            with open(series.path, "rb") as fs:
-                for row, p in enumerate(np.flatnonzero(journal.state >= 0).tolist()):
-                    rec = series.read(p, fs)
-                    if rec is None:
-                        continue
-                    n, ts, arrays = rec
-                    for name, arr in arrays.items():
-                        ds[name][row, : arr.shape[0]] = arr
-                    n_ds[row] = n
-                    ts_ds[row] = ts
-                    saved += 1
-            sr.attrs["n_saved"] = saved
+            for c, home in enumerate(homes):
+                _write_series(home, series, journal, n_rows, n_steps_max, c, nc)
+
+
+def _write_series(home: Any, series: SeriesStore, journal: Journal, n_rows: int,
+                  n_steps_max: int, c: int, nc: int) -> None:
+    """``<home>/series/...`` of controller ``c`` of ``nc`` (rows aligned with /points)."""
+    from ..results.layout import IN_UNITS, OUT_UNITS, STATE_UNITS
+    from ..scenario import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
+
+    units = {"r": OUT_UNITS, "y": OUT_UNITS, "x": STATE_UNITS, "u": IN_UNITS,
+             "v": IN_UNITS, "v_hat": IN_UNITS}
+    columns = {"r": OUTPUT_NAMES, "y": OUTPUT_NAMES, "x": STATE_NAMES, "u": INPUT_NAMES,
+               "v": INPUT_NAMES, "v_hat": INPUT_NAMES}
+    sr = home.create_group("series")
+    sr.attrs["rows"] = "aligned with /points (NaN where no series was saved)"
+    ds = {}
+    for name, k, full in SERIES:
+        ds[name] = _dataset(sr, name, (n_rows, n_steps_max + (1 if full else 0), k),
+                            float, units=units[name], fill=np.nan)
+        ds[name].attrs["columns"] = ", ".join(columns[name])
+    n_ds = _dataset(sr, "n_steps", (n_rows,), np.int64, fill=-1)
+    ts_ds = _dataset(sr, "Ts", (n_rows,), float, units="s", fill=np.nan)
+    saved = 0
+    with open(series.path, "rb") as fs:
+        for row, p in enumerate(np.flatnonzero(journal.state >= 0).tolist()):
+            rec = series.read(p * nc + c, fs)
+            if rec is None:
+                continue
+            n, ts, arrays = rec
+            for name, arr in arrays.items():
+                ds[name][row, : arr.shape[0]] = arr
+            n_ds[row] = n
+            ts_ds[row] = ts
+            saved += 1
+    sr.attrs["n_saved"] = saved
 
 
 def build_outputs(out_dir: Path, *, plan: SweepPlan, scenario: Scenario, journal: Journal,

@@ -29,21 +29,25 @@ CRASH_ENV = "DOBC_SWEEP_TEST_CRASH"
 
 @dataclass(frozen=True)
 class ChunkResult:
-    """What a worker returns for one chunk.
+    """What a worker returns for one chunk: every point flown by each of the plan's C
+    controllers (``SweepPlan.controllers``, in order).
 
     Attributes
     ----------
     indices : (n,) int64 ndarray
         Point indices.
-    status : (n,) int8 ndarray
-        0 ok, 1 diverged, 2 failed.
-    diverged_at : (n,) float64 ndarray
+    status : (n, C) int8 ndarray
+        0 ok, 1 diverged, 2 failed, per point and controller (an ``(n,)`` array is read as
+        C = 1).
+    diverged_at : (n, C) float64 ndarray
         Time of divergence [s] (NaN if none).
-    reasons : dict of int to str
-        Non-empty reasons by position in the chunk.
-    metrics : (n, len(metric_names())) float64 ndarray
+    reasons : dict of int or (int, int) to str
+        Non-empty reasons by position in the chunk and controller (``j`` alone: controller 0).
+    metrics : (n, C, len(metric_names())) float64 ndarray
+        (an ``(n, M)`` array is read as C = 1).
     series : list of bytes or None
-        Packed time-series records (``--save-series``), one per point (``b""`` if failed).
+        Packed time-series records (``--save-series``), C per point in controller order
+        (``b""`` if failed); record ``j C + c`` of point ``p`` is stored under ``p C + c``.
     designs_computed : int
         Designs this chunk computed (``compute_design`` cache misses) in its process.
     pid : int
@@ -58,6 +62,22 @@ class ChunkResult:
     series: list[bytes] | None
     designs_computed: int
     pid: int
+
+    def __post_init__(self) -> None:
+        if self.status.ndim == 1:
+            object.__setattr__(self, "status", self.status[:, None])
+        if self.diverged_at.ndim == 1:
+            object.__setattr__(self, "diverged_at", self.diverged_at[:, None])
+        if self.metrics.ndim == 2:
+            object.__setattr__(self, "metrics", self.metrics[:, None, :])
+        object.__setattr__(self, "reasons", {k if isinstance(k, tuple) else (k, 0): v
+                                             for k, v in self.reasons.items()})
+
+    @property
+    def point_status(self) -> np.ndarray:
+        """(n,) int8: a point's status over its controllers (failed if one failed, else
+        diverged if one diverged, else ok): what the journal resumes by."""
+        return self.status.max(axis=1)
 
 
 def _crash_hook() -> Callable[[int], None] | None:
@@ -100,34 +120,35 @@ def run_chunk(plan: SweepPlan, indices: Sequence[int], save_series: bool) -> Chu
     hook = _crash_hook()
     names = metric_names()
     misses = compute_design.cache_info().misses
-    n = len(indices)
-    status = np.zeros(n, dtype=np.int8)
-    dat = np.full(n, math.nan)
-    mets = np.full((n, len(names)), math.nan)
-    reasons: dict[int, str] = {}
+    n, nc = len(indices), plan.n_controllers
+    status = np.zeros((n, nc), dtype=np.int8)
+    dat = np.full((n, nc), math.nan)
+    mets = np.full((n, nc, len(names)), math.nan)
+    reasons: dict[tuple[int, int], str] = {}
     series: list[bytes] | None = [] if save_series else None
     for j, p in enumerate(indices):
         p = int(p)
         if hook is not None:
             hook(p)
-        try:
-            sc = point_scenario(plan, p)
-            # The sweep maps the primary controller (the first of `controllers`) only.
-            res = simulate(sc, design_for(sc), sc.controllers[0])
-            mets[j] = flight_metrics(res, sc.metrics, sc.duration)
-        except Exception as e:  # a point that cannot be evaluated is a result, not a crash
-            status[j] = FAILED
-            reasons[j] = f"{type(e).__name__}: {e}"
-            mets[j] = math.nan
+        # Every listed controller flies the point (the same scenario and realisation).
+        for c, controller in enumerate(plan.controllers):
+            try:
+                sc = point_scenario(plan, p)
+                res = simulate(sc, design_for(sc), controller)
+                mets[j, c] = flight_metrics(res, sc.metrics, sc.duration)
+            except Exception as e:  # a point that cannot be evaluated is a result
+                status[j, c] = FAILED
+                reasons[(j, c)] = f"{type(e).__name__}: {e}"
+                mets[j, c] = math.nan
+                if series is not None:
+                    series.append(b"")
+                continue
+            status[j, c] = OK if res.status == "ok" else DIVERGED
+            dat[j, c] = res.diverged_at
+            if res.diverged_reason:
+                reasons[(j, c)] = res.diverged_reason
             if series is not None:
-                series.append(b"")
-            continue
-        status[j] = OK if res.status == "ok" else DIVERGED
-        dat[j] = res.diverged_at
-        if res.diverged_reason:
-            reasons[j] = res.diverged_reason
-        if series is not None:
-            series.append(pack_series(p, res))
+                series.append(pack_series(p * nc + c, res))
     return ChunkResult(indices=np.asarray(indices, dtype=np.int64), status=status,
                        diverged_at=dat, reasons=reasons, metrics=mets, series=series,
                        designs_computed=compute_design.cache_info().misses - misses,
