@@ -211,3 +211,14 @@ def test_every_sub_package_says_what_it_may_import():
         for mod in init.parent.glob("*.py"):  # each module says its job in its first line
             first = (ast.get_docstring(ast.parse(mod.read_text(encoding="utf-8"))) or "")
             assert first.strip(), mod.relative_to(PKG)
+
+
+def test_the_generated_layout_of_the_code_is_current():
+    import importlib.util
+
+    root = PKG.parent
+    spec = importlib.util.spec_from_file_location("make_layout", root / "docs" / "make_layout.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert (root / "docs" / "layout.md").read_text(encoding="utf-8") == mod.layout_markdown(), \
+        "docs/layout.md is stale: run python docs/make_layout.py"

@@ -26,6 +26,9 @@ Expansion
     ``p // n_seeds`` with seed number ``p % n_seeds``. A point's scenario is the resolved base
     scenario (``model_dump(mode="json")``, ``sweep: null``, ``plant.model`` from ``sweep.plant``
     when given) with the values set at their paths, validated by ``Scenario.model_validate``.
+    Every point is flown by each controller of the scenario's ``controllers``, in order, on the
+    same scenario and realisation (the first is the primary one: the report's first table and
+    the figures without a controller suffix).
     Validation (:func:`~dobc_cli.sweep.plan.expand`) runs before anything runs or is written and
     scales with the distinct values, not the points: each distinct value of each parameter is
     validated once in the base scenario; parameters joined by a cross-field check of the schema
@@ -68,13 +71,17 @@ Files (output directory, default ``results/<name>_sweep/``; the parent is the on
         The authoritative record, append-only: a header line (format, config hash, number of
         points, metric names), then one JSON line per finished point ``{"i": point, "s": status
         code, "t": diverged_at [s], "r": reason, "m": [metrics in header order]}`` (NaN and inf
-        as the JSON extensions ``NaN``/``Infinity`` that Python reads back exactly). Written per
-        chunk with ``flush`` + ``fsync``. A SIGKILL (or power loss after the fsync) keeps every
-        chunk written before it; a torn last line does not parse and is dropped (and truncated
-        away) on the next run.
+        as the JSON extensions ``NaN``/``Infinity`` that Python reads back exactly). With C > 1
+        controllers ``"s"`` is the point's status over them (failed if one failed, else
+        diverged if one diverged), ``"c"`` each controller's, and ``"t"``, ``"r"``, ``"m"`` are
+        lists of C in controller order; a failed point is flown again by every controller.
+        Written per chunk with ``flush`` + ``fsync``. A SIGKILL (or power loss after the fsync)
+        keeps every chunk written before it; a torn last line does not parse and is dropped
+        (and truncated away) on the next run.
     ``series.bin`` (``--save-series``)
         Append-only binary records, one per point, written and fsync'd before the point's journal
-        line: header ``<4sqqdI`` (magic ``DSR1``, point, N, Ts [s], CRC-32 of the payload), then
+        line: header ``<4sqqdI`` (magic ``DSR1``, flight ``p C + c``: point ``p`` flown by
+        controller ``c`` of C, N, Ts [s], CRC-32 of the payload), then
         float64 ``r (N+1, 4)``, ``y (N+1, 4)``, ``x (N+1, 12)``, ``u (N, 4)``, ``v (N, 4)``,
         ``v_hat (N, 4)``. Everything from the first record that fails its checks on is dropped.
     ``sweep.h5``, ``summary.csv``
@@ -84,7 +91,8 @@ Files (output directory, default ``results/<name>_sweep/``; the parent is the on
         recorded. A reader therefore always sees a whole file; the journal is what a killed
         sweep resumes from.
     ``heatmap_<metric>.png`` (2-D grids, more dimensions averaged) or ``line_<metric>.png``
-        (1-D and zipped sweeps), for each of ``sweep.metrics``.
+        (1-D and zipped sweeps), for each of ``sweep.metrics``: the primary controller's; each
+        further controller's as ``heatmap_<metric>_<controller>.png`` (``line_...``).
 
 ``sweep.lock``
         The exclusive lock of a running sweep (``flock``; the file holds its pid). A second
@@ -95,16 +103,23 @@ Files (output directory, default ``results/<name>_sweep/``; the parent is the on
     /            attrs: config_yaml (resolved scenario incl. sweep), dobc_version, created_utc,
                  config_hash, name, mode, parameters (JSON), seeds (up to 4,096 of them; an
                  HDF5 attribute must fit 64 kB), grid_shape, n_points, n_grid, complete, n_ok,
-                 n_diverged, n_failed, n_missing, status_codes (JSON)
+                 n_diverged, n_failed, n_missing (points: a point's worst controller),
+                 status_codes (JSON), controllers (JSON list, in flight order)
     /seeds                 the seeds of the repetitions (always)
     /grid/<path>           the values of each parameter (float, or JSON text if not numeric)
     /points/<column>       one row per finished point, sorted by point: point, grid, seed,
-                           status (0 ok, 1 diverged, 2 failed), diverged_at [s], reason,
-                           <parameter path> (value), <metric> (every metric_names() entry)
+                           <parameter path> (value), and with one controller its status (0
+                           ok, 1 diverged, 2 failed), diverged_at [s], reason, <metric> (every
+                           metric_names() entry)
     /stats/{mean,std,p95,min,max}/<metric>   (n_grid,) over the ok seeds of each grid point
     /stats/{n_ok,n_diverged,n_failed}        (n_grid,); reshape to grid_shape (C order)
     /series/{r,y,x,u,v,v_hat}                (rows, N+1 or N, k) aligned with /points (NaN where
                            not saved), n_steps, Ts; only with --save-series
+    /controllers/<c>/{points,stats,series}   with several controllers, each one's status,
+                           diverged_at, reason and metrics (rows aligned with /points), its
+                           statistics and series, laid out as /points, /stats, /series above
+                           (which then hold only the shared columns);
+                           :func:`dobc_cli.results.sweep_file.controller_groups` reads both
 
 Resumption
     The journal header holds a SHA-256 of everything that determines the numbers (the resolved
