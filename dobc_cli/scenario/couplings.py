@@ -188,13 +188,15 @@ class _Reader:
             self.env[node.target.id] = d
             return d
         if isinstance(node, ast.Dict):
+            # {**data, "k": v}: a copy of the data (what it stands for), with keys set
+            out = set()
             for k, v in zip(node.keys, node.values, strict=True):
-                if k is None:  # {**data, ...}: passing the data on is not reading it
-                    self.read_all(self.denote(v), roots=False)
+                if k is None:
+                    out |= {(p, True) for p, _ in self.denote(v)}
                 else:
                     self.use(k)
                     self.use(v)
-            return set()
+            return out
         if isinstance(node, (ast.Lambda, ast.FunctionDef)):
             return set()
         if isinstance(node, (ast.ListComp, ast.SetComp, ast.GeneratorExp, ast.DictComp)):
@@ -253,6 +255,8 @@ class _Reader:
                 self.read_all(base, roots=True)
                 return set()
             return set().union(*(self.attribute(base, n) for n in names))
+        if isinstance(f, ast.Name) and f.id == "dict" and len(args) == 1 and not node.keywords:
+            return {(p, True) for p, _ in self.denote(args[0])}  # a copy of the data
         if isinstance(f, ast.Name) and f.id == "isinstance" and args:
             # The kind of the model's own input (a dict?) is not a cross-field read.
             self.read_all(self.denote(args[0]), roots=False)
@@ -412,7 +416,10 @@ def _reads(cls: type[BaseModel], func: Any, mode: str) -> list[set[_Path]] | Non
     roots, info = _roots(fn, mode)
     r = _Reader(cls, fn, roots)
     r.info = info
-    return r.groups()
+    try:
+        return r.groups()
+    except Exception:  # a construct this reader does not know: every field, not a crash
+        return None
 
 
 _ACTIVE: set[tuple] = set()
