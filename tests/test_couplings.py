@@ -43,9 +43,27 @@ def _covers(derived: tuple[str, ...], field: str) -> bool:
     return any(field == d or field.startswith(d + ".") for d in derived)
 
 
+def _components(derived) -> list[set[str]]:
+    """The derived groups joined where they share a field: the planner couples parameters
+    through any chain of groups (union-find in sweep.plan.coupled_groups)."""
+    comps: list[set[str]] = []
+    for g in derived:
+        g = set(g)
+        touching = [c for c in comps if any(_covers(tuple(c), f) or _covers(tuple(g), h)
+                                            for f in g for h in c)]
+        for c in touching:
+            comps.remove(c)
+            g |= c
+        comps.append(g)
+    return comps
+
+
 def _holds(derived, hand_group: tuple[str, ...]) -> bool:
-    """Some derived group reads every field of the hand group together."""
-    return derived is None or any(all(_covers(g, f) for f in hand_group) for g in derived)
+    """The planner couples every field of the hand group together: they lie in one chain of
+    derived groups. (A derived check may be finer than the hand entry: Waypoints._timing's
+    'times or speed' and 'points distinct when timed by speed' are two groups sharing times.)"""
+    return derived is None or any(all(_covers(tuple(c), f) for f in hand_group)
+                                  for c in _components(derived))
 
 
 DERIVED = couplings(Scenario)
@@ -71,10 +89,10 @@ def test_derived_groups_are_no_wider_than_needed_where_the_planner_relies_on_it(
     assert all(DERIVED[k] == () for k in DERIVED if k[1] == "_no_bool_numbers")
     assert DERIVED[("Plant", "_value_or_scale")] == (
         ("mass", "mass_scale"), ("inertia", "inertia_scale"), ("drag", "drag_scale"))
-    wind = set(*DERIVED[("Wind", "_complete")])
+    wind = set().union(*DERIVED[("Wind", "_complete")])
     assert wind == {"altitude", "enabled", "intensities", "scale_lengths", "severity", "w20"}
     # through a property of a property: Scenario.duration -> DesignSpec.n_steps
-    assert set(*DERIVED[("Scenario", "_tail")]) == {"metrics.tail_start", "design.steps",
+    assert set().union(*DERIVED[("Scenario", "_tail")]) == {"metrics.tail_start", "design.steps",
                                                     "design.duration", "design.Ts"}
 
 
@@ -147,7 +165,13 @@ class _Outer(BaseModel):
 
     @model_validator(mode="after")
     def _opaque(self) -> _Outer:
-        _helper(self)  # cannot be followed: every field beneath
+        if len(repr(self)) > 10**6:  # the model handed to a library: every field beneath
+            raise ValueError("huge")
+        return self
+
+    @model_validator(mode="after")
+    def _checked_by_a_helper(self) -> _Outer:
+        _helper(self)  # followed: the helper raises itself
         return self
 
     @field_validator("tag")
@@ -159,7 +183,45 @@ class _Outer(BaseModel):
 
 
 def _helper(model: Any) -> None:
-    pass
+    if model.scale > model.limit:
+        raise ValueError("scale")
+
+
+def _range_problem(m: Any) -> str:
+    """A problem-returning helper: one guard per quantity (the first problem is returned)."""
+    lo = m.a if m.a is not None else m.scale * 2.0
+    if lo > 5:
+        return f"@a: too big ({lo})"
+    for k, v in enumerate((m.b, m.limit)):
+        if v < 0:
+            return f"@b: negative ({k})"
+    if m.inner.gain > 3:
+        return "@inner.gain: too big"
+    return ""
+
+
+class _Guarded(BaseModel):
+    model_config = ConfigDict(frozen=True)
+    inner: _Inner = _Inner()
+    limit: float = 10.0
+    scale: float = 1.0
+    a: float | None = None
+    b: float = 0.0
+
+    @model_validator(mode="after")
+    def _ranges(self) -> _Guarded:
+        problem = _range_problem(self)  # followed into the helper, guard by guard
+        if problem:
+            raise ValueError(problem)
+        return self
+
+    @model_validator(mode="after")
+    def _early_exit(self) -> _Guarded:
+        if self.a is None:
+            return self  # skips the check below: it depends on a too
+        if self.b > self.limit:
+            raise ValueError("b")
+        return self
 
 
 def test_a_new_validator_is_read_without_an_entry():
@@ -168,6 +230,7 @@ def test_a_new_validator_is_read_without_an_entry():
     assert checks["_raw"] == (("a", "b"),)
     assert checks["_pairs"] == (("a", "scale"), ("b", "limit"))
     assert checks["_opaque"] is None
+    assert checks["_checked_by_a_helper"] == (("limit", "scale"),)
     assert checks["_tag"] == (("scale", "tag"),)
 
 
@@ -189,3 +252,10 @@ def test_a_validator_added_to_the_scenario_couples_the_planner(monkeypatch):
 
     monkeypatch.setattr(cp, "cross_field_checks", with_new_check)
     assert coupled_groups(sc, paths) == [[0, 1]]
+
+
+def test_a_helper_that_returns_the_first_problem_is_read_guard_by_guard():
+    checks = dict(cross_field_checks(_Guarded))
+    assert checks["_ranges"] == (("a", "scale"), ("b", "limit"), ("inner.gain",))
+    # an early success exit joins its condition to what follows it
+    assert checks["_early_exit"] == (("a", "b", "limit"),)
