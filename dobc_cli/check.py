@@ -101,7 +101,7 @@ def compare(scenario, mc, source: str) -> list[Row]:
     rows: list[Row] = []
     exp = scenario.expect
     many = scenario.seeds is not None
-    bounds_of = exp.controllers()
+    bounds_of = {**exp.controllers(), **scenario.plugin_bounds()}
     for ctrl, tab in mc.tables.items():
         want = exp.status.get(ctrl, "ok")
         if many:

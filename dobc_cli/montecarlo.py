@@ -191,8 +191,8 @@ def _fly(scenario: Scenario, design: object, seeds: Sequence[int],
          n_series: int = 0) -> list[dict[str, _Flight]]:
     """Simulate every controller on each seed: metrics, and the |e_xyz| series of the first
     ``n_series`` seeds (for the band)."""
-    from .core.simulation import simulate
     from .metrics import metrics_of
+    from .plugins import fly as simulate  # built-ins and plug-ins (docs/plugins.md)
 
     names = metric_names()
     out = []
@@ -254,9 +254,9 @@ def run_seeds(scenario: Scenario, *, workers: int | None = None,
     """
     import os
 
-    from .core.simulation import simulate
     from .design import design_for
     from .metrics import metrics_of
+    from .plugins import fly as simulate  # built-ins and plug-ins (docs/plugins.md)
 
     design = design_for(scenario)
     seeds = scenario.seed_list()

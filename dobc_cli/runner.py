@@ -71,15 +71,15 @@ def simulate_scenario(scenario: Scenario
     design, runs, metrics
         ``runs`` and ``metrics`` are keyed by controller name.
     """
-    from .core.simulation import simulate
     from .design import design_for
     from .metrics import metrics_of
+    from .plugins import fly  # built-ins and plug-ins (docs/plugins.md)
 
     design = design_for(scenario)
     runs, metrics = {}, {}
     # Every controller flies the identical reference, disturbance and wind realisation.
     for ctrl in scenario.controllers:
-        res = simulate(scenario, design, ctrl)
+        res = fly(scenario, design, ctrl)
         runs[ctrl] = res
         metrics[ctrl] = metrics_of(res, scenario.metrics, scenario.duration)
     return design, runs, metrics

@@ -13,7 +13,7 @@ LAYERS = [
                      "reference_file"}),
     ("scenario", {"scenario"}),
     ("numerics", {"disturbance", "trajectory", "design", "baselines", "core", "metrics", "lumped",
-                  "robustness", "margins", "advise"}),
+                  "robustness", "margins", "advise", "plugins"}),
     ("writers", {"results", "plots", "schema_export", "starter"}),
     ("orchestration", {"runner", "montecarlo", "check", "sweep"}),
     ("front", {"cli", "__init__"}),

@@ -18,6 +18,7 @@ from .common import (
     _Errors,
     app,
 )
+from .plugin_option import AllowPluginsOpt, refuse_unless_allowed
 
 
 @app.command()
@@ -126,6 +127,7 @@ def run(
         "--seeds", min=1, max=100_000, help="Fly N realisations (disturbance.seed + 0..N-1), "
         "as the scenario key seeds: N.")] = None,
     strict: StrictOpt = False,
+    allow_plugins: AllowPluginsOpt = False,
 ) -> None:
     """Design, simulate and write HDF5 results, metrics.json and plots for one scenario.
 
@@ -141,6 +143,7 @@ def run(
     with _Errors(config) as err:
         overrides = [*(set_ or ()), *([f"seeds={seeds}"] if seeds is not None else [])]
         sc = err.load(overrides)
+        refuse_unless_allowed(sc, allow_plugins, config)
         if out is None and overrides:
             from ..runner import override_directory
 
@@ -156,14 +159,20 @@ def run(
     typer.echo(one_line(f"wrote {len(outcome.files)} files to {outcome.files[0].parent}"))
     if mc is None:
         for c, r in outcome.runs.items():
-            if r.status != "ok":
+            if r.status == "failed":  # a plug-in's one line: its name, the step, the problem
+                typer.echo(r.diverged_reason, err=True)
+            elif r.status != "ok":
                 typer.echo(f"{c}: diverged at t = {r.diverged_at:.3f} s: {r.diverged_reason}",
                            err=True)
     else:
         from ..results.tables import rate_text
 
         for c, t in mc.tables.items():
-            if t.n_diverged:
+            failed = [why for s, why in zip(t.status, t.reasons, strict=True) if s == "failed"]
+            if failed:
+                typer.echo(f"{failed[0]} (failed in {len(failed)} of {len(t.status)} "
+                           "realisations)", err=True)
+            if t.n_diverged > len(failed):
                 typer.echo(f"{c}: diverged in {rate_text(t.statistics())} of the realisations",
                            err=True)
     if outcome.diverged:

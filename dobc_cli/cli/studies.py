@@ -15,6 +15,7 @@ from .common import (
     app,
 )
 from .flying import _print_shown
+from .plugin_option import AllowPluginsOpt, refuse_files_unless_allowed
 
 #: The default robustness grid: the paper's mass x inertia study.
 ROBUSTNESS_AXES = ("plant.mass=0.35:1.5:24", "plant.inertia_scale=0.85:1.15:13")
@@ -104,6 +105,7 @@ def check(
         "--require-bounds", help="A file without metric bounds fails (a gate that cannot "
         "fail is no gate).")] = False,
     strict: StrictOpt = False,
+    allow_plugins: AllowPluginsOpt = False,
 ) -> None:
     """Run scenarios and compare their metrics with their expect bounds (a CI gate).
 
@@ -117,6 +119,7 @@ def check(
 
     with _Errors():
         files = scenario_files(paths)
+        refuse_files_unless_allowed(files, allow_plugins)
         if junit is not None:
             from ..outpaths import check_output_file
 
@@ -152,6 +155,7 @@ def sweep(
                                                   "tcp://host:8786.")] = None,
     fresh: Annotated[bool, typer.Option("--fresh", help="Discard an existing sweep in the "
                                         "output directory instead of resuming it.")] = False,
+    allow_plugins: AllowPluginsOpt = False,
 ) -> None:
     """Run a parameter sweep / Monte Carlo study in parallel; resumes an interrupted one.
 
@@ -162,6 +166,7 @@ def sweep(
     from ..sweep import sweep_command
 
     with _Errors(config):
+        refuse_files_unless_allowed([config], allow_plugins, set_ or ())
         code = sweep_command(config, overrides=set_ or (), out=out, workers=workers,
                              scheduler=scheduler, save_series=save_series, plots=not no_plots,
                              fresh=fresh)

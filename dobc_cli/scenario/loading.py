@@ -296,9 +296,25 @@ def load_with_source(path: str | Path, overrides: Sequence[str] = ()
 def _anchor_file_paths(data: dict, base: Path) -> None:
     """Make a file trajectory's relative ``path`` relative to the scenario file's directory
     (the resolved scenario stores the absolute path, so it flies from anywhere)."""
+    _anchor_plugins(data, base)
     traj = data.get("trajectory")
     if isinstance(traj, dict) and traj.get("type") == "file" and isinstance(traj.get("path"),
                                                                              str):
         p = Path(traj["path"]).expanduser()
         if not p.is_absolute():
             traj["path"] = str((base / p).resolve())
+
+
+def _anchor_plugins(data: dict, base: Path) -> None:
+    """The same for a plug-in's ``file.py:Class`` (in ``controllers`` or ``plugins``)."""
+    from .schema import PLUGIN_FILE
+
+    ctrls = data.get("controllers")
+    entries = [e for e in ctrls if isinstance(e, dict)] if isinstance(ctrls, list) else []
+    plugins = data.get("plugins")
+    if isinstance(plugins, dict):
+        entries += [e for e in plugins.values() if isinstance(e, dict)]
+    for e in entries:
+        m = PLUGIN_FILE.match(e["plugin"]) if isinstance(e.get("plugin"), str) else None
+        if m and not Path(m["path"]).expanduser().is_absolute():
+            e["plugin"] = f"{(base / Path(m['path']).expanduser()).resolve()}:{m['cls']}"

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 from collections.abc import Iterable, Mapping
 from functools import cache, lru_cache
 from pathlib import Path
@@ -1103,7 +1104,132 @@ class Output(_Model):
         return v
 
 
-class Scenario(_Model):
+# --- Controller plug-ins (docs/plugins.md) -------------------------------------------------
+# A scenario's `controllers` may name user controllers beside dobc, pid and lqr:
+#   controllers: [dobc, {plugin: "my_law.py:MyLaw", name: mine, params: {kp: 2.0}}]
+# The entries move, at validation, into `plugins: {mine: {plugin: ..., params: ...}}` (the
+# resolved form, which a file may also give), `controllers` keeps the names, and bounds under
+# `expect.<plugin name>` move into the entry's `expect`.
+
+#: A plug-in controller's name: letters, digits and _ (it keys tables and result groups).
+PLUGIN_NAME = r"^[A-Za-z][A-Za-z0-9_]{0,39}$"
+#: The forms of a plug-in string: a file's class, a module's class, an entry point's name.
+PLUGIN_FILE = re.compile(r"^(?P<path>.+\.py):(?P<cls>[A-Za-z_][A-Za-z0-9_]*)$")
+PLUGIN_MODULE = re.compile(r"^(?P<mod>[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*)"
+                           r":(?P<cls>[A-Za-z_][A-Za-z0-9_]*)$")
+PLUGIN_ENTRY = re.compile(r"^[A-Za-z_][A-Za-z0-9_.\-]*$")
+
+
+def plugin_spec_problem(spec: str) -> str:
+    """Why ``spec`` is not a plug-in string ("" when it is one)."""
+    if PLUGIN_FILE.match(spec) or PLUGIN_MODULE.match(spec) or PLUGIN_ENTRY.match(spec):
+        return ""
+    return ("a plug-in is 'file.py:Class', 'package.module:Class' or the name of an entry "
+            "point in the group dobc.controllers")
+
+
+class PluginController(_Model):
+    """A user controller flown through the plug-in interface (docs/plugins.md)."""
+
+    plugin: str = Field(description="'file.py:Class' (relative to the scenario file), "
+                        "'package.module:Class', or an entry point of the group "
+                        "dobc.controllers (e.g. se3, dobc's SE(3) controller).")
+    params: dict[str, Any] = Field(default_factory=dict, description="Keyword arguments of "
+                                   "the class's __init__ (sweep and tune paths: "
+                                   "plugins.<name>.params.<key>).")
+    expect: dict[str, Bound] = Field(default_factory=dict, description="Bounds for this "
+                                     "controller, read by `dobc check` (as expect.dobc).",
+                                     json_schema_extra=_metric_keys)
+
+    @field_validator("plugin")
+    @classmethod
+    def _spec(cls, v: str) -> str:
+        problem = plugin_spec_problem(v)
+        if problem:
+            raise ValueError(problem)
+        return v
+
+    @field_validator("expect")
+    @classmethod
+    def _bound_names(cls, v: dict[str, Bound]) -> dict[str, Bound]:
+        check_bound_names(v)
+        return v
+
+
+def _default_plugin_name(spec: str) -> str:
+    tail = spec.rsplit(":", 1)[-1]
+    return re.sub(r"[^A-Za-z0-9_]", "_", tail).lower()
+
+
+class _PluginControllers(_Model):
+    """The plug-in checks of :class:`Scenario` (a mixin: the fields are Scenario's)."""
+
+    @model_validator(mode="before")
+    @classmethod
+    def _plugin_entries(cls, data: Any) -> Any:
+        if not isinstance(data, dict) or not isinstance(data.get("controllers"), list):
+            return data
+        entries = data["controllers"]
+        if not any(isinstance(e, dict) for e in entries):
+            return data
+        plugins = dict(data.get("plugins") or {})
+        names = []
+        for k, e in enumerate(entries):
+            if not isinstance(e, dict):
+                names.append(e)
+                continue
+            e = dict(e)
+            if not isinstance(e.get("plugin"), str):
+                raise ValueError(f"@controllers.{k}: a controller entry is a name (dobc, pid, "
+                                 "lqr) or {plugin: 'file.py:Class', name: ..., params: {...}} "
+                                 f"(got {fmt_value(e)})")
+            name = e.pop("name", None) or _default_plugin_name(e["plugin"])
+            if name in plugins:
+                raise ValueError(f"@controllers.{k}.name: each controller at most once "
+                                 f"(got {name!r} twice)")
+            plugins[name] = e
+            names.append(name)
+        data = {**data, "controllers": names, "plugins": plugins}
+        exp = data.get("expect")
+        if isinstance(exp, dict) and any(n in exp for n in plugins):
+            for n in [n for n in plugins if n in exp]:
+                if isinstance(plugins[n], dict) and "expect" not in plugins[n]:
+                    plugins[n] = {**plugins[n], "expect": exp[n]}
+            data["expect"] = {k: v for k, v in exp.items() if k not in plugins}
+        return data
+
+    @model_validator(mode="after")
+    def _plugin_names(self) -> Any:
+        ctrls, plugins = self.controllers, self.plugins  # type: ignore[attr-defined]
+        for k, c in enumerate(ctrls):
+            if c in CONTROLLERS:
+                if c in plugins:
+                    raise ValueError(f"@plugins.{c}: {c} is a built-in controller; give the "
+                                     "plug-in another name")
+                continue
+            if c not in plugins:
+                close = difflib.get_close_matches(c, [*CONTROLLERS, *plugins], n=1)
+                hint = f"; did you mean {close[0]!r}?" if close else ""
+                raise ValueError(f"@controllers.{k}: {c!r} is none of dobc, pid, lqr and no "
+                                 f"plug-in of that name is given (a plug-in entry is {{plugin: "
+                                 f"'file.py:Class', name: {c}}}){hint}")
+            if not re.match(PLUGIN_NAME, c):
+                raise ValueError(f"@controllers.{k}: a plug-in name is letters, digits and _, "
+                                 f"starting with a letter, at most 40 (got {c!r})")
+        unused = sorted(set(plugins) - set(ctrls))
+        if unused:
+            raise ValueError(f"@plugins.{unused[0]}: not in controllers {list(ctrls)} (list "
+                             "it there to fly it)")
+        return self
+
+    def plugin_bounds(self) -> dict[str, dict[str, Bound]]:
+        """``expect`` bounds of the plug-in controllers that have some, keyed by name."""
+        return {n: p.expect for n, p in self.plugins.items() if p.expect}  # type: ignore
+
+# --- end of controller plug-ins ------------------------------------------------------------
+
+
+class Scenario(_PluginControllers):
     """A complete, validated scenario: the one object the rest of dobc reads."""
 
     name: str = Field("scenario", min_length=1, max_length=100,
@@ -1114,10 +1240,14 @@ class Scenario(_Model):
     plant: Plant = Field(default_factory=Plant)
     design: DesignSpec = Field(default_factory=DesignSpec)
     controller: Controller = Field(default_factory=Controller)
-    controllers: tuple[ControllerName, ...] = Field(
+    controllers: tuple[ControllerName | Annotated[str, Field(pattern=PLUGIN_NAME)], ...] = Field(
         ("dobc",), min_length=1, json_schema_extra={"uniqueItems": True},
         description="Controllers run on the identical disturbance and "
-        "wind realisation: any of dobc, pid, lqr (the first is the primary one).")
+        "wind realisation: any of dobc, pid, lqr, or a plug-in {plugin: 'file.py:Class', "
+        "name: ..., params: {...}} (docs/plugins.md; the first is the primary one).")
+    plugins: dict[str, PluginController] = Field(
+        default_factory=dict, description="The plug-in controllers by name (the resolved "
+        "form of the plug-in entries of controllers).")
     pid: PIDGains = Field(default_factory=PIDGains, description="Gains of the PID baseline.")
     trajectory: Trajectory = Field(default_factory=lambda: Conic(type="conic"),
                                    description="The reference r(t); 'type' selects its kind.")

@@ -145,6 +145,8 @@ COUPLINGS: dict[tuple[str, str], tuple[tuple[str, ...], ...] | None] = {
     ("*", "_yaw_keys"): (("yaw", "yaw_rate"),),
     ("Waypoints", "_timing"): (("times", "speed", "points"),),
     ("Scenario", "_seed_range"): (("seeds", "sweep.seeds", "disturbance.seed"),),
+    ("Scenario", "_plugin_entries"): (("controllers", "plugins", "expect"),),
+    ("Scenario", "_plugin_names"): (("controllers", "plugins"),),
 }
 #: What a design depends on (:func:`dobc_cli.design.design_key`): these sections, except the
 #: horizon.

@@ -93,8 +93,8 @@ def run_chunk(plan: SweepPlan, indices: Sequence[int], save_series: bool) -> Chu
         Also return the packed time series.
     """
     from ..core.batch import flight_metrics
-    from ..core.simulation import simulate
     from ..design import compute_design, design_for
+    from ..plugins import fly as simulate  # built-ins and plug-ins (docs/plugins.md)
 
     limit_blas_once()
     hook = _crash_hook()
@@ -122,7 +122,7 @@ def run_chunk(plan: SweepPlan, indices: Sequence[int], save_series: bool) -> Chu
             if series is not None:
                 series.append(b"")
             continue
-        status[j] = OK if res.status == "ok" else DIVERGED
+        status[j] = {"ok": OK, "failed": FAILED}.get(res.status, DIVERGED)
         dat[j] = res.diverged_at
         if res.diverged_reason:
             reasons[j] = res.diverged_reason
