@@ -1184,9 +1184,14 @@ class _PluginControllers(_Model):
                                  "lqr) or {plugin: 'file.py:Class', name: ..., params: {...}} "
                                  f"(got {fmt_value(e)})")
             name = e.pop("name", None) or _default_plugin_name(e["plugin"])
-            if name in plugins:
+            if name in names:
                 raise ValueError(f"@controllers.{k}.name: each controller at most once "
                                  f"(got {name!r} twice)")
+            given = plugins.get(name)
+            if isinstance(given, dict):
+                # An override (--set plugins.<name>.params.kp=...) of a list entry: merged.
+                params = {**(e.get("params") or {}), **(given.get("params") or {})}
+                e = {**e, **given, "params": params}
             plugins[name] = e
             names.append(name)
         data = {**data, "controllers": names, "plugins": plugins}
