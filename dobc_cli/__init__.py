@@ -49,6 +49,8 @@ _API = {
     "StoredResult": "dobc_cli.results.stored",
     "StoredRun": "dobc_cli.results.stored",
     "run_sweep": "dobc_cli.sweep",
+    # controller plug-ins (docs/plugins.md)
+    "ControllerPlugin": "dobc_cli.plugins",
     # errors
     "DobcError": "dobc_cli.errors",
     "ConfigError": "dobc_cli.errors",
@@ -62,6 +64,7 @@ __all__ = [  # the same names as _API (a test checks)
     "design_for", "Design", "simulate", "SimResult", "compute_metrics", "metrics_of",
     "advise", "Finding",
     "run_scenario", "RunOutcome", "open_result", "StoredResult", "StoredRun", "run_sweep",
+    "ControllerPlugin",
     "DobcError", "ConfigError", "DesignError", "ResultError",
 ]
 
@@ -85,6 +88,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazi
     from .design import Design, design_for
     from .errors import ConfigError, DesignError, DobcError, ResultError
     from .metrics import compute_metrics, metrics_of
+    from .plugins import ControllerPlugin
     from .results.stored import StoredResult, StoredRun, open_result
     from .runner import RunOutcome, run_scenario
     from .scenario import Scenario, load_scenario, metric_names, set_path, validate_data

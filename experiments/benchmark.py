@@ -610,6 +610,7 @@ def main(argv: list[str] | None = None) -> dict:
         ours = (t.user + t.system + t.children_user + t.children_system - cpu0) * tick
         busy = total - d[3] - d[4] - d[7]
         out["machine"]["other_processes_cpu_fraction"] = max(0.0, busy - ours) / total
+    out.update(bench_plugins(repeat=3 if q else 15))
     at_least = ("sweep", "dobc_over")  # rates and ratios; the rest are times
     out["targets"] = {k: {"target": v, "value": out[k],
                           "met": out[k] >= v if k.startswith(at_least) else out[k] <= v}
@@ -618,6 +619,53 @@ def main(argv: list[str] | None = None) -> dict:
     if a.json:
         a.json.write_text(json.dumps(out, indent=2) + "\n")
     return out
+
+
+def bench_plugins(repeat: int) -> dict:
+    """The plug-in harness (docs/plugins.md): ``plugin_trivial_flight_ms``, a 900-step flight of
+    experiments/plugins/hover_thrust.py (the benchmark flight at hover, no input disturbance,
+    the wind on) by ``dobc_cli.plugins.fly``; ``plugin_harness_us_per_step``, that flight less
+    the plug-in's own ``step`` calls, per step (the harness's overhead: observation, checks,
+    the compiled plant step; ``_min_ms``: the fastest run, the least disturbed by the load); ``plugin_se3_flight_ms`` the SE(3) plug-in on the benchmark
+    flight and ``plugin_pid_flight_ms`` the built-in PID's (``simulate``) beside it. Medians."""
+    import importlib.util
+
+    from dobc_cli.design import design_for
+    from dobc_cli.plugins import Observation, fly
+    from dobc_cli.scenario import Scenario
+
+    path = ROOT / "experiments" / "plugins" / "hover_thrust.py"
+    data = json.loads(json.dumps(FLIGHT))
+    data.update(trajectory={"type": "hover"}, disturbance={"intensity": [0, 0, 0, 0]},
+                controllers=[{"plugin": f"{path}:HoverThrust", "name": "trivial"}])
+    sc = Scenario.model_validate(data)
+    design = design_for(sc)
+    n = sc.design.n_steps
+    flight = timed(lambda: fly(sc, design, "trivial"), repeat)
+    status = fly(sc, design, "trivial").status
+    spec = importlib.util.spec_from_file_location("bench_hover_thrust", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    ctrl = mod.HoverThrust()
+    ctrl.reset(type("Ctx", (), {"mass": 0.5, "g": 9.81})())
+    import numpy as np
+
+    row = np.zeros(4)
+
+    def steps() -> None:
+        for k in range(n):
+            ctrl.step(Observation(0.0, k, row, row, row, row, row))
+
+    bare = timed(steps, repeat)
+    base = json.loads(json.dumps(FLIGHT))
+    base["controllers"] = ["pid", {"plugin": "se3", "name": "se3"}]
+    sc3 = Scenario.model_validate(base)
+    d3 = design_for(sc3)
+    return {"plugin_trivial_flight_ms": ms(flight), "plugin_trivial_status": status,
+            "plugin_trivial_flight_min_ms": 1e3 * min(flight),
+            "plugin_harness_us_per_step": 1e3 * (ms(flight) - ms(bare)) / n,
+            "plugin_se3_flight_ms": ms(timed(lambda: fly(sc3, d3, "se3"), max(1, repeat // 3))),
+            "plugin_pid_flight_ms": ms(timed(lambda: fly(sc3, d3, "pid"), repeat))}
 
 
 if __name__ == "__main__":

@@ -46,7 +46,7 @@ class SE3:
         Add the design model's drag at the reference velocity to the desired force.
     """
 
-    def __init__(self, kx=(16.0, 16.0, 16.0), kv=(8.0, 8.0, 8.0), ki=0.0, kR=246.49,
+    def __init__(self, kx=(25.0, 25.0, 25.0), kv=(10.0, 10.0, 10.0), ki=4.0, kR=246.49,
                  kW=25.12, drag_feedforward: bool = True) -> None:
         self.kx, self.kv, self.ki = _triple(kx, "kx"), _triple(kv, "kv"), _triple(ki, "ki")
         self.kR, self.kW = _triple(kR, "kR"), _triple(kW, "kW")

@@ -22,4 +22,4 @@ controllers:
   - pid
   - plugin: se3
     name: se3
-    params: {kx: 16.0, kv: 8.0, kR: 246.49, kW: 25.12}
+    params: {kx: 25.0, kv: 10.0, ki: 4.0, kR: 246.49, kW: 25.12}

@@ -8,3 +8,7 @@ trajectory:
 controllers:
   - dobc
   - {plugin: "hover_thrust.py:HoverThrust", name: hover_thrust}
+# No input disturbance: hover is then an equilibrium, and the open-loop hover thrust stays
+# there (with the default disturbance it drifts off and diverges, as it should).
+disturbance:
+  intensity: [0.0, 0.0, 0.0, 0.0]
