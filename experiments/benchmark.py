@@ -626,7 +626,8 @@ def bench_plugins(repeat: int) -> dict:
     experiments/plugins/hover_thrust.py (the benchmark flight at hover, no input disturbance,
     the wind on) by ``dobc_cli.plugins.fly``; ``plugin_harness_us_per_step``, that flight less
     the plug-in's own ``step`` calls, per step (the harness's overhead: observation, checks,
-    the compiled plant step; ``_min_ms``: the fastest run, the least disturbed by the load); ``plugin_se3_flight_ms`` the SE(3) plug-in on the benchmark
+    the compiled plant step; ``_min_ms``: the fastest run, the least disturbed by the load);
+    ``plugin_se3_flight_ms`` the SE(3) plug-in on the benchmark
     flight and ``plugin_pid_flight_ms`` the built-in PID's (``simulate``) beside it. Medians."""
     import importlib.util
 

@@ -3,7 +3,7 @@
 The standard strong baseline of the field (RotorPy's default ``SE3Control``), written against
 dobc's plug-in interface and shipped as the built-in plug-in ``se3``::
 
-    controllers: [dobc, pid, {plugin: se3, name: se3, params: {kx: 16.0, kv: 8.0}}]
+    controllers: [dobc, pid, {plugin: se3, name: se3, params: {kx: 25.0, kv: 10.0}}]
 
 Per sample, with e_x = p - p_d, e_v = v - v_d from the onboard state ``obs.state``::
 
@@ -16,7 +16,8 @@ Per sample, with e_x = p - p_d, e_v = v - v_d from the onboard state ``obs.state
 R is the ZYX Euler rotation of (phi, theta, psi) (dobc's convention, docs/plugins.md), w the
 body rates (p, q, r); m, J, g and the drag are the design model's (``ctx``), so the law knows
 what DOBC knows. The drag feed-forward (``drag_feedforward``) cancels the design model's linear
-drag at the reference velocity; ``ki`` (default 0, Lee's law) adds an integral of e_x.
+drag at the reference velocity; ``ki`` adds an integral of e_x (not in Lee's law; ``ki: 0``
+gives Lee's law; the default 4 beats the PID's tail error at hover too, docs/plugins.md).
 """
 
 from __future__ import annotations

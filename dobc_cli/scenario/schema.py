@@ -1245,7 +1245,7 @@ class Scenario(_PluginControllers):
     plant: Plant = Field(default_factory=Plant)
     design: DesignSpec = Field(default_factory=DesignSpec)
     controller: Controller = Field(default_factory=Controller)
-    controllers: tuple[ControllerName | Annotated[str, Field(pattern=PLUGIN_NAME)], ...] = Field(
+    controllers: tuple[ControllerName | str, ...] = Field(
         ("dobc",), min_length=1, json_schema_extra={"uniqueItems": True},
         description="Controllers run on the identical disturbance and "
         "wind realisation: any of dobc, pid, lqr, or a plug-in {plugin: 'file.py:Class', "
