@@ -155,7 +155,8 @@ def test_entry_resolves_into_plugins_and_anchors_the_path(tmp_path, laws):
 
 
 @pytest.mark.parametrize(("controllers", "message"), [
-    (["dobc", "dbc"], r"controllers\.1: 'dbc' is none of dobc, pid, lqr.*did you mean 'dobc'"),
+    (["dobc", "dbc"], r"controllers\.1: none of dobc, pid, lqr.*did you mean 'dobc'\? "
+                      r"\(got 'dbc'\)$"),
     (["dobc", {"name": "x"}], r"controllers\.1: a controller entry is a name"),
     (["dobc", {"plugin": "not a spec", "name": "x"}], r"plugins\.x\.plugin: a plug-in is"),
     ([{"plugin": "a.py:A", "name": "m"}, {"plugin": "b.py:B", "name": "m"}],

@@ -1156,6 +1156,20 @@ class PluginController(_Model):
         return v
 
 
+def _controllers_schema(schema: dict[str, Any]) -> None:
+    """JSON Schema of ``controllers``: the built-in names, or a plug-in entry."""
+    schema["uniqueItems"] = True
+    schema["items"] = {"anyOf": [
+        {"enum": list(CONTROLLERS), "type": "string"},
+        {"type": "string", "pattern": PLUGIN_NAME},
+        {"type": "object", "required": ["plugin"], "additionalProperties": False,
+         "properties": {"plugin": {"type": "string"},
+                        "name": {"type": "string", "pattern": PLUGIN_NAME},
+                        "params": {"type": "object"},
+                        "expect": {"type": "object", "propertyNames": {
+                            "enum": list(bound_names())}}}}]}
+
+
 def _default_plugin_name(spec: str) -> str:
     tail = spec.rsplit(":", 1)[-1]
     return re.sub(r"[^A-Za-z0-9_]", "_", tail).lower()
@@ -1215,9 +1229,9 @@ class _PluginControllers(_Model):
             if c not in plugins:
                 close = difflib.get_close_matches(c, [*CONTROLLERS, *plugins], n=1)
                 hint = f"; did you mean {close[0]!r}?" if close else ""
-                raise ValueError(f"@controllers.{k}: {c!r} is none of dobc, pid, lqr and no "
-                                 f"plug-in of that name is given (a plug-in entry is {{plugin: "
-                                 f"'file.py:Class', name: {c}}}){hint}")
+                raise ValueError(f"@controllers.{k}: none of dobc, pid, lqr, and no plug-in "
+                                 "entry {plugin: 'file.py:Class', name: ...} of that name"
+                                 f"{hint} (got {c!r})")
             if not re.match(PLUGIN_NAME, c):
                 raise ValueError(f"@controllers.{k}: a plug-in name is letters, digits and _, "
                                  f"starting with a letter, at most 40 (got {c!r})")
@@ -1246,13 +1260,10 @@ class Scenario(_PluginControllers):
     design: DesignSpec = Field(default_factory=DesignSpec)
     controller: Controller = Field(default_factory=Controller)
     controllers: tuple[ControllerName | str, ...] = Field(
-        ("dobc",), min_length=1, json_schema_extra={"uniqueItems": True},
+        ("dobc",), min_length=1, json_schema_extra=_controllers_schema,
         description="Controllers run on the identical disturbance and "
         "wind realisation: any of dobc, pid, lqr, or a plug-in {plugin: 'file.py:Class', "
         "name: ..., params: {...}} (docs/plugins.md; the first is the primary one).")
-    plugins: dict[str, PluginController] = Field(
-        default_factory=dict, description="The plug-in controllers by name (the resolved "
-        "form of the plug-in entries of controllers).")
     pid: PIDGains = Field(default_factory=PIDGains, description="Gains of the PID baseline.")
     trajectory: Trajectory = Field(default_factory=lambda: Conic(type="conic"),
                                    description="The reference r(t); 'type' selects its kind.")
@@ -1262,6 +1273,9 @@ class Scenario(_PluginControllers):
                              "and latency (off by default: perfect measurements).")
     metrics: MetricsSpec = Field(default_factory=MetricsSpec)
     expect: Expect = Field(default_factory=Expect)
+    plugins: dict[str, PluginController] = Field(
+        default_factory=dict, description="The plug-in controllers by name (the resolved "
+        "form of the plug-in entries of controllers).")
     output: Output = Field(default_factory=Output)
     seeds: int | tuple[int, ...] | None = Field(
         None, description="Monte Carlo realisations of `dobc run` and `dobc check`: a count N "

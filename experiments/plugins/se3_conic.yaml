@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../dobc.schema.json
 # The geometric SE(3) controller (built-in plug-in se3, dobc_cli/plugins/se3.py) beside DOBC
 # and the PID on configs/conic_nonlinear.yaml's cone (docs/plugins.md has the measured table):
 #   dobc run experiments/plugins/se3_conic.yaml --seeds 20

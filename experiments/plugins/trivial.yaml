@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../dobc.schema.json
 # The trivial plug-in beside DOBC: hover thrust only, on the hover reference.
 #   dobc run experiments/plugins/trivial.yaml --allow-plugins
 name: plugin_trivial

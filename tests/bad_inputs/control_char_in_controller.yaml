@@ -1,3 +1,3 @@
-# expect: controllers.0: Input should be 'dobc', 'pid' or 'lqr' (got 'dobc\r')
+# expect: controllers.0: none of dobc, pid, lqr, and no plug-in entry {plugin: 'file.py:Class', name: ...} of that name; did you mean 'dobc'? (got 'dobc\r')
 name: x
 controllers: ["dobc\r"]

@@ -1,2 +1,2 @@
-# expect: controllers.0: Input should be 'dobc', 'pid' or 'lqr'
+# expect: controllers.0: none of dobc, pid, lqr, and no plug-in entry {plugin: 'file.py:Class', name: ...} of that name (got 'mpc')
 controllers: [mpc]
