@@ -622,13 +622,21 @@ def main(argv: list[str] | None = None) -> dict:
 
 
 def bench_plugins(repeat: int) -> dict:
-    """The plug-in harness (docs/plugins.md): ``plugin_trivial_flight_ms``, a 900-step flight of
-    experiments/plugins/hover_thrust.py (the benchmark flight at hover, no input disturbance,
-    the wind on) by ``dobc_cli.plugins.fly``; ``plugin_harness_us_per_step``, that flight less
-    the plug-in's own ``step`` calls, per step (the harness's overhead: observation, checks,
-    the compiled plant step; ``_min_ms``: the fastest run, the least disturbed by the load);
-    ``plugin_se3_flight_ms`` the SE(3) plug-in on the benchmark
-    flight and ``plugin_pid_flight_ms`` the built-in PID's (``simulate``) beside it. Medians."""
+    """The plug-in harness (docs/plugins.md), on the benchmark flight at hover (900 steps, no
+    input disturbance, the wind on), flown by ``dobc_cli.plugins.fly``:
+
+    * ``plugin_trivial_flight_ms``: experiments/plugins/hover_thrust.py (wall clock, median;
+      ``_min_ms`` the fastest run; ``_cpu_ms`` the median CPU time of this process,
+      ``time.process_time``, blind to the other processes of a shared machine);
+    * ``plugin_harness_us_per_step``: that flight's CPU time less its ``step`` calls', per
+      step -- the harness's own overhead (observation, wrench checks, the compiled plant
+      step); ``plugin_harness_wall_us_per_step`` the same by the wall clock;
+    * ``plugin_se3_flight_ms``: the SE(3) plug-in on the benchmark flight, and
+      ``plugin_pid_flight_ms`` the built-in PID's beside it;
+    * ``plugin_compiled_flight_ms``: the compiled path (experiments/plugins/pid_jit.py, the
+      PID's law as a numba-jitted step), ``plugin_compiled_over_pid`` its ratio to the
+      built-in PID's flight in CPU time (target <= 2). Medians.
+    """
     import importlib.util
 
     from dobc_cli.design import design_for
@@ -644,6 +652,14 @@ def bench_plugins(repeat: int) -> dict:
     n = sc.design.n_steps
     flight = timed(lambda: fly(sc, design, "trivial"), repeat)
     status = fly(sc, design, "trivial").status
+
+    def cpu(fn, k: int) -> float:  # median CPU time of this process [ms]: blind to the load
+        out = []
+        for _ in range(k):
+            t = time.process_time()
+            fn()
+            out.append(time.process_time() - t)
+        return 1e3 * statistics.median(out)
     spec = importlib.util.spec_from_file_location("bench_hover_thrust", path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
@@ -658,15 +674,28 @@ def bench_plugins(repeat: int) -> dict:
             ctrl.step(Observation(0.0, k, row, row, row, row, row))
 
     bare = timed(steps, repeat)
+    flight_cpu = cpu(lambda: fly(sc, design, "trivial"), 3 * repeat)
+    bare_cpu = cpu(steps, 3 * repeat)
     base = json.loads(json.dumps(FLIGHT))
     base["controllers"] = ["pid", {"plugin": "se3", "name": "se3"}]
     sc3 = Scenario.model_validate(base)
     d3 = design_for(sc3)
-    return {"plugin_trivial_flight_ms": ms(flight), "plugin_trivial_status": status,
+    base["controllers"] = ["pid", {"plugin": f"{path.parent / 'pid_jit.py'}:CompiledPID",
+                                   "name": "pid_jit"}]
+    scj = Scenario.model_validate(base)
+    fly(scj, d3, "pid_jit")  # compiles the compiled path (once per process)
+    compiled = ms(timed(lambda: fly(scj, d3, "pid_jit"), repeat))
+    pid_ms = ms(timed(lambda: fly(sc3, d3, "pid"), repeat))
+    ratio = (cpu(lambda: fly(scj, d3, "pid_jit"), 3 * repeat)
+             / cpu(lambda: fly(sc3, d3, "pid"), 3 * repeat))
+    return {"plugin_compiled_flight_ms": compiled, "plugin_compiled_over_pid": ratio,
+            "plugin_trivial_flight_ms": ms(flight), "plugin_trivial_status": status,
             "plugin_trivial_flight_min_ms": 1e3 * min(flight),
-            "plugin_harness_us_per_step": 1e3 * (ms(flight) - ms(bare)) / n,
+            "plugin_trivial_flight_cpu_ms": flight_cpu,
+            "plugin_harness_us_per_step": 1e3 * (flight_cpu - bare_cpu) / n,
+            "plugin_harness_wall_us_per_step": 1e3 * (ms(flight) - ms(bare)) / n,
             "plugin_se3_flight_ms": ms(timed(lambda: fly(sc3, d3, "se3"), max(1, repeat // 3))),
-            "plugin_pid_flight_ms": ms(timed(lambda: fly(sc3, d3, "pid"), repeat))}
+            "plugin_pid_flight_ms": pid_ms}
 
 
 if __name__ == "__main__":

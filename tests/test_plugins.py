@@ -503,3 +503,79 @@ def test_doc_example_runs(tmp_path):
     out = dobc.run_scenario(sc, write=False)
     assert out.runs["mine"].status == "ok"
     assert out.metrics["mine"]["tail_max_xyz"] < 0.05
+
+
+# --- the compiled path -----------------------------------------------------------------------
+
+JIT_BAD = '''
+import numba
+import numpy as np
+
+
+@numba.njit
+def bad_step(k, t, y, r, r_dot, r_ddot, state, mem):
+    if mem[0] == 1.0 and k == 30:
+        raise ValueError("bad gain")
+    if mem[0] == 2.0 and k == 50:
+        return np.nan, 0.0, 0.0, 0.0
+    return mem[1], 0.0, 0.0, 0.0
+
+
+class JitBad:
+    def __init__(self, mode=0.0):
+        self.mode = mode
+
+    def reset(self, ctx):
+        self.mem = np.array([self.mode, ctx.mass * ctx.g])
+
+    def jitted(self):
+        return bad_step, self.mem
+
+    def step(self, obs):
+        raise AssertionError("the compiled path does not call step")
+'''
+
+
+def test_compiled_path_is_the_builtin_pid():
+    data = json.loads(json.dumps(NONLINEAR_NOISY))
+    law = ROOT / "experiments" / "plugins" / "pid_jit.py"
+    data["controllers"] = ["pid", {"plugin": f"{law}:CompiledPID", "name": "pid_jit"}]
+    sc = _scenario(data)
+    design = dobc.design_for(sc)
+    a, b = fly(sc, design, "pid"), fly(sc, design, "pid_jit")
+    assert a.status == b.status == "ok"
+    for field in ("x", "y_meas", "wrench", "saturated"):
+        assert np.array_equal(getattr(a, field), getattr(b, field)), field
+
+
+@pytest.mark.parametrize(("mode", "problem"), [
+    (1.0, r"step 30 \(t = 0\.600 s\): compiled step raised ValueError: bad gain"),
+    (2.0, r"step 50 \(t = 1\.000 s\): returned a non-finite wrench"),
+])
+def test_compiled_path_failures(tmp_path, mode, problem):
+    _write(tmp_path / "jit_bad.py", JIT_BAD)
+    sc = _scenario({"plant": {"model": "nonlinear"}, "trajectory": {"type": "hover"},
+                    "design": {"steps": 80}, "disturbance": {"intensity": [0, 0, 0, 0]},
+                    "controllers": ["dobc", {"plugin": f"{tmp_path}/jit_bad.py:JitBad",
+                                             "name": "jb", "params": {"mode": mode}}]})
+    out = dobc.run_scenario(sc, write=False)
+    assert out.runs["dobc"].status == "ok"
+    res = out.runs["jb"]
+    assert res.status == "failed" and re.search(problem, res.diverged_reason), \
+        res.diverged_reason
+    assert res.diverged_reason.startswith("plug-in jb (")
+
+
+def test_benchmark_keys_compute():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("dobc_benchmark_plugins",
+                                                  ROOT / "experiments" / "benchmark.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["dobc_benchmark_plugins"] = mod
+    spec.loader.exec_module(mod)
+    out = mod.bench_plugins(repeat=1)
+    assert out["plugin_trivial_status"] == "ok"
+    for k in ("plugin_trivial_flight_ms", "plugin_trivial_flight_cpu_ms", "plugin_se3_flight_ms",
+              "plugin_pid_flight_ms", "plugin_compiled_flight_ms", "plugin_compiled_over_pid"):
+        assert out[k] > 0, k

@@ -18,6 +18,7 @@ its flight with status ``failed`` and one line naming the plug-in, the step and 
 
 from __future__ import annotations
 
+import gc
 import math
 
 import numba
@@ -34,6 +35,8 @@ from ..core.kernel import (
     motor_sample,
     sparse_rows,
 )
+from ..errors import ConfigError, one_line
+from .interface import Context, Observation
 
 #: Column blocks of the per-sample array S: name -> (first column, width).
 COLUMNS = {"x": (0, 12), "ym": (12, 4), "ms": (16, 12), "r": (28, 4), "rdot": (32, 4),
@@ -123,8 +126,28 @@ def advance(i, T, t1, t2, t3, S, c, ci, pcol, pval):  # pragma: no cover - jitte
     return code
 
 
-class PluginFailure(Exception):
-    """A plug-in's step raised or returned a bad wrench (the flight's status ``failed``)."""
+@numba.njit
+def compiled_flight(fn, S, c, ci, pcol, pval, mem, u, hover, Ts, prog
+                    ):  # pragma: no cover - jitted
+    """The whole flight in compiled code for a plug-in with a numba-jitted step ``fn(k, t, y,
+    r, r_dot, r_ddot, state, mem) -> (T, t1, t2, t3)`` (``mem``: its parameters and state,
+    a float array it may change). ``prog[0]`` is the step being flown (for the message when
+    ``fn`` raises). Returns ``(code, step)``: 0 ok, -1 a non-finite wrench at ``step``, else
+    the divergence code and the sample that left the limits. Not cached on disk: it is
+    compiled once per process for each plug-in function."""
+    n = u.shape[0]
+    for k in range(n):
+        prog[0] = k
+        T, t1, t2, t3 = fn(k, k * Ts, S[k, _YM:_YM + 4], S[k, _R:_R + 4], S[k, 32:36],
+                           S[k, 36:40], S[k, _MS:_MS + 12], mem)
+        if not (math.isfinite(T) and math.isfinite(t1) and math.isfinite(t2)
+                and math.isfinite(t3)):
+            return -1, k
+        u[k, 0], u[k, 1], u[k, 2], u[k, 3] = T - hover, t1, t2, t3
+        code = advance(k, T, t1, t2, t3, S, c, ci, pcol, pval)
+        if code != 0:
+            return code, k + 1
+    return 0, n
 
 
 def _wrench(w) -> tuple[float, float, float, float] | str:
@@ -158,8 +181,6 @@ def fly_plugin(scenario, design, name: str):
         The plug-in cannot be loaded or built from its ``params`` (before flying).
     """
     from ..core.simulation import SimResult, prepare
-    from ..errors import ConfigError
-    from .interface import Context, Observation
     from .loading import load_class
 
     entry = scenario.plugins[name]
@@ -197,35 +218,34 @@ def fly_plugin(scenario, design, name: str):
     ctx = Context(Ts=Ts, n_steps=n, mass=nom.mass, inertia=tuple(nom.inertia), g=nom.g,
                   drag=tuple(nom.drag), rotor_limits=limits, name=name)
     where = f"plug-in {name} ({entry.plugin})"
-    status, reason, stop = "ok", "", n
+    status, reason, stop, code = "ok", "", n, OK
     u = np.full((n, 4), np.nan)
     hover = inp.hover_thrust
     try:
         ctrl.reset(ctx)
     except Exception as e:
-        status, reason, stop = "failed", f"{where}: reset raised {type(e).__name__}: {e}", 0
-    if status == "ok":
+        status, stop = "failed", 0
+        reason = one_line(f"{where}: reset raised {type(e).__name__}: {e}")
+    jitted = getattr(ctrl, "jitted", None) if status == "ok" else None
+    if jitted is not None:
+        status, reason, stop, code = _fly_compiled(ctrl, jitted, where, S, c, ci, pcol, pval, u,
+                                                   hover, Ts)
+    elif status == "ok":
         # Row views made in C, once (list() of a 2-D view is ~4x faster than indexing).
         rows = zip(*(list(ro[:n, a:b]) for a, b in ((12, 16), (28, 32), (32, 36), (36, 40),
                                                    (16, 28))), strict=True)
         step = ctrl.step
-        for k, (y, r, rd, rdd, ms) in enumerate(rows):
-            try:
-                w = step(Observation(k * Ts, k, y, r, rd, rdd, ms))
-            except Exception as e:
-                status, stop = "failed", k
-                reason = f"{where}: step {k} (t = {k * Ts:.3f} s): raised {type(e).__name__}: {e}"
-                break
-            wt = _wrench(w)
-            if type(wt) is str:
-                status, reason, stop = "failed", f"{where}: step {k} (t = {k * Ts:.3f} s): {wt}", k
-                break
-            T, t1, t2, t3 = wt
-            u[k, 0], u[k, 1], u[k, 2], u[k, 3] = T - hover, t1, t2, t3
-            code = advance(k, T, t1, t2, t3, S, c, ci, pcol, pval)
-            if code != OK:
-                status, stop = "diverged", k + 1
-                break
+        # No cyclic garbage collection inside the loop: a full collection of a heap holding
+        # numba, scipy and pydantic costs milliseconds, more than the flight (re-enabled
+        # after it; the flight's own garbage is collected then).
+        gc_was = gc.isenabled()
+        gc.disable()
+        try:
+            status, reason, stop, code = _python_loop(step, rows, where, S, c, ci, pcol, pval,
+                                                      u, hover, Ts, n)
+        finally:
+            if gc_was:
+                gc.enable()
     x = np.ascontiguousarray(S[:, :12])
     ym = np.ascontiguousarray(S[:, 12:16])
     y = x[:, list(OUTPUT_IDX)].copy()
@@ -246,3 +266,53 @@ def fly_plugin(scenario, design, name: str):
     y[stop + 1:] = np.nan
     return SimResult(**common, status="failed", diverged_at=float(stop * Ts),
                      diverged_reason=reason)
+
+
+def _fly_compiled(ctrl, jitted, where, S, c, ci, pcol, pval, u, hover, Ts):
+    """The compiled path (docs/plugins.md): ``ctrl.jitted()`` gives ``(fn, mem)``."""
+
+    try:
+        fn, mem = jitted()
+        mem = np.ascontiguousarray(mem, dtype=np.float64)
+    except Exception as e:
+        return "failed", one_line(f"{where}: jitted() raised {type(e).__name__}: {e}"), 0, 0
+    prog = np.zeros(1, dtype=np.int64)
+    try:
+        code, stop = compiled_flight(fn, S, c, ci, pcol, pval, mem, u, hover, Ts, prog)
+    except Exception as e:  # a numba typing error is several lines: its first says what
+        k = int(prog[0])
+        first = str(e).strip().splitlines()[0] if str(e).strip() else ""
+        return ("failed", one_line(f"{where}: step {k} (t = {k * Ts:.3f} s): compiled step "
+                                   f"raised {type(e).__name__}: {first}"), k, 0)
+    if code == -1:
+        return ("failed", f"{where}: step {stop} (t = {stop * Ts:.3f} s): returned a "
+                f"non-finite wrench", stop, 0)
+    if code != OK:
+        return "diverged", "", stop, code
+    return "ok", "", stop, 0
+
+
+def _python_loop(step, rows, where, S, c, ci, pcol, pval, u, hover, Ts, n):
+    """The Python path: ``step(obs)`` per sample; ``(status, reason, stop, code)``."""
+
+    status, reason, stop, code = "ok", "", n, OK
+    for k, (y, r, rd, rdd, ms) in enumerate(rows):
+        try:
+            w = step(Observation(k * Ts, k, y, r, rd, rdd, ms))
+        except Exception as e:
+            status, stop = "failed", k
+            reason = one_line(f"{where}: step {k} (t = {k * Ts:.3f} s): raised "
+                              f"{type(e).__name__}: {e}")
+            break
+        wt = _wrench(w)
+        if type(wt) is str:
+            status, stop = "failed", k
+            reason = one_line(f"{where}: step {k} (t = {k * Ts:.3f} s): {wt}")
+            break
+        T, t1, t2, t3 = wt
+        u[k, 0], u[k, 1], u[k, 2], u[k, 3] = T - hover, t1, t2, t3
+        code = advance(k, T, t1, t2, t3, S, c, ci, pcol, pval)
+        if code != OK:
+            status, stop = "diverged", k + 1
+            break
+    return status, reason, stop, code
