@@ -579,3 +579,14 @@ def test_benchmark_keys_compute():
     for k in ("plugin_trivial_flight_ms", "plugin_trivial_flight_cpu_ms", "plugin_se3_flight_ms",
               "plugin_pid_flight_ms", "plugin_compiled_flight_ms", "plugin_compiled_over_pid"):
         assert out[k] > 0, k
+
+
+def test_a_broken_plugin_is_an_input_error_before_anything_is_written(tmp_path, laws):
+    cfg = _write(tmp_path / "x.yaml", "trajectory: {type: hover}\ndesign: {steps: 20}\n"
+                 "controllers: [dobc, {plugin: 'laws/boom.py:Nope', name: b}]\n")
+    out = tmp_path / "o"
+    r = runner.invoke(app, ["run", str(cfg), "--allow-plugins", "--out", str(out)])
+    assert r.exit_code == 2 and not out.exists()
+    assert r.output.strip().splitlines()[-1] == (
+        f"error: {cfg}: plugins.b.plugin: plug-in '{laws.resolve()}/boom.py:Nope': "
+        f"{laws.resolve()}/boom.py has no class 'Nope'")

@@ -143,7 +143,7 @@ def run(
     with _Errors(config) as err:
         overrides = [*(set_ or ()), *([f"seeds={seeds}"] if seeds is not None else [])]
         sc = err.load(overrides)
-        refuse_unless_allowed(sc, allow_plugins, config)
+        refuse_unless_allowed(sc, allow_plugins, config, load=True)
         if out is None and overrides:
             from ..runner import override_directory
 

@@ -18,16 +18,29 @@ AllowPluginsOpt = Annotated[bool, typer.Option(
     "DOBC_ALLOW_PLUGINS=1. Installed entry points need no flag.")]
 
 
-def refuse_unless_allowed(scenario, allow: bool, source: Path | str = "") -> None:
-    """Raise the one-line ConfigError of :func:`dobc_cli.plugins.consent.require_consent`."""
+def refuse_unless_allowed(scenario, allow: bool, source: Path | str = "", *,
+                          load: bool = False) -> None:
+    """Raise the one-line ConfigError of :func:`dobc_cli.plugins.consent.require_consent`;
+    with ``load``, then also build each plug-in once (it loads and takes its ``params``), so
+    a broken one is an input error before anything is flown or written."""
     if not scenario.plugins:
         return
     from ..plugins.consent import require_consent
 
     require_consent(scenario, allow, str(source))
+    if load:
+        from ..errors import ConfigError
+        from ..plugins.harness import build
+
+        for name in scenario.plugins:
+            try:
+                build(scenario, name)
+            except ConfigError as e:
+                raise ConfigError(f"{source}: {e}" if source else str(e)) from None
 
 
-def refuse_files_unless_allowed(files, allow: bool, overrides=()) -> None:
+def refuse_files_unless_allowed(files, allow: bool, overrides=(), *, load: bool = False
+                                ) -> None:
     """The same for scenario files (``check``, ``sweep``): each that loads is checked; a file
     that does not load is left to the command's own error."""
     from ..errors import ConfigError
@@ -38,4 +51,4 @@ def refuse_files_unless_allowed(files, allow: bool, overrides=()) -> None:
             sc = load_scenario(f, overrides)
         except ConfigError:
             continue
-        refuse_unless_allowed(sc, allow, f)
+        refuse_unless_allowed(sc, allow, f, load=load)

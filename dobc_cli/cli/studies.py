@@ -166,7 +166,7 @@ def sweep(
     from ..sweep import sweep_command
 
     with _Errors(config):
-        refuse_files_unless_allowed([config], allow_plugins, set_ or ())
+        refuse_files_unless_allowed([config], allow_plugins, set_ or (), load=True)
         code = sweep_command(config, overrides=set_ or (), out=out, workers=workers,
                              scheduler=scheduler, save_series=save_series, plots=not no_plots,
                              fresh=fresh)

@@ -172,6 +172,29 @@ def _wrench(w) -> tuple[float, float, float, float] | str:
     return a, b, c, d
 
 
+def build(scenario, name: str):
+    """A new instance of the plug-in controller ``name`` built from its ``params``.
+
+    Raises
+    ------
+    ConfigError
+        ``plugins.<name>.plugin: ...`` (it does not load) or ``plugins.<name>.params: ...``
+        (the class refuses its parameters), one line.
+    """
+    from .loading import load_class
+
+    entry = scenario.plugins[name]
+    try:
+        cls = load_class(entry.plugin)
+    except ConfigError as e:
+        raise ConfigError(f"plugins.{name}.plugin: {e}") from None
+    try:
+        return cls(**entry.params)
+    except Exception as e:
+        raise ConfigError(one_line(f"plugins.{name}.params: {cls.__name__}(**params) failed: "
+                                   f"{type(e).__name__}: {e}")) from None
+
+
 def fly_plugin(scenario, design, name: str):
     """Fly the plug-in controller ``name`` of ``scenario``; a :class:`SimResult`.
 
@@ -181,15 +204,9 @@ def fly_plugin(scenario, design, name: str):
         The plug-in cannot be loaded or built from its ``params`` (before flying).
     """
     from ..core.simulation import SimResult, prepare
-    from .loading import load_class
 
+    ctrl = build(scenario, name)
     entry = scenario.plugins[name]
-    cls = load_class(entry.plugin)
-    try:
-        ctrl = cls(**entry.params)
-    except Exception as e:
-        raise ConfigError(f"plugins.{name}.params: {cls.__name__}(**params) failed: "
-                          f"{type(e).__name__}: {e}") from None
     # The built-ins' arrays: reference (and, as the PID's, its derivative), disturbance,
     # wind, noise, rotors, motors, the true plant.
     inp = prepare(scenario, design, "pid")
