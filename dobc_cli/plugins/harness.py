@@ -126,6 +126,43 @@ def advance(i, T, t1, t2, t3, S, c, ci, pcol, pval):  # pragma: no cover - jitte
     return code
 
 
+def _drop_stale_cache() -> None:
+    """Forget this module's compiled code when the helpers it calls have changed.
+
+    numba keys its on-disk cache on this file only, but :func:`advance` compiles the kernel's
+    helpers into itself: a stamp of their sources (kernel, dynamics, trig) beside the cache
+    files says which version the cached code holds, and a different one removes it (before
+    the first call, so the next call compiles afresh).
+    """
+    import hashlib
+    from pathlib import Path
+
+    try:
+        cache_dir = Path(advance._cache._cache_path)
+    except AttributeError:  # pragma: no cover - numba without a file cache
+        return
+    core = Path(__file__).resolve().parents[1] / "core"
+    h = hashlib.sha256()
+    for name in ("kernel.py", "dynamics.py", "trig.py"):
+        h.update((core / name).read_bytes())
+    stamp = cache_dir / f"{Path(__file__).stem}.deps"
+    want = h.hexdigest()
+    try:
+        if stamp.read_text() == want:
+            return
+    except OSError:
+        pass
+    try:
+        for f in cache_dir.glob(f"{Path(__file__).stem}.*.nb[ic]"):
+            f.unlink(missing_ok=True)
+        stamp.write_text(want)
+    except OSError:  # pragma: no cover - a read-only cache: numba then does not write either
+        pass
+
+
+_drop_stale_cache()
+
+
 @numba.njit
 def compiled_flight(fn, S, c, ci, pcol, pval, mem, u, hover, Ts, prog
                     ):  # pragma: no cover - jitted
