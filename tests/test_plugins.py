@@ -168,6 +168,15 @@ def test_bad_entries_are_one_line(controllers, message):
         dobc.validate_data({"controllers": controllers}, source="s.yaml")
 
 
+def test_plugin_bounds_are_checked_like_the_builtins():
+    with pytest.raises(ConfigError, match=r"rmse_vhat_T: a plug-in has no disturbance"):
+        dobc.validate_data({"controllers": [{"plugin": "a.py:A", "name": "m"}],
+                            "expect": {"m": {"rmse_vhat_T": {"max": 1.0}}}}, source="s.yaml")
+    with pytest.raises(ConfigError, match=r"tail_rmse_xyzz"):
+        dobc.validate_data({"controllers": [{"plugin": "a.py:A", "name": "m"}],
+                            "expect": {"m": {"tail_rmse_xyzz": {"max": 1.0}}}}, source="s.yaml")
+
+
 def test_plugin_named_like_a_builtin_and_unused_entries_are_refused():
     with pytest.raises(ConfigError, match=r"plugins\.pid: pid is a built-in"):
         dobc.validate_data({"controllers": ["pid"], "plugins": {"pid": {"plugin": "a.py:A"}}},

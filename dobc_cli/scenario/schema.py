@@ -1153,6 +1153,10 @@ class PluginController(_Model):
     @classmethod
     def _bound_names(cls, v: dict[str, Bound]) -> dict[str, Bound]:
         check_bound_names(v)
+        for k in v:
+            if "rmse_vhat_" in k:  # NaN for a plug-in: a bound could only fail
+                raise ValueError(f"@{k}: a plug-in has no disturbance estimate (rmse_vhat_* "
+                                 "is not applicable to it)")
         return v
 
 
