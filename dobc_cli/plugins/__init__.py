@@ -10,6 +10,10 @@
 
 :func:`fly` is the one door the runner, the Monte Carlo and the sweep use: a built-in name
 goes to :func:`dobc_cli.core.simulation.simulate`, a plug-in's to the harness.
+
+May import: the foundations (``errors``, ``conventions``), the scenario, the design and the
+core (whose per-sample helpers the harness compiles in); never the writers, the orchestration
+or the command line (``--allow-plugins`` lives in :mod:`dobc_cli.cli.plugin_option`).
 """
 
 from __future__ import annotations
