@@ -1170,8 +1170,7 @@ def _controllers_schema(schema: dict[str, Any]) -> None:
          "properties": {"plugin": {"type": "string"},
                         "name": {"type": "string", "pattern": PLUGIN_NAME},
                         "params": {"type": "object"},
-                        "expect": {"type": "object", "propertyNames": {
-                            "enum": list(bound_names())}}}}]}
+                        "expect": {"type": "object"}}}]}
 
 
 def _default_plugin_name(spec: str) -> str:
