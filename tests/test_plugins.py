@@ -282,6 +282,21 @@ def test_hover_thrust_holds_the_hover_equilibrium():
     assert res.x_hat.shape == (201, 0)
 
 
+def test_reset_is_optional_and_a_failing_reset_fails_the_flight(tmp_path):
+    _write(tmp_path / "laws.py", "class NoReset:\n    def step(self, obs):\n"
+           "        return (0.5 * 9.80122, 0.0, 0.0, 0.0)\n\n"
+           "class BadReset(NoReset):\n    def reset(self, ctx):\n        1 / 0\n")
+    sc = _scenario({"plant": {"model": "nonlinear"}, "trajectory": {"type": "hover"},
+                    "design": {"steps": 30}, "disturbance": {"intensity": [0, 0, 0, 0]},
+                    "controllers": [{"plugin": f"{tmp_path}/laws.py:NoReset", "name": "a"},
+                                    {"plugin": f"{tmp_path}/laws.py:BadReset", "name": "b"}]})
+    d = dobc.design_for(sc)
+    assert fly(sc, d, "a").status == "ok"
+    bad = fly(sc, d, "b")
+    assert bad.status == "failed" and bad.diverged_reason.endswith(
+        "laws.py:BadReset): reset raised ZeroDivisionError: division by zero")
+
+
 def test_observation_is_what_the_sensors_give(tmp_path):
     # The plug-in records what it was shown; compare with the closed form of the sensors.
     _write(tmp_path / "rec.py", "SEEN = []\nclass Rec:\n    def reset(self, ctx):\n"

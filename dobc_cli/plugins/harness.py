@@ -276,7 +276,9 @@ def fly_plugin(scenario, design, name: str):
     u = np.full((n, 4), np.nan)
     hover = inp.hover_thrust
     try:
-        ctrl.reset(ctx)
+        reset = getattr(ctrl, "reset", None)  # optional: a law without state needs none
+        if reset is not None:
+            reset(ctx)
     except Exception as e:
         status, stop = "failed", 0
         reason = one_line(f"{where}: reset raised {type(e).__name__}: {e}")

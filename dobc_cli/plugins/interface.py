@@ -87,7 +87,8 @@ class ControllerPlugin(Protocol):
     """A controller dobc flies beside its own (docs/plugins.md).
 
     ``__init__(self, **params)`` receives the scenario's ``params``; ``reset(ctx)`` is called
-    once before each flight; ``step(obs)`` once per sample returns the wrench
+    once before each flight (dobc flies a class without it too); ``step(obs)`` once per sample
+    returns the wrench
     ``(T [N], tau_phi, tau_theta, tau_psi [N m])`` -- absolute, not a deviation from hover.
     """
 
