@@ -18,7 +18,7 @@ LAYERS = [
                      "reference_file"}),
     ("scenario", {"scenario"}),
     ("numerics", {"disturbance", "trajectory", "design", "baselines", "core", "metrics", "lumped",
-                  "robustness", "margins", "advise"}),
+                  "robustness", "margins", "advise", "plugins"}),
     ("writers", {"results", "plots"}),
     ("orchestration", {"runner", "montecarlo", "check", "sweep", "tune"}),
     ("front", {"cli", "__init__"}),
