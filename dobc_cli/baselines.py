@@ -5,6 +5,10 @@ disturbance states*: ``L0 = dlqr(An^T, Cn^T, Qo, Ro)^T`` (Qo restricted to the 1
 So the only difference from DOBC is the disturbance model; it runs in the same kernel with
 nx = 12 and v_hat = 0.
 
+**LQI** (:func:`lqi_design`) is LQR with integral action on the x, y, z, psi tracking error,
+the fair state-feedback baseline (docs/design-space.md, "LQI"); it flies in the same kernel with
+the integral held as ``w = Ki z`` in the observer's disturbance block.
+
 **PID** is a cascade with access to the full state (as a flight controller with an IMU and a
 position estimate would have; DOBC sees only x, y, z, psi), tuned on the nominal model by pole
 placement (:func:`pid_gains`):
@@ -29,9 +33,12 @@ that those defaults equal this procedure's output.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from .scenario import PIDGains, Vehicle
+from .errors import DesignError
+from .scenario import PIDGains, Vehicle, matrix_from_spec
 
 
 def pid_gains(vehicle: Vehicle, *, w_att: float = 15.7, w_yaw: float = 7.85, w_xy: float = 3.5,
@@ -64,3 +71,57 @@ def pid_vector(g: PIDGains) -> np.ndarray:
     """Gains packed for the kernel, in :class:`PIDGains` field order."""
     return np.array([g.kp_xy, g.ki_xy, g.kd_xy, g.kp_z, g.ki_z, g.kd_z, g.kp_att, g.kd_att,
                      g.kp_yaw, g.kd_yaw, g.max_tilt], dtype=float)
+
+
+@dataclass(frozen=True)
+class LQIDesign:
+    """The LQI baseline in the kernel's observer form (docs/design-space.md, "LQI").
+
+    ``u = -Kx x_hat - Ki z`` with ``z(i+1) = z(i) + Ts (y_m(i) - r(i))``; the kernel holds
+    ``w = Ki z`` in the observer's 4-entry disturbance block, so its state is
+    ``[x_hat (12); w (4)]``, ``A = [[An, 0], [Ts Ki Cn, I]]``, ``B = [Bn; 0]``,
+    ``K_ob = [L0; Ts Ki]`` and the law ``u = -Kx x_hat - w`` is the DOBC's.
+    """
+
+    Kx: np.ndarray
+    Ki: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    Kob: np.ndarray
+    eig_ctrl: np.ndarray
+
+
+def lqi_design(An: np.ndarray, Bn: np.ndarray, Cn: np.ndarray, Ts: float, L0: np.ndarray,
+               Q: object, Qi: object, R: object) -> LQIDesign:
+    """The LQI baseline (see :class:`LQIDesign`): ``[Kx, Ki] = dlqr([[An, 0], [Ts Cn, I]],
+    [Bn; 0], diag(Q, Qi), R)`` (python-control) and the LQR baseline's observer L0."""
+    import control
+
+    A_i = np.zeros((16, 16))
+    A_i[:12, :12] = An
+    A_i[12:, :12] = Ts * Cn
+    A_i[12:, 12:] = np.eye(4)
+    B_i = np.vstack([Bn, np.zeros((4, 4))])
+    W = np.zeros((16, 16))
+    try:
+        W[:12, :12] = matrix_from_spec(Q, 12)
+        W[12:, 12:] = np.diag(np.broadcast_to(np.asarray(Qi, float), (4,)))
+        Rm = matrix_from_spec(R, 4)
+        Kfull, _, _ = control.dlqr(A_i, B_i, W, Rm)
+    except Exception as e:  # python-control raises several types
+        raise DesignError(f"LQI dlqr failed: {e}", path="lqi") from None
+    Kfull = np.asarray(Kfull, float)
+    Kx, Ki = Kfull[:, :12], Kfull[:, 12:]
+    eig = np.linalg.eigvals(A_i - B_i @ Kfull)
+    if not np.max(np.abs(eig)) < 1.0 - 1e-9:  # design.STABILITY_MARGIN
+        raise DesignError("the LQI loop is not stable", path="lqi")
+    A = np.zeros((16, 16))
+    A[:12, :12] = An
+    A[12:, :12] = Ts * Ki @ Cn
+    A[12:, 12:] = np.eye(4)
+    B = np.vstack([Bn, np.zeros((4, 4))])
+    Kob = np.vstack([L0, Ts * Ki])
+    arrays = tuple(np.ascontiguousarray(a) for a in (Kx, Ki, A, B, Kob, eig))
+    for a in arrays:
+        a.setflags(write=False)
+    return LQIDesign(*arrays)

@@ -16,6 +16,7 @@ import os
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -23,6 +24,9 @@ from .core.dynamics import linearise_hover, zoh
 from .disturbance import companion
 from .errors import DesignError
 from .scenario import Scenario, Vehicle, matrix_from_spec
+
+if TYPE_CHECKING:
+    from .baselines import LQIDesign
 
 #: Eigenvalue magnitudes at or above this count as not strictly inside the unit circle.
 STABILITY_MARGIN = 1.0 - 1e-9
@@ -44,24 +48,6 @@ class DesignOptions:
     delay: int = 0
     motor_lag: float = 0.0
     lqi: tuple = (1.0, 1.0, 1.0)
-
-
-@dataclass(frozen=True)
-class LQIDesign:
-    """The LQI baseline in the kernel's observer form (docs/design-space.md, "LQI").
-
-    ``u = -Kx x_hat - Ki z`` with ``z(i+1) = z(i) + Ts (y_m(i) - r(i))``; the kernel holds
-    ``w = Ki z`` in the observer's 4-entry disturbance block, so its state is
-    ``[x_hat (12); w (4)]``, ``A = [[An, 0], [Ts Ki Cn, I]]``, ``B = [Bn; 0]``,
-    ``K_ob = [L0; Ts Ki]`` and the law ``u = -Kx x_hat - w`` is the DOBC's.
-    """
-
-    Kx: np.ndarray
-    Ki: np.ndarray
-    A: np.ndarray
-    B: np.ndarray
-    Kob: np.ndarray
-    eig_ctrl: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -241,6 +227,8 @@ def _cache_file(model: Vehicle, Ts: float, d: tuple, Q: object, R: object, Qo: o
 
 
 def _load_cached(path: Path, Ts: float, opts: DesignOptions) -> Design | None:
+    from .baselines import LQIDesign
+
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: np.ascontiguousarray(z[k]) for k in _ARRAYS}
@@ -493,6 +481,8 @@ def _compute(model: Vehicle, Ts: float, d: tuple[float, ...], Q: object, R: obje
     except DesignError as e:
         L0, L0_error = None, str(e)
     try:
+        from .baselines import lqi_design
+
         lqi, lqi_error = (lqi_design(An12, Bn12, Cn12, Ts, L0, *opts.lqi), "") \
             if L0 is not None else (None, L0_error)
     except DesignError as e:
@@ -523,41 +513,6 @@ def _observer_dare(A: np.ndarray, C: np.ndarray, Qo: np.ndarray, Ro: np.ndarray
         P = solve_discrete_are(A.T, C.T, Qs, Rs, balanced=True)
         L = np.linalg.solve(C @ P @ C.T + Rs, C @ P @ A.T)
         return L, s * P
-
-
-def lqi_design(An: np.ndarray, Bn: np.ndarray, Cn: np.ndarray, Ts: float, L0: np.ndarray,
-               Q: object, Qi: object, R: object) -> LQIDesign:
-    """The LQI baseline (see :class:`LQIDesign`): ``[Kx, Ki] = dlqr([[An, 0], [Ts Cn, I]],
-    [Bn; 0], diag(Q, Qi), R)`` (python-control) and the LQR baseline's observer L0."""
-    import control
-
-    A_i = np.zeros((16, 16))
-    A_i[:12, :12] = An
-    A_i[12:, :12] = Ts * Cn
-    A_i[12:, 12:] = np.eye(4)
-    B_i = np.vstack([Bn, np.zeros((4, 4))])
-    W = np.zeros((16, 16))
-    try:
-        W[:12, :12] = matrix_from_spec(Q, 12)
-        W[12:, 12:] = np.diag(np.broadcast_to(np.asarray(Qi, float), (4,)))
-        Rm = matrix_from_spec(R, 4)
-        Kfull, _, _ = control.dlqr(A_i, B_i, W, Rm)
-    except Exception as e:  # python-control raises several types
-        raise DesignError(f"LQI dlqr failed: {e}", path="lqi") from None
-    Kfull = np.asarray(Kfull, float)
-    Kx, Ki = Kfull[:, :12], Kfull[:, 12:]
-    eig = np.linalg.eigvals(A_i - B_i @ Kfull)
-    if not np.max(np.abs(eig)) < STABILITY_MARGIN:
-        raise DesignError("the LQI loop is not stable", path="lqi")
-    A = np.zeros((16, 16))
-    A[:12, :12] = An
-    A[12:, :12] = Ts * Ki @ Cn
-    A[12:, 12:] = np.eye(4)
-    B = np.vstack([Bn, np.zeros((4, 4))])
-    Kob = np.vstack([L0, Ts * Ki])
-    arrays = tuple(np.ascontiguousarray(a) for a in (Kx, Ki, A, B, Kob, eig))
-    _readonly(*arrays)
-    return LQIDesign(*arrays)
 
 
 def _lqr_observer(An: np.ndarray, Cn: np.ndarray, Qo: object, Ro: object) -> np.ndarray:

@@ -49,7 +49,11 @@ so the separation principle is not assumed. The codes and their formulas (README
     Probable unit slips: mass or inertia beyond 10x the design model's, yaw beyond 2 pi, an
     omega_d that reads as rad/s (:mod:`.plausibility`).
 
-The loop includes ``sensors.delay`` samples of measurement delay.
+The loop includes ``sensors.delay`` samples of measurement delay and the rotors' lag.
+
+May import: the foundations, the scenario and the flat numerics (design, robustness,
+disturbance, trajectory) and :mod:`dobc_cli.core.dynamics`; never the writers, the
+orchestration or the command line.
 """
 
 from __future__ import annotations

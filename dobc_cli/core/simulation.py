@@ -412,7 +412,7 @@ def prepare(scenario: Scenario, design: Design, controller: str = "dobc") -> Loo
                 raise ValueError(f"design.Dfb must be (4, 4) (got {Dfb.shape})")
             extra.update(Dfb=Dfb.copy(), use_dfb=1)
     if controller == "lqi":
-        # LQR with integral action: w = Ki z in the 4-entry disturbance block (design.LQIDesign).
+        # LQR with integral action: w = Ki z in the 4-entry disturbance block (baselines.LQIDesign).
         lqi = design.lqi_design()
         K, A, B, Kob = (_readonly_view(lqi.Kx), _readonly_view(lqi.A), _readonly_view(lqi.B),
                         _readonly_view(lqi.Kob))
