@@ -190,21 +190,44 @@ def error_norm(res) -> np.ndarray:
 def _fly(scenario: Scenario, design: object, seeds: Sequence[int],
          n_series: int = 0) -> list[dict[str, _Flight]]:
     """Simulate every controller on each seed: metrics, and the |e_xyz| series of the first
-    ``n_series`` seeds (for the band)."""
-    from .core.simulation import simulate
-    from .metrics import metrics_of
+    ``n_series`` seeds (for the band).
 
+    One seed flies alone (:func:`~dobc_cli.core.simulation.simulate`, metrics by
+    :func:`~dobc_cli.metrics.metrics_of`); several fly in batches of the same loop body
+    (:func:`~dobc_cli.core.batch.run_batch`, metrics by its compiled
+    :func:`~dobc_cli.core.batch.batch_metrics`): the same flights and metrics, bit for bit.
+    """
     names = metric_names()
-    out = []
-    for i, s in enumerate(seeds):
-        sc = realisation(scenario, s)
-        row = {}
-        for c in sc.controllers:
-            res = simulate(sc, design, c)
-            m = metrics_of(res, sc.metrics, sc.duration)
-            row[c] = (res.status, float(res.diverged_at), res.diverged_reason,
-                      np.array([m[k] for k in names]), error_norm(res) if i < n_series else None)
-        out.append(row)
+    out: list[dict[str, _Flight]] = [{} for _ in seeds]
+    scs = [realisation(scenario, s) for s in seeds]
+    if len(seeds) == 1:
+        from .core.simulation import simulate
+        from .metrics import metrics_of
+
+        for c in scenario.controllers:
+            res = simulate(scs[0], design, c)
+            m = metrics_of(res, scs[0].metrics, scs[0].duration)
+            out[0][c] = (res.status, float(res.diverged_at), res.diverged_reason,
+                         np.array([m[k] for k in names]),
+                         error_norm(res) if n_series > 0 else None)
+        return out
+    from .core.batch import MAX_BATCH, batch_metrics, run_batch
+    from .core.simulation import prepare
+
+    sc0 = scs[0]
+    tail = sc0.metrics.tail_start if sc0.metrics.tail_start is not None else 0.5 * sc0.duration
+    for c in scenario.controllers:
+        for k in range(0, len(scs), MAX_BATCH):
+            res = run_batch([prepare(sc, design, c) for sc in scs[k:k + MAX_BATCH]])
+            mets = batch_metrics(res, tail, sc0.metrics.convergence_band, c)
+            for b in range(res.status.shape[0]):
+                i = k + b
+                ok = res.status[b] == 0
+                band = None
+                if i < n_series:
+                    band = np.sqrt(np.sum((res.y[b, :, :3] - res.r[b, :, :3]) ** 2, axis=1))
+                out[i][c] = ("ok" if ok else "diverged", float(res.diverged_at[b]),
+                             res.reasons[b], mets[b], band)
     return out
 
 
@@ -274,7 +297,7 @@ def run_seeds(scenario: Scenario, *, workers: int | None = None,
     else:
         from .sweep.executors import local_pool
 
-        _fly(scenario, design, seeds[:1])  # compile/load the kernel before the pool forks
+        _fly(scenario, design, seeds[:2])  # compile/load the kernels before the pool forks
         size = max(1, math.ceil(n / (8 * workers)))
         starts = range(0, n, size)
         with local_pool(workers) as ex:

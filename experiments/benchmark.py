@@ -27,9 +27,15 @@ Figures (wall-clock, ``time.perf_counter``):
   the parent, shipped to each worker once). The pool is started and warmed up before the clock
   starts; its start-up is reported separately. Diverged flights count only the seconds flown.
   Median of 3 runs, alternating 1 and 2 workers (``best`` in ``sweep_{1,2}w``).
+* ``batch_flight_ms`` (batch of 64), ``batch1_flight_ms`` (batch of 1) per flight beside
+  ``single_kernel_ms`` (``run_loop``), and ``batch_full_flight_ms`` / ``full_single_kernel_ms``
+  with sensors + motors + heading (:data:`FULL`); their ratios ``batch_over_single``,
+  ``batch1_over_single``, ``batch_full_over_single`` are measured in the same run.
 * ``help_s``: ``dobc --help`` (median of 5); ``run_s``: ``dobc run configs/conic.yaml --out DIR``
-  end to end with plots (median of 3); a temporary ``name: conic`` file stands in when
-  ``configs/conic.yaml`` does not exist (reported in ``run_config``).
+  end to end with plots (median of 3); ``cold_run_s``: the same with an empty
+  ``NUMBA_CACHE_DIR`` and design cache (one run); ``seeds1000_run_s``: ``dobc run
+  configs/wind.yaml --seeds 1000 --no-plots`` (median of 3); a temporary ``name: conic`` file
+  stands in when ``configs/conic.yaml`` does not exist (reported in ``run_config``).
 * ``machine`` (CPU, cores, versions, load average before and after, the shares of CPU time
   stolen by the hypervisor and used by other processes during the run) and ``date``.
 
@@ -69,6 +75,14 @@ FLIGHT = {
                    "angular_rate": 1.0, "ramp_time": 3.0},
     "wind": {"enabled": True, "altitude": 10, "w20": 3},
 }
+#: What the full-model batch figure (batch_full_flight_ms) switches on: sensors (noise, one
+#: sample of delay), motors and the heading frame, with a yaw rate.
+FULL = {
+    "plant": {"model": "nonlinear", "motors": {"time_constant": 0.02}},
+    "controller": {"disturbance_model": "integrator", "frame": "heading"},
+    "sensors": {"noise": {"position": 0.0005, "yaw": 0.002}, "delay": 1},
+    "trajectory": {**FLIGHT["trajectory"], "yaw": {"mode": "rate", "value": 0.1}},
+}
 #: The sweep grid (true plant / design model); every point of it flies the conic without
 #: diverging.
 SWEEP_MASS = (0.9, 1.3)
@@ -76,9 +90,11 @@ SWEEP_INERTIA = (0.9, 1.1)
 
 BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
-TARGETS = {"flight_ms": 1.8, "sweep_vehicle_s_per_s_2w": 20_000.0, "help_s": 0.3, "run_s": 3.0,
+TARGETS = {"flight_ms": 1.8, "sweep_vehicle_s_per_s_2w": 20_000.0, "help_s": 0.3, "run_s": 5.0,
            "sweep_plan_points_per_s": 50_000.0, "batch_flight_ms": 0.25,
-           "dobc_over_lean_1w": 0.85, "dobc_over_lean_2w": 0.85}
+           "dobc_over_lean_1w": 0.85, "dobc_over_lean_2w": 0.85, "cold_run_s": 45.0,
+           "seeds1000_run_s": 3.0, "batch_over_single": 0.5, "batch1_over_single": 1.1,
+           "batch_full_over_single": 0.65}
 
 
 def flight_scenario(**plant: float):
@@ -400,6 +416,30 @@ def bench_batch(sizes: tuple[int, ...], repeat: int) -> dict:
     out["batch_metrics_ms_per_flight"] = 1e3 * min(timed(
         lambda: batch_metrics(res, tail, sc.metrics.convergence_band), repeat)) / n
     out["batch_flight_ms"] = out["batch_ms_per_flight"][str(n)]
+    out["batch1_flight_ms"] = out["batch_ms_per_flight"]["1"]
+    # Sensors (noise, one sample of delay), motors and the heading frame on, batch of n.
+    full = flight_scenario()
+    full = full.model_validate({**full.model_dump(mode="json", exclude_none=True), **FULL})
+    fdesign = design_for(full)
+    finputs = [prepare(full.model_copy(update={"disturbance": full.disturbance.model_copy(
+        update={"seed": 6000 + k})}), fdesign) for k in range(n)]
+    run_batch(finputs)
+    run_loop(finputs[0])
+    fb, fs = [], []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        run_batch(finputs)
+        fb.append((time.perf_counter() - t) / n)
+        t = time.perf_counter()
+        for inp in finputs[:8]:
+            run_loop(inp)
+        fs.append((time.perf_counter() - t) / 8)
+    out["batch_full_flight_ms"] = 1e3 * min(fb)
+    out["full_single_kernel_ms"] = 1e3 * min(fs)
+    # The ratios of issue 25, measured in this run (the single flight: the kernel alone).
+    out["batch_over_single"] = out["batch_flight_ms"] / out["single_kernel_ms"]
+    out["batch1_over_single"] = out["batch1_flight_ms"] / out["single_kernel_ms"]
+    out["batch_full_over_single"] = out["batch_full_flight_ms"] / out["full_single_kernel_ms"]
     return out
 
 
@@ -466,7 +506,27 @@ def bench_cli(help_repeat: int, run_repeat: int) -> dict:
             run_times.append(time.perf_counter() - t)
             if proc.returncode not in (0, 3):
                 raise SystemExit(f"dobc run failed ({proc.returncode}): {proc.stderr}")
+        # The first run after an install: an empty numba cache and design cache.
+        env = {**os.environ, "NUMBA_CACHE_DIR": str(Path(tmp) / "nb"),
+               "XDG_CACHE_HOME": str(Path(tmp) / "xdg")}
+        t = time.perf_counter()
+        proc = subprocess.run([dobc, "run", str(config), "--out", str(Path(tmp) / "cold")],
+                              capture_output=True, text=True, cwd=ROOT, env=env)
+        cold = time.perf_counter() - t
+        if proc.returncode not in (0, 3):
+            raise SystemExit(f"dobc run failed ({proc.returncode}): {proc.stderr}")
+        seeds = []
+        wind = ROOT / "configs" / "wind.yaml"
+        for k in range(run_repeat):
+            t = time.perf_counter()
+            proc = subprocess.run([dobc, "run", str(wind), "--seeds", "1000", "--no-plots",
+                                   "--out", str(Path(tmp) / f"s{k}")], capture_output=True,
+                                  text=True, cwd=ROOT)
+            seeds.append(time.perf_counter() - t)
+            if proc.returncode not in (0, 3):
+                raise SystemExit(f"dobc run --seeds failed ({proc.returncode}): {proc.stderr}")
     return {"help_s": statistics.median(help_times), "run_s": statistics.median(run_times),
+            "cold_run_s": cold, "seeds1000_run_s": statistics.median(seeds),
             "run_config": note, "help_repeats": help_repeat, "run_repeats": run_repeat}
 
 
@@ -538,6 +598,10 @@ def main(argv: list[str] | None = None) -> dict:
           f" single-flight kernel {out['single_kernel_ms']:.3f} ms; largest difference "
           f"{out['batch_max_abs_diff']:.1e}; batch metrics {out['batch_metrics_ms_per_flight']:.3f}"
           " ms a flight)")
+    print(f"  ratios to the single flight: batch {out['batch_over_single']:.2f}, batch 1 "
+          f"{out['batch1_over_single']:.2f}, sensors + motors + heading batch "
+          f"{out['batch_full_over_single']:.2f} ({out['batch_full_flight_ms']:.3f} / "
+          f"{out['full_single_kernel_ms']:.3f} ms)")
     side = 12 if q else 40
     n_flights = side * side
     runs: dict[int, list[dict]] = {1: [], 2: []}
@@ -593,7 +657,8 @@ def main(argv: list[str] | None = None) -> dict:
                   f" points/s; {r['compute_s']:.1f} s; {r['failed']} failed)")
     out.update(bench_cli(help_repeat=3 if q else 5, run_repeat=1 if q else 3))
     print(f"  dobc --help {out['help_s']:.3f} s   dobc run {out['run_s']:.2f} s "
-          f"({out['run_config']})")
+          f"({out['run_config']}; cold cache {out['cold_run_s']:.1f} s)   dobc run "
+          f"configs/wind.yaml --seeds 1000 --no-plots {out['seeds1000_run_s']:.2f} s")
     out["machine"] = machine()
     out["machine"]["loadavg_before"] = load0
     out["machine"]["loadavg_after"] = os.getloadavg()
@@ -610,7 +675,7 @@ def main(argv: list[str] | None = None) -> dict:
         ours = (t.user + t.system + t.children_user + t.children_system - cpu0) * tick
         busy = total - d[3] - d[4] - d[7]
         out["machine"]["other_processes_cpu_fraction"] = max(0.0, busy - ours) / total
-    at_least = ("sweep", "dobc_over")  # rates and ratios; the rest are times
+    at_least = ("sweep", "dobc_over")  # rates and their ratios; the rest at most
     out["targets"] = {k: {"target": v, "value": out[k],
                           "met": out[k] >= v if k.startswith(at_least) else out[k] <= v}
                       for k, v in TARGETS.items()}

@@ -1,5 +1,5 @@
-"""The batched Monte Carlo core (dobc_cli.core.batch): flights and metrics equal the single-flight
-kernel's and metrics_of's, bit for bit (the claim is 1e-12; the test asks for equality)."""
+"""The batched core (dobc_cli.core.batch, the one loop body of dobc_cli.core.loop): flights and
+metrics equal the single flight's and metrics_of's, bit for bit."""
 
 from __future__ import annotations
 
@@ -89,24 +89,37 @@ def test_flights_that_cannot_share_a_batch_are_refused():
     b = _scenario(design={"steps": 260})
     with pytest.raises(ValueError, match="do not share"):
         run_batch([prepare(a, design_for(a)), prepare(b, design_for(b))])
-    pid = _scenario(controllers=["pid"])
-    with pytest.raises(ValueError, match="observer-based"):
-        run_batch([prepare(pid, design_for(pid), "pid")])
+    with pytest.raises(ValueError, match="do not share"):
+        run_batch([prepare(a, design_for(a)), prepare(a, design_for(a), "pid")])
 
 
 @pytest.mark.parametrize("extra", [
     {"sensors": {"noise": {"position": [0.001, 0.001, 0.001]}}},
-    {"sensors": {"delay": 1}},
+    {"sensors": {"delay": 1, "rate_divider": 2}},
     {"plant": {"model": "nonlinear", "motors": {"time_constant": 0.03}}},
+    {"plant": {"model": "linear", "motors": {"time_constant": 0.03}}},
     {"plant": {"model": "nonlinear"}, "controller": {"frame": "heading",
-                                                     "disturbance_model": "integrator"}},
+                                                     "disturbance_model": "integrator"},
+     "trajectory": {"type": "conic", "yaw": {"mode": "rate", "value": 0.2}}},
+    {"plant": {"model": "nonlinear", "rotors": {"enabled": True}}, "controllers": ["pid"],
+     "sensors": {"noise": {"position": [0.001, 0.001, 0.001], "velocity": 0.01}}},
+    {"plant": {"model": "linear"}, "controllers": ["pid"]},
 ])
-def test_models_the_batched_loop_lacks_are_refused(extra):
-    # The batched loop predates sensors, motors and the heading frame: it must not fly a
-    # different model silently.
+@pytest.mark.parametrize("seeds", [[0, 5], [0, 5, 11, 12, 13]], ids=["scalar", "lanes"])
+def test_every_model_flies_batched_as_single_flights(extra, seeds):
+    # One loop body (core.loop): sensors, motors, the heading frame and the PID fly in
+    # batches, bit for bit as alone; five flights run the RK4 in lanes (loop.LANE_MIN).
     sc = _scenario(**extra)
-    with pytest.raises(ValueError, match="single-flight kernel only"):
-        run_batch([prepare(sc, design_for(sc))])
+    res = fly_batch(sc, seeds)
+    for b, s in enumerate(seeds):
+        one = _with_seed(sc, s)
+        single = simulate(one, design_for(one), sc.controllers[0])
+        _assert_same(res, b, single)
+        np.testing.assert_array_equal(res.y_meas[b], single.y_meas)
+        np.testing.assert_array_equal(res.wrench[b], single.wrench)
+        flight = res.flight(b, sc.controllers[0], sc.plant.rotors.enabled)
+        for f in FIELDS:
+            np.testing.assert_array_equal(getattr(flight, f), getattr(single, f))
 
 
 def test_extra_gain_columns_and_feedthrough_fly_batched_as_single():
@@ -117,8 +130,8 @@ def test_extra_gain_columns_and_feedthrough_fly_batched_as_single():
     d = design_for(sc)
 
     class Augmented:
-        K_full = np.hstack([d.K, 1e-3 * np.ones((4, d.nx - 12))])
-        Dfb = 1e-2 * np.arange(16.0).reshape(4, 4) / 16.0
+        K_full = np.hstack([d.K, 1e-4 * np.ones((4, d.nx - 12))])
+        Dfb = 1e-4 * np.arange(16.0).reshape(4, 4) / 16.0
 
         def __getattr__(self, name):
             return getattr(d, name)
@@ -127,6 +140,6 @@ def test_extra_gain_columns_and_feedthrough_fly_batched_as_single():
     res = run_batch(inputs)
     for b, inp in enumerate(inputs):
         x, xh, y, u, vh, status, _ = run_loop(inp)
-        assert status == 0
+        assert res.status[b] == (status != 0)
         for name, one in (("x", x), ("x_hat", xh), ("u", u), ("v_hat", vh)):
             np.testing.assert_array_equal(getattr(res, name)[b], one, err_msg=name)

@@ -36,3 +36,14 @@ def test_sweep_figures_compute():
     assert lean["flights"] == 4 and lean["diverged"] == 0
     real = b.dobc_sweep(1, side=2)
     assert real["points"] == 4 and real["diverged"] == 0 and real["vehicle_s_per_s"] > 0
+
+
+def test_batch_figures_compute():
+    # The keys of issue 25 (batch, batch of one, the full model; ratios of one run).
+    b = _load()
+    out = b.bench_batch(sizes=(1, 4), repeat=1)
+    for k in ("batch_flight_ms", "batch1_flight_ms", "batch_full_flight_ms",
+              "single_kernel_ms", "batch_over_single", "batch1_over_single",
+              "batch_full_over_single"):
+        assert out[k] > 0, k
+    assert out["batch_max_abs_diff"] == 0.0  # the one loop body: equal bit for bit

@@ -203,5 +203,5 @@ def test_kernel_arguments_follow_loop_inputs():
     assert fields - set(KERNEL_INPUTS) == {"x0", "xhat0"}
     import inspect
 
-    params = list(inspect.signature(closed_loop.py_func).parameters)
+    params = list(inspect.signature(closed_loop).parameters)
     assert params == [*KERNEL_INPUTS, "x", "xh", "y", "u", "vh", "sat", "ym", "wr"]

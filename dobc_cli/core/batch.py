@@ -1,21 +1,19 @@
-"""The batched Monte Carlo core: many flights of one design in one compiled call.
+"""Many flights per compiled call: the batched front of the one loop body (:mod:`.loop`).
 
-A batch is a set of flights that share the design (K, the observer A, B, K_ob), the controller,
-the plant model and its substeps, Ts, N, the divergence limits and the rotor model: the seeds of
+A batch is a set of flights that share the design (K, the observer A, B, K_ob, Dfb), the
+controller and its gains, the plant model and its substeps, Ts, N, the divergence limits, the
+rotor and motor models, the sensor rate and delay and the frame (:func:`batch_key`): the seeds of
 a grid point, the grid points of a sweep over the true plant, the seeds of a multi-seed run. What
 may differ per flight: the true plant (parameters, its ZOH), the initial state, the reference,
-the input disturbance and the wind.
+the input disturbance, the wind and the measurement noise.
 
-Layout: structure of arrays with the batch innermost, ``x[i, a, b]`` (sample, state, flight), so
-that each step's loops over the flights run over contiguous memory. Every flight does exactly the
-arithmetic of :func:`dobc_cli.core.simulation.closed_loop`, in the same order (the same helpers, no
-``fastmath``), so the batched results equal the single-flight kernel's bit for bit (tested to
-1e-12): batching changes where the time goes, not the numbers. A diverged flight stops being
-integrated (its later rows are NaN, as in the single-flight kernel); the others go on.
+Every flight does exactly the arithmetic of the single flight (:func:`dobc_cli.core.simulation.
+simulate`, a batch of one of the same body), so the batched results equal the single flights'
+bit for bit (tested): batching changes where the time goes, not the numbers. A diverged flight
+stops being integrated (its later rows are NaN, as the single flight's); the others go on.
 
-:func:`fly_batch` is the front door: scenarios (or seeds of one scenario) in, arrays out.
-Observer-based controllers only (DOBC, the LQR baseline); the PID flies with the single-flight
-kernel (:func:`dobc_cli.core.simulation.simulate`).
+:func:`fly_batch` is the front door: scenarios (or seeds of one scenario) in, arrays out; every
+controller (DOBC, LQR, PID) and every plant, sensor, motor and frame option flies batched.
 """
 
 from __future__ import annotations
@@ -25,175 +23,22 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from ..scenario import Scenario
-from .dynamics import LANE_ROWS, LANES, rk4_lanes
-from .kernel import LINEAR, OBSERVER, OK, WORLD, applied_wrench, check_state, sparse_rows
-from .simulation import LoopInputs, _divergence_detail, prepare
+from .compiled import announce, njit
+from .kernel import OK
+from .loop import flights, plant_rows
+from .simulation import LoopInputs, SimResult, _divergence_detail, prepare
 
-#: Flights per compiled call at most (the outputs of 64 flights of 900 samples take ~20 MB; the
+#: Flights per compiled call at most (the outputs of 64 flights of 900 samples take ~25 MB; the
 #: RK4 runs them in lanes of dynamics.LANES = 64).
 MAX_BATCH = 64
 
 
-@numba.njit(cache=True)
-def closed_loop_batch(plant_kind, pcol, pval, du0, params, hover_thrust, substeps, Ts, K, A, B,
-                      Kob, nv, Dfb, use_dfb, r, v, wind, limits, rotor, x, xh, y, u, vh, sat,
-                      code, step):  # pragma: no cover - jitted
-    """The closed loop of :func:`dobc_cli.core.simulation.closed_loop` for ``nb`` flights at once.
-
-    The per-flight inputs read a few values per sample are flight first, as stacked: ``r (nb,
-    N+1, 4)``, ``v (nb, N, 4)``, ``wind (nb, N+1, 3)``; the others have the flight last:
-    ``du0 (4, nb)``, ``params (8, nb)``, the plant's nonzeros ``pcol, pval (12, w,
-    nb)`` (:func:`~dobc_cli.core.kernel.sparse_rows` of its ``[Ad | Bd | Ed]``, padded to a common
-    width with zero entries, which add exact zeros); outputs ``x (N+1, 12, nb)``, ``xh (N+1, nx,
-    nb)``, ``y (N+1, 4, nb)``, ``u, vh (N, 4, nb)``, ``sat (N, nb)``, with ``x[0]`` and ``xh[0]``
-    set; every other entry is written (``y[N]`` of a diverged flight excepted: the caller
-    masks it), so the caller may allocate them uninitialised. Writes ``code[b]`` (0 ok, else
-    the divergence reason) and ``step[b]`` (the sample at which the state left the limits, -1
-    if none).
-
-    Each stage loops over the flights innermost (contiguous), with the per-flight sums in the
-    single-flight kernel's order (the law with the kernel's ``K (4, nk)`` and ``Dfb``
-    contract, :func:`dobc_cli.core.kernel.closed_loop`). A diverged flight is carried on (its
-    values are discarded by the caller from its divergence on), so that the loops keep their
-    shape.
-    """
-    n = u.shape[0]
-    nx = A.shape[0]
-    nk = K.shape[1]
-    nb = x.shape[2]
-    ocol, oval = sparse_rows(A, B, Kob)
-    ow = oval.shape[1]
-    pw = pval.shape[1]
-    zo = np.empty((nx + 8, nb))
-    zp = np.empty((19, nb))
-    acc = np.empty(nb)
-    h = Ts / substeps
-    max_tilt, max_pos = limits[0], limits[1]
-    rot = (rotor[0], rotor[1], rotor[2], rotor[3], rotor[4], rotor[5])
-    live = np.ones(nb, dtype=np.bool_)
-    lanes = np.zeros(((nb + LANES - 1) // LANES, LANE_ROWS * LANES))
-    for b in range(nb):
-        for a in range(8):
-            lanes[b // LANES, (31 + a) * LANES + b % LANES] = params[a, b]
-    for b in range(nb):
-        code[b] = 0
-        step[b] = -1
-    for i in range(n):
-        for c, a in ((0, 0), (1, 1), (2, 2), (3, 8)):
-            for b in range(nb):
-                y[i, c, b] = x[i, a, b]
-        # The control law: u = -v_hat - K x_hat, summed over j in order.
-        for c in range(4):
-            for b in range(nb):
-                vhat = xh[i, 12 + c, b] if nv > 0 else 0.0
-                vh[i, c, b] = vhat
-                acc[b] = -vhat
-            for j in range(12):
-                kc = K[c, j]
-                for b in range(nb):
-                    acc[b] -= kc * xh[i, j, b]
-            for j in range(12, nk):
-                kc = K[c, j]
-                for b in range(nb):
-                    acc[b] -= kc * xh[i, j, b]
-            if use_dfb != 0:
-                for j, a in ((0, 0), (1, 1), (2, 2), (3, 8)):
-                    dc = Dfb[c, j]
-                    for b in range(nb):
-                        acc[b] -= dc * (x[i, a, b] - r[b, i, j])
-            for b in range(nb):
-                u[i, c, b] = acc[b]
-        # The plant.
-        for b in range(nb):
-            W0, W1, W2, W3, sat[i, b] = applied_wrench(
-                plant_kind, (u[i, 0, b], u[i, 1, b], u[i, 2, b], u[i, 3, b]),
-                (v[b, i, 0], v[b, i, 1], v[b, i, 2], v[b, i, 3]),
-                (du0[0, b], du0[1, b], du0[2, b], du0[3, b]), hover_thrust, rot)
-            zp[12, b], zp[13, b], zp[14, b], zp[15, b] = W0, W1, W2, W3
-        if plant_kind == LINEAR:
-            for a in range(12):
-                for b in range(nb):
-                    zp[a, b] = x[i, a, b]
-            for a in range(3):
-                for b in range(nb):
-                    zp[16 + a, b] = wind[b, i, a]
-            for a in range(12):
-                for b in range(nb):
-                    acc[b] = 0.0
-                for k in range(pw):
-                    for b in range(nb):
-                        acc[b] += pval[a, k, b] * zp[pcol[a, k, b], b]
-                for b in range(nb):
-                    x[i + 1, a, b] = acc[b]
-        else:
-            # The RK4 in lanes (dynamics.rk4_lanes: vectorised over the flights), LANES at a
-            # time; the parameters are held in the buffer from the start.
-            for b0 in range(0, nb, LANES):
-                S = lanes[b0 // LANES]
-                nl = min(LANES, nb - b0)
-                for k in range(nl):
-                    b = b0 + k
-                    for a in range(12):
-                        S[a * LANES + k] = x[i, a, b]
-                    for a in range(4):
-                        S[(24 + a) * LANES + k] = zp[12 + a, b]
-                    for a in range(3):
-                        S[(28 + a) * LANES + k] = wind[b, i, a]
-                rk4_lanes(S, h, substeps, nl)
-                for a in range(12):
-                    for k in range(nl):
-                        x[i + 1, a, b0 + k] = S[a * LANES + k]
-        # The observer: [A | B | K_ob] [x_hat; u; e], nonzeros in column order.
-        for j in range(nx):
-            for b in range(nb):
-                zo[j, b] = xh[i, j, b]
-        for c in range(4):
-            for b in range(nb):
-                zo[nx + c, b] = u[i, c, b]
-        for c, a in ((0, 0), (1, 1), (2, 2), (3, 8)):
-            for b in range(nb):
-                zo[nx + 4 + c, b] = y[i, c, b] - r[b, i, c] - xh[i, a, b]
-        for a in range(nx):
-            for b in range(nb):
-                acc[b] = 0.0
-            for k in range(ow):
-                col = ocol[a, k]
-                ov = oval[a, k]
-                for b in range(nb):
-                    acc[b] += ov * zo[col, b]
-            for b in range(nb):
-                xh[i + 1, a, b] = acc[b]
-        # Divergence checks on the new state.
-        for b in range(nb):
-            if not live[b]:
-                continue
-            cd = check_state(
-                (x[i + 1, 0, b], x[i + 1, 1, b], x[i + 1, 2, b], x[i + 1, 3, b], x[i + 1, 4, b],
-                 x[i + 1, 5, b], x[i + 1, 6, b], x[i + 1, 7, b], x[i + 1, 8, b], x[i + 1, 9, b],
-                 x[i + 1, 10, b], x[i + 1, 11, b]),
-                r[b, i + 1, 0], r[b, i + 1, 1], r[b, i + 1, 2], max_tilt, max_pos)
-            if cd == 0:
-                for j in range(nx):
-                    if not math.isfinite(xh[i + 1, j, b]):
-                        cd = 1
-            if cd != 0:
-                code[b] = cd
-                step[b] = i + 1
-                live[b] = False
-    for b in range(nb):
-        if live[b]:
-            y[n, 0, b], y[n, 1, b], y[n, 2, b], y[n, 3, b] = (x[n, 0, b], x[n, 1, b],
-                                                              x[n, 2, b], x[n, 8, b])
-
-
 @dataclass(frozen=True)
 class BatchResult:
-    """Flights of one batch, flight first (``[b]`` is flight ``b``; ``r, v, wind`` contiguous,
-    the outputs views of the kernel's flight-last arrays, so not contiguous).
+    """Flights of one batch, flight first (``[b]`` is flight ``b``, contiguous).
 
     Attributes
     ----------
@@ -204,7 +49,7 @@ class BatchResult:
     x : (B, N+1, 12) ndarray
         True state.
     x_hat : (B, N+1, nx) ndarray
-        Observer state.
+        Observer state (the PID: its three error integrals).
     u, v, v_hat : (B, N, 4) ndarray
         Control, true and estimated input disturbance.
     wind : (B, N+1, 3) ndarray
@@ -217,6 +62,10 @@ class BatchResult:
         Time of divergence [s], NaN when ok.
     reasons : tuple of str
         Divergence detail per flight (empty when ok).
+    y_meas : (B, N+1, 4) ndarray or None
+        What the controller measured.
+    wrench : (B, N, 4) ndarray or None
+        The wrench the plant received.
     """
 
     t: np.ndarray
@@ -232,26 +81,51 @@ class BatchResult:
     status: np.ndarray
     diverged_at: np.ndarray
     reasons: tuple[str, ...]
+    y_meas: np.ndarray | None = None
+    wrench: np.ndarray | None = None
+
+    def flight(self, b: int, controller: str = "dobc", rotors: bool = False) -> SimResult:
+        """Flight ``b`` as the :class:`SimResult` :func:`~dobc_cli.core.simulation.simulate`
+        gives for it (``rotors``: the scenario's rotor limits are on, so ``saturated`` is
+        kept)."""
+        common = dict(t=self.t, r=self.r[b], y=self.y[b], x=self.x[b], x_hat=self.x_hat[b],
+                      u=self.u[b], v=self.v[b], v_hat=self.v_hat[b], wind=self.wind[b],
+                      controller=controller,
+                      y_meas=None if self.y_meas is None else self.y_meas[b],
+                      wrench=None if self.wrench is None else self.wrench[b],
+                      saturated=self.saturated[b] if rotors else None)
+        if self.status[b]:
+            return SimResult(**common, status="diverged",
+                             diverged_at=float(self.diverged_at[b]),
+                             diverged_reason=self.reasons[b])
+        return SimResult(**common)
+
+
+#: The :class:`LoopInputs` fields the flights of a batch share (the others are per flight).
+SHARED = ("ctrl_kind", "plant_kind", "hover_thrust", "substeps", "Ts", "K", "A", "B", "Kob",
+          "nv", "pid", "nominal", "limits", "rotor", "motor", "rate_divider", "delay", "frame",
+          "Dfb", "use_dfb")
 
 
 def batch_key(inp: LoopInputs) -> tuple:
-    """What flights of one batch must share (their :class:`LoopInputs` besides the per-flight
-    arrays): flights with equal keys may fly together."""
-    return (inp.ctrl_kind, inp.plant_kind, inp.substeps, float(inp.Ts), inp.v.shape[0],
-            inp.nv, float(inp.hover_thrust), tuple(inp.limits.tolist()),
-            tuple(inp.rotor.tolist()), inp.K.tobytes(), inp.A.tobytes(), inp.B.tobytes(),
-            inp.Kob.tobytes(), inp.A.shape, inp.K.shape, inp.use_dfb, inp.Dfb.tobytes())
+    """What flights of one batch must share (the :data:`SHARED` fields and N): flights with
+    equal keys may fly together."""
+    key: list = [inp.v.shape[0]]
+    for name in SHARED:
+        val = getattr(inp, name)
+        key.append((val.shape, val.tobytes()) if isinstance(val, np.ndarray) else val)
+    return tuple(key)
 
 
 def _stack_plant(inputs: Sequence[LoopInputs]) -> tuple[np.ndarray, np.ndarray]:
-    """Per-flight nonzeros of ``[Ad | Bd | Ed]``, padded to a common width (``(12, w, nb)``)."""
-    rows = [sparse_rows(i.Ad, i.Bd, i.Ed) for i in inputs]
+    """Per-flight nonzeros of ``[Ad | Bd | Ed]``, padded to a common width (``(nb, 12, w)``)."""
+    rows = [plant_rows(i.Ad, i.Bd, i.Ed) for i in inputs]
     w = max(v.shape[1] for _, v in rows)
-    col = np.zeros((12, w, len(rows)), dtype=np.int64)
-    val = np.zeros((12, w, len(rows)))
+    col = np.zeros((len(rows), 12, w), dtype=np.int64)
+    val = np.zeros((len(rows), 12, w))
     for b, (c, v) in enumerate(rows):
-        col[:, : c.shape[1], b] = c
-        val[:, : v.shape[1], b] = v
+        col[b, :, : c.shape[1]] = c
+        val[b, :, : v.shape[1]] = v
     return col, val
 
 
@@ -266,86 +140,79 @@ def run_batch(inputs: Sequence[LoopInputs], timings: dict[str, float] | None = N
     Raises
     ------
     ValueError
-        Empty, a PID controller, or flights that do not share a batch key.
+        Empty, or flights that do not share a batch key.
     """
     if not inputs:
         raise ValueError("run_batch: no flights")
     first = inputs[0]
-    if first.ctrl_kind != OBSERVER:
-        raise ValueError("run_batch: observer-based controllers only (dobc, lqr)")
-    for i in inputs:
-        # The batched loop has the single-flight kernel's arithmetic from before the sensor,
-        # motor and heading models: refuse, rather than fly a different model silently.
-        if i.motor[0] != 0.0 or i.meas_noise.any() or i.rate_divider != 1 or i.delay != 0 \
-                or i.frame != WORLD:
-            raise ValueError("run_batch: sensors (noise, rate_divider, delay), motors and "
-                             "controller.frame: heading are modelled by the single-flight "
-                             "kernel only (dobc_cli.simulate)")
     key = batch_key(first)
     if any(batch_key(i) != key for i in inputs[1:]):
-        raise ValueError("run_batch: the flights do not share design, plant model, Ts, N, "
-                         "limits and rotor model")
-    nb, n, nx = len(inputs), first.v.shape[0], first.A.shape[0]
+        raise ValueError("run_batch: the flights do not share design, controller, plant "
+                         "model, Ts, N, limits, rotor, motor and sensor models")
+    nb, n, nx = len(inputs), first.v.shape[0], first.xhat0.shape[0]
     t0 = time.perf_counter()
 
-    def stack(name: str, last: bool = True) -> np.ndarray:
-        if not last:  # flight first: one contiguous copy per flight
-            return np.stack([getattr(i, name) for i in inputs])
-        return np.ascontiguousarray(np.stack([getattr(i, name) for i in inputs], axis=-1))
+    def stack(name: str) -> np.ndarray:
+        return np.stack([getattr(i, name) for i in inputs])
 
-    r, v, wind = stack("r", False), stack("v", False), stack("wind", False)
-    du0, params = stack("du0"), stack("params")
+    r, v, wind, rdot = stack("r"), stack("v"), stack("wind"), stack("rdot")
+    du0, params, noise = stack("du0"), stack("params"), stack("meas_noise")
     pcol, pval = _stack_plant(inputs)
-    # Uninitialised: the kernel writes every entry (np.full cost 0.06 ms per flight).
-    x = np.empty((n + 1, 12, nb))
-    xh = np.empty((n + 1, nx, nb))
-    x[0] = stack("x0")
-    xh[0] = stack("xhat0")
-    y = np.empty((n + 1, 4, nb))
-    u = np.empty((n, 4, nb))
-    vh = np.empty((n, 4, nb))
-    sat = np.empty((n, nb), dtype=np.int64)
+    # Uninitialised: the kernel writes every entry.
+    x = np.empty((nb, n + 1, 12))
+    xh = np.empty((nb, n + 1, nx))
+    x[:, 0] = stack("x0")
+    xh[:, 0] = stack("xhat0")
+    y, ym = np.empty((nb, n + 1, 4)), np.empty((nb, n + 1, 4))
+    u, vh, wr = np.empty((nb, n, 4)), np.empty((nb, n, 4)), np.empty((nb, n, 4))
+    sat = np.empty((nb, n), dtype=np.int64)
     code = np.zeros(nb, dtype=np.int64)
     step = np.zeros(nb, dtype=np.int64)
+    f = first
     t1 = time.perf_counter()
-    closed_loop_batch(first.plant_kind, pcol, pval, du0, params, first.hover_thrust,
-                      first.substeps, first.Ts, first.K, first.A, first.B, first.Kob, first.nv,
-                      first.Dfb, first.use_dfb, r, v, wind, first.limits, first.rotor, x, xh, y,
-                      u, vh, sat, code, step)
+    with announce("batch", (flights,)):
+        flights(f.ctrl_kind, f.plant_kind, pcol, pval, du0, params, f.hover_thrust, f.substeps,
+                f.Ts, f.K, f.A, f.B, f.Kob, f.nv, f.pid, f.nominal, rdot, r, v, wind, f.limits,
+                f.rotor, f.motor, noise, f.rate_divider, f.delay, f.frame, f.Dfb, f.use_dfb, x,
+                xh, y, u, vh, sat, ym, wr, code, step)
     t2 = time.perf_counter()
-    # Flight first, as views (no copy: a batch's outputs are tens of MB).
-    xb, xhb, yb = x.transpose(2, 0, 1), xh.transpose(2, 0, 1), y.transpose(2, 0, 1)
-    ub, vhb = u.transpose(2, 0, 1), vh.transpose(2, 0, 1)
     status = np.zeros(nb, dtype=np.int8)
     dat = np.full(nb, math.nan)
     reasons = []
     for b in range(nb):
         if code[b] != OK:
             s = int(step[b])
-            # As the single-flight kernel, which stops there, and simulate(): nothing from the
-            # divergent sample on is kept.
-            xhb[b, s + 1:] = np.nan
-            ub[b, s:] = np.nan
-            vhb[b, s:] = np.nan
-            sat[s:, b] = 0
-            xb[b, s + 1:] = np.nan
-            yb[b, s:] = np.nan
-            yb[b, s, :] = xb[b, s, [0, 1, 2, 8]]
+            # As simulate(): the divergent sample keeps its true output.
+            y[b, s, :] = x[b, s, [0, 1, 2, 8]]
             status[b] = 1
-            dat[b] = s * first.Ts
-            reasons.append(_divergence_detail(int(code[b]), s, xb[b], inputs[b].r, first.Ts,
-                                              first.limits))
+            dat[b] = s * f.Ts
+            reasons.append(_divergence_detail(int(code[b]), s, x[b], inputs[b].r, f.Ts,
+                                              f.limits))
         else:
             reasons.append("")
-    out = BatchResult(t=np.arange(n + 1) * first.Ts, r=r, y=yb, x=xb,
-                      x_hat=xhb, u=ub, v=v, v_hat=vhb, wind=wind, saturated=sat.T, status=status,
-                      diverged_at=dat, reasons=tuple(reasons))
+    out = BatchResult(t=np.arange(n + 1) * f.Ts, r=r, y=y, x=x, x_hat=xh, u=u, v=v, v_hat=vh,
+                      wind=wind, saturated=sat, status=status, diverged_at=dat,
+                      reasons=tuple(reasons), y_meas=ym, wrench=wr)
     if timings is not None:
         timings.update(stack=t1 - t0, kernel=t2 - t1, finish=time.perf_counter() - t2)
     return out
 
 
-@numba.njit(cache=True)
+def run_batches(inputs: Sequence[LoopInputs]) -> list[tuple[list[int], BatchResult]]:
+    """Fly any prepared flights: grouped by :func:`batch_key` (in order of first appearance),
+    :data:`MAX_BATCH` at a time. Returns ``(positions in inputs, result)`` per batch."""
+    groups: dict[tuple, list[int]] = {}
+    for k, inp in enumerate(inputs):
+        groups.setdefault(batch_key(inp), []).append(k)
+    out = []
+    for idx in groups.values():
+        for k in range(0, len(idx), MAX_BATCH):
+            part = idx[k:k + MAX_BATCH]
+            out.append((part, run_batch([inputs[j] for j in part])))
+    return out
+
+
+@njit
 def _block_sum(a, lo, n):  # pragma: no cover - jitted
     """NumPy's pairwise summation of ``a[lo:lo + n]`` for ``n <= 128`` (its leaf)."""
     if n < 8:
@@ -374,7 +241,7 @@ def _block_sum(a, lo, n):  # pragma: no cover - jitted
     return res
 
 
-@numba.njit(cache=True)
+@njit
 def pairwise_sum(a, lo, n):  # pragma: no cover - jitted
     """``numpy.sum(a[lo:lo + n])`` of a float64 array, bit for bit: NumPy's pairwise summation
     (sequential below 8 terms, eight partial sums up to 128, halves rounded down to a multiple
@@ -415,7 +282,7 @@ def pairwise_sum(a, lo, n):  # pragma: no cover - jitted
             sp -= 1
 
 
-@numba.njit(cache=True)
+@njit
 def _rms_max_of(vals, lo, sq):  # pragma: no cover - jitted
     """RMS and max |.| of ``vals[lo:]`` over its finite entries, as metrics._rms_max."""
     n = vals.shape[0] - lo
@@ -435,7 +302,7 @@ def _rms_max_of(vals, lo, sq):  # pragma: no cover - jitted
     return math.sqrt(pairwise_sum(sq, 0, n) / cnt), mx
 
 
-@numba.njit(cache=True)
+@njit
 def _convergence(t, err, band):  # pragma: no cover - jitted
     """metrics.convergence_time: first time after which ``err <= band`` to the end."""
     n = err.shape[0]
@@ -450,7 +317,7 @@ def _convergence(t, err, band):  # pragma: no cover - jitted
     return t[last + 1]
 
 
-@numba.njit(cache=True)
+@njit
 def metrics_kernel(t, r, y, u, v, vh, x, tail0, band, out):  # pragma: no cover - jitted
     """Every metric of each flight into ``out (nb, 33)`` (metric_names order) from flight-first
     arrays ``r, y (nb, N+1, 4)``, ``u, v, vh (nb, N, 4)``, ``x (nb, N+1, 2)`` (phi, theta);
@@ -542,7 +409,8 @@ def _metrics(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, v: np.n
         raise RuntimeError("metrics_kernel computes 33 metrics; metric_names() has "
                            f"{len(metric_names())}")
     out = np.empty((y.shape[0], 33))
-    metrics_kernel(t, r, y, u, v, vh, x, tail0, float(band), out)
+    with announce("metrics", (metrics_kernel,)):
+        metrics_kernel(t, r, y, u, v, vh, x, tail0, float(band), out)
     return out
 
 
@@ -559,9 +427,11 @@ def flight_metrics(res: object, spec: object, duration: float) -> np.ndarray:
         Flight duration [s] (the default tail starts at half of it).
     """
     tail = spec.tail_start if spec.tail_start is not None else 0.5 * duration
-    return _not_applicable(_metrics(res.t, res.r[None], res.y[None], res.u[None], res.v[None],
-                                    res.v_hat[None], res.x[None, :, 6:8], tail,
-                                    spec.convergence_band)[0], res.controller)
+    c = np.ascontiguousarray  # one array type for every caller: one compiled metrics_kernel
+    return _not_applicable(_metrics(res.t, c(res.r[None]), c(res.y[None]), c(res.u[None]),
+                                    c(res.v[None]), c(res.v_hat[None]),
+                                    c(res.x[None, :, 6:8]), tail, spec.convergence_band)[0],
+                           res.controller)
 
 
 def fly_batch(scenarios: Scenario | Sequence[Scenario], seeds: Sequence[int] | None = None, *,
@@ -573,11 +443,11 @@ def fly_batch(scenarios: Scenario | Sequence[Scenario], seeds: Sequence[int] | N
     scenarios : Scenario or sequence of Scenario
         One scenario (with ``seeds``: one flight per seed, each with ``disturbance.seed`` set to
         it) or several (one flight each; they must share the design, plant model, Ts, N, limits
-        and rotor model).
+        and the other :data:`SHARED` inputs).
     seeds : sequence of int, optional
         Disturbance seeds of the flights of a single scenario.
     controller : str, optional
-        ``"dobc"`` or ``"lqr"`` (default: the scenario's primary controller).
+        ``"dobc"``, ``"lqr"`` or ``"pid"`` (default: the scenario's primary controller).
 
     Returns
     -------
@@ -596,10 +466,15 @@ def fly_batch(scenarios: Scenario | Sequence[Scenario], seeds: Sequence[int] | N
         scs = list(scenarios)
     ctrl = controller or scs[0].controllers[0]
     inputs = [prepare(s, design_for(s), ctrl) for s in scs]
+    key = batch_key(inputs[0])
+    if any(batch_key(i) != key for i in inputs[1:]):
+        raise ValueError("fly_batch: the flights do not share design, controller, plant "
+                         "model, Ts, N, limits, rotor, motor and sensor models")
     parts = [run_batch(inputs[k:k + MAX_BATCH]) for k in range(0, len(inputs), MAX_BATCH)]
     if len(parts) == 1:
         return parts[0]
     return BatchResult(t=parts[0].t, **{
         f: np.concatenate([getattr(p, f) for p in parts])
         for f in ("r", "y", "x", "x_hat", "u", "v", "v_hat", "wind", "saturated", "status",
-                  "diverged_at")}, reasons=tuple(s for p in parts for s in p.reasons))
+                  "diverged_at", "y_meas", "wrench")},
+        reasons=tuple(s for p in parts for s in p.reasons))

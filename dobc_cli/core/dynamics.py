@@ -15,10 +15,10 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
 from ..conventions import OUTPUT_IDX
+from .compiled import njit
 from .trig import sincos, sincos_lanes
 
 #: Indices of the packed parameter vector used by the kernels.
@@ -100,7 +100,7 @@ def zoh(Ac: np.ndarray, Bc: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarr
     return E[:n, :n], E[:n, n:]
 
 
-@numba.njit(cache=True, inline="always")
+@njit(inline="always")
 def rhs(vx, vy, vz, phi, theta, psi, pr, qr, rr, thrust, tphi, ttheta, tpsi, wx, wy, wz,
         m, g, kx, ky, kz, ix, iy, iz, lanes=False):  # pragma: no cover - jitted
     """Eqs. 8-11 on scalars: returns the derivatives of (vx, vy, vz, phi, theta, psi, p, q, r).
@@ -136,64 +136,57 @@ def rhs(vx, vy, vz, phi, theta, psi, pr, qr, rr, thrust, tphi, ttheta, tpsi, wx,
     return ax, ay, az, dphi, dtheta, dpsi, dp, dq, dr
 
 
-@numba.njit(cache=True, inline="always")
+@njit(inline="always")
 def rk4_step(x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, T, t1, t2, t3, wx, wy, wz,
-             m, g, kx, ky, kz, ix, iy, iz, h, lanes=False):  # pragma: no cover - jitted
+             m, g, kx, ky, kz, ix, iy, iz, h):  # pragma: no cover - jitted
     """One classical RK4 step of length ``h`` [s] of eqs. 8-11 on scalars (the state, the
     wrench, the wind and the packed parameters, as :func:`rk4_substeps`); returns the new
-    state as 12 floats. The one place the step is written: :func:`rk4_substeps` and
-    :func:`rk4_lanes` (``lanes=True``: the branch-free trigonometry) inline it.
+    state as 12 floats. The one place the scalar step is written (:func:`rk4_substeps` inlines
+    it; :func:`_rk4_lane_step` is its form over flights, the same operations).
 
-    Legend of the scalars below (classical RK4, ``x' = f(x)``, state in
-    :data:`~dobc_cli.conventions.STATE_NAMES` order)::
+    The four stages run in a loop around one :func:`rhs` (so that the compiler inlines it once,
+    not four times: the inlining was 95 % of the compile time, docs/compile.md). Legend
+    (classical RK4, ``x' = f(x)``, state in :data:`~dobc_cli.conventions.STATE_NAMES` order)::
 
         x0..x11            the state x: position 0-2, velocity 3-5, angles 6-8, rates 9-11
-        a3..a11            k1 = f(x)            rows 3-11 (rates of velocity, angles, body rates)
-        v3, v4, v5         velocity at stage 2  (x + h/2 k1); k1's position rows are x3, x4, x5
-        b3..b11            k2 = f(x + h/2 k1)   whose position rows are v3, v4, v5
-        w3, w4, w5         velocity at stage 3  (x + h/2 k2)
-        c3..c11            k3 = f(x + h/2 k2)   position rows w3, w4, w5
-        z3, z4, z5         velocity at stage 4  (x + h k3)
-        d3..d11            k4 = f(x + h k3)     position rows z3, z4, z5
+        s3..s11            the stage's input: x (stage 1), x + h/2 k1, x + h/2 k2, x + h k3
+        k3..k11            the stage's k = f(s) rows 3-11; its position rows are s3, s4, s5
+        p0..p2, q3..q11    the weighted sums k1 + 2 k2 + 2 k3 + k4 (positions, the rest)
         x <- x + h/6 (k1 + 2 k2 + 2 k3 + k4)
+
+    Each sum is formed left to right, ``((k1 + 2 k2) + 2 k3) + k4``, and the first stage
+    takes x and k1 as they are, so the results are those of the four stages written out.
     """
     hh = 0.5 * h
     h6 = h / 6.0
-    # k1 = f(x); the position rows of each k are the stage velocities (v_, w_, z_ below).
-    a3, a4, a5, a6, a7, a8, a9, a10, a11 = rhs(
-        x3, x4, x5, x6, x7, x8, x9, x10, x11, T, t1, t2, t3, wx, wy, wz,
-        m, g, kx, ky, kz, ix, iy, iz, lanes)
-    v3, v4, v5 = x3 + hh * a3, x4 + hh * a4, x5 + hh * a5
-    b3, b4, b5, b6, b7, b8, b9, b10, b11 = rhs(
-        v3, v4, v5, x6 + hh * a6, x7 + hh * a7, x8 + hh * a8,
-        x9 + hh * a9, x10 + hh * a10, x11 + hh * a11, T, t1, t2, t3, wx, wy, wz,
-        m, g, kx, ky, kz, ix, iy, iz, lanes)
-    w3, w4, w5 = x3 + hh * b3, x4 + hh * b4, x5 + hh * b5
-    c3, c4, c5, c6, c7, c8, c9, c10, c11 = rhs(
-        w3, w4, w5, x6 + hh * b6, x7 + hh * b7, x8 + hh * b8,
-        x9 + hh * b9, x10 + hh * b10, x11 + hh * b11, T, t1, t2, t3, wx, wy, wz,
-        m, g, kx, ky, kz, ix, iy, iz, lanes)
-    z3, z4, z5 = x3 + h * c3, x4 + h * c4, x5 + h * c5
-    d3, d4, d5, d6, d7, d8, d9, d10, d11 = rhs(
-        z3, z4, z5, x6 + h * c6, x7 + h * c7, x8 + h * c8,
-        x9 + h * c9, x10 + h * c10, x11 + h * c11, T, t1, t2, t3, wx, wy, wz,
-        m, g, kx, ky, kz, ix, iy, iz, lanes)
-    x0 = x0 + h6 * (x3 + 2.0 * v3 + 2.0 * w3 + z3)
-    x1 = x1 + h6 * (x4 + 2.0 * v4 + 2.0 * w4 + z4)
-    x2 = x2 + h6 * (x5 + 2.0 * v5 + 2.0 * w5 + z5)
-    x3 = x3 + h6 * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
-    x4 = x4 + h6 * (a4 + 2.0 * b4 + 2.0 * c4 + d4)
-    x5 = x5 + h6 * (a5 + 2.0 * b5 + 2.0 * c5 + d5)
-    x6 = x6 + h6 * (a6 + 2.0 * b6 + 2.0 * c6 + d6)
-    x7 = x7 + h6 * (a7 + 2.0 * b7 + 2.0 * c7 + d7)
-    x8 = x8 + h6 * (a8 + 2.0 * b8 + 2.0 * c8 + d8)
-    x9 = x9 + h6 * (a9 + 2.0 * b9 + 2.0 * c9 + d9)
-    x10 = x10 + h6 * (a10 + 2.0 * b10 + 2.0 * c10 + d10)
-    x11 = x11 + h6 * (a11 + 2.0 * b11 + 2.0 * c11 + d11)
-    return x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11
+    s3, s4, s5, s6, s7, s8, s9, s10, s11 = x3, x4, x5, x6, x7, x8, x9, x10, x11
+    k3 = k4 = k5 = k6 = k7 = k8 = k9 = k10 = k11 = 0.0
+    p0 = p1 = p2 = q3 = q4 = q5 = q6 = q7 = q8 = q9 = q10 = q11 = 0.0
+    for st in range(4):
+        if st > 0:
+            c = hh if st < 3 else h
+            s3, s4, s5 = x3 + c * k3, x4 + c * k4, x5 + c * k5
+            s6, s7, s8 = x6 + c * k6, x7 + c * k7, x8 + c * k8
+            s9, s10, s11 = x9 + c * k9, x10 + c * k10, x11 + c * k11
+        k3, k4, k5, k6, k7, k8, k9, k10, k11 = rhs(
+            s3, s4, s5, s6, s7, s8, s9, s10, s11, T, t1, t2, t3, wx, wy, wz,
+            m, g, kx, ky, kz, ix, iy, iz)
+        if st == 0:
+            p0, p1, p2 = s3, s4, s5
+            q3, q4, q5, q6, q7, q8, q9, q10, q11 = k3, k4, k5, k6, k7, k8, k9, k10, k11
+        else:
+            # Weight 2 for stages 2 and 3, 1 for stage 4 (1.0 * v is v exactly).
+            w = 2.0 if st < 3 else 1.0
+            p0, p1, p2 = p0 + w * s3, p1 + w * s4, p2 + w * s5
+            q3, q4, q5 = q3 + w * k3, q4 + w * k4, q5 + w * k5
+            q6, q7, q8 = q6 + w * k6, q7 + w * k7, q8 + w * k8
+            q9, q10, q11 = q9 + w * k9, q10 + w * k10, q11 + w * k11
+    return (x0 + h6 * p0, x1 + h6 * p1, x2 + h6 * p2, x3 + h6 * q3, x4 + h6 * q4,
+            x5 + h6 * q5, x6 + h6 * q6, x7 + h6 * q7, x8 + h6 * q8, x9 + h6 * q9,
+            x10 + h6 * q10, x11 + h6 * q11)
 
 
-@numba.njit(cache=True)
+@njit
 def rk4_substeps(s, wrench, wind, p, h, n):  # pragma: no cover - jitted
     """``n`` classical RK4 steps of length ``h`` [s] of eqs. 8-11, wrench and wind held.
 
@@ -231,33 +224,77 @@ def rk4_substeps(s, wrench, wind, p, h, n):  # pragma: no cover - jitted
 
 #: Lanes of :func:`rk4_lanes`' buffer: flights of one batch at most (a compile-time stride).
 LANES = 64
-#: Rows of that buffer: the state (0-11), the next state (12-23), the wrench (24-27), the wind
-#: (28-30) and the packed parameters (31-38).
-LANE_ROWS = 39
+#: Rows of that buffer: the state (0-11), the stage's k rows 3-11 (12-20), the weighted sums of
+#: the position rows (21-23), the wrench (24-27), the wind (28-30), the packed parameters
+#: (31-38) and the weighted sums of k rows 3-11 (39-47).
+LANE_ROWS = 48
 
 
-@numba.njit(cache=True, error_model="numpy")
+@njit(error_model="numpy")
 def _rk4_lane_step(S, h, nb):  # pragma: no cover - jitted
-    """One RK4 step of flights ``0..nb-1`` of the buffer ``S`` (:func:`rk4_lanes`): rows 0-11
-    in, rows 12-23 out. One flat buffer with a constant row stride, so that LLVM proves the
-    rows apart without run-time checks and vectorises the loop over the flights (with the
-    ``numpy`` error model, as a division by zero raising would be an exit from the loop)."""
+    """One RK4 step of flights ``0..nb-1`` of the buffer ``S`` (:func:`rk4_lanes`), in place:
+    :func:`rk4_step`'s operations, a stage at a time for every flight. One flat buffer with a
+    constant row stride, so that LLVM proves the rows apart without run-time checks and
+    vectorises each loop over the flights (with the ``numpy`` error model, as a division by
+    zero raising would be an exit from the loop); the first stage has a loop of its own (it
+    takes x and k1 as they are), the others share one with their coefficients."""
     L = LANES
+    hh = 0.5 * h
+    h6 = h / 6.0
     for b in range(nb):
         # Unpacked by name: a tuple indexed in a loop compiles to a switch (no vectorising).
-        y0, y1, y2, y3, y4, y5, y6, y7, y8, y9, y10, y11 = rk4_step(
-            S[b], S[L + b], S[2 * L + b], S[3 * L + b], S[4 * L + b], S[5 * L + b],
-            S[6 * L + b], S[7 * L + b], S[8 * L + b], S[9 * L + b], S[10 * L + b],
-            S[11 * L + b], S[24 * L + b], S[25 * L + b], S[26 * L + b], S[27 * L + b],
-            S[28 * L + b], S[29 * L + b], S[30 * L + b], S[31 * L + b], S[32 * L + b],
-            S[33 * L + b], S[34 * L + b], S[35 * L + b], S[36 * L + b], S[37 * L + b],
-            S[38 * L + b], h, True)
-        S[12 * L + b], S[13 * L + b], S[14 * L + b], S[15 * L + b] = y0, y1, y2, y3
-        S[16 * L + b], S[17 * L + b], S[18 * L + b], S[19 * L + b] = y4, y5, y6, y7
-        S[20 * L + b], S[21 * L + b], S[22 * L + b], S[23 * L + b] = y8, y9, y10, y11
+        x3, x4, x5 = S[3 * L + b], S[4 * L + b], S[5 * L + b]
+        k3, k4, k5, k6, k7, k8, k9, k10, k11 = rhs(
+            x3, x4, x5, S[6 * L + b], S[7 * L + b], S[8 * L + b], S[9 * L + b],
+            S[10 * L + b], S[11 * L + b], S[24 * L + b], S[25 * L + b], S[26 * L + b],
+            S[27 * L + b], S[28 * L + b], S[29 * L + b], S[30 * L + b], S[31 * L + b],
+            S[32 * L + b], S[33 * L + b], S[34 * L + b], S[35 * L + b], S[36 * L + b],
+            S[37 * L + b], S[38 * L + b], True)
+        S[12 * L + b], S[13 * L + b], S[14 * L + b] = k3, k4, k5
+        S[15 * L + b], S[16 * L + b], S[17 * L + b] = k6, k7, k8
+        S[18 * L + b], S[19 * L + b], S[20 * L + b] = k9, k10, k11
+        S[21 * L + b], S[22 * L + b], S[23 * L + b] = x3, x4, x5
+        S[39 * L + b], S[40 * L + b], S[41 * L + b] = k3, k4, k5
+        S[42 * L + b], S[43 * L + b], S[44 * L + b] = k6, k7, k8
+        S[45 * L + b], S[46 * L + b], S[47 * L + b] = k9, k10, k11
+    for st in range(1, 4):
+        c = hh if st < 3 else h
+        w = 2.0 if st < 3 else 1.0
+        for b in range(nb):
+            s3 = S[3 * L + b] + c * S[12 * L + b]
+            s4 = S[4 * L + b] + c * S[13 * L + b]
+            s5 = S[5 * L + b] + c * S[14 * L + b]
+            k3, k4, k5, k6, k7, k8, k9, k10, k11 = rhs(
+                s3, s4, s5, S[6 * L + b] + c * S[15 * L + b], S[7 * L + b] + c * S[16 * L + b],
+                S[8 * L + b] + c * S[17 * L + b], S[9 * L + b] + c * S[18 * L + b],
+                S[10 * L + b] + c * S[19 * L + b], S[11 * L + b] + c * S[20 * L + b],
+                S[24 * L + b], S[25 * L + b], S[26 * L + b], S[27 * L + b], S[28 * L + b],
+                S[29 * L + b], S[30 * L + b], S[31 * L + b], S[32 * L + b], S[33 * L + b],
+                S[34 * L + b], S[35 * L + b], S[36 * L + b], S[37 * L + b], S[38 * L + b],
+                True)
+            S[12 * L + b], S[13 * L + b], S[14 * L + b] = k3, k4, k5
+            S[15 * L + b], S[16 * L + b], S[17 * L + b] = k6, k7, k8
+            S[18 * L + b], S[19 * L + b], S[20 * L + b] = k9, k10, k11
+            S[21 * L + b] = S[21 * L + b] + w * s3
+            S[22 * L + b] = S[22 * L + b] + w * s4
+            S[23 * L + b] = S[23 * L + b] + w * s5
+            S[39 * L + b] = S[39 * L + b] + w * k3
+            S[40 * L + b] = S[40 * L + b] + w * k4
+            S[41 * L + b] = S[41 * L + b] + w * k5
+            S[42 * L + b] = S[42 * L + b] + w * k6
+            S[43 * L + b] = S[43 * L + b] + w * k7
+            S[44 * L + b] = S[44 * L + b] + w * k8
+            S[45 * L + b] = S[45 * L + b] + w * k9
+            S[46 * L + b] = S[46 * L + b] + w * k10
+            S[47 * L + b] = S[47 * L + b] + w * k11
+    for b in range(nb):
+        for a in range(3):
+            S[a * L + b] = S[a * L + b] + h6 * S[(21 + a) * L + b]
+        for a in range(3, 12):
+            S[a * L + b] = S[a * L + b] + h6 * S[(36 + a) * L + b]
 
 
-@numba.njit(cache=True)
+@njit
 def rk4_lanes(S, h, n, nb):  # pragma: no cover - jitted
     """:func:`rk4_substeps` for ``nb <= LANES`` flights at once, bit for bit.
 
@@ -265,8 +302,5 @@ def rk4_lanes(S, h, n, nb):  # pragma: no cover - jitted
     ``S[k * LANES + b]`` (rows: :data:`LANE_ROWS`); the caller fills the state, wrench, wind and
     parameters; on return rows 0-11 hold the state after ``n h`` seconds [s].
     """
-    L = LANES
     for _ in range(n):
         _rk4_lane_step(S, h, nb)
-        for j in range(12 * L):
-            S[j] = S[12 * L + j]

@@ -19,7 +19,7 @@ fixed-step RK4, ``substeps`` per Ts. Divergence (non-finite state, tilt past the
 error past the limit) stops the run; samples after it are NaN and the status says when and why.
 
 This module prepares arrays (reference, disturbance, wind, sensor noise, matrices) with NumPy
-and runs the loop in one numba-compiled kernel (:func:`dobc_cli.core.kernel.closed_loop`, which
+and runs the loop in one numba-compiled kernel (:func:`dobc_cli.core.loop.closed_loop`, which
 allocates nothing per step). It knows nothing of YAML, HDF5, plots or the CLI beyond the frozen
 :class:`Scenario` it is given.
 
@@ -53,6 +53,7 @@ from ..design import Design
 from ..disturbance import d_coefficients, input_disturbance
 from ..scenario import Disturbance, Scenario, Vehicle, Wind
 from ..trajectory import reference
+from .compiled import announce
 from .dynamics import linearise_hover, pack_params, zoh
 from .kernel import (
     HEADING,
@@ -66,8 +67,8 @@ from .kernel import (
     POSITION,
     TILT,
     WORLD,
-    closed_loop,
 )
+from .loop import closed_loop, flights
 
 
 @dataclass(frozen=True)
@@ -173,7 +174,7 @@ class LoopInputs:
     delay: int = 0
     frame: int = WORLD
     #: Feedthrough of the measured error into the law, ``u -= Dfb e`` (``use_dfb != 0``; see
-    #: dobc_cli.core.kernel.closed_loop). Zeros and 0: today's law.
+    #: dobc_cli.core.loop.closed_loop). Zeros and 0: today's law.
     Dfb: np.ndarray = field(default_factory=lambda: np.zeros((4, 4)))
     use_dfb: int = 0
 
@@ -444,7 +445,7 @@ def prepare(scenario: Scenario, design: Design, controller: str = "dobc") -> Loo
 
 #: The kernel's inputs, by name, in its argument order: read from its signature, so that the
 #: order is stated once (tests/test_simulation.py checks each is a LoopInputs field).
-KERNEL_INPUTS = tuple(inspect.signature(closed_loop.py_func).parameters)[:-8]
+KERNEL_INPUTS = tuple(inspect.signature(closed_loop).parameters)[:-8]
 
 
 def kernel_args(inp: LoopInputs, x: np.ndarray, xh: np.ndarray, y: np.ndarray, u: np.ndarray,
@@ -520,8 +521,9 @@ def simulate(scenario: Scenario, design: Design, controller: str = "dobc") -> Si
     SimResult
         Divergence is a result (``status="diverged"``), not an exception.
     """
-    inp = prepare(scenario, design, controller)
-    x, xh, y, u, vh, status, step, sat, ym, wr = run_loop_full(inp)
+    with announce("flight", (flights,)):  # before the wind and disturbance generators compile
+        inp = prepare(scenario, design, controller)
+        x, xh, y, u, vh, status, step, sat, ym, wr = run_loop_full(inp)
     n = inp.v.shape[0]
     t = np.arange(n + 1) * inp.Ts
     v = inp.v.copy()

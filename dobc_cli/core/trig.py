@@ -25,8 +25,9 @@ Both flight kernels (single and batched) take their trigonometry from here throu
 
 from __future__ import annotations
 
-import numba
 import numpy as np
+
+from .compiled import njit
 
 _INVPIO2 = 6.36619772367581382433e-01  # 2/pi
 #: Quadrant count from which the reduction is inexact (|x| >= 2^20 pi/2 ~ 1.6e6 rad).
@@ -51,7 +52,7 @@ _C5 = 2.08757232129817482790e-09
 _C6 = -1.13596475577881948265e-11
 
 
-@numba.njit(cache=True, inline="always")
+@njit(inline="always")
 def _kernels(y):  # pragma: no cover - jitted
     """fdlibm's sin and cos polynomials of a reduced angle ``|y| <= pi/4`` [rad]."""
     z = y * y
@@ -65,7 +66,7 @@ def _kernels(y):  # pragma: no cover - jitted
     return s, w + (((1.0 - w) - hz) + z * r)
 
 
-@numba.njit(cache=True, inline="always")
+@njit(inline="always")
 def sincos_lanes(x):  # pragma: no cover - jitted
     """:func:`sincos` without its branch: pure arithmetic, which vectorises over the flights
     of a batch (:func:`dobc_cli.core.dynamics.rk4_lanes`); equal to it bit for bit."""
@@ -81,7 +82,7 @@ def sincos_lanes(x):  # pragma: no cover - jitted
     return (np.nan if big else sn), (np.nan if big else cs)
 
 
-@numba.njit(cache=True, inline="always")
+@njit(inline="always")
 def sincos(x):  # pragma: no cover - jitted
     """``(sin(x), cos(x))`` of an angle ``x`` [rad], within 1 ulp of the C library's for
     ``|x| <= 100`` (module docstring).

@@ -92,8 +92,8 @@ def run_chunk(plan: SweepPlan, indices: Sequence[int], save_series: bool) -> Chu
     save_series : bool
         Also return the packed time series.
     """
-    from ..core.batch import flight_metrics
-    from ..core.simulation import simulate
+    from ..core.batch import batch_metrics, run_batches
+    from ..core.simulation import prepare
     from ..design import compute_design, design_for
 
     limit_blas_once()
@@ -105,7 +105,12 @@ def run_chunk(plan: SweepPlan, indices: Sequence[int], save_series: bool) -> Chu
     dat = np.full(n, math.nan)
     mets = np.full((n, len(names)), math.nan)
     reasons: dict[int, str] = {}
-    series: list[bytes] | None = [] if save_series else None
+    packed: list[bytes] = [b""] * n
+    # Prepare every point (a point that cannot be evaluated is a result, not a crash), then
+    # fly them in batches of points that share a design and models (core.batch.batch_key).
+    ready: list[int] = []
+    inputs = []
+    scs = []
     for j, p in enumerate(indices):
         p = int(p)
         if hook is not None:
@@ -113,21 +118,32 @@ def run_chunk(plan: SweepPlan, indices: Sequence[int], save_series: bool) -> Chu
         try:
             sc = point_scenario(plan, p)
             # The sweep maps the primary controller (the first of `controllers`) only.
-            res = simulate(sc, design_for(sc), sc.controllers[0])
-            mets[j] = flight_metrics(res, sc.metrics, sc.duration)
-        except Exception as e:  # a point that cannot be evaluated is a result, not a crash
+            inputs.append(prepare(sc, design_for(sc), sc.controllers[0]))
+        except Exception as e:
             status[j] = FAILED
             reasons[j] = f"{type(e).__name__}: {e}"
-            mets[j] = math.nan
-            if series is not None:
-                series.append(b"")
             continue
-        status[j] = OK if res.status == "ok" else DIVERGED
-        dat[j] = res.diverged_at
-        if res.diverged_reason:
-            reasons[j] = res.diverged_reason
-        if series is not None:
-            series.append(pack_series(p, res))
+        ready.append(j)
+        scs.append(sc)
+    for pos, res in run_batches(inputs):
+        groups: dict[tuple, list[int]] = {}
+        for k, q in enumerate(pos):  # metrics per tail window, band and controller
+            m = scs[q].metrics
+            tail = m.tail_start if m.tail_start is not None else 0.5 * scs[q].duration
+            groups.setdefault((tail, m.convergence_band, scs[q].controllers[0]), []).append(k)
+        vals = np.empty((len(pos), len(names)))
+        for (tail, band, ctrl), ks in groups.items():
+            vals[ks] = batch_metrics(res, tail, band, ctrl)[ks]
+        for k, q in enumerate(pos):
+            j = ready[q]
+            mets[j] = vals[k]
+            status[j] = OK if res.status[k] == 0 else DIVERGED
+            dat[j] = res.diverged_at[k]
+            if res.reasons[k]:
+                reasons[j] = res.reasons[k]
+            if save_series:
+                packed[j] = pack_series(int(indices[j]), res.flight(k))
+    series: list[bytes] | None = packed if save_series else None
     return ChunkResult(indices=np.asarray(indices, dtype=np.int64), status=status,
                        diverged_at=dat, reasons=reasons, metrics=mets, series=series,
                        designs_computed=compute_design.cache_info().misses - misses,

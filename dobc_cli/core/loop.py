@@ -1,0 +1,431 @@
+"""The one compiled loop body of every flight: ``nb`` flights in lanes, batch 1 is one flight.
+
+:func:`flights` runs the closed loop of :func:`closed_loop` (the per-sample equations are in its
+docstring) for ``nb`` flights that share the design, the controller and the plant model, with
+every plant, controller (observer-based and PID), sensor, motor, frame and yaw option. Per
+sample it runs, for each live flight, the measurement, the control law and the applied wrench;
+then the plant (one flight at a time by :func:`~dobc_cli.core.dynamics.rk4_substeps`, or, from
+:data:`LANE_MIN` live flights of the nonlinear plant on, all of them at once in the lanes of
+:func:`~dobc_cli.core.dynamics.rk4_lanes`, which vectorise over the flights: the same bits);
+then, for each flight, the controller's update and the divergence checks. Each flight does the
+arithmetic of the single-flight kernel before it in the same order (the same helpers, no
+``fastmath``), so a flight's results do not depend on the batch it flies in: equal bit for bit
+to the single flight (tests/test_batch.py, and tests/golden for every shipped config).
+
+Layout: flight first, ``x[b, i, a]`` (flight, sample, state), so each flight's rows are
+contiguous and the single flight is the view ``x[None]`` of its own arrays. A flight that
+diverges stops there: its later rows are NaN (``sat`` 0), as the single flight's, and the
+others go on. The per-sample helpers are the kernel's (:mod:`dobc_cli.core.kernel`); this
+module holds the only compiled caller of them, so each is compiled into one function.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..conventions import PSI, V_HAT, VX, VY, X, Y, Z
+from .compiled import announce, njit
+from .dynamics import LANE_ROWS, LANES, rk4_lanes, rk4_substeps
+from .kernel import (
+    HEADING,
+    LINEAR,
+    OBSERVER,
+    applied_wrench,
+    check_state,
+    lag,
+    measured_index,
+    mix_speeds,
+    motor_sample,
+    pid_law,
+    sparse_rows,
+    speeds_wrench,
+)
+
+#: Live flights of the nonlinear plant from which the RK4 runs in lanes (below: one flight at a
+#: time, the scalar path, which keeps the state in registers; both give the same bits).
+LANE_MIN = 4
+
+
+@njit
+def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, substeps, Ts, K, A, B,
+            Kob, nv, pid, nominal, rdot, r, v, wind, limits, rotor, motor, meas_noise,
+            rate_divider, delay, frame, Dfb, use_dfb, x, xh, y, u, vh, sat, ym, wr, code, step
+            ):  # pragma: no cover - jitted
+    """The closed loop of ``nb`` flights in place (``x[:, 0]``, ``xh[:, 0]`` set by the caller).
+
+    Shared by the flights: the scalars, ``K, A, B, Kob, pid, nominal, limits, rotor, motor,
+    Dfb`` (as in :class:`~dobc_cli.core.simulation.LoopInputs`). Per flight, first axis
+    ``b``: ``pcol, pval (nb, 12, w)`` (:func:`~dobc_cli.core.kernel.sparse_rows` of its true
+    plant's ``[Ad | Bd | Ed]``, padded with zero entries to a common width), ``du0 (nb, 4)``,
+    ``params (nb, 8)``, ``rdot, r (nb, N+1, 4)`` (``rdot`` read by the PID only), ``v (nb, N,
+    4)``, ``wind (nb, N+1, 3)``, ``meas_noise (nb, N+1, 12)``; outputs ``x (nb, N+1, 12)``,
+    ``xh (nb, N+1, nx)``, ``y, ym (nb, N+1, 4)``, ``u, vh, wr (nb, N, 4)``, ``sat (nb, N)``,
+    every entry written (NaN, and 0 in ``sat``, from a flight's divergence on), so they may be
+    allocated uninitialised; ``code[b]`` (0 ok, else the divergence reason) and ``step[b]``
+    (the sample at which the state left the limits, -1 if none).
+    """
+    nb, n = u.shape[0], u.shape[1]
+    nx = A.shape[0]
+    nk = K.shape[1]
+    pw = pval.shape[2]
+    zo = np.empty((nb, nx + 8))
+    ocol, oval = sparse_rows(A, B, Kob)
+    ow = oval.shape[1]
+    zp = np.empty(19)
+    # Carried from the law to the update, per flight: the measured (x, y, z, psi), the error
+    # (ex, ey) in the observer's frame and the heading rotation (cos, sin).
+    mm = np.empty((nb, 4))
+    ee = np.empty((nb, 4))
+    # Motors: rotor speeds [rad/s] and their commands.
+    om = np.empty((nb, 4))
+    oc = np.empty((nb, 4))
+    h = Ts / substeps
+    max_tilt, max_pos = limits[0], limits[1]
+    rot = (rotor[0], rotor[1], rotor[2], rotor[3], rotor[4], rotor[5])
+    mot = (motor[0], motor[1], motor[2], motor[3], motor[4], motor[5])
+    gains = (pid[0], pid[1], pid[2], pid[3], pid[4], pid[5], pid[6], pid[7], pid[8], pid[9],
+             pid[10])
+    nom = (nominal[0], nominal[1], nominal[2], nominal[3], nominal[4], nominal[5],
+           nominal[6], nominal[7])
+    heading = frame == HEADING
+    motors = mot[0] != 0.0
+    live = np.ones(nb, dtype=np.bool_)
+    nlive = nb
+    ngroups = (nb + LANES - 1) // LANES
+    lanes = np.zeros((ngroups, LANE_ROWS * LANES))
+    for b in range(nb):
+        code[b] = 0
+        step[b] = -1
+        for c in range(4):
+            om[b, c] = mot[5]
+        for a in range(8):
+            lanes[b // LANES, (31 + a) * LANES + b % LANES] = params[b, a]
+    for i in range(n):
+        in_lanes = plant_kind != LINEAR and nlive >= LANE_MIN
+        # The measurement, the law and the wrench of each flight (and its plant, one at a time).
+        for b in range(nb):
+            if not live[b]:
+                continue
+            y[b, i, 0], y[b, i, 1] = x[b, i, X], x[b, i, Y]
+            y[b, i, 2], y[b, i, 3] = x[b, i, Z], x[b, i, PSI]
+            # What the controller measured (sensors: the sample j it holds, plus noise).
+            j = measured_index(i, delay, rate_divider)
+            m0, m1 = x[b, j, X] + meas_noise[b, j, X], x[b, j, Y] + meas_noise[b, j, Y]
+            m2, m3 = x[b, j, Z] + meas_noise[b, j, Z], x[b, j, PSI] + meas_noise[b, j, PSI]
+            ym[b, i, 0], ym[b, i, 1], ym[b, i, 2], ym[b, i, 3] = m0, m1, m2, m3
+            mm[b, 0], mm[b, 1], mm[b, 2], mm[b, 3] = m0, m1, m2, m3
+            if ctrl_kind == OBSERVER:
+                for a in range(nx):
+                    zo[b, a] = xh[b, i, a]
+                ex, ey = m0 - r[b, i, 0], m1 - r[b, i, 1]
+                cp, sp = 1.0, 0.0
+                if heading:
+                    # World -> heading frame, Rz(-psi_m): estimates and the horizontal error.
+                    cp, sp = math.cos(m3), math.sin(m3)
+                    zo[b, X] = cp * xh[b, i, X] + sp * xh[b, i, Y]
+                    zo[b, Y] = cp * xh[b, i, Y] - sp * xh[b, i, X]
+                    zo[b, VX] = cp * xh[b, i, VX] + sp * xh[b, i, VY]
+                    zo[b, VY] = cp * xh[b, i, VY] - sp * xh[b, i, VX]
+                    ex, ey = cp * ex + sp * ey, cp * ey - sp * ex
+                ee[b, 0], ee[b, 1], ee[b, 2], ee[b, 3] = ex, ey, cp, sp
+                # The law, eqs. 25-26: u = -v_hat - K x_hat (closed_loop's docstring).
+                for c in range(4):
+                    vhat = xh[b, i, V_HAT + c] if nv > 0 else 0.0
+                    vh[b, i, c] = vhat
+                    acc = -vhat
+                    for k in range(12):
+                        acc -= K[c, k] * zo[b, k]
+                    for k in range(12, nk):
+                        acc -= K[c, k] * zo[b, k]
+                    if use_dfb != 0:
+                        acc -= Dfb[c, 0] * ex
+                        acc -= Dfb[c, 1] * ey
+                        acc -= Dfb[c, 2] * (m2 - r[b, i, 2])
+                        acc -= Dfb[c, 3] * (m3 - r[b, i, 3])
+                    u[b, i, c] = acc
+            else:
+                # The PID's further states: the onboard (IMU) estimate of this sample, noisy,
+                # neither delayed nor held.
+                ms = (m0, m1, m2, x[b, i, 3] + meas_noise[b, i, 3],
+                      x[b, i, 4] + meas_noise[b, i, 4], x[b, i, 5] + meas_noise[b, i, 5],
+                      x[b, i, 6] + meas_noise[b, i, 6], x[b, i, 7] + meas_noise[b, i, 7], m3,
+                      x[b, i, 9] + meas_noise[b, i, 9], x[b, i, 10] + meas_noise[b, i, 10],
+                      x[b, i, 11] + meas_noise[b, i, 11])
+                u[b, i, 0], u[b, i, 1], u[b, i, 2], u[b, i, 3] = pid_law(
+                    ms, (r[b, i, 0], r[b, i, 1], r[b, i, 2], r[b, i, 3]),
+                    (rdot[b, i, 0], rdot[b, i, 1], rdot[b, i, 2], rdot[b, i, 3]),
+                    (xh[b, i, 0], xh[b, i, 1], xh[b, i, 2]), gains, nom)
+                for c in range(4):
+                    vh[b, i, c] = 0.0
+            # The plant over [i Ts, (i+1) Ts], input held: hover thrust + u(i) + v(i).
+            xs = (x[b, i, 0], x[b, i, 1], x[b, i, 2], x[b, i, 3], x[b, i, 4], x[b, i, 5],
+                  x[b, i, 6], x[b, i, 7], x[b, i, 8], x[b, i, 9], x[b, i, 10], x[b, i, 11])
+            wi = (wind[b, i, 0], wind[b, i, 1], wind[b, i, 2])
+            du = (du0[b, 0], du0[b, 1], du0[b, 2], du0[b, 3])
+            if motors:
+                Wc = (hover_thrust + u[b, i, 0] + v[b, i, 0], u[b, i, 1] + v[b, i, 1],
+                      u[b, i, 2] + v[b, i, 2], u[b, i, 3] + v[b, i, 3])
+                if in_lanes:
+                    # The speed commands now, the lagged speeds in the lanes below (as
+                    # kernel.motor_sample, whose first lines these are).
+                    if rot[0] != 0.0:
+                        lo, hi = rot[4], rot[5]
+                    else:
+                        lo, hi = 0.0, math.inf
+                    c1, c2, c3, c4, sat[b, i] = mix_speeds(Wc[0], Wc[1], Wc[2], Wc[3], rot[1],
+                                                           rot[2], rot[3], lo, hi)
+                    oc[b, 0], oc[b, 1] = math.sqrt(c1), math.sqrt(c2)
+                    oc[b, 2], oc[b, 3] = math.sqrt(c3), math.sqrt(c4)
+                    continue
+                prm = (params[b, 0], params[b, 1], params[b, 2], params[b, 3], params[b, 4],
+                       params[b, 5], params[b, 6], params[b, 7])
+                xs, omb, Wm, sat[b, i] = motor_sample(
+                    plant_kind, xs, (om[b, 0], om[b, 1], om[b, 2], om[b, 3]), Wc, wi, prm, h,
+                    substeps, mot, rot)
+                om[b, 0], om[b, 1], om[b, 2], om[b, 3] = omb
+                wr[b, i, 0], wr[b, i, 1], wr[b, i, 2], wr[b, i, 3] = Wm
+                W0, W1, W2, W3 = Wm[0] - hover_thrust + du[0], Wm[1], Wm[2], Wm[3]
+            else:
+                W0, W1, W2, W3, sat[b, i] = applied_wrench(
+                    plant_kind, (u[b, i, 0], u[b, i, 1], u[b, i, 2], u[b, i, 3]),
+                    (v[b, i, 0], v[b, i, 1], v[b, i, 2], v[b, i, 3]), du, hover_thrust, rot)
+                if plant_kind == LINEAR:
+                    wr[b, i, 0], wr[b, i, 1] = W0 - du[0] + hover_thrust, W1 - du[1]
+                    wr[b, i, 2], wr[b, i, 3] = W2 - du[2], W3 - du[3]
+                else:
+                    wr[b, i, 0], wr[b, i, 1], wr[b, i, 2], wr[b, i, 3] = W0, W1, W2, W3
+                    if in_lanes:
+                        g, k = b // LANES, b % LANES
+                        S = lanes[g]
+                        S[24 * LANES + k], S[25 * LANES + k] = W0, W1
+                        S[26 * LANES + k], S[27 * LANES + k] = W2, W3
+                        continue
+                    # Eqs. 8-11 integrated by RK4, ``substeps`` steps of h = Ts / substeps.
+                    prm = (params[b, 0], params[b, 1], params[b, 2], params[b, 3],
+                           params[b, 4], params[b, 5], params[b, 6], params[b, 7])
+                    xs = rk4_substeps(xs, (W0, W1, W2, W3), wi, prm, h, substeps)
+            if plant_kind == LINEAR:
+                # x(i+1) = Ad x(i) + Bd W + Ed wind: the ZOH of the true plant's hover
+                # linearisation (eq. 12 with the true parameters), nonzeros only.
+                for a in range(12):
+                    zp[a] = x[b, i, a]
+                zp[12], zp[13], zp[14], zp[15] = W0, W1, W2, W3
+                zp[16], zp[17], zp[18] = wi
+                for a in range(12):
+                    acc = 0.0
+                    for k in range(pw):
+                        acc += pval[b, a, k] * zp[pcol[b, a, k]]
+                    x[b, i + 1, a] = acc
+            else:
+                for a in range(12):
+                    x[b, i + 1, a] = xs[a]
+        if in_lanes:
+            _plant_in_lanes(lanes, live, x, wind, i, h, substeps, motors, mot, rot, om, oc,
+                            wr, hover_thrust)
+        # The controller's update and the checks of each flight.
+        for b in range(nb):
+            if not live[b]:
+                continue
+            if ctrl_kind == OBSERVER:
+                # Observer, eq. 19 with the reference: x_hat(i+1) = [A | B | K_ob] [x_hat; u;
+                # y_m - r - C x_hat], nonzeros in column order.
+                for c in range(4):
+                    zo[b, nx + c] = u[b, i, c]
+                zo[b, nx + 4] = ee[b, 0] - zo[b, X]
+                zo[b, nx + 5] = ee[b, 1] - zo[b, Y]
+                zo[b, nx + 6] = mm[b, 2] - r[b, i, 2] - zo[b, Z]
+                zo[b, nx + 7] = mm[b, 3] - r[b, i, 3] - zo[b, PSI]
+                for a in range(nx):
+                    acc = 0.0
+                    for k in range(ow):
+                        acc += oval[a, k] * zo[b, ocol[a, k]]
+                    xh[b, i + 1, a] = acc
+                if heading:
+                    # Back to world axes, Rz(psi_m).
+                    cp, sp = ee[b, 2], ee[b, 3]
+                    px, py = xh[b, i + 1, X], xh[b, i + 1, Y]
+                    xh[b, i + 1, X], xh[b, i + 1, Y] = cp * px - sp * py, sp * px + cp * py
+                    px, py = xh[b, i + 1, VX], xh[b, i + 1, VY]
+                    xh[b, i + 1, VX], xh[b, i + 1, VY] = cp * px - sp * py, sp * px + cp * py
+            else:
+                # The PID's integrators of the measured position errors (forward Euler).
+                xh[b, i + 1, 0] = xh[b, i, 0] + Ts * (r[b, i, 0] - mm[b, 0])
+                xh[b, i + 1, 1] = xh[b, i, 1] + Ts * (r[b, i, 1] - mm[b, 1])
+                xh[b, i + 1, 2] = xh[b, i, 2] + Ts * (r[b, i, 2] - mm[b, 2])
+            cd = check_state(
+                (x[b, i + 1, 0], x[b, i + 1, 1], x[b, i + 1, 2], x[b, i + 1, 3],
+                 x[b, i + 1, 4], x[b, i + 1, 5], x[b, i + 1, 6], x[b, i + 1, 7],
+                 x[b, i + 1, 8], x[b, i + 1, 9], x[b, i + 1, 10], x[b, i + 1, 11]),
+                r[b, i + 1, 0], r[b, i + 1, 1], r[b, i + 1, 2], max_tilt, max_pos)
+            if cd == 0 and ctrl_kind == OBSERVER:
+                for a in range(nx):
+                    if not math.isfinite(xh[b, i + 1, a]):
+                        cd = 1
+            if cd != 0:
+                code[b], step[b] = cd, i + 1
+                live[b] = False
+                nlive -= 1
+                _blank(b, i + 1, x, xh, y, u, vh, sat, ym, wr)
+        if nlive == 0:
+            return
+    for b in range(nb):
+        if not live[b]:
+            continue
+        y[b, n, 0], y[b, n, 1], y[b, n, 2], y[b, n, 3] = (x[b, n, X], x[b, n, Y], x[b, n, Z],
+                                                          x[b, n, PSI])
+        j = measured_index(n, delay, rate_divider)
+        ym[b, n, 0], ym[b, n, 1] = x[b, j, X] + meas_noise[b, j, X], x[b, j, Y] + meas_noise[
+            b, j, Y]
+        ym[b, n, 2], ym[b, n, 3] = x[b, j, Z] + meas_noise[b, j, Z], x[b, j, PSI] + meas_noise[
+            b, j, PSI]
+
+
+@njit
+def _plant_in_lanes(lanes, live, x, wind, i, h, substeps, motors, mot, rot, om, oc, wr,
+                    hover_thrust):  # pragma: no cover - jitted
+    """The nonlinear plant of sample ``i`` for the live flights, LANES at a time.
+
+    Without motors the wrench rows (24-27) are filled by the caller; with motors the lanes
+    run one RK4 substep at a time between the lags of :func:`~dobc_cli.core.kernel.
+    motor_sample` (the speed commands ``oc`` from the caller), as that function does for one
+    flight. Writes ``x[b, i + 1]`` (and, with motors, ``om`` and the mean wrench ``wr[b, i]``).
+    """
+    nb = x.shape[0]
+    L = LANES
+    for b0 in range(0, nb, L):
+        S = lanes[b0 // L]
+        nl = min(L, nb - b0)
+        for k in range(nl):
+            b = b0 + k
+            if not live[b]:
+                continue
+            for a in range(12):
+                S[a * L + k] = x[b, i, a]
+            for a in range(3):
+                S[(28 + a) * L + k] = wind[b, i, a]
+        if not motors:
+            rk4_lanes(S, h, substeps, nl)
+        else:
+            ah, af, dh, df = mot[1], mot[2], mot[3], mot[4]
+            mw = np.zeros((nl, 4))
+            one = 1 if substeps > 0 else 0  # run-time, as in kernel.motor_sample
+            for _ in range(substeps):
+                for k in range(nl):
+                    b = b0 + k
+                    if not live[b]:
+                        continue
+                    q1, q2 = lag(om[b, 0], oc[b, 0], ah, dh), lag(om[b, 1], oc[b, 1], ah, dh)
+                    q3, q4 = lag(om[b, 2], oc[b, 2], ah, dh), lag(om[b, 3], oc[b, 3], ah, dh)
+                    T, t1, t2, t3 = speeds_wrench(q1 * q1, q2 * q2, q3 * q3, q4 * q4, rot[1],
+                                                  rot[2], rot[3])
+                    S[24 * L + k], S[25 * L + k], S[26 * L + k], S[27 * L + k] = T, t1, t2, t3
+                    mw[k, 0], mw[k, 1] = mw[k, 0] + T, mw[k, 1] + t1
+                    mw[k, 2], mw[k, 3] = mw[k, 2] + t2, mw[k, 3] + t3
+                    for c in range(4):
+                        om[b, c] = lag(om[b, c], oc[b, c], af, df)
+                rk4_lanes(S, h, one, nl)
+            kk = 1.0 / substeps
+            for k in range(nl):
+                b = b0 + k
+                if live[b]:
+                    for c in range(4):
+                        wr[b, i, c] = mw[k, c] * kk
+        for k in range(nl):
+            b = b0 + k
+            if live[b]:
+                for a in range(12):
+                    x[b, i + 1, a] = S[a * L + k]
+
+
+@njit
+def _blank(b, s, x, xh, y, u, vh, sat, ym, wr):  # pragma: no cover - jitted
+    """Flight ``b`` diverged at sample ``s``: NaN from there on (``x, xh`` after it), as the
+    single flight's NaN-filled outputs, and no saturation."""
+    x[b, s + 1:] = np.nan
+    xh[b, s + 1:] = np.nan
+    y[b, s:] = np.nan
+    ym[b, s:] = np.nan
+    u[b, s:] = np.nan
+    vh[b, s:] = np.nan
+    wr[b, s:] = np.nan
+    sat[b, s:] = 0
+
+
+def plant_rows(M1: np.ndarray, M2: np.ndarray, M3: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`~dobc_cli.core.kernel.sparse_rows` in NumPy, the same arrays (for the true
+    plant's ``[Ad | Bd | Ed]``, prepared outside the compiled body: one compiled variant of
+    ``sparse_rows`` fewer)."""
+    M = np.hstack([M1, M2, M3])
+    nz = M != 0.0
+    width = max(1, int(nz.sum(axis=1).max()))
+    col = np.zeros((M.shape[0], width), dtype=np.int64)
+    val = np.zeros((M.shape[0], width))
+    for a in range(M.shape[0]):
+        idx = np.flatnonzero(nz[a])
+        col[a, : idx.size] = idx
+        val[a, : idx.size] = M[a, idx]
+    return col, val
+
+
+def closed_loop(ctrl_kind, plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, substeps, Ts, K, A,
+                B, Kob, nv, pid, nominal, rdot, r, v, wind, limits, rotor, motor, meas_noise,
+                rate_divider, delay, frame, Dfb, use_dfb, x, xh, y, u, vh, sat, ym, wr):
+    """The closed loop of one flight in place on preallocated outputs (``x[0]``, ``xh[0]`` set
+    by the caller): :func:`flights` with a batch of one. Returns ``(status, step)``: status 0
+    ok, or the divergence reason code and the sample index at which the state left the limits.
+
+    Per sample i (paper eqs. 19, 25-26; the observer runs on the tracking error)::
+
+        y(i)       = C x(i) = (x, y, z, psi)                       measured outputs
+        y_m(i)     = y(j) + bias + n(j)                             what the controller sees
+        u(i)       = -K x_hat_n(i) - v_hat(i)                       control law, eqs. 25-26
+        plant      : hover thrust m_n g + u(i) + v(i), held over Ts (eq. 12 linear, 8-11 RK4)
+        x_hat(i+1) = A x_hat(i) + B u(i) + K_ob (y_m(i) - r(i) - C x_hat(i))     observer, eq. 19
+
+    ``ctrl_kind`` :data:`~dobc_cli.core.kernel.OBSERVER`: observer-based state feedback (DOBC;
+    the LQR baseline with ``nv = 0``), ``xh`` the observer state; ``PID``: the cascade PID
+    (``pid`` gains, ``nominal``, ``rdot``), ``xh`` its integrator states (x, y, z) [m s].
+
+    Measurement: at sample i the controller holds the output measurement of sample ``j =
+    measured_index(i, delay, rate_divider)``, the true x, y, z, psi of x(j) plus
+    ``meas_noise[j]``, recorded in ``ym[i]``; the PID's other states are x(i) +
+    ``meas_noise[i]``. ``frame`` HEADING: the observer works in the frame turned by the
+    measured yaw psi_m: its horizontal position and velocity estimates and the horizontal
+    error are rotated by Rz(-psi_m) before the law and the update, and the updated estimates
+    back, so ``xh`` is stored in world axes. ``motor[0] != 0``: lagged rotor speeds
+    (:func:`~dobc_cli.core.kernel.motor_sample`). ``wr[i]`` is the wrench the plant received.
+
+    Control law of the observer-based controllers (the contract for augmented designs)::
+
+        u(i) = -v_hat(i) - K[:, :12] x_hat[:12] - K[:, 12:nk] x_hat[12:nk]  [- Dfb e(i)]
+
+    ``K`` is ``(4, nk)`` with ``12 <= nk <= nx``: the columns past 12 multiply the later
+    entries of x_hat (in the observer's frame; only x, y, vx, vy are turned by the heading
+    frame), summed after the first 12 terms, so ``nk = 12`` is the plain law bit for bit.
+    ``use_dfb != 0`` subtracts the feedthrough ``Dfb (4, 4)`` times the measured error ``e(i) =
+    y_m(i) - r(i)`` in the observer's frame (ex, ey turned by Rz(-psi_m) in the heading frame;
+    z, psi as they are), in the order ``e0, e1, e2, e3``; ``use_dfb = 0`` skips it. The u(i)
+    so formed is what the plant receives and what the observer update uses.
+
+    The matrix-vector products run over the nonzero entries only
+    (:func:`~dobc_cli.core.kernel.sparse_rows`): each row sums ``A[a, j] x_hat[j]`` in column
+    order, then the ``B u`` terms, then the ``K_ob e`` terms (the reference, core.oracle,
+    sums the three products separately: they agree to rounding, tested).
+
+    The inputs before ``x`` are the fields of :class:`~dobc_cli.core.simulation.LoopInputs`
+    of the same names (``kernel_args`` passes them by these names); ``x, xh, y, u, vh, sat,
+    ym, wr`` are the outputs (each flight's own arrays).
+    """
+    pcol, pval = plant_rows(Ad, Bd, Ed)
+    code = np.zeros(1, dtype=np.int64)
+    step = np.zeros(1, dtype=np.int64)
+    with announce("flight", (flights,)):
+        flights(ctrl_kind, plant_kind, pcol[None], pval[None], du0[None], params[None],
+                hover_thrust, substeps, Ts, K, A, B, Kob, nv, pid, nominal, rdot[None],
+                r[None], v[None], wind[None], limits, rotor, motor, meas_noise[None],
+                rate_divider, delay, frame, Dfb, use_dfb, x[None], xh[None], y[None], u[None],
+                vh[None], sat[None], ym[None], wr[None], code, step)
+    return int(code[0]), int(step[0])
