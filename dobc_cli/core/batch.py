@@ -27,7 +27,7 @@ import numpy as np
 
 from ..scenario import Scenario
 from .compiled import announce, njit
-from .kernel import OK
+from .kernel import LINEAR, OK
 from .loop import flights, plant_rows
 from .simulation import LoopInputs, SimResult, _divergence_detail, prepare
 
@@ -38,7 +38,8 @@ MAX_BATCH = 64
 
 @dataclass(frozen=True)
 class BatchResult:
-    """Flights of one batch, flight first (``[b]`` is flight ``b``, contiguous).
+    """Flights of one batch, flight first (``[b]`` is flight ``b``; views of the kernel's
+    sample-first arrays, so not contiguous).
 
     Attributes
     ----------
@@ -119,6 +120,8 @@ def batch_key(inp: LoopInputs) -> tuple:
 
 def _stack_plant(inputs: Sequence[LoopInputs]) -> tuple[np.ndarray, np.ndarray]:
     """Per-flight nonzeros of ``[Ad | Bd | Ed]``, padded to a common width (``(nb, 12, w)``)."""
+    if inputs[0].plant_kind != LINEAR:  # not read by the nonlinear plant
+        return np.zeros((len(inputs), 12, 1), dtype=np.int64), np.zeros((len(inputs), 12, 1))
     rows = [plant_rows(i.Ad, i.Bd, i.Ed) for i in inputs]
     w = max(v.shape[1] for _, v in rows)
     col = np.zeros((len(rows), 12, w), dtype=np.int64)
@@ -152,20 +155,21 @@ def run_batch(inputs: Sequence[LoopInputs], timings: dict[str, float] | None = N
     nb, n, nx = len(inputs), first.v.shape[0], first.xhat0.shape[0]
     t0 = time.perf_counter()
 
-    def stack(name: str) -> np.ndarray:
-        return np.stack([getattr(i, name) for i in inputs])
+    def stack(name: str, axis: int = 1) -> np.ndarray:
+        return np.stack([getattr(i, name) for i in inputs], axis=axis)
 
+    # Sample first (the body's layout, core.loop): a sample's rows of every flight together.
     r, v, wind, rdot = stack("r"), stack("v"), stack("wind"), stack("rdot")
-    du0, params, noise = stack("du0"), stack("params"), stack("meas_noise")
+    du0, params, noise = stack("du0", 0), stack("params", 0), stack("meas_noise")
     pcol, pval = _stack_plant(inputs)
     # Uninitialised: the kernel writes every entry.
-    x = np.empty((nb, n + 1, 12))
-    xh = np.empty((nb, n + 1, nx))
-    x[:, 0] = stack("x0")
-    xh[:, 0] = stack("xhat0")
-    y, ym = np.empty((nb, n + 1, 4)), np.empty((nb, n + 1, 4))
-    u, vh, wr = np.empty((nb, n, 4)), np.empty((nb, n, 4)), np.empty((nb, n, 4))
-    sat = np.empty((nb, n), dtype=np.int64)
+    x = np.empty((n + 1, nb, 12))
+    xh = np.empty((n + 1, nb, nx))
+    x[0] = stack("x0", 0)
+    xh[0] = stack("xhat0", 0)
+    y, ym = np.empty((n + 1, nb, 4)), np.empty((n + 1, nb, 4))
+    u, vh, wr = np.empty((n, nb, 4)), np.empty((n, nb, 4)), np.empty((n, nb, 4))
+    sat = np.empty((n, nb), dtype=np.int64)
     code = np.zeros(nb, dtype=np.int64)
     step = np.zeros(nb, dtype=np.int64)
     f = first
@@ -176,6 +180,10 @@ def run_batch(inputs: Sequence[LoopInputs], timings: dict[str, float] | None = N
                 f.rotor, f.motor, noise, f.rate_divider, f.delay, f.frame, f.Dfb, f.use_dfb, x,
                 xh, y, u, vh, sat, ym, wr, code, step)
     t2 = time.perf_counter()
+    # Flight first, as views (no copy: a batch's outputs are tens of MB).
+    tr = (1, 0, 2)
+    xb, xhb, yb, ymb = x.transpose(tr), xh.transpose(tr), y.transpose(tr), ym.transpose(tr)
+    ub, vhb, wrb = u.transpose(tr), vh.transpose(tr), wr.transpose(tr)
     status = np.zeros(nb, dtype=np.int8)
     dat = np.full(nb, math.nan)
     reasons = []
@@ -183,16 +191,17 @@ def run_batch(inputs: Sequence[LoopInputs], timings: dict[str, float] | None = N
         if code[b] != OK:
             s = int(step[b])
             # As simulate(): the divergent sample keeps its true output.
-            y[b, s, :] = x[b, s, [0, 1, 2, 8]]
+            yb[b, s, :] = xb[b, s, [0, 1, 2, 8]]
             status[b] = 1
             dat[b] = s * f.Ts
-            reasons.append(_divergence_detail(int(code[b]), s, x[b], inputs[b].r, f.Ts,
+            reasons.append(_divergence_detail(int(code[b]), s, xb[b], inputs[b].r, f.Ts,
                                               f.limits))
         else:
             reasons.append("")
-    out = BatchResult(t=np.arange(n + 1) * f.Ts, r=r, y=y, x=x, x_hat=xh, u=u, v=v, v_hat=vh,
-                      wind=wind, saturated=sat, status=status, diverged_at=dat,
-                      reasons=tuple(reasons), y_meas=ym, wrench=wr)
+    out = BatchResult(t=np.arange(n + 1) * f.Ts, r=r.transpose(tr), y=yb, x=xb, x_hat=xhb,
+                      u=ub, v=v.transpose(tr), v_hat=vhb, wind=wind.transpose(tr),
+                      saturated=sat.T, status=status, diverged_at=dat,
+                      reasons=tuple(reasons), y_meas=ymb, wrench=wrb)
     if timings is not None:
         timings.update(stack=t1 - t0, kernel=t2 - t1, finish=time.perf_counter() - t2)
     return out

@@ -12,7 +12,7 @@ arithmetic of the single-flight kernel before it in the same order (the same hel
 ``fastmath``), so a flight's results do not depend on the batch it flies in: equal bit for bit
 to the single flight (tests/test_batch.py, and tests/golden for every shipped config).
 
-Layout: flight first, ``x[b, i, a]`` (flight, sample, state), so each flight's rows are
+Layout: flight first, ``x[i, b, a]`` (flight, sample, state), so each flight's rows are
 contiguous and the single flight is the view ``x[None]`` of its own arrays. A flight that
 diverges stops there: its later rows are NaN (``sat`` 0), as the single flight's, and the
 others go on. The per-sample helpers are the kernel's (:mod:`dobc_cli.core.kernel`); this
@@ -56,17 +56,18 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
     """The closed loop of ``nb`` flights in place (``x[:, 0]``, ``xh[:, 0]`` set by the caller).
 
     Shared by the flights: the scalars, ``K, A, B, Kob, pid, nominal, limits, rotor, motor,
-    Dfb`` (as in :class:`~dobc_cli.core.simulation.LoopInputs`). Per flight, first axis
-    ``b``: ``pcol, pval (nb, 12, w)`` (:func:`~dobc_cli.core.kernel.sparse_rows` of its true
+    Dfb`` (as in :class:`~dobc_cli.core.simulation.LoopInputs`). Per flight ``b``:
+    ``pcol, pval (nb, 12, w)`` (:func:`~dobc_cli.core.kernel.sparse_rows` of its true
     plant's ``[Ad | Bd | Ed]``, padded with zero entries to a common width), ``du0 (nb, 4)``,
-    ``params (nb, 8)``, ``rdot, r (nb, N+1, 4)`` (``rdot`` read by the PID only), ``v (nb, N,
-    4)``, ``wind (nb, N+1, 3)``, ``meas_noise (nb, N+1, 12)``; outputs ``x (nb, N+1, 12)``,
-    ``xh (nb, N+1, nx)``, ``y, ym (nb, N+1, 4)``, ``u, vh, wr (nb, N, 4)``, ``sat (nb, N)``,
+    ``params (nb, 8)``, and sample first: ``rdot, r (N+1, nb, 4)`` (``rdot`` read by the PID
+    only; one row when it is not), ``v (N, nb, 4)``, ``wind (N+1, nb, 3)``, ``meas_noise
+    (N+1, nb, 12)``; outputs ``x (N+1, nb, 12)``, ``xh (N+1, nb, nx)``, ``y, ym (N+1, nb,
+    4)``, ``u, vh, wr (N, nb, 4)``, ``sat (N, nb)``,
     every entry written (NaN, and 0 in ``sat``, from a flight's divergence on), so they may be
     allocated uninitialised; ``code[b]`` (0 ok, else the divergence reason) and ``step[b]``
     (the sample at which the state left the limits, -1 if none).
     """
-    nb, n = u.shape[0], u.shape[1]
+    n, nb = u.shape[0], u.shape[1]
     nx = A.shape[0]
     nk = K.shape[1]
     pw = pval.shape[2]
@@ -108,32 +109,32 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
         for b in range(nb):
             if not live[b]:
                 continue
-            y[b, i, 0], y[b, i, 1] = x[b, i, X], x[b, i, Y]
-            y[b, i, 2], y[b, i, 3] = x[b, i, Z], x[b, i, PSI]
+            y[i, b, 0], y[i, b, 1] = x[i, b, X], x[i, b, Y]
+            y[i, b, 2], y[i, b, 3] = x[i, b, Z], x[i, b, PSI]
             # What the controller measured (sensors: the sample j it holds, plus noise).
             j = measured_index(i, delay, rate_divider)
-            m0, m1 = x[b, j, X] + meas_noise[b, j, X], x[b, j, Y] + meas_noise[b, j, Y]
-            m2, m3 = x[b, j, Z] + meas_noise[b, j, Z], x[b, j, PSI] + meas_noise[b, j, PSI]
-            ym[b, i, 0], ym[b, i, 1], ym[b, i, 2], ym[b, i, 3] = m0, m1, m2, m3
+            m0, m1 = x[j, b, X] + meas_noise[j, b, X], x[j, b, Y] + meas_noise[j, b, Y]
+            m2, m3 = x[j, b, Z] + meas_noise[j, b, Z], x[j, b, PSI] + meas_noise[j, b, PSI]
+            ym[i, b, 0], ym[i, b, 1], ym[i, b, 2], ym[i, b, 3] = m0, m1, m2, m3
             mm[b, 0], mm[b, 1], mm[b, 2], mm[b, 3] = m0, m1, m2, m3
             if ctrl_kind == OBSERVER:
                 for a in range(nx):
-                    zo[b, a] = xh[b, i, a]
-                ex, ey = m0 - r[b, i, 0], m1 - r[b, i, 1]
+                    zo[b, a] = xh[i, b, a]
+                ex, ey = m0 - r[i, b, 0], m1 - r[i, b, 1]
                 cp, sp = 1.0, 0.0
                 if heading:
                     # World -> heading frame, Rz(-psi_m): estimates and the horizontal error.
                     cp, sp = math.cos(m3), math.sin(m3)
-                    zo[b, X] = cp * xh[b, i, X] + sp * xh[b, i, Y]
-                    zo[b, Y] = cp * xh[b, i, Y] - sp * xh[b, i, X]
-                    zo[b, VX] = cp * xh[b, i, VX] + sp * xh[b, i, VY]
-                    zo[b, VY] = cp * xh[b, i, VY] - sp * xh[b, i, VX]
+                    zo[b, X] = cp * xh[i, b, X] + sp * xh[i, b, Y]
+                    zo[b, Y] = cp * xh[i, b, Y] - sp * xh[i, b, X]
+                    zo[b, VX] = cp * xh[i, b, VX] + sp * xh[i, b, VY]
+                    zo[b, VY] = cp * xh[i, b, VY] - sp * xh[i, b, VX]
                     ex, ey = cp * ex + sp * ey, cp * ey - sp * ex
                 ee[b, 0], ee[b, 1], ee[b, 2], ee[b, 3] = ex, ey, cp, sp
                 # The law, eqs. 25-26: u = -v_hat - K x_hat (closed_loop's docstring).
                 for c in range(4):
-                    vhat = xh[b, i, V_HAT + c] if nv > 0 else 0.0
-                    vh[b, i, c] = vhat
+                    vhat = xh[i, b, V_HAT + c] if nv > 0 else 0.0
+                    vh[i, b, c] = vhat
                     acc = -vhat
                     for k in range(12):
                         acc -= K[c, k] * zo[b, k]
@@ -142,31 +143,31 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
                     if use_dfb != 0:
                         acc -= Dfb[c, 0] * ex
                         acc -= Dfb[c, 1] * ey
-                        acc -= Dfb[c, 2] * (m2 - r[b, i, 2])
-                        acc -= Dfb[c, 3] * (m3 - r[b, i, 3])
-                    u[b, i, c] = acc
+                        acc -= Dfb[c, 2] * (m2 - r[i, b, 2])
+                        acc -= Dfb[c, 3] * (m3 - r[i, b, 3])
+                    u[i, b, c] = acc
             else:
                 # The PID's further states: the onboard (IMU) estimate of this sample, noisy,
                 # neither delayed nor held.
-                ms = (m0, m1, m2, x[b, i, 3] + meas_noise[b, i, 3],
-                      x[b, i, 4] + meas_noise[b, i, 4], x[b, i, 5] + meas_noise[b, i, 5],
-                      x[b, i, 6] + meas_noise[b, i, 6], x[b, i, 7] + meas_noise[b, i, 7], m3,
-                      x[b, i, 9] + meas_noise[b, i, 9], x[b, i, 10] + meas_noise[b, i, 10],
-                      x[b, i, 11] + meas_noise[b, i, 11])
-                u[b, i, 0], u[b, i, 1], u[b, i, 2], u[b, i, 3] = pid_law(
-                    ms, (r[b, i, 0], r[b, i, 1], r[b, i, 2], r[b, i, 3]),
-                    (rdot[b, i, 0], rdot[b, i, 1], rdot[b, i, 2], rdot[b, i, 3]),
-                    (xh[b, i, 0], xh[b, i, 1], xh[b, i, 2]), gains, nom)
+                ms = (m0, m1, m2, x[i, b, 3] + meas_noise[i, b, 3],
+                      x[i, b, 4] + meas_noise[i, b, 4], x[i, b, 5] + meas_noise[i, b, 5],
+                      x[i, b, 6] + meas_noise[i, b, 6], x[i, b, 7] + meas_noise[i, b, 7], m3,
+                      x[i, b, 9] + meas_noise[i, b, 9], x[i, b, 10] + meas_noise[i, b, 10],
+                      x[i, b, 11] + meas_noise[i, b, 11])
+                u[i, b, 0], u[i, b, 1], u[i, b, 2], u[i, b, 3] = pid_law(
+                    ms, (r[i, b, 0], r[i, b, 1], r[i, b, 2], r[i, b, 3]),
+                    (rdot[i, b, 0], rdot[i, b, 1], rdot[i, b, 2], rdot[i, b, 3]),
+                    (xh[i, b, 0], xh[i, b, 1], xh[i, b, 2]), gains, nom)
                 for c in range(4):
-                    vh[b, i, c] = 0.0
+                    vh[i, b, c] = 0.0
             # The plant over [i Ts, (i+1) Ts], input held: hover thrust + u(i) + v(i).
-            xs = (x[b, i, 0], x[b, i, 1], x[b, i, 2], x[b, i, 3], x[b, i, 4], x[b, i, 5],
-                  x[b, i, 6], x[b, i, 7], x[b, i, 8], x[b, i, 9], x[b, i, 10], x[b, i, 11])
-            wi = (wind[b, i, 0], wind[b, i, 1], wind[b, i, 2])
+            xs = (x[i, b, 0], x[i, b, 1], x[i, b, 2], x[i, b, 3], x[i, b, 4], x[i, b, 5],
+                  x[i, b, 6], x[i, b, 7], x[i, b, 8], x[i, b, 9], x[i, b, 10], x[i, b, 11])
+            wi = (wind[i, b, 0], wind[i, b, 1], wind[i, b, 2])
             du = (du0[b, 0], du0[b, 1], du0[b, 2], du0[b, 3])
             if motors:
-                Wc = (hover_thrust + u[b, i, 0] + v[b, i, 0], u[b, i, 1] + v[b, i, 1],
-                      u[b, i, 2] + v[b, i, 2], u[b, i, 3] + v[b, i, 3])
+                Wc = (hover_thrust + u[i, b, 0] + v[i, b, 0], u[i, b, 1] + v[i, b, 1],
+                      u[i, b, 2] + v[i, b, 2], u[i, b, 3] + v[i, b, 3])
                 if in_lanes:
                     # The speed commands now, the lagged speeds in the lanes below (as
                     # kernel.motor_sample, whose first lines these are).
@@ -174,28 +175,28 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
                         lo, hi = rot[4], rot[5]
                     else:
                         lo, hi = 0.0, math.inf
-                    c1, c2, c3, c4, sat[b, i] = mix_speeds(Wc[0], Wc[1], Wc[2], Wc[3], rot[1],
+                    c1, c2, c3, c4, sat[i, b] = mix_speeds(Wc[0], Wc[1], Wc[2], Wc[3], rot[1],
                                                            rot[2], rot[3], lo, hi)
                     oc[b, 0], oc[b, 1] = math.sqrt(c1), math.sqrt(c2)
                     oc[b, 2], oc[b, 3] = math.sqrt(c3), math.sqrt(c4)
                     continue
                 prm = (params[b, 0], params[b, 1], params[b, 2], params[b, 3], params[b, 4],
                        params[b, 5], params[b, 6], params[b, 7])
-                xs, omb, Wm, sat[b, i] = motor_sample(
+                xs, omb, Wm, sat[i, b] = motor_sample(
                     plant_kind, xs, (om[b, 0], om[b, 1], om[b, 2], om[b, 3]), Wc, wi, prm, h,
                     substeps, mot, rot)
                 om[b, 0], om[b, 1], om[b, 2], om[b, 3] = omb
-                wr[b, i, 0], wr[b, i, 1], wr[b, i, 2], wr[b, i, 3] = Wm
+                wr[i, b, 0], wr[i, b, 1], wr[i, b, 2], wr[i, b, 3] = Wm
                 W0, W1, W2, W3 = Wm[0] - hover_thrust + du[0], Wm[1], Wm[2], Wm[3]
             else:
-                W0, W1, W2, W3, sat[b, i] = applied_wrench(
-                    plant_kind, (u[b, i, 0], u[b, i, 1], u[b, i, 2], u[b, i, 3]),
-                    (v[b, i, 0], v[b, i, 1], v[b, i, 2], v[b, i, 3]), du, hover_thrust, rot)
+                W0, W1, W2, W3, sat[i, b] = applied_wrench(
+                    plant_kind, (u[i, b, 0], u[i, b, 1], u[i, b, 2], u[i, b, 3]),
+                    (v[i, b, 0], v[i, b, 1], v[i, b, 2], v[i, b, 3]), du, hover_thrust, rot)
                 if plant_kind == LINEAR:
-                    wr[b, i, 0], wr[b, i, 1] = W0 - du[0] + hover_thrust, W1 - du[1]
-                    wr[b, i, 2], wr[b, i, 3] = W2 - du[2], W3 - du[3]
+                    wr[i, b, 0], wr[i, b, 1] = W0 - du[0] + hover_thrust, W1 - du[1]
+                    wr[i, b, 2], wr[i, b, 3] = W2 - du[2], W3 - du[3]
                 else:
-                    wr[b, i, 0], wr[b, i, 1], wr[b, i, 2], wr[b, i, 3] = W0, W1, W2, W3
+                    wr[i, b, 0], wr[i, b, 1], wr[i, b, 2], wr[i, b, 3] = W0, W1, W2, W3
                     if in_lanes:
                         g, k = b // LANES, b % LANES
                         S = lanes[g]
@@ -210,17 +211,17 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
                 # x(i+1) = Ad x(i) + Bd W + Ed wind: the ZOH of the true plant's hover
                 # linearisation (eq. 12 with the true parameters), nonzeros only.
                 for a in range(12):
-                    zp[a] = x[b, i, a]
+                    zp[a] = x[i, b, a]
                 zp[12], zp[13], zp[14], zp[15] = W0, W1, W2, W3
                 zp[16], zp[17], zp[18] = wi
                 for a in range(12):
                     acc = 0.0
                     for k in range(pw):
                         acc += pval[b, a, k] * zp[pcol[b, a, k]]
-                    x[b, i + 1, a] = acc
+                    x[i + 1, b, a] = acc
             else:
                 for a in range(12):
-                    x[b, i + 1, a] = xs[a]
+                    x[i + 1, b, a] = xs[a]
         if in_lanes:
             _plant_in_lanes(lanes, live, x, wind, i, h, substeps, motors, mot, rot, om, oc,
                             wr, hover_thrust)
@@ -232,36 +233,36 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
                 # Observer, eq. 19 with the reference: x_hat(i+1) = [A | B | K_ob] [x_hat; u;
                 # y_m - r - C x_hat], nonzeros in column order.
                 for c in range(4):
-                    zo[b, nx + c] = u[b, i, c]
+                    zo[b, nx + c] = u[i, b, c]
                 zo[b, nx + 4] = ee[b, 0] - zo[b, X]
                 zo[b, nx + 5] = ee[b, 1] - zo[b, Y]
-                zo[b, nx + 6] = mm[b, 2] - r[b, i, 2] - zo[b, Z]
-                zo[b, nx + 7] = mm[b, 3] - r[b, i, 3] - zo[b, PSI]
+                zo[b, nx + 6] = mm[b, 2] - r[i, b, 2] - zo[b, Z]
+                zo[b, nx + 7] = mm[b, 3] - r[i, b, 3] - zo[b, PSI]
                 for a in range(nx):
                     acc = 0.0
                     for k in range(ow):
                         acc += oval[a, k] * zo[b, ocol[a, k]]
-                    xh[b, i + 1, a] = acc
+                    xh[i + 1, b, a] = acc
                 if heading:
                     # Back to world axes, Rz(psi_m).
                     cp, sp = ee[b, 2], ee[b, 3]
-                    px, py = xh[b, i + 1, X], xh[b, i + 1, Y]
-                    xh[b, i + 1, X], xh[b, i + 1, Y] = cp * px - sp * py, sp * px + cp * py
-                    px, py = xh[b, i + 1, VX], xh[b, i + 1, VY]
-                    xh[b, i + 1, VX], xh[b, i + 1, VY] = cp * px - sp * py, sp * px + cp * py
+                    px, py = xh[i + 1, b, X], xh[i + 1, b, Y]
+                    xh[i + 1, b, X], xh[i + 1, b, Y] = cp * px - sp * py, sp * px + cp * py
+                    px, py = xh[i + 1, b, VX], xh[i + 1, b, VY]
+                    xh[i + 1, b, VX], xh[i + 1, b, VY] = cp * px - sp * py, sp * px + cp * py
             else:
                 # The PID's integrators of the measured position errors (forward Euler).
-                xh[b, i + 1, 0] = xh[b, i, 0] + Ts * (r[b, i, 0] - mm[b, 0])
-                xh[b, i + 1, 1] = xh[b, i, 1] + Ts * (r[b, i, 1] - mm[b, 1])
-                xh[b, i + 1, 2] = xh[b, i, 2] + Ts * (r[b, i, 2] - mm[b, 2])
+                xh[i + 1, b, 0] = xh[i, b, 0] + Ts * (r[i, b, 0] - mm[b, 0])
+                xh[i + 1, b, 1] = xh[i, b, 1] + Ts * (r[i, b, 1] - mm[b, 1])
+                xh[i + 1, b, 2] = xh[i, b, 2] + Ts * (r[i, b, 2] - mm[b, 2])
             cd = check_state(
-                (x[b, i + 1, 0], x[b, i + 1, 1], x[b, i + 1, 2], x[b, i + 1, 3],
-                 x[b, i + 1, 4], x[b, i + 1, 5], x[b, i + 1, 6], x[b, i + 1, 7],
-                 x[b, i + 1, 8], x[b, i + 1, 9], x[b, i + 1, 10], x[b, i + 1, 11]),
-                r[b, i + 1, 0], r[b, i + 1, 1], r[b, i + 1, 2], max_tilt, max_pos)
+                (x[i + 1, b, 0], x[i + 1, b, 1], x[i + 1, b, 2], x[i + 1, b, 3],
+                 x[i + 1, b, 4], x[i + 1, b, 5], x[i + 1, b, 6], x[i + 1, b, 7],
+                 x[i + 1, b, 8], x[i + 1, b, 9], x[i + 1, b, 10], x[i + 1, b, 11]),
+                r[i + 1, b, 0], r[i + 1, b, 1], r[i + 1, b, 2], max_tilt, max_pos)
             if cd == 0 and ctrl_kind == OBSERVER:
                 for a in range(nx):
-                    if not math.isfinite(xh[b, i + 1, a]):
+                    if not math.isfinite(xh[i + 1, b, a]):
                         cd = 1
             if cd != 0:
                 code[b], step[b] = cd, i + 1
@@ -273,13 +274,13 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
     for b in range(nb):
         if not live[b]:
             continue
-        y[b, n, 0], y[b, n, 1], y[b, n, 2], y[b, n, 3] = (x[b, n, X], x[b, n, Y], x[b, n, Z],
-                                                          x[b, n, PSI])
+        y[n, b, 0], y[n, b, 1], y[n, b, 2], y[n, b, 3] = (x[n, b, X], x[n, b, Y], x[n, b, Z],
+                                                          x[n, b, PSI])
         j = measured_index(n, delay, rate_divider)
-        ym[b, n, 0], ym[b, n, 1] = x[b, j, X] + meas_noise[b, j, X], x[b, j, Y] + meas_noise[
-            b, j, Y]
-        ym[b, n, 2], ym[b, n, 3] = x[b, j, Z] + meas_noise[b, j, Z], x[b, j, PSI] + meas_noise[
-            b, j, PSI]
+        ym[n, b, 0] = x[j, b, X] + meas_noise[j, b, X]
+        ym[n, b, 1] = x[j, b, Y] + meas_noise[j, b, Y]
+        ym[n, b, 2] = x[j, b, Z] + meas_noise[j, b, Z]
+        ym[n, b, 3] = x[j, b, PSI] + meas_noise[j, b, PSI]
 
 
 @njit
@@ -290,9 +291,9 @@ def _plant_in_lanes(lanes, live, x, wind, i, h, substeps, motors, mot, rot, om, 
     Without motors the wrench rows (24-27) are filled by the caller; with motors the lanes
     run one RK4 substep at a time between the lags of :func:`~dobc_cli.core.kernel.
     motor_sample` (the speed commands ``oc`` from the caller), as that function does for one
-    flight. Writes ``x[b, i + 1]`` (and, with motors, ``om`` and the mean wrench ``wr[b, i]``).
+    flight. Writes ``x[i + 1, b]`` (and, with motors, ``om`` and the mean wrench ``wr[i, b]``).
     """
-    nb = x.shape[0]
+    nb = x.shape[1]
     L = LANES
     for b0 in range(0, nb, L):
         S = lanes[b0 // L]
@@ -302,9 +303,9 @@ def _plant_in_lanes(lanes, live, x, wind, i, h, substeps, motors, mot, rot, om, 
             if not live[b]:
                 continue
             for a in range(12):
-                S[a * L + k] = x[b, i, a]
+                S[a * L + k] = x[i, b, a]
             for a in range(3):
-                S[(28 + a) * L + k] = wind[b, i, a]
+                S[(28 + a) * L + k] = wind[i, b, a]
         if not motors:
             rk4_lanes(S, h, substeps, nl)
         else:
@@ -331,43 +332,48 @@ def _plant_in_lanes(lanes, live, x, wind, i, h, substeps, motors, mot, rot, om, 
                 b = b0 + k
                 if live[b]:
                     for c in range(4):
-                        wr[b, i, c] = mw[k, c] * kk
+                        wr[i, b, c] = mw[k, c] * kk
         for k in range(nl):
             b = b0 + k
             if live[b]:
                 for a in range(12):
-                    x[b, i + 1, a] = S[a * L + k]
+                    x[i + 1, b, a] = S[a * L + k]
 
 
 @njit
 def _blank(b, s, x, xh, y, u, vh, sat, ym, wr):  # pragma: no cover - jitted
     """Flight ``b`` diverged at sample ``s``: NaN from there on (``x, xh`` after it), as the
     single flight's NaN-filled outputs, and no saturation."""
-    x[b, s + 1:] = np.nan
-    xh[b, s + 1:] = np.nan
-    y[b, s:] = np.nan
-    ym[b, s:] = np.nan
-    u[b, s:] = np.nan
-    vh[b, s:] = np.nan
-    wr[b, s:] = np.nan
-    sat[b, s:] = 0
+    x[s + 1:, b] = np.nan
+    xh[s + 1:, b] = np.nan
+    y[s:, b] = np.nan
+    ym[s:, b] = np.nan
+    u[s:, b] = np.nan
+    vh[s:, b] = np.nan
+    wr[s:, b] = np.nan
+    sat[s:, b] = 0
 
 
 def plant_rows(M1: np.ndarray, M2: np.ndarray, M3: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`~dobc_cli.core.kernel.sparse_rows` in NumPy, the same arrays (for the true
-    plant's ``[Ad | Bd | Ed]``, prepared outside the compiled body: one compiled variant of
-    ``sparse_rows`` fewer)."""
-    M = np.hstack([M1, M2, M3])
-    nz = M != 0.0
-    width = max(1, int(nz.sum(axis=1).max()))
-    col = np.zeros((M.shape[0], width), dtype=np.int64)
-    val = np.zeros((M.shape[0], width))
-    for a in range(M.shape[0]):
-        idx = np.flatnonzero(nz[a])
-        col[a, : idx.size] = idx
-        val[a, : idx.size] = M[a, idx]
-    return col, val
+    """:func:`~dobc_cli.core.kernel.sparse_rows` of the true plant's ``[Ad | Bd | Ed]``,
+    called with read-only views: the argument types of the body's own call (the observer's
+    matrices are read-only), so one compiled ``sparse_rows`` serves both."""
+    views = []
+    for m in (M1, M2, M3):
+        w = np.ascontiguousarray(m).view()
+        w.setflags(write=False)
+        views.append(w)
+    return sparse_rows(*views)
+
+
+_NO_ROWS = (np.zeros((12, 1), dtype=np.int64), np.zeros((12, 1)))
+
+
+def _one(a: np.ndarray) -> np.ndarray:
+    """A flight's ``(samples, ...)`` array as the batch of one ``(samples, 1, ...)`` (a view:
+    the body writes into the flight's own array)."""
+    return a.reshape(a.shape[0], 1, *a.shape[1:])
 
 
 def closed_loop(ctrl_kind, plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, substeps, Ts, K, A,
@@ -419,13 +425,14 @@ def closed_loop(ctrl_kind, plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, su
     of the same names (``kernel_args`` passes them by these names); ``x, xh, y, u, vh, sat,
     ym, wr`` are the outputs (each flight's own arrays).
     """
-    pcol, pval = plant_rows(Ad, Bd, Ed)
+    # The nonlinear plant does not read the linear plant's rows.
+    pcol, pval = plant_rows(Ad, Bd, Ed) if plant_kind == LINEAR else _NO_ROWS
     code = np.zeros(1, dtype=np.int64)
     step = np.zeros(1, dtype=np.int64)
     with announce("flight", (flights,)):
         flights(ctrl_kind, plant_kind, pcol[None], pval[None], du0[None], params[None],
-                hover_thrust, substeps, Ts, K, A, B, Kob, nv, pid, nominal, rdot[None],
-                r[None], v[None], wind[None], limits, rotor, motor, meas_noise[None],
-                rate_divider, delay, frame, Dfb, use_dfb, x[None], xh[None], y[None], u[None],
-                vh[None], sat[None], ym[None], wr[None], code, step)
+                hover_thrust, substeps, Ts, K, A, B, Kob, nv, pid, nominal, _one(rdot),
+                _one(r), _one(v), _one(wind), limits, rotor, motor, _one(meas_noise),
+                rate_divider, delay, frame, Dfb, use_dfb, _one(x), _one(xh), _one(y), _one(u),
+                _one(vh), _one(sat), _one(ym), _one(wr), code, step)
     return int(code[0]), int(step[0])
