@@ -192,31 +192,38 @@ def _fly(scenario: Scenario, design: object, seeds: Sequence[int],
     """Simulate every controller on each seed: metrics, and the |e_xyz| series of the first
     ``n_series`` seeds (for the band).
 
-    One seed flies alone (:func:`~dobc_cli.core.simulation.simulate`, metrics by
-    :func:`~dobc_cli.metrics.metrics_of`); several fly in batches of the same loop body
-    (:func:`~dobc_cli.core.batch.run_batch`, metrics by its compiled
-    :func:`~dobc_cli.core.batch.batch_metrics`): the same flights and metrics, bit for bit.
+    One seed flies alone (:func:`dobc_cli.plugins.fly`: the built-ins by
+    :func:`~dobc_cli.core.simulation.simulate`, metrics by :func:`~dobc_cli.metrics.metrics_of`);
+    several fly in batches of the same loop body (:func:`~dobc_cli.core.batch.run_batch`,
+    metrics by its compiled :func:`~dobc_cli.core.batch.batch_metrics`): the same flights and
+    metrics, bit for bit. A plug-in controller flies one seed at a time (its harness).
     """
+    from .metrics import metrics_of
+    from .plugins import fly as simulate  # built-ins and plug-ins (docs/plugins.md)
+
     names = metric_names()
     out: list[dict[str, _Flight]] = [{} for _ in seeds]
     scs = [realisation(scenario, s) for s in seeds]
+    batched = [c for c in scenario.controllers if c not in scenario.plugins]
     if len(seeds) == 1:
-        from .core.simulation import simulate
-        from .metrics import metrics_of
-
-        for c in scenario.controllers:
-            res = simulate(scs[0], design, c)
-            m = metrics_of(res, scs[0].metrics, scs[0].duration)
-            out[0][c] = (res.status, float(res.diverged_at), res.diverged_reason,
+        batched = []
+    for c in scenario.controllers:
+        if c in batched:
+            continue
+        for i, sc in enumerate(scs):
+            res = simulate(sc, design, c)
+            m = metrics_of(res, sc.metrics, sc.duration)
+            out[i][c] = (res.status, float(res.diverged_at), res.diverged_reason,
                          np.array([m[k] for k in names]),
-                         error_norm(res) if n_series > 0 else None)
+                         error_norm(res) if i < n_series else None)
+    if not batched:
         return out
     from .core.batch import MAX_BATCH, batch_metrics, run_batch
     from .core.simulation import prepare
 
     sc0 = scs[0]
     tail = sc0.metrics.tail_start if sc0.metrics.tail_start is not None else 0.5 * sc0.duration
-    for c in scenario.controllers:
+    for c in batched:
         for k in range(0, len(scs), MAX_BATCH):
             res = run_batch([prepare(sc, design, c) for sc in scs[k:k + MAX_BATCH]])
             mets = batch_metrics(res, tail, sc0.metrics.convergence_band, c)
@@ -277,9 +284,9 @@ def run_seeds(scenario: Scenario, *, workers: int | None = None,
     """
     import os
 
-    from .core.simulation import simulate
     from .design import design_for
     from .metrics import metrics_of
+    from .plugins import fly as simulate  # built-ins and plug-ins (docs/plugins.md)
 
     design = design_for(scenario)
     seeds = scenario.seed_list()

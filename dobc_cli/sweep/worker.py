@@ -29,21 +29,25 @@ CRASH_ENV = "DOBC_SWEEP_TEST_CRASH"
 
 @dataclass(frozen=True)
 class ChunkResult:
-    """What a worker returns for one chunk.
+    """What a worker returns for one chunk: every point flown by each of the plan's C
+    controllers (``SweepPlan.controllers``, in order).
 
     Attributes
     ----------
     indices : (n,) int64 ndarray
         Point indices.
-    status : (n,) int8 ndarray
-        0 ok, 1 diverged, 2 failed.
-    diverged_at : (n,) float64 ndarray
+    status : (n, C) int8 ndarray
+        0 ok, 1 diverged, 2 failed, per point and controller (an ``(n,)`` array is read as
+        C = 1).
+    diverged_at : (n, C) float64 ndarray
         Time of divergence [s] (NaN if none).
-    reasons : dict of int to str
-        Non-empty reasons by position in the chunk.
-    metrics : (n, len(metric_names())) float64 ndarray
+    reasons : dict of int or (int, int) to str
+        Non-empty reasons by position in the chunk and controller (``j`` alone: controller 0).
+    metrics : (n, C, len(metric_names())) float64 ndarray
+        (an ``(n, M)`` array is read as C = 1).
     series : list of bytes or None
-        Packed time-series records (``--save-series``), one per point (``b""`` if failed).
+        Packed time-series records (``--save-series``), C per point in controller order
+        (``b""`` if failed); record ``j C + c`` of point ``p`` is stored under ``p C + c``.
     designs_computed : int
         Designs this chunk computed (``compute_design`` cache misses) in its process.
     pid : int
@@ -58,6 +62,22 @@ class ChunkResult:
     series: list[bytes] | None
     designs_computed: int
     pid: int
+
+    def __post_init__(self) -> None:
+        if self.status.ndim == 1:
+            object.__setattr__(self, "status", self.status[:, None])
+        if self.diverged_at.ndim == 1:
+            object.__setattr__(self, "diverged_at", self.diverged_at[:, None])
+        if self.metrics.ndim == 2:
+            object.__setattr__(self, "metrics", self.metrics[:, None, :])
+        object.__setattr__(self, "reasons", {k if isinstance(k, tuple) else (k, 0): v
+                                             for k, v in self.reasons.items()})
+
+    @property
+    def point_status(self) -> np.ndarray:
+        """(n,) int8: a point's status over its controllers (failed if one failed, else
+        diverged if one diverged, else ok): what the journal resumes by."""
+        return self.status.max(axis=1)
 
 
 def _crash_hook() -> Callable[[int], None] | None:
@@ -92,58 +112,72 @@ def run_chunk(plan: SweepPlan, indices: Sequence[int], save_series: bool) -> Chu
     save_series : bool
         Also return the packed time series.
     """
-    from ..core.batch import batch_metrics, run_batches
+    from ..core.batch import batch_metrics, flight_metrics, run_batches
     from ..core.simulation import prepare
     from ..design import compute_design, design_for
+    from ..plugins import fly as simulate  # built-ins and plug-ins (docs/plugins.md)
 
     limit_blas_once()
     hook = _crash_hook()
     names = metric_names()
     misses = compute_design.cache_info().misses
-    n = len(indices)
-    status = np.zeros(n, dtype=np.int8)
-    dat = np.full(n, math.nan)
-    mets = np.full((n, len(names)), math.nan)
-    reasons: dict[int, str] = {}
-    packed: list[bytes] = [b""] * n
-    # Prepare every point (a point that cannot be evaluated is a result, not a crash), then
-    # fly them in batches of points that share a design and models (core.batch.batch_key).
-    ready: list[int] = []
+    n, nc = len(indices), plan.n_controllers
+    status = np.zeros((n, nc), dtype=np.int8)
+    dat = np.full((n, nc), math.nan)
+    mets = np.full((n, nc, len(names)), math.nan)
+    reasons: dict[tuple[int, int], str] = {}
+    packed: dict[tuple[int, int], bytes] = {}
+
+    def failed(j: int, c: int, e: Exception) -> None:  # a point that cannot be evaluated
+        status[j, c] = FAILED
+        reasons[(j, c)] = f"{type(e).__name__}: {e}"
+
+    def record(j: int, c: int, res: object, m: np.ndarray) -> None:
+        mets[j, c] = m
+        status[j, c] = {"ok": OK, "failed": FAILED}.get(res.status, DIVERGED)
+        dat[j, c] = res.diverged_at
+        if res.diverged_reason:
+            reasons[(j, c)] = res.diverged_reason
+        if save_series:
+            packed[(j, c)] = pack_series(int(indices[j]) * nc + c, res)
+
+    # Every listed controller flies each point (the same scenario and realisation): the
+    # built-ins prepared here and flown below in batches of flights that share a design and
+    # models (core.batch.batch_key), a plug-in at once by its harness.
+    slots: list[tuple[int, int, object]] = []
     inputs = []
-    scs = []
     for j, p in enumerate(indices):
         p = int(p)
         if hook is not None:
             hook(p)
-        try:
-            sc = point_scenario(plan, p)
-            # The sweep maps the primary controller (the first of `controllers`) only.
-            inputs.append(prepare(sc, design_for(sc), sc.controllers[0]))
-        except Exception as e:
-            status[j] = FAILED
-            reasons[j] = f"{type(e).__name__}: {e}"
-            continue
-        ready.append(j)
-        scs.append(sc)
+        for c, controller in enumerate(plan.controllers):
+            try:
+                sc = point_scenario(plan, p)
+                if controller in sc.plugins:
+                    res = simulate(sc, design_for(sc), controller)
+                    record(j, c, res, flight_metrics(res, sc.metrics, sc.duration))
+                    continue
+                inputs.append(prepare(sc, design_for(sc), controller))
+            except Exception as e:
+                failed(j, c, e)
+                continue
+            slots.append((j, c, sc))
     for pos, res in run_batches(inputs):
         groups: dict[tuple, list[int]] = {}
         for k, q in enumerate(pos):  # metrics per tail window, band and controller
-            m = scs[q].metrics
-            tail = m.tail_start if m.tail_start is not None else 0.5 * scs[q].duration
-            groups.setdefault((tail, m.convergence_band, scs[q].controllers[0]), []).append(k)
+            j, c, sc = slots[q]
+            m = sc.metrics
+            tail = m.tail_start if m.tail_start is not None else 0.5 * sc.duration
+            groups.setdefault((tail, m.convergence_band, plan.controllers[c]), []).append(k)
         vals = np.empty((len(pos), len(names)))
         for (tail, band, ctrl), ks in groups.items():
             vals[ks] = batch_metrics(res, tail, band, ctrl)[ks]
         for k, q in enumerate(pos):
-            j = ready[q]
-            mets[j] = vals[k]
-            status[j] = OK if res.status[k] == 0 else DIVERGED
-            dat[j] = res.diverged_at[k]
-            if res.reasons[k]:
-                reasons[j] = res.reasons[k]
-            if save_series:
-                packed[j] = pack_series(int(indices[j]), res.flight(k))
-    series: list[bytes] | None = packed if save_series else None
+            j, c, _ = slots[q]
+            record(j, c, res.flight(k, plan.controllers[c]), vals[k])
+    series: list[bytes] | None = None
+    if save_series:
+        series = [packed.get((j, c), b"") for j in range(n) for c in range(nc)]
     return ChunkResult(indices=np.asarray(indices, dtype=np.int64), status=status,
                        diverged_at=dat, reasons=reasons, metrics=mets, series=series,
                        designs_computed=compute_design.cache_info().misses - misses,
