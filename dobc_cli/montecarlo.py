@@ -7,8 +7,12 @@ not depend on the seed, so it is computed once.
 
 A diverged realisation is not a score: its metrics are NaN in the per-seed table and every
 statistic is over the realisations that did not diverge; the fraction that diverged is reported
-with its Wilson 95 % interval. The full time series of one realisation per controller is kept,
-the median of :data:`PRIMARY_METRIC` (of the divergence time when every realisation diverged).
+with its Wilson 95 % interval. The full time series of ONE realisation is kept, the same seed
+for every controller (so the overlaid flights share one wind): by default the realisation whose
+:data:`PRIMARY_METRIC` is the median for the first controller over all realisations, diverged
+ones ranked worst (``output.representative``: ``median | worst | seed N``,
+:func:`representative_seed`). The |e_xyz| of up to :data:`DIVERGED_MAX_DRAWN` diverged
+realisations per controller is kept too (up to its divergence), for the figures.
 
 Small studies run in this process (a flight is ~1 ms of compiled code; a process pool costs more
 to start than it saves); large ones run on a local process pool, with a progress bar.
@@ -27,7 +31,6 @@ from .scenario import DIVERGENCE_RATE, STATISTICS, Scenario, metric_names
 
 __all__ = ["PRIMARY_METRIC", "best_controller", "run_seeds", "wilson_interval"]
 
-#: The metric whose median realisation keeps its time series in ``/runs/<c>/``.
 #: Above this many simulated samples (flights x steps) a local process pool is used.
 POOL_MIN_SAMPLES = 1_000_000
 #: Above this many samples a progress bar is shown (on a terminal).
@@ -37,6 +40,9 @@ PROGRESS_MIN_SAMPLES = 500_000
 BAND_MAX_REALISATIONS = 1000
 #: Percentiles [%] of the |e_xyz| band: its lower edge, middle and upper edge.
 BAND_PERCENTILES = (5.0, 50.0, 95.0)
+#: At most this many diverged realisations per controller keep their |e_xyz| (the first in seed
+#: order; drawn faintly up to their divergence in ``error.png``).
+DIVERGED_MAX_DRAWN = 20
 #: Two-sided 95 % standard-normal quantile of the Wilson interval.
 Z95 = 1.959963984540054
 
@@ -76,7 +82,8 @@ class SeedTable:
     metrics : dict of str to (N,) ndarray
         Every metric, NaN where the flight diverged.
     series_seed : int
-        Seed of the realisation whose series is kept (the median of :data:`PRIMARY_METRIC`).
+        Seed of the representative realisation whose series is kept (the same for every
+        controller, :func:`representative_seed`).
     exyz_band : (N_steps+1, 3) ndarray or None
         Per sample, the :data:`BAND_PERCENTILES` (p5, p50, p95) of the position error norm
         |e_xyz| [m] over the realisations that did not diverge (among the first
@@ -94,6 +101,11 @@ class SeedTable:
     series_seed: int
     exyz_band: np.ndarray | None = None
     band_realisations: int = 0
+    #: ``(seeds (K,), |e_xyz| (K, N_steps+1) [m])`` of the first :data:`DIVERGED_MAX_DRAWN`
+    #: diverged realisations (NaN after each one's divergence), or None.
+    diverged_exyz: tuple | None = None
+    #: How the representative realisation was chosen (``output.representative`` in words).
+    series_rule: str = ""
 
     @property
     def n_diverged(self) -> int:
@@ -224,15 +236,59 @@ def _pool_fly(args: tuple) -> list[dict[str, _Flight]]:
     return _fly(*args)
 
 
-def _median_seed(seeds: np.ndarray, primary: np.ndarray, diverged_at: np.ndarray) -> int:
-    """Seed of the lower median of ``primary`` over the survivors (of the divergence time when
-    none survived); a realisation, not an interpolation."""
-    key = primary if (~np.isnan(primary)).any() else diverged_at
-    idx = np.flatnonzero(~np.isnan(key))
-    if idx.size == 0:
-        return int(seeds[0])
-    order = idx[np.argsort(key[idx], kind="stable")]
-    return int(seeds[order[(order.size - 1) // 2]])
+def ranked(primary: np.ndarray, diverged_at: np.ndarray) -> np.ndarray:
+    """Indices of the realisations from best to worst: the survivors by ``primary`` (smaller
+    is better; NaN last among them), then the diverged ones, the earliest divergence worst;
+    ties keep seed order."""
+    div = ~np.isnan(diverged_at)
+    key2 = np.where(div, -np.nan_to_num(diverged_at, nan=0.0),
+                    np.where(np.isnan(primary), np.inf, primary))
+    return np.lexsort((np.arange(primary.size), key2, div.astype(np.int8)))
+
+
+def representative_seed(rule: str, seeds: np.ndarray, primary: np.ndarray,
+                        diverged_at: np.ndarray, first: str = "") -> tuple[int, str]:
+    """The seed whose series every controller keeps, and the rule in words.
+
+    ``rule`` is ``output.representative``: ``median`` -- the lower median of the first
+    controller's realisations over ALL of them ranked by :func:`ranked` (diverged worst), so a
+    run that diverged in most realisations shows a diverged flight; ``worst`` -- the last of
+    that ranking; ``seed N`` -- that realisation.
+
+    Raises
+    ------
+    ConfigError
+        ``seed N`` is not one of the run's seeds.
+    """
+    from .errors import ConfigError
+
+    n = int(seeds.size)
+    of = f" of {first}" if first else ""
+    if rule.startswith("seed "):
+        s = int(rule.split()[1])
+        if s not in set(seeds.tolist()):
+            raise ConfigError(f"output.representative: seed {s} is not one of the run's "
+                              f"{n} seeds (got {rule!r}; allowed: median, worst, or seed N "
+                              f"with N in {int(seeds.min())}..{int(seeds.max())})")
+        return s, f"seed {s} (output.representative)"
+    order = ranked(primary, diverged_at)
+    if rule == "worst":
+        return int(seeds[order[-1]]), f"worst {PRIMARY_METRIC}{of} over {n} seeds"
+    return int(seeds[order[(n - 1) // 2]]), f"median {PRIMARY_METRIC}{of} over {n} seeds"
+
+
+def _diverged_exyz(scenario: Scenario, design: object, c: str, seeds: np.ndarray,
+                   status: Sequence[str]) -> tuple | None:
+    """|e_xyz| of the first :data:`DIVERGED_MAX_DRAWN` diverged realisations of ``c``, flown
+    again (deterministic) rather than held for every seed; None when none diverged."""
+    from .core.simulation import simulate
+
+    idx = [k for k, st in enumerate(status) if st != "ok"][:DIVERGED_MAX_DRAWN]
+    if not idx or len(seeds) < 2:
+        return None
+    series = [error_norm(simulate(realisation(scenario, int(seeds[k])), design, c))
+              for k in idx]
+    return seeds[idx].copy(), np.vstack(series)
 
 
 def run_seeds(scenario: Scenario, *, workers: int | None = None,
@@ -258,9 +314,12 @@ def run_seeds(scenario: Scenario, *, workers: int | None = None,
     from .design import design_for
     from .metrics import metrics_of
 
-    design = design_for(scenario)
     seeds = scenario.seed_list()
     n = len(seeds)
+    if n > 1 and scenario.output.representative.startswith("seed "):  # refused before flying
+        representative_seed(scenario.output.representative, np.asarray(seeds, dtype=np.int64),
+                            np.zeros(n), np.full(n, math.nan))
+    design = design_for(scenario)
     samples = n * len(scenario.controllers) * scenario.design.n_steps
     workers = workers if workers is not None else (os.cpu_count() or 1)
     rows: list[dict[str, _Flight]] = []
@@ -286,20 +345,27 @@ def run_seeds(scenario: Scenario, *, workers: int | None = None,
     names = metric_names()
     seed_arr = np.asarray(seeds, dtype=np.int64)
     tables, runs, metrics = {}, {}, {}
+    parts = {}
     for c in scenario.controllers:
         status = tuple(r[c][0] for r in rows)
         vals = np.vstack([r[c][3] for r in rows])
         vals[np.array([s != "ok" for s in status])] = np.nan
         dat = np.array([r[c][1] if r[c][0] != "ok" else math.nan for r in rows])
-        m = {k: vals[:, j].copy() for j, k in enumerate(names)}
-        keep = _median_seed(seed_arr, m[PRIMARY_METRIC], dat)
+        parts[c] = (status, dat, {k: vals[:, j].copy() for j, k in enumerate(names)})
+    first = scenario.controllers[0]
+    keep, rule = representative_seed(scenario.output.representative, seed_arr,
+                                     parts[first][2][PRIMARY_METRIC], parts[first][1], first)
+    sc = realisation(scenario, keep)
+    for c in scenario.controllers:
+        status, dat, m = parts[c]
         kept = [r[c][4] for r in rows[:n_band] if r[c][0] == "ok"]
         tables[c] = SeedTable(seeds=seed_arr, status=status, diverged_at=dat,
                               reasons=tuple(r[c][2] for r in rows), metrics=m, series_seed=keep,
                               exyz_band=exyz_band(kept, scenario.design.n_steps + 1),
-                              band_realisations=len(kept))
+                              band_realisations=len(kept),
+                              diverged_exyz=_diverged_exyz(scenario, design, c, seed_arr, status),
+                              series_rule=rule)
         # The kept series is flown again (deterministic, ~1 ms) rather than held for every seed.
-        sc = realisation(scenario, keep)
         runs[c] = simulate(sc, design, c)
         metrics[c] = metrics_of(runs[c], sc.metrics, sc.duration)
     return MonteCarlo(scenario=scenario, design=design, seeds=tuple(seeds), tables=tables,

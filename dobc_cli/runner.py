@@ -116,10 +116,10 @@ def override_directory(config: Path, overrides: Sequence[str], scenario: Scenari
         return scenario
     tag = hashlib.sha256(json.dumps(relevant, sort_keys=True, default=str).encode()
                          ).hexdigest()[:8]
-    from .scenario import Output
 
     directory = f"{scenario.output_dir()}@{tag}"
-    return scenario.model_copy(update={"output": Output(directory=directory)})
+    return scenario.model_copy(update={"output": scenario.output.model_copy(
+        update={"directory": directory})})
 
 
 def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool = True,

@@ -12,10 +12,14 @@ Layout::
                        attrs: status, diverged_at, diverged_reason, controller
     /runs/<ctrl>/metrics   attrs: one float per metric, and ``units`` (JSON: metric -> unit)
     with ``seeds`` (N realisations), in addition:
-    /runs/<ctrl>/          attrs: seed (of the kept series: the median rmse_xyz realisation),
-                           series ("median rmse_xyz over N seeds")
+    /                      attrs: n_seeds, representative_seed (every controller's series)
+    /runs/<ctrl>/          attrs: seed (of the kept series: the representative realisation,
+                           the same for every controller; output.representative), series
+                           ("representative realisation, seed S: median rmse_xyz of dobc over
+                           N seeds")
     /runs/<ctrl>/seeds/    seed status diverged_at reason (N,), one (N,) per metric (NaN where
-                           the flight diverged)
+                           the flight diverged), exyz_band (N_steps+1, 3), exyz_diverged
+                           (K, N_steps+1; attrs seeds) of the first diverged realisations
     /runs/<ctrl>/statistics  attrs: mean_ std_ p50_ p95_ max_<metric> over the realisations
                            that did not diverge, divergence_rate (+ _low, _high: Wilson 95 %),
                            n_seeds
@@ -154,7 +158,9 @@ def _write_seeds(rg, table) -> None:
 
     n = len(table.status)
     rg.attrs["seed"] = int(table.series_seed)
-    rg.attrs["series"] = f"median {PRIMARY_METRIC} over {n} seeds"
+    rg.attrs["series"] = (f"representative realisation, seed {int(table.series_seed)}: "
+                          + (getattr(table, "series_rule", "")
+                             or f"median {PRIMARY_METRIC} over {n} seeds"))
     sg = rg.create_group("seeds")
     _ds(sg, "seed", table.seeds, "-")
     text = h5py.string_dtype()
@@ -167,6 +173,13 @@ def _write_seeds(rg, table) -> None:
     if getattr(table, "exyz_band", None) is not None:  # p5/p50/p95 of |e_xyz| per sample
         _ds(sg, "exyz_band", table.exyz_band, "m", ("p5", "p50", "p95"))
         sg["exyz_band"].attrs["realisations"] = int(table.band_realisations)
+    if getattr(table, "diverged_exyz", None) is not None:  # a few diverged flights' |e_xyz|
+        dseeds, dexyz = table.diverged_exyz
+        _ds(sg, "exyz_diverged", dexyz, "m")
+        sg["exyz_diverged"].attrs["seeds"] = np.asarray(dseeds, dtype=np.int64)
+        sg["exyz_diverged"].attrs["description"] = (
+            "|e_xyz| of the first diverged realisations (rows: attribute seeds), NaN after "
+            "the divergence")
     st = rg.create_group("statistics")
     for k, v in table.statistics().items():  # over the realisations that did not diverge
         st.attrs[k] = v
@@ -269,7 +282,10 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
                 if seed_tables is not None:
                     _write_seeds(rg, seed_tables[ctrl])
             if seed_tables is not None:
-                f.attrs["n_seeds"] = len(next(iter(seed_tables.values())).status)
+                first = next(iter(seed_tables.values()))
+                f.attrs["n_seeds"] = len(first.status)
+                # Every controller's series is this one realisation (one wind for all).
+                f.attrs["representative_seed"] = int(first.series_seed)
 
     atomic_write(Path(path), write)
 

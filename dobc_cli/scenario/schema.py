@@ -1102,6 +1102,14 @@ class Output(_Model):
                 raise ValueError(problem)
         return v
 
+    # --- output.representative (the realisation whose series a multi-seed run keeps) ---
+    representative: str = Field(
+        "median", pattern=r"^(median|worst|seed (0|[1-9][0-9]{0,18}))$",
+        description="Which realisation of a multi-seed run keeps its time series (the same "
+        "seed for every controller): 'median' (the median of the primary metric of the first "
+        "controller over all realisations, diverged ones ranked worst), 'worst', or 'seed N' "
+        "(N one of the run's seeds).")
+
 
 class Scenario(_Model):
     """A complete, validated scenario: the one object the rest of dobc reads."""
