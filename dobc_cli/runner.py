@@ -207,7 +207,13 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
                          name=scenario.name, design=design, runs=runs, metrics=metrics,
                          attrs=prov, seed_tables=tables, advice=found)
             atomic_write_text(stage / names[1],
-                              metrics_json(scenario.name, runs, metrics, prov, stats, found))
+                              metrics_json(scenario.name, runs, metrics, prov, stats, found,
+                                           seed_tables=tables))
+            if tables is not None and len(tables) > 1:  # paired per-seed comparisons
+                from .results.paired import of_seed_tables, paired_csv
+
+                atomic_write_text(stage / "paired.csv", paired_csv(of_seed_tables(tables)))
+                names.append("paired.csv")
             atomic_write_text(stage / names[2], header + cfg)
             if plots:
                 from .plots.flight import plot_all

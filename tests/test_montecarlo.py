@@ -89,10 +89,16 @@ def test_multi_seed_run_storage_and_bit_identity(tmp_path):
                 assert st["max_rmse_xyz"] == ok.max()
                 assert st["p95_rmse_xyz"] == pytest.approx(np.percentile(ok, 95), rel=1e-12)
             assert doc["statistics"][c]["n_seeds"] == 6
-            kept = int(f["runs"][c].attrs["seed"])
-            if (~div).any():  # the kept series is the (lower) median rmse_xyz realisation
-                order = np.argsort(s["rmse_xyz"][~div], kind="stable")
-                assert kept == s["seed"][~div][order[(order.size - 1) // 2]]
+            # One representative realisation for every controller (output.representative:
+            # median): the lower median of the FIRST controller's rmse_xyz over all seeds,
+            # a diverged one ranked worst (the earlier, the worse).
+            assert int(f["runs"][c].attrs["seed"]) == int(f.attrs["representative_seed"])
+            assert f"seed {int(f.attrs['representative_seed'])}" in f["runs"][c].attrs["series"]
+        first = _seeds_group(f, "dobc")
+        bad = np.array([x == b"diverged" for x in first["status"]])
+        key = sorted(range(6), key=lambda i: (bad[i], -first["diverged_at"][i] if bad[i]
+                                              else first["rmse_xyz"][i], i))
+        assert int(f.attrs["representative_seed"]) == first["seed"][key[(6 - 1) // 2]]
         dobc = _seeds_group(f, "dobc")
         assert 0 < np.sum(dobc["status"] == b"diverged") < 6  # both kinds present
         kept = int(f["runs"]["dobc"].attrs["seed"])
@@ -328,8 +334,10 @@ def test_exyz_band_is_the_percentile_over_single_runs(tmp_path, monkeypatch):
         assert (tab.exyz_band[:, 0] <= tab.exyz_band[:, 1]).all()
         assert (tab.exyz_band[:, 1] <= tab.exyz_band[:, 2]).all()
         kept = mcm.error_norm(mc.runs[c])
-        assert np.array_equal(kept, by_seed[tab.series_seed])
-        assert (np.min(ok, axis=0) <= kept).all() and (kept <= np.max(ok, axis=0)).all()
+        at = int(np.flatnonzero(tab.seeds == tab.series_seed)[0])
+        assert np.array_equal(kept, mcm.error_norm(flights[at]), equal_nan=True)
+        if tab.series_seed in by_seed:  # the representative flight survived: in the envelope
+            assert (np.min(ok, axis=0) <= kept).all() and (kept <= np.max(ok, axis=0)).all()
     assert 0 < mc.tables["dobc"].band_realisations < mc.tables["pid"].band_realisations == 6
     write_result(tmp_path / "r.h5", config_yaml=sc.to_yaml(), seed=0, name=sc.name,
                  design=mc.design, runs=mc.runs, metrics=mc.metrics, seed_tables=mc.tables)

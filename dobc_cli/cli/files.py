@@ -39,10 +39,22 @@ def show(result: Annotated[Path, typer.Argument(help="A result.h5, sweep.h5 or r
     stats = {c: dict(v.statistics) for c, v in s.runs.items() if v.statistics} or None
     _print_metrics({c: dict(v.metrics) for c, v in s.runs.items()},
                    {c: (v.status, v.diverged_at, v.diverged_reason) for c, v in s.runs.items()},
-                   stats, {c: v.attrs.get("seed") for c, v in s.runs.items()} if stats else None)
+                   stats, {c: v.attrs.get("seed") for c, v in s.runs.items()} if stats else None,
+                   _stored_paired(s) if stats else None)
     # The advisor's findings stored with the run, warnings first.
     for a in sorted(s.advice, key=lambda a: a.get("severity") != "warning"):
         typer.echo(f"{a.get('severity')}: {result}: {a.get('code')}: {a.get('message')}")
+
+
+def _stored_paired(s) -> list | None:
+    """The paired comparisons of a stored multi-seed result (recomputed from its per-seed
+    tables; None when they cannot be)."""
+    from ..results.paired import of_stored
+
+    try:
+        return of_stored(s.runs) or None
+    except (KeyError, ValueError):
+        return None
 
 
 @app.command()

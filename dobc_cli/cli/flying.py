@@ -75,9 +75,10 @@ def design(config: Annotated[Path, typer.Argument(help="Scenario YAML file.")],
 
 
 def _print_metrics(metrics: dict, status: dict, stats: dict | None = None,
-                   series_seeds: dict | None = None) -> None:
-    """The side-by-side table (statistics when there are seeds) and the best-controller line;
-    ``status[c]`` is ``(status, diverged_at, reason)``."""
+                   series_seeds: dict | None = None, paired: list | None = None) -> None:
+    """The side-by-side table (statistics when there are seeds), the paired per-seed
+    comparisons (``paired``) and the best-controller line; ``status[c]`` is
+    ``(status, diverged_at, reason)``."""
     from rich.console import Console
 
     from ..results.tables import metrics_table, statistics_table, summary_line
@@ -85,6 +86,10 @@ def _print_metrics(metrics: dict, status: dict, stats: dict | None = None,
     many = stats is not None and next(iter(stats.values()))["n_seeds"] > 1
     table = statistics_table(stats, series_seeds) if many else metrics_table(metrics, status)
     Console(width=120).print(table)
+    if paired:
+        from ..results.paired import paired_table
+
+        Console(width=120).print(paired_table(paired))
     typer.echo(summary_line(metrics, status, stats if many else None))
 
 
@@ -151,8 +156,14 @@ def run(
                                advice=findings, overrides=overrides)
     mc = outcome.montecarlo
     status = {c: (r.status, r.diverged_at, r.diverged_reason) for c, r in outcome.runs.items()}
+    paired = None
+    if mc is not None and mc.n_seeds > 1 and len(mc.tables) > 1:
+        from ..results.paired import of_seed_tables
+
+        paired = of_seed_tables(mc.tables)
     _print_metrics(outcome.metrics, status, mc.statistics() if mc is not None else None,
-                   {c: t.series_seed for c, t in mc.tables.items()} if mc is not None else None)
+                   {c: t.series_seed for c, t in mc.tables.items()} if mc is not None else None,
+                   paired)
     typer.echo(one_line(f"wrote {len(outcome.files)} files to {outcome.files[0].parent}"))
     if mc is None:
         for c, r in outcome.runs.items():

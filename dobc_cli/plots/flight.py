@@ -38,6 +38,20 @@ V_STYLE = {"color": "#8B4513", "ls": "-", "lw": 1.4}
 LUMPED_STYLE = {"color": "#000000", "ls": "-.", "lw": 0.9, "zorder": 6}
 
 
+#: Further shades of each controller's hue (a second DOBC run in ``dobc compare``).
+CTRL_SHADES = {"dobc": ("#1f4fd8", "#6fa8ff", "#0b2470", "#3d8bd9", "#9bb7f0"),
+               "pid": ("#2ca02c", "#8fd18f", "#125c12", "#5fbf3f", "#b5e0a0"),
+               "lqr": ("#d62728", "#ff9896", "#7a1010", "#e8603c", "#f5b0b0")}
+
+
+def controller_shade(name: str, k: int, index: int = 0) -> str:
+    """The ``k``-th shade of a controller's colour (k = 0: :func:`controller_colour`)."""
+    if name in CTRL_SHADES:
+        shades = CTRL_SHADES[name]
+        return shades[k % len(shades)]
+    return controller_colour(name, index)
+
+
 def controller_colour(name: str, index: int = 0) -> str:
     """The colour of a controller (or of the ``index``-th run of ``dobc compare``)."""
     if name in CTRL_COLOURS:
@@ -121,9 +135,20 @@ def _legend(fig, axes, *, ncol: int | None = None, fontsize: int = 8) -> None:
                 handles.append(h)
                 labels.append(lab)
     if handles:
+        width, height = fig.get_size_inches()
+        # As many columns as the widest label allows across the figure, rows beyond that;
+        # the axes move down to make room (no entry is cut at the figure's edge).
+        entry = max(len(lab) for lab in labels) * 0.0075 * fontsize + 0.5  # [in]
+        fit = max(1, int(width * 0.98 // entry))
+        cols = max(1, min(ncol or min(len(labels), 5), fit, len(labels)))
+        rows = -(-len(labels) // cols)
+        room = 1.0 - (0.32 + 0.175 * rows) / height  # the title above the legend
         top = max(ax.get_position().y1 for ax in axes)
+        if room < top:
+            fig.subplots_adjust(top=room)
+            top = max(ax.get_position().y1 for ax in axes)
         fig.legend(handles, labels, loc="lower center", bbox_to_anchor=(0.5, top + 0.004),
-                   ncol=ncol or min(len(labels), 5), fontsize=fontsize, frameon=False)
+                   ncol=cols, fontsize=fontsize, frameon=False)
 
 
 def _finish(fig, axes, title: str, path: Path, *, ncol: int | None = None) -> Path:
@@ -136,7 +161,28 @@ def _finish(fig, axes, title: str, path: Path, *, ncol: int | None = None) -> Pa
 
 
 def _label(name: str, res) -> str:
-    return name if getattr(res, "status", "ok") == "ok" else f"{name} (diverged)"
+    """A run's legend entry: its own (``Drawn.legend``: a multi-seed run's "dobc (diverged
+    15/20)") or the name, "(diverged)" when the drawn flight diverged."""
+    legend = getattr(res, "legend", None) or name
+    return legend if getattr(res, "status", "ok") == "ok" else f"{legend}; this flight diverged"
+
+
+def _colour(name: str, index: int, res) -> str:
+    """A run's colour: its own (``Drawn.colour``) or its controller's."""
+    return getattr(res, "colour", None) or controller_colour(name, index)
+
+
+class Drawn:
+    """A flight as drawn: the SimResult-like ``res`` (every attribute forwarded) with its own
+    ``legend`` and ``colour`` (None: the controller's)."""
+
+    def __init__(self, res, legend: str | None = None, colour: str | None = None) -> None:
+        self._res = res
+        self.legend = legend
+        self.colour = colour
+
+    def __getattr__(self, name: str):
+        return getattr(self._res, name)
 
 
 def tracking_figure(runs: Mapping[str, object], path: Path, title: str) -> Path:
@@ -147,53 +193,102 @@ def tracking_figure(runs: Mapping[str, object], path: Path, title: str) -> Path:
     for k, ax in enumerate(axes):
         ax.plot(first.t, first.r[:, k], label="reference", **REF_STYLE)
         for i, (c, res) in enumerate(runs.items()):
-            ax.plot(res.t, res.y[:, k], color=controller_colour(c, i), lw=1.0,
+            ax.plot(res.t, res.y[:, k], color=_colour(c, i, res), lw=1.0,
                     label=_label(c, res))
         flatten_if_noise(ax, first.r[:, k], *(res.y[:, k] for res in runs.values()))
     for i, (c, res) in enumerate(runs.items()):
-        mark_divergence(axes, res, controller_colour(c, i), c)
+        mark_divergence(axes, res, _colour(c, i, res), c)
     return _finish(fig, axes, f"{title}: reference vs response", path)
 
 
 def path3d_figure(runs: Mapping[str, object], path: Path, title: str) -> Path:
-    """The 3-D path; an axis with no motion above the floor is drawn flat and says so."""
+    """The 3-D path beside its x-y view (top view, equal scales); an axis with no motion
+    above the floor is drawn flat and says so."""
     first = next(iter(runs.values()))
-    fig = new_figure((6, 5.4))
-    ax = fig.add_subplot(projection="3d")
-    fig.subplots_adjust(left=0.02, right=0.92, top=0.86, bottom=0.04)
+    fig = new_figure((11, 5.4))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    top = fig.add_subplot(1, 2, 2)
+    fig.subplots_adjust(left=0.02, right=0.97, top=0.84, bottom=0.1, wspace=0.15)
     ax.plot(first.r[:, 0], first.r[:, 1], first.r[:, 2], label="reference", **REF_STYLE)
+    top.plot(first.r[:, 0], first.r[:, 1], **REF_STYLE)
     for i, (c, res) in enumerate(runs.items()):
-        col = controller_colour(c, i)
+        col = _colour(c, i, res)
         ax.plot(res.y[:, 0], res.y[:, 1], res.y[:, 2], color=col, lw=1.0, label=_label(c, res))
-        if res.status != "ok":
-            ok = np.isfinite(res.y[:, 0])
-            if ok.any():
-                j = int(np.nonzero(ok)[0][-1])
-                ax.scatter([res.y[j, 0]], [res.y[j, 1]], [res.y[j, 2]], marker="X", s=50,
-                           color=col, label=f"{c} diverged (t = {res.diverged_at:.2f} s)")
+        top.plot(res.y[:, 0], res.y[:, 1], color=col, lw=1.0)
+        ok = np.isfinite(res.y[:, 0])
+        if ok.any():
+            top.plot([res.y[ok, 0][0]], [res.y[ok, 1][0]], "o", color=col, ms=4)
+        if res.status != "ok" and ok.any():
+            j = int(np.nonzero(ok)[0][-1])
+            ax.scatter([res.y[j, 0]], [res.y[j, 1]], [res.y[j, 2]], marker="X", s=50,
+                       color=col, label=f"{c} diverged (t = {res.diverged_at:.2f} s)")
+            top.plot([res.y[j, 0]], [res.y[j, 1]], "X", color=col, ms=7)
     for k, name in enumerate("xyz"):
         getattr(ax, f"set_{name}label")(f"{name} [m]")
         flatten_if_noise(ax, first.r[:, k], *(res.y[:, k] for res in runs.values()), axis=name)
+    ax.xaxis.set_major_locator(_few_ticks())
+    ax.yaxis.set_major_locator(_few_ticks())
+    ax.tick_params(labelsize=7)
+    top.set_xlabel("x [m]")
+    top.set_ylabel("y [m]")
+    top.set_aspect("equal", adjustable="datalim")
+    top.grid(alpha=0.3)
+    top.set_title("x-y (top view; o start)", fontsize=9)
     _legend(fig, [ax], ncol=4)
     fig.suptitle(f"{title}: 3-D path", y=0.995, va="top", fontsize=10)
     save_figure(fig, path)
     return path
 
 
+def _few_ticks():
+    from matplotlib.ticker import MaxNLocator
+
+    return MaxNLocator(4)
+
+
+#: A tail panel (or a symlog axis) is added when the whole flight's peak exceeds the tail's by
+#: this factor: the start-up would otherwise set the scale and hide the steady state.
+TAIL_RATIO = 20.0
+
+
+def _tail_mask(t: np.ndarray, tail_start: float | None, n: int | None = None) -> np.ndarray:
+    tt = np.asarray(t)[: n if n is not None else None]
+    return tt >= (tail_start if tail_start is not None else np.inf)
+
+
+def _peak(a: np.ndarray) -> float:
+    a = np.abs(np.asarray(a, dtype=float))
+    a = a[np.isfinite(a)]
+    return float(a.max()) if a.size else 0.0
+
+
 def error_figure(runs: Mapping[str, object], path: Path, title: str,
-                 bands: Mapping[str, tuple[np.ndarray, int]] | None = None) -> Path:
+                 bands: Mapping[str, tuple[np.ndarray, int]] | None = None,
+                 diverged: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None,
+                 tail_start: float | None = None) -> Path:
     """|e_xyz| (log, cut at the floor) and the per-axis errors, one colour per run.
 
     ``bands`` (multi-seed runs): per controller, its (N_steps+1, 3) p5/p50/p95 of |e_xyz| [m]
     over the realisations that did not diverge and how many they are; the p5-p95 band is
-    shaded in the controller's colour behind its kept (median-rmse) flight.
+    shaded in the controller's colour behind its representative flight. ``diverged``: per
+    controller, ``(seeds (K,), |e_xyz| (K, N_steps+1))`` of diverged realisations, drawn
+    faintly up to their divergence. ``tail_start`` [s]: when the start-up dwarfs the steady
+    state (:data:`TAIL_RATIO`), a third panel shows the per-axis errors over the tail alone.
     """
-    fig, axes = _stack(("|e_xyz| [m]", "e [m]"), left=0.13, height=5.5)
+    e_of = {c: res.y - res.r for c, res in runs.items()}
+    first = next(iter(runs.values()))
+    tail = _tail_mask(first.t, tail_start)
+    whole = max(_peak(e[:, :3]) for e in e_of.values())
+    steady = max(_peak(e[tail, :3]) for e in e_of.values()) if tail.any() else 0.0
+    with_tail = bool(tail.any()) and steady > 0 and whole > TAIL_RATIO * steady
+    labels = ("|e_xyz| [m]", "e [m]") + ((f"tail, t >= {tail_start:g} s: e [m]",)
+                                         if with_tail else ())
+    fig, axes = _stack(labels, left=0.13, height=7.5 if with_tail else 5.5)
     styles = ("-", "--", ":")
     e_all, norms = [], []  # per-axis errors; |e_xyz| and the bands' edges (the y range)
     for i, (c, res) in enumerate(runs.items()):
-        col = controller_colour(c, i)
-        e = res.y - res.r
+        col = _colour(c, i, res)
+        e = e_of[c]
         e_all.append(e[:, :3])
         enorm = np.sqrt(np.sum(e[:, :3] ** 2, axis=1))
         norms.append(enorm)
@@ -202,10 +297,20 @@ def error_figure(runs: Mapping[str, object], path: Path, title: str,
             axes[0].fill_between(res.t, band[:, 0], band[:, 2], color=col, alpha=0.2, lw=0,
                                  label=f"{c} p5-p95, {n_band} seeds")
             norms.append(band[:, [0, 2]].ravel())
+        div = (diverged or {}).get(c)
+        if div is not None and len(div[0]):
+            for row in np.atleast_2d(div[1]):
+                axes[0].plot(res.t[: row.size], row, color=col, lw=0.6, alpha=0.3)
+            axes[0].plot([], [], color=col, lw=0.6, alpha=0.5,
+                         label=f"{c}: {len(div[0])} diverged seeds, until divergence")
+            d = np.asarray(div[1], dtype=float)
+            norms.append(d[np.isfinite(d) & (d < 1e3)])
         axes[0].plot(res.t, enorm, color=col, lw=1.0,
                      label=_label(c, res))
         for k in range(3):
             axes[1].plot(res.t, e[:, k], color=col, ls=styles[k], lw=0.9)
+            if with_tail:
+                axes[2].plot(res.t[tail], e[tail, k], color=col, ls=styles[k], lw=0.9)
     # Line styles name the axes once (black handles), colours the runs.
     for k in range(3):
         axes[1].plot([], [], color="k", ls=styles[k], lw=0.9, label=f"e_{OUTPUT_NAMES[k]}")
@@ -217,37 +322,102 @@ def error_figure(runs: Mapping[str, object], path: Path, title: str,
         axes[0].set_ylim(max(FLAT_FLOOR, positive.min() / 2) if positive.size else FLAT_FLOOR,
                          top * 2)
     flatten_if_noise(axes[1], *e_all)
+    if with_tail:
+        # The tail panel shares t; its y range is the tail's alone (the x range stays whole,
+        # so the panel reads "the same flight, zoomed in y after t_tail").
+        axes[2].set_ylim(-1.15 * steady, 1.15 * steady)
+        axes[2].axvspan(first.t[0], tail_start, color="#f2f2f2", zorder=0)
+        axes[2].text(0.5 * (first.t[0] + tail_start), 0.0, "start-up: see above",
+                     ha="center", va="center", fontsize=8, color="#777777")
+        axes[2].axvline(tail_start, color="#888888", lw=0.8)
+        axes[1].axvline(tail_start, color="#888888", lw=0.8)
     for i, (c, res) in enumerate(runs.items()):
-        mark_divergence(axes, res, controller_colour(c, i), c)
+        mark_divergence(axes, res, _colour(c, i, res), c)
     # With bands: a column per controller (band over line), then the axes' line styles.
     ncol = len(runs) + 2 if len(norms) > len(runs) else 6
     return _finish(fig, axes, f"{title}: tracking error", path, ncol=ncol)
 
 
-def control_figure(runs: Mapping[str, object], path: Path, title: str) -> Path:
-    """Control inputs (deviation from hover); a panel of saturated rotors when limits hit."""
+def rotor_limits(scenario) -> dict[int, tuple[float, str]]:
+    """Per input channel k, the rotors' attainable |u_k| (roll/pitch ``d_mm b_t omega_max^2``,
+    yaw ``2 k_d omega_max^2``, the advisor's ``linear-validity`` numbers [N m]) and a note
+    whether the plant enforces them (``plant.rotors.enabled``)."""
+    rot = scenario.plant.rotors
+    on = "enforced" if rot.enabled else "not enforced: plant.rotors off"
+    tau = rot.d_mm * rot.b_t * rot.omega_max ** 2
+    yaw = 2 * rot.k_d * rot.omega_max ** 2
+    return {1: (tau, on), 2: (tau, on), 3: (yaw, on)}
+
+
+def control_figure(runs: Mapping[str, object], path: Path, title: str,
+                   limits: Mapping[int, tuple[float, str]] | None = None,
+                   tail_start: float | None = None) -> Path:
+    """Control inputs (deviation from hover); a panel of saturated rotors when limits hit.
+
+    ``limits`` (:func:`rotor_limits`): per channel, the rotors' attainable |u| drawn as two
+    grey dash-dot lines. ``tail_start`` [s]: when a channel's start-up peak exceeds its tail's
+    by :data:`TAIL_RATIO`, a second column shows every channel over the tail alone, on its own
+    scale, so the steady state stays readable beside the spike.
+    """
     sat = {c: r.saturated for c, r in runs.items() if getattr(r, "saturated", None) is not None}
     hit = any(np.any(np.asarray(s) > 0) for s in sat.values())
     labels = tuple(f"u_{INPUT_NAMES[k]} [{INPUT_UNITS_LIST[k]}]" for k in range(4))
+    first = next(iter(runs.values()))
+    tail = _tail_mask(first.t, tail_start, first.u.shape[0])
+    whole = [max(_peak(res.u[:, k]) for res in runs.values()) for k in range(4)]
+    steady = [max(_peak(res.u[tail, k]) for res in runs.values()) if tail.any() else 0.0
+              for k in range(4)]
+    zoom = any(st > FLAT_FLOOR and w > TAIL_RATIO * st for w, st in zip(whole, steady,
+                                                                         strict=True))
     fig, axes = _stack(labels + (("rotors at a limit [-]",) if hit else ()), left=0.15,
                        height=9.5 if hit else 8.0)
+    right = []
+    if zoom:
+        fig.set_size_inches(11.5, fig.get_size_inches()[1])
+        fig.subplots_adjust(left=0.09, right=0.62)
+        for k, ax in enumerate(axes[:4]):
+            pos = ax.get_position()
+            rax = fig.add_axes((0.71, pos.y0, 0.27, pos.height),
+                               sharex=right[0] if right else None)
+            rax.grid(alpha=0.3)
+            if k < 3:
+                rax.tick_params(labelbottom=False)
+            right.append(rax)
+        right[0].set_title(f"tail, t >= {tail_start:g} s (own scale)", fontsize=9)
     for k in range(4):
         for i, (c, res) in enumerate(runs.items()):
-            axes[k].plot(res.t[:-1], res.u[:, k], color=controller_colour(c, i), lw=0.9,
+            axes[k].plot(res.t[:-1], res.u[:, k], color=_colour(c, i, res), lw=0.9,
                          label=_label(c, res))
-        flatten_if_noise(axes[k], *(res.u[:, k] for res in runs.values()))
+            if zoom:
+                right[k].plot(res.t[:-1][tail], res.u[tail, k], color=_colour(c, i, res),
+                              lw=0.9)
+        if zoom:
+            flatten_if_noise(right[k], *(res.u[tail, k] for res in runs.values()))
+        if flatten_if_noise(axes[k], *(res.u[:, k] for res in runs.values())):
+            continue
+        if limits and k in limits:
+            lim, note = limits[k]
+            for sign in (1, -1):
+                axes[k].axhline(sign * lim, color="#555555", ls="-.", lw=0.9,
+                                label=f"rotors' attainable torque ({note})" if sign > 0
+                                else "_")
+            axes[k].annotate(f"±{lim:.3g} N m", (1.0, lim), xycoords=("axes fraction", "data"),
+                             xytext=(-2, 2), textcoords="offset points", ha="right",
+                             va="bottom", fontsize=7, color="#555555")
+    if zoom:
+        right[-1].set_xlabel("t [s]")
     note = ""
     if hit:
         for i, (c, res) in enumerate(runs.items()):
             if c in sat:
-                axes[4].step(res.t[:-1], sat[c], where="post", color=controller_colour(c, i),
+                axes[4].step(res.t[:-1], sat[c], where="post", color=_colour(c, i, res),
                              lw=0.9)
         axes[4].set_ylim(-0.2, 4.2)
         note = " (rotor limits hit)"
     elif sat:
         note = " (rotor limits on, never reached)"
     for i, (c, res) in enumerate(runs.items()):
-        mark_divergence(axes, res, controller_colour(c, i), c)
+        mark_divergence(axes, res, _colour(c, i, res), c)
     return _finish(fig, axes, f"{title}: control input, deviation from hover{note}", path)
 
 
@@ -300,23 +470,45 @@ def plot_all(runs: Mapping[str, object], out_dir: Path, title: str, *, scenario=
     title : str
         Figure title prefix (the scenario name).
     scenario : Scenario, optional
-        Gives the mean wind (``wind.png`` is drawn whenever its wind is on).
+        Gives the mean wind (``wind.png`` is drawn whenever its wind is on), the tail window
+        and the rotors' limits.
     design : Design, optional
         With ``scenario``: the nominal model for the lumped disturbance.
     seed_tables : mapping of str to SeedTable, optional
-        A multi-seed run's tables (:mod:`dobc_cli.montecarlo`): their |e_xyz| bands are shaded
-        in ``error.png``.
+        A multi-seed run's tables (:mod:`dobc_cli.montecarlo`): every title names the
+        representative seed, every legend the fraction diverged; the |e_xyz| bands and the
+        diverged realisations are drawn in ``error.png``; ``seeds.png`` (and, with two or more
+        controllers, ``paired.png``) are written.
 
     Files: ``tracking.png``, ``path3d.png``, ``error.png``, ``control.png``,
-    ``disturbance.png`` (of DOBC, or the first controller), ``wind.png`` (wind on).
+    ``disturbance.png`` (of DOBC, or the first controller), ``wind.png`` (wind on),
+    ``seeds.png`` and ``paired.png`` (multi-seed).
     """
     out_dir = Path(out_dir)
-    bands = {c: (t.exyz_band, t.band_realisations) for c, t in (seed_tables or {}).items()
+    tables = dict(seed_tables or {})
+    many = bool(tables) and len(next(iter(tables.values())).status) > 1
+    bands = {c: (t.exyz_band, t.band_realisations) for c, t in tables.items()
              if getattr(t, "exyz_band", None) is not None}
+    diverged = {c: t.diverged_exyz for c, t in tables.items()
+                if getattr(t, "diverged_exyz", None) is not None}
+    if many:
+        from .seeds import diverged_label
+
+        t0 = next(iter(tables.values()))
+        rule = getattr(t0, "series_rule", "") or f"of {len(t0.status)} seeds"
+        title = f"{title}, seed {t0.series_seed} ({rule})"
+        runs = {c: Drawn(r, diverged_label(c, tables[c].status)) if c in tables else r
+                for c, r in runs.items()}
+    tail = limits = None
+    if scenario is not None:
+        from ..metrics import metric_window
+
+        tail = metric_window(scenario.metrics, scenario.duration)[0]
+        limits = rotor_limits(scenario)
     paths = [tracking_figure(runs, out_dir / "tracking.png", title),
              path3d_figure(runs, out_dir / "path3d.png", title),
-             error_figure(runs, out_dir / "error.png", title, bands),
-             control_figure(runs, out_dir / "control.png", title)]
+             error_figure(runs, out_dir / "error.png", title, bands, diverged, tail),
+             control_figure(runs, out_dir / "control.png", title, limits, tail)]
     name = "dobc" if "dobc" in runs else next(iter(runs))
     est = runs[name]
     lumped = None
@@ -329,4 +521,12 @@ def plot_all(runs: Mapping[str, object], out_dir: Path, title: str, *, scenario=
     if wind_on:
         mean = scenario.wind.mean if scenario is not None else np.nanmean(est.wind, axis=0)
         paths.append(wind_figure(est.t, est.wind, tuple(mean), out_dir / "wind.png", title))
+    if many:
+        from .seeds import paired_figure, seeds_figure
+
+        paths.append(seeds_figure(tables, out_dir / "seeds.png", scenario.name
+                                  if scenario is not None else title))
+        if len(tables) > 1:
+            paths.append(paired_figure(tables, out_dir / "paired.png", scenario.name
+                                       if scenario is not None else title))
     return paths

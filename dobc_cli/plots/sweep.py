@@ -23,7 +23,9 @@ if TYPE_CHECKING:
     from ..sweep.plan import SweepPlan
 
 #: Cells annotated with their value up to this many cells.
-ANNOTATE_MAX_CELLS = 400
+ANNOTATE_MAX_CELLS = 200
+#: Font size [pt] of the cell labels (never smaller: above ANNOTATE_MAX_CELLS none is drawn).
+LABEL_FONTSIZE = 8
 
 
 def _to_scale(values: Sequence[Any]) -> bool:
@@ -118,7 +120,10 @@ def heatmap(path: Path, *, x_label: str, x_values: Sequence[Any], y_label: str,
         norm = Normalize(0, 1)
     cmap = colormap("viridis").with_extremes(bad="#bbbbbb")
     nx, ny = len(xc), len(yc)
-    fig = new_figure((min(16, max(6.0, 0.42 * nx + 2.5)), min(12, max(3.8, 0.42 * ny + 2.0))))
+    # Cells wide enough for an 8 pt label ("1.2e-05") when labelled; none above the count.
+    labelled = nx * ny <= ANNOTATE_MAX_CELLS
+    cell = 0.62 if labelled else 0.42
+    fig = new_figure((min(18, max(6.0, cell * nx + 2.5)), min(13, max(3.8, 0.42 * ny + 2.0))))
     ax = fig.subplots()
     mesh = ax.pcolormesh(xe, ye, np.ma.masked_invalid(zz), cmap=cmap, norm=norm,
                          shading="flat")
@@ -129,14 +134,15 @@ def heatmap(path: Path, *, x_label: str, x_values: Sequence[Any], y_label: str,
             if diverged[i, j]:
                 ax.add_patch(Rectangle((xe[i], ye[j]), xe[i + 1] - xe[i], ye[j + 1] - ye[j],
                                        fill=False, hatch="xx", edgecolor="red", lw=0.0))
-    if nx * ny <= ANNOTATE_MAX_CELLS:
+    if labelled:
         for i in range(nx):
             for j in range(ny):
                 v = zz[j, i]
                 if np.isfinite(v):
                     rgba = cmap(norm(v))
                     dark = 0.299 * rgba[0] + 0.587 * rgba[1] + 0.114 * rgba[2] < 0.5
-                    ax.text(xc[i], yc[j], f"{v:.2g}", ha="center", va="center", fontsize=6,
+                    ax.text(xc[i], yc[j], f"{v:.2g}", ha="center", va="center",
+                            fontsize=LABEL_FONTSIZE,
                             color="white" if dark else "black")
     note = "red x: a seed diverged; grey: no ok flight"
     star = (_position(nominal[0], x_values, xc, xt), _position(nominal[1], y_values, yc, yt))

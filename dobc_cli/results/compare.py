@@ -69,7 +69,78 @@ def _flight(run) -> SimpleNamespace:
                            saturated=run.arrays.get("saturated"))
 
 
-def _labels(paths: list[Path], names: list[str], given: list[str] | None) -> list[str]:
+#: Keys of a stored scenario that never tell two runs apart in a label.
+_NOT_DISTINGUISHING = ("name", "description", "output", "expect")
+#: At most this many distinguishing settings are named in a label.
+LABEL_KEYS = 3
+
+
+def _flat(d: Any, prefix: str = "") -> dict[str, Any]:
+    """A nested mapping as ``dotted.key -> value`` (lists are values)."""
+    if not isinstance(d, dict):
+        return {prefix: d}
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        out.update(_flat(v, f"{prefix}.{k}" if prefix else str(k)))
+    return out
+
+
+def _value_text(v: Any) -> str:
+    """A setting as the user would type it after ``--set key=``."""
+    import json
+
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    if isinstance(v, (list, tuple)):
+        return "[" + ",".join(_value_text(x) for x in v) + "]"
+    return v if isinstance(v, str) else json.dumps(v)
+
+
+def overrides_of(config_yaml: str, run_dir: Path | None = None) -> list[str]:
+    """The ``--set`` items a run was made with (the header of the config.yaml beside it), if
+    any."""
+    if run_dir is None or not (run_dir / "config.yaml").is_file():
+        return []
+    try:
+        text = (run_dir / "config.yaml").read_text(encoding="utf-8")[:100_000]
+    except (OSError, UnicodeDecodeError):
+        return []
+    out = []
+    for line in text.splitlines():
+        if not line.startswith("#"):
+            break
+        if line.startswith("#   --set "):
+            out.append(line[len("#   --set "):].strip())
+    return out
+
+
+def distinguishing(configs: list[str], overrides: list[list[str]]) -> list[list[str]]:
+    """Per run, the settings that tell it apart from the others: its ``--set`` items that are
+    not common to every run, else the keys whose stored values differ between the runs
+    (``design.Ro=0.0001``); at most :data:`LABEL_KEYS` each (then ``+N more``)."""
+    import yaml
+
+    common = set.intersection(*(set(o) for o in overrides)) if overrides else set()
+    own = [[o for o in ov if o not in common and o.split("=", 1)[0].split(".")[0]
+            not in _NOT_DISTINGUISHING] for ov in overrides]
+    if not all(own):
+        flats = []
+        for text in configs:
+            try:
+                doc = yaml.safe_load(text)
+            except yaml.YAMLError:
+                doc = {}
+            flats.append(_flat(doc if isinstance(doc, dict) else {}))
+        keys = [k for k in dict.fromkeys(k for f in flats for k in f)
+                if k.split(".")[0] not in _NOT_DISTINGUISHING
+                and len({repr(f.get(k)) for f in flats}) > 1]
+        own = [[f"{k}={_value_text(f.get(k))}" for k in keys] for f in flats]
+    return [o[:LABEL_KEYS] + ([f"+{len(o) - LABEL_KEYS} more"] if len(o) > LABEL_KEYS else [])
+            for o in own]
+
+
+def _labels(paths: list[Path], names: list[str], given: list[str] | None,
+            settings: list[list[str]] | None = None) -> list[str]:
     if given:
         if len(given) != len(paths):
             raise ConfigError(f"--label: {len(given)} given for {len(paths)} result files "
@@ -78,7 +149,10 @@ def _labels(paths: list[Path], names: list[str], given: list[str] | None) -> lis
             raise ConfigError(f"--label: labels must differ (got {given})")
         return list(given)
     out = list(names)
-    if len(set(out)) < len(out):  # the same scenario twice: tell them apart by directory
+    if len(set(out)) < len(out) and settings and all(settings):
+        # The same scenario twice: tell them apart by what was changed (design.Ro=0.0001).
+        out = [f"{n} ({', '.join(s)})" for n, s in zip(names, settings, strict=True)]
+    if len(set(out)) < len(out):  # nothing to tell them apart by but the directory
         out = [f"{n} ({p.parent.name or p.stem})" for n, p in zip(names, paths, strict=True)]
     if len(set(out)) < len(out):
         out = [f"{o} #{k + 1}" for k, o in enumerate(out)]
@@ -104,20 +178,25 @@ def load_compared(paths: list[Path], *, labels: list[str] | None = None,
     ConfigError
         References differ (and that is not allowed), or bad labels.
     """
+    from .layout import result_errors
     from .stored import open_result
 
     if len(paths) < 2:
         raise ConfigError("compare: give at least two result files")
     flights, metrics, stats, ctrls, names, bands = [], [], [], [], [], []
+    configs, overrides = [], []
     for p in paths:
         stored = open_result(Path(p))
+        configs.append(stored.config_yaml)
+        overrides.append(overrides_of(stored.config_yaml, Path(p).parent))
         c = controller or next(iter(stored.runs))
         if c not in stored.runs:
             raise ResultError(f"{p}: no controller {c!r} (has {', '.join(stored.runs)})")
         flights.append(_flight(stored.runs[c]))
         metrics.append(dict(stored.runs[c].metrics))
         stats.append(dict(stored.runs[c].statistics))
-        bands.append(_band(Path(p), c))
+        with result_errors(Path(p)):
+            bands.append(_band(Path(p), c))
         ctrls.append(c)
         names.append(stored.name + ("" if controller else f" {c}"))
     same = True
@@ -130,7 +209,8 @@ def load_compared(paths: list[Path], *, labels: list[str] | None = None,
                         else f"differs by up to {diff:.3g}")
                 raise ConfigError(f"{p}: its reference {what} from {paths[0]}'s; pass "
                                   "--allow-different-references to compare anyway")
-    return Compared(labels=tuple(_labels([Path(p) for p in paths], names, labels)),
+    settings = distinguishing(configs, overrides) if not labels else None
+    return Compared(labels=tuple(_labels([Path(p) for p in paths], names, labels, settings)),
                     paths=tuple(Path(p) for p in paths), controllers=tuple(ctrls),
                     flights=tuple(flights), metrics=tuple(metrics), same_reference=same,
                     statistics=tuple(stats), bands=tuple(bands))
@@ -236,21 +316,42 @@ def _csv_cell(v: float, scored: bool) -> str:
     return cell if cell in ("-", "n/a") else repr(v)
 
 
+def run_colours(controllers: tuple[str, ...]) -> list[str]:
+    """One colour per compared run: its controller's (DOBC blue, PID green, LQR red) for the
+    first run of each controller, then shades of the same hue (so a DOBC is always a blue)."""
+    from ..plots.flight import controller_shade
+
+    seen: dict[str, int] = {}
+    out = []
+    for i, c in enumerate(controllers):
+        k = seen.get(c, 0)
+        seen[c] = k + 1
+        out.append(controller_shade(c, k, i))
+    return out
+
+
 def write_comparison(cmp: Compared, out_dir: Path) -> list[Path]:
-    """Write ``compare_tracking.png``, ``compare_error.png`` and ``compare.csv``."""
+    """Write ``compare_tracking.png``, ``compare_error.png`` and ``compare.csv`` all or
+    nothing (:class:`~dobc_cli.results.layout.StagedFiles`): a failure leaves the previous
+    comparison as it was.
+
+    Raises
+    ------
+    ResultError
+        A file's series cannot be drawn (a forged or foreign file); nothing is written.
+    """
     import csv
     import io
 
-    from ..plots.flight import error_figure, tracking_figure
-    from .layout import atomic_write_text
+    from ..errors import one_line
+    from ..plots.flight import Drawn, error_figure, tracking_figure
+    from .layout import StagedFiles, atomic_write_text
 
     out_dir = Path(out_dir)
-    runs = dict(zip(cmp.labels, cmp.flights, strict=True))
+    colours = run_colours(cmp.controllers)
+    runs = {lab: Drawn(f, colour=col)
+            for lab, f, col in zip(cmp.labels, cmp.flights, colours, strict=True)}
     note = "" if cmp.same_reference else " (references differ: the first run's is drawn)"
-    paths = [tracking_figure(runs, out_dir / "compare_tracking.png", f"compare{note}"),
-             error_figure(runs, out_dir / "compare_error.png", "compare",
-                          {lab: b for lab, b in zip(cmp.labels, cmp.bands, strict=False)
-                           if b is not None})]
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["metric", "unit", *cmp.labels])
@@ -262,6 +363,17 @@ def write_comparison(cmp: Compared, out_dir: Path) -> list[Path]:
         else:
             w.writerow([k, unit, *(_csv_cell(v, f.status == "ok")
                                    for v, f in zip(vals, cmp.flights, strict=True))])
-    atomic_write_text(out_dir / "compare.csv", buf.getvalue())
-    paths.append(out_dir / "compare.csv")
-    return paths
+    staged = StagedFiles(out_dir)
+    with staged as stage:
+        try:
+            tracking_figure(runs, stage / "compare_tracking.png", f"compare{note}")
+            error_figure(runs, stage / "compare_error.png", "compare",
+                         {lab: b for lab, b in zip(cmp.labels, cmp.bands, strict=False)
+                          if b is not None})
+        except (ValueError, TypeError, IndexError, KeyError, AttributeError) as e:
+            raise ResultError(f"{', '.join(str(p) for p in cmp.paths)}: cannot draw the "
+                              f"comparison ({one_line(str(e))}); not in dobc's result layout? "
+                              "nothing was written") from None
+        atomic_write_text(stage / "compare.csv", buf.getvalue())
+        staged.commit()
+    return [out_dir / n for n in ("compare_tracking.png", "compare_error.png", "compare.csv")]

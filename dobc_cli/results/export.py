@@ -1,4 +1,4 @@
-"""``dobc export``: a result file's flights as CSV, MATLAB ``.mat`` or NetCDF.
+"""``dobc export``: a result file's flights and its Monte Carlo as CSV, MATLAB ``.mat`` or NetCDF.
 
 Every format holds the same numbers as ``result.h5`` (float64, unrounded):
 
@@ -8,15 +8,31 @@ Every format holds the same numbers as ``result.h5`` (float64, unrounded):
     ``u_T [N]``, ...). ``u``, ``v``, ``v_hat`` and ``saturated`` are held over a sample
     ``[t_i, t_i+1)``, so they have one sample fewer than ``t``: their cells in the last row are
     empty. Values are written with ``repr`` (they read back exactly); NaN after a divergence is
-    ``nan``.
+    ``nan``. A multi-seed run adds ``seeds_<controller>.csv`` (one row per realisation: seed,
+    status, diverged_at [s], reason, every metric with its unit, NaN where it diverged, and
+    ``representative`` = 1 on the seed whose flight ``<stem>_<controller>.csv`` holds),
+    ``statistics.csv`` (statistic, unit, one column per controller; its first row the
+    representative seed) and, with two or more controllers, ``paired.csv``.
 ``mat``
     ``<stem>.mat`` (scipy.io.savemat, MATLAB 5 format): one struct per controller with a field per
     dataset (1-D as columns), plus ``units`` and ``columns`` structs (dataset -> text),
-    ``metrics`` (metric -> value), ``metric_units``, ``status``, ``diverged_at``; and the
+    ``metrics`` (metric -> value), ``metric_units``, ``status``, ``diverged_at``; a multi-seed
+    run adds ``seed`` (the representative flight's), ``seeds`` (a struct of (N,) columns:
+    ``seed``, ``status``, ``diverged_at``, ``reason``, one per metric) and ``statistics``; and the
     top-level ``scenario`` (name), ``config_yaml``, ``dobc_version``, ``controllers``.
 ``netcdf``
     ``<stem>.nc`` through xarray (the optional extra ``dobc[netcdf]``): one group per controller,
-    dimensions ``time`` (N+1), ``step`` (N) and one per column set, each variable with ``units``.
+    dimensions ``time`` (N+1), ``step`` (N) and one per column set, each variable with ``units``;
+    a multi-seed run adds the dimension ``seed`` (``seed``, ``status``, ``diverged_at``,
+    ``reason`` and ``seed_<metric>`` on it), the statistics as ``statistic_<name>`` attributes and
+    ``representative_seed``.
+
+Where: by default beside the run directory, never inside it (``dobc run`` replaces a run
+directory as a whole): ``results/conic/result.h5`` exports to ``results/conic-export/<format>/``
+(a result file outside a run directory: ``<its directory>/<stem>-export/<format>/``). All or
+nothing: every file is built in memory (a forged or foreign file is refused there, in one line,
+before anything is written), written into a staging directory, then swapped in; a failure leaves
+the previous export as it was and no partial directory.
 """
 
 from __future__ import annotations
@@ -26,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ResultError
+from ..errors import ResultError, one_line
 
 FORMATS = ("csv", "mat", "netcdf")
 
@@ -105,26 +121,94 @@ def _datasets(run) -> dict[str, tuple[np.ndarray, str, list]]:
             for k in names}
 
 
-def export_csv(stored, out_dir: Path, stem: str) -> list[Path]:
-    from .layout import atomic_write_text
+def _seed_columns(run) -> list[tuple[str, str, np.ndarray]]:
+    """``(header, unit, (N,) array)`` of a run's per-seed table, seed/status/diverged_at/reason
+    first, then the metrics in the documented order."""
+    from ..scenario import metric_names
+    from .tables import _unit
 
-    paths = []
-    for c, run in stored.runs.items():
-        p = out_dir / f"{stem}_{c}.csv"
-        atomic_write_text(p, _csv_text(_datasets(run)))
-        paths.append(p)
-    return paths
+    s = run.seeds
+    n = len(s["seed"])
+    fixed = [("seed", "-"), ("status", ""), ("diverged_at", "s"), ("reason", "")]
+    order = [k for k in metric_names() if k in s] + sorted(
+        k for k in s if k not in metric_names() and k not in dict(fixed)
+        and np.asarray(s[k]).shape == (n,))
+    out = []
+    for k, unit in fixed + [(k, _unit(k)) for k in order]:
+        a = np.asarray(s[k])
+        if a.shape != (n,):
+            raise ValueError(f"/runs/{run.controller}/seeds/{k} has shape {a.shape}, "
+                             f"the table has {n} seeds")
+        out.append((k, unit, a))
+    return out
+
+
+def _is_multi(run) -> bool:
+    return "seed" in run.seeds and "status" in run.seeds
+
+
+def _seeds_csv(run) -> str:
+    import csv
+    import io
+
+    cols = _seed_columns(run)
+    rep = run.attrs.get("seed")
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow([f"{k} [{u}]" if u else k for k, u, _ in cols] + ["representative"])
+    for i in range(cols[0][2].shape[0]):
+        row = []
+        for k, _, a in cols:
+            v = a[i]
+            row.append(str(v) if k in ("status", "reason") else
+                       (str(int(v)) if k == "seed" else repr(float(v))))
+        row.append("1" if rep is not None and int(cols[0][2][i]) == int(rep) else "0")
+        w.writerow(row)
+    return buf.getvalue()
+
+
+def _statistics_csv(stored) -> str:
+    import csv
+    import io
+
+    from .tables import _unit
+
+    ctrls = list(stored.runs)
+    keys = list(dict.fromkeys(k for r in stored.runs.values() for k in r.statistics))
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["statistic", "unit", *ctrls])
+    w.writerow(["representative_seed", "-",
+                *(str(int(stored.runs[c].attrs["seed"])) for c in ctrls)])
+    for k in keys:
+        unit = "-" if k.startswith(("divergence_rate", "n_seeds")) else \
+            _unit(k.partition("_")[2])
+        w.writerow([k, unit, *(repr(float(stored.runs[c].statistics.get(k, math.nan)))
+                               for c in ctrls)])
+    return buf.getvalue()
+
+
+def build_csv(stored, stem: str) -> dict[str, str]:
+    """File name -> text of the CSV export."""
+    out = {f"{stem}_{c}.csv": _csv_text(_datasets(run)) for c, run in stored.runs.items()}
+    if all(_is_multi(r) for r in stored.runs.values()):
+        for c, run in stored.runs.items():
+            out[f"seeds_{c}.csv"] = _seeds_csv(run)
+        out["statistics.csv"] = _statistics_csv(stored)
+        if len(stored.runs) > 1:
+            from .paired import of_stored, paired_csv
+
+            out["paired.csv"] = paired_csv(of_stored(stored.runs))
+    return out
 
 
 def _mat_safe(v: float) -> float:
     return float(v) if v is not None else math.nan
 
 
-def export_mat(stored, out_dir: Path, stem: str) -> list[Path]:
-    from scipy.io import savemat
-
-    from ..metrics import metric_unit
-    from .layout import atomic_write
+def build_mat(stored) -> dict[str, object]:
+    """The ``savemat`` document."""
+    from .tables import _unit
 
     doc: dict[str, object] = {
         "scenario": stored.name,
@@ -138,55 +222,80 @@ def export_mat(stored, out_dir: Path, stem: str) -> list[Path]:
         st["units"] = {k: u for k, (_, u, _) in data.items()}
         st["columns"] = {k: ", ".join(cols) for k, (_, _, cols) in data.items()}
         st["metrics"] = {k: _mat_safe(v) for k, v in run.metrics.items()}
-        st["metric_units"] = {k: metric_unit(k) for k in run.metrics}
+        st["metric_units"] = {k: _unit(k) for k in run.metrics}
         st["status"] = run.status
         st["diverged_at"] = run.diverged_at
         st["diverged_reason"] = run.diverged_reason
+        if _is_multi(run):
+            st["seed"] = int(run.attrs["seed"])
+            st["seeds"] = {k: (np.array([str(x) for x in a], dtype=object)
+                               if k in ("status", "reason") else np.asarray(a))
+                           for k, _, a in _seed_columns(run)}
+            st["statistics"] = {k: float(v) for k, v in run.statistics.items()}
         doc[c] = st
-    p = out_dir / f"{stem}.mat"
-    atomic_write(p, lambda tmp: savemat(str(tmp), doc, oned_as="column", format="5",
-                                        long_field_names=True))
-    return [p]
+    return doc
 
 
-def export_netcdf(stored, out_dir: Path, stem: str) -> list[Path]:
+def build_netcdf(stored) -> list:
+    """One ``xarray.Dataset`` per controller (the groups of the file)."""
     try:
         import xarray as xr
     except ImportError:
         raise ResultError("--format netcdf needs xarray and netCDF4: pip install "
                           "'dobc[netcdf]'") from None
-    from .layout import atomic_write
+    out = []
+    for c, run in stored.runs.items():
+        data = _datasets(run)
+        n = data["t"][0].shape[0]
+        ds = xr.Dataset(attrs={"scenario": stored.name, "controller": c,
+                               "status": run.status,
+                               "dobc_version": str(stored.attrs.get("dobc_version", ""))})
+        for name, (arr, units, cols) in data.items():
+            a = np.asarray(arr)
+            if a.ndim == 0 or a.shape[0] not in (n, n - 1):
+                continue
+            dims = ["time" if a.shape[0] == n else "step"]
+            if a.ndim == 2:
+                dims.append(f"{name}_column")
+            ds[name] = xr.Variable(dims, a, attrs={"units": units, "columns": ", ".join(cols)})
+            if a.ndim == 2:
+                ds = ds.assign_coords({f"{name}_column": list(cols)})
+        for k, v in run.metrics.items():
+            ds.attrs[f"metric_{k}"] = v
+        if _is_multi(run):
+            for k, unit, a in _seed_columns(run):
+                name = k if k in ("seed", "status", "diverged_at", "reason") else f"seed_{k}"
+                vals = np.array([str(x) for x in a], dtype=object) \
+                    if k in ("status", "reason") else np.asarray(a)
+                ds[name] = xr.Variable(("seed",), vals, attrs={"units": unit})
+            ds = ds.set_coords("seed")
+            ds.attrs["representative_seed"] = int(run.attrs["seed"])
+            for k, v in run.statistics.items():
+                ds.attrs[f"statistic_{k}"] = float(v)
+        out.append((c, ds))
+    return out
 
-    def write(tmp: Path) -> None:
-        mode = "w"
-        for c, run in stored.runs.items():
-            data = _datasets(run)
-            n = data["t"][0].shape[0]
-            ds = xr.Dataset(attrs={"scenario": stored.name, "controller": c,
-                                   "status": run.status,
-                                   "dobc_version": str(stored.attrs.get("dobc_version", ""))})
-            for name, (arr, units, cols) in data.items():
-                a = np.asarray(arr)
-                if a.ndim == 0 or a.shape[0] not in (n, n - 1):
-                    continue
-                dims = ["time" if a.shape[0] == n else "step"]
-                if a.ndim == 2:
-                    dims.append(f"{name}_column")
-                ds[name] = xr.Variable(dims, a, attrs={"units": units,
-                                                       "columns": ", ".join(cols)})
-                if a.ndim == 2:
-                    ds = ds.assign_coords({f"{name}_column": cols})
-            for k, v in run.metrics.items():
-                ds.attrs[f"metric_{k}"] = v
-            ds.to_netcdf(tmp, mode=mode, group=c, format="NETCDF4")
-            mode = "a"
 
-    p = out_dir / f"{stem}.nc"
-    try:
-        atomic_write(p, write)
-    except (ImportError, ValueError) as e:
-        raise ResultError(f"--format netcdf: {e} (pip install 'dobc[netcdf]')") from None
-    return [p]
+def default_out(path: Path, fmt: str) -> Path:
+    """Where ``dobc export`` writes by default: never inside a run directory (``dobc run``
+    replaces it as a whole) -- ``results/conic/result.h5`` to ``results/conic-export/<fmt>``;
+    a result file outside a run directory to ``<its directory>/<stem>-export/<fmt>``."""
+    d = Path(path).resolve().parent
+    run_dir = (d / "metrics.json").is_file() or (d / "config.yaml").is_file()
+    base = d.parent / f"{d.name}-export" if run_dir and d.parent != d else d / f"{path.stem}-export"
+    return base / fmt
+
+
+def _write_files(files: dict[str, object], out: Path) -> list[Path]:
+    """Write ``name -> writer(tmp_path)`` into ``out`` all or nothing
+    (:class:`~dobc_cli.results.layout.StagedFiles`)."""
+    from .layout import StagedFiles, atomic_write
+
+    staged = StagedFiles(out)
+    with staged as stage:
+        for name, write in files.items():
+            atomic_write(stage / name, write)
+        return staged.commit()
 
 
 def export_result(path: Path, fmt: str, out_dir: Path | None = None) -> list[Path]:
@@ -199,22 +308,51 @@ def export_result(path: Path, fmt: str, out_dir: Path | None = None) -> list[Pat
     fmt : str
         One of :data:`FORMATS`.
     out_dir : Path, optional
-        Output directory (default: the result file's directory).
+        Output directory (default :func:`default_out`).
 
     Raises
     ------
     ResultError
-        Unreadable result, unknown format, missing optional dependency.
+        Unreadable, forged or foreign result (nothing written), unknown format, missing
+        optional dependency.
     """
     from ..outpaths import check_output_dir
+    from .layout import result_errors
     from .stored import open_result
 
     if fmt not in FORMATS:
         raise ResultError(f"--format {fmt!r}: one of {', '.join(FORMATS)}")
     path = Path(path)
     stored = open_result(path)
-    out = Path(out_dir) if out_dir is not None else path.parent
+    out = Path(out_dir) if out_dir is not None else default_out(path, fmt)
     check_output_dir(out)
-    out.mkdir(parents=True, exist_ok=True)
-    writer = {"csv": export_csv, "mat": export_mat, "netcdf": export_netcdf}[fmt]
-    return writer(stored, out, path.stem)
+    files: dict[str, object]
+    with result_errors(path):  # a forged file: one line, before anything is written
+        try:
+            if fmt == "csv":
+                files = {k: (lambda p, t=t: p.write_text(t, encoding="utf-8"))
+                         for k, t in build_csv(stored, path.stem).items()}
+            elif fmt == "mat":
+                from scipy.io import savemat
+
+                doc = build_mat(stored)
+                files = {f"{path.stem}.mat": lambda p: savemat(
+                    str(p), doc, oned_as="column", format="5", long_field_names=True)}
+            else:
+                groups = build_netcdf(stored)
+
+                def write_nc(p: Path) -> None:
+                    for k, (c, ds) in enumerate(groups):
+                        ds.to_netcdf(p, mode="w" if k == 0 else "a", group=c,
+                                     format="NETCDF4")
+
+                files = {f"{path.stem}.nc": write_nc}
+        except IndexError as e:
+            raise ValueError(str(e)) from None
+    try:
+        return _write_files(files, out)
+    except ImportError as e:
+        raise ResultError(f"--format {fmt}: {e} (pip install 'dobc[netcdf]')") from None
+    except (ValueError, TypeError, KeyError) as e:  # a value the format cannot hold
+        raise ResultError(f"{path}: cannot export as {fmt} ({one_line(str(e))}); nothing "
+                          "was written") from None

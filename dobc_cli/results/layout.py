@@ -23,6 +23,8 @@ Layout::
     /runs/<ctrl>/statistics  attrs: mean_ std_ p50_ p95_ max_<metric> over the realisations
                            that did not diverge, divergence_rate (+ _low, _high: Wilson 95 %),
                            n_seeds
+    /paired                attrs "<a> vs <b>": the paired per-seed comparison (JSON,
+                           dobc_cli.results.paired), with two or more controllers
 
 Every dataset carries a ``units`` attribute; ``x``, ``r``, ``y``, ``u``, ``v``, ``v_hat`` and
 ``wind`` carry ``columns``. Files are written to a temporary name in the target directory and
@@ -137,6 +139,54 @@ def atomic_write_text(path: Path, text: str, *, exclusive: bool = False) -> None
     """Write text atomically (``exclusive``: never over an existing file, see
     :func:`atomic_write`)."""
     atomic_write(path, lambda p: p.write_text(text, encoding="utf-8"), exclusive=exclusive)
+
+
+class StagedFiles:
+    """Several files written all or nothing into a directory ``out`` (``dobc export``,
+    ``dobc compare``).
+
+    Use as a context manager: files are written into the yielded hidden staging directory
+    (beside them, on the same file system); :meth:`commit` renames a new ``out`` into place in
+    one step, or moves the files into an existing ``out`` by rename (its other files are left
+    alone). Leaving without :meth:`commit` (an exception, Ctrl-C) removes the staging
+    directory: the previous files are as they were and no partial directory is left.
+    """
+
+    def __init__(self, out: Path) -> None:
+        self.out = Path(out)
+        self.path: Path | None = None
+
+    def __enter__(self) -> Path:
+        exists = self.out.is_dir()
+        parent = self.out if exists else self.out.parent
+        parent.mkdir(parents=True, exist_ok=True)
+        self.path = Path(tempfile.mkdtemp(prefix=".dobc-stage-", dir=parent))
+        return self.path
+
+    def commit(self) -> list[Path]:
+        """Put the staged files in place; returns their final paths."""
+        from ..outpaths import fsync_dir
+
+        assert self.path is not None
+        names = sorted(p.name for p in self.path.iterdir() if not p.name.startswith("."))
+        fsync_dir(self.path)
+        if not self.out.is_dir():
+            os.chmod(self.path, 0o777 & ~_umask())
+            os.rename(self.path, self.out)
+            self.path = None
+            fsync_dir(self.out.parent)
+        else:
+            for name in names:
+                os.replace(self.path / name, self.out / name)
+            fsync_dir(self.out)
+        return [self.out / n for n in names]
+
+    def __exit__(self, *exc: object) -> None:
+        if self.path is not None:
+            import shutil
+
+            shutil.rmtree(self.path, ignore_errors=True)
+            self.path = None
 
 
 def _ds(group, name: str, data: np.ndarray, units: str, columns=None) -> None:
@@ -281,6 +331,12 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
                 mg.attrs["units"] = json.dumps({k: metric_unit(k) for k in metrics[ctrl]})
                 if seed_tables is not None:
                     _write_seeds(rg, seed_tables[ctrl])
+            if seed_tables is not None and len(seed_tables) > 1:
+                from .paired import of_seed_tables
+
+                pg = f.create_group("paired")  # one attribute per pair: the comparison, JSON
+                for p in of_seed_tables(seed_tables):
+                    pg.attrs[f"{p.a} vs {p.b}"] = json.dumps(p.as_dict(), allow_nan=False)
             if seed_tables is not None:
                 first = next(iter(seed_tables.values()))
                 f.attrs["n_seeds"] = len(first.status)
@@ -298,11 +354,14 @@ def metrics_json(name: str, runs: Mapping[str, object],
                  metrics: Mapping[str, Mapping[str, float]],
                  provenance: Mapping[str, object] | None = None,
                  statistics: Mapping[str, Mapping[str, float]] | None = None,
-                 advice: Sequence[Mapping] = ()) -> str:
+                 advice: Sequence[Mapping] = (),
+                 seed_tables: Mapping[str, object] | None = None) -> str:
     """``metrics.json`` text: per controller, status and metrics, a side-by-side table
     (``table.rows[name]`` in ``table.columns`` order), ``units`` (name -> unit),
     ``provenance`` and the advisor's findings (``advice``: a list of ``{code, severity,
-    message, predicted}``); non-finite values are null.
+    message, predicted}``); non-finite values are null. With ``seed_tables`` (a multi-seed
+    run): ``representative_seed`` and ``paired`` (:mod:`dobc_cli.results.paired`, one entry
+    per pair of controllers).
 
     A diverged flight is not a score: its column in the table is null (its own ``metrics``
     describe the flight up to the divergence). With ``statistics`` (a multi-seed run) the
@@ -341,6 +400,13 @@ def metrics_json(name: str, runs: Mapping[str, object],
     if statistics is not None:
         doc["statistics"] = {c: {k: _json_safe(float(v)) for k, v in statistics[c].items()}
                              for c in ctrls}
+    if seed_tables is not None:
+        first = next(iter(seed_tables.values()))
+        doc["representative_seed"] = int(first.series_seed)
+        if len(seed_tables) > 1:
+            from .paired import of_seed_tables
+
+            doc["paired"] = [p.as_dict() for p in of_seed_tables(seed_tables)]
     return json.dumps(doc, indent=2, allow_nan=False) + "\n"
 
 

@@ -51,12 +51,45 @@ def diverged_text(t: float, reason: str) -> str:
     return f"diverged at t = {t:.3f} s ({reason})" if reason else f"diverged at t = {t:.3f} s"
 
 
+def percent_decimals(*fractions: float) -> int:
+    """Decimals of the percentages of :func:`percents`: the largest shows >= 2 significant
+    digits, every non-zero one >= 1 (so a non-zero fraction never prints 0 %), and one below 1
+    never prints 100 %; at most 6."""
+    pct = [100.0 * f for f in fractions if math.isfinite(f) and f > 0]
+    if not pct:
+        return 0
+    d = max(0, 2 - math.ceil(math.log10(max(pct))),
+            *(-math.floor(math.log10(p)) for p in pct))
+    while d < 6 and any(f < 1 and round(100.0 * f, d) >= 100.0 for f in fractions
+                        if math.isfinite(f)):
+        d += 1
+    return min(d, 6)
+
+
+def percents(*fractions: float) -> list[str]:
+    """Fractions [-] as percentages with shared decimals (:func:`percent_decimals`); exactly 0
+    and 1 print as ``0 %`` and ``100 %``."""
+    d = percent_decimals(*fractions)
+
+    def one(f: float) -> str:
+        if not math.isfinite(f):
+            return "n/a"
+        if f == 0.0 or f == 1.0:
+            return f"{100 * f:.0f} %"
+        return f"{100 * f:.{d}f} %"
+
+    return [one(f) for f in fractions]
+
+
 def rate_text(stats: Mapping[str, float]) -> str:
-    """``10/20 = 50% [30%, 70%]``: diverged realisations, rate and Wilson 95 % interval."""
+    """``2/5000 = 0.04 % [0.01 %, 0.15 %]``: diverged realisations k/N, the rate and its Wilson
+    95 % interval, with enough digits that a non-zero count never prints 0 % (``0/1000 = 0 %
+    [0 %, 0.38 %]``: no divergence seen, but up to 0.38 % is not excluded)."""
     n = int(stats["n_seeds"])
     k = round(stats[DIVERGENCE_RATE] * n)
-    return (f"{k}/{n} = {stats[DIVERGENCE_RATE]:.0%} "
-            f"[{stats[DIVERGENCE_RATE + '_low']:.0%}, {stats[DIVERGENCE_RATE + '_high']:.0%}]")
+    rate, lo, hi = percents(stats[DIVERGENCE_RATE], stats[DIVERGENCE_RATE + "_low"],
+                            stats[DIVERGENCE_RATE + "_high"])
+    return f"{k}/{n} = {rate} [{lo}, {hi}]"
 
 
 def _ordered(present: set[str]) -> list[str]:
@@ -108,7 +141,7 @@ def statistics_table(stats: Mapping[str, Mapping[str, float]],
             cells.append(stat_cell(stats[c], k))
         table.add_row(_text(k), _unit(k), *cells)
     if series_seeds:
-        table.add_row(f"series (median {PRIMARY_METRIC})", "",
+        table.add_row("series (representative)", "",
                       *[f"seed {series_seeds[c]}" for c in ctrls])
     return table
 
@@ -134,7 +167,7 @@ def summary_line(metrics: Mapping[str, Mapping[str, float]] | None = None,
             return "best: none (every realisation of the least-diverging controllers diverged)"
         rate = stats[best][DIVERGENCE_RATE]
         peers = [c for c, s in stats.items() if s[DIVERGENCE_RATE] == rate]
-        return (f"best by p50 {m} among the lowest divergence rate ({rate:.0%}: "
+        return (f"best by p50 {m} among the lowest divergence rate ({percents(rate)[0]}: "
                 f"{', '.join(peers)}): {best} ({stats[best]['p50_' + m]:.4g} m)")
     ok = {c: v[m] for c, v in metrics.items() if status[c][0] == "ok" and not math.isnan(v[m])}
     if not ok:
