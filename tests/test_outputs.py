@@ -462,7 +462,15 @@ def test_compare_does_not_score_a_diverged_flight_and_uses_seed_statistics(tmp_p
     assert rows["diverged [95% CI]"][1:] == ["1/1", rate_text(stats)]
     want = diverged_text(dobc.diverged_at, dobc.diverged_reason)
     assert want.startswith("diverged at t = 7.160 s (")
-    assert rows["status (shown flight)"][1:] == [want, "ok"]
+    # The shown flight of the multi-seed run is its representative realisation (the median
+    # over ALL seeds, diverged ranked worst): its status is that seed's in the table.
+    from dobc_cli.results.compare import status_text
+    from dobc_cli.results.stored import open_result
+
+    rep = open_result(many / "result.h5").runs["dobc"]
+    at = list(rep.seeds["seed"]).index(rep.attrs["seed"])
+    assert cmp.flights[1].status == rep.seeds["status"][at]
+    assert rows["status (shown flight)"][1:] == [want, status_text(cmp.flights[1])]
     paths = write_comparison(cmp, tmp_path / "cmp")
     assert all(p.exists() for p in paths)
     lines = (tmp_path / "cmp" / "compare.csv").read_text().splitlines()
@@ -493,3 +501,340 @@ def test_error_figure_shades_the_seed_band(monkeypatch, tmp_path):
     assert np.isclose(xy[:, 1].min(), 1e-3) and np.isclose(xy[:, 1].max(), 4e-3)
     labels = [t.get_text() for t in drawn[0].legends[0].get_texts()]
     assert "dobc p5-p95, 7 seeds" in labels and "pid" in labels
+
+
+# --- multi-seed runs that cannot mislead ------------------------------------------------------
+
+STRONG = __import__("pathlib").Path(__file__).resolve().parents[1] / "configs" / \
+    "wind_strong.yaml"
+
+
+@pytest.fixture(scope="module")
+def seeds_run(tmp_path_factory):
+    """wind_strong (DOBC diverges in most realisations, PID and LQR in none) over 6 seeds,
+    three controllers, with figures."""
+    out = tmp_path_factory.mktemp("mc") / "wind_strong"
+    r = runner.invoke(app, ["run", str(STRONG), "--seeds", "6", "-o", str(out),
+                            "--set", "expect={}"])
+    assert r.exit_code == 3, r.output
+    return out, r.output
+
+
+def _tables(path):
+    """Per controller, the per-seed table read straight from result.h5."""
+    with h5py.File(path, "r") as f:
+        return {c: {k: f["runs"][c]["seeds"][k][()] for k in f["runs"][c]["seeds"]
+                    if isinstance(f["runs"][c]["seeds"][k], h5py.Dataset)}
+                for c in ("dobc", "pid", "lqr")}
+
+
+def test_every_series_of_a_multi_seed_run_is_one_named_realisation(seeds_run):
+    out, output = seeds_run
+    tabs = _tables(out / "result.h5")
+    d = tabs["dobc"]
+    bad = np.array([s == b"diverged" for s in d["status"]])
+    assert 0 < bad.sum() < 6
+    # Independent ranking: survivors by rmse_xyz, then the diverged, the earliest worst.
+    order = sorted(range(6), key=lambda i: (bad[i], -d["diverged_at"][i] if bad[i]
+                                            else d["rmse_xyz"][i]))
+    want = int(d["seed"][order[2]])  # the lower median of 6
+    doc = json.loads((out / "metrics.json").read_text())
+    with h5py.File(out / "result.h5", "r") as f:
+        assert int(f.attrs["representative_seed"]) == want == doc["representative_seed"]
+        for c in ("dobc", "pid", "lqr"):
+            assert int(f["runs"][c].attrs["seed"]) == want
+            assert f"seed {want}" in str(f["runs"][c].attrs["series"])
+            # The stored series IS that realisation's flight: its metrics are the table's.
+            at = list(tabs[c]["seed"]).index(want)
+            if tabs[c]["status"][at] == b"ok":
+                assert f["runs"][c]["metrics"].attrs["rmse_xyz"] == tabs[c]["rmse_xyz"][at]
+            else:
+                assert f["runs"][c].attrs["status"] == "diverged"
+    assert f"seed {want}" in output
+    for name in ("seeds.png", "paired.png", "paired.csv"):
+        assert (out / name).is_file(), name
+
+
+def test_multi_seed_figures_name_the_seed_and_the_divergence(monkeypatch, tmp_path):
+    """Every figure's title names the representative seed; every legend of a controller says
+    what fraction diverged; error.png draws the diverged realisations faintly."""
+    import dobc_cli.plots.factory as factory
+    from dobc_cli.montecarlo import run_seeds
+    from dobc_cli.plots.flight import plot_all
+    from dobc_cli.scenario import load_scenario
+
+    sc = load_scenario(STRONG, ["seeds=4", "controllers=[dobc, pid]", "expect={}"])
+    mc = run_seeds(sc, workers=1)
+    drawn = {}
+    monkeypatch.setattr(factory, "atomic_write", None, raising=False)
+
+    def capture(fig, path, **kw):
+        drawn[path.name] = fig
+        return path
+
+    for mod in ("dobc_cli.plots.flight", "dobc_cli.plots.seeds"):
+        monkeypatch.setattr(f"{mod}.save_figure", capture)
+    plot_all(mc.runs, tmp_path, sc.name, scenario=sc, design=mc.design, seed_tables=mc.tables)
+    seed = mc.tables["dobc"].series_seed
+    k = mc.tables["dobc"].n_diverged
+    assert 0 < k < 4
+    assert {"tracking.png", "error.png", "control.png", "path3d.png", "disturbance.png",
+            "wind.png", "seeds.png", "paired.png"} <= set(drawn)
+    for name in ("tracking.png", "error.png", "control.png", "path3d.png", "disturbance.png",
+                 "wind.png"):
+        assert f"seed {seed}" in drawn[name]._suptitle.get_text(), name
+    for name in ("tracking.png", "error.png", "control.png", "path3d.png", "seeds.png"):
+        texts = [t.get_text() for lg in drawn[name].legends for t in lg.get_texts()]
+        assert any(f"dobc (diverged {k}/4)" in t for t in texts), (name, texts)
+        assert any("pid (diverged 0/4)" in t for t in texts), (name, texts)
+    faint = [ln for ln in drawn["error.png"].axes[0].get_lines() if ln.get_alpha() == 0.3]
+    assert len(faint) == k  # one faint |e_xyz| per diverged realisation
+
+
+def _sign_test_p(wins: int, n: int) -> float:
+    """Two-sided exact binomial (sign) test p-value, summed directly."""
+    import math
+
+    pk = [math.comb(n, i) / 2 ** n for i in range(n + 1)]
+    return min(1.0, sum(p for p in pk if p <= pk[wins] * (1 + 1e-7)))
+
+
+def test_paired_table_agrees_with_an_independent_recomputation(seeds_run):
+    from dobc_cli.montecarlo import wilson_interval
+
+    out, _ = seeds_run
+    tabs = _tables(out / "result.h5")
+    doc = json.loads((out / "metrics.json").read_text())
+    rows = list(csv.DictReader((out / "paired.csv").read_text().splitlines()))
+    assert [(p["a"], p["b"]) for p in doc["paired"]] == [("dobc", "pid"), ("dobc", "lqr"),
+                                                         ("pid", "lqr")]
+    for p, row in zip(doc["paired"], rows, strict=True):
+        a, b = tabs[p["a"]], tabs[p["b"]]
+        wins = losses = ties = 0
+        diffs = []
+        for i in range(6):
+            xa = a["rmse_xyz"][i] if a["status"][i] == b"ok" else float("inf")
+            xb = b["rmse_xyz"][i] if b["status"][i] == b"ok" else float("inf")
+            if xa < xb:
+                wins += 1
+            elif xa > xb:
+                losses += 1
+            else:
+                ties += 1
+            if np.isfinite(xa) and np.isfinite(xb):
+                diffs.append(xa - xb)
+        assert (p["wins"], p["losses"], p["ties"], p["n"]) == (wins, losses, ties, 6)
+        lo, hi = wilson_interval(wins, wins + losses)
+        assert p["win_rate"] == pytest.approx(wins / (wins + losses))
+        assert (p["win_low"], p["win_high"]) == pytest.approx((lo, hi), abs=1e-12)
+        assert p["sign_test_p"] == pytest.approx(_sign_test_p(wins, wins + losses), rel=1e-9)
+        assert p["p50_difference"] == pytest.approx(float(np.median(diffs)), rel=1e-12)
+        assert p["both_ok"] == len(diffs)
+        assert int(row["wins"]) == wins and float(row["sign_test_p"]) == p["sign_test_p"]
+    r = runner.invoke(app, ["show", str(out / "result.h5")])
+    assert r.exit_code == 0 and "paired per seed" in r.output and "dobc vs pid" in r.output
+
+
+def test_rates_print_their_precision():
+    from dobc_cli.montecarlo import wilson_interval
+    from dobc_cli.results.tables import rate_text
+
+    def text(k, n):
+        lo, hi = wilson_interval(k, n)
+        return rate_text({"n_seeds": n, "divergence_rate": k / n, "divergence_rate_low": lo,
+                          "divergence_rate_high": hi})
+
+    assert text(2, 5000) == "2/5000 = 0.04 % [0.01 %, 0.15 %]"
+    assert text(0, 1000) == "0/1000 = 0 % [0 %, 0.38 %]"  # the Wilson upper bound
+    assert text(15, 20) == "15/20 = 75 % [53 %, 89 %]"
+    for n in (20, 1000, 5000, 100_000):
+        for k in (1, 2, 3, n - 1):
+            rate, _, rest = text(k, n).partition(" = ")[2].partition(" [")
+            lo, hi = rest.rstrip("]").split(", ")
+            for shown in (rate, lo, hi):
+                assert float(shown.rstrip(" %")) > 0, (k, n, shown)  # never "0 %"
+            assert float(rate.rstrip(" %")) < 100 and float(lo.rstrip(" %")) < 100
+
+
+def test_export_keeps_the_monte_carlo(seeds_run, tmp_path):
+    from scipy.io import loadmat
+
+    out, _ = seeds_run
+    tabs = _tables(out / "result.h5")
+    r = runner.invoke(app, ["export", str(out / "result.h5")])
+    assert r.exit_code == 0, r.output
+    exp = out.parent / "wind_strong-export" / "csv"  # beside the run directory, not in it
+    assert (exp / "seeds_dobc.csv").is_file() and not list(out.glob("seeds_*.csv"))
+    with h5py.File(out / "result.h5", "r") as f:
+        rep = int(f.attrs["representative_seed"])
+        for c in ("dobc", "pid", "lqr"):
+            rows = list(csv.DictReader((exp / f"seeds_{c}.csv").read_text().splitlines()))
+            assert [int(x["seed"]) for x in rows] == list(tabs[c]["seed"])
+            assert [x["status"] for x in rows] == [s.decode() for s in tabs[c]["status"]]
+            for m in metric_names():
+                got = np.array([float(x[f"{m} [{metric_unit(m)}]"]) for x in rows])
+                np.testing.assert_array_equal(got, tabs[c][m], err_msg=m)
+            assert [x["representative"] for x in rows].count("1") == 1
+            assert rows[list(tabs[c]["seed"]).index(rep)]["representative"] == "1"
+        stats = {x["statistic"]: x for x in csv.DictReader(
+            (exp / "statistics.csv").read_text().splitlines())}
+        assert int(stats["representative_seed"]["dobc"]) == rep
+        for k, v in f["runs"]["pid"]["statistics"].attrs.items():
+            assert float(stats[k]["pid"]) == pytest.approx(float(v), rel=0, abs=0) or \
+                (np.isnan(v) and stats[k]["pid"] == "nan"), k
+    # A later run into the run directory replaces it whole; the export beside it stays.
+    before = (exp / "seeds_dobc.csv").read_bytes()
+    r = runner.invoke(app, ["run", str(STRONG), "--seeds", "2", "-o", str(out), "--set",
+                            "expect={}", "--set", "controllers=[dobc]", "--no-plots"])
+    assert r.exit_code in (0, 3) and (exp / "seeds_dobc.csv").read_bytes() == before
+    runner.invoke(app, ["run", str(STRONG), "--seeds", "6", "-o", str(out), "--set",
+                        "expect={}"])  # restore the module's run for the other tests
+    r = runner.invoke(app, ["export", str(out / "result.h5"), "-f", "mat", "-o",
+                            str(tmp_path / "m")])
+    assert r.exit_code == 0, r.output
+    m = loadmat(tmp_path / "m" / "result.mat")
+    for c in ("dobc", "pid"):
+        s = m[c]["seeds"][0, 0]
+        np.testing.assert_array_equal(s["seed"][0, 0].ravel(), tabs[c]["seed"])
+        np.testing.assert_array_equal(s["rmse_xyz"][0, 0].ravel(), tabs[c]["rmse_xyz"])
+        assert int(m[c]["seed"][0, 0][0, 0]) == rep
+    xr = pytest.importorskip("xarray")
+    pytest.importorskip("netCDF4")
+    r = runner.invoke(app, ["export", str(out / "result.h5"), "-f", "netcdf", "-o",
+                            str(tmp_path / "n")])
+    assert r.exit_code == 0, r.output
+    with xr.open_dataset(tmp_path / "n" / "result.nc", group="lqr") as ds:
+        assert ds.sizes["seed"] == 6 and ds.attrs["representative_seed"] == rep
+        np.testing.assert_array_equal(ds["seed_tail_max_xyz"].values, tabs["lqr"]["tail_max_xyz"])
+        assert list(ds["status"].values) == [s.decode() for s in tabs["lqr"]["status"]]
+
+
+def test_export_is_all_or_nothing_and_refuses_forged_files(two_runs, tmp_path, monkeypatch):
+    import shutil
+
+    import dobc_cli.results.layout as layout
+
+    base, *_ = two_runs
+    out = tmp_path / "exp"
+    r = runner.invoke(app, ["export", str(base / "a" / "result.h5"), "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    real, calls = layout.atomic_write, []
+
+    def fail_second(path, write, **kw):
+        calls.append(path)
+        if len(calls) == 2:
+            raise OSError(28, "No space left on device")
+        return real(path, write, **kw)
+
+    monkeypatch.setattr(layout, "atomic_write", fail_second)
+    r = runner.invoke(app, ["export", str(base / "a" / "result.h5"), "-o", str(out)])
+    assert r.exit_code == 2 and r.output.startswith("error: ") and r.output.count("\n") == 1
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # byte for byte
+    calls.clear()
+    r = runner.invoke(app, ["export", str(base / "a" / "result.h5"), "-o", str(tmp_path / "new")])
+    assert r.exit_code == 2 and not (tmp_path / "new").exists()  # no partial directory
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+    monkeypatch.setattr(layout, "atomic_write", real)
+    forged = tmp_path / "forged.h5"
+    shutil.copyfile(base / "a" / "result.h5", forged)
+    with h5py.File(forged, "a") as f:
+        del f["runs/pid/t"]
+        f["runs/pid"].create_dataset("t", data=np.zeros(3))  # a foreign length
+    for fmt in ("csv", "mat"):
+        dest = tmp_path / f"forged-{fmt}"
+        r = runner.invoke(app, ["export", str(forged), "-f", fmt, "-o", str(dest)])
+        assert r.exit_code == 2 and r.output.startswith("error: "), r.output
+        assert r.output.count("\n") == 1 and not dest.exists(), r.output
+
+
+def test_compare_labels_runs_by_what_distinguishes_them(tmp_path):
+    from dobc_cli.plots.flight import CTRL_COLOURS
+    from dobc_cli.results.compare import load_compared, run_colours
+
+    cfg = tmp_path / "s.yaml"
+    cfg.write_text("name: s\ndesign: {steps: 150}\ncontrollers: [dobc, pid]\n")
+    for k, ro in enumerate(("1e-4", "1e-3")):
+        r = runner.invoke(app, ["run", str(cfg), "--set", f"design.Ro={ro}", "-o",
+                                str(tmp_path / f"r{k}"), "--no-plots"])
+        assert r.exit_code == 0, r.output
+    files = [tmp_path / "r0" / "result.h5", tmp_path / "r1" / "result.h5"]
+    cmp = load_compared(files)
+    assert cmp.labels == ("s dobc (design.Ro=1e-4)", "s dobc (design.Ro=1e-3)")
+    (tmp_path / "r1" / "config.yaml").unlink()  # no header: the stored scenarios differ
+    assert "design.Ro=" in load_compared(files).labels[1]
+    assert load_compared(files, labels=["a", "b"]).labels == ("a", "b")  # --label wins
+    cols = run_colours(("dobc", "dobc", "pid"))
+    assert cols[0] == CTRL_COLOURS["dobc"] and cols[2] == CTRL_COLOURS["pid"]
+    assert cols[1] not in CTRL_COLOURS.values()
+
+
+def test_compare_is_all_or_nothing(two_runs, tmp_path, monkeypatch):
+    import dobc_cli.plots.flight as flight
+
+    base, *_ = two_runs
+    out = tmp_path / "cmp"
+    args = ["compare", str(base / "a" / "result.h5"), str(base / "b" / "result.h5"),
+            "-o", str(out)]
+    assert runner.invoke(app, args).exit_code == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+
+    def broken(*a, **kw):
+        raise ValueError("shapes (3,) and (151,) differ")
+
+    monkeypatch.setattr(flight, "error_figure", broken)
+    r = runner.invoke(app, args)
+    assert r.exit_code == 2 and r.output.startswith("error: ") and r.output.count("\n") == 1
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]
+
+
+def test_margin_crossings_match_python_control():
+    """The GM/PM marks of margins.png are the crossings python-control finds."""
+    import control as ct
+
+    from dobc_cli.plots.advice import crossings
+
+    sys = ct.tf([4.0], [1.0, 3.0, 2.0, 0.0])  # 4 / (s (s+1)(s+2))
+    omega = np.logspace(-2, 2, 20000)
+    L = ct.frequency_response(sys, omega).complex.ravel()
+    gm, pm, wpc, wgc = ct.margin(sys)
+    (w_g, pm_got), = crossings(omega, L)[0]
+    (w_p, gm_got), = crossings(omega, L)[1]
+    assert w_g == pytest.approx(wgc, rel=1e-3) and pm_got == pytest.approx(pm, abs=0.05)
+    assert w_p == pytest.approx(wpc, rel=1e-3)
+    assert gm_got == pytest.approx(20 * np.log10(gm), abs=0.01)
+
+
+def test_robustness_map_uses_the_sweep_axis_order_and_marks_rho_one(monkeypatch, tmp_path):
+    import dobc_cli.plots.robustness as rob
+    from dobc_cli.robustness import RobustnessMap
+
+    x, y = np.linspace(0.5, 1.5, 5), np.linspace(0.8, 1.2, 3)
+    rho = 0.9 + 0.15 * (x[:, None] - 0.5) + 0.0 * y[None, :]  # crosses 1 along x
+    drawn = []
+    monkeypatch.setattr(rob, "save_figure", lambda fig, path, **kw: drawn.append(fig))
+    rob.plot_map(tmp_path / "r.png", RobustnessMap(paths=("plant.mass", "plant.inertia_scale"),
+                                                   axes=(x, y), rho=rho), "t")
+    ax = drawn[0].axes[0]
+    assert ax.get_xlabel() == parameter_label("plant.mass")  # the first path on x, as sweeps
+    assert ax.get_ylabel() == parameter_label("plant.inertia_scale")
+    assert ax.collections[0].get_array().shape == (3, 5)
+    assert "1 - rho" in drawn[0].axes[1].get_ylabel()
+    assert any(t.get_text() == "rho = 1" for t in ax.texts)
+
+
+def test_sweep_heatmap_labels_are_legible_or_absent(monkeypatch, tmp_path):
+    import dobc_cli.plots.sweep as sw
+
+    drawn = []
+    monkeypatch.setattr(sw, "save_figure", lambda fig, path, **kw: drawn.append(fig))
+    for n in (4, 30):
+        z = np.arange(n * n, dtype=float).reshape(n, n) + 1.0
+        sw.heatmap(tmp_path / "h.png", x_label="plant.mass", x_values=list(range(n)),
+                   y_label="plant.inertia_scale", y_values=list(range(n)), z=z,
+                   diverged=np.zeros((n, n), bool), missing=np.zeros((n, n), bool),
+                   metric="rmse_xyz", title="t")
+    small, big = (fig.axes[0].texts for fig in drawn)
+    assert len(small) == 16 and min(t.get_fontsize() for t in small) >= 8
+    assert len(big) == 0  # 900 cells: no label rather than an illegible one

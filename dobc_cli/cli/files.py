@@ -96,12 +96,15 @@ def export(
                                          "controller), mat (MATLAB struct per controller) or "
                                          "netcdf (needs the netcdf extra).")] = "csv",
     out: Annotated[Path | None, typer.Option("--out", "-o", help="Output directory (default: "
-                                             "the result file's directory).")] = None,
+                                             "beside the run directory, never in it: "
+                                             "results/NAME-export/FORMAT/).")] = None,
 ) -> None:
-    """Export every flight of a result file as CSV, MATLAB .mat or NetCDF (units included)."""
-    from ..results.export import export_result
+    """Export every flight of a result file -- and a multi-seed run's per-seed tables and
+    statistics -- as CSV, MATLAB .mat or NetCDF (units included), all or nothing."""
+    from ..results.export import default_out, export_result
 
-    with _Errors(writing=f"{out or result.parent}: cannot write the export"):
+    with _Errors(writing=f"{out or default_out(result, format_)}: cannot write the export "
+                 "(nothing was written)"):
         files = export_result(result, format_, out)
     for f in files:
         typer.echo(f"wrote {f}")

@@ -129,7 +129,7 @@ def _seed_columns(run) -> list[tuple[str, str, np.ndarray]]:
 
     s = run.seeds
     n = len(s["seed"])
-    fixed = [("seed", "-"), ("status", ""), ("diverged_at", "s"), ("reason", "")]
+    fixed = [("seed", ""), ("status", ""), ("diverged_at", "s"), ("reason", "")]
     order = [k for k in metric_names() if k in s] + sorted(
         k for k in s if k not in metric_names() and k not in dict(fixed)
         and np.asarray(s[k]).shape == (n,))
@@ -276,6 +276,46 @@ def build_netcdf(stored) -> list:
     return out
 
 
+#: Series of a run: one row per sample time (N+1) or per held input interval (N).
+SERIES = ("r", "y", "y_meas", "x", "x_hat", "wind", "u", "wrench", "v", "v_hat", "saturated")
+
+
+def check_layout(stored, path: Path) -> None:
+    """Refuse a forged or foreign result before anything is written: every run has a 1-D
+    time axis ``t`` and every series as many rows as ``t`` (or one fewer, held inputs), a
+    per-seed table has one row per seed, status is ``ok`` or ``diverged``.
+
+    Raises
+    ------
+    ResultError
+        One line naming the file, the dataset and what is wrong.
+    """
+    for c, run in stored.runs.items():
+        where = f"{path}: /runs/{c}"
+        t = run.arrays.get("t")
+        if t is None or np.asarray(t).ndim != 1 or np.asarray(t).size < 2:
+            raise ResultError(f"{where}/t: missing or not a 1-D time axis (not in dobc's "
+                              "result layout)")
+        n = np.asarray(t).size
+        for k in SERIES:
+            if k in run.arrays:
+                a = np.asarray(run.arrays[k])
+                if a.ndim == 0 or a.shape[0] not in (n, n - 1):
+                    raise ResultError(f"{where}/{k}: {a.shape[0] if a.ndim else 0} rows, t has "
+                                      f"{n} (not in dobc's result layout)")
+        if run.status not in ("ok", "diverged"):
+            raise ResultError(f"{where}: status {run.status!r} (allowed: ok, diverged)")
+        if run.seeds:
+            try:
+                _seed_columns(run)
+            except (KeyError, ValueError, TypeError) as e:
+                raise ResultError(f"{where}/seeds: {one_line(str(e))} (not in dobc's result "
+                                  "layout)") from None
+            if "seed" not in run.attrs:
+                raise ResultError(f"{where}: a per-seed table but no attribute seed (of the "
+                                  "representative flight)")
+
+
 def default_out(path: Path, fmt: str) -> Path:
     """Where ``dobc export`` writes by default: never inside a run directory (``dobc run``
     replaces it as a whole) -- ``results/conic/result.h5`` to ``results/conic-export/<fmt>``;
@@ -324,6 +364,7 @@ def export_result(path: Path, fmt: str, out_dir: Path | None = None) -> list[Pat
         raise ResultError(f"--format {fmt!r}: one of {', '.join(FORMATS)}")
     path = Path(path)
     stored = open_result(path)
+    check_layout(stored, path)
     out = Path(out_dir) if out_dir is not None else default_out(path, fmt)
     check_output_dir(out)
     files: dict[str, object]
