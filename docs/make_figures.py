@@ -3,10 +3,13 @@
     python docs/make_figures.py
 
 Runs the shipped scenarios through the ``dobc`` command line in a temporary directory and copies
-the PNGs here: every figure of a run (``configs/wind.yaml``: three controllers, wind on), the
-flat-axis labelling (``configs/conic.yaml`` on the linear plant: z is rounding noise), the
+the PNGs here: every figure of a multi-seed run (``configs/wind.yaml``: three controllers, wind
+on, 20 seeds: the representative seed's flights, ``seeds.png``, ``paired.png``), the conic's
+figures (``configs/conic.yaml`` on the linear plant: the tail panels of error.png and
+control.png, the flat z axis), the advisor's ``margins.png`` and ``sensitivity.png``, the
 saturation panel and divergence marker (``configs/wind_strong.yaml`` with rotor limits), a
-comparison, a sweep heatmap and a robustness map. Takes about a minute.
+comparison labelled by its overrides, a sweep heatmap and a robustness map. Takes a few
+minutes.
 """
 
 from __future__ import annotations
@@ -45,17 +48,23 @@ def main() -> None:
         t = Path(tmp)
         copies: dict[str, Path] = {}
         dobc("run", "configs/wind.yaml", "--out", str(t / "wind"))
-        for name in ("tracking", "path3d", "error", "control", "disturbance", "wind"):
+        for name in ("tracking", "path3d", "error", "control", "disturbance", "wind", "seeds",
+                     "paired"):
             copies[f"{name}.png"] = t / "wind" / f"{name}.png"
         dobc("run", "configs/conic.yaml", "--out", str(t / "conic"))
         copies["flat_axis_path3d.png"] = t / "conic" / "path3d.png"
+        copies["conic_error.png"] = t / "conic" / "error.png"
+        copies["conic_control.png"] = t / "conic" / "control.png"
+        dobc("advise", "configs/conic.yaml", "--plots", str(t / "adv"))
+        copies["margins.png"] = t / "adv" / "margins.png"
+        copies["sensitivity.png"] = t / "adv" / "sensitivity.png"
         dobc("run", "configs/wind_strong.yaml", "--set", "plant.rotors.enabled=true",
              "--out", str(t / "strong"))
         copies["saturation_divergence_control.png"] = t / "strong" / "control.png"
         dobc("run", "configs/conic.yaml", "--set", "plant.mass=0.4", "--no-plots",
              "--out", str(t / "light"))
         dobc("compare", str(t / "conic" / "result.h5"), str(t / "light" / "result.h5"),
-             "--label", "nominal mass", "--label", "mass 0.4 kg", "--out", str(t / "cmp"))
+             "--out", str(t / "cmp"))  # labels from the override: plant.mass=0.4
         copies["compare_tracking.png"] = t / "cmp" / "compare_tracking.png"
         copies["compare_error.png"] = t / "cmp" / "compare_error.png"
         (t / "sweep.yaml").write_text(SWEEP)

@@ -39,11 +39,20 @@ def plot_map(path: Path, rmap: RobustnessMap, title: str) -> Path:
         rho = np.asarray(rmap.rho, dtype=float).T  # rows: y (the second parameter)
         margin = 1.0 - rho
         big = float(np.nanmax(np.abs(margin))) if np.isfinite(margin).any() else 1.0
-        big = max(big, 10 * LIN_MARGIN)
-        norm = SymLogNorm(linthresh=LIN_MARGIN, vmin=-big, vmax=big, base=10)
+        small = np.abs(margin[np.isfinite(margin) & (margin != 0)])
+        # Linear only well below the smallest distance on the map: its whole range is on the
+        # log part of the scale, so 0.98 and 0.996 differ visibly.
+        lin = min(LIN_MARGIN, float(small.min()) / 10) if small.size else LIN_MARGIN
+        big = max(big, 10 * lin)
+        norm = SymLogNorm(linthresh=lin, vmin=-big, vmax=big, base=10)
         im = ax.pcolormesh(x, y, margin, shading="nearest", cmap="RdBu", norm=norm)
         cb = fig.colorbar(im, ax=ax)
         cb.set_label("stability margin 1 - rho [-] (< 0: unstable)")
+        near = [v for v in (0.9, 0.99) if np.nanmin(rho) < v < np.nanmax(rho)]
+        if near:  # how far from 1, as text on the map
+            cn = ax.contour(x, y, rho, levels=near, colors="#555555", linewidths=0.7,
+                            linestyles="--")
+            ax.clabel(cn, fmt={v: f"rho = {v:g}" for v in near}, fontsize=7)
         if np.nanmin(rho) < 1.0 < np.nanmax(rho):
             cs = ax.contour(x, y, rho, levels=[1.0], colors="k", linewidths=1.6)
             ax.clabel(cs, fmt={1.0: "rho = 1"}, fontsize=8)
