@@ -66,6 +66,12 @@ def _pct(k: int, n: int, lo: float, hi: float) -> str:
                       "divergence_rate_high": hi})
 
 
+def _mm(v: float) -> str:
+    """A length [m] in mm: three significant digits, no exponent."""
+    mm = 1e3 * v
+    return f"{mm:.0f}" if abs(mm) >= 100 else f"{mm:.3g}"
+
+
 def wind_table(tmp: Path) -> str:
     rows = ["| scenario | controller | diverged [95 % CI] | tail_max_xyz p50 / p95 [mm] | "
             "rmse_xyz p50 [mm] |", "|---|---|---|---|---|"]
@@ -76,8 +82,8 @@ def wind_table(tmp: Path) -> str:
             n = int(st["n_seeds"])
             k = round(st["divergence_rate"] * n)
             p50, p95 = st["p50_tail_max_xyz"], st["p95_tail_max_xyz"]
-            tail = "-" if p50 is None else f"{1e3 * p50:.3g} / {1e3 * p95:.3g}"
-            rmse = "-" if st["p50_rmse_xyz"] is None else f"{1e3 * st['p50_rmse_xyz']:.3g}"
+            tail = "-" if p50 is None else f"{_mm(p50)} / {_mm(p95)}"
+            rmse = "-" if st["p50_rmse_xyz"] is None else _mm(st["p50_rmse_xyz"])
             rows.append(f"| {name} | {c.upper() if c != 'dobc' else 'DOBC'} | "
                         f"{_pct(k, n, st['divergence_rate_low'], st['divergence_rate_high'])} | "
                         f"{tail} | {rmse} |")

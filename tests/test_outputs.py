@@ -838,3 +838,31 @@ def test_sweep_heatmap_labels_are_legible_or_absent(monkeypatch, tmp_path):
     small, big = (fig.axes[0].texts for fig in drawn)
     assert len(small) == 16 and min(t.get_fontsize() for t in small) >= 8
     assert len(big) == 0  # 900 cells: no label rather than an illegible one
+
+
+def test_output_representative_worst_or_a_named_seed(tmp_path):
+    from dobc_cli.montecarlo import run_seeds
+    from dobc_cli.scenario import load_scenario
+
+    base = ["seeds=4", "controllers=[dobc, pid]", "expect={}"]
+    median = run_seeds(load_scenario(STRONG, base), workers=1)
+    t = median.tables["dobc"]
+    bad = np.array([s != "ok" for s in t.status])
+    order = sorted(range(4), key=lambda i: (bad[i], -t.diverged_at[i] if bad[i]
+                                            else t.metrics["rmse_xyz"][i]))
+    assert t.series_seed == int(t.seeds[order[1]])
+    worst = run_seeds(load_scenario(STRONG, [*base, "output.representative=worst"]), workers=1)
+    assert {tab.series_seed for tab in worst.tables.values()} == {int(t.seeds[order[-1]])}
+    named = run_seeds(load_scenario(STRONG, [*base, "output.representative=seed 6"]),
+                      workers=1)
+    assert named.tables["pid"].series_seed == 6 and named.runs["pid"].status == "ok"
+    at = list(t.seeds).index(6)
+    assert named.metrics["dobc"]["rmse_xyz"] == t.metrics["rmse_xyz"][at] or bad[at]
+    out = tmp_path / "never"
+    r = runner.invoke(app, ["run", str(STRONG), "--seeds", "3", "-o", str(out), "--set",
+                            "output.representative=seed 99"])
+    assert r.exit_code == 2  # one error line (after the advisor's notes), nothing flown
+    assert r.output.strip().splitlines()[-1].startswith("error: output.representative: seed 99")
+    assert not out.exists()
+    r = runner.invoke(app, ["validate", str(STRONG), "--set", "output.representative=mean"])
+    assert r.exit_code == 2 and "output.representative" in r.output

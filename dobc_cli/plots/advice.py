@@ -134,7 +134,7 @@ def plot_sensitivity(path: Path, omega: np.ndarray, gains: dict[str, np.ndarray]
     ax = fig.add_subplot(1, 1, 1)
     for label, g in gains.items():
         st = next((v for k, v in CHANNEL_STYLE.items() if f" {k} " in f" {label} "),
-                  {"color": "k", "ls": "-", "lw": 1.6})
+                  {"color": "#9467bd", "ls": "-", "lw": 1.8})
         ax.semilogx(omega, 20 * np.log10(np.maximum(g, 1e-300)), label=label, **st)
     for k, (label, w) in enumerate(marks.items()):
         ax.axvline(w, color=f"C{k + 5}", ls=":", lw=1.2, label=label)

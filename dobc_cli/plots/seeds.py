@@ -184,7 +184,7 @@ def paired_figure(tables: Mapping[str, object], path: Path, title: str) -> Path:
         axes[0].text(0.5, 0.5, "one controller: nothing to pair", ha="center", va="center",
                      transform=axes[0].transAxes)
     n = len(next(iter(tables.values())).status)
-    fig.suptitle(f"{title}: paired per seed over {n} seeds (the same wind for both; "
-                 "below the diagonal the x-axis controller did worse)", y=0.985, va="top",
-                 fontsize=9)
+    fig.suptitle(f"{title}: paired per seed over {n} seeds: each point one seed, the same "
+                 "wind for both controllers; below the diagonal the y-axis controller did "
+                 "better", y=0.985, va="top", fontsize=9)
     return save_figure(fig, path)
