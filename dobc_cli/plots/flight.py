@@ -437,7 +437,7 @@ def disturbance_figure(res, path: Path, title: str, lumped: np.ndarray | None = 
                     "- reference feed-forward (true plant, through Bn)", **LUMPED_STYLE)
         if observer:
             ax.plot(t, res.v_hat[:, k], color=controller_colour(name), lw=1.6, alpha=0.75,
-                    label=f"v_hat, estimate ({name})")
+                    label=f"v_hat, estimate ({getattr(res, 'legend', None) or name})")
         flatten_if_noise(ax, res.v[:, k], *((res.v_hat[:, k],) if observer else ()),
                          *(() if lumped is None else (lumped[:, k],)))
     mark_divergence(axes, res, controller_colour(name), name)

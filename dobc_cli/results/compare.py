@@ -56,6 +56,8 @@ class Compared:
     same_reference: bool
     statistics: tuple[dict, ...] = ()
     bands: tuple = ()
+    #: Per run, ``(seeds (K,), |e_xyz| (K, N+1))`` of its first diverged realisations, or None.
+    diverged: tuple = ()
 
     def multi_seed(self, i: int) -> bool:
         """Whether run ``i`` is a multi-seed run (compared by its statistics)."""
@@ -66,7 +68,7 @@ def _flight(run) -> SimpleNamespace:
     """A SimResult-like view of a :class:`~dobc_cli.results.stored.StoredRun` (for the plots)."""
     return SimpleNamespace(**run.arrays, status=run.status, diverged_at=run.diverged_at,
                            diverged_reason=run.diverged_reason, controller=run.controller,
-                           saturated=run.arrays.get("saturated"))
+                           saturated=run.arrays.get("saturated"), seed=run.attrs.get("seed"))
 
 
 #: Keys of a stored scenario that never tell two runs apart in a label.
@@ -183,7 +185,7 @@ def load_compared(paths: list[Path], *, labels: list[str] | None = None,
 
     if len(paths) < 2:
         raise ConfigError("compare: give at least two result files")
-    flights, metrics, stats, ctrls, names, bands = [], [], [], [], [], []
+    flights, metrics, stats, ctrls, names, bands, diverged = [], [], [], [], [], [], []
     configs, overrides = [], []
     for p in paths:
         stored = open_result(Path(p))
@@ -197,6 +199,7 @@ def load_compared(paths: list[Path], *, labels: list[str] | None = None,
         stats.append(dict(stored.runs[c].statistics))
         with result_errors(Path(p)):
             bands.append(_band(Path(p), c))
+            diverged.append(_diverged(Path(p), c))
         ctrls.append(c)
         names.append(stored.name + ("" if controller else f" {c}"))
     same = True
@@ -213,7 +216,7 @@ def load_compared(paths: list[Path], *, labels: list[str] | None = None,
     return Compared(labels=tuple(_labels([Path(p) for p in paths], names, labels, settings)),
                     paths=tuple(Path(p) for p in paths), controllers=tuple(ctrls),
                     flights=tuple(flights), metrics=tuple(metrics), same_reference=same,
-                    statistics=tuple(stats), bands=tuple(bands))
+                    statistics=tuple(stats), bands=tuple(bands), diverged=tuple(diverged))
 
 
 def _band(path: Path, controller: str) -> tuple[np.ndarray, int] | None:
@@ -225,6 +228,17 @@ def _band(path: Path, controller: str) -> tuple[np.ndarray, int] | None:
         if not isinstance(d, h5py.Dataset):
             return None
         return np.asarray(d[()]), int(d.attrs.get("realisations", 0))
+
+
+def _diverged(path: Path, controller: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(seeds, |e_xyz|)`` of a multi-seed run's stored diverged realisations (None if none)."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        d = f.get(f"runs/{controller}/seeds/exyz_diverged")
+        if not isinstance(d, h5py.Dataset):
+            return None
+        return np.asarray(d.attrs.get("seeds", [])), np.atleast_2d(np.asarray(d[()]))
 
 
 def _unit(name: str) -> str:
@@ -316,6 +330,19 @@ def _csv_cell(v: float, scored: bool) -> str:
     return cell if cell in ("-", "n/a") else repr(v)
 
 
+def _legend_of(cmp: Compared, i: int) -> str:
+    """A run's legend: its label, and for a multi-seed run the seed drawn and the fraction of
+    its realisations that diverged (``wind dobc, seed 23 (diverged 15/20)``)."""
+    label = cmp.labels[i]
+    if not cmp.multi_seed(i):
+        return label
+    st = cmp.statistics[i]
+    n = int(st.get("n_seeds", 0))
+    k = round(float(st.get("divergence_rate", 0.0)) * n)
+    seed = getattr(cmp.flights[i], "seed", None)
+    return f"{label}{f', seed {seed}' if seed is not None else ''} (diverged {k}/{n})"
+
+
 def run_colours(controllers: tuple[str, ...]) -> list[str]:
     """One colour per compared run: its controller's (DOBC blue, PID green, LQR red) for the
     first run of each controller, then shades of the same hue (so a DOBC is always a blue)."""
@@ -349,8 +376,9 @@ def write_comparison(cmp: Compared, out_dir: Path) -> list[Path]:
 
     out_dir = Path(out_dir)
     colours = run_colours(cmp.controllers)
-    runs = {lab: Drawn(f, colour=col)
-            for lab, f, col in zip(cmp.labels, cmp.flights, colours, strict=True)}
+    runs = {lab: Drawn(f, legend=_legend_of(cmp, i), colour=col)
+            for i, (lab, f, col) in enumerate(zip(cmp.labels, cmp.flights, colours,
+                                                 strict=True))}
     note = "" if cmp.same_reference else " (references differ: the first run's is drawn)"
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
@@ -369,7 +397,9 @@ def write_comparison(cmp: Compared, out_dir: Path) -> list[Path]:
             tracking_figure(runs, stage / "compare_tracking.png", f"compare{note}")
             error_figure(runs, stage / "compare_error.png", "compare",
                          {lab: b for lab, b in zip(cmp.labels, cmp.bands, strict=False)
-                          if b is not None})
+                          if b is not None},
+                         {lab: d for lab, d in zip(cmp.labels, cmp.diverged, strict=False)
+                          if d is not None})
         except (ValueError, TypeError, IndexError, KeyError, AttributeError) as e:
             raise ResultError(f"{', '.join(str(p) for p in cmp.paths)}: cannot draw the "
                               f"comparison ({one_line(str(e))}); not in dobc's result layout? "
