@@ -749,7 +749,7 @@ def test_export_is_all_or_nothing_and_refuses_forged_files(two_runs, tmp_path, m
 
 
 def test_compare_labels_runs_by_what_distinguishes_them(tmp_path):
-    from dobc_cli.plots.flight import CTRL_COLOURS
+    from dobc_cli.plots.colours import CTRL_COLOURS
     from dobc_cli.results.compare import load_compared, run_colours
 
     cfg = tmp_path / "s.yaml"

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..conventions import INPUT_NAMES, INPUT_UNITS_LIST, OUTPUT_NAMES, OUTPUT_UNITS_LIST
+from .colours import controller_colour, diverged_label
 from .factory import new_figure, save_figure
 
 #: Data spans below this (in the axis unit: m, rad, N, N m, m/s) are drawn flat as ≡ 0.
@@ -30,33 +31,9 @@ FLAT_FLOOR = 1e-9
 REF_COLOUR = "#000000"
 #: The reference line: black, dashed, on top of the responses.
 REF_STYLE = {"color": REF_COLOUR, "ls": "--", "lw": 1.3, "zorder": 5}
-#: Colour of each controller, the same in every figure (paper: response in blue).
-CTRL_COLOURS = {"dobc": "#1f4fd8", "pid": "#2ca02c", "lqr": "#d62728"}
-_EXTRA_COLOURS = ("#9467bd", "#ff7f0e", "#17becf", "#8c564b", "#e377c2", "#7f7f7f")
 #: Injected disturbance and lumped disturbance in the disturbance figure.
 V_STYLE = {"color": "#8B4513", "ls": "-", "lw": 1.4}
 LUMPED_STYLE = {"color": "#000000", "ls": "-.", "lw": 0.9, "zorder": 6}
-
-
-#: Further shades of each controller's hue (a second DOBC run in ``dobc compare``).
-CTRL_SHADES = {"dobc": ("#1f4fd8", "#6fa8ff", "#0b2470", "#3d8bd9", "#9bb7f0"),
-               "pid": ("#2ca02c", "#8fd18f", "#125c12", "#5fbf3f", "#b5e0a0"),
-               "lqr": ("#d62728", "#ff9896", "#7a1010", "#e8603c", "#f5b0b0")}
-
-
-def controller_shade(name: str, k: int, index: int = 0) -> str:
-    """The ``k``-th shade of a controller's colour (k = 0: :func:`controller_colour`)."""
-    if name in CTRL_SHADES:
-        shades = CTRL_SHADES[name]
-        return shades[k % len(shades)]
-    return controller_colour(name, index)
-
-
-def controller_colour(name: str, index: int = 0) -> str:
-    """The colour of a controller (or of the ``index``-th run of ``dobc compare``)."""
-    if name in CTRL_COLOURS:
-        return CTRL_COLOURS[name]
-    return _EXTRA_COLOURS[index % len(_EXTRA_COLOURS)]
 
 
 def flat_span(*arrays: np.ndarray) -> tuple[bool, float]:
@@ -492,8 +469,6 @@ def plot_all(runs: Mapping[str, object], out_dir: Path, title: str, *, scenario=
     diverged = {c: t.diverged_exyz for c, t in tables.items()
                 if getattr(t, "diverged_exyz", None) is not None}
     if many:
-        from .seeds import diverged_label
-
         t0 = next(iter(tables.values()))
         rule = getattr(t0, "series_rule", "") or f"of {len(t0.status)} seeds"
         title = f"{title}, seed {t0.series_seed} ({rule})"

@@ -18,24 +18,12 @@ from pathlib import Path
 
 import numpy as np
 
+from .colours import controller_colour, diverged_fraction, diverged_label
 from .factory import new_figure, save_figure
-from .flight import controller_colour
 
 #: The metrics drawn in ``seeds.png`` (one ECDF panel each).
 SEED_METRICS = ("rmse_xyz", "tail_rmse_xyz", "max_xyz", "tail_max_xyz", "max_tilt",
                 "rms_u_T", "rms_u_tau_phi")
-
-
-def diverged_fraction(status) -> tuple[int, int]:
-    """(diverged, total) of a per-seed status array."""
-    k = sum(str(s) != "ok" for s in status)
-    return k, len(status)
-
-
-def diverged_label(name: str, status) -> str:
-    """``dobc (diverged 15/20)`` -- every multi-seed legend says how many diverged."""
-    k, n = diverged_fraction(status)
-    return f"{name} (diverged {k}/{n})"
 
 
 def _log_worthy(vals: np.ndarray) -> bool:

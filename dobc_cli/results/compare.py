@@ -346,7 +346,7 @@ def _legend_of(cmp: Compared, i: int) -> str:
 def run_colours(controllers: tuple[str, ...]) -> list[str]:
     """One colour per compared run: its controller's (DOBC blue, PID green, LQR red) for the
     first run of each controller, then shades of the same hue (so a DOBC is always a blue)."""
-    from ..plots.flight import controller_shade
+    from ..plots.colours import controller_shade
 
     seen: dict[str, int] = {}
     out = []
