@@ -1,4 +1,4 @@
-"""The result files: the HDF5 layout (a contract, see README), metrics.json, atomic writes.
+"""The result files: HDF5 layout (a contract, docs/results-layout.md), metrics.json, atomic writes.
 
 Layout::
 
