@@ -281,7 +281,7 @@ def _diverged_exyz(scenario: Scenario, design: object, c: str, seeds: np.ndarray
                    status: Sequence[str]) -> tuple | None:
     """|e_xyz| of the first :data:`DIVERGED_MAX_DRAWN` diverged realisations of ``c``, flown
     again (deterministic) rather than held for every seed; None when none diverged."""
-    from .core.simulation import simulate
+    from .plugins import fly as simulate  # built-ins and plug-ins (docs/plugins.md)
 
     idx = [k for k, st in enumerate(status) if st != "ok"][:DIVERGED_MAX_DRAWN]
     if not idx or len(seeds) < 2:
