@@ -6,9 +6,9 @@ matplotlib, h5py) are imported inside the commands, so ``dobc --help`` starts fa
 
 ``common`` holds the app, the shared options and the one translation of the project's errors
 into an ``error:`` line and exit 2; the commands live in ``flying`` (validate, design, run,
-advise), ``files`` (show, compare, export, schema, init) and ``studies`` (robustness, check,
-sweep; its progress bar and report tables in ``sweep_report``). Importing this package
-registers them all on :data:`app`.
+advise), ``files`` (show, compare, export, schema, init), ``studies`` (robustness, check,
+sweep; its progress bar and report tables in ``sweep_report``) and ``warmup`` (compile the
+kernels ahead). Importing this package registers them all on :data:`app`.
 
 May import: everything below it (the library); nothing in the library imports it.
 """
@@ -20,7 +20,7 @@ import sys
 import typer
 
 from ..errors import one_line
-from . import files, flying, studies  # noqa: F401  (registers the commands)
+from . import files, flying, studies, warmup  # noqa: F401  (registers the commands)
 from .common import EXIT_INVALID, app
 from .studies import parse_axis
 

@@ -56,6 +56,8 @@ class Compared:
     same_reference: bool
     statistics: tuple[dict, ...] = ()
     bands: tuple = ()
+    #: Per run, ``(seeds (K,), |e_xyz| (K, N+1))`` of its first diverged realisations, or None.
+    diverged: tuple = ()
 
     def multi_seed(self, i: int) -> bool:
         """Whether run ``i`` is a multi-seed run (compared by its statistics)."""
@@ -66,10 +68,81 @@ def _flight(run) -> SimpleNamespace:
     """A SimResult-like view of a :class:`~dobc_cli.results.stored.StoredRun` (for the plots)."""
     return SimpleNamespace(**run.arrays, status=run.status, diverged_at=run.diverged_at,
                            diverged_reason=run.diverged_reason, controller=run.controller,
-                           saturated=run.arrays.get("saturated"))
+                           saturated=run.arrays.get("saturated"), seed=run.attrs.get("seed"))
 
 
-def _labels(paths: list[Path], names: list[str], given: list[str] | None) -> list[str]:
+#: Keys of a stored scenario that never tell two runs apart in a label.
+_NOT_DISTINGUISHING = ("name", "description", "output", "expect")
+#: At most this many distinguishing settings are named in a label.
+LABEL_KEYS = 3
+
+
+def _flat(d: Any, prefix: str = "") -> dict[str, Any]:
+    """A nested mapping as ``dotted.key -> value`` (lists are values)."""
+    if not isinstance(d, dict):
+        return {prefix: d}
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        out.update(_flat(v, f"{prefix}.{k}" if prefix else str(k)))
+    return out
+
+
+def _value_text(v: Any) -> str:
+    """A setting as the user would type it after ``--set key=``."""
+    import json
+
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    if isinstance(v, (list, tuple)):
+        return "[" + ",".join(_value_text(x) for x in v) + "]"
+    return v if isinstance(v, str) else json.dumps(v)
+
+
+def overrides_of(config_yaml: str, run_dir: Path | None = None) -> list[str]:
+    """The ``--set`` items a run was made with (the header of the config.yaml beside it), if
+    any."""
+    if run_dir is None or not (run_dir / "config.yaml").is_file():
+        return []
+    try:
+        text = (run_dir / "config.yaml").read_text(encoding="utf-8")[:100_000]
+    except (OSError, UnicodeDecodeError):
+        return []
+    out = []
+    for line in text.splitlines():
+        if not line.startswith("#"):
+            break
+        if line.startswith("#   --set "):
+            out.append(line[len("#   --set "):].strip())
+    return out
+
+
+def distinguishing(configs: list[str], overrides: list[list[str]]) -> list[list[str]]:
+    """Per run, the settings that tell it apart from the others: its ``--set`` items that are
+    not common to every run, else the keys whose stored values differ between the runs
+    (``design.Ro=0.0001``); at most :data:`LABEL_KEYS` each (then ``+N more``)."""
+    import yaml
+
+    common = set.intersection(*(set(o) for o in overrides)) if overrides else set()
+    own = [[o for o in ov if o not in common and o.split("=", 1)[0].split(".")[0]
+            not in _NOT_DISTINGUISHING] for ov in overrides]
+    if not all(own):
+        flats = []
+        for text in configs:
+            try:
+                doc = yaml.safe_load(text)
+            except yaml.YAMLError:
+                doc = {}
+            flats.append(_flat(doc if isinstance(doc, dict) else {}))
+        keys = [k for k in dict.fromkeys(k for f in flats for k in f)
+                if k.split(".")[0] not in _NOT_DISTINGUISHING
+                and len({repr(f.get(k)) for f in flats}) > 1]
+        own = [[f"{k}={_value_text(f.get(k))}" for k in keys] for f in flats]
+    return [o[:LABEL_KEYS] + ([f"+{len(o) - LABEL_KEYS} more"] if len(o) > LABEL_KEYS else [])
+            for o in own]
+
+
+def _labels(paths: list[Path], names: list[str], given: list[str] | None,
+            settings: list[list[str]] | None = None) -> list[str]:
     if given:
         if len(given) != len(paths):
             raise ConfigError(f"--label: {len(given)} given for {len(paths)} result files "
@@ -78,7 +151,10 @@ def _labels(paths: list[Path], names: list[str], given: list[str] | None) -> lis
             raise ConfigError(f"--label: labels must differ (got {given})")
         return list(given)
     out = list(names)
-    if len(set(out)) < len(out):  # the same scenario twice: tell them apart by directory
+    if len(set(out)) < len(out) and settings and all(settings):
+        # The same scenario twice: tell them apart by what was changed (design.Ro=0.0001).
+        out = [f"{n} ({', '.join(s)})" for n, s in zip(names, settings, strict=True)]
+    if len(set(out)) < len(out):  # nothing to tell them apart by but the directory
         out = [f"{n} ({p.parent.name or p.stem})" for n, p in zip(names, paths, strict=True)]
     if len(set(out)) < len(out):
         out = [f"{o} #{k + 1}" for k, o in enumerate(out)]
@@ -104,20 +180,26 @@ def load_compared(paths: list[Path], *, labels: list[str] | None = None,
     ConfigError
         References differ (and that is not allowed), or bad labels.
     """
+    from .layout import result_errors
     from .stored import open_result
 
     if len(paths) < 2:
         raise ConfigError("compare: give at least two result files")
-    flights, metrics, stats, ctrls, names, bands = [], [], [], [], [], []
+    flights, metrics, stats, ctrls, names, bands, diverged = [], [], [], [], [], [], []
+    configs, overrides = [], []
     for p in paths:
         stored = open_result(Path(p))
+        configs.append(stored.config_yaml)
+        overrides.append(overrides_of(stored.config_yaml, Path(p).parent))
         c = controller or next(iter(stored.runs))
         if c not in stored.runs:
             raise ResultError(f"{p}: no controller {c!r} (has {', '.join(stored.runs)})")
         flights.append(_flight(stored.runs[c]))
         metrics.append(dict(stored.runs[c].metrics))
         stats.append(dict(stored.runs[c].statistics))
-        bands.append(_band(Path(p), c))
+        with result_errors(Path(p)):
+            bands.append(_band(Path(p), c))
+            diverged.append(_diverged(Path(p), c))
         ctrls.append(c)
         names.append(stored.name + ("" if controller else f" {c}"))
     same = True
@@ -130,10 +212,11 @@ def load_compared(paths: list[Path], *, labels: list[str] | None = None,
                         else f"differs by up to {diff:.3g}")
                 raise ConfigError(f"{p}: its reference {what} from {paths[0]}'s; pass "
                                   "--allow-different-references to compare anyway")
-    return Compared(labels=tuple(_labels([Path(p) for p in paths], names, labels)),
+    settings = distinguishing(configs, overrides) if not labels else None
+    return Compared(labels=tuple(_labels([Path(p) for p in paths], names, labels, settings)),
                     paths=tuple(Path(p) for p in paths), controllers=tuple(ctrls),
                     flights=tuple(flights), metrics=tuple(metrics), same_reference=same,
-                    statistics=tuple(stats), bands=tuple(bands))
+                    statistics=tuple(stats), bands=tuple(bands), diverged=tuple(diverged))
 
 
 def _band(path: Path, controller: str) -> tuple[np.ndarray, int] | None:
@@ -145,6 +228,17 @@ def _band(path: Path, controller: str) -> tuple[np.ndarray, int] | None:
         if not isinstance(d, h5py.Dataset):
             return None
         return np.asarray(d[()]), int(d.attrs.get("realisations", 0))
+
+
+def _diverged(path: Path, controller: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(seeds, |e_xyz|)`` of a multi-seed run's stored diverged realisations (None if none)."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        d = f.get(f"runs/{controller}/seeds/exyz_diverged")
+        if not isinstance(d, h5py.Dataset):
+            return None
+        return np.asarray(d.attrs.get("seeds", [])), np.atleast_2d(np.asarray(d[()]))
 
 
 def _unit(name: str) -> str:
@@ -236,21 +330,56 @@ def _csv_cell(v: float, scored: bool) -> str:
     return cell if cell in ("-", "n/a") else repr(v)
 
 
+def _legend_of(cmp: Compared, i: int) -> str:
+    """A run's legend: its label, and for a multi-seed run the seed drawn and the fraction of
+    its realisations that diverged (``wind dobc, seed 23 (diverged 15/20)``)."""
+    label = cmp.labels[i]
+    if not cmp.multi_seed(i):
+        return label
+    st = cmp.statistics[i]
+    n = int(st.get("n_seeds", 0))
+    k = round(float(st.get("divergence_rate", 0.0)) * n)
+    seed = getattr(cmp.flights[i], "seed", None)
+    return f"{label}{f', seed {seed}' if seed is not None else ''} (diverged {k}/{n})"
+
+
+def run_colours(controllers: tuple[str, ...]) -> list[str]:
+    """One colour per compared run: its controller's (DOBC blue, PID green, LQR red) for the
+    first run of each controller, then shades of the same hue (so a DOBC is always a blue)."""
+    from ..plots.colours import controller_shade
+
+    seen: dict[str, int] = {}
+    out = []
+    for i, c in enumerate(controllers):
+        k = seen.get(c, 0)
+        seen[c] = k + 1
+        out.append(controller_shade(c, k, i))
+    return out
+
+
 def write_comparison(cmp: Compared, out_dir: Path) -> list[Path]:
-    """Write ``compare_tracking.png``, ``compare_error.png`` and ``compare.csv``."""
+    """Write ``compare_tracking.png``, ``compare_error.png`` and ``compare.csv`` all or
+    nothing (:class:`~dobc_cli.results.layout.StagedFiles`): a failure leaves the previous
+    comparison as it was.
+
+    Raises
+    ------
+    ResultError
+        A file's series cannot be drawn (a forged or foreign file); nothing is written.
+    """
     import csv
     import io
 
-    from ..plots.flight import error_figure, tracking_figure
-    from .layout import atomic_write_text
+    from ..errors import one_line
+    from ..plots.flight import Drawn, error_figure, tracking_figure
+    from .layout import StagedFiles, atomic_write_text
 
     out_dir = Path(out_dir)
-    runs = dict(zip(cmp.labels, cmp.flights, strict=True))
+    colours = run_colours(cmp.controllers)
+    runs = {lab: Drawn(f, legend=_legend_of(cmp, i), colour=col)
+            for i, (lab, f, col) in enumerate(zip(cmp.labels, cmp.flights, colours,
+                                                 strict=True))}
     note = "" if cmp.same_reference else " (references differ: the first run's is drawn)"
-    paths = [tracking_figure(runs, out_dir / "compare_tracking.png", f"compare{note}"),
-             error_figure(runs, out_dir / "compare_error.png", "compare",
-                          {lab: b for lab, b in zip(cmp.labels, cmp.bands, strict=False)
-                           if b is not None})]
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["metric", "unit", *cmp.labels])
@@ -262,6 +391,19 @@ def write_comparison(cmp: Compared, out_dir: Path) -> list[Path]:
         else:
             w.writerow([k, unit, *(_csv_cell(v, f.status == "ok")
                                    for v, f in zip(vals, cmp.flights, strict=True))])
-    atomic_write_text(out_dir / "compare.csv", buf.getvalue())
-    paths.append(out_dir / "compare.csv")
-    return paths
+    staged = StagedFiles(out_dir)
+    with staged as stage:
+        try:
+            tracking_figure(runs, stage / "compare_tracking.png", f"compare{note}")
+            error_figure(runs, stage / "compare_error.png", "compare",
+                         {lab: b for lab, b in zip(cmp.labels, cmp.bands, strict=False)
+                          if b is not None},
+                         {lab: d for lab, d in zip(cmp.labels, cmp.diverged, strict=False)
+                          if d is not None})
+        except (ValueError, TypeError, IndexError, KeyError, AttributeError) as e:
+            raise ResultError(f"{', '.join(str(p) for p in cmp.paths)}: cannot draw the "
+                              f"comparison ({one_line(str(e))}); not in dobc's result layout? "
+                              "nothing was written") from None
+        atomic_write_text(stage / "compare.csv", buf.getvalue())
+        staged.commit()
+    return [out_dir / n for n in ("compare_tracking.png", "compare_error.png", "compare.csv")]
