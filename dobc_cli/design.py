@@ -147,7 +147,7 @@ def _cache_file(model: Vehicle, Ts: float, d: tuple, Q: object, R: object, Qo: o
 
     h = hashlib.sha256()
     here = Path(__file__).parent
-    for mod in ("design.py", "disturbance.py", "dynamics.py", "scenario/schema.py",
+    for mod in ("design.py", "disturbance.py", "core/dynamics.py", "scenario/schema.py",
                 "conventions.py"):
         h.update((here / mod).read_bytes())
     try:
@@ -161,17 +161,36 @@ def _cache_file(model: Vehicle, Ts: float, d: tuple, Q: object, R: object, Qo: o
 
 
 def _load_cached(path: Path, Ts: float) -> Design | None:
+    """The cached design at ``path``, or None (absent, or damaged: then removed, with a note on
+    stderr, and rebuilt by the caller -- a damaged cache entry is never fatal)."""
     try:
+        if path.stat().st_size > 10_000_000:  # a design is a few kB
+            raise ValueError("larger than any design")
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: np.ascontiguousarray(z[k]) for k in _ARRAYS}
             ranks = z["ranks"]
             L0 = np.ascontiguousarray(z["L0"])
             L0_error = str(z["L0_error"])
-    except (OSError, KeyError, ValueError):
-        return None  # missing or damaged: recompute (and rewrite)
+        if ranks.shape != (2,) or arrays["K"].shape != (4, 12) or any(a.dtype.kind not in "fc" or not np.all(np.isfinite(a))
+                                      for a in (*arrays.values(), L0)):
+            raise ValueError("unexpected shapes or values")
+        design = Design(**arrays, Ts=float(Ts), ctrb_rank=int(ranks[0]),
+                        obsv_rank=int(ranks[1]), L0=L0 if L0.size else None,
+                        L0_error=L0_error)
+    except FileNotFoundError:
+        return None
+    except Exception as e:  # noqa: BLE001 - any damage (BadZipFile, EOFError, ...) heals
+        import sys
+
+        try:
+            path.unlink()
+        except OSError:
+            pass
+        sys.stderr.write(f"note: the design cache entry {path} was unreadable "
+                         f"({type(e).__name__}); it is rebuilt\n")
+        return None
     _readonly(*arrays.values(), L0)
-    return Design(**arrays, Ts=float(Ts), ctrb_rank=int(ranks[0]), obsv_rank=int(ranks[1]),
-                  L0=L0 if L0.size else None, L0_error=L0_error)
+    return design
 
 
 def _store(path: Path, design: Design) -> None:

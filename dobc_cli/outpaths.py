@@ -13,6 +13,16 @@ Two things live here:
 
 A directory is replaced as a whole, so only an absent or empty directory, or one that holds
 nothing but what a dobc run writes (:func:`replace_problem`), may be a run's target.
+
+And the primitives every writer shares:
+
+- :func:`target_problem`: a special file (FIFO, device, socket) or a dangling symbolic link
+  where a file or directory is to be written is refused, never replaced by a regular file;
+- :class:`StagedFiles`: several files written beside their targets under temporary names and
+  renamed into place only once all of them are written (a failure leaves every previous file
+  byte for byte);
+- :class:`DirectoryLock`: an exclusive ``flock`` on a lock file naming its holder's pid, taken
+  by ``dobc run`` (beside its target: :func:`run_lock`) and ``dobc sweep`` (``sweep.lock``).
 """
 
 from __future__ import annotations
@@ -21,7 +31,9 @@ import ctypes
 import os
 import re
 import shutil
+import stat
 import tempfile
+from collections.abc import Iterable
 from pathlib import Path
 
 from .errors import ConfigError
@@ -78,6 +90,9 @@ def check_output_dir(out_dir: str | os.PathLike, *, for_path: Path | None = None
     problem = path_problem(out_dir)
     if problem:
         raise ConfigError(f"output directory {named}: {problem}")
+    special = target_problem(p, directory=True)
+    if special and special != "exists and is not a directory":
+        raise ConfigError(f"output directory {named}: {special}")
     if p.exists() and not p.is_dir():
         if for_path is not None:
             raise ConfigError(f"output directory {named}: {p} is not a directory (not writable)")
@@ -115,6 +130,36 @@ def check_output_dir(out_dir: str | os.PathLike, *, for_path: Path | None = None
                 pass
 
 
+_KINDS = ((stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character device"),
+          (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
+
+
+def target_problem(path: str | os.PathLike, *, directory: bool = False) -> str:
+    """Why ``path`` may not be written as a file (``directory``: as a directory), else empty.
+
+    A special file is never replaced by a regular one (``--out /dev/null`` as root would
+    replace the device node) and a dangling symbolic link is not followed nor replaced.
+    """
+    try:
+        st = os.lstat(path)
+    except (OSError, ValueError):
+        return ""
+    if stat.S_ISLNK(st.st_mode):
+        try:
+            st = os.stat(path)
+        except OSError:
+            return (f"is a symbolic link to {os.readlink(path)!s}, which does not exist "
+                    "(dobc neither follows nor replaces it)")
+    for test, kind in _KINDS:
+        if test(st.st_mode):
+            return f"is {kind}, not a regular file; dobc writes only regular files"
+    if directory and not stat.S_ISDIR(st.st_mode):
+        return "exists and is not a directory"
+    if not directory and stat.S_ISDIR(st.st_mode):
+        return "is a directory; give a file name"
+    return ""
+
+
 def check_output_file(path: str | os.PathLike) -> None:
     """Fail early if the file ``path`` cannot be written atomically (before any compute).
 
@@ -128,8 +173,9 @@ def check_output_file(path: str | os.PathLike) -> None:
     problem = path_problem(path)
     if problem:
         raise ConfigError(f"output file {_shown(p)}: {problem}")
-    if os.path.lexists(p) and not p.is_file():
-        raise ConfigError(f"output file {p}: exists and is not a regular file (a directory?)")
+    problem = target_problem(p)
+    if problem:
+        raise ConfigError(f"output file {_shown(p)}: {problem}")
     check_output_dir(p.parent, for_path=p)
 
 
@@ -189,6 +235,9 @@ def check_run_dir(target: str | os.PathLike) -> Path:
     problem = path_problem(target)
     if problem:
         raise ConfigError(f"output directory {_shown(t)}: {problem}")
+    problem = target_problem(t, directory=True)
+    if problem and problem != "exists and is not a directory":
+        raise ConfigError(f"output directory {_shown(t)}: {problem}")
     if t.is_symlink() and t.is_dir():
         t = t.resolve()
     problem = replace_problem(t)
@@ -205,6 +254,43 @@ def check_run_dir(target: str | os.PathLike) -> Path:
         raise ConfigError(f"output directory {_shown(t)}: name is {len(os.fsencode(t.name))} "
                           f"bytes long; this file system allows {name_max}")
     return t
+
+
+#: The hidden list of the files a run wrote, in its directory (the next run replaces only
+#: those and keeps the rest).
+MANIFEST = ".dobc-run-files"
+#: What a run directory without a manifest (an older dobc's) is taken to hold of the run's own.
+_RUN_PRODUCTS = ("result.h5", "metrics.json", "config.yaml")
+
+
+def run_products(directory: Path) -> set[str] | None:
+    """The names of the files the run in ``directory`` wrote (None: unknown, an older run)."""
+    try:
+        text = (directory / MANIFEST).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return None
+    return {n for n in text.splitlines() if n}
+
+
+def _keep_foreign(old: Path, new: Path, *, link: bool) -> None:
+    """Carry the files of ``old`` its run did not write into ``new`` (hard links, or a move)."""
+    if not old.is_dir():
+        return
+    products = run_products(old)
+    for e in old.iterdir():
+        if e.name.startswith(".") or e.is_symlink() or not e.is_file():
+            continue
+        ours = (e.name in products) if products is not None else (
+            e.name in _RUN_PRODUCTS or e.suffix == ".png")
+        if ours or os.path.lexists(new / e.name):
+            continue
+        if link:
+            try:
+                os.link(e, new / e.name)
+            except OSError:
+                shutil.copy2(e, new / e.name)
+        else:
+            os.rename(e, new / e.name)
 
 
 def _pid_alive(pid: int) -> bool:
@@ -283,26 +369,37 @@ class RunDirectory:
         os.chmod(self.path, 0o777 & ~mask)  # mkdtemp makes 0700; a result dir is ordinary
         return self.path
 
-    def commit(self) -> None:
-        """Replace the target by the staged directory in one step, then drop the old one."""
+    def commit(self, products: Iterable[str] = ()) -> None:
+        """Replace the target by the staged directory in one step, then drop the old one.
+
+        ``products``: the names of the files this run wrote (recorded in ``MANIFEST`` in the
+        new directory). Every file of the previous directory that its run did not write (an
+        export, a user's note of an allowed kind) is hard-linked into the new directory before
+        the swap, so it is kept; a file added during the swap is moved across after it.
+        """
         assert self.path is not None
         # Checked again: what the target holds may have changed while the run computed.
         problem = replace_problem(self.target)
         if problem:
             raise ConfigError(f"output directory {self.target}: {problem} (it changed during "
                               "the run; nothing was replaced)")
+        names = sorted(set(products) | {MANIFEST})
+        (self.path / MANIFEST).write_text("".join(f"{n}\n" for n in names), encoding="utf-8")
+        _keep_foreign(self.target, self.path, link=True)
         fsync_dir(self.path)
         staged, self.path = self.path, None
         try:
             if not os.path.lexists(self.target):
                 os.rename(staged, self.target)
             elif exchange(staged, self.target):
-                shutil.rmtree(staged, ignore_errors=True)  # staged now holds the old run
+                _keep_foreign(staged, self.target, link=False)  # staged now holds the old run
+                shutil.rmtree(staged, ignore_errors=True)
             else:  # no atomic exchange here: two renames, the old one kept until the second
                 old = Path(tempfile.mkdtemp(prefix=f"{_STAGE_PREFIX}{os.getpid()}-old-",
                                             dir=staged.parent))
                 os.rename(self.target, old / "d")
                 os.rename(staged, self.target)
+                _keep_foreign(old / "d", self.target, link=False)
                 shutil.rmtree(old, ignore_errors=True)
         except BaseException:
             if staged.exists() and staged != self.target:
@@ -314,3 +411,238 @@ class RunDirectory:
         if self.path is not None:
             shutil.rmtree(self.path, ignore_errors=True)
             self.path = None
+
+
+class StagedFiles:
+    """Several output files written under temporary names beside their targets and renamed
+    into place only when all are written.
+
+    ``with StagedFiles(out_dir) as stage:`` then ``tmp = stage.path("compare.csv")`` for each
+    file, write ``tmp``, and ``stage.commit()``; leaving the block without ``commit`` (an
+    error, Ctrl-C) removes every temporary file and leaves the previous files byte for byte.
+    The directory (and its parents) are created on entry only if absent and removed again
+    on failure when they were created here, so a refused write leaves no empty directory.
+    """
+
+    def __init__(self, directory: str | os.PathLike) -> None:
+        self.directory = Path(directory)
+        self._tmp: dict[Path, Path] = {}
+        self._created: list[Path] = []
+        self._done = False
+
+    def __enter__(self) -> StagedFiles:
+        q = self.directory
+        while not os.path.lexists(q):
+            self._created.append(q)
+            q = q.parent
+        for d in reversed(self._created):
+            d.mkdir()
+        return self
+
+    def path(self, name: str) -> Path:
+        """A temporary path for the file ``name`` of the directory (its final name)."""
+        target = self.directory / name
+        problem = target_problem(target)
+        if problem:
+            raise ConfigError(f"output file {_shown(target)}: {problem}")
+        fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=self.directory)
+        os.close(fd)
+        self._tmp[target] = Path(tmp)
+        return Path(tmp)
+
+    def commit(self) -> list[Path]:
+        """Rename every staged file into place (each rename atomic); returns the targets."""
+        mask = os.umask(0)
+        os.umask(mask)
+        for target, tmp in self._tmp.items():
+            problem = target_problem(target)
+            if problem:
+                raise ConfigError(f"output file {_shown(target)}: {problem}")
+            with open(tmp, "rb+") as f:
+                os.fsync(f.fileno())
+            os.chmod(tmp, 0o666 & ~mask)
+        for target, tmp in self._tmp.items():
+            os.replace(tmp, target)
+        fsync_dir(self.directory)
+        self._done = True
+        return list(self._tmp)
+
+    def __exit__(self, *exc: object) -> None:
+        if self._done:
+            return
+        for tmp in self._tmp.values():
+            try:
+                tmp.unlink()
+            except OSError:
+                pass
+        for d in self._created:
+            try:
+                d.rmdir()
+            except OSError:
+                break
+
+
+#: Descriptors of the locks this process holds (a forked worker closes its copies, so that a
+#: killed parent's lingering workers do not keep its directory locked).
+_HELD_LOCKS: set[int] = set()
+
+
+def forget_inherited_locks() -> None:
+    """In a forked child: close the copies of the parent's lock descriptors (the locks stay
+    with the parent's own descriptors)."""
+    for fd in list(_HELD_LOCKS):
+        try:
+            os.close(fd)
+        except OSError:
+            pass
+    _HELD_LOCKS.clear()
+
+
+class DirectoryLock:
+    """An exclusive lock (``flock``) on the lock file ``path``, which holds the holder's pid.
+
+    A second process is refused at once with one line naming the holder's pid; it has written
+    nothing (with ``create`` false it only opens an existing lock file). The kernel drops the
+    lock with the process, so a killed holder leaves no stale lock. The lock file is removed
+    on :meth:`release` (``remove=True``) while still locked; a process that locked a file
+    since unlinked sees its inode gone from the path and tries again, so removing it never
+    lets two holders in. Re-entrant within a process. Where ``flock`` is not available
+    nothing is locked.
+
+    ``what`` names the holder in the refusal (``"dobc sweep"``) and ``where`` the directory.
+    """
+
+    def __init__(self, path: str | os.PathLike, *, what: str = "dobc",
+                 where: str | os.PathLike | None = None) -> None:
+        self.path = Path(path)
+        self.what = what
+        self.where = Path(where) if where is not None else self.path.parent
+        self._mine = False
+        self._created = False
+        self._fd = -1
+
+    @property
+    def held(self) -> bool:
+        """True while this object holds the lock."""
+        return self._mine
+
+    def _refused(self, fd: int) -> ConfigError:
+        holder = ""
+        try:
+            holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip()
+        except OSError:
+            pass
+        os.close(fd)
+        return ConfigError(f"{self.where}: another {self.what} (pid {holder or 'unknown'}) is "
+                           "running in this directory; wait for it to finish, or give --out "
+                           "another directory")
+
+    def acquire(self, *, create: bool = True) -> None:
+        """Take the lock; with ``create`` false only if the lock file exists already.
+
+        Raises
+        ------
+        ConfigError
+            Another process holds the lock (the message names its pid), or the lock file
+            cannot be opened.
+        """
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX
+            return
+        if self._mine:
+            return
+        flags = os.O_RDWR | (os.O_CREAT if create else 0) | getattr(os, "O_NOFOLLOW", 0)
+        self._parents = []
+        if create:  # the directories made for the lock file go again with a removed lock
+            q = self.path.parent
+            while not os.path.lexists(q):
+                self._parents.append(q)
+                q = q.parent
+            try:
+                for d in reversed(self._parents):
+                    d.mkdir()
+            except OSError as e:
+                self._drop_parents()
+                raise ConfigError(f"{self.path}: cannot create the lock file of {self.what} "
+                                  f"({e.strerror or e})") from None
+        for _ in range(100):
+            existed = os.path.lexists(self.path)
+            try:
+                fd = os.open(self.path, flags, 0o644)
+            except FileNotFoundError:
+                return
+            except OSError as e:
+                self._drop_parents()
+                raise ConfigError(f"{self.path}: cannot open the lock file of {self.what} "
+                                  f"({e.strerror or e})") from None
+            if not stat.S_ISREG(os.fstat(fd).st_mode):
+                os.close(fd)
+                raise ConfigError(f"{self.path}: the lock file of {self.what} is not a "
+                                  "regular file")
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                self._drop_parents()
+                raise self._refused(fd) from None
+            try:
+                same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
+            except OSError:
+                same = False
+            if same:
+                break
+            os.close(fd)  # the holder removed the file as we opened it: try the new one
+        else:  # pragma: no cover - a hundred removals in a row
+            raise ConfigError(f"{self.path}: the lock file of {self.what} keeps changing")
+        try:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        except OSError:
+            pass  # the lock holds without the pid (a full disk)
+        self._created = not existed
+        self._fd = fd
+        _HELD_LOCKS.add(fd)
+        self._mine = True
+
+    def release(self, *, remove: bool = False) -> None:
+        """Drop the lock; ``remove``: delete the lock file first (still holding the lock)."""
+        if not self._mine:
+            return
+        self._mine = False
+        fd, self._fd = self._fd, -1
+        _HELD_LOCKS.discard(fd)
+        if remove:
+            try:
+                self.path.unlink()
+            except OSError:
+                pass
+        os.close(fd)
+        if remove:
+            self._drop_parents()
+
+    def _drop_parents(self) -> None:
+        for d in getattr(self, "_parents", ()):
+            try:
+                d.rmdir()  # only if still empty
+            except OSError:
+                break
+        self._parents = []
+
+    @property
+    def created(self) -> bool:
+        """True when this process created the lock file (it did not exist before)."""
+        return self._created
+
+    def __enter__(self) -> DirectoryLock:
+        self.acquire()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.release(remove=True)
+
+
+def run_lock(target: str | os.PathLike) -> DirectoryLock:
+    """The lock of ``dobc run`` on its target directory: ``.<name>.dobc-lock`` beside it (a
+    run directory is replaced as a whole, so a lock inside it would be swapped away)."""
+    t = Path(target)
+    return DirectoryLock(t.parent / f".{t.name}.dobc-lock", what="dobc run", where=t)

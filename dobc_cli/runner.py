@@ -164,14 +164,29 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
     ResultError
         Writing failed (e.g. a full disk); the previous directory is unchanged.
     """
+    from .outpaths import check_run_dir, run_lock
+
+    out = Path(out_dir) if out_dir is not None else scenario.output_dir()
+    if not write:
+        return _run(scenario, out, write=False, plots=plots, progress=progress, advice=advice,
+                    overrides=overrides)
+    out = check_run_dir(out)
+    lock = run_lock(out)
+    lock.acquire()  # a second run into the same directory is refused here, at once
+    try:
+        return _run(scenario, out, write=True, plots=plots, progress=progress, advice=advice,
+                    overrides=overrides)
+    finally:
+        lock.release(remove=True)
+
+
+def _run(scenario: Scenario, out: Path, *, write: bool, plots: bool, progress,
+         advice: Sequence | None, overrides: Sequence[str]) -> RunOutcome:
     from .metrics import metric_window
-    from .outpaths import RunDirectory, check_run_dir
+    from .outpaths import RunDirectory
     from .results.layout import atomic_write_text, metrics_json, write_result
     from .results.provenance import provenance
 
-    out = Path(out_dir) if out_dir is not None else scenario.output_dir()
-    if write:
-        out = check_run_dir(out)
     mc = tables = stats = None
     if scenario.seeds is None:
         design, runs, metrics = simulate_scenario(scenario)
@@ -215,7 +230,7 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
                 names += [p.name for p in plot_all(runs, stage, scenario.name,
                                                    scenario=scenario, design=design,
                                                    seed_tables=tables)]
-            staging.commit()
+            staging.commit(names)
     except OSError as e:  # e.g. the disk filled up
         from .errors import ResultError
 

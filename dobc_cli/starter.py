@@ -15,6 +15,7 @@ W20 = 3 m/s with a 2 m/s mean wind).
 
 from __future__ import annotations
 
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,7 +24,7 @@ from .errors import ConfigError
 
 TRAJECTORIES = ("hover", "line", "spiral", "conic")
 PLANTS = ("linear", "nonlinear")
-_NAME = re.compile(r"^[A-Za-z0-9_.\-]{1,100}$")  # Scenario.name's pattern
+_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.\-]{0,99}$")  # Scenario.name's pattern
 
 
 @dataclass(frozen=True)
@@ -187,13 +188,21 @@ def starter_path(name: str) -> tuple[Path, str]:
     ConfigError
         A name the scenario's ``name`` key would reject.
     """
+    bad = ConfigError(f"{name!r}: a scenario name is letters, digits, '_', '.' and '-', not "
+                      "starting with '.' or '-' (at most 100), e.g. 'my_conic'")
+    if not name or name.endswith(("/", os.sep)) or Path(name).name in ("", ".", ".."):
+        raise bad
+    from .outpaths import path_problem
+
+    problem = path_problem(name)
+    if problem:
+        raise ConfigError(f"{name!r}: {problem}")
     path = Path(name)
     if path.suffix not in (".yaml", ".yml"):
         path = path.with_name(path.name + ".yaml")
     stem = path.stem
     if not _NAME.match(stem):
-        raise ConfigError(f"{name}: a scenario name is letters, digits, '_', '.' and '-' "
-                          "(at most 100), e.g. 'my_conic'")
+        raise bad
     return path, stem
 
 

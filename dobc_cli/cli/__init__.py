@@ -20,8 +20,12 @@ import typer
 
 from ..errors import one_line
 from . import files, flying, studies  # noqa: F401  (registers the commands)
-from .common import EXIT_INVALID, app
+from .common import EXIT_INVALID, app, interruptible
 from .studies import parse_axis
+
+for _info in app.registered_commands:  # Ctrl-C in any command: one line, exit 130
+    if _info.callback is not None and not hasattr(_info.callback, "__wrapped__"):
+        _info.callback = interruptible(_info.callback)
 
 __all__ = ["app", "main", "parse_axis"]
 
@@ -45,5 +49,6 @@ def main() -> None:
         typer.echo(f"error: {one_line(e.format_message())}{hint}", err=True)
         sys.exit(EXIT_INVALID)
     except (typer.Abort, KeyboardInterrupt):  # pragma: no cover - interactive
+        typer.echo("interrupted: nothing was written", err=True)
         sys.exit(130)
     sys.exit(code if isinstance(code, int) else 0)

@@ -36,6 +36,36 @@ SetOpt = Annotated[
 ]
 
 
+EXIT_INTERRUPTED = 130
+#: What an interrupted command leaves behind, said in its one line; a command that writes sets
+#: it (:func:`on_interrupt`) as soon as it knows its target.
+_KEPT = ["nothing was written"]
+
+
+def on_interrupt(kept: str) -> None:
+    """Set what Ctrl-C leaves, e.g. ``"nothing was written; results/conic is unchanged"``."""
+    _KEPT[0] = kept
+
+
+def interruptible(command):
+    """Wrap a command: Ctrl-C is one line saying what was kept and exit 130 (not click's
+    blank line); an EOFError from inside dobc is a bug (a traceback), not an abort."""
+    import functools
+
+    @functools.wraps(command)
+    def wrapper(*args, **kwargs):
+        _KEPT[0] = "nothing was written"
+        try:
+            return command(*args, **kwargs)
+        except KeyboardInterrupt:
+            typer.echo(f"interrupted: {_KEPT[0]}", err=True)
+            raise typer.Exit(EXIT_INTERRUPTED) from None
+        except EOFError as e:  # click would report it as an abort (exit 130, a blank line)
+            raise RuntimeError(f"unexpected end of input inside dobc: {e}") from e
+
+    return wrapper
+
+
 def _fail(err: Exception, code: int = EXIT_INVALID) -> typer.Exit:
     typer.echo(f"error: {one_line(str(err))}", err=True)
     return typer.Exit(code)

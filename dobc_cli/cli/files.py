@@ -115,11 +115,11 @@ def schema(
     if out is None:
         typer.echo(text, nl=False)
         return
+    from ..outpaths import check_output_file
     from ..results.layout import atomic_write_text
 
     with _Errors(writing=f"{out}: cannot write"):
-        if out.is_dir():
-            raise ConfigError(f"{out}: is a directory; give a file name")
+        check_output_file(out)  # a directory, a FIFO, a device: refused, never replaced
         atomic_write_text(out, text)
     typer.echo(f"wrote {out}")
 

@@ -17,6 +17,7 @@ from .common import (
     _advise,
     _Errors,
     app,
+    on_interrupt,
 )
 
 
@@ -145,7 +146,9 @@ def run(
             from ..runner import override_directory
 
             sc = override_directory(config, overrides, sc)
-        check_run_dir(out if out is not None else sc.output_dir())  # before any output
+        target = check_run_dir(out if out is not None else sc.output_dir())  # before output
+        on_interrupt(f"nothing was written; the previous results in {target} are unchanged"
+                     if target.exists() else f"nothing was written ({target} not created)")
         findings = _advise(config, sc, design_for(sc), strict=strict)
         outcome = run_scenario(sc, out, plots=not no_plots, progress=_seed_progress(sc),
                                advice=findings, overrides=overrides)
