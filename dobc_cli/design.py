@@ -171,8 +171,9 @@ def _load_cached(path: Path, Ts: float) -> Design | None:
             ranks = z["ranks"]
             L0 = np.ascontiguousarray(z["L0"])
             L0_error = str(z["L0_error"])
-        if ranks.shape != (2,) or arrays["K"].shape != (4, 12) or any(a.dtype.kind not in "fc" or not np.all(np.isfinite(a))
-                                      for a in (*arrays.values(), L0)):
+        bad = [a for a in (*arrays.values(), L0)
+               if a.dtype.kind not in "fc" or not np.all(np.isfinite(a))]
+        if ranks.shape != (2,) or arrays["K"].shape != (4, 12) or bad:
             raise ValueError("unexpected shapes or values")
         design = Design(**arrays, Ts=float(Ts), ctrb_rank=int(ranks[0]),
                         obsv_rank=int(ranks[1]), L0=L0 if L0.size else None,
