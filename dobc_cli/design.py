@@ -354,5 +354,16 @@ def design_key(scenario: Scenario) -> tuple:
 
 
 def design_for(scenario: Scenario) -> Design:
-    """The (cached) design of a scenario's controller on its nominal model."""
+    """The (cached) design of a scenario's controller on its nominal model.
+
+    Raises
+    ------
+    ConfigError
+        ``scenario`` is not a Scenario.
+    DesignError
+        The design fails a check.
+    """
+    from .argcheck import need_scenario
+
+    need_scenario("design_for", scenario)
     return compute_design(*design_key(scenario))

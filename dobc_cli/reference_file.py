@@ -18,6 +18,10 @@ import numpy as np
 COLUMNS = ("t", "x", "y", "z", "psi")
 #: Largest reference file read [bytes] (10^6 samples of five columns as CSV: ~100 MB).
 MAX_REFERENCE_BYTES = 200_000_000
+#: Most values one NPZ array may hold (checked in its header, before anything is allocated).
+MAX_REFERENCE_VALUES = 10_000_000
+_ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")
+_NPY_MAGIC = b"\x93NUMPY"
 
 
 def load_reference_file(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
@@ -29,6 +33,8 @@ def load_reference_file(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         One sentence naming the problem (unreadable, missing column, non-monotonic or too short).
     """
     p = Path(path)
+    if "\x00" in str(p):
+        raise ValueError(f"cannot read {str(p)!r}: the path contains a NUL byte")
     try:
         st = os.stat(p)
     except OSError as e:
@@ -69,10 +75,15 @@ def _load(path: str, size: int, mtime: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _read_csv(path: str) -> dict[str, np.ndarray]:
+    import warnings
+
     try:
-        with open(path, encoding="utf-8") as f:
+        # utf-8-sig: Excel's "CSV UTF-8" starts with a byte-order mark.
+        with open(path, encoding="utf-8-sig") as f:
             header = [h.strip() for h in f.readline().split(",")]
-            data = np.loadtxt(f, delimiter=",", ndmin=2)
+            with warnings.catch_warnings():  # an empty body: reported below, not warned
+                warnings.simplefilter("ignore")
+                data = np.loadtxt(f, delimiter=",", ndmin=2)
     except (OSError, UnicodeDecodeError, ValueError) as e:
         raise ValueError(f"{path}: not a CSV of numbers with a header t,x,y,z[,psi] "
                          f"({str(e).splitlines()[0] if str(e) else type(e).__name__})") from None
@@ -83,11 +94,61 @@ def _read_csv(path: str) -> dict[str, np.ndarray]:
 
 
 def _read_npz(path: str) -> dict[str, np.ndarray]:
+    """The arrays of an NPZ file, each checked in its header (dtype, shape, size) before it is
+    read: a header claiming 10^11 values is refused without allocating them."""
+    import zipfile
+
+    with open(path, "rb") as f:
+        head = f.read(8)
+    if not head:
+        raise ValueError(f"{path}: empty file, not an NPZ archive")
+    if head.startswith(_NPY_MAGIC):
+        raise ValueError(f"{path}: a single .npy array, not an .npz archive of the arrays t, x, "
+                         "y, z[, psi] (save it with numpy.savez)")
+    if not head.startswith(_ZIP_MAGIC):
+        raise ValueError(f"{path}: not an NPZ archive (no zip signature)")
+    out = {}
     try:
-        with np.load(path, allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
-    except (OSError, ValueError) as e:
-        raise ValueError(f"{path}: not a readable NPZ ({e})") from None
+        with zipfile.ZipFile(path) as z:
+            for info in z.infolist():
+                name = info.filename.removesuffix(".npy")
+                if name not in COLUMNS:
+                    continue
+                if info.file_size > 16 * MAX_REFERENCE_VALUES + 4096:
+                    raise ValueError(f"array '{name}' unpacks to {info.file_size} bytes")
+                with z.open(info) as m:
+                    out[name] = _read_member(m, name)
+    except ValueError as e:
+        raise ValueError(f"{path}: {e}") from None
+    except Exception as e:  # noqa: BLE001 - BadZipFile, EOFError, zlib.error, OSError, ...
+        raise ValueError(f"{path}: not a readable NPZ archive ({type(e).__name__}: "
+                         f"{str(e).splitlines()[0] if str(e) else 'damaged'})") from None
+    return out
+
+
+def _read_member(m, name: str) -> np.ndarray:
+    fmt = np.lib.format
+    version = fmt.read_magic(m)
+    shape, fortran, dtype = (fmt.read_array_header_1_0(m) if version == (1, 0)
+                             else fmt.read_array_header_2_0(m))
+    if dtype.names is not None or dtype.kind not in "fiu":
+        what = {"c": "complex (the imaginary part would be dropped)", "b": "boolean",
+                "O": "Python objects", "U": "text", "S": "bytes", "V": "structured records",
+                "M": "dates", "m": "time deltas"}.get(dtype.kind, str(dtype))
+        raise ValueError(f"array '{name}' holds {what}; real numbers are needed")
+    n = 1
+    for k in shape:
+        n *= int(k)
+    if n > MAX_REFERENCE_VALUES:
+        raise ValueError(f"array '{name}' declares {n} values; at most "
+                         f"{MAX_REFERENCE_VALUES:,}")
+    if len(shape) > 2 or (len(shape) == 2 and 1 not in shape):
+        raise ValueError(f"array '{name}' has shape {tuple(shape)}; one column of samples is "
+                         "needed")
+    data = m.read(n * dtype.itemsize)
+    if len(data) != n * dtype.itemsize:
+        raise ValueError(f"array '{name}' is truncated")
+    return np.frombuffer(data, dtype=dtype).astype(float)
 
 
 def file_reference(path: str | Path, t: np.ndarray) -> np.ndarray:

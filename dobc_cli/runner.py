@@ -164,8 +164,20 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
     ResultError
         Writing failed (e.g. a full disk); the previous directory is unchanged.
     """
+    from .argcheck import need_bool, need_path, need_scenario, need_strings
     from .outpaths import check_run_dir, run_lock
 
+    need_scenario("run_scenario", scenario)
+    if out_dir is not None:
+        need_path("run_scenario", "out_dir", out_dir)
+    need_bool("run_scenario", "write", write)
+    need_bool("run_scenario", "plots", plots)
+    need_strings("run_scenario", "overrides", overrides)
+    if progress is not None and not callable(progress):
+        from .errors import ConfigError
+
+        raise ConfigError(f"run_scenario: progress must be callable, got "
+                          f"{type(progress).__name__}")
     out = Path(out_dir) if out_dir is not None else scenario.output_dir()
     if not write:
         return _run(scenario, out, write=False, plots=plots, progress=progress, advice=advice,

@@ -11,7 +11,7 @@ PKG = Path(__file__).resolve().parents[1] / "dobc_cli"
 LAYERS = [
     ("foundations", {"errors", "conventions", "safe_yaml", "outpaths", "dryden",
                      "reference_file"}),
-    ("scenario", {"scenario"}),
+    ("scenario", {"scenario", "argcheck"}),
     ("numerics", {"disturbance", "trajectory", "design", "baselines", "core", "metrics", "lumped",
                   "robustness", "margins", "advise"}),
     ("writers", {"results", "plots", "schema_export", "starter"}),

@@ -478,6 +478,20 @@ def _divergence_detail(status: int, step: int, x: np.ndarray, r: np.ndarray, Ts:
     return "non-finite state (overflow)"
 
 
+def _check_arguments(fn: str, scenario: object, design: object, controller: object) -> None:
+    from ..argcheck import need_scenario
+    from ..errors import ConfigError
+    from ..scenario import CONTROLLERS
+
+    need_scenario(fn, scenario)
+    if not isinstance(design, Design):
+        raise ConfigError(f"{fn}: design must be a Design (dobc_cli.design_for(scenario)), got "
+                          f"{type(design).__name__}")
+    known = (*CONTROLLERS, *(c for c in scenario.controllers if isinstance(c, str)))
+    if not isinstance(controller, str) or controller not in known:
+        raise ConfigError(f"{fn}: controller {controller!r}: one of {', '.join(known)}")
+
+
 def simulate(scenario: Scenario, design: Design, controller: str = "dobc") -> SimResult:
     """Simulate one closed-loop flight of ``scenario`` with ``design``.
 
@@ -493,7 +507,13 @@ def simulate(scenario: Scenario, design: Design, controller: str = "dobc") -> Si
     -------
     SimResult
         Divergence is a result (``status="diverged"``), not an exception.
+
+    Raises
+    ------
+    ConfigError
+        A wrong argument type, or a controller dobc does not know.
     """
+    _check_arguments("simulate", scenario, design, controller)
     inp = prepare(scenario, design, controller)
     x, xh, y, u, vh, status, step, sat, ym, wr = run_loop_full(inp)
     n = inp.v.shape[0]

@@ -364,15 +364,23 @@ def result_errors(path: Path) -> Iterator[None]:
         yield
     except ResultError:
         raise
-    except (KeyError, TypeError, ValueError) as e:
-        raise ResultError(f"{path}: not in dobc's result layout ({e})") from None
+    except (KeyError, TypeError, ValueError, IndexError, RuntimeError) as e:
+        raise ResultError(f"{path}: not in dobc's result layout ({type(e).__name__}: "
+                          f"{str(e)[:200]})") from None
     except OSError as e:
         raise ResultError(f"{path}: not a readable HDF5 file ({e})") from None
 
 
 def summary_of(f, path: Path) -> dict:
-    """:func:`read_summary` of an open ``h5py.File`` ``f`` (``path`` for messages)."""
+    """:func:`read_summary` of an open ``h5py.File`` ``f`` (``path`` for messages).
+
+    Every attribute read is checked (:mod:`dobc_cli.results.checked`): text where text
+    belongs, finite numbers, integer seeds, JSON of bounded depth; a forged file is one
+    ResultError naming the item.
+    """
     import h5py
+
+    from .checked import attr_json, attr_number, attr_text, fail
 
     runs = f.get("runs")
     missing = [k for k in ("dobc_version", "created_utc", "config_yaml", "seed")
@@ -382,29 +390,42 @@ def summary_of(f, path: Path) -> dict:
                           "one controller and the root attributes dobc_version, "
                           "created_utc, config_yaml, seed)")
     out = {
-        "name": str(f.attrs.get("name", "")),
-        "dobc_version": str(f.attrs["dobc_version"]),
-        "created_utc": str(f.attrs["created_utc"]),
-        "seed": int(f.attrs["seed"]),
-        "config_yaml": str(f.attrs["config_yaml"]),
+        "name": attr_text(f.attrs, "name", path, default=""),
+        "dobc_version": attr_text(f.attrs, "dobc_version", path),
+        "created_utc": attr_text(f.attrs, "created_utc", path),
+        "seed": attr_number(f.attrs, "seed", path, integer=True),
+        "config_yaml": attr_text(f.attrs, "config_yaml", path),
         "runs": {},
     }
     for c in controller_order(out["config_yaml"], list(runs)):
         g = runs[c]
+        where = f"/runs/{c} "
         if not isinstance(g, h5py.Group) or not isinstance(g.get("metrics"), h5py.Group):
             raise ResultError(f"{path}: /runs/{c} is not a dobc run (no metrics group)")
+        mg = g["metrics"]
+        status = attr_text(g.attrs, "status", path, where=where)
+        if status not in ("ok", "diverged"):
+            raise fail(path, f"{where}attribute status", f"is {status[:40]!r}; ok or diverged")
         out["runs"][c] = {
-            "status": str(g.attrs["status"]),
-            "diverged_at": float(g.attrs["diverged_at"]),
-            "diverged_reason": str(g.attrs["diverged_reason"]),
-            "metrics": {k: float(v) for k, v in g["metrics"].attrs.items() if k != "units"},
-            "units": json.loads(g["metrics"].attrs.get("units", "{}")),
+            "status": status,
+            "diverged_at": attr_number(g.attrs, "diverged_at", path, where=where,
+                                       nan_ok=True),
+            "diverged_reason": attr_text(g.attrs, "diverged_reason", path, where=where),
+            "metrics": {k: attr_number(mg.attrs, k, path, where=f"{where}metrics ",
+                                       finite=False)
+                        for k in mg.attrs if k != "units"},
+            "units": attr_json(mg.attrs, "units", path, where=f"{where}metrics ", default={}),
         }
+        if not isinstance(out["runs"][c]["units"], dict):
+            raise fail(path, f"{where}metrics attribute units", "is not a JSON object")
         if isinstance(g.get("statistics"), h5py.Group):
+            sa = g["statistics"].attrs
             out["runs"][c]["statistics"] = {
-                k: float(v) for k, v in g["statistics"].attrs.items()}
-            out["runs"][c]["series_seed"] = int(g.attrs["seed"]) if "seed" in g.attrs \
-                else None
+                k: attr_number(sa, k, path, where=f"{where}statistics ", finite=False)
+                for k in sa}
+            out["runs"][c]["series_seed"] = (attr_number(g.attrs, "seed", path, where=where,
+                                                         integer=True)
+                                             if "seed" in g.attrs else None)
     return out
 
 
@@ -442,13 +463,33 @@ def write_map(path, rmap: RobustnessMap, config_yaml: str) -> None:
 
 
 def read_map(path) -> tuple[RobustnessMap, str]:
-    """Read a map written by :func:`write_map`; returns it and the scenario YAML."""
+    """Read a map written by :func:`write_map`; returns it and the scenario YAML.
+
+    Raises
+    ------
+    ResultError
+        Not readable, or not the robustness layout (the message names the item).
+    """
     import h5py
 
     from ..robustness import RobustnessMap
+    from .checked import attr_text, dataset, fail
 
-    with h5py.File(path, "r") as f:
-        paths = tuple(p.strip() for p in str(f.attrs["paths"]).split(","))
-        axes = tuple(np.asarray(f["axes"][p][()], dtype=float) for p in paths)
-        return (RobustnessMap(paths=paths, axes=axes, rho=np.asarray(f["rho"][()])),
-                str(f.attrs["config_yaml"]))
+    path = Path(path)
+    with result_errors(path), h5py.File(path, "r") as f:
+        paths = tuple(p.strip() for p in attr_text(f.attrs, "paths", path).split(","))
+        axes_g = f.get("axes")
+        if not isinstance(axes_g, h5py.Group):
+            raise fail(path, "/axes", "missing")
+        if not 1 <= len(paths) <= 2 or len(set(paths)) != len(paths):
+            raise fail(path, "attribute paths", f"names {len(paths)} axes; one or two")
+        axes = tuple(np.asarray(dataset(axes_g, p, path, ndim=(1,), finite=True), dtype=float)
+                     for p in paths)
+        rho = np.asarray(dataset(f, "rho", path, ndim=(len(paths),)), dtype=float)
+        if rho.shape != tuple(a.size for a in axes) or rho.size == 0:
+            raise fail(path, "/rho", f"has shape {rho.shape}; the axes give "
+                       f"{tuple(a.size for a in axes)}")
+        if np.isinf(rho).any() or (rho < 0).any():
+            raise fail(path, "/rho", "holds a negative or infinite spectral radius")
+        return (RobustnessMap(paths=paths, axes=axes, rho=rho),
+                attr_text(f.attrs, "config_yaml", path, default=""))

@@ -6,7 +6,6 @@ and rows for one table (headers carry units); the CLI prints them.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -40,7 +39,12 @@ def file_kind(path: Path) -> str:
     import h5py
 
     path = Path(path)
-    if not path.is_file():
+    try:
+        regular = path.is_file()
+    except (OSError, ValueError) as e:
+        raise ResultError(f"{path}: cannot read ({getattr(e, 'strerror', None) or e})"
+                          ) from None
+    if not regular:
         raise ResultError(f"{path}: no such file")
     try:
         with h5py.File(path, "r") as f:
@@ -62,31 +66,77 @@ def _g(v: float) -> str:
 
 
 def show_sweep(path: Path) -> Shown:
-    """Per grid point: the parameters, seeds ok/diverged and the mean of the sweep's metrics."""
+    """Per grid point: the parameters, seeds ok/diverged and the mean of the sweep's metrics.
+
+    Raises
+    ------
+    ResultError
+        Not readable, or not the sweep.h5 layout (the message names the item).
+    """
     import h5py
     import yaml
 
     from ..metrics import metric_label
+    from .checked import attr_json, attr_number, attr_text, dataset, fail
+    from .layout import result_errors
     from .units import parameter_label
 
-    with h5py.File(path, "r") as f:
+    path = Path(path)
+    with result_errors(path), h5py.File(path, "r") as f:
         a = f.attrs
-        params = json.loads(str(a["parameters"]))
-        shape = tuple(int(s) for s in a["grid_shape"])
-        cfg = yaml.safe_load(str(a.get("config_yaml", ""))) or {}
-        metrics = list((cfg.get("sweep") or {}).get("metrics") or ("rmse_xyz", "tail_max_xyz"))
-        metrics = [m for m in metrics if m in f["stats"]["mean"]]
-        grid = [f["grid"][p][()] for p in params]
-        st = f["stats"]
-        n_ok, n_div = st["n_ok"][()], st["n_diverged"][()]
-        means = [st["mean"][m][()] for m in metrics]
-        heading = (f"{path}: sweep {str(a.get('name', ''))!r} ({a['mode']}), "
-                   f"{int(a['n_points'])} points = {int(a['n_grid'])} grid points x "
-                   f"{len(a['seeds'])} seed(s); ok {int(a['n_ok'])}, diverged "
-                   f"{int(a['n_diverged'])}, failed {int(a['n_failed'])}, missing "
-                   f"{int(a['n_missing'])}; complete: {bool(a['complete'])}")
-        mode = str(a["mode"])
-    n_grid = int(n_ok.size)
+        params = attr_json(a, "parameters", path)
+        if not isinstance(params, list) or not all(isinstance(p, str) for p in params):
+            raise fail(path, "attribute parameters", "is not a JSON list of parameter paths")
+        gs = a.get("grid_shape")
+        gs = np.atleast_1d(np.asarray(gs)) if gs is not None else np.zeros(0)
+        if gs.dtype.kind not in "iu" or gs.ndim != 1 or (gs < 0).any():
+            raise fail(path, "attribute grid_shape", "is not a list of sizes")
+        shape = tuple(int(s) for s in gs)
+        mode = attr_text(a, "mode", path)
+        try:
+            cfg = yaml.safe_load(attr_text(a, "config_yaml", path, default="")) or {}
+        except yaml.YAMLError:
+            cfg = {}
+        sw = (cfg.get("sweep") if isinstance(cfg, dict) else None) or {}
+        metrics = sw.get("metrics") if isinstance(sw, dict) else None
+        metrics = [m for m in (metrics if isinstance(metrics, list) else
+                               ("rmse_xyz", "tail_max_xyz")) if isinstance(m, str)]
+        st, grid_g = f.get("stats"), f.get("grid")
+        if not isinstance(st, h5py.Group) or not isinstance(grid_g, h5py.Group):
+            raise fail(path, "/stats or /grid", "missing")
+        mean_g = st.get("mean")
+        if not isinstance(mean_g, h5py.Group):
+            raise fail(path, "/stats/mean", "missing")
+        metrics = [m for m in metrics if m in mean_g]
+        grid = [dataset(grid_g, p, path, text=None, ndim=(1,)) for p in params]
+        n_ok = dataset(st, "n_ok", path, ndim=(1,), finite=True)
+        n_div = dataset(st, "n_diverged", path, ndim=(1,), finite=True)
+        means = [dataset(mean_g, m, path, ndim=(1,)) for m in metrics]
+        n_grid = int(n_ok.size)
+        if n_div.size != n_grid or any(m.size != n_grid for m in means):
+            raise fail(path, "/stats", "tables of different lengths")
+        if mode == "zip":
+            if any(v.size < n_grid for v in grid):
+                raise fail(path, "/grid", "fewer values than grid points")
+        elif mode == "grid":
+            if len(shape) != len(params) or int(np.prod(shape)) != n_grid or any(
+                    v.size < k for v, k in zip(grid, shape, strict=True)):
+                raise fail(path, "attribute grid_shape", f"{shape} does not match the "
+                           f"{n_grid} grid points and /grid")
+        else:
+            raise fail(path, "attribute mode", f"is {mode[:20]!r}; grid or zip")
+        counts = {k: attr_number(a, k, path, integer=True)
+                  for k in ("n_points", "n_grid", "n_ok", "n_diverged", "n_failed",
+                            "n_missing")}
+        seeds = a.get("seeds")
+        n_seeds = int(np.asarray(seeds).size) if seeds is not None else 0
+        complete = attr_number(a, "complete", path, integer=True, default=0) \
+            if not isinstance(a.get("complete"), (bool, np.bool_)) else int(a["complete"])
+        heading = (f"{path}: sweep {attr_text(a, 'name', path, default='')!r} ({mode}), "
+                   f"{counts['n_points']} points = {counts['n_grid']} grid points x "
+                   f"{n_seeds} seed(s); ok {counts['n_ok']}, diverged "
+                   f"{counts['n_diverged']}, failed {counts['n_failed']}, missing "
+                   f"{counts['n_missing']}; complete: {bool(complete)}")
     rows = []
     for g in range(min(n_grid, MAX_ROWS)):
         idx = [g] * len(params) if mode == "zip" else list(np.unravel_index(g, shape))
@@ -95,12 +145,16 @@ def show_sweep(path: Path) -> Shown:
             v = vs[i]
             vals.append(_g(float(v)) if isinstance(v, (float, np.floating)) else
                         (v.decode() if isinstance(v, bytes) else str(v)))
-        rows.append([str(g), *vals, str(int(n_ok[g])), str(int(n_div[g])),
+        rows.append([str(g), *vals, _count(n_ok[g]), _count(n_div[g]),
                      *(_g(float(m[g])) for m in means)])
     notes = [f"... {n_grid - MAX_ROWS} more grid points in {path}"] if n_grid > MAX_ROWS else []
     return Shown("sweep", heading, ["grid", *(parameter_label(p) for p in params), "n_ok",
                                     "n_diverged", *(f"mean {metric_label(m)}" for m in metrics)],
                  rows, notes)
+
+
+def _count(v) -> str:
+    return str(int(v)) if np.isfinite(v) else str(v)
 
 
 def show_map(rmap, heading: str) -> Shown:

@@ -182,19 +182,44 @@ class StoredResult:
         return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
-def _read_group(g: Any) -> tuple[dict, dict, dict]:
+def _read_group(g: Any, path: Path) -> tuple[dict, dict, dict]:
     import h5py
+
+    from .checked import read
 
     arrays, units, columns = {}, {}, {}
     for k, d in g.items():
         if isinstance(d, h5py.Dataset):
             # Text datasets (a multi-seed run's status and reasons) come back as str, not bytes.
-            text = h5py.check_string_dtype(d.dtype) is not None
-            arrays[k] = _readonly(d.asstr()[()] if text else d[()])
+            arrays[k] = _readonly(read(d, path, f"{g.name}/{k}", text=None))
             units[k] = str(_attr(d.attrs.get("units", "")))
             if "columns" in d.attrs:
                 columns[k] = tuple(c.strip() for c in str(_attr(d.attrs["columns"])).split(","))
     return arrays, units, columns
+
+
+def _check_series(arrays: Mapping[str, np.ndarray], path: Path, where: str) -> None:
+    """The series every run stores, with the shapes dobc writes: ``t`` (N+1,) finite and
+    increasing, ``r`` and ``y`` (N+1, 4) with a finite reference, inputs N or N+1 rows."""
+    from .checked import fail
+
+    for k in ("t", "r", "y"):
+        if k not in arrays:
+            raise fail(path, f"{where}/{k}", "missing")
+    t = arrays["t"]
+    if t.dtype == object or t.ndim != 1 or t.size < 2:
+        raise fail(path, f"{where}/t", f"has shape {t.shape}; at least 2 sample times")
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        raise fail(path, f"{where}/t", "is not finite and strictly increasing")
+    for k in _SAMPLE_AXES:
+        a = arrays.get(k)
+        if a is None:
+            continue
+        if a.dtype == object or a.ndim != 2 or a.shape[0] not in (t.size, t.size - 1):
+            raise fail(path, f"{where}/{k}", f"has shape {a.shape}; {t.size} (or {t.size - 1})"
+                       " rows of samples, as t")
+    if arrays["r"].shape[0] != t.size or not np.all(np.isfinite(arrays["r"])):
+        raise fail(path, f"{where}/r", "the reference must be finite at every sample time")
 
 
 def open_result(path: str | Path) -> StoredResult:
@@ -213,43 +238,59 @@ def open_result(path: str | Path) -> StoredResult:
     Raises
     ------
     ResultError
-        Missing file, not HDF5, or not in dobc's layout.
+        Not a path, missing file, not HDF5, or not in dobc's layout (the message names the
+        item: a dataset's size, dtype or shape, a non-finite time or reference, an attribute).
     """
     import h5py
 
+    from .checked import attr_json, fail
     from .layout import result_errors, summary_of
 
+    if not isinstance(path, (str, Path)) or isinstance(path, bool):
+        raise ResultError(f"open_result: path must be a str or Path, got "
+                          f"{type(path).__name__}")
+    if isinstance(path, str) and "\x00" in path:
+        raise ResultError(f"open_result: {path!r}: the path contains a NUL byte")
     path = Path(path)
-    if not path.is_file():
+    try:
+        regular = path.is_file()
+    except OSError as e:
+        raise ResultError(f"{path}: cannot read ({e.strerror or e})") from None
+    if not regular:
         raise ResultError(f"{path}: no such result file")
     with result_errors(path), h5py.File(path, "r") as f:  # one open, one clear ResultError
         summary = summary_of(f, path)  # the layout check; controllers in the scenario's order
         attrs = {k: _attr(v) for k, v in f.attrs.items()}
         design, design_attrs = {}, {}
         if isinstance(f.get("design"), h5py.Group):
-            design = _read_group(f["design"])[0]
+            design = _read_group(f["design"], path)[0]
             design_attrs = {k: _attr(v) for k, v in f["design"].attrs.items()}
         runs = {}
         for c, s in summary["runs"].items():
             g = f["runs"][c]
-            arrays, units, columns = _read_group(g)
+            arrays, units, columns = _read_group(g, path)
+            _check_series(arrays, path, f"/runs/{c}")
             seeds = g.get("seeds")
             runs[c] = StoredRun(
                 controller=c, status=s["status"], diverged_at=s["diverged_at"],
                 diverged_reason=s["diverged_reason"], arrays=arrays, units=units,
                 columns=columns, metrics=s["metrics"], statistics=s.get("statistics", {}),
-                seeds=_read_group(seeds)[0] if isinstance(seeds, h5py.Group) else {},
+                seeds=_read_group(seeds, path)[0] if isinstance(seeds, h5py.Group) else {},
                 attrs={k: _attr(v) for k, v in g.attrs.items()},
             )
+            sd = runs[c].seeds.get("seed")
+            if sd is not None and (sd.dtype.kind not in "iu" or sd.ndim != 1):
+                raise fail(path, f"/runs/{c}/seeds/seed", "seeds must be integers")
         advice: list[dict] = []
         adv = f.get("advice")
         if adv is not None:
-            for _, v in sorted(adv.attrs.items()):
+            for k in sorted(adv.attrs):
                 try:
-                    item = json.loads(_attr(v))
-                except (TypeError, ValueError):
-                    continue
-                advice.extend(item if isinstance(item, list) else [item])
+                    item = attr_json(adv.attrs, k, path, where="/advice ")
+                except ResultError:
+                    continue  # a finding that cannot be read is only advice: skipped
+                items = item if isinstance(item, list) else [item]
+                advice.extend(a for a in items if isinstance(a, dict))
     return StoredResult(path=path, name=summary["name"], config_yaml=summary["config_yaml"],
                         attrs=attrs, design=design, design_attrs=design_attrs, runs=runs,
                         advice=tuple(advice))

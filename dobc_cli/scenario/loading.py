@@ -282,6 +282,10 @@ def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
 def load_with_source(path: str | Path, overrides: Sequence[str] = ()
                      ) -> tuple[Scenario, SourceMap]:
     """As :func:`load_scenario`, also returning where each key came from."""
+    from ..argcheck import need_path, need_strings
+
+    need_path("load_scenario", "path", path)
+    need_strings("load_scenario", "overrides", overrides)
     path = Path(path)
     data, lines = _read_yaml(path)
     data = dict(data)
@@ -299,6 +303,9 @@ def _anchor_file_paths(data: dict, base: Path) -> None:
     traj = data.get("trajectory")
     if isinstance(traj, dict) and traj.get("type") == "file" and isinstance(traj.get("path"),
                                                                              str):
-        p = Path(traj["path"]).expanduser()
-        if not p.is_absolute():
-            traj["path"] = str((base / p).resolve())
+        try:  # a loop, a NUL, an unknown ~user: left as written, the validator says why
+            p = Path(traj["path"]).expanduser()
+            if not p.is_absolute():
+                traj["path"] = str((base / p).resolve())
+        except (OSError, RuntimeError, ValueError):
+            pass

@@ -1049,6 +1049,8 @@ class Sweep(_Model):
     def _seeds(cls, v: int | tuple[int, ...]) -> int | tuple[int, ...]:
         if isinstance(v, int) and not 1 <= v <= 100_000:
             raise ValueError("a seed count must be 1..100000")
+        if isinstance(v, tuple) and len(v) > 100_000:
+            raise ValueError(f"at most 100000 seeds, got a list of {len(v)}")
         if isinstance(v, tuple) and (not v or any(not 0 <= s <= MAX_SEED for s in v)):
             raise ValueError("seeds must be a non-empty list of non-negative integers below 2^63")
         return v
@@ -1162,6 +1164,8 @@ class Scenario(_Model):
         if isinstance(v, int) and not 1 <= v <= 100_000:
             raise ValueError("a seed count must be 1..100000")
         if isinstance(v, tuple):
+            if len(v) > 100_000:
+                raise ValueError(f"at most 100000 seeds, got a list of {len(v)}")
             if not v or any(not 0 <= s <= MAX_SEED for s in v):
                 raise ValueError("seeds must be a non-empty list of non-negative integers "
                                  "below 2^63")
@@ -1278,8 +1282,10 @@ class Scenario(_Model):
             One line naming the path and the problem, e.g. ``design.Ts: Input should be
             greater than 0 (got -1)``.
         """
+        from ..argcheck import need_mapping
         from .loading import set_path, validate_data
 
+        need_mapping("with_values", "values", values)
         data = self.model_dump(mode="json", exclude_unset=False)
         for path, value in values.items():
             set_path(data, tuple(path.split(".")), value)

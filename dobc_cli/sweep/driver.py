@@ -194,7 +194,16 @@ def run_sweep(scenario: Scenario, *, source: str = "<scenario>", out_dir: Path |
     """
     from rich.console import Console
 
+    from ..argcheck import need_bool, need_path, need_scenario
 
+    need_scenario("run_sweep", scenario)
+    if out_dir is not None:
+        need_path("run_sweep", "out_dir", out_dir)
+    for arg, v in (("save_series", save_series), ("plots", plots), ("fresh", fresh)):
+        need_bool("run_sweep", arg, v)
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or workers < 1):
+        raise ConfigError(f"run_sweep: workers must be a positive int, got {workers!r}")
     t_start = time.perf_counter()
     console = console if console is not None else Console(stderr=True)
     out = Path(out_dir) if out_dir is not None else default_out_dir(scenario)
