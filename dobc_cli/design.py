@@ -236,10 +236,38 @@ def compute_design(model: Vehicle, Ts: float, d: tuple[float, ...], Q: object, R
         cached = _load_cached(path, Ts)
         if cached is not None:
             return cached
-    design = _compute(model, Ts, d, Q, R, Qo, Ro)
+    design = _guarded_compute(model, Ts, d, Q, R, Qo, Ro)
     if path is not None:
         _store(path, design)
     return design
+
+
+def _guarded_compute(model: Vehicle, Ts: float, d: tuple[float, ...], Q: object, R: object,
+                     Qo: object, Ro: object) -> Design:
+    """:func:`_compute` with numbers at the edges reported as one DesignError: weights beyond
+    the schema's MAX_WEIGHT, and a solver's failure or overflow (its RuntimeWarnings are not
+    printed: the error says what failed)."""
+    import warnings
+
+    from .scenario.schema import MAX_WEIGHT
+
+    for name, spec in (("Q", Q), ("R", R), ("Qo", Qo), ("Ro", Ro)):
+        try:
+            flat = np.abs(np.asarray(spec, dtype=float)).ravel()
+        except (TypeError, ValueError):  # not plain numbers: checked where it is built
+            continue
+        if len(flat) and not float(np.max(flat)) <= MAX_WEIGHT:
+            raise DesignError(f"entries must be at most {MAX_WEIGHT:g} in magnitude (got "
+                              f"{float(np.max(flat)):g})", path=f"design.{name}")
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)
+        try:
+            return _compute(model, Ts, d, Q, R, Qo, Ro)
+        except (np.linalg.LinAlgError, FloatingPointError, OverflowError,
+                ZeroDivisionError) as e:
+            raise DesignError(f"the design's numerics failed ({type(e).__name__}: {e}); a "
+                              "model, Ts or weight far from the others", path="design.model"
+                              ) from None
 
 
 def _compute(model: Vehicle, Ts: float, d: tuple[float, ...], Q: object, R: object,

@@ -134,6 +134,10 @@ def matrix_from_spec(spec: MatrixSpec, n: int) -> Any:
     return a
 
 
+#: Largest magnitude of a weight entry: beyond it the Riccati solvers overflow (Q = 1e308).
+MAX_WEIGHT = 1e12
+
+
 def _check_weight(spec: MatrixSpec, n: int, definite: bool) -> MatrixSpec:
     problem = _weight_problem(spec, n, definite)
     if problem:
@@ -151,6 +155,9 @@ def _weight_problem(spec: MatrixSpec, n: int, definite: bool) -> str:
         m = matrix_from_spec(spec, n)
     except ValueError as e:
         return str(e)
+    if m.size and not float(np.abs(m).max()) <= MAX_WEIGHT:
+        return (f"entries must be at most {MAX_WEIGHT:g} in magnitude (got "
+                f"{float(np.abs(m).max()):g}); scale the other weights down instead")
     if not np.allclose(m, m.T, rtol=0, atol=1e-12 * max(1.0, float(np.abs(m).max()))):
         return "must be symmetric"
     eig = np.linalg.eigvalsh(m)
@@ -362,6 +369,10 @@ class DesignSpec(_Model):
     def _horizon(self) -> DesignSpec:
         if self.steps is not None and self.duration is not None:
             raise ValueError("@duration: give steps or duration, not both")
+        if self.steps is None and self.duration is not None and not (
+                self.duration / self.Ts <= MAX_STEPS):  # also an overflow to inf
+            raise ValueError(f"@duration: duration/Ts = {self.duration:g}/{self.Ts:g} gives "
+                             f"{self.duration / self.Ts:.3g} steps; at most {MAX_STEPS}")
         if self.n_steps > MAX_STEPS:
             raise ValueError(f"duration/Ts gives {self.n_steps} steps; at most {MAX_STEPS}")
         return self
@@ -569,6 +580,14 @@ class Waypoints(_Trajectory):
         elif any(p == q for p, q in zip(self.points, self.points[1:], strict=False)):
             raise ValueError("@points: consecutive points coincide; with speed a segment "
                              "needs a length (give times)")
+        if len(self.points) > MAX_WAYPOINTS:  # a dense solve, O(n^3): limited by its cost
+            raise ValueError(f"@points: at most {MAX_WAYPOINTS} waypoints (got "
+                             f"{len(self.points)}); the spline is one dense solve")
+        knots = self.knot_times() if self.times is None else self.times
+        if not all(math.isfinite(b - a) and b - a >= 1e-3
+                   for a, b in zip(knots, knots[1:], strict=False)):
+            raise ValueError("@times: each segment must last at least 1 ms (finite times; "
+                             "with speed: the segment length / speed)")
         return self
 
     def knot_times(self) -> tuple[float, ...]:
@@ -1105,6 +1124,78 @@ class Output(_Model):
         return v
 
 
+# --------------------------------------------------------------------------------------------
+# Numeric ranges (reliability round three)
+# --------------------------------------------------------------------------------------------
+
+#: Finite ranges of the physical values, effective (a scale times the design value included):
+#: outside them the hover linearisation, its ZOH or the reference overflow or turn singular.
+NUMERIC_RANGES = {
+    "mass": (1e-6, 1e6),        # [kg]
+    "inertia": (1e-9, 1e6),     # [kg m^2]
+    "g": (1e-3, 1e3),           # [m/s^2]
+    "drag": (0.0, 1e6),         # [N s/m]
+    "trajectory": (0.0, 1e6),   # |any trajectory number| [m, s, m/s, rad/s, rad]
+}
+#: Most waypoints a spline may join: the spline is one dense linear solve of 6 (jerk) or 8
+#: (snap) unknowns a segment, O(n^3): 500 points of minimum snap (3,992 unknowns) take ~1 s.
+MAX_WAYPOINTS = 500
+
+
+def _out_of(name: str, v: float) -> bool:
+    lo, hi = NUMERIC_RANGES[name]
+    return not lo <= abs(v) <= hi
+
+
+def numeric_range_problem(sc: Scenario) -> str:
+    """The first value of ``sc`` outside :data:`NUMERIC_RANGES` as ``@path: problem``, or ''."""
+    m, p = sc.design.model, sc.plant
+    lo_hi = "[{:g}, {:g}]".format
+    for label, vehicle in (("design.model", m),):
+        if _out_of("mass", vehicle.mass):
+            return (f"@{label}.mass: {vehicle.mass:g} kg is outside "
+                    f"{lo_hi(*NUMERIC_RANGES['mass'])} kg")
+        for k, i in enumerate(vehicle.inertia):
+            if _out_of("inertia", i):
+                return (f"@{label}.inertia.{k}: {i:g} kg m^2 is outside "
+                        f"{lo_hi(*NUMERIC_RANGES['inertia'])} kg m^2")
+        if _out_of("g", vehicle.g):
+            return f"@{label}.g: {vehicle.g:g} m/s^2 is outside {lo_hi(*NUMERIC_RANGES['g'])}"
+        for k, c in enumerate(vehicle.drag):
+            if _out_of("drag", c):
+                return (f"@{label}.drag.{k}: {c:g} N s/m is outside "
+                        f"{lo_hi(*NUMERIC_RANGES['drag'])}")
+    mass = p.mass if p.mass is not None else p.mass_scale * m.mass
+    if _out_of("mass", mass):
+        key = "mass" if p.mass is not None else "mass_scale"
+        return (f"@plant.{key}: gives a true mass of {mass:g} kg, outside "
+                f"{lo_hi(*NUMERIC_RANGES['mass'])} kg")
+    inertia = p.inertia if p.inertia is not None else tuple(p.inertia_scale * i
+                                                            for i in m.inertia)
+    for k, i in enumerate(inertia):
+        if _out_of("inertia", i):
+            key = f"inertia.{k}" if p.inertia is not None else "inertia_scale"
+            return (f"@plant.{key}: gives a true inertia of {i:g} kg m^2, outside "
+                    f"{lo_hi(*NUMERIC_RANGES['inertia'])} kg m^2")
+    drag = p.drag if p.drag is not None else tuple(p.drag_scale * c for c in m.drag)
+    for k, c in enumerate(drag):
+        if _out_of("drag", c):
+            key = f"drag.{k}" if p.drag is not None else "drag_scale"
+            return f"@plant.{key}: gives a true drag of {c:g} N s/m, outside [0, 1e6]"
+    if p.g is not None and _out_of("g", p.g):
+        return f"@plant.g: {p.g:g} m/s^2 is outside {lo_hi(*NUMERIC_RANGES['g'])}"
+    hi = NUMERIC_RANGES["trajectory"][1]
+    for key, v in sc.trajectory:
+        vals = v if isinstance(v, tuple) else (v,)
+        for k, x in enumerate(vals):
+            xs = x if isinstance(x, tuple) else (x,)
+            for e in xs:
+                if isinstance(e, float) and not abs(e) <= hi:
+                    where = f"{key}.{k}" if isinstance(v, tuple) else key
+                    return f"@trajectory.{where}: {e:g} is outside [-{hi:g}, {hi:g}]"
+    return ""
+
+
 class Scenario(_Model):
     """A complete, validated scenario: the one object the rest of dobc reads."""
 
@@ -1172,6 +1263,16 @@ class Scenario(_Model):
             if len(set(v)) != len(v):
                 raise ValueError("seeds must be distinct (a repeated seed is the same flight)")
         return v
+
+    # ---- Numeric ranges (reliability): where a value would overflow or make a matrix
+    # singular, the documented finite range (docs/reliability.md, NUMERIC_RANGES) is enforced
+    # here, once for the file, --set, with_values and every sweep point.
+    @model_validator(mode="after")
+    def _numeric_ranges(self) -> Scenario:
+        problem = numeric_range_problem(self)
+        if problem:
+            raise ValueError(problem)
+        return self
 
     @model_validator(mode="after")
     def _seeds_or_sweep(self) -> Scenario:
