@@ -485,6 +485,13 @@ class StagedFiles:
 #: Descriptors of the locks this process holds (a forked worker closes its copies, so that a
 #: killed parent's lingering workers do not keep its directory locked).
 _HELD_LOCKS: set[int] = set()
+#: Lock files this process holds (absolute paths), for :func:`holds_lock`.
+_HELD_PATHS: set[str] = set()
+
+
+def holds_lock(path: str | os.PathLike) -> bool:
+    """True when this process holds the :class:`DirectoryLock` on the lock file ``path``."""
+    return os.path.abspath(path) in _HELD_PATHS
 
 
 def forget_inherited_locks() -> None:
@@ -496,6 +503,7 @@ def forget_inherited_locks() -> None:
         except OSError:
             pass
     _HELD_LOCKS.clear()
+    _HELD_PATHS.clear()
 
 
 class DirectoryLock:
@@ -602,6 +610,7 @@ class DirectoryLock:
         self._created = not existed
         self._fd = fd
         _HELD_LOCKS.add(fd)
+        _HELD_PATHS.add(os.path.abspath(self.path))
         self._mine = True
 
     def release(self, *, remove: bool = False) -> None:
@@ -611,6 +620,7 @@ class DirectoryLock:
         self._mine = False
         fd, self._fd = self._fd, -1
         _HELD_LOCKS.discard(fd)
+        _HELD_PATHS.discard(os.path.abspath(self.path))
         if remove:
             try:
                 self.path.unlink()

@@ -165,7 +165,7 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
         Writing failed (e.g. a full disk); the previous directory is unchanged.
     """
     from .argcheck import need_bool, need_path, need_scenario, need_strings
-    from .outpaths import check_run_dir, run_lock
+    from .outpaths import check_run_dir, holds_lock, run_lock
 
     need_scenario("run_scenario", scenario)
     if out_dir is not None:
@@ -184,7 +184,8 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
                     overrides=overrides)
     out = check_run_dir(out)
     lock = run_lock(out)
-    lock.acquire()  # a second run into the same directory is refused here, at once
+    if not holds_lock(lock.path):  # the CLI takes it before the advisor
+        lock.acquire()  # a second run into the same directory is refused here, at once
     try:
         return _run(scenario, out, write=True, plots=plots, progress=progress, advice=advice,
                     overrides=overrides)

@@ -135,11 +135,13 @@ def run(
     findings (see `dobc advise`) are printed on stderr before the flight and stored with the
     results.
     """
+    from contextlib import ExitStack
+
     from ..design import design_for
-    from ..outpaths import check_run_dir
+    from ..outpaths import check_run_dir, run_lock
     from ..runner import run_scenario
 
-    with _Errors(config) as err:
+    with ExitStack() as stack, _Errors(config) as err:
         overrides = [*(set_ or ()), *([f"seeds={seeds}"] if seeds is not None else [])]
         sc = err.load(overrides)
         if out is None and overrides:
@@ -147,6 +149,9 @@ def run(
 
             sc = override_directory(config, overrides, sc)
         target = check_run_dir(out if out is not None else sc.output_dir())  # before output
+        lock = run_lock(target)
+        lock.acquire()  # a second run into the same directory: exit 2 here, at once
+        stack.callback(lock.release, remove=True)
         on_interrupt(f"nothing was written; the previous results in {target} are unchanged"
                      if target.exists() else f"nothing was written ({target} not created)")
         findings = _advise(config, sc, design_for(sc), strict=strict)
