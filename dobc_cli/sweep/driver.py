@@ -28,6 +28,7 @@ from .journal import (
     CSV_NAME,
     H5_NAME,
     JOURNAL_NAME,
+    LOCK_NAME,
     SERIES_NAME,
     Journal,
     SeriesStore,
@@ -211,6 +212,8 @@ def run_sweep(scenario: Scenario, *, source: str = "<scenario>", out_dir: Path |
     # A sweep already running here is refused at once, before the plan is expanded (the lock
     # file is only opened, nothing is written); a new directory is locked once created.
     lock.acquire(create=False)
+    before = set(os.listdir(out)) if out.is_dir() else None
+    refused = False
     try:
         plan, n_steps_max = expand(scenario, source)
         blas = set_blas_threads(1)  # before the pool forks; restored at the end
@@ -223,19 +226,52 @@ def run_sweep(scenario: Scenario, *, source: str = "<scenario>", out_dir: Path |
                               + (f" ({e.filename})" if e.filename else "")
                               + "; every point recorded before it is kept in the journal: "
                               "fix the cause and re-run the same command to resume") from None
+        except ConfigError:
+            refused = True
+            raise
         finally:
             for setter, n in blas:
                 setter(n)
     finally:
-        lock.release()
+        lock.release(remove=refused and lock.created)
+        if refused:
+            _undo_refused(out, before)
+
+
+def _undo_refused(out: Path, before: set[str] | None) -> None:
+    """A refused sweep leaves the directory as it found it: a journal it created holding no
+    point (only its header) goes, and so does the directory if it made it and it is empty."""
+    j = out / JOURNAL_NAME
+    if before is not None and JOURNAL_NAME in before:
+        return
+    try:
+        with open(j, "rb") as f:
+            lines = sum(1 for _ in f)
+        if lines <= 1:
+            j.unlink()
+    except OSError:
+        pass
+    if before is None:
+        try:
+            out.rmdir()
+        except OSError:
+            pass
 
 
 def _run(scenario: Scenario, plan: SweepPlan, n_steps_max: int, t_start: float, *,
          out: Path, lock: SweepLock, workers: int | None, scheduler: str | None,
          save_series: bool, plots: bool, fresh: bool, console: Any) -> SweepOutcome:
+    from ..outpaths import target_problem
     from ..runner import check_output_dir
 
     check_output_dir(out)
+    # Every file the sweep writes, checked before any point is computed: a directory or a
+    # special file where sweep.h5 goes is refused now, not after the compute.
+    for name in (JOURNAL_NAME, SERIES_NAME, H5_NAME, CSV_NAME, LOCK_NAME):
+        problem = target_problem(out / name)
+        if problem:
+            raise ConfigError(f"{out / name}: {problem}; nothing was run (remove it, or give "
+                              "--out another directory)")
     journal = Journal(out / JOURNAL_NAME, plan)
     existing = False if fresh else journal.inspect()
     size_seen = _size(journal.path)

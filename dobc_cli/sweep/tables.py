@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -90,6 +91,37 @@ def _dataset(group: Any, name: str, shape: tuple[int, ...], dtype: Any, *, units
     return d
 
 
+#: A sweep.h5 estimated below this is built in memory and written with plain file I/O.
+IN_MEMORY_BYTES = 256_000_000
+
+
+def _bytes_needed(n_rows: int, n_metrics: int, series: SeriesStore | None) -> int:
+    """A generous estimate of the bytes sweep.h5 and summary.csv take (both are written
+    before the previous ones are removed)."""
+    need = 2_000_000 + 3 * 8 * n_rows * (n_metrics + 16)
+    if series is not None:
+        try:
+            need += 2 * series.path.stat().st_size
+        except OSError:
+            pass
+    return need
+
+
+def _check_free(directory: Path, need: int) -> None:
+    """OSError (ENOSPC) when the file system of ``directory`` has less than ``need`` bytes."""
+    import errno
+    import os
+
+    try:
+        st = os.statvfs(directory)
+    except (OSError, AttributeError):
+        return
+    free = st.f_bavail * st.f_frsize
+    if free < need:
+        raise OSError(errno.ENOSPC, f"No space left on device: the tables need about "
+                      f"{need / 1e6:.1f} MB, {free / 1e6:.1f} MB free", str(directory))
+
+
 def _write_tables(h5_path: Path, csv_path: Path, *, plan: SweepPlan, scenario: Scenario,
                   journal: Journal, series: SeriesStore | None, final: bool,
                   n_steps_max: int) -> None:
@@ -111,7 +143,14 @@ def _write_tables(h5_path: Path, csv_path: Path, *, plan: SweepPlan, scenario: S
     # A chunk cache of two chunks per dataset: the columns are written in order, so a chunk is
     # complete before it is evicted, and memory does not grow with the points (the default
     # 1 MB per dataset x ~200 datasets did).
-    with h5py.File(h5_path, "w", rdcc_nbytes=2 * _CHUNK_POINTS * 8) as f, \
+    # HDF5 that meets a full disk can crash the process (exit 139): the bytes needed are
+    # checked first, and a file that fits in memory is built there and written with plain
+    # file I/O, so a full disk is one OSError (the journal is whole).
+    need = _bytes_needed(n_rows, len(names), series if final else None)
+    _check_free(h5_path.parent, need)
+    buf = io.BytesIO() if need <= IN_MEMORY_BYTES else None
+    with h5py.File(buf if buf is not None else h5_path, "w",
+                   rdcc_nbytes=2 * _CHUNK_POINTS * 8) as f, \
             open(csv_path, "w", newline="", encoding="utf-8") as fc:
         a = f.attrs
         a["config_yaml"] = scenario.to_yaml()
@@ -225,6 +264,9 @@ def _write_tables(h5_path: Path, csv_path: Path, *, plan: SweepPlan, scenario: S
                     ts_ds[row] = ts
                     saved += 1
             sr.attrs["n_saved"] = saved
+    if buf is not None:
+        with open(h5_path, "wb") as fh:
+            fh.write(buf.getbuffer())
 
 
 def build_outputs(out_dir: Path, *, plan: SweepPlan, scenario: Scenario, journal: Journal,
