@@ -54,9 +54,15 @@ def interruptible(command):
 
     @functools.wraps(command)
     def wrapper(*args, **kwargs):
+        import warnings
+
         _KEPT[0] = "nothing was written"
         try:
-            return command(*args, **kwargs)
+            with warnings.catch_warnings():
+                # numpy's overflow/invalid-value warnings on a flight that diverges as it
+                # should, or a solver's before a DesignError: the outcome is reported already.
+                warnings.simplefilter("ignore", RuntimeWarning)
+                return command(*args, **kwargs)
         except KeyboardInterrupt:
             typer.echo(f"interrupted: {_KEPT[0]}", err=True)
             raise typer.Exit(EXIT_INTERRUPTED) from None

@@ -214,7 +214,19 @@ def format_validation_error(e: ValidationError, data: Any, *, source: str = "<sc
                 key = ypath[: k + 1]
                 break
         groups.setdefault(key, []).append(er)
-    ypath, errs = next(iter(groups.items()))
+    items = list(groups.items())
+    ypath, errs = items[0]
+    # A mapping given where a number or a mapping may go (yaw: {mode: spin}): the problem
+    # inside the mapping says more than "should be a valid number".
+    if all(er["type"] in _TYPE_ERRORS for er in errs) and isinstance(lookup(data, ypath), dict):
+        deeper = [(p, g) for p, g in items[1:] if len(p) > len(ypath) and p[:len(ypath)] == ypath]
+        if deeper:
+            ypath, errs = deeper[0]
+            inner = lookup(data, items[0][0])
+            k = len(items[0][0])
+            if len(ypath) > k and isinstance(ypath[k], str) and ypath[k][:1].isupper() and \
+                    ypath[k] not in inner:  # the union member's class name, not a key
+                ypath = ypath[:k] + ypath[k + 1:]
     first = _format_group(ypath, errs, data, lines or {}, source, set(overridden))
     more = f" [and {len(groups) - 1} more problem(s)]" if len(groups) > 1 else ""
     return first + more
