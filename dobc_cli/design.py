@@ -166,7 +166,7 @@ def _load_cached(path: Path, Ts: float) -> Design | None:
     try:
         if path.stat().st_size > 10_000_000:  # a design is a few kB
             raise ValueError("larger than any design")
-        with np.load(path, allow_pickle=False) as z:
+        with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as z:  # closed always
             arrays = {k: np.ascontiguousarray(z[k]) for k in _ARRAYS}
             ranks = z["ranks"]
             L0 = np.ascontiguousarray(z["L0"])

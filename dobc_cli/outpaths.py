@@ -383,8 +383,10 @@ class RunDirectory:
         if problem:
             raise ConfigError(f"output directory {self.target}: {problem} (it changed during "
                               "the run; nothing was replaced)")
-        names = sorted(set(products) | {MANIFEST})
-        (self.path / MANIFEST).write_text("".join(f"{n}\n" for n in names), encoding="utf-8")
+        names = sorted(set(products))
+        if names:
+            (self.path / MANIFEST).write_text("".join(f"{n}\n" for n in [*names, MANIFEST]),
+                                              encoding="utf-8")
         _keep_foreign(self.target, self.path, link=True)
         fsync_dir(self.path)
         staged, self.path = self.path, None

@@ -206,8 +206,11 @@ def _check_series(arrays: Mapping[str, np.ndarray], path: Path, where: str) -> N
     for k in ("t", "r", "y"):
         if k not in arrays:
             raise fail(path, f"{where}/{k}", "missing")
+    for k in _SAMPLE_AXES.keys() | {"t"}:
+        if k in arrays and arrays[k].dtype == object:
+            raise fail(path, f"{where}/{k}", "holds text where numbers belong")
     t = arrays["t"]
-    if t.dtype == object or t.ndim != 1 or t.size < 2:
+    if t.ndim != 1 or t.size < 2:
         raise fail(path, f"{where}/t", f"has shape {t.shape}; at least 2 sample times")
     if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
         raise fail(path, f"{where}/t", "is not finite and strictly increasing")

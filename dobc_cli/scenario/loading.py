@@ -11,6 +11,7 @@ node budget against alias bombs, the line of every path) and only then construct
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -303,9 +304,13 @@ def _anchor_file_paths(data: dict, base: Path) -> None:
     traj = data.get("trajectory")
     if isinstance(traj, dict) and traj.get("type") == "file" and isinstance(traj.get("path"),
                                                                              str):
-        try:  # a loop, a NUL, an unknown ~user: left as written, the validator says why
+        try:  # a loop, a NUL, an unknown ~user: not resolved, the validator says why
             p = Path(traj["path"]).expanduser()
-            if not p.is_absolute():
+        except RuntimeError:
+            p = Path(traj["path"])
+        if not p.is_absolute():
+            try:
                 traj["path"] = str((base / p).resolve())
-        except (OSError, RuntimeError, ValueError):
-            pass
+            except (OSError, RuntimeError, ValueError):
+                traj["path"] = os.path.abspath(base / p) if "\x00" not in str(p) \
+                    else traj["path"]
