@@ -10,7 +10,7 @@ PKG = Path(__file__).resolve().parents[1] / "dobc_cli"
 
 LAYERS = [
     ("foundations", {"errors", "conventions", "safe_yaml", "outpaths", "dryden",
-                     "reference_file"}),
+                     "reference_file", "numba_cache"}),
     ("scenario", {"scenario", "argcheck"}),
     ("numerics", {"disturbance", "trajectory", "design", "baselines", "core", "metrics", "lumped",
                   "robustness", "margins", "advise"}),

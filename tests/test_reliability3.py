@@ -527,3 +527,25 @@ def test_a_sweep_on_a_nearly_full_disk_is_one_line_with_the_journal_whole(tmp_pa
         assert all(json.loads(ln) for ln in lines)  # every line whole
     finally:
         subprocess.run(["umount", "-l", str(mnt)], check=False)
+
+
+def test_a_damaged_numba_cache_index_is_removed_not_fatal(tmp_path, monkeypatch, capfd):
+    from dobc_cli import numba_cache
+
+    cache = tmp_path / "numba" / "dobc_cli" / "core"
+    cache.mkdir(parents=True)
+    (cache / "kernel.f-1.py311.nbi").write_bytes(b"")  # empty: numba's EOFError
+    (cache / "kernel.f-1.py311.1.nbc").write_bytes(b"x")
+    (cache / "kernel.g-2.py311.nbi").write_bytes(b"\x80\x04garbage")  # an UnpicklingError
+    import pickle
+
+    with open(cache / "kernel.h-3.py311.nbi", "wb") as f:  # a readable index stays
+        pickle.dump("0.68", f)
+        f.write(pickle.dumps(("stamp", {})))
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "numba"))
+    monkeypatch.setattr(numba_cache, "_DONE", [])
+    removed = numba_cache.heal()
+    assert {p.name for p in removed} == {"kernel.f-1.py311.nbi", "kernel.f-1.py311.1.nbc",
+                                         "kernel.g-2.py311.nbi"}
+    assert (cache / "kernel.h-3.py311.nbi").exists()
+    assert "compiled-kernel cache" in capfd.readouterr().err

@@ -10,3 +10,7 @@ only, the scenario and the flat numerics that build the loop's inputs (design, d
 trajectory, baselines, dryden). The jitted functions know nothing of YAML, HDF5, plots or the
 command line.
 """
+
+from ..numba_cache import heal as _heal_cache
+
+_heal_cache()  # a damaged numba cache entry is removed before any kernel loads it
