@@ -50,8 +50,9 @@ def file_kind(path: Path) -> str:
         with h5py.File(path, "r") as f:
             if isinstance(f.get("runs"), h5py.Group):
                 return "result"
-            if isinstance(f.get("points"), h5py.Group) and isinstance(f.get("stats"),
-                                                                       h5py.Group):
+            if isinstance(f.get("points"), h5py.Group) and (
+                    isinstance(f.get("stats"), h5py.Group)
+                    or isinstance(f.get("controllers"), h5py.Group)):
                 return "sweep"
             if isinstance(f.get("rho"), h5py.Dataset) and isinstance(f.get("axes"), h5py.Group):
                 return "robustness"
@@ -65,8 +66,34 @@ def _g(v: float) -> str:
     return f"{v:.4g}"
 
 
+def _controller_stats(f, path: Path) -> list[tuple[str, object]]:
+    """``(controller, its /stats group)`` of a sweep file: ``/stats`` with one controller,
+    ``/controllers/<c>/stats`` in the order ``/controllers`` lists with several."""
+    import h5py
+
+    from .checked import attr_json, fail
+
+    cg = f.get("controllers")
+    if isinstance(cg, h5py.Group):
+        order = attr_json(cg.attrs, "order", path, where="/controllers ")
+        if not isinstance(order, list) or not order or not all(
+                isinstance(c, str) and isinstance(cg.get(c), h5py.Group) for c in order):
+            raise fail(path, "/controllers attribute order", "does not list its groups")
+        out = [(c, cg[c].get("stats")) for c in order]
+    else:
+        names = attr_json(f.attrs, "controllers", path, default=["dobc"])
+        name = names[0] if isinstance(names, list) and names and isinstance(names[0], str) \
+            else "dobc"
+        out = [(name, f.get("stats"))]
+    for c, st in out:
+        if not isinstance(st, h5py.Group) or not isinstance(st.get("mean"), h5py.Group):
+            raise fail(path, f"stats of {c}", "missing (/stats/mean)")
+    return out
+
+
 def show_sweep(path: Path) -> Shown:
-    """Per grid point: the parameters, seeds ok/diverged and the mean of the sweep's metrics.
+    """Per grid point: the parameters, seeds ok/diverged and the mean of the sweep's metrics;
+    with several controllers, one row per grid point and controller.
 
     Raises
     ------
@@ -101,19 +128,21 @@ def show_sweep(path: Path) -> Shown:
         metrics = sw.get("metrics") if isinstance(sw, dict) else None
         metrics = [m for m in (metrics if isinstance(metrics, list) else
                                ("rmse_xyz", "tail_max_xyz")) if isinstance(m, str)]
-        st, grid_g = f.get("stats"), f.get("grid")
-        if not isinstance(st, h5py.Group) or not isinstance(grid_g, h5py.Group):
-            raise fail(path, "/stats or /grid", "missing")
-        mean_g = st.get("mean")
-        if not isinstance(mean_g, h5py.Group):
-            raise fail(path, "/stats/mean", "missing")
-        metrics = [m for m in metrics if m in mean_g]
+        grid_g = f.get("grid")
+        if not isinstance(grid_g, h5py.Group):
+            raise fail(path, "/grid", "missing")
+        groups = _controller_stats(f, path)
+        metrics = [m for m in metrics if m in groups[0][1]["mean"]]
         grid = [dataset(grid_g, p, path, text=None, ndim=(1,)) for p in params]
-        n_ok = dataset(st, "n_ok", path, ndim=(1,), finite=True)
-        n_div = dataset(st, "n_diverged", path, ndim=(1,), finite=True)
-        means = [dataset(mean_g, m, path, ndim=(1,)) for m in metrics]
-        n_grid = int(n_ok.size)
-        if n_div.size != n_grid or any(m.size != n_grid for m in means):
+        per = []
+        for c, st in groups:
+            n_ok = dataset(st, "n_ok", path, ndim=(1,), finite=True)
+            n_div = dataset(st, "n_diverged", path, ndim=(1,), finite=True)
+            means = [dataset(st["mean"], m, path, ndim=(1,)) for m in metrics]
+            per.append((c, n_ok, n_div, means))
+        n_grid = int(per[0][1].size)
+        if any(n_div.size != n_grid or n_ok.size != n_grid or
+               any(m.size != n_grid for m in means) for _, n_ok, n_div, means in per):
             raise fail(path, "/stats", "tables of different lengths")
         if mode == "zip":
             if any(v.size < n_grid for v in grid):
@@ -128,15 +157,20 @@ def show_sweep(path: Path) -> Shown:
         counts = {k: attr_number(a, k, path, integer=True)
                   for k in ("n_points", "n_grid", "n_ok", "n_diverged", "n_failed",
                             "n_missing")}
-        seeds = a.get("seeds")
-        n_seeds = int(np.asarray(seeds).size) if seeds is not None else 0
+        seeds = f.get("seeds")
+        n_seeds = int(seeds.shape[0]) if isinstance(seeds, h5py.Dataset) and seeds.shape \
+            else int(np.asarray(a.get("seeds", ())).size)
         complete = attr_number(a, "complete", path, integer=True, default=0) \
             if not isinstance(a.get("complete"), (bool, np.bool_)) else int(a["complete"])
+        several = len(per) > 1
         heading = (f"{path}: sweep {attr_text(a, 'name', path, default='')!r} ({mode}), "
                    f"{counts['n_points']} points = {counts['n_grid']} grid points x "
-                   f"{n_seeds} seed(s); ok {counts['n_ok']}, diverged "
-                   f"{counts['n_diverged']}, failed {counts['n_failed']}, missing "
-                   f"{counts['n_missing']}; complete: {bool(complete)}")
+                   f"{n_seeds} seed(s)"
+                   + (f", each flown by {', '.join(c for c, *_ in per)}" if several else "")
+                   + f"; ok {counts['n_ok']}, diverged {counts['n_diverged']}, failed "
+                   f"{counts['n_failed']}, missing {counts['n_missing']}"
+                   + (" (a point: its worst controller)" if several else "")
+                   + f"; complete: {bool(complete)}")
     rows = []
     for g in range(min(n_grid, MAX_ROWS)):
         idx = [g] * len(params) if mode == "zip" else list(np.unravel_index(g, shape))
@@ -145,10 +179,12 @@ def show_sweep(path: Path) -> Shown:
             v = vs[i]
             vals.append(_g(float(v)) if isinstance(v, (float, np.floating)) else
                         (v.decode() if isinstance(v, bytes) else str(v)))
-        rows.append([str(g), *vals, _count(n_ok[g]), _count(n_div[g]),
-                     *(_g(float(m[g])) for m in means)])
+        for c, n_ok, n_div, means in per:
+            rows.append([str(g), *vals, *([c] if several else []), _count(n_ok[g]),
+                         _count(n_div[g]), *(_g(float(m[g])) for m in means)])
     notes = [f"... {n_grid - MAX_ROWS} more grid points in {path}"] if n_grid > MAX_ROWS else []
-    return Shown("sweep", heading, ["grid", *(parameter_label(p) for p in params), "n_ok",
+    return Shown("sweep", heading, ["grid", *(parameter_label(p) for p in params),
+                                    *(["controller"] if several else []), "n_ok",
                                     "n_diverged", *(f"mean {metric_label(m)}" for m in metrics)],
                  rows, notes)
 

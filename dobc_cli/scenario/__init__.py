@@ -4,8 +4,18 @@
 
 - :mod:`.schema`: the pydantic models (:class:`Scenario` and its sections), frozen, SI units;
 - :mod:`.loading`: YAML reading (safe loader, node budget, line of every key), ``--set``
-  overrides and :func:`set_path`, :func:`load_scenario`;
+  overrides, :func:`load_scenario`;
+- :mod:`.paths`: raw mappings by dotted path (:func:`set_path`, :func:`lookup`);
 - :mod:`.messages`: pydantic errors turned into ``file:line: yaml.path: problem (got value)``.
+
+Imports run one way: ``paths`` <- ``messages`` <- ``schema`` <- ``loading``. Two more modules
+are about the scenario language and are imported on their own (not from here):
+:mod:`.schema_export` (the JSON Schema and the Markdown reference) and :mod:`.starter` (the
+starter files of ``dobc init``); :mod:`.couplings` reads which fields each cross-field check of
+the schema reads (for the sweep planner).
+
+May import: the foundations (errors, conventions, safe_yaml, outpaths, dryden, reference_file)
+and pydantic, yaml; never the numerics, writers, orchestration or the command line.
 """
 
 from __future__ import annotations
@@ -20,10 +30,9 @@ from .loading import (
     load_with_source,
     locate,
     parse_override,
-    set_path,
     validate_data,
 )
-from .messages import lookup
+from .paths import lookup, set_path
 from .schema import (
     AIRSPEED_FLOOR,
     DIVERGENCE_RATE,
