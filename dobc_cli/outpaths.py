@@ -156,7 +156,7 @@ def target_problem(path: str | os.PathLike, *, directory: bool = False) -> str:
     if directory and not stat.S_ISDIR(st.st_mode):
         return "exists and is not a directory"
     if not directory and stat.S_ISDIR(st.st_mode):
-        return "is a directory; give a file name"
+        return "exists and is not a regular file (a directory; give a file name)"
     return ""
 
 
