@@ -447,7 +447,9 @@ class StagedFiles:
         problem = target_problem(target)
         if problem:
             raise ConfigError(f"output file {_shown(target)}: {problem}")
-        fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=self.directory)
+        # The suffix stays last (a figure writer infers the format from it).
+        fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=f".tmp{Path(name).suffix}",
+                                   dir=self.directory)
         os.close(fd)
         self._tmp[target] = Path(tmp)
         return Path(tmp)

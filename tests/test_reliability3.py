@@ -549,3 +549,24 @@ def test_a_damaged_numba_cache_index_is_removed_not_fatal(tmp_path, monkeypatch,
                                          "kernel.g-2.py311.nbi"}
     assert (cache / "kernel.h-3.py311.nbi").exists()
     assert "compiled-kernel cache" in capfd.readouterr().err
+
+
+@pytest.mark.parametrize("text, needle", [("~: 3\n", "(top level): a key is null"),
+                                          ("plant: {~: 1}\n", "plant: a key is null"),
+                                          ("plant: {3: 1}\n", "plant: a key is 3")])
+def test_a_null_or_number_key_is_named_as_a_key(tmp_path, text, needle):
+    refused(["validate", _write(tmp_path, "name: n\n" + text)], needle)
+
+
+def test_robustness_writes_both_files_or_neither(tmp_path, monkeypatch):
+    out = tmp_path / "rob"
+    args = ["robustness", CONIC, "--axis", "plant.mass=0.45,0.5", "--out", str(out)]
+    assert runner.invoke(app, args).exit_code == 0
+    before = _tree(out)
+
+    def boom(*a, **k):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr("dobc_cli.plots.robustness.plot_map", boom)
+    refused(args, "cannot write the robustness map")
+    assert _tree(out) == before  # robustness.h5 not replaced alone, no temporary left

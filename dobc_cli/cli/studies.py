@@ -83,10 +83,13 @@ def robustness(
         for name in ("robustness.h5", "robustness.png"):
             check_output_file(out_dir / name)
         rmap = robustness_map(sc, dict(parsed))
-    with _Errors(writing=f"{out_dir}: cannot write the robustness map"):  # files atomic
-        out_dir.mkdir(parents=True, exist_ok=True)
-        write_map(out_dir / "robustness.h5", rmap, sc.to_yaml())
-        plot_map(out_dir / "robustness.png", rmap, sc.name)
+    from ..outpaths import StagedFiles
+
+    with _Errors(writing=f"{out_dir}: cannot write the robustness map"), \
+            StagedFiles(out_dir) as stage:  # both files or neither, the old ones byte for byte
+        write_map(stage.path("robustness.h5"), rmap, sc.to_yaml())
+        plot_map(stage.path("robustness.png"), rmap, sc.name)
+        stage.commit()
     _print_shown(show_map(rmap, f"spectral radius of the closed loop over "
                                 f"{' x '.join(parameter_label(p) for p in rmap.paths)}"),
                  unstable=True)

@@ -130,6 +130,14 @@ def _format_group(ypath: tuple, errs: list, data: dict, lines: dict, source: str
     etype, msg = err["type"], err["msg"]
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, "):]
+    if msg == "Keys should be strings" and ypath:
+        # A null or a number as a mapping key (``~: 3``): name the mapping, not "None".
+        parent = ypath[:-1]
+        where = _where(parent, lines, source, overridden) if parent else source
+        key = "null (~)" if ypath[-1] in (None, "None") else fmt_value(ypath[-1])
+        return (f"{where}: {dotted(parent) or '(top level)'}: a key is {key}"
+                ", not a name (a YAML null or number used as a key; keys are names such as "
+                "'mass')")
     if msg.startswith("@"):
         # A cross-field check names the key it is about: '@rel.path: message'. The message
         # carries its own 'got'.
