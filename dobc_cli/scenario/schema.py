@@ -1135,7 +1135,8 @@ NUMERIC_RANGES = {
     "inertia": (1e-9, 1e6),     # [kg m^2]
     "g": (1e-3, 1e3),           # [m/s^2]
     "drag": (0.0, 1e6),         # [N s/m]
-    "trajectory": (0.0, 1e6),   # |any trajectory number| [m, s, m/s, rad/s, rad]
+    "trajectory": (0.0, 1e6),   # |any number| of trajectory, initial state, disturbance,
+                                # wind, sensors [m, s, m/s, rad/s, rad, N, N m]
 }
 #: Most waypoints a spline may join: the spline is one dense linear solve of 6 (jerk) or 8
 #: (snap) unknowns a segment, O(n^3): 500 points of minimum snap (3,992 unknowns) take ~1 s.
@@ -1185,15 +1186,41 @@ def numeric_range_problem(sc: Scenario) -> str:
     if p.g is not None and _out_of("g", p.g):
         return f"@plant.g: {p.g:g} m/s^2 is outside {lo_hi(*NUMERIC_RANGES['g'])}"
     hi = NUMERIC_RANGES["trajectory"][1]
-    for key, v in sc.trajectory:
-        vals = v if isinstance(v, tuple) else (v,)
-        for k, x in enumerate(vals):
-            xs = x if isinstance(x, tuple) else (x,)
-            for e in xs:
-                if isinstance(e, float) and not abs(e) <= hi:
-                    where = f"{key}.{k}" if isinstance(v, tuple) else key
-                    return f"@trajectory.{where}: {e:g} is outside [-{hi:g}, {hi:g}]"
+    for prefix, section in (("trajectory", sc.trajectory),
+                            ("plant.initial_state", p.initial_state),
+                            ("disturbance", sc.disturbance), ("wind", sc.wind),
+                            ("sensors", sc.sensors)):
+        found = _beyond(section, hi, prefix)
+        if found:
+            return found
     return ""
+
+
+def _beyond(node: object, hi: float, where: str) -> str:
+    """``@where.key: ...`` for the first float under ``node`` with abs value beyond ``hi``
+    (a plain walk over the models' ``__dict__``: every validation, sweep points too, runs it)."""
+    bad = _first_beyond(node, hi)
+    return "" if bad is None else f"@{where}{bad[0]}: {bad[1]:g} is outside [-{hi:g}, {hi:g}]"
+
+
+def _first_beyond(x: object, hi: float) -> tuple[str, float] | None:
+    if type(x) is float:
+        return None if -hi <= x <= hi else ("", x)
+    if isinstance(x, tuple):
+        items = enumerate(x)
+    elif isinstance(x, BaseModel):
+        items = x.__dict__.items()
+    else:
+        return None
+    for k, v in items:
+        if type(v) is float:
+            if not -hi <= v <= hi:
+                return (f".{k}", v)
+        elif isinstance(v, (tuple, BaseModel)):
+            found = _first_beyond(v, hi)
+            if found is not None:
+                return (f".{k}{found[0]}", found[1])
+    return None
 
 
 class Scenario(_Model):
