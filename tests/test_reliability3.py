@@ -301,7 +301,9 @@ EXTREMES = ["plant.mass=1e-308", "plant.mass=1e308", "design.model.mass=1e-308",
             "design.Qo=1e308", "design.Q=1e308", "design.R=1e308", "design.duration=1e308",
             "trajectory.angular_rate=1e308", "trajectory.initial_radius=1e308",
             "trajectory.yaw=1e308", "trajectory.yaw=-1e308", "plant.g=1e-308",
-            "plant.drag_scale=1e308", "trajectory.growth_rate=1e300"]
+            "plant.drag_scale=1e308", "trajectory.growth_rate=1e300",
+            "plant.initial_state.position=[1e308,0,0]", "plant.initial_state.attitude=[0,0,1e308]",
+            "disturbance.intensity=[1e308,1e308,1e308,1e308]", "wind.mean=[1e9,0,0]"]
 
 
 @pytest.mark.parametrize("override", EXTREMES)
