@@ -3,7 +3,8 @@
 A wrong argument type (``run_scenario("file.yaml")``, ``with_values(None)``,
 ``open_result(5)``) is a :class:`~dobc_cli.errors.ConfigError` naming the function, the
 argument, what was given and what is expected -- never a bare AttributeError or TypeError from
-deep inside, nor a RecursionError on a deeply nested value.
+deep inside, nor a RecursionError on a deeply nested value. (The check that an argument is a
+Scenario lives with the schema: :func:`dobc_cli.scenario.door.need_scenario`.)
 """
 
 from __future__ import annotations
@@ -41,16 +42,6 @@ def need_strings(fn: str, arg: str, v: Any) -> None:
     for k, item in enumerate(v):
         if not isinstance(item, str):
             raise ConfigError(f"{fn}: {arg}[{k}] must be a str, got {_kind(item)}")
-
-
-def need_scenario(fn: str, v: Any) -> None:
-    """``v`` is a validated :class:`~dobc_cli.scenario.Scenario`."""
-    from .scenario import Scenario
-
-    if not isinstance(v, Scenario):
-        hint = " (load the file first: dobc_cli.load_scenario(path))" if isinstance(
-            v, (str, os.PathLike)) else ""
-        raise ConfigError(f"{fn}: scenario must be a Scenario, got {_kind(v)}{hint}")
 
 
 def need_bool(fn: str, arg: str, v: Any) -> None:

@@ -391,7 +391,7 @@ def design_for(scenario: Scenario) -> Design:
     DesignError
         The design fails a check.
     """
-    from .argcheck import need_scenario
+    from .scenario.door import need_scenario
 
     need_scenario("design_for", scenario)
     return compute_design(*design_key(scenario))

@@ -13,10 +13,6 @@ import math
 import numba
 import numpy as np
 
-from .numba_cache import heal as _heal_cache
-
-_heal_cache()  # a damaged numba cache entry is removed before a kernel loads it
-
 
 @numba.njit(cache=True)
 def _recursion(d, eps):  # pragma: no cover - jitted

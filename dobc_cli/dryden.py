@@ -53,10 +53,6 @@ import numba
 import numpy as np
 import scipy.linalg
 
-from .numba_cache import heal as _heal_cache
-
-_heal_cache()  # a damaged numba cache entry is removed before a kernel loads it
-
 __all__ = [
     "FORMS",
     "WHITE_NOISE_INTENSITY",

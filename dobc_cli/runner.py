@@ -164,8 +164,10 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
     ResultError
         Writing failed (e.g. a full disk); the previous directory is unchanged.
     """
-    from .argcheck import need_bool, need_path, need_scenario, need_strings
-    from .outpaths import check_run_dir, holds_lock, run_lock
+    from .argcheck import need_bool, need_path, need_strings
+    from .dirlock import holds_lock, run_lock
+    from .outpaths import check_run_dir
+    from .scenario.door import need_scenario
 
     need_scenario("run_scenario", scenario)
     if out_dir is not None:

@@ -15,8 +15,8 @@ PKG = Path(__file__).resolve().parents[1] / "dobc_cli"
 
 LAYERS = [
     ("foundations", {"errors", "conventions", "safe_yaml", "outpaths", "dryden",
-                     "reference_file", "numba_cache"}),
-    ("scenario", {"scenario", "argcheck"}),
+                     "reference_file", "dirlock", "argcheck"}),
+    ("scenario", {"scenario"}),
     ("numerics", {"disturbance", "trajectory", "design", "baselines", "core", "metrics", "lumped",
                   "robustness", "margins", "advise"}),
     ("writers", {"results", "plots"}),

@@ -139,7 +139,7 @@ def test_init_names_that_pass_validate(tmp_path, monkeypatch):
 
 
 def test_a_second_run_into_a_locked_directory_exits_2_at_once(tmp_path):
-    from dobc_cli.outpaths import run_lock
+    from dobc_cli.dirlock import run_lock
 
     cfg = tmp_path / "s.yaml"
     cfg.write_text(SHORT)
@@ -532,7 +532,7 @@ def test_a_sweep_on_a_nearly_full_disk_is_one_line_with_the_journal_whole(tmp_pa
 
 
 def test_a_damaged_numba_cache_index_is_removed_not_fatal(tmp_path, monkeypatch, capfd):
-    from dobc_cli import numba_cache
+    from dobc_cli.core import cache_heal as numba_cache
 
     cache = tmp_path / "numba" / "dobc_cli" / "core"
     cache.mkdir(parents=True)

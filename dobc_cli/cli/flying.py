@@ -140,7 +140,8 @@ def run(
     from contextlib import ExitStack
 
     from ..design import design_for
-    from ..outpaths import check_run_dir, run_lock
+    from ..dirlock import run_lock
+    from ..outpaths import check_run_dir
     from ..runner import run_scenario
 
     with ExitStack() as stack, _Errors(config) as err:

@@ -11,6 +11,6 @@ trajectory, baselines, dryden). The jitted functions know nothing of YAML, HDF5,
 command line.
 """
 
-from ..numba_cache import heal as _heal_cache
+from .cache_heal import heal as _heal_cache
 
 _heal_cache()  # a damaged numba cache entry is removed before any kernel loads it

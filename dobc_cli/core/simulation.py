@@ -505,9 +505,9 @@ def _divergence_detail(status: int, step: int, x: np.ndarray, r: np.ndarray, Ts:
 
 
 def _check_arguments(fn: str, scenario: object, design: object, controller: object) -> None:
-    from ..argcheck import need_scenario
     from ..errors import ConfigError
     from ..scenario import CONTROLLERS
+    from ..scenario.door import need_scenario
 
     need_scenario(fn, scenario)
     if not isinstance(design, Design):

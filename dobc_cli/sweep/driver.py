@@ -215,15 +215,15 @@ def run_sweep(scenario: Scenario, *, source: str = "<scenario>", out_dir: Path |
         Invalid sweep (nothing written), or ``out_dir`` holds a different sweep and not
         ``fresh``.
     """
-    from ..argcheck import need_bool, need_path, need_scenario
+    from ..argcheck import need_bool, need_path
+    from ..scenario.door import need_scenario
 
     need_scenario("run_sweep", scenario)
     if out_dir is not None:
         need_path("run_sweep", "out_dir", out_dir)
     for arg, v in (("save_series", save_series), ("plots", plots), ("fresh", fresh)):
         need_bool("run_sweep", arg, v)
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
-                                or workers < 1):
+    if workers is not None and (type(workers) is not int or workers < 1):
         raise ConfigError(f"run_sweep: workers must be a positive int, got {workers!r}")
     t_start = time.perf_counter()
     note = note if note is not None else _stderr_note

@@ -1,6 +1,6 @@
 """The exclusive lock of a sweep directory (``sweep.lock``), and its release in forked workers.
 
-One mechanism for every command that writes a directory: :class:`dobc_cli.outpaths.DirectoryLock`
+One mechanism for every command that writes a directory: :class:`dobc_cli.dirlock.DirectoryLock`
 (``dobc run`` takes it beside its target, ``dobc sweep`` here, and a tuning study may too).
 """
 
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..outpaths import DirectoryLock, forget_inherited_locks
+from ..dirlock import DirectoryLock, forget_inherited_locks
 
 LOCK_NAME = "sweep.lock"
 

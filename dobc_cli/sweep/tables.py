@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 import json
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -90,10 +89,6 @@ def _dataset(group: Any, name: str, shape: tuple[int, ...], dtype: Any, *, units
     return d
 
 
-#: A sweep.h5 estimated below this is built in memory and written with plain file I/O.
-IN_MEMORY_BYTES = 256_000_000
-
-
 def _bytes_needed(n_rows: int, n_metrics: int, series: SeriesStore | None) -> int:
     """A generous estimate of the bytes sweep.h5 and summary.csv take (both are written
     before the previous ones are removed)."""
@@ -140,15 +135,13 @@ def _write_tables(h5_path: Path, csv_path: Path, *, plan: SweepPlan, scenario: S
     # A chunk cache of two chunks per dataset: the columns are written in order, so a chunk is
     # complete before it is evicted, and memory does not grow with the points (the default
     # 1 MB per dataset x ~200 datasets did).
-    # HDF5 that meets a full disk can crash the process (exit 139): the bytes needed are
-    # checked first, and a file that fits in memory is built there and written with plain
-    # file I/O, so a full disk is one OSError (the journal is whole).
+    # HDF5 that meets a full disk can crash the process (exit 139): the bytes needed (a
+    # generous estimate) are checked first, so a full disk is one OSError (the journal is
+    # whole). The file is streamed to disk in blocks: memory stays flat in the points.
     need = _bytes_needed(n_rows * max(1, len(plan.controllers)), len(names),
                          series if final else None)
     _check_free(h5_path.parent, need)
-    buf = io.BytesIO() if need <= IN_MEMORY_BYTES else None
-    with h5py.File(buf if buf is not None else h5_path, "w",
-                   rdcc_nbytes=2 * _CHUNK_POINTS * 8) as f, \
+    with h5py.File(h5_path, "w", rdcc_nbytes=2 * _CHUNK_POINTS * 8) as f, \
             open(csv_path, "w", newline="", encoding="utf-8") as fc:
         a = f.attrs
         a["config_yaml"] = scenario.to_yaml()
@@ -261,9 +254,6 @@ def _write_tables(h5_path: Path, csv_path: Path, *, plan: SweepPlan, scenario: S
         if series is not None and final and np.any(series.offset >= 0):
             for c, home in enumerate(homes):
                 _write_series(home, series, journal, n_rows, n_steps_max, c, nc)
-    if buf is not None:
-        with open(h5_path, "wb") as fh:
-            fh.write(buf.getbuffer())
 
 
 def _write_series(home: Any, series: SeriesStore, journal: Journal, n_rows: int,

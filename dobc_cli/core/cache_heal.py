@@ -6,8 +6,9 @@ every later import of the kernels fail with EOFError or UnpicklingError until th
 and deletes it. :func:`heal` reads every index of dobc's modules as numba would (version, then
 the pickled overloads) and removes an unreadable index and its data files, and empty data
 files, before numba sees them; numba then compiles those functions once more and rewrites the
-cache (a one-line note on stderr). Called once per process by the modules that jit with
-``cache=True``; a few milliseconds.
+cache (a one-line note on stderr). Called once per process when :mod:`dobc_cli.core` is
+imported, before any kernel is dispatched (it scans every module's cache: core's, dryden's,
+disturbance's); a few milliseconds.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ _DONE: list[bool] = []
 
 
 def _cache_dirs() -> list[Path]:
-    root = Path(__file__).resolve().parent
+    root = Path(__file__).resolve().parents[1]  # the whole package: core, dryden, ...
     custom = os.environ.get("NUMBA_CACHE_DIR")
     dirs = [p for p in root.rglob("__pycache__") if p.is_dir()]
     if custom:
