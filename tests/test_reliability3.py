@@ -95,8 +95,10 @@ def test_writers_refuse_special_files(tmp_path, kind, command):
     target = tmp_path / "t"
     if kind == "fifo":
         os.mkfifo(target)
-    elif kind == "chardev":
-        target = Path("/dev/null")
+    elif kind == "chardev":  # a node of our own: code with the old bug replaces only it
+        if os.geteuid() != 0:  # pragma: no cover - CI runs as root
+            pytest.skip("creating a device node needs root")
+        os.mknod(target, stat.S_IFCHR | 0o666, os.makedev(1, 3))
     else:
         target.symlink_to(tmp_path / "nowhere")
     before = os.lstat(target)
@@ -376,6 +378,8 @@ RESULT_FORGERIES = {
     "seed_text": (lambda f: f.attrs.__setitem__("seed", "seven"), "attribute seed"),
     "status_number": (lambda f: f["runs/dobc"].attrs.__setitem__("status", 3.0),
                       "attribute status"),
+    "status_empty": (lambda f: f["runs/dobc"].attrs.__setitem__("status", ""),
+                     "attribute status"),
     "deep_units_json": (lambda f: f["runs/dobc/metrics"].attrs.__setitem__(
         "units", _deep_json(100_000)), "deeper than 64"),
     "diverged_at_inf": (lambda f: f["runs/dobc"].attrs.__setitem__("diverged_at", np.inf),

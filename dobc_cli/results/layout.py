@@ -404,8 +404,9 @@ def summary_of(f, path: Path) -> dict:
             raise ResultError(f"{path}: /runs/{c} is not a dobc run (no metrics group)")
         mg = g["metrics"]
         status = attr_text(g.attrs, "status", path, where=where)
-        if status not in ("ok", "diverged"):
-            raise fail(path, f"{where}attribute status", f"is {status[:40]!r}; ok or diverged")
+        if not status or len(status) > 40 or not status.isprintable():
+            raise fail(path, f"{where}attribute status", f"is {status[:40]!r}; a status word "
+                       "(ok, diverged, failed)")
         out["runs"][c] = {
             "status": status,
             "diverged_at": attr_number(g.attrs, "diverged_at", path, where=where,
