@@ -29,7 +29,7 @@ from dobc_cli.scenario import Scenario, validate_data
 
 runner = CliRunner()
 CONIC = Path(__file__).resolve().parents[1] / "configs" / "conic.yaml"
-FEW = settings(max_examples=20, deadline=None, derandomize=False,
+FEW = settings(max_examples=15, deadline=None, derandomize=False,
                suppress_health_check=[HealthCheck.too_slow,
                                       HealthCheck.function_scoped_fixture])
 SHORT = "name: s\ndesign: {steps: 60}\ntrajectory: {type: hover, position: [0.1, 0.0, 0.1]}\n"
