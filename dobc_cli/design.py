@@ -227,22 +227,41 @@ def _cache_file(model: Vehicle, Ts: float, d: tuple, Q: object, R: object, Qo: o
 
 
 def _load_cached(path: Path, Ts: float, opts: DesignOptions) -> Design | None:
+    """The cached design at ``path``, or None (absent, or damaged: then removed, with a note on
+    stderr, and rebuilt by the caller -- a damaged cache entry is never fatal)."""
     from .baselines import LQIDesign
 
     try:
-        with np.load(path, allow_pickle=False) as z:
+        if path.stat().st_size > 10_000_000:  # a design is a few kB
+            raise ValueError("larger than any design")
+        with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as z:  # closed always
             arrays = {k: np.ascontiguousarray(z[k]) for k in _ARRAYS}
             ranks = z["ranks"]
             opt = {k: np.ascontiguousarray(z[k]) for k in _OPTIONAL}
             lqi = {k: np.ascontiguousarray(z["lqi_" + k]) for k in _LQI}
             L0_error, lqi_error = str(z["L0_error"]), str(z["lqi_error"])
-    except (OSError, KeyError, ValueError):
-        return None  # missing or damaged: recompute (and rewrite)
-    _readonly(*arrays.values(), *opt.values(), *lqi.values())
-    opt = {k: (v if v.size else None) for k, v in opt.items()}
-    return Design(**arrays, **opt, Ts=float(Ts), ctrb_rank=int(ranks[0]),
-                  obsv_rank=int(ranks[1]), L0_error=L0_error, options=opts,
-                  lqi=LQIDesign(**lqi) if lqi["Kx"].size else None, lqi_error=lqi_error)
+        bad = [a for a in (*arrays.values(), *opt.values(), *lqi.values())
+               if a.size and (a.dtype.kind not in "fc" or not np.all(np.isfinite(a)))]
+        if ranks.shape != (2,) or arrays["K"].shape[0] != 4 or bad:
+            raise ValueError("unexpected shapes or values")
+        _readonly(*arrays.values(), *opt.values(), *lqi.values())
+        opt = {k: (v if v.size else None) for k, v in opt.items()}
+        design = Design(**arrays, **opt, Ts=float(Ts), ctrb_rank=int(ranks[0]),
+                        obsv_rank=int(ranks[1]), L0_error=L0_error, options=opts,
+                        lqi=LQIDesign(**lqi) if lqi["Kx"].size else None, lqi_error=lqi_error)
+    except FileNotFoundError:
+        return None
+    except Exception as e:  # noqa: BLE001 - any damage (BadZipFile, EOFError, ...) heals
+        import sys
+
+        try:
+            path.unlink()
+        except OSError:
+            pass
+        sys.stderr.write(f"note: the design cache entry {path} was unreadable "
+                         f"({type(e).__name__}); it is rebuilt\n")
+        return None
+    return design
 
 
 def _store(path: Path, design: Design) -> None:
@@ -298,7 +317,7 @@ def compute_design(model: Vehicle, Ts: float, d: tuple[float, ...], Q: object, R
         cached = _load_cached(path, Ts, opts)
         if cached is not None:
             return cached
-    design = _compute(model, Ts, d, Q, R, Qo, Ro, opts)
+    design = _guarded_compute(model, Ts, d, Q, R, Qo, Ro, opts)
     if path is not None:
         _store(path, design)
     return design
@@ -376,6 +395,34 @@ def observer_weight(Qo: object, opts: DesignOptions, nx_dobc: int, nx: int,
                                   f"{len(spec)}", path=f"controller.observer.Qo.{name}")
             W[a:b, a:b] = np.diag(np.broadcast_to(np.asarray(spec, float), (b - a,)))
     return W + opts.ltr * (B @ B.T)
+
+
+def _guarded_compute(model: Vehicle, Ts: float, d: tuple[float, ...], Q: object, R: object,
+                     Qo: object, Ro: object, opts: DesignOptions) -> Design:
+    """:func:`_compute` with numbers at the edges reported as one DesignError: weights beyond
+    the schema's MAX_WEIGHT, and a solver's failure or overflow (its RuntimeWarnings are not
+    printed: the error says what failed)."""
+    import warnings
+
+    from .scenario.schema import MAX_WEIGHT
+
+    for name, spec in (("Q", Q), ("R", R), ("Qo", Qo), ("Ro", Ro)):
+        try:
+            flat = np.abs(np.asarray(spec, dtype=float)).ravel()
+        except (TypeError, ValueError):  # not plain numbers: checked where it is built
+            continue
+        if len(flat) and not float(np.max(flat)) <= MAX_WEIGHT:
+            raise DesignError(f"entries must be at most {MAX_WEIGHT:g} in magnitude (got "
+                              f"{float(np.max(flat)):g})", path=f"design.{name}")
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)
+        try:
+            return _compute(model, Ts, d, Q, R, Qo, Ro, opts)
+        except (np.linalg.LinAlgError, FloatingPointError, OverflowError,
+                ZeroDivisionError) as e:
+            raise DesignError(f"the design's numerics failed ({type(e).__name__}: {e}); a "
+                              "model, Ts or weight far from the others", path="design.model"
+                              ) from None
 
 
 def _compute(model: Vehicle, Ts: float, d: tuple[float, ...], Q: object, R: object,
@@ -567,7 +614,18 @@ def design_key(scenario: Scenario) -> tuple:
 
 
 def design_for(scenario: Scenario) -> Design:
-    """The (cached) design of a scenario's controller on its nominal model."""
+    """The (cached) design of a scenario's controller on its nominal model.
+
+    Raises
+    ------
+    ConfigError
+        ``scenario`` is not a Scenario.
+    DesignError
+        The design fails a check.
+    """
+    from .scenario.door import need_scenario
+
+    need_scenario("design_for", scenario)
     if scenario.controller.frame == "heading" and design_options(scenario).delay > 0:
         raise DesignError("the heading frame rotates the plant estimates only, not the design "
                           "model's delay states: use controller.frame: world with "

@@ -164,14 +164,44 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
     ResultError
         Writing failed (e.g. a full disk); the previous directory is unchanged.
     """
+    from .argcheck import need_bool, need_path, need_strings
+    from .dirlock import holds_lock, run_lock
+    from .outpaths import check_run_dir
+    from .scenario.door import need_scenario
+
+    need_scenario("run_scenario", scenario)
+    if out_dir is not None:
+        need_path("run_scenario", "out_dir", out_dir)
+    need_bool("run_scenario", "write", write)
+    need_bool("run_scenario", "plots", plots)
+    need_strings("run_scenario", "overrides", overrides)
+    if progress is not None and not callable(progress):
+        from .errors import ConfigError
+
+        raise ConfigError(f"run_scenario: progress must be callable, got "
+                          f"{type(progress).__name__}")
+    out = Path(out_dir) if out_dir is not None else scenario.output_dir()
+    if not write:
+        return _run(scenario, out, write=False, plots=plots, progress=progress, advice=advice,
+                    overrides=overrides)
+    out = check_run_dir(out)
+    lock = run_lock(out)
+    if not holds_lock(lock.path):  # the CLI takes it before the advisor
+        lock.acquire()  # a second run into the same directory is refused here, at once
+    try:
+        return _run(scenario, out, write=True, plots=plots, progress=progress, advice=advice,
+                    overrides=overrides)
+    finally:
+        lock.release(remove=True)
+
+
+def _run(scenario: Scenario, out: Path, *, write: bool, plots: bool, progress,
+         advice: Sequence | None, overrides: Sequence[str]) -> RunOutcome:
     from .metrics import metric_window
-    from .outpaths import RunDirectory, check_run_dir
+    from .outpaths import RunDirectory
     from .results.layout import atomic_write_text, metrics_json, write_result
     from .results.provenance import provenance
 
-    out = Path(out_dir) if out_dir is not None else scenario.output_dir()
-    if write:
-        out = check_run_dir(out)
     mc = tables = stats = None
     if scenario.seeds is None:
         design, runs, metrics = simulate_scenario(scenario)
@@ -221,7 +251,7 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
                 names += [p.name for p in plot_all(runs, stage, scenario.name,
                                                    scenario=scenario, design=design,
                                                    seed_tables=tables)]
-            staging.commit()
+            staging.commit(names)
     except OSError as e:  # e.g. the disk filled up
         from .errors import ResultError
 

@@ -15,7 +15,7 @@ PKG = Path(__file__).resolve().parents[1] / "dobc_cli"
 
 LAYERS = [
     ("foundations", {"errors", "conventions", "safe_yaml", "outpaths", "dryden",
-                     "reference_file"}),
+                     "reference_file", "dirlock", "argcheck"}),
     ("scenario", {"scenario"}),
     ("numerics", {"disturbance", "trajectory", "design", "baselines", "core", "metrics",
                   "robustness", "advise", "plugins"}),

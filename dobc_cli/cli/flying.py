@@ -17,6 +17,7 @@ from .common import (
     _advise,
     _Errors,
     app,
+    on_interrupt,
 )
 from .plugin_option import AllowPluginsOpt, refuse_unless_allowed
 
@@ -154,11 +155,14 @@ def run(
     findings (see `dobc advise`) are printed on stderr before the flight and stored with the
     results.
     """
+    from contextlib import ExitStack
+
     from ..design import design_for
+    from ..dirlock import run_lock
     from ..outpaths import check_run_dir
     from ..runner import run_scenario
 
-    with _Errors(config) as err:
+    with ExitStack() as stack, _Errors(config) as err:
         overrides = [*(set_ or ()), *([f"seeds={seeds}"] if seeds is not None else [])]
         sc = err.load(overrides)
         refuse_unless_allowed(sc, allow_plugins, config, load=True)
@@ -169,7 +173,12 @@ def run(
             from ..runner import override_directory
 
             sc = override_directory(config, overrides, sc)
-        check_run_dir(out if out is not None else sc.output_dir())  # before any output
+        target = check_run_dir(out if out is not None else sc.output_dir())  # before output
+        lock = run_lock(target)
+        lock.acquire()  # a second run into the same directory: exit 2 here, at once
+        stack.callback(lock.release, remove=True)
+        on_interrupt(f"nothing was written; the previous results in {target} are unchanged"
+                     if target.exists() else f"nothing was written ({target} not created)")
         findings = _advise(config, sc, design_for(sc), strict=strict)
         outcome = run_scenario(sc, out, plots=not no_plots, progress=_seed_progress(sc),
                                advice=findings, overrides=overrides)

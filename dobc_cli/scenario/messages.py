@@ -130,6 +130,14 @@ def _format_group(ypath: tuple, errs: list, data: dict, lines: dict, source: str
     etype, msg = err["type"], err["msg"]
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, "):]
+    if msg == "Keys should be strings" and ypath:
+        # A null or a number as a mapping key (``~: 3``): name the mapping, not "None".
+        parent = ypath[:-1]
+        where = _where(parent, lines, source, overridden) if parent else source
+        key = "null (~)" if ypath[-1] in (None, "None") else fmt_value(ypath[-1])
+        return (f"{where}: {dotted(parent) or '(top level)'}: a key is {key}"
+                ", not a name (a YAML null or number used as a key; keys are names such as "
+                "'mass')")
     if msg.startswith("@"):
         # A cross-field check names the key it is about: '@rel.path: message'. The message
         # carries its own 'got'.
@@ -221,7 +229,19 @@ def format_validation_error(e: ValidationError, data: Any, *, model: type[BaseMo
                 key = ypath[: k + 1]
                 break
         groups.setdefault(key, []).append(er)
-    ypath, errs = next(iter(groups.items()))
+    items = list(groups.items())
+    ypath, errs = items[0]
+    # A mapping given where a number or a mapping may go (yaw: {mode: spin}): the problem
+    # inside the mapping says more than "should be a valid number".
+    if all(er["type"] in _TYPE_ERRORS for er in errs) and isinstance(lookup(data, ypath), dict):
+        deeper = [(p, g) for p, g in items[1:] if len(p) > len(ypath) and p[:len(ypath)] == ypath]
+        if deeper:
+            ypath, errs = deeper[0]
+            inner = lookup(data, items[0][0])
+            k = len(items[0][0])
+            if len(ypath) > k and isinstance(ypath[k], str) and ypath[k][:1].isupper() and \
+                    ypath[k] not in inner:  # the union member's class name, not a key
+                ypath = ypath[:k] + ypath[k + 1:]
     first = _format_group(ypath, errs, data, lines or {}, source, set(overridden), model)
     more = f" [and {len(groups) - 1} more problem(s)]" if len(groups) > 1 else ""
     return first + more

@@ -32,7 +32,7 @@ from .journal import (
     Journal,
     SeriesStore,
 )
-from .lock import SweepLock
+from .lock import LOCK_NAME, SweepLock
 from .plan import SweepPlan, expand, point_scenario
 from .tables import build_outputs
 from .worker import DIVERGED, FAILED, OK, STATUS_NAMES, ChunkResult, run_chunk, series_payload_len
@@ -215,6 +215,16 @@ def run_sweep(scenario: Scenario, *, source: str = "<scenario>", out_dir: Path |
         Invalid sweep (nothing written), or ``out_dir`` holds a different sweep and not
         ``fresh``.
     """
+    from ..argcheck import need_bool, need_path
+    from ..scenario.door import need_scenario
+
+    need_scenario("run_sweep", scenario)
+    if out_dir is not None:
+        need_path("run_sweep", "out_dir", out_dir)
+    for arg, v in (("save_series", save_series), ("plots", plots), ("fresh", fresh)):
+        need_bool("run_sweep", arg, v)
+    if workers is not None and (type(workers) is not int or workers < 1):
+        raise ConfigError(f"run_sweep: workers must be a positive int, got {workers!r}")
     t_start = time.perf_counter()
     note = note if note is not None else _stderr_note
     out = Path(out_dir) if out_dir is not None else default_out_dir(scenario)
@@ -222,6 +232,8 @@ def run_sweep(scenario: Scenario, *, source: str = "<scenario>", out_dir: Path |
     # A sweep already running here is refused at once, before the plan is expanded (the lock
     # file is only opened, nothing is written); a new directory is locked once created.
     lock.acquire(create=False)
+    before = set(os.listdir(out)) if out.is_dir() else None
+    refused = False
     try:
         plan, n_steps_max = expand(scenario, source)
         blas = set_blas_threads(1)  # before the pool forks; restored at the end
@@ -234,20 +246,53 @@ def run_sweep(scenario: Scenario, *, source: str = "<scenario>", out_dir: Path |
                               + (f" ({e.filename})" if e.filename else "")
                               + "; every point recorded before it is kept in the journal: "
                               "fix the cause and re-run the same command to resume") from None
+        except ConfigError:
+            refused = True
+            raise
         finally:
             for setter, n in blas:
                 setter(n)
     finally:
-        lock.release()
+        lock.release(remove=refused and lock.created)
+        if refused:
+            _undo_refused(out, before)
+
+
+def _undo_refused(out: Path, before: set[str] | None) -> None:
+    """A refused sweep leaves the directory as it found it: a journal it created holding no
+    point (only its header) goes, and so does the directory if it made it and it is empty."""
+    j = out / JOURNAL_NAME
+    if before is not None and JOURNAL_NAME in before:
+        return
+    try:
+        with open(j, "rb") as f:
+            lines = sum(1 for _ in f)
+        if lines <= 1:
+            j.unlink()
+    except OSError:
+        pass
+    if before is None:
+        try:
+            out.rmdir()
+        except OSError:
+            pass
 
 
 def _run(scenario: Scenario, plan: SweepPlan, n_steps_max: int, t_start: float, *,
          out: Path, lock: SweepLock, workers: int | None, scheduler: str | None,
          save_series: bool, plots: bool, fresh: bool, progress: ProgressFn | None,
          note: NoteFn) -> SweepOutcome:
+    from ..outpaths import target_problem
     from ..runner import check_output_dir
 
     check_output_dir(out)
+    # Every file the sweep writes, checked before any point is computed: a directory or a
+    # special file where sweep.h5 goes is refused now, not after the compute.
+    for name in (JOURNAL_NAME, SERIES_NAME, H5_NAME, CSV_NAME, LOCK_NAME):
+        problem = target_problem(out / name)
+        if problem:
+            raise ConfigError(f"{out / name}: {problem}; nothing was run (remove it, or give "
+                              "--out another directory)")
     journal = Journal(out / JOURNAL_NAME, plan)
     existing = False if fresh else journal.inspect()
     size_seen = _size(journal.path)

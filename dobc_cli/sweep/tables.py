@@ -89,6 +89,33 @@ def _dataset(group: Any, name: str, shape: tuple[int, ...], dtype: Any, *, units
     return d
 
 
+def _bytes_needed(n_rows: int, n_metrics: int, series: SeriesStore | None) -> int:
+    """A generous estimate of the bytes sweep.h5 and summary.csv take (both are written
+    before the previous ones are removed)."""
+    need = 2_000_000 + 3 * 8 * n_rows * (n_metrics + 16)
+    if series is not None:
+        try:
+            need += 2 * series.path.stat().st_size
+        except OSError:
+            pass
+    return need
+
+
+def _check_free(directory: Path, need: int) -> None:
+    """OSError (ENOSPC) when the file system of ``directory`` has less than ``need`` bytes."""
+    import errno
+    import os
+
+    try:
+        st = os.statvfs(directory)
+    except (OSError, AttributeError):
+        return
+    free = st.f_bavail * st.f_frsize
+    if free < need:
+        raise OSError(errno.ENOSPC, f"No space left on device: the tables need about "
+                      f"{need / 1e6:.1f} MB, {free / 1e6:.1f} MB free", str(directory))
+
+
 def _write_tables(h5_path: Path, csv_path: Path, *, plan: SweepPlan, scenario: Scenario,
                   journal: Journal, series: SeriesStore | None, final: bool,
                   n_steps_max: int) -> None:
@@ -108,6 +135,12 @@ def _write_tables(h5_path: Path, csv_path: Path, *, plan: SweepPlan, scenario: S
     # A chunk cache of two chunks per dataset: the columns are written in order, so a chunk is
     # complete before it is evicted, and memory does not grow with the points (the default
     # 1 MB per dataset x ~200 datasets did).
+    # HDF5 that meets a full disk can crash the process (exit 139): the bytes needed (a
+    # generous estimate) are checked first, so a full disk is one OSError (the journal is
+    # whole). The file is streamed to disk in blocks: memory stays flat in the points.
+    need = _bytes_needed(n_rows * max(1, len(plan.controllers)), len(names),
+                         series if final else None)
+    _check_free(h5_path.parent, need)
     with h5py.File(h5_path, "w", rdcc_nbytes=2 * _CHUNK_POINTS * 8) as f, \
             open(csv_path, "w", newline="", encoding="utf-8") as fc:
         a = f.attrs
