@@ -7,7 +7,8 @@ import pytest
 from conftest import make
 
 from dobc_cli.core.dynamics import linearise_hover, zoh
-from dobc_cli.design import augment, compute_design, design_for, pbh_rank
+from dobc_cli.design import compute_design, design_for
+from dobc_cli.design_model import augment, pbh_rank
 from dobc_cli.disturbance import companion, d_coefficients
 from dobc_cli.errors import DesignError
 from dobc_cli.scenario import Vehicle
@@ -215,7 +216,7 @@ def test_delay_auto_matches_sensors_delay():
 def test_motor_lag_states_are_the_exact_first_order_hold():
     tau, Ts = 0.03, 0.02
     _, d = _dobc({"design.model.motor_lag": tau})
-    from dobc_cli.design import extended_plant
+    from dobc_cli.design_model import extended_plant
 
     An, Bn, _ = extended_plant(Vehicle(), Ts, tau)
     a = np.exp(-Ts / tau)
