@@ -488,7 +488,7 @@ def plot_all(runs: Mapping[str, object], out_dir: Path, title: str, *, scenario=
     est = runs[name]
     lumped = None
     if scenario is not None and design is not None:
-        from ..lumped import lumped_of
+        from ..advise.lumped import lumped_of
 
         lumped = lumped_of(est, design, scenario.design.model)[0]
     paths.append(disturbance_figure(est, out_dir / "disturbance.png", title, lumped, name))
