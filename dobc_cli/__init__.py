@@ -49,6 +49,8 @@ _API = {
     "StoredResult": "dobc_cli.results.stored",
     "StoredRun": "dobc_cli.results.stored",
     "run_sweep": "dobc_cli.sweep",
+    "run_tune": "dobc_cli.tune",
+    "open_tune": "dobc_cli.tune",
     # errors
     "DobcError": "dobc_cli.errors",
     "ConfigError": "dobc_cli.errors",
@@ -62,6 +64,7 @@ __all__ = [  # the same names as _API (a test checks)
     "design_for", "Design", "simulate", "SimResult", "compute_metrics", "metrics_of",
     "advise", "Finding",
     "run_scenario", "RunOutcome", "open_result", "StoredResult", "StoredRun", "run_sweep",
+    "run_tune", "open_tune",
     "DobcError", "ConfigError", "DesignError", "ResultError",
 ]
 
@@ -89,3 +92,4 @@ if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazi
     from .runner import RunOutcome, run_scenario
     from .scenario import Scenario, load_scenario, metric_names, set_path, validate_data
     from .sweep import run_sweep
+    from .tune import open_tune, run_tune

@@ -42,9 +42,11 @@ Z95 = 1.959963984540054
 
 
 def realisation(scenario: Scenario, seed: int) -> Scenario:
-    """Realisation ``seed`` of a scenario: ``disturbance.seed = seed`` and ``seeds`` unset."""
+    """Realisation ``seed`` of a scenario: ``disturbance.seed = seed`` and ``seeds`` unset, with
+    the ``uncertainty`` draws of that seed applied (:meth:`Scenario.drawn`)."""
     return scenario.model_copy(update={
-        "seeds": None, "disturbance": scenario.disturbance.model_copy(update={"seed": seed})})
+        "seeds": None, "disturbance": scenario.disturbance.model_copy(update={"seed": seed})}
+    ).drawn()
 
 
 def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:

@@ -77,11 +77,12 @@ def simulate_scenario(scenario: Scenario
 
     design = design_for(scenario)
     runs, metrics = {}, {}
+    flown = scenario.drawn()  # the realisation of disturbance.seed (uncertainty draws)
     # Every controller flies the identical reference, disturbance and wind realisation.
     for ctrl in scenario.controllers:
-        res = simulate(scenario, design, ctrl)
+        res = simulate(flown, design, ctrl)
         runs[ctrl] = res
-        metrics[ctrl] = metrics_of(res, scenario.metrics, scenario.duration)
+        metrics[ctrl] = metrics_of(res, flown.metrics, flown.duration)
     return design, runs, metrics
 
 

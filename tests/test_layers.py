@@ -15,7 +15,7 @@ LAYERS = [
     ("numerics", {"disturbance", "trajectory", "design", "baselines", "core", "metrics", "lumped",
                   "robustness", "margins", "advise"}),
     ("writers", {"results", "plots", "schema_export", "starter"}),
-    ("orchestration", {"runner", "montecarlo", "check", "sweep"}),
+    ("orchestration", {"runner", "montecarlo", "check", "sweep", "tune"}),
     ("front", {"cli", "__init__"}),
 ]
 RANK = {m: k for k, (_, mods) in enumerate(LAYERS) for m in mods}

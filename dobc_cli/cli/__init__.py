@@ -6,8 +6,8 @@ matplotlib, h5py) are imported inside the commands, so ``dobc --help`` starts fa
 
 ``common`` holds the app, the shared options and the one translation of the project's errors
 into an ``error:`` line and exit 2; the commands live in ``flying`` (validate, design, run,
-advise), ``files`` (show, compare, export, schema, init) and ``studies`` (robustness, check,
-sweep). Importing this package registers them all on :data:`app`.
+advise), ``files`` (show, compare, export, schema, init), ``studies`` (robustness, check,
+sweep) and ``tune`` (tune). Importing this package registers them all on :data:`app`.
 
 May import: everything below it (the library); nothing in the library imports it.
 """
@@ -19,7 +19,7 @@ import sys
 import typer
 
 from ..errors import one_line
-from . import files, flying, studies  # noqa: F401  (registers the commands)
+from . import files, flying, studies, tune  # noqa: F401  (registers the commands)
 from .common import EXIT_INVALID, app
 from .studies import parse_axis
 

@@ -16,18 +16,19 @@ from .flying import _print_metrics, _print_shown
 
 
 @app.command()
-def show(result: Annotated[Path, typer.Argument(help="A result.h5, sweep.h5 or robustness.h5 "
-                                                "written by dobc.")]) -> None:
+def show(result: Annotated[Path, typer.Argument(help="A result.h5, sweep.h5, robustness.h5 or "
+                                                "tune.h5 written by dobc.")]) -> None:
     """Print the stored summary of a result, sweep or robustness file (metrics with units,
     controllers in the scenario's order)."""
 
     from ..results.show import file_kind, show_robustness, show_sweep
     from ..results.stored import open_result
+    from ..results.tune_file import show_tune
 
     with _Errors():
         kind = file_kind(result)
         if kind != "result":
-            shown = show_sweep(result) if kind == "sweep" else show_robustness(result)
+            shown = {"sweep": show_sweep, "tune": show_tune}.get(kind, show_robustness)(result)
         else:
             s = open_result(result)  # controllers in the scenario's order
     if kind != "result":

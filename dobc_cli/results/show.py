@@ -1,4 +1,5 @@
-"""``dobc show``: the summary of any file dobc writes (result.h5, sweep.h5, robustness.h5).
+"""``dobc show``: the summary of any file dobc writes (result.h5, sweep.h5, robustness.h5,
+tune.h5: :func:`dobc_cli.results.tune_file.show_tune`).
 
 The kind is recognised from the layout, not the file name. Each reader returns a heading line
 and rows for one table (headers carry units); the CLI prints them.
@@ -30,7 +31,7 @@ class Shown:
 
 
 def file_kind(path: Path) -> str:
-    """``"result"``, ``"sweep"`` or ``"robustness"``.
+    """``"result"``, ``"sweep"``, ``"robustness"`` or ``"tune"``.
 
     Raises
     ------
@@ -44,6 +45,8 @@ def file_kind(path: Path) -> str:
         raise ResultError(f"{path}: no such file")
     try:
         with h5py.File(path, "r") as f:
+            if f.attrs.get("kind") == "tune":  # dobc tune (results.tune_file.show_tune)
+                return "tune"
             if isinstance(f.get("runs"), h5py.Group):
                 return "result"
             if isinstance(f.get("points"), h5py.Group) and isinstance(f.get("stats"),
@@ -53,8 +56,8 @@ def file_kind(path: Path) -> str:
                 return "robustness"
     except OSError as e:
         raise ResultError(f"{path}: not a readable HDF5 file ({e})") from None
-    raise ResultError(f"{path}: not a dobc result file (neither the result.h5, sweep.h5 nor "
-                      "robustness.h5 layout)")
+    raise ResultError(f"{path}: not a dobc result file (neither the result.h5, sweep.h5, "
+                      "robustness.h5 nor tune.h5 layout)")
 
 
 def _g(v: float) -> str:

@@ -916,6 +916,11 @@ def _metric_keys(schema: dict[str, Any]) -> None:
     schema["propertyNames"] = {"enum": list(bound_names())}
 
 
+def _metric_enum(schema: dict[str, Any]) -> None:
+    """JSON Schema: a metric name (editors complete it)."""
+    schema["enum"] = list(metric_names())
+
+
 def _metric_items(schema: dict[str, Any]) -> None:
     """JSON Schema: the items of a list are metric names."""
     schema["items"] = {"enum": list(metric_names()), "type": "string"}
@@ -1083,6 +1088,317 @@ class Sweep(_Model):
         return n * (self.seeds if isinstance(self.seeds, int) else len(self.seeds))
 
 
+# --------------------------------------------------------------------------------------------
+# Uncertainty: per-realisation draws of the true plant, the wind and the sensors
+# (read by every multi-seed flight: dobc run --seeds, dobc check, dobc tune)
+# --------------------------------------------------------------------------------------------
+
+#: Entropy tag of the uncertainty draws: ``SeedSequence([disturbance.seed, 0x554E4354])``
+#: ("UNCT"), independent of the disturbance, the gusts and the sensor noise.
+UNCERTAINTY_TAG = 0x554E4354
+
+
+def _check_interval(v: tuple | None) -> tuple | None:
+    if v is not None and v[0] > v[1]:
+        raise ValueError(f"[low, high] needs low <= high (got [{v[0]}, {v[1]}])")
+    return v
+
+
+class Uncertainty(_Model):
+    """Per-realisation draws from stated ranges: each realisation (each seed) flies a plant,
+    wind and sensor drawn uniformly from ``[low, high]``; the design stays the nominal one.
+
+    The draws are a function of the realisation's ``disturbance.seed`` alone
+    (``numpy.random.default_rng([seed, 0x554E4354])``, eight uniforms in a fixed order: mass,
+    inertia, drag, W20, mean-wind speed, mean-wind direction, delay, motor lag; every one drawn
+    whether its range is given or not), so ``dobc run`` with the same seeds flies exactly the
+    plants ``dobc tune`` flew. :meth:`Scenario.drawn` applies them.
+    """
+
+    mass_scale: tuple[PosFloat, PosFloat] | None = Field(
+        None, description="Factor on the true mass (plant.mass, or the design mass times "
+        "plant.mass_scale), [low, high] [-].")
+    inertia_scale: tuple[PosFloat, PosFloat] | None = Field(
+        None, description="Factor on the true inertia, [low, high] [-].")
+    drag_scale: tuple[NonNegFloat, NonNegFloat] | None = Field(
+        None, description="Factor on the true drag, [low, high] [-].")
+    wind_w20: tuple[NonNegFloat, NonNegFloat] | None = Field(
+        None, description="Wind speed at 20 ft W20 (the turbulence severity), [low, high] "
+        "[m/s]; replaces wind.w20 / wind.severity (needs wind.enabled with altitude-derived "
+        "intensities).")
+    wind_mean_speed: tuple[NonNegFloat, NonNegFloat] | None = Field(
+        None, description="Horizontal mean-wind speed, [low, high] [m/s], blowing towards a "
+        "direction drawn uniformly in [0, 2 pi); replaces wind.mean's x and y (needs "
+        "wind.enabled).")
+    sensor_delay: tuple[Annotated[int, Field(ge=0, le=10_000)],
+                        Annotated[int, Field(ge=0, le=10_000)]] | None = Field(
+        None, description="Sensor latency sensors.delay, integers in [low, high] inclusive "
+        "[samples].")
+    motor_time_constant: tuple[NonNegFloat, NonNegFloat] | None = Field(
+        None, description="Rotor-speed lag plant.motors.time_constant, [low, high] [s].")
+
+    @field_validator("mass_scale", "inertia_scale", "drag_scale", "wind_w20",
+                     "wind_mean_speed", "sensor_delay", "motor_time_constant")
+    @classmethod
+    def _ordered(cls, v: tuple | None) -> tuple | None:
+        return _check_interval(v)
+
+    def draws(self, seed: int) -> dict[str, float]:
+        """The drawn values of realisation ``seed`` (only the ranges given), by field name
+        (``wind_mean_direction`` [rad] with ``wind_mean_speed``)."""
+        import numpy as np
+
+        u = np.random.default_rng([seed, UNCERTAINTY_TAG]).random(8)
+        out: dict[str, float] = {}
+        for k, name in enumerate(("mass_scale", "inertia_scale", "drag_scale", "wind_w20",
+                                  "wind_mean_speed")):
+            rng = getattr(self, name)
+            if rng is not None:
+                out[name] = float(rng[0] + (rng[1] - rng[0]) * u[k])
+        if self.wind_mean_speed is not None:
+            out["wind_mean_direction"] = float(2 * math.pi * u[5])
+        if self.sensor_delay is not None:
+            lo, hi = self.sensor_delay
+            out["sensor_delay"] = float(min(hi, lo + int(u[6] * (hi - lo + 1))))
+        if self.motor_time_constant is not None:
+            lo, hi = self.motor_time_constant
+            out["motor_time_constant"] = float(lo + (hi - lo) * u[7])
+        return out
+
+    def realise(self, scenario: Scenario) -> Scenario:
+        """``scenario`` with this realisation's draws applied and ``uncertainty`` unset."""
+        d = self.draws(scenario.disturbance.seed)
+        plant, wind, sensors = scenario.plant, scenario.wind, scenario.sensors
+        up: dict[str, Any] = {}
+        for name, value in (("mass", "mass_scale"), ("inertia", "inertia_scale"),
+                            ("drag", "drag_scale")):
+            if value not in d:
+                continue
+            f = d[value]
+            if getattr(plant, name) is None:
+                up[value] = getattr(plant, value) * f
+            elif name == "mass":
+                up[name] = plant.mass * f
+            else:
+                up[name] = tuple(x * f for x in getattr(plant, name))
+        if "motor_time_constant" in d:
+            up["motors"] = plant.motors.model_copy(
+                update={"time_constant": d["motor_time_constant"]})
+        wup: dict[str, Any] = {}
+        if "wind_w20" in d:
+            wup.update(w20=d["wind_w20"], severity=None)
+        if "wind_mean_speed" in d:
+            s, a = d["wind_mean_speed"], d["wind_mean_direction"]
+            wup["mean"] = (s * math.cos(a), s * math.sin(a), wind.mean[2])
+        update: dict[str, Any] = {"uncertainty": None}
+        if up:
+            update["plant"] = plant.model_copy(update=up)
+        if wup:
+            update["wind"] = wind.model_copy(update=wup)
+        if "sensor_delay" in d:
+            update["sensors"] = sensors.model_copy(update={"delay": int(d["sensor_delay"])})
+        return scenario.model_copy(update=update)
+
+
+# --------------------------------------------------------------------------------------------
+# Tune: the `tune:` section of `dobc tune` (optuna over Monte Carlo statistics)
+# --------------------------------------------------------------------------------------------
+
+#: Top-level sections (and paths) a tune parameter cannot set.
+TUNE_FIXED = ("name", "description", "output", "expect", "seeds", "sweep", "tune",
+              "uncertainty", "controllers", "disturbance.seed")
+
+
+def wilson_high_at_zero(n: int, z: float = 1.959963984540054) -> float:
+    """The smallest Wilson 95 % upper bound of a divergence rate over ``n`` seeds (none
+    diverged): ``z^2 / (n + z^2)`` [-]."""
+    return z * z / (n + z * z)
+
+
+class TuneParameter(_Model):
+    """One tuned scenario value, by dotted path: a range (``low``/``high``, optionally ``log``
+    or ``integer``) or a list of ``choices``."""
+
+    path: str = Field(pattern=r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)+$",
+                      description="Dotted path of a scenario value (controller.omega_d, "
+                      "design.Ro, pid.kp_xy, ...).")
+    low: float | None = Field(None, description="Lower end of the range (the unit of the "
+                              "value; with scale: the factor [-]).")
+    high: float | None = Field(None, description="Upper end of the range.")
+    log: bool = Field(False, description="Sample the range on a log scale (needs low > 0).")
+    integer: bool = Field(False, description="Integer values in [low, high].")
+    choices: tuple[Any, ...] | None = Field(None, min_length=1,
+                                            description="Or a list of values to choose from.")
+    scale: bool = Field(False, description="The sampled number multiplies the scenario's "
+                        "value at path (a scalar, a diagonal or a matrix; e.g. design.Q) "
+                        "instead of replacing it.")
+
+    @model_validator(mode="after")
+    def _range(self) -> TuneParameter:
+        ranged = self.low is not None or self.high is not None
+        if ranged == (self.choices is not None):
+            raise ValueError("give low and high, or choices (exactly one of them)")
+        head = self.path.split(".")[0]
+        if head in TUNE_FIXED or self.path in TUNE_FIXED:
+            raise ValueError(f"@path: '{self.path}' cannot be tuned (the tune section sets "
+                             f"the seeds and the controllers) (got {self.path})")
+        if head not in Scenario.model_fields:
+            hint = difflib.get_close_matches(head, list(Scenario.model_fields), n=1)
+            extra = f"; did you mean '{hint[0]}'?" if hint else ""
+            raise ValueError(f"@path: unknown section '{head}'{extra} (got {self.path})")
+        if self.choices is not None:
+            if self.log or self.integer or self.scale:
+                raise ValueError("@choices: log, integer and scale apply to a range, not to "
+                                 "choices")
+            return self
+        if self.low is None or self.high is None:
+            raise ValueError(f"@{'high' if self.high is None else 'low'}: a range needs both "
+                             "low and high")
+        if self.low > self.high:
+            raise ValueError(f"@low: must be at most high (got low {self.low:g} > high "
+                             f"{self.high:g})")
+        if self.log and self.low <= 0:
+            raise ValueError(f"@low: a log range needs low > 0 (got {self.low:g})")
+        if self.integer and (self.low != int(self.low) or self.high != int(self.high)):
+            raise ValueError(f"@low: an integer range needs whole ends (got [{self.low:g}, "
+                             f"{self.high:g}])")
+        return self
+
+
+class TuneObjective(_Model):
+    """What a trial scores: a statistic of a metric over the trial's realisations (those that
+    did not diverge)."""
+
+    metric: str = Field("tail_max_xyz", description="A metric name (tail_max_xyz [m], "
+                        "rms_u_T [N], ...).",
+                        json_schema_extra=_metric_enum)
+    statistic: Literal["mean", "std", "p50", "p95", "max"] = Field(
+        "p95", description="Statistic over the realisations that did not diverge.")
+    direction: Literal["minimize", "maximize"] = Field("minimize", description="Minimise or "
+                                                       "maximise it.")
+
+    @field_validator("metric")
+    @classmethod
+    def _metric(cls, v: str) -> str:
+        check_metric_names([v])
+        return v
+
+    @property
+    def name(self) -> str:
+        """``<statistic>_<metric>`` (the key in the statistics)."""
+        return f"{self.statistic}_{self.metric}"
+
+
+class TuneConstraints(_Model):
+    """Constraints of a trial: advisor figures checked before flying (a trial failing them is
+    not flown) and a cap on the divergence rate (a trial that cannot meet it stops early)."""
+
+    divergence_rate: float = Field(1.0, ge=0, le=1, description="Cap on the Wilson 95 % "
+                                   "upper bound of the divergence rate over the trial's seeds "
+                                   "[-] (1: no cap).")
+    disk_margin: PosFloat | None = Field(None, description="Smallest disk margin at the plant "
+                                         "input the advisor must predict (each input and all "
+                                         "at once) [-], e.g. 0.3.")
+    max_tilt: Annotated[float, Field(gt=0, le=math.pi / 2)] | None = Field(
+        None, description="Largest tilt the advisor may predict for the noise-free linear "
+        "loop [rad] (e.g. the tilt limit, or 0.35 for the small-angle model).")
+
+
+class SeedBlock(_Model):
+    """Consecutive seeds ``start, start + 1, ..., start + count - 1``."""
+
+    start: int = Field(ge=0, le=MAX_SEED, description="First seed [-].")
+    count: int = Field(ge=1, le=100_000, description="Number of seeds [-].")
+
+    def seeds(self) -> tuple[int, ...]:
+        """The seeds."""
+        return tuple(range(self.start, self.start + self.count))
+
+
+class Tune(_Model):
+    """``dobc tune``: optuna searches the parameters, each trial flying the scenario over
+    ``seeds`` realisations (with the ``uncertainty`` draws); the best trial and the untuned
+    baselines are flown again on ``validation_seeds``."""
+
+    controller: ControllerName = Field("dobc", description="The controller whose parameters "
+                                       "are tuned (each trial flies it alone).")
+    parameters: tuple[TuneParameter, ...] = Field(min_length=1, description="The tuned "
+                                                  "values, one entry per path.")
+    objective: TuneObjective = Field(default_factory=TuneObjective)
+    second_objective: TuneObjective | None = Field(
+        None, description="Optional second objective (e.g. mean rms_u_T): a Pareto front, "
+        "NSGA-II by default.")
+    constraints: TuneConstraints = Field(default_factory=TuneConstraints)
+    trials: int = Field(50, ge=1, le=100_000, description="Trials (finished ones count; "
+                        "--trials overrides) [-].")
+    seeds: int | tuple[int, ...] = Field(20, description="Realisations per trial: a count "
+                                         "(seeds disturbance.seed + 0..n-1) or a list [-].")
+    validation_seeds: SeedBlock | tuple[int, ...] | None = Field(
+        None, description="Unseen seeds on which the best trial and each controller's "
+        "untuned baseline are flown again ({start, count} or a list); disjoint from seeds.")
+    sampler: Literal["tpe", "cmaes", "nsga2", "random"] | None = Field(
+        None, description="optuna sampler (default: tpe, nsga2 with two objectives).")
+    seed: int = Field(0, ge=0, le=2**32 - 1, description="Seed of the sampler [-].")
+    batch: int = Field(10, ge=1, le=100_000, description="Seeds flown between two checks of "
+                       "the divergence cap (a trial that can no longer meet it stops) [-].")
+
+    @field_validator("seeds", "validation_seeds")
+    @classmethod
+    def _seed_list(cls, v: Any) -> Any:
+        if isinstance(v, int) and not 1 <= v <= 100_000:
+            raise ValueError("a seed count must be 1..100000")
+        if isinstance(v, tuple):
+            if not v or any(not 0 <= s <= MAX_SEED for s in v):
+                raise ValueError("seeds must be a non-empty list of non-negative integers "
+                                 "below 2^63")
+            if len(set(v)) != len(v):
+                raise ValueError("seeds must be distinct (a repeated seed is the same flight)")
+        return v
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Tune:
+        paths = [p.path for p in self.parameters]
+        dup = next((p for p in paths if paths.count(p) > 1), None)
+        if dup is not None:
+            raise ValueError(f"@parameters: '{dup}' is tuned twice")
+        sampler = self.sampler_name
+        if self.second_objective is not None and sampler == "cmaes":
+            raise ValueError("@sampler: cmaes optimises one objective; use nsga2 or tpe with "
+                             "a second objective (got cmaes)")
+        if sampler == "cmaes" and any(p.choices is not None for p in self.parameters):
+            raise ValueError("@sampler: cmaes samples ranges only; use tpe with choices "
+                             "(got cmaes)")
+        n = self.seeds if isinstance(self.seeds, int) else len(self.seeds)
+        floor = wilson_high_at_zero(n)
+        cap = self.constraints.divergence_rate
+        if cap < floor:
+            need = math.ceil(1.959963984540054 ** 2 * (1 / cap - 1)) if cap > 0 else None
+            more = f"at least {need} seeds or " if need else ""
+            raise ValueError(f"@constraints.divergence_rate: over {n} seeds the Wilson upper "
+                             f"bound is at least {floor:.3g} even with no divergence, so the "
+                             f"cap cannot be met; give {more}a cap >= {floor:.3g} (got {cap:g})")
+        return self
+
+    @property
+    def sampler_name(self) -> str:
+        """The sampler in force."""
+        if self.sampler is not None:
+            return self.sampler
+        return "nsga2" if self.second_objective is not None else "tpe"
+
+    def seed_list(self, base: int) -> tuple[int, ...]:
+        """Seeds of a trial's realisations."""
+        return tuple(base + k for k in range(self.seeds)) if isinstance(self.seeds, int) \
+            else self.seeds
+
+    def validation_list(self) -> tuple[int, ...]:
+        """The validation seeds (empty when none)."""
+        v = self.validation_seeds
+        if v is None:
+            return ()
+        return v.seeds() if isinstance(v, SeedBlock) else v
+
+
 class Output(_Model):
     """Where results go."""
 
@@ -1133,6 +1449,10 @@ class Scenario(_Model):
         "(seeds disturbance.seed + 0..N-1) or an explicit list of distinct seeds; each "
         "realisation is the single run with that disturbance.seed (default: one run).")
     sweep: Sweep | None = Field(None, description="Parameter sweep for `dobc sweep`.")
+    uncertainty: Uncertainty | None = Field(
+        None, description="Per-realisation draws of the true plant, wind and sensors from "
+        "stated ranges (each seed of a multi-seed run flies its own draw).")
+    tune: Tune | None = Field(None, description="Tuning study for `dobc tune`.")
 
     @model_validator(mode="before")
     @classmethod
@@ -1175,6 +1495,54 @@ class Scenario(_Model):
             raise ValueError("@seeds: a sweep repeats its points with sweep.seeds; give the "
                              "seeds there")
         return self
+
+    @model_validator(mode="after")
+    def _uncertainty_fits(self) -> Scenario:
+        unc = self.uncertainty
+        if unc is None:
+            return self
+        if self.sweep is not None:
+            raise ValueError("@uncertainty: dobc sweep does not draw it; sweep the values "
+                             "instead, or use dobc run --seeds / dobc tune (got a sweep "
+                             "section too)")
+        if (unc.wind_w20 is not None or unc.wind_mean_speed is not None) \
+                and not self.wind.enabled:
+            raise ValueError("@uncertainty: wind draws need wind.enabled: true (got "
+                             "wind.enabled false)")
+        if unc.wind_w20 is not None and (self.wind.intensities is not None
+                                         or self.wind.altitude is None):
+            raise ValueError("@uncertainty.wind_w20: W20 sets the intensities only through "
+                             "wind.altitude with no explicit wind.intensities (got "
+                             f"intensities {self.wind.intensities}, altitude "
+                             f"{self.wind.altitude})")
+        return self
+
+    @model_validator(mode="after")
+    def _tune_fits(self) -> Scenario:
+        tn = self.tune
+        if tn is None:
+            return self
+        if self.sweep is not None:
+            raise ValueError("@tune: give a sweep or a tune section, not both")
+        if self.seeds is not None:
+            raise ValueError(f"@seeds: tune.seeds gives each trial's realisations; remove "
+                             f"the top-level seeds (got {self.seeds})")
+        train = set(tn.seed_list(self.disturbance.seed))
+        if isinstance(tn.seeds, int) and self.disturbance.seed + tn.seeds - 1 > MAX_SEED:
+            raise ValueError("@tune.seeds: disturbance.seed + the seed count passes 2^63 - 1")
+        both = sorted(train.intersection(tn.validation_list()))
+        if both:
+            shown = ", ".join(str(s) for s in both[:5]) + (", ..." if len(both) > 5 else "")
+            lo, hi = min(train), max(train)
+            raise ValueError(f"@tune.validation_seeds: {len(both)} of them are tuning seeds "
+                             f"too ({shown}); validation must be on seeds the search never "
+                             f"saw (tuning seeds: {lo}..{hi} from disturbance.seed)")
+        return self
+
+    def drawn(self) -> Scenario:
+        """This scenario with its ``uncertainty`` draws applied (:meth:`Uncertainty.realise`,
+        a function of ``disturbance.seed``); itself when there is no uncertainty section."""
+        return self if self.uncertainty is None else self.uncertainty.realise(self)
 
     def seed_list(self) -> tuple[int, ...]:
         """Disturbance seeds of the realisations (one, ``disturbance.seed``, by default)."""

@@ -145,6 +145,11 @@ COUPLINGS: dict[tuple[str, str], tuple[tuple[str, ...], ...] | None] = {
     ("*", "_yaw_keys"): (("yaw", "yaw_rate"),),
     ("Waypoints", "_timing"): (("times", "speed", "points"),),
     ("Scenario", "_seed_range"): (("seeds", "sweep.seeds", "disturbance.seed"),),
+    # dobc tune and the uncertainty draws (refused beside a sweep):
+    ("Scenario", "_uncertainty_fits"): None,
+    ("Scenario", "_tune_fits"): None,
+    ("TuneParameter", "_range"): (),
+    ("Tune", "_consistent"): None,
 }
 #: What a design depends on (:func:`dobc_cli.design.design_key`): these sections, except the
 #: horizon.

@@ -1,0 +1,57 @@
+# yaml-language-server: $schema=../dobc.schema.json
+# configs/tune_dobc_wind.yaml with the sensor latency and the rotors' lag drawn too: each
+# realisation's measurements arrive 0-2 samples late (0-40 ms) and its rotor speeds follow
+# their commands with a time constant of 0-30 ms. A second objective, the control effort
+# (mean RMS thrust), asks for the Pareto front of tracking against effort (NSGA-II).
+#
+#   dobc tune configs/tune_dobc_delay.yaml         # results/tune_dobc_delay_tune/
+name: tune_dobc_delay
+description: DOBC tuned over wind, plant, sensor delay and motor lag; tracking vs effort.
+controllers: [dobc, pid, lqr]
+plant:
+  model: nonlinear
+controller:
+  disturbance_model: integrator_sinusoidal
+  omega_d: 0.05
+trajectory:
+  type: spiral
+  radius: 0.3
+  angular_rate: 2.5
+  ramp_time: 3.0
+disturbance:
+  model: sinusoidal
+  intensity: [0.0, 1.0e-5, 1.0e-5, 0.0]
+  seed: 4
+wind:
+  enabled: true
+  form: mil-f-8785c
+  altitude: 10.0
+  w20: 3.0
+  airspeed: 5.0
+  mean: [2.0, 0.0, 0.0]
+uncertainty:
+  mass_scale: [0.8, 1.2]
+  inertia_scale: [0.85, 1.15]
+  drag_scale: [0.5, 1.5]
+  wind_w20: [1.0, 6.0]
+  wind_mean_speed: [0.0, 3.0]
+  sensor_delay: [0, 2]              # [samples]
+  motor_time_constant: [0.0, 0.03]  # [s]
+tune:
+  controller: dobc
+  parameters:
+    - {path: controller.disturbance_model,
+       choices: [integrator, integrator_sinusoidal, double_integrator]}
+    - {path: controller.omega_d, low: 0.005, high: 0.5, log: true}
+    - {path: design.Ro, low: 1.0e-4, high: 1.0e6, log: true}
+    - {path: design.Qo, low: 1.0e-3, high: 1.0e3, log: true}
+    - {path: design.Q, low: 0.1, high: 10.0, log: true}
+    - {path: design.R, low: 0.1, high: 10.0, log: true}
+  objective: {metric: tail_max_xyz, statistic: p95}
+  second_objective: {metric: rms_u_T, statistic: mean}   # [N]
+  constraints:
+    divergence_rate: 0.25
+  trials: 100
+  seeds: 20
+  validation_seeds: {start: 100000, count: 100}
+  seed: 0

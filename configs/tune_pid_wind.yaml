@@ -1,0 +1,58 @@
+# yaml-language-server: $schema=../dobc.schema.json
+# The PID with the same budget as configs/tune_dobc_wind.yaml: the same scenario, the same
+# plant and wind distribution, the same 100 trials of 20 realisations, the same divergence cap,
+# judged on the same 100 unseen seeds. optuna (TPE) searches the cascade's position, velocity
+# and attitude gains (scaled from the pole-placement defaults, dobc_cli.baselines.pid_gains).
+#
+#   dobc tune configs/tune_pid_wind.yaml           # results/tune_pid_wind_tune/
+#
+# Measured results: docs/tune.md.
+name: tune_pid_wind
+description: PID tuned over the wind and plant distribution of tune_dobc_wind.
+controllers: [dobc, pid, lqr]
+plant:
+  model: nonlinear
+controller:
+  disturbance_model: integrator_sinusoidal
+  omega_d: 0.05
+trajectory:
+  type: spiral
+  radius: 0.3
+  angular_rate: 2.5
+  ramp_time: 3.0
+disturbance:
+  model: sinusoidal
+  intensity: [0.0, 1.0e-5, 1.0e-5, 0.0]
+  seed: 4
+wind:
+  enabled: true
+  form: mil-f-8785c
+  altitude: 10.0
+  w20: 3.0
+  airspeed: 5.0
+  mean: [2.0, 0.0, 0.0]
+uncertainty:
+  mass_scale: [0.8, 1.2]
+  inertia_scale: [0.85, 1.15]
+  drag_scale: [0.5, 1.5]
+  wind_w20: [1.0, 6.0]
+  wind_mean_speed: [0.0, 3.0]
+tune:
+  controller: pid
+  parameters:
+    - {path: pid.kp_xy, low: 0.25, high: 4.0, log: true, scale: true}   # x default 31.85 1/s^2
+    - {path: pid.ki_xy, low: 0.1, high: 4.0, log: true, scale: true}
+    - {path: pid.kd_xy, low: 0.25, high: 4.0, log: true, scale: true}
+    - {path: pid.kp_z, low: 0.25, high: 4.0, log: true, scale: true}
+    - {path: pid.ki_z, low: 0.1, high: 4.0, log: true, scale: true}
+    - {path: pid.kd_z, low: 0.25, high: 4.0, log: true, scale: true}
+    - {path: pid.kp_att, low: 0.25, high: 4.0, log: true, scale: true}
+    - {path: pid.kd_att, low: 0.25, high: 4.0, log: true, scale: true}
+  objective: {metric: tail_max_xyz, statistic: p95}
+  constraints:
+    divergence_rate: 0.25
+  trials: 100
+  seeds: 20
+  validation_seeds: {start: 100000, count: 100}
+  sampler: tpe
+  seed: 0
