@@ -43,8 +43,8 @@ tune:
     - {path: controller.disturbance_model,
        choices: [integrator, integrator_sinusoidal, double_integrator]}
     - {path: controller.omega_d, low: 0.005, high: 0.5, log: true}
-    - {path: design.Ro, low: 1.0e-4, high: 1.0e6, log: true}
-    - {path: design.Qo, low: 1.0e-3, high: 1.0e3, log: true}
+    - {path: design.Ro, low: 1.0e-4, high: 1.0e+6, log: true}
+    - {path: design.Qo, low: 1.0e-3, high: 1.0e+3, log: true}
     - {path: design.Q, low: 0.1, high: 10.0, log: true}
     - {path: design.R, low: 0.1, high: 10.0, log: true}
   objective: {metric: tail_max_xyz, statistic: p95}

@@ -499,6 +499,31 @@ def machine() -> dict:
             "platform": platform.platform()}
 
 
+def bench_tune(trials: int) -> dict:
+    """``tune_trials_per_s``: trials of configs/tune_dobc_wind.yaml (20 wind realisations each,
+    with its plant and wind draws) per second of ``run_tune`` in one process, and optuna's own
+    share: its time (ask, sample, tell, journal) over the trials' flight time (target <= 5 %)."""
+    from dobc_cli.scenario import load_with_source
+    from dobc_cli.tune import run_tune
+
+    sc, src = load_with_source(ROOT / "configs" / "tune_dobc_wind.yaml")
+    sc = sc.with_values({"tune.validation_seeds": None})
+    with tempfile.TemporaryDirectory() as d:
+        t0 = time.perf_counter()
+        res = run_tune(sc, src, out_dir=Path(d) / "tune", trials=trials, plots=False)
+        wall = time.perf_counter() - t0
+    n = res.n_trials
+    out = {"tune_trials": n, "tune_trials_per_s": n / (res.optuna_s + res.evaluate_s),
+           "tune_wall_s": wall, "tune_trial_ms": 1e3 * res.evaluate_s / n,
+           "tune_optuna_ms_per_trial": 1e3 * res.optuna_s / n,
+           "tune_optuna_overhead": res.overhead, "tune_counts": res.counts}
+    print(f"  dobc tune (tune_dobc_wind, 20 seeds a trial): {out['tune_trials_per_s']:.2f} "
+          f"trials/s; a trial {out['tune_trial_ms']:.0f} ms of flights, optuna "
+          f"{out['tune_optuna_ms_per_trial']:.1f} ms = {res.overhead:.1%} ({n} trials: "
+          f"{res.counts})")
+    return out
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", type=Path, help="also write the figures to this file")
@@ -594,6 +619,7 @@ def main(argv: list[str] | None = None) -> dict:
     out.update(bench_cli(help_repeat=3 if q else 5, run_repeat=1 if q else 3))
     print(f"  dobc --help {out['help_s']:.3f} s   dobc run {out['run_s']:.2f} s "
           f"({out['run_config']})")
+    out.update(bench_tune(trials=5 if q else 40))
     out["machine"] = machine()
     out["machine"]["loadavg_before"] = load0
     out["machine"]["loadavg_after"] = os.getloadavg()

@@ -36,3 +36,13 @@ def test_sweep_figures_compute():
     assert lean["flights"] == 4 and lean["diverged"] == 0
     real = b.dobc_sweep(1, side=2)
     assert real["points"] == 4 and real["diverged"] == 0 and real["vehicle_s_per_s"] > 0
+
+
+def test_tune_figures_compute():
+    import pytest
+
+    pytest.importorskip("optuna")
+    b = _load()
+    out = b.bench_tune(trials=2)
+    assert out["tune_trials"] == 2 and out["tune_trials_per_s"] > 0
+    assert out["tune_optuna_overhead"] > 0

@@ -146,8 +146,8 @@ COUPLINGS: dict[tuple[str, str], tuple[tuple[str, ...], ...] | None] = {
     ("Waypoints", "_timing"): (("times", "speed", "points"),),
     ("Scenario", "_seed_range"): (("seeds", "sweep.seeds", "disturbance.seed"),),
     # dobc tune and the uncertainty draws (refused beside a sweep):
-    ("Scenario", "_uncertainty_fits"): None,
-    ("Scenario", "_tune_fits"): None,
+    ("Scenario", "_uncertainty_fits"): (("uncertainty", "sweep", "wind"),),
+    ("Scenario", "_tune_fits"): (("tune", "sweep", "seeds", "disturbance.seed"),),
     ("TuneParameter", "_range"): (),
     ("Tune", "_consistent"): None,
 }
