@@ -350,3 +350,30 @@ def test_api_names():
 
     assert dobc_cli.run_tune is run_tune and dobc_cli.open_tune is open_tune
     assert {"run_tune", "open_tune"} <= set(dobc_cli.__all__)
+
+
+def test_bad_scheduler_address_exit_2_nothing_written(tmp_path):
+    pytest.importorskip("distributed")
+    cfg = write(tmp_path, tune_data(trials=2))
+    res = runner.invoke(app, ["tune", str(cfg), "-o", str(tmp_path / "o"), "--scheduler",
+                              "nonsense://nowhere"])
+    assert res.exit_code == 2 and "--scheduler nonsense://nowhere: cannot connect" in res.output
+    assert not (tmp_path / "o").exists()
+
+
+def test_dask_local_cluster_gives_the_in_process_trials(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    # The random sampler's trials do not depend on the order results come back in.
+    sc, src = load(tmp_path, tune_data(trials=4, sampler="random", validation_seeds=None))
+    ref = run_tune(sc, src, out_dir=tmp_path / "ref", plots=False)
+    with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
+                                  dashboard_address=None, host="127.0.0.1",
+                                  local_directory=str(tmp_path / "dask-scratch")) as cluster:
+        res = run_tune(sc, src, out_dir=tmp_path / "dask", plots=False,
+                       scheduler=cluster.scheduler_address)
+    assert res.executor.startswith("dask") and res.n_trials == 4
+    a = open_tune(tmp_path / "ref" / "tune.h5").trials
+    b = open_tune(tmp_path / "dask" / "tune.h5").trials
+    assert ref.n_trials == 4
+    for k in ("param:design.Ro", "objective_0"):
+        assert list(a[k]) == list(b[k])

@@ -193,15 +193,18 @@ def run_tune(scenario: Scenario, source: SourceMap | None = None, *,
     out = Path(out_dir) if out_dir is not None else default_out_dir(scenario)
     lock = _lock(out)
     lock.acquire(create=False)  # a study running here is refused at once, nothing written
+    client = executor = None
     try:
         check_output_dir(out)
+        # Connect before writing anything: a bad scheduler address is invalid input.
+        client, executor, desc, slots = _executor(workers or 1, scheduler)
         try:
             out.mkdir(parents=True, exist_ok=True)
         except OSError as e:
             raise ConfigError(f"output directory {out}: cannot create ({e.strerror or e})"
                               ) from None
         lock.acquire(create=True)
-        outcome = TuneOutcome(out_dir=out)
+        outcome = TuneOutcome(out_dir=out, executor=desc)
         try:
             study, journal, resumed = open_study(out, scenario, n_total, fresh=fresh)
             outcome.n_interrupted = recover(study, journal) if resumed else 0
@@ -209,8 +212,8 @@ def run_tune(scenario: Scenario, source: SourceMap | None = None, *,
             outcome.n_resumed = done
             base_json = json.dumps(base_data(scenario))
             try:
-                _search(study, scenario, base_json, n_total, done, workers or 1, scheduler,
-                        outcome, progress, journal.flush)
+                _search(study, scenario, base_json, n_total, done, executor, slots, outcome,
+                        progress, journal.flush)
             finally:
                 journal.flush()
             from .outputs import write_outputs
@@ -223,22 +226,24 @@ def run_tune(scenario: Scenario, source: SourceMap | None = None, *,
                               "and re-run the same command to resume") from None
         return outcome
     finally:
+        if executor is not None:
+            from ..sweep.executors import shutdown
+
+            shutdown(executor, wait=False)
+        if client is not None:
+            client.close()
         lock.release()
 
 
 def _search(study: Any, scenario: Scenario, base_json: str, n_total: int, done: int,
-            workers: int, scheduler: str | None, outcome: TuneOutcome,
+            executor: Any, slots: int, outcome: TuneOutcome,
             progress: Callable[[int, int], None] | None, flush: Callable[[], None]) -> None:
-    """Ask, evaluate and tell until ``n_total`` trials have finished."""
+    """Ask, evaluate (in-process when ``executor`` is None) and tell until ``n_total`` trials
+    have finished."""
     from .space import suggest
 
     single = scenario.tune.second_objective is None
     params = scenario.tune.parameters
-    client = executor = None
-    if done < n_total:
-        client, executor, outcome.executor, slots = _executor(workers, scheduler)
-    else:
-        slots = 1
     in_flight: dict[Future, Any] = {}
 
     def ask() -> tuple[Any, TrialTask]:
@@ -259,29 +264,21 @@ def _search(study: Any, scenario: Scenario, base_json: str, n_total: int, done: 
         if progress is not None:
             progress(done, n_total)
 
-    try:
-        while done < n_total:
-            if executor is None:
-                trial, task = ask()
-                finish(trial, evaluate(task))
-                continue
-            while done + len(in_flight) < n_total and len(in_flight) < slots:
-                trial, task = ask()
-                in_flight[executor.submit(evaluate, task)] = trial
-            finished, _ = wait(list(in_flight), return_when=FIRST_COMPLETED)
-            for fut in finished:
-                trial = in_flight.pop(fut)
-                try:
-                    res = fut.result()
-                except Exception as e:  # noqa: BLE001 - a lost worker: the trial failed
-                    res = TrialOutcome(number=trial.number, state=FAILED,
-                                       values=(float("nan"),), reason=f"worker lost: {e}")
-                finish(trial, res)
-    finally:
-        if executor is not None:
-            from ..sweep.executors import shutdown
-
-            shutdown(executor, wait=False)
-        if client is not None:
-            client.close()
+    while done < n_total:
+        if executor is None:
+            trial, task = ask()
+            finish(trial, evaluate(task))
+            continue
+        while done + len(in_flight) < n_total and len(in_flight) < slots:
+            trial, task = ask()
+            in_flight[executor.submit(evaluate, task)] = trial
+        finished, _ = wait(list(in_flight), return_when=FIRST_COMPLETED)
+        for fut in finished:
+            trial = in_flight.pop(fut)
+            try:
+                res = fut.result()
+            except Exception as e:  # noqa: BLE001 - a lost worker: the trial failed
+                res = TrialOutcome(number=trial.number, state=FAILED,
+                                   values=(float("nan"),), reason=f"worker lost: {e}")
+            finish(trial, res)
     outcome.n_trials = done
