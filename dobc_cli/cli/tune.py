@@ -61,4 +61,4 @@ def tune(
     if outcome.evaluate_s > 0:
         typer.echo(f"optuna's own time {outcome.optuna_s:.3g} s = {outcome.overhead:.2%} of "
                    f"the trials' {outcome.evaluate_s:.3g} s ({outcome.executor})")
-    typer.echo(f"wrote {outcome.out_dir}/ (tune.h5, best.yaml, summary.csv, figures)")
+    typer.echo(f"wrote {outcome.out_dir}/ ({', '.join(p.name for p in outcome.files)})")

@@ -99,16 +99,17 @@ def _importances(path: Path, study: Any, two: bool) -> Path | None:
     return save_figure(fig, path)
 
 
-def _axis_values(col: list, log: bool) -> tuple[np.ndarray, list[str] | None]:
-    """A parameter column on [0, 1] (choices: evenly spaced), and the choice labels."""
+def _axis_values(col: list, p: Any) -> tuple[np.ndarray, list[str] | None]:
+    """A parameter column on [0, 1] of its search range (choices: evenly spaced), and the
+    choice labels."""
     if col and isinstance(col[0], str):
         labels = list(dict.fromkeys(col))
         pos = np.array([labels.index(c) for c in col], float)
         return (pos / max(1, len(labels) - 1)), labels
     v = np.asarray(col, float)
-    if log:
-        v = np.log10(v)
-    lo, hi = np.nanmin(v), np.nanmax(v)
+    lo, hi = p.low, p.high
+    if p.log:
+        v, lo, hi = np.log10(v), np.log10(lo), np.log10(hi)
     return ((v - lo) / (hi - lo) if hi > lo else np.full_like(v, 0.5)), None
 
 
@@ -121,7 +122,7 @@ def _parallel(path: Path, scenario: Scenario, cols: dict, units: dict, obj: str)
     axes = []
     for p in params:
         col = [c for c, k in zip(cols[f"param:{p.path}"], ok, strict=True) if k]
-        axes.append((p.path, *_axis_values(col, p.log)))
+        axes.append((p.path, *_axis_values(col, p)))
     yv = np.log10(y) if (y.size and np.all(y > 0) and y.max() / y.min() > 30) else y
     lo, hi = (np.nanmin(yv), np.nanmax(yv)) if y.size else (0.0, 1.0)
     ynorm = (yv - lo) / (hi - lo) if hi > lo else np.full_like(yv, 0.5)
@@ -142,12 +143,12 @@ def _parallel(path: Path, scenario: Scenario, cols: dict, units: dict, obj: str)
     ax.set_xticks(xs)
     ax.set_xticklabels([*(f"{a[0]}{' (log)' if p.log else ''}" for a, p in zip(axes, params,
                                                                              strict=True)),
-                        f"{obj}{' (log)' if yv is not y else ''}"],
+                        f"{_label(obj, units['objective_0'])}{' (log)' if yv is not y else ''}"],
                        rotation=20, fontsize=8, ha="right")
     ax.set_yticks([0, 1])
     ax.set_yticklabels(["low", "high"])
-    ax.set_title(f"parallel coordinates of the {int(ok.sum())} complete trials (each axis "
-                 "scaled to its range)")
+    ax.set_title(f"parallel coordinates of the {int(ok.sum())} complete trials (parameters "
+                 "on their search range, the objective on its range)")
     fig.tight_layout()
     return save_figure(fig, path)
 

@@ -117,16 +117,16 @@ def write_outputs(out: Path, scenario: Scenario, study: Any, outcome: Any, *,
     tseeds = tn.seed_list(scenario.disturbance.seed)
     validation: dict[str, dict[str, float]] = {}
     files = []
+    if vseeds:
+        validation = validate(scenario, dict(best[0].params) if best else None, vseeds)
     if best:
-        seeds = vseeds or tseeds
-        values = dict(best[0].params)
-        if vseeds:
-            validation = validate(scenario, values, vseeds)
-        best_sc = best_scenario(scenario, values, seeds)
+        best_sc = best_scenario(scenario, dict(best[0].params), vseeds or tseeds)
         text = best_yaml(scenario, best_sc, best[0].number, config or scenario.name,
                          validation.get(f"tuned {tn.controller}"))
         atomic_write_text(out / "best.yaml", text)
         files.append(out / "best.yaml")
+    elif (out / "best.yaml").exists():  # a --fresh study without a complete trial
+        (out / "best.yaml").unlink()
     outcome.validation = validation
     objs = [o.name for o in (tn.objective, tn.second_objective) if o is not None]
     attrs = {"kind": "tune", "config_yaml": scenario.to_yaml(), "name": scenario.name,

@@ -59,12 +59,14 @@ def _stats(sc: Scenario) -> dict[str, dict[str, float]]:
     return run_scenario(sc, write=False).montecarlo.statistics()
 
 
-def validate(scenario: Scenario, values: dict[str, Any], seeds: tuple[int, ...]
+def validate(scenario: Scenario, values: dict[str, Any] | None, seeds: tuple[int, ...]
              ) -> dict[str, dict[str, float]]:
-    """Statistics on ``seeds`` of the tuned design (``tuned <c>``) and of each controller's
-    untuned baseline (``<c> (untuned)``)."""
+    """Statistics on ``seeds`` of the tuned design (``tuned <c>``; not when ``values`` is
+    None: no trial completed) and of each controller's untuned baseline (``<c> (untuned)``)."""
     ctrl = scenario.tune.controller
-    out = {f"tuned {ctrl}": _stats(best_scenario(scenario, values, seeds))[ctrl]}
+    out = {}
+    if values is not None:
+        out[f"tuned {ctrl}"] = _stats(best_scenario(scenario, values, seeds))[ctrl]
     for c, st in _stats(baseline_scenario(scenario, seeds)).items():
         out[f"{c} (untuned)"] = st
     return out
