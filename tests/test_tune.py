@@ -292,7 +292,7 @@ def test_two_workers_finish_exactly_the_requested_trials(tmp_path):
 
 
 def test_a_second_tune_on_the_directory_exits_2_at_once(tmp_path):
-    from dobc_cli.sweep.journal import SweepLock
+    from dobc_cli.sweep.lock import SweepLock
 
     cfg = write(tmp_path, tune_data(trials=2))
     out = tmp_path / "o"

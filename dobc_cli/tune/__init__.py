@@ -16,7 +16,7 @@ Modules (one concept each)
     files, in :mod:`dobc_cli.results.tune_file` (``dobc show`` reads it there).
 
 May import: the orchestration layer and everything below it (``runner``, ``montecarlo``,
-``sweep.executors`` and ``sweep.journal`` for the executors and the directory lock, the
+``sweep.executors`` and ``sweep.lock`` for the executors and the directory lock, the
 numerics, ``results``, ``plots``, ``scenario``); optuna only inside functions (an optional
 extra, ``pip install 'dobc[tune]'``). Nothing below the front (CLI, API) imports this package.
 """

@@ -76,7 +76,7 @@ def default_out_dir(scenario: Scenario) -> Path:
 
 
 def _lock(out: Path) -> Any:
-    from ..sweep.journal import SweepLock
+    from ..sweep.lock import SweepLock
 
     class TuneLock(SweepLock):
         """The sweep's directory lock (the same file: a sweep and a tune exclude each other),

@@ -153,20 +153,17 @@ def _parallel(path: Path, scenario: Scenario, cols: dict, units: dict, obj: str)
     return save_figure(fig, path)
 
 
-def plot_all(out: Path, scenario: Scenario, study: Any, cols: dict, units: dict
-             ) -> list[Path]:
-    """Write the figures into ``out``; returns their paths (a figure with nothing to show is
-    skipped)."""
+def plot_all(out: Path, scenario: Scenario, study: Any, cols: dict, units: dict,
+             front: list[int]) -> list[Path]:
+    """Write the figures into ``out`` (``front``: the best trials' numbers); returns their
+    paths (a figure with nothing to show is skipped)."""
     tn = scenario.tune
     objs = [o.name for o in (tn.objective, tn.second_objective) if o is not None]
     files = [_history(out / "history.png", cols, units, objs[0],
                       tn.objective.direction == "minimize")]
     n_ok = sum(s == "complete" for s in cols["state"])
     if len(objs) == 2 and n_ok:
-        from .outputs import best_trials
-
-        files.append(_pareto(out / "pareto.png", cols, units, objs,
-                             [t.number for t in best_trials(study, scenario)]))
+        files.append(_pareto(out / "pareto.png", cols, units, objs, front))
     imp = _importances(out / "importances.png", study, len(objs) == 2)
     if imp is not None:
         files.append(imp)

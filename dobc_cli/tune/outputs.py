@@ -146,5 +146,5 @@ def write_outputs(out: Path, scenario: Scenario, study: Any, outcome: Any, *,
     if plots:
         from .figures import plot_all
 
-        files += plot_all(out, scenario, study, cols, units)
+        files += plot_all(out, scenario, study, cols, units, [t.number for t in best])
     outcome.files = files

@@ -1,13 +1,18 @@
-"""``dobc sweep`` on the command line: progress bar, report tables, exit codes."""
+"""``dobc sweep`` on the command line: progress bar, report tables, exit codes.
+
+The library's :func:`dobc_cli.sweep.run_sweep` reports through two callbacks
+(``progress(done, total)`` and ``note(message)``); this module draws them with rich.
+"""
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from .driver import SweepOutcome, run_sweep
+from ..sweep import SweepOutcome, run_sweep
 
 
 def progress_bar(console: Any) -> Any:
@@ -36,6 +41,23 @@ def progress_bar(console: Any) -> Any:
                     disable=not console.is_terminal)
 
 
+@contextmanager
+def sweep_progress(console: Any) -> Iterator[Callable[[int, int], None]]:
+    """A live progress bar on ``console`` as a ``progress(done, total)`` callback."""
+    bar = progress_bar(console)
+    task = None
+    with bar:
+        def update(done: int, total: int) -> None:
+            nonlocal task
+            if task is None:
+                task = bar.add_task("sweep", total=total, completed=done)
+            else:
+                bar.update(task, completed=done)
+            bar.refresh()
+
+        yield update
+
+
 def print_report(outcome: SweepOutcome, console: Any) -> None:
     """The final tables: counts, timing, and the first metric per grid point."""
     from rich.markup import escape
@@ -59,11 +81,14 @@ def print_report(outcome: SweepOutcome, console: Any) -> None:
     for k, v in rows:
         t.add_row(k, escape(str(v)))
     console.print(t)
-    if outcome.grid_rows:
-        g = Table(title=f"{outcome.metric} over seeds ({outcome.grid_rows_note})")
+    per = outcome.controller_rows or ({"": outcome.grid_rows} if outcome.grid_rows else {})
+    for controller, rows in per.items():
+        # One table per controller flown (a point's counts above: its worst controller).
+        who = f"{controller}: " if len(per) > 1 else ""
+        g = Table(title=escape(f"{who}{outcome.metric} over seeds ({outcome.grid_rows_note})"))
         for col in ("grid point", "ok", "div", "fail", "mean", "std", "min", "max"):
             g.add_column(col, justify="left" if col == "grid point" else "right")
-        for desc, nok, ndiv, nf, *vals in outcome.grid_rows:
+        for desc, nok, ndiv, nf, *vals in rows:
             g.add_row(escape(desc), str(nok), str(ndiv), str(nf), *(f"{v:.4g}" for v in vals))
         console.print(g)
 
@@ -82,9 +107,12 @@ def sweep_command(config: Path, *, overrides: Sequence[str] = (), out: Path | No
     from ..scenario import load_scenario
 
     sc = load_scenario(config, overrides)
-    outcome = run_sweep(sc, source=str(config), out_dir=out, workers=workers,
-                        scheduler=scheduler, save_series=save_series, plots=plots, fresh=fresh,
-                        console=Console(stderr=True))
+    err = Console(stderr=True)
+    with sweep_progress(err) as progress:
+        outcome = run_sweep(sc, source=str(config), out_dir=out, workers=workers,
+                            scheduler=scheduler, save_series=save_series, plots=plots,
+                            fresh=fresh, progress=progress,
+                            note=lambda m: err.print(m, markup=False, highlight=False))
     print_report(outcome, Console(width=110))
     if outcome.interrupted:
         Console(stderr=True).print("interrupted: re-run the same command to resume")
