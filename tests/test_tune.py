@@ -377,3 +377,12 @@ def test_dask_local_cluster_gives_the_in_process_trials(tmp_path):
     assert ref.n_trials == 4
     for k in ("param:design.Ro", "objective_0"):
         assert list(a[k]) == list(b[k])
+
+
+def test_without_optuna_one_line_says_how_to_install(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "optuna", None)  # import optuna -> ImportError
+    cfg = write(tmp_path, tune_data(trials=2))
+    res = runner.invoke(app, ["tune", str(cfg), "-o", str(tmp_path / "o")])
+    assert res.exit_code == 2
+    assert res.output.strip() == "error: dobc tune needs optuna: pip install 'dobc[tune]'"
+    assert not (tmp_path / "o").exists()
