@@ -67,7 +67,7 @@ def trial_columns(scenario: Scenario, trials: list) -> tuple[dict[str, list], di
     for k, o in enumerate(objs):
         units[f"objective_{k}"] = metric_unit(o.metric)
     for p in tn.parameters:
-        units[f"param:{p.path}"] = "-" if p.scale else parameter_unit(p.path)
+        units[f"param:{p.path}"] = "factor" if p.scale else parameter_unit(p.path)
     return cols, units
 
 

@@ -1,0 +1,57 @@
+# yaml-language-server: $schema=../dobc.schema.json
+# The PID with the same budget as configs/tune_dobc_delay.yaml: the wind and plant
+# distribution plus a sensor latency of 0-2 samples and a rotor lag of 0-30 ms, tracking
+# against effort (NSGA-II), 100 trials of 20 realisations, judged on the same 100 unseen seeds.
+#
+#   dobc tune configs/tune_pid_delay.yaml          # results/tune_pid_delay_tune/
+name: tune_pid_delay
+description: PID tuned over wind, plant, sensor delay and motor lag; tracking vs effort.
+controllers: [dobc, pid, lqr]
+plant:
+  model: nonlinear
+controller:
+  disturbance_model: integrator_sinusoidal
+  omega_d: 0.05
+trajectory:
+  type: spiral
+  radius: 0.3
+  angular_rate: 2.5
+  ramp_time: 3.0
+disturbance:
+  model: sinusoidal
+  intensity: [0.0, 1.0e-5, 1.0e-5, 0.0]
+  seed: 4
+wind:
+  enabled: true
+  form: mil-f-8785c
+  altitude: 10.0
+  w20: 3.0
+  airspeed: 5.0
+  mean: [2.0, 0.0, 0.0]
+uncertainty:
+  mass_scale: [0.8, 1.2]
+  inertia_scale: [0.85, 1.15]
+  drag_scale: [0.5, 1.5]
+  wind_w20: [1.0, 6.0]
+  wind_mean_speed: [0.0, 3.0]
+  sensor_delay: [0, 2]              # [samples]
+  motor_time_constant: [0.0, 0.03]  # [s]
+tune:
+  controller: pid
+  parameters:
+    - {path: pid.kp_xy, low: 0.25, high: 4.0, log: true, scale: true}   # x default 31.85 1/s^2
+    - {path: pid.ki_xy, low: 0.1, high: 4.0, log: true, scale: true}
+    - {path: pid.kd_xy, low: 0.25, high: 4.0, log: true, scale: true}
+    - {path: pid.kp_z, low: 0.25, high: 4.0, log: true, scale: true}
+    - {path: pid.ki_z, low: 0.1, high: 4.0, log: true, scale: true}
+    - {path: pid.kd_z, low: 0.25, high: 4.0, log: true, scale: true}
+    - {path: pid.kp_att, low: 0.25, high: 4.0, log: true, scale: true}
+    - {path: pid.kd_att, low: 0.25, high: 4.0, log: true, scale: true}
+  objective: {metric: tail_max_xyz, statistic: p95}
+  second_objective: {metric: rms_u_T, statistic: mean}   # [N]
+  constraints:
+    divergence_rate: 0.25
+  trials: 100
+  seeds: 20
+  validation_seeds: {start: 100000, count: 100}
+  seed: 0
