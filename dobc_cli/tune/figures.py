@@ -61,6 +61,9 @@ def _pareto(path: Path, cols: dict, units: dict, objs: list[str], front: list[in
     ax.plot(x[ok], y[ok], "o", ms=4, color="0.6", label="trials")
     idx = sorted((num.index(n) for n in front), key=lambda i: x[i])
     ax.plot(x[idx], y[idx], "o-", color="C3", ms=5, label="Pareto front")
+    for v, setter in ((x[ok], ax.set_xscale), (y[ok], ax.set_yscale)):
+        if v.size and np.all(v > 0) and v.max() / v.min() > 30:
+            setter("log")
     ax.set_xlabel(_label(objs[0], units["objective_0"]))
     ax.set_ylabel(_label(objs[1], units["objective_1"]))
     ax.set_title("Pareto front")
