@@ -36,6 +36,19 @@ uncertainty:
   wind_mean_speed: [0.0, 3.0]
   sensor_delay: [0, 2]              # [samples]
   motor_time_constant: [0.0, 0.03]  # [s]
+# `dobc check` flies the untuned scenario once (disturbance.seed 4 with its draws); bounds are
+# 1.5 x the measured values + 1e-4 (experiments/calibrate_bounds.py's rule). The untuned DOBC
+# diverges there (as in 100 of the 100 validation seeds).
+expect:
+  status: {dobc: diverged}
+  pid:
+    rmse_xyz: {max: 0.106}        # measured 0.0702
+    tail_max_xyz: {max: 0.116}    # measured 0.0772
+    tail_rmse_xyz: {max: 0.11}    # measured 0.0732
+  lqr:
+    rmse_xyz: {max: 7.1}          # measured 4.67
+    tail_max_xyz: {max: 8.8}      # measured 5.82
+    tail_rmse_xyz: {max: 8.4}     # measured 5.58
 tune:
   controller: pid
   parameters:

@@ -37,6 +37,21 @@ uncertainty:
   drag_scale: [0.5, 1.5]
   wind_w20: [1.0, 6.0]
   wind_mean_speed: [0.0, 3.0]
+# `dobc check` flies the untuned scenario once (disturbance.seed 4 with its draws); bounds are
+# 1.5 x the measured values + 1e-4 (experiments/calibrate_bounds.py's rule).
+expect:
+  dobc:
+    rmse_xyz: {max: 0.0079}       # measured 0.00516
+    tail_max_xyz: {max: 0.0115}   # measured 0.00755
+    tail_rmse_xyz: {max: 0.0049}  # measured 0.00318
+  pid:
+    rmse_xyz: {max: 0.106}        # measured 0.0702
+    tail_max_xyz: {max: 0.116}    # measured 0.0772
+    tail_rmse_xyz: {max: 0.11}    # measured 0.0732
+  lqr:
+    rmse_xyz: {max: 6.7}          # measured 4.44
+    tail_max_xyz: {max: 8.3}      # measured 5.50
+    tail_rmse_xyz: {max: 7.9}     # measured 5.27
 tune:
   controller: pid
   parameters:
