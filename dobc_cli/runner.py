@@ -71,16 +71,16 @@ def simulate_scenario(scenario: Scenario
     design, runs, metrics
         ``runs`` and ``metrics`` are keyed by controller name.
     """
-    from .core.simulation import simulate
     from .design import design_for
     from .metrics import metrics_of
+    from .plugins import fly  # built-ins and plug-ins (docs/plugins.md)
 
     design = design_for(scenario)
     runs, metrics = {}, {}
     flown = scenario.drawn()  # the realisation of disturbance.seed (uncertainty draws)
     # Every controller flies the identical reference, disturbance and wind realisation.
     for ctrl in scenario.controllers:
-        res = simulate(flown, design, ctrl)
+        res = fly(flown, design, ctrl)
         runs[ctrl] = res
         metrics[ctrl] = metrics_of(res, flown.metrics, flown.duration)
     return design, runs, metrics
