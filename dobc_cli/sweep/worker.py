@@ -112,7 +112,8 @@ def run_chunk(plan: SweepPlan, indices: Sequence[int], save_series: bool) -> Chu
     save_series : bool
         Also return the packed time series.
     """
-    from ..core.batch import flight_metrics
+    from ..core.batch import batch_metrics, flight_metrics, run_batches
+    from ..core.simulation import prepare
     from ..design import compute_design, design_for
     from ..plugins import fly as simulate  # built-ins and plug-ins (docs/plugins.md)
 
@@ -125,30 +126,58 @@ def run_chunk(plan: SweepPlan, indices: Sequence[int], save_series: bool) -> Chu
     dat = np.full((n, nc), math.nan)
     mets = np.full((n, nc, len(names)), math.nan)
     reasons: dict[tuple[int, int], str] = {}
-    series: list[bytes] | None = [] if save_series else None
+    packed: dict[tuple[int, int], bytes] = {}
+
+    def failed(j: int, c: int, e: Exception) -> None:  # a point that cannot be evaluated
+        status[j, c] = FAILED
+        reasons[(j, c)] = f"{type(e).__name__}: {e}"
+
+    def record(j: int, c: int, res: object, m: np.ndarray) -> None:
+        mets[j, c] = m
+        status[j, c] = {"ok": OK, "failed": FAILED}.get(res.status, DIVERGED)
+        dat[j, c] = res.diverged_at
+        if res.diverged_reason:
+            reasons[(j, c)] = res.diverged_reason
+        if save_series:
+            packed[(j, c)] = pack_series(int(indices[j]) * nc + c, res)
+
+    # Every listed controller flies each point (the same scenario and realisation): the
+    # built-ins prepared here and flown below in batches of flights that share a design and
+    # models (core.batch.batch_key), a plug-in at once by its harness.
+    slots: list[tuple[int, int, object]] = []
+    inputs = []
     for j, p in enumerate(indices):
         p = int(p)
         if hook is not None:
             hook(p)
-        # Every listed controller flies the point (the same scenario and realisation).
         for c, controller in enumerate(plan.controllers):
             try:
                 sc = point_scenario(plan, p)
-                res = simulate(sc, design_for(sc), controller)
-                mets[j, c] = flight_metrics(res, sc.metrics, sc.duration)
-            except Exception as e:  # a point that cannot be evaluated is a result
-                status[j, c] = FAILED
-                reasons[(j, c)] = f"{type(e).__name__}: {e}"
-                mets[j, c] = math.nan
-                if series is not None:
-                    series.append(b"")
+                if controller in sc.plugins:
+                    res = simulate(sc, design_for(sc), controller)
+                    record(j, c, res, flight_metrics(res, sc.metrics, sc.duration))
+                    continue
+                inputs.append(prepare(sc, design_for(sc), controller))
+            except Exception as e:
+                failed(j, c, e)
                 continue
-            status[j, c] = {"ok": OK, "failed": FAILED}.get(res.status, DIVERGED)
-            dat[j, c] = res.diverged_at
-            if res.diverged_reason:
-                reasons[(j, c)] = res.diverged_reason
-            if series is not None:
-                series.append(pack_series(p * nc + c, res))
+            slots.append((j, c, sc))
+    for pos, res in run_batches(inputs):
+        groups: dict[tuple, list[int]] = {}
+        for k, q in enumerate(pos):  # metrics per tail window, band and controller
+            j, c, sc = slots[q]
+            m = sc.metrics
+            tail = m.tail_start if m.tail_start is not None else 0.5 * sc.duration
+            groups.setdefault((tail, m.convergence_band, plan.controllers[c]), []).append(k)
+        vals = np.empty((len(pos), len(names)))
+        for (tail, band, ctrl), ks in groups.items():
+            vals[ks] = batch_metrics(res, tail, band, ctrl)[ks]
+        for k, q in enumerate(pos):
+            j, c, _ = slots[q]
+            record(j, c, res.flight(k, plan.controllers[c]), vals[k])
+    series: list[bytes] | None = None
+    if save_series:
+        series = [packed.get((j, c), b"") for j in range(n) for c in range(nc)]
     return ChunkResult(indices=np.asarray(indices, dtype=np.int64), status=status,
                        diverged_at=dat, reasons=reasons, metrics=mets, series=series,
                        designs_computed=compute_design.cache_info().misses - misses,
