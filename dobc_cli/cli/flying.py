@@ -17,6 +17,7 @@ from .common import (
     _advise,
     _Errors,
     app,
+    on_interrupt,
 )
 from .plugin_option import AllowPluginsOpt, refuse_unless_allowed
 
@@ -28,6 +29,7 @@ def validate(config: Annotated[Path, typer.Argument(help="Scenario YAML file.")]
     design checks (weight shapes for the augmented model, controllability, observability,
     stability), and every point of a sweep section, so a file that passes here is one
     `dobc run` and `dobc sweep` accept."""
+    from ..advise import loop_verdict
     from ..design import design_for
 
     with _Errors(config) as err:
@@ -51,7 +53,8 @@ def validate(config: Annotated[Path, typer.Argument(help="Scenario YAML file.")]
         _advise(config, sc, d)
     typer.echo(one_line(f"{config}: valid ({sc.name}: {sc.trajectory.type} trajectory, "
                         f"{sc.plant.model} plant, {sc.design.n_steps} steps; design: {d.nx} "
-                        f"observer states, closed loop stable{points})"))
+                        f"observer states, closed loop with the true plant "
+                        f"{loop_verdict(sc, d)}{points})"))
 
 
 @app.command()
@@ -69,12 +72,21 @@ def design(config: Annotated[Path, typer.Argument(help="Scenario YAML file.")],
         typer.echo(f"D(z^-1) coefficients: {np.round(d.D, 6).tolist()}   nx = {d.nx}")
         typer.echo(f"K (4 x 12; the paper prints K^T):\n{d.K}")
         typer.echo(f"K_ob ({d.nx} x 4):\n{d.Kob}")
+        if d.K_full is not None:
+            typer.echo(f"K_full (4 x {d.K_full.shape[1]}; the kernel's law u = -v_hat - K_full "
+                       f"x_hat - Dfb (y_m - r)):\n{d.K_full}")
+        if d.Dfb is not None:
+            typer.echo(f"Dfb (4 x 4; current-estimator feedthrough):\n{d.Dfb}")
         typer.echo(f"|eig(An - Bn K)|  max {np.abs(d.eig_ctrl).max():.6f}:\n"
                    f"{np.sort(np.abs(d.eig_ctrl))[::-1]}")
         typer.echo(f"|eig(A - K_ob C)| max {np.abs(d.eig_obs).max():.6f}:\n"
                    f"{np.sort(np.abs(d.eig_obs))[::-1]}")
     typer.echo(f"controllability (An, Bn): PBH rank {d.ctrb_rank} of 12")
     typer.echo(f"observability (A, C): PBH rank {d.obsv_rank} of {d.nx}")
+    from ..advise import design_summary
+
+    for line in design_summary(sc, d):
+        typer.echo(line)
 
 
 def _print_metrics(metrics: dict, status: dict, stats: dict | None = None,
@@ -143,11 +155,14 @@ def run(
     findings (see `dobc advise`) are printed on stderr before the flight and stored with the
     results.
     """
+    from contextlib import ExitStack
+
     from ..design import design_for
+    from ..dirlock import run_lock
     from ..outpaths import check_run_dir
     from ..runner import run_scenario
 
-    with _Errors(config) as err:
+    with ExitStack() as stack, _Errors(config) as err:
         overrides = [*(set_ or ()), *([f"seeds={seeds}"] if seeds is not None else [])]
         sc = err.load(overrides)
         refuse_unless_allowed(sc, allow_plugins, config, load=True)
@@ -158,7 +173,12 @@ def run(
             from ..runner import override_directory
 
             sc = override_directory(config, overrides, sc)
-        check_run_dir(out if out is not None else sc.output_dir())  # before any output
+        target = check_run_dir(out if out is not None else sc.output_dir())  # before output
+        lock = run_lock(target)
+        lock.acquire()  # a second run into the same directory: exit 2 here, at once
+        stack.callback(lock.release, remove=True)
+        on_interrupt(f"nothing was written; the previous results in {target} are unchanged"
+                     if target.exists() else f"nothing was written ({target} not created)")
         findings = _advise(config, sc, design_for(sc), strict=strict)
         outcome = run_scenario(sc, out, plots=not no_plots, progress=_seed_progress(sc),
                                advice=findings, overrides=overrides)

@@ -397,7 +397,7 @@ def prepare(scenario: Scenario, design: Design, controller: str = "dobc") -> Loo
                    "meas_noise": measurement_noise(scenario, n + 1),
                    "rate_divider": sen.rate_divider, "delay": sen.delay,
                    "frame": HEADING if scenario.controller.frame == "heading" else WORLD}
-    K, A, B, Kob = (_readonly_view(design.K), _readonly_view(design.A),
+    K, A, B, Kob = (_readonly_view(design.K), _readonly_view(design.kernel_A),
                     _readonly_view(design.B), _readonly_view(design.Kob))
     xhat0 = np.zeros(design.nx)
     if controller == "dobc":
@@ -412,7 +412,13 @@ def prepare(scenario: Scenario, design: Design, controller: str = "dobc") -> Loo
             if Dfb.shape != (4, 4):
                 raise ValueError(f"design.Dfb must be (4, 4) (got {Dfb.shape})")
             extra.update(Dfb=Dfb.copy(), use_dfb=1)
-    if controller == "lqr":
+    if controller == "lqi":
+        # LQR with integral action: w = Ki z in the 4-entry disturbance block (baselines.LQIDesign).
+        lqi = design.lqi_design()
+        K, A, B, Kob = (_readonly_view(lqi.Kx), _readonly_view(lqi.A), _readonly_view(lqi.B),
+                        _readonly_view(lqi.Kob))
+        xhat0 = np.zeros(16)
+    elif controller == "lqr":
         A, B = _readonly_view(design.An), _readonly_view(design.Bn)
         Kob = _readonly_view(design.lqr_observer())
         xhat0 = np.zeros(12)
@@ -426,7 +432,7 @@ def prepare(scenario: Scenario, design: Design, controller: str = "dobc") -> Loo
                      rdot=np.ascontiguousarray(np.gradient(r, Ts, axis=0)))
         xhat0 = np.zeros(3)
     elif controller != "dobc":
-        raise ValueError(f"unknown controller {controller!r}; one of dobc, pid, lqr")
+        raise ValueError(f"unknown controller {controller!r}; one of dobc, pid, lqr, lqi")
     return LoopInputs(
         plant_kind=LINEAR if scenario.plant.model == "linear" else NONLINEAR,
         Ad=Ad.copy(), Bd=Bd.copy(), Ed=Ed.copy(),
@@ -505,6 +511,20 @@ def _divergence_detail(status: int, step: int, x: np.ndarray, r: np.ndarray, Ts:
     return "non-finite state (overflow)"
 
 
+def _check_arguments(fn: str, scenario: object, design: object, controller: object) -> None:
+    from ..errors import ConfigError
+    from ..scenario import CONTROLLERS
+    from ..scenario.door import need_scenario
+
+    need_scenario(fn, scenario)
+    if not isinstance(design, Design):
+        raise ConfigError(f"{fn}: design must be a Design (dobc_cli.design_for(scenario)), got "
+                          f"{type(design).__name__}")
+    known = (*CONTROLLERS, *(c for c in scenario.controllers if isinstance(c, str)))
+    if not isinstance(controller, str) or controller not in known:
+        raise ConfigError(f"{fn}: controller {controller!r}: one of {', '.join(known)}")
+
+
 def simulate(scenario: Scenario, design: Design, controller: str = "dobc") -> SimResult:
     """Simulate one closed-loop flight of ``scenario`` with ``design``.
 
@@ -520,7 +540,13 @@ def simulate(scenario: Scenario, design: Design, controller: str = "dobc") -> Si
     -------
     SimResult
         Divergence is a result (``status="diverged"``), not an exception.
+
+    Raises
+    ------
+    ConfigError
+        A wrong argument type, or a controller dobc does not know.
     """
+    _check_arguments("simulate", scenario, design, controller)
     with announce("flight", (flights,)):  # before the wind and disturbance generators compile
         inp = prepare(scenario, design, controller)
         x, xh, y, u, vh, status, step, sat, ym, wr = run_loop_full(inp)

@@ -9,7 +9,7 @@ of its hue, never another controller's colour; any other name (a plug-in) one of
 from __future__ import annotations
 
 #: Colour of each controller, the same in every figure (paper: response in blue).
-CTRL_COLOURS = {"dobc": "#1f4fd8", "pid": "#2ca02c", "lqr": "#d62728"}
+CTRL_COLOURS = {"dobc": "#1f4fd8", "pid": "#2ca02c", "lqr": "#d62728", "lqi": "#bcbd22"}
 _EXTRA_COLOURS = ("#9467bd", "#ff7f0e", "#17becf", "#8c564b", "#e377c2", "#7f7f7f")
 
 

@@ -7,7 +7,6 @@ and rows for one table (headers carry units); the CLI prints them.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -41,7 +40,12 @@ def file_kind(path: Path) -> str:
     import h5py
 
     path = Path(path)
-    if not path.is_file():
+    try:
+        regular = path.is_file()
+    except (OSError, ValueError) as e:
+        raise ResultError(f"{path}: cannot read ({getattr(e, 'strerror', None) or e})"
+                          ) from None
+    if not regular:
         raise ResultError(f"{path}: no such file")
     try:
         with h5py.File(path, "r") as f:
@@ -65,40 +69,111 @@ def _g(v: float) -> str:
     return f"{v:.4g}"
 
 
+def _controller_stats(f, path: Path) -> list[tuple[str, object]]:
+    """``(controller, its /stats group)`` of a sweep file: ``/stats`` with one controller,
+    ``/controllers/<c>/stats`` in the order ``/controllers`` lists with several."""
+    import h5py
+
+    from .checked import attr_json, fail
+
+    cg = f.get("controllers")
+    if isinstance(cg, h5py.Group):
+        order = attr_json(cg.attrs, "order", path, where="/controllers ")
+        if not isinstance(order, list) or not order or not all(
+                isinstance(c, str) and isinstance(cg.get(c), h5py.Group) for c in order):
+            raise fail(path, "/controllers attribute order", "does not list its groups")
+        out = [(c, cg[c].get("stats")) for c in order]
+    else:
+        names = attr_json(f.attrs, "controllers", path, default=["dobc"])
+        name = names[0] if isinstance(names, list) and names and isinstance(names[0], str) \
+            else "dobc"
+        out = [(name, f.get("stats"))]
+    for c, st in out:
+        if not isinstance(st, h5py.Group) or not isinstance(st.get("mean"), h5py.Group):
+            raise fail(path, f"stats of {c}", "missing (/stats/mean)")
+    return out
+
+
 def show_sweep(path: Path) -> Shown:
     """Per grid point: the parameters, seeds ok/diverged and the mean of the sweep's metrics;
-    with several controllers, one row per grid point and controller."""
+    with several controllers, one row per grid point and controller.
+
+    Raises
+    ------
+    ResultError
+        Not readable, or not the sweep.h5 layout (the message names the item).
+    """
     import h5py
     import yaml
 
     from ..metrics import metric_label
-    from .sweep_file import controller_groups
+    from .checked import attr_json, attr_number, attr_text, dataset, fail
+    from .layout import result_errors
     from .units import parameter_label
 
-    with h5py.File(path, "r") as f:
+    path = Path(path)
+    with result_errors(path), h5py.File(path, "r") as f:
         a = f.attrs
-        params = json.loads(str(a["parameters"]))
-        shape = tuple(int(s) for s in a["grid_shape"])
-        cfg = yaml.safe_load(str(a.get("config_yaml", ""))) or {}
-        metrics = list((cfg.get("sweep") or {}).get("metrics") or ("rmse_xyz", "tail_max_xyz"))
-        groups = controller_groups(f)
-        metrics = [m for m in metrics if m in groups[0][2]["mean"]]
-        grid = [f["grid"][p][()] for p in params]
-        per = [(c, st["n_ok"][()], st["n_diverged"][()], [st["mean"][m][()] for m in metrics])
-               for c, _, st in groups]
-        n_seeds = int(f["seeds"].shape[0]) if "seeds" in f else len(a["seeds"])
+        params = attr_json(a, "parameters", path)
+        if not isinstance(params, list) or not all(isinstance(p, str) for p in params):
+            raise fail(path, "attribute parameters", "is not a JSON list of parameter paths")
+        gs = a.get("grid_shape")
+        gs = np.atleast_1d(np.asarray(gs)) if gs is not None else np.zeros(0)
+        if gs.dtype.kind not in "iu" or gs.ndim != 1 or (gs < 0).any():
+            raise fail(path, "attribute grid_shape", "is not a list of sizes")
+        shape = tuple(int(s) for s in gs)
+        mode = attr_text(a, "mode", path)
+        try:
+            cfg = yaml.safe_load(attr_text(a, "config_yaml", path, default="")) or {}
+        except yaml.YAMLError:
+            cfg = {}
+        sw = (cfg.get("sweep") if isinstance(cfg, dict) else None) or {}
+        metrics = sw.get("metrics") if isinstance(sw, dict) else None
+        metrics = [m for m in (metrics if isinstance(metrics, list) else
+                               ("rmse_xyz", "tail_max_xyz")) if isinstance(m, str)]
+        grid_g = f.get("grid")
+        if not isinstance(grid_g, h5py.Group):
+            raise fail(path, "/grid", "missing")
+        groups = _controller_stats(f, path)
+        metrics = [m for m in metrics if m in groups[0][1]["mean"]]
+        grid = [dataset(grid_g, p, path, text=None, ndim=(1,)) for p in params]
+        per = []
+        for c, st in groups:
+            n_ok = dataset(st, "n_ok", path, ndim=(1,), finite=True)
+            n_div = dataset(st, "n_diverged", path, ndim=(1,), finite=True)
+            means = [dataset(st["mean"], m, path, ndim=(1,)) for m in metrics]
+            per.append((c, n_ok, n_div, means))
+        n_grid = int(per[0][1].size)
+        if any(n_div.size != n_grid or n_ok.size != n_grid or
+               any(m.size != n_grid for m in means) for _, n_ok, n_div, means in per):
+            raise fail(path, "/stats", "tables of different lengths")
+        if mode == "zip":
+            if any(v.size < n_grid for v in grid):
+                raise fail(path, "/grid", "fewer values than grid points")
+        elif mode == "grid":
+            if len(shape) != len(params) or int(np.prod(shape)) != n_grid or any(
+                    v.size < k for v, k in zip(grid, shape, strict=True)):
+                raise fail(path, "attribute grid_shape", f"{shape} does not match the "
+                           f"{n_grid} grid points and /grid")
+        else:
+            raise fail(path, "attribute mode", f"is {mode[:20]!r}; grid or zip")
+        counts = {k: attr_number(a, k, path, integer=True)
+                  for k in ("n_points", "n_grid", "n_ok", "n_diverged", "n_failed",
+                            "n_missing")}
+        seeds = f.get("seeds")
+        n_seeds = int(seeds.shape[0]) if isinstance(seeds, h5py.Dataset) and seeds.shape \
+            else int(np.asarray(a.get("seeds", ())).size)
+        complete = attr_number(a, "complete", path, integer=True, default=0) \
+            if not isinstance(a.get("complete"), (bool, np.bool_)) else int(a["complete"])
         several = len(per) > 1
-        heading = (f"{path}: sweep {str(a.get('name', ''))!r} ({a['mode']}), "
-                   f"{int(a['n_points'])} points = {int(a['n_grid'])} grid points x "
+        heading = (f"{path}: sweep {attr_text(a, 'name', path, default='')!r} ({mode}), "
+                   f"{counts['n_points']} points = {counts['n_grid']} grid points x "
                    f"{n_seeds} seed(s)"
                    + (f", each flown by {', '.join(c for c, *_ in per)}" if several else "")
-                   + f"; ok {int(a['n_ok'])}, diverged "
-                   f"{int(a['n_diverged'])}, failed {int(a['n_failed'])}, missing "
-                   f"{int(a['n_missing'])}" + (" (a point: its worst controller)"
-                                               if several else "")
-                   + f"; complete: {bool(a['complete'])}")
-        mode = str(a["mode"])
-    n_grid = int(per[0][1].size)
+                   + f"; ok {counts['n_ok']}, diverged {counts['n_diverged']}, failed "
+                   f"{counts['n_failed']}, missing {counts['n_missing']}"
+                   + (" (a point: its worst controller)" if several else "")
+                   + f"; complete: {bool(complete)}")
     rows = []
     for g in range(min(n_grid, MAX_ROWS)):
         idx = [g] * len(params) if mode == "zip" else list(np.unravel_index(g, shape))
@@ -108,13 +183,17 @@ def show_sweep(path: Path) -> Shown:
             vals.append(_g(float(v)) if isinstance(v, (float, np.floating)) else
                         (v.decode() if isinstance(v, bytes) else str(v)))
         for c, n_ok, n_div, means in per:
-            rows.append([str(g), *vals, *([c] if several else []), str(int(n_ok[g])),
-                         str(int(n_div[g])), *(_g(float(m[g])) for m in means)])
+            rows.append([str(g), *vals, *([c] if several else []), _count(n_ok[g]),
+                         _count(n_div[g]), *(_g(float(m[g])) for m in means)])
     notes = [f"... {n_grid - MAX_ROWS} more grid points in {path}"] if n_grid > MAX_ROWS else []
     return Shown("sweep", heading, ["grid", *(parameter_label(p) for p in params),
                                     *(["controller"] if several else []), "n_ok",
                                     "n_diverged", *(f"mean {metric_label(m)}" for m in metrics)],
                  rows, notes)
+
+
+def _count(v) -> str:
+    return str(int(v)) if np.isfinite(v) else str(v)
 
 
 def show_map(rmap, heading: str) -> Shown:

@@ -11,6 +11,7 @@ node budget against alias bombs, the line of every path) and only then construct
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -250,6 +251,10 @@ def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
 def load_with_source(path: str | Path, overrides: Sequence[str] = ()
                      ) -> tuple[Scenario, SourceMap]:
     """As :func:`load_scenario`, also returning where each key came from."""
+    from ..argcheck import need_path, need_strings
+
+    need_path("load_scenario", "path", path)
+    need_strings("load_scenario", "overrides", overrides)
     path = Path(path)
     data, lines = _read_yaml(path)
     data = dict(data)
@@ -268,9 +273,16 @@ def _anchor_file_paths(data: dict, base: Path) -> None:
     traj = data.get("trajectory")
     if isinstance(traj, dict) and traj.get("type") == "file" and isinstance(traj.get("path"),
                                                                              str):
-        p = Path(traj["path"]).expanduser()
+        try:  # a loop, a NUL, an unknown ~user: not resolved, the validator says why
+            p = Path(traj["path"]).expanduser()
+        except RuntimeError:
+            p = Path(traj["path"])
         if not p.is_absolute():
-            traj["path"] = str((base / p).resolve())
+            try:
+                traj["path"] = str((base / p).resolve())
+            except (OSError, RuntimeError, ValueError):
+                traj["path"] = os.path.abspath(base / p) if "\x00" not in str(p) \
+                    else traj["path"]
 
 
 def _anchor_plugins(data: dict, base: Path) -> None:
@@ -284,5 +296,8 @@ def _anchor_plugins(data: dict, base: Path) -> None:
         entries += [e for e in plugins.values() if isinstance(e, dict)]
     for e in entries:
         m = PLUGIN_FILE.match(e["plugin"]) if isinstance(e.get("plugin"), str) else None
-        if m and not Path(m["path"]).expanduser().is_absolute():
-            e["plugin"] = f"{(base / Path(m['path']).expanduser()).resolve()}:{m['cls']}"
+        try:  # ~nosuchuser, a loop, a NUL: left as written, the validator says why
+            if m and not Path(m["path"]).expanduser().is_absolute():
+                e["plugin"] = f"{(base / Path(m['path']).expanduser()).resolve()}:{m['cls']}"
+        except (OSError, RuntimeError, ValueError):
+            pass

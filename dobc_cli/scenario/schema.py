@@ -135,6 +135,10 @@ def matrix_from_spec(spec: MatrixSpec, n: int) -> Any:
     return a
 
 
+#: Largest magnitude of a weight entry: beyond it the Riccati solvers overflow (Q = 1e308).
+MAX_WEIGHT = 1e12
+
+
 def _check_weight(spec: MatrixSpec, n: int, definite: bool) -> MatrixSpec:
     problem = _weight_problem(spec, n, definite)
     if problem:
@@ -152,6 +156,9 @@ def _weight_problem(spec: MatrixSpec, n: int, definite: bool) -> str:
         m = matrix_from_spec(spec, n)
     except ValueError as e:
         return str(e)
+    if m.size and not float(np.abs(m).max()) <= MAX_WEIGHT:
+        return (f"entries must be at most {MAX_WEIGHT:g} in magnitude (got "
+                f"{float(np.abs(m).max()):g}); scale the other weights down instead")
     if not np.allclose(m, m.T, rtol=0, atol=1e-12 * max(1.0, float(np.abs(m).max()))):
         return "must be symmetric"
     eig = np.linalg.eigvalsh(m)
@@ -329,6 +336,86 @@ class Plant(_Model):
 # --------------------------------------------------------------------------------------------
 
 
+# ---- design space (issue 21): the design model's delay and lag, observer options, LQI ----
+#: A diagonal weight block: a scalar (times identity) or its diagonal.
+DiagSpec = Union[NonNegFloat, tuple[NonNegFloat, ...]]
+
+
+class DesignModel(Vehicle):
+    """The nominal (design) model: the vehicle, and optionally the sensor delay and the
+    actuator lag the design accounts for (docs/design-space.md)."""
+
+    delay: Union[Literal["auto"], Annotated[int, Field(ge=0, le=20)]] = Field(
+        0, description="Output-delay states in the design model [samples]: the measurement "
+        "y_m(i) = C x(i - N) is modelled by N delay states appended to the augmented model; "
+        "'auto': sensors.delay. 0: none (the paper's design).")
+    motor_lag: Union[Literal["auto"], NonNegFloat] = Field(
+        0.0, description="First-order actuator time constant of the design model [s]: four "
+        "actuator states, a' = (u - a) / tau, feed the plant; 'auto': "
+        "plant.motors.time_constant. 0: none (the paper's design).")
+
+    def vehicle(self) -> Vehicle:
+        """The rigid-body and drag parameters alone."""
+        return Vehicle(mass=self.mass, g=self.g, inertia=self.inertia, drag=self.drag)
+
+
+class QoBlocks(_Model):
+    """The observer's state weight by blocks, ``Qo = diag(plant, disturbance, model)``."""
+
+    plant: DiagSpec = Field(1.0, description="Weight on the 12 plant states: a scalar or 12 "
+                            "diagonal entries [-].")
+    disturbance: DiagSpec = Field(1.0, description="Weight on the 4 gamma disturbance "
+                                  "states: a scalar or 4 gamma diagonal entries [-].")
+    model: DiagSpec = Field(1.0, description="Weight on the design model's actuator and "
+                            "delay states (design.model.motor_lag, design.model.delay): a "
+                            "scalar or their diagonal [-].")
+
+
+class ObserverSpec(_Model):
+    """Observer design options of the DOBC (docs/design-space.md)."""
+
+    Qo: QoBlocks | None = Field(None, description="State weight by blocks; replaces "
+                                "design.Qo when given.")
+    ltr: NonNegFloat = Field(0.0, description="Loop-transfer recovery at the plant input: "
+                             "Qo + ltr * Bbar Bbar^T, Bbar the augmented input matrix [-] "
+                             "(0: off; 1e6 recovers most of the state-feedback margins).")
+    form: Literal["predictor", "current"] = Field(
+        "predictor", description="'predictor' (eq. 19: u(i) uses y up to i-1, one sample of "
+        "delay inside the loop) or 'current' (u(i) uses the estimate updated with y(i): "
+        "u = -F x_bar - Dfb (y_m - r - C x_bar)).")
+
+
+class LQISpec(_Model):
+    """Weights of the LQI baseline: LQR with integral action on the x, y, z, psi tracking
+    error, ``z(i+1) = z(i) + Ts (y_m(i) - r(i))``, ``u = -Kx x_hat - Ki z``."""
+
+    Q: MatrixSpec = Field(
+        (1e5, 1e5, 1e5, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0),
+        description="Weight on the 12 plant states [-] (default: 1e5 on x, y, z -- Bryson's "
+        "rule for a 3 mm error -- and 1 elsewhere).")
+    Qi: DiagSpec = Field(100.0, description="Weight on the 4 integral states (x, y, z, psi) "
+                         "[1/s^2]: a scalar or 4 diagonal entries.")
+    R: MatrixSpec = Field(1.0, description="Input weight (4x4) [-].")
+
+    @field_validator("Q")
+    @classmethod
+    def _q(cls, v: MatrixSpec) -> MatrixSpec:
+        return _check_weight(v, 12, definite=False)
+
+    @field_validator("R")
+    @classmethod
+    def _r(cls, v: MatrixSpec) -> MatrixSpec:
+        return _check_weight(v, 4, definite=True)
+
+    @field_validator("Qi")
+    @classmethod
+    def _qi(cls, v: DiagSpec) -> DiagSpec:
+        if isinstance(v, tuple) and len(v) != 4:
+            raise ValueError(f"a scalar or 4 entries (x, y, z, psi), got {len(v)}")
+        return v
+# ---- end of the design-space block ----
+
+
 class DesignSpec(_Model):
     """The ``design:`` section: sampling, horizon, LQR weights and the nominal (design) model.
 
@@ -343,7 +430,8 @@ class DesignSpec(_Model):
     duration: PosFloat | None = Field(
         None, description="Flight duration [s]; alternative to steps (N = round(duration/Ts))."
     )
-    model: Vehicle = Field(default_factory=Vehicle, description="Nominal design model.")
+    model: DesignModel = Field(default_factory=DesignModel, description="Nominal design "
+                               "model (the vehicle, and the delay and lag it models).")
     Q: MatrixSpec = Field(1.0, description="Controller state weight (12x12) [-].")
     R: MatrixSpec = Field(1.0, description="Controller input weight (4x4) [-].")
     Qo: MatrixSpec = Field(1.0, description="Observer weight on the augmented state (nx x nx).")
@@ -363,6 +451,10 @@ class DesignSpec(_Model):
     def _horizon(self) -> DesignSpec:
         if self.steps is not None and self.duration is not None:
             raise ValueError("@duration: give steps or duration, not both")
+        if self.steps is None and self.duration is not None and not (
+                self.duration / self.Ts <= MAX_STEPS):  # also an overflow to inf
+            raise ValueError(f"@duration: duration/Ts = {self.duration:g}/{self.Ts:g} gives "
+                             f"{self.duration / self.Ts:.3g} steps; at most {MAX_STEPS}")
         if self.n_steps > MAX_STEPS:
             raise ValueError(f"duration/Ts gives {self.n_steps} steps; at most {MAX_STEPS}")
         return self
@@ -414,6 +506,8 @@ class Controller(_Model):
         "estimates and commanded tilt rotated by the measured yaw, so the psi = 0 design holds "
         "at any heading; needs the nonlinear plant. (The PID always works in the heading "
         "frame.)")
+    observer: ObserverSpec = Field(default_factory=ObserverSpec, description="Observer "
+                                   "design options (weights by blocks, ltr, form).")
     omega_d_rad_s: PosFloat | None = Field(
         None, description="Disturbance frequency in rad/s [rad/s], instead of omega_d (not "
         "both): resolved to omega_d = omega_d_rad_s * design.Ts, so it stays tuned when Ts "
@@ -570,6 +664,14 @@ class Waypoints(_Trajectory):
         elif any(p == q for p, q in zip(self.points, self.points[1:], strict=False)):
             raise ValueError("@points: consecutive points coincide; with speed a segment "
                              "needs a length (give times)")
+        if len(self.points) > MAX_WAYPOINTS:  # a dense solve, O(n^3): limited by its cost
+            raise ValueError(f"@points: at most {MAX_WAYPOINTS} waypoints (got "
+                             f"{len(self.points)}); the spline is one dense solve")
+        knots = self.knot_times() if self.times is None else self.times
+        if not all(math.isfinite(b - a) and b - a >= 1e-3
+                   for a, b in zip(knots, knots[1:], strict=False)):
+            raise ValueError("@times: each segment must last at least 1 ms (finite times; "
+                             "with speed: the segment length / speed)")
         return self
 
     def knot_times(self) -> tuple[float, ...]:
@@ -953,8 +1055,10 @@ class Expect(_Model):
                                         json_schema_extra=_metric_keys)
     pid: dict[str, Bound] = Field(default_factory=dict, description="Bounds for the PID.",
                                        json_schema_extra=_metric_keys)
-    lqr: dict[str, Bound] = Field(default_factory=dict, description="Bounds for the LQR.",
-                                       json_schema_extra=_metric_keys)
+    lqr: dict[str, Bound] = Field(default_factory=dict, description="Bounds for the LQR "
+                                  "(no integral action).", json_schema_extra=_metric_keys)
+    lqi: dict[str, Bound] = Field(default_factory=dict, description="Bounds for the LQI "
+                                  "(LQR with integral action).", json_schema_extra=_metric_keys)
     status: dict[ControllerName, Literal["ok", "diverged"]] = Field(
         default_factory=dict, description="Expected run status per controller (default ok): "
         "a run that diverges fails every check unless 'diverged' is expected here.")
@@ -963,7 +1067,7 @@ class Expect(_Model):
         """Bounds keyed by controller (only controllers with bounds)."""
         return {c: getattr(self, c) for c in CONTROLLERS if getattr(self, c)}
 
-    @field_validator("dobc", "pid", "lqr")
+    @field_validator("dobc", "pid", "lqr", "lqi")
     @classmethod
     def _names(cls, v: dict[str, Bound], info: ValidationInfo) -> dict[str, Bound]:
         check_bound_names(v)
@@ -1055,6 +1159,8 @@ class Sweep(_Model):
     def _seeds(cls, v: int | tuple[int, ...]) -> int | tuple[int, ...]:
         if isinstance(v, int) and not 1 <= v <= 100_000:
             raise ValueError("a seed count must be 1..100000")
+        if isinstance(v, tuple) and len(v) > 100_000:
+            raise ValueError(f"at most 100000 seeds, got a list of {len(v)}")
         if isinstance(v, tuple) and (not v or any(not 0 <= s <= MAX_SEED for s in v)):
             raise ValueError("seeds must be a non-empty list of non-negative integers below 2^63")
         return v
@@ -1428,6 +1534,105 @@ class Output(_Model):
         "(N one of the run's seeds).")
 
 
+# --------------------------------------------------------------------------------------------
+# Numeric ranges (reliability round three)
+# --------------------------------------------------------------------------------------------
+
+#: Finite ranges of the physical values, effective (a scale times the design value included):
+#: outside them the hover linearisation, its ZOH or the reference overflow or turn singular.
+NUMERIC_RANGES = {
+    "mass": (1e-6, 1e6),        # [kg]
+    "inertia": (1e-9, 1e6),     # [kg m^2]
+    "g": (1e-3, 1e3),           # [m/s^2]
+    "drag": (0.0, 1e6),         # [N s/m]
+    "trajectory": (0.0, 1e6),   # |any number| of trajectory, initial state, disturbance,
+                                # wind, sensors [m, s, m/s, rad/s, rad, N, N m]
+}
+#: Most waypoints a spline may join: the spline is one dense linear solve of 6 (jerk) or 8
+#: (snap) unknowns a segment, O(n^3): 500 points of minimum snap (3,992 unknowns) take ~1 s.
+MAX_WAYPOINTS = 500
+
+
+def _out_of(name: str, v: float) -> bool:
+    lo, hi = NUMERIC_RANGES[name]
+    return not lo <= abs(v) <= hi
+
+
+def numeric_range_problem(sc: Scenario) -> str:
+    """The first value of ``sc`` outside :data:`NUMERIC_RANGES` as ``@path: problem``, or ''."""
+    m, p = sc.design.model, sc.plant
+    lo_hi = "[{:g}, {:g}]".format
+    for label, vehicle in (("design.model", m),):
+        if _out_of("mass", vehicle.mass):
+            return (f"@{label}.mass: {vehicle.mass:g} kg is outside "
+                    f"{lo_hi(*NUMERIC_RANGES['mass'])} kg")
+        for k, i in enumerate(vehicle.inertia):
+            if _out_of("inertia", i):
+                return (f"@{label}.inertia.{k}: {i:g} kg m^2 is outside "
+                        f"{lo_hi(*NUMERIC_RANGES['inertia'])} kg m^2")
+        if _out_of("g", vehicle.g):
+            return f"@{label}.g: {vehicle.g:g} m/s^2 is outside {lo_hi(*NUMERIC_RANGES['g'])}"
+        for k, c in enumerate(vehicle.drag):
+            if _out_of("drag", c):
+                return (f"@{label}.drag.{k}: {c:g} N s/m is outside "
+                        f"{lo_hi(*NUMERIC_RANGES['drag'])}")
+    mass = p.mass if p.mass is not None else p.mass_scale * m.mass
+    if _out_of("mass", mass):
+        key = "mass" if p.mass is not None else "mass_scale"
+        return (f"@plant.{key}: gives a true mass of {mass:g} kg, outside "
+                f"{lo_hi(*NUMERIC_RANGES['mass'])} kg")
+    inertia = p.inertia if p.inertia is not None else tuple(p.inertia_scale * i
+                                                            for i in m.inertia)
+    for k, i in enumerate(inertia):
+        if _out_of("inertia", i):
+            key = f"inertia.{k}" if p.inertia is not None else "inertia_scale"
+            return (f"@plant.{key}: gives a true inertia of {i:g} kg m^2, outside "
+                    f"{lo_hi(*NUMERIC_RANGES['inertia'])} kg m^2")
+    drag = p.drag if p.drag is not None else tuple(p.drag_scale * c for c in m.drag)
+    for k, c in enumerate(drag):
+        if _out_of("drag", c):
+            key = f"drag.{k}" if p.drag is not None else "drag_scale"
+            return f"@plant.{key}: gives a true drag of {c:g} N s/m, outside [0, 1e6]"
+    if p.g is not None and _out_of("g", p.g):
+        return f"@plant.g: {p.g:g} m/s^2 is outside {lo_hi(*NUMERIC_RANGES['g'])}"
+    hi = NUMERIC_RANGES["trajectory"][1]
+    for prefix, section in (("trajectory", sc.trajectory),
+                            ("plant.initial_state", p.initial_state),
+                            ("disturbance", sc.disturbance), ("wind", sc.wind),
+                            ("sensors", sc.sensors)):
+        found = _beyond(section, hi, prefix)
+        if found:
+            return found
+    return ""
+
+
+def _beyond(node: object, hi: float, where: str) -> str:
+    """``@where.key: ...`` for the first float under ``node`` with abs value beyond ``hi``
+    (a plain walk over the models' ``__dict__``: every validation, sweep points too, runs it)."""
+    bad = _first_beyond(node, hi)
+    return "" if bad is None else f"@{where}{bad[0]}: {bad[1]:g} is outside [-{hi:g}, {hi:g}]"
+
+
+def _first_beyond(x: object, hi: float) -> tuple[str, float] | None:
+    if type(x) is float:
+        return None if -hi <= x <= hi else ("", x)
+    if isinstance(x, tuple):
+        items = enumerate(x)
+    elif isinstance(x, BaseModel):
+        items = x.__dict__.items()
+    else:
+        return None
+    for k, v in items:
+        if type(v) is float:
+            if not -hi <= v <= hi:
+                return (f".{k}", v)
+        elif isinstance(v, (tuple, BaseModel)):
+            found = _first_beyond(v, hi)
+            if found is not None:
+                return (f".{k}{found[0]}", found[1])
+    return None
+
+
 # --- Controller plug-ins (docs/plugins.md) -------------------------------------------------
 # A scenario's `controllers` may name user controllers beside dobc, pid and lqr:
 #   controllers: [dobc, {plugin: "my_law.py:MyLaw", name: mine, params: {kp: 2.0}}]
@@ -1556,8 +1761,8 @@ class _PluginControllers(_Model):
             if c not in plugins:
                 close = difflib.get_close_matches(c, [*CONTROLLERS, *plugins], n=1)
                 hint = f"; did you mean {close[0]!r}?" if close else ""
-                raise ValueError(f"@controllers.{k}: none of dobc, pid, lqr, and no plug-in "
-                                 "entry {plugin: 'file.py:Class', name: ...} of that name"
+                raise ValueError(f"@controllers.{k}: none of {', '.join(CONTROLLERS)}, and no "
+                                 "plug-in entry {plugin: 'file.py:Class', name: ...} of that name"
                                  f"{hint} (got {c!r})")
             if not re.match(PLUGIN_NAME, c):
                 raise ValueError(f"@controllers.{k}: a plug-in name is letters, digits and _, "
@@ -1589,9 +1794,11 @@ class Scenario(_PluginControllers):
     controllers: tuple[ControllerName | str, ...] = Field(
         ("dobc",), min_length=1, json_schema_extra=_controllers_schema,
         description="Controllers run on the identical disturbance and "
-        "wind realisation: any of dobc, pid, lqr, or a plug-in {plugin: 'file.py:Class', "
+        "wind realisation: any of dobc, pid, lqr, lqi, or a plug-in {plugin: 'file.py:Class', "
         "name: ..., params: {...}} (docs/plugins.md; the first is the primary one).")
     pid: PIDGains = Field(default_factory=PIDGains, description="Gains of the PID baseline.")
+    lqi: LQISpec = Field(default_factory=LQISpec, description="Weights of the LQI baseline "
+                         "(LQR with integral action).")
     trajectory: Trajectory = Field(default_factory=lambda: Conic(type="conic"),
                                    description="The reference r(t); 'type' selects its kind.")
     disturbance: Disturbance = Field(default_factory=Disturbance)
@@ -1642,12 +1849,24 @@ class Scenario(_PluginControllers):
         if isinstance(v, int) and not 1 <= v <= 100_000:
             raise ValueError("a seed count must be 1..100000")
         if isinstance(v, tuple):
+            if len(v) > 100_000:
+                raise ValueError(f"at most 100000 seeds, got a list of {len(v)}")
             if not v or any(not 0 <= s <= MAX_SEED for s in v):
                 raise ValueError("seeds must be a non-empty list of non-negative integers "
                                  "below 2^63")
             if len(set(v)) != len(v):
                 raise ValueError("seeds must be distinct (a repeated seed is the same flight)")
         return v
+
+    # ---- Numeric ranges (reliability): where a value would overflow or make a matrix
+    # singular, the documented finite range (docs/reliability.md, NUMERIC_RANGES) is enforced
+    # here, once for the file, --set, with_values and every sweep point.
+    @model_validator(mode="after")
+    def _numeric_ranges(self) -> Scenario:
+        problem = numeric_range_problem(self)
+        if problem:
+            raise ValueError(problem)
+        return self
 
     @model_validator(mode="after")
     def _seeds_or_sweep(self) -> Scenario:
@@ -1808,10 +2027,12 @@ class Scenario(_PluginControllers):
         """
         from pydantic import ValidationError
 
+        from ..argcheck import need_mapping
         from ..errors import ConfigError
         from .messages import format_validation_error
         from .paths import set_path
 
+        need_mapping("with_values", "values", values)
         data = self.model_dump(mode="json", exclude_unset=False)
         for path, value in values.items():
             set_path(data, tuple(path.split(".")), value)
