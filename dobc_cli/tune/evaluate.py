@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -89,7 +90,8 @@ def _advisor(sc: Any, design: Any, cons: TuneConstraints) -> tuple[float, float,
     sys = loop_system(design, sc.true_vehicle())
     if cons.disk_margin is not None:
         pred = margins(sc, design, sys).predicted
-        dm = float(min(v["disk_margin"] for v in pred.values()))
+        dm = float(min(v["disk_margin"] for v in pred.values()  # each input, and all at once
+                       if isinstance(v, Mapping) and "disk_margin" in v))
         if not dm >= cons.disk_margin:
             problems.append(f"disk margin {dm:.3g} < {cons.disk_margin:g}")
     if cons.max_tilt is not None:
