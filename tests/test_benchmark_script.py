@@ -47,3 +47,13 @@ def test_batch_figures_compute():
               "batch_full_over_single"):
         assert out[k] > 0, k
     assert out["batch_max_abs_diff"] == 0.0  # the one loop body: equal bit for bit
+
+
+def test_tune_figures_compute():
+    import pytest
+
+    pytest.importorskip("optuna")
+    b = _load()
+    out = b.bench_tune(trials=2)
+    assert out["tune_trials"] == 2 and out["tune_trials_per_s"] > 0
+    assert out["tune_optuna_overhead"] > 0

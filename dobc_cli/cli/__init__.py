@@ -7,8 +7,8 @@ matplotlib, h5py) are imported inside the commands, so ``dobc --help`` starts fa
 ``common`` holds the app, the shared options and the one translation of the project's errors
 into an ``error:`` line and exit 2; the commands live in ``flying`` (validate, design, run,
 advise), ``files`` (show, compare, export, schema, init), ``studies`` (robustness, check,
-sweep; its progress bar and report tables in ``sweep_report``) and ``warmup`` (compile the
-kernels ahead). Importing this package registers them all on :data:`app`.
+sweep; its progress bar and report tables in ``sweep_report``), ``warmup`` (compile the
+kernels ahead) and ``tune`` (tune). Importing this package registers them all on :data:`app`.
 
 May import: everything below it (the library); nothing in the library imports it.
 """
@@ -20,7 +20,7 @@ import sys
 import typer
 
 from ..errors import one_line
-from . import files, flying, studies, warmup  # noqa: F401  (registers the commands)
+from . import files, flying, studies, tune, warmup  # noqa: F401  (registers the commands)
 from .common import EXIT_INVALID, app, interruptible
 from .studies import parse_axis
 
