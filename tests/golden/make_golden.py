@@ -2,7 +2,8 @@
 
 The golden data pins the single-flight results bit for bit, so that the shared loop body of
 single and batched flights (issue 25.2) can be shown to fly every shipped config exactly as
-the kernel before it did. Generated from the kernel of commit 215b60d (before the change):
+the kernel before it did. Generated from the kernel of commit 215b60d (before the change); the
+configs added since (wind_ltr, tune_*) from the shared loop body, every earlier entry unchanged:
 
     PYTHONPATH=<checkout> python tests/golden/make_golden.py tests/golden/flights.json
 
