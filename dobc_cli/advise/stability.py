@@ -57,10 +57,12 @@ def stability(scenario: Scenario, design: Design, sys: LoopSystem) -> Finding:
     msg = (f"the loop of the true plant (linearised at hover, {delay} sample(s) of measurement "
            f"delay) with the nominal design is {verdict(rho)}; with a delay one sample off the "
            f"design model's {model}: {offs}")
-    warn = not is_stable(rho) or any(not is_stable(v) for v in off.values())
-    if warn and is_stable(rho):
-        msg += " -- a one-sample timing error destabilises it"
-    return Finding("stability", WARNING if warn else NOTE, msg, pred)
+    # A warning when the loop as flown is unstable; a loop that one sample of timing error
+    # would destabilise is reported here (a note) and counted in the margins' delay margin,
+    # which warns when it is fragile.
+    if is_stable(rho) and any(not is_stable(v) for v in off.values()):
+        msg += " -- a one-sample timing error destabilises it (see the delay margin)"
+    return Finding("stability", NOTE if is_stable(rho) else WARNING, msg, pred)
 
 
 def delay_margin(pred: dict, Ts: float) -> float:

@@ -157,5 +157,8 @@ def tilt_unstable(scenario: Scenario, design: Design) -> Finding:
     where = ("the nonlinear plant will likely diverge" if plant == "nonlinear" else
              "the linear plant (linearised at hover) hides this; the nonlinear plant would "
              "likely diverge")
-    return Finding("tilt-unstable", WARNING, f"{at}, but {need}: {where} (a structured "
-                   "observer weight, controller.observer.ltr, raises the limit)", pred)
+    # On the linear plant the tilt never enters the dynamics flown (linear-validity already
+    # warns when the tilt leaves the small-angle range): a note, not a warning.
+    return Finding("tilt-unstable", WARNING if plant == "nonlinear" else NOTE,
+                   f"{at}, but {need}: {where} (a structured observer weight, "
+                   "controller.observer.ltr, raises the limit)", pred)
