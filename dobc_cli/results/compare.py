@@ -359,7 +359,7 @@ def run_colours(controllers: tuple[str, ...]) -> list[str]:
 
 def write_comparison(cmp: Compared, out_dir: Path) -> list[Path]:
     """Write ``compare_tracking.png``, ``compare_error.png`` and ``compare.csv`` all or
-    nothing (:class:`~dobc_cli.results.layout.StagedFiles`): a failure leaves the previous
+    nothing (:class:`~dobc_cli.results.layout.StagingDirectory`): a failure leaves the previous
     comparison as it was.
 
     Raises
@@ -372,7 +372,7 @@ def write_comparison(cmp: Compared, out_dir: Path) -> list[Path]:
 
     from ..errors import one_line
     from ..plots.flight import Drawn, error_figure, tracking_figure
-    from .layout import StagedFiles, atomic_write_text
+    from .layout import StagingDirectory, atomic_write_text
 
     out_dir = Path(out_dir)
     colours = run_colours(cmp.controllers)
@@ -391,7 +391,7 @@ def write_comparison(cmp: Compared, out_dir: Path) -> list[Path]:
         else:
             w.writerow([k, unit, *(_csv_cell(v, f.status == "ok")
                                    for v, f in zip(vals, cmp.flights, strict=True))])
-    staged = StagedFiles(out_dir)
+    staged = StagingDirectory(out_dir)
     with staged as stage:
         try:
             tracking_figure(runs, stage / "compare_tracking.png", f"compare{note}")

@@ -328,10 +328,10 @@ def default_out(path: Path, fmt: str) -> Path:
 
 def _write_files(files: dict[str, object], out: Path) -> list[Path]:
     """Write ``name -> writer(tmp_path)`` into ``out`` all or nothing
-    (:class:`~dobc_cli.results.layout.StagedFiles`)."""
-    from .layout import StagedFiles, atomic_write
+    (:class:`~dobc_cli.results.layout.StagingDirectory`)."""
+    from .layout import StagingDirectory, atomic_write
 
-    staged = StagedFiles(out)
+    staged = StagingDirectory(out)
     with staged as stage:
         for name, write in files.items():
             atomic_write(stage / name, write)

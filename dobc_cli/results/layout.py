@@ -141,7 +141,7 @@ def atomic_write_text(path: Path, text: str, *, exclusive: bool = False) -> None
     atomic_write(path, lambda p: p.write_text(text, encoding="utf-8"), exclusive=exclusive)
 
 
-class StagedFiles:
+class StagingDirectory:
     """Several files written all or nothing into a directory ``out`` (``dobc export``,
     ``dobc compare``).
 
@@ -150,6 +150,8 @@ class StagedFiles:
     one step, or moves the files into an existing ``out`` by rename (its other files are left
     alone). Leaving without :meth:`commit` (an exception, Ctrl-C) removes the staging
     directory: the previous files are as they were and no partial directory is left.
+    (:class:`dobc_cli.outpaths.StagedFiles` instead stages each file beside its target: for
+    writers that name their files one by one, such as ``dobc robustness``.)
     """
 
     def __init__(self, out: Path) -> None:
