@@ -42,6 +42,22 @@ MAX_STEPS = 1_000_000
 MAX_SEED = 2**63 - 1
 
 
+def check_seeds(v: Any) -> Any:
+    """A seed count (1..100000) or a list of distinct seeds (at most 100000, each in
+    [0, 2^63)): the one rule for ``seeds`` and the tune section's seed lists."""
+    if isinstance(v, int) and not 1 <= v <= 100_000:
+        raise ValueError("a seed count must be 1..100000")
+    if isinstance(v, tuple):
+        if len(v) > 100_000:
+            raise ValueError(f"at most 100000 seeds, got a list of {len(v)}")
+        if not v or any(not 0 <= s <= MAX_SEED for s in v):
+            raise ValueError("seeds must be a non-empty list of non-negative integers "
+                             "below 2^63")
+        if len(set(v)) != len(v):
+            raise ValueError("seeds must be distinct (a repeated seed is the same flight)")
+    return v
+
+
 def _has_bool(v: Any) -> bool:
     if v is True or v is False:
         return True
@@ -1452,15 +1468,7 @@ class Tune(_Model):
     @field_validator("seeds", "validation_seeds")
     @classmethod
     def _seed_list(cls, v: Any) -> Any:
-        if isinstance(v, int) and not 1 <= v <= 100_000:
-            raise ValueError("a seed count must be 1..100000")
-        if isinstance(v, tuple):
-            if not v or any(not 0 <= s <= MAX_SEED for s in v):
-                raise ValueError("seeds must be a non-empty list of non-negative integers "
-                                 "below 2^63")
-            if len(set(v)) != len(v):
-                raise ValueError("seeds must be distinct (a repeated seed is the same flight)")
-        return v
+        return check_seeds(v)
 
     @model_validator(mode="after")
     def _consistent(self) -> Tune:
@@ -1846,17 +1854,7 @@ class Scenario(_PluginControllers):
     @field_validator("seeds")
     @classmethod
     def _seeds(cls, v: int | tuple[int, ...] | None) -> int | tuple[int, ...] | None:
-        if isinstance(v, int) and not 1 <= v <= 100_000:
-            raise ValueError("a seed count must be 1..100000")
-        if isinstance(v, tuple):
-            if len(v) > 100_000:
-                raise ValueError(f"at most 100000 seeds, got a list of {len(v)}")
-            if not v or any(not 0 <= s <= MAX_SEED for s in v):
-                raise ValueError("seeds must be a non-empty list of non-negative integers "
-                                 "below 2^63")
-            if len(set(v)) != len(v):
-                raise ValueError("seeds must be distinct (a repeated seed is the same flight)")
-        return v
+        return check_seeds(v)
 
     # ---- Numeric ranges (reliability): where a value would overflow or make a matrix
     # singular, the documented finite range (docs/reliability.md, NUMERIC_RANGES) is enforced
