@@ -92,17 +92,25 @@ def augment_design_model(An: np.ndarray, Bn: np.ndarray, Cn: np.ndarray, d: np.n
     C1 = C0[:, order]
     if delay <= 0:
         return A1, B1, C1, na
-    n1 = A1.shape[0]
-    n = n1 + 4 * delay
+    A, C = delay_chain(A1, C1, delay)
+    return A, np.vstack([B1, np.zeros((4 * delay, 4))]), C, na
+
+
+def delay_chain(A0: np.ndarray, C0: np.ndarray, delay: int) -> tuple[np.ndarray, np.ndarray]:
+    """``A0`` with ``delay`` blocks of four output-delay states appended (``y_1(i+1) = C0
+    x(i)``, ``y_k(i+1) = y_(k-1)(i)``) and the output ``C`` that reads the oldest block,
+    ``y_m(i) = C0 x(i - delay)``: the one delay model of the observer's design model and of the
+    true plant the robustness map and the advisor linearise (``delay >= 1``)."""
+    n0 = A0.shape[0]
+    n = n0 + 4 * delay
     A = np.zeros((n, n))
-    A[:n1, :n1] = A1
-    A[n1:n1 + 4, :n1] = C1
+    A[:n0, :n0] = A0
+    A[n0:n0 + 4, :n0] = C0
     for k in range(1, delay):
-        A[n1 + 4 * k:n1 + 4 * k + 4, n1 + 4 * (k - 1):n1 + 4 * k] = np.eye(4)
-    B = np.vstack([B1, np.zeros((4 * delay, 4))])
+        A[n0 + 4 * k:n0 + 4 * k + 4, n0 + 4 * (k - 1):n0 + 4 * k] = np.eye(4)
     C = np.zeros((4, n))
     C[:, n - 4:] = np.eye(4)
-    return A, B, C, na
+    return A, C
 
 
 def observer_weight(Qo: object, opts: DesignOptions, nx_dobc: int, nx: int,

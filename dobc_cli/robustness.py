@@ -24,6 +24,7 @@ import numpy as np
 
 from .core.dynamics import linearise_hover, zoh
 from .design import Design, design_for
+from .design_model import delay_chain
 from .scenario import Scenario, Vehicle
 
 
@@ -94,16 +95,8 @@ def true_delay_plant(At: np.ndarray, Bt: np.ndarray, Et: np.ndarray, Cc: np.ndar
     Returns ``(At, Bt, Et, Cm, Ce)``: Cm the measured output, Ce the current (true) output."""
     if delay <= 0:
         return At, Bt, Et, Cc, Cc
-    n0 = At.shape[0]
-    n = n0 + 4 * delay
-    A = np.zeros((n, n))
-    A[:n0, :n0] = At
-    A[n0:n0 + 4, :n0] = Cc
-    for k in range(1, delay):
-        A[n0 + 4 * k:n0 + 4 * k + 4, n0 + 4 * (k - 1):n0 + 4 * k] = np.eye(4)
+    A, Cm = delay_chain(At, Cc, delay)
     pad = np.zeros((4 * delay, 4))
-    Cm = np.zeros((4, n))
-    Cm[:, n - 4:] = np.eye(4)
     return (A, np.vstack([Bt, pad]), np.vstack([Et, pad[:, :3]]), Cm,
             np.hstack([Cc, np.zeros((4, 4 * delay))]))
 
