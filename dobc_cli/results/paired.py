@@ -8,10 +8,11 @@ better), a diverged realisation scores +inf:
 * a **wins** seed s when ``a_s < b_s`` (so a survivor beats a diverged flight), **loses** when
   ``a_s > b_s``, **ties** when equal (both diverged: inf = inf);
 * the **win rate** is wins / (wins + losses) with its Wilson 95 % interval
-  (``scipy.stats.binomtest(...).proportion_ci(method="wilson")``);
+  (:func:`wilson_ci`: ``scipy.stats.binomtest(...).proportion_ci(method="wilson")``, bit for
+  bit);
 * the **sign test** p-value is the two-sided exact binomial test of wins out of
-  wins + losses against 1/2 (``scipy.stats.binomtest``); ties are dropped, as the sign test
-  does;
+  wins + losses against 1/2 (:func:`sign_test_p`: ``scipy.stats.binomtest(...).pvalue``, bit
+  for bit); ties are dropped, as the sign test does;
 * **p50 of the difference** ``a_s - b_s`` is over the seeds where both survived (the median of
   a paired difference, not the difference of the medians).
 """
@@ -26,6 +27,94 @@ import numpy as np
 
 #: Confidence level of the win rate's interval.
 CONFIDENCE = 0.95
+#: ``scipy.special.ndtri(0.5 + 0.5 * CONFIDENCE)``, the two-sided standard-normal quantile of
+#: the interval (tests/test_paired.py checks the literal).
+Z_CONFIDENCE = 1.959963984540054
+
+
+def _binomial(n: int) -> tuple:
+    """``(pmf, cdf, sf)`` of Binomial(n, 1/2) at one point, as ``scipy.stats.binom``'s
+    (the same Boost kernels, the same support and clipping), without importing scipy.stats
+    (~1.7 s: a third of a 1000-seed ``dobc run``)."""
+    try:
+        from scipy.special._ufuncs import _binom_cdf, _binom_pmf, _binom_sf
+    except ImportError:  # a SciPy without these private kernels: scipy.stats itself (slow)
+        from scipy.stats import binom
+
+        return (lambda x: float(binom.pmf(x, n, 0.5)), lambda x: float(binom.cdf(x, n, 0.5)),
+                lambda x: float(binom.sf(x, n, 0.5)))
+
+    def pmf(x: float) -> float:
+        if not 0 <= x <= n or math.floor(x) != x:
+            return 0.0
+        return min(max(float(_binom_pmf(x, n, 0.5)), 0.0), 1.0)
+
+    def cdf(x: float) -> float:
+        if x >= n:
+            return 1.0
+        if x < 0:
+            return 0.0
+        return min(max(float(_binom_cdf(math.floor(x), n, 0.5)), 0.0), 1.0)
+
+    def sf(x: float) -> float:
+        if x < 0:
+            return 1.0
+        if x >= n:
+            return 0.0
+        return min(max(float(_binom_sf(math.floor(x), n, 0.5)), 0.0), 1.0)
+
+    return pmf, cdf, sf
+
+
+def _search(a, d: float, lo: float, hi: float) -> float:
+    """scipy.stats' binary search for the two-sided test: ``i`` in ``[lo, hi]`` with
+    ``a(i) <= d < a(i + 1)`` (``a`` ascending there)."""
+    while lo < hi:
+        mid = lo + (hi - lo) // 2
+        midval = a(mid)
+        if midval < d:
+            lo = mid + 1
+        elif midval > d:
+            hi = mid - 1
+        else:
+            return mid
+    return lo if a(lo) <= d else lo - 1
+
+
+def sign_test_p(k: int, n: int) -> float:
+    """Two-sided exact binomial test of ``k`` successes in ``n >= 1`` trials against 1/2:
+    ``scipy.stats.binomtest(k, n, 0.5).pvalue``, the same computation (outcomes at most as
+    likely as ``k``, with scipy's relative tolerance 1e-7), bit for bit."""
+    pmf, cdf, sf = _binomial(n)
+    d = pmf(k)
+    rerr = 1 + 1e-7
+    half = 0.5 * n
+    if k == half:
+        return 1.0
+    if k < half:
+        ix = _search(lambda x1: -pmf(x1), -d * rerr, float(math.ceil(half)), n)
+        y = n - ix + int(d * rerr == pmf(ix))
+        pval = cdf(k) + sf(n - y)
+    else:
+        ix = _search(pmf, d * rerr, 0, float(math.floor(half)))
+        y = ix + 1
+        pval = cdf(y - 1) + sf(k - 1)
+    return min(1.0, pval)
+
+
+def wilson_ci(k: int, n: int) -> tuple[float, float]:
+    """Wilson score interval (:data:`CONFIDENCE`, two-sided) of ``k / n``, ``n >= 1``:
+    ``scipy.stats.binomtest(k, n).proportion_ci(CONFIDENCE, "wilson")``, the same formula
+    (Newcombe 1998; exact ends at k = 0 and k = n), bit for bit. (dobc's
+    :func:`~dobc_cli.montecarlo.wilson_interval` is the same interval written differently:
+    equal to ~1e-16, not bit for bit.)"""
+    z = Z_CONFIDENCE
+    p = k / n
+    denom = 2 * (n + z**2)
+    center = (2 * n * p + z**2) / denom
+    q = 1 - p
+    delta = z / denom * math.sqrt(4 * n * p * q + z**2)
+    return (0.0 if k == 0 else center - delta), (1.0 if k == n else center + delta)
 
 
 @dataclass(frozen=True)
@@ -81,8 +170,6 @@ def scored(status, values) -> np.ndarray:
 
 def paired(a: str, b: str, sa, va, sb, vb, metric: str) -> Paired:
     """The comparison of ``a`` (status ``sa``, values ``va`` per seed) with ``b``."""
-    from scipy.stats import binomtest
-
     xa, xb = scored(sa, va), scored(sb, vb)
     if xa.shape != xb.shape:
         raise ValueError(f"{a} and {b} flew different numbers of seeds")
@@ -93,9 +180,8 @@ def paired(a: str, b: str, sa, va, sb, vb, metric: str) -> Paired:
     diff = float(np.median(xa[ok] - xb[ok])) if ok.any() else math.nan
     decided = wins + losses
     if decided:
-        test = binomtest(wins, decided, 0.5)
-        ci = test.proportion_ci(confidence_level=CONFIDENCE, method="wilson")
-        rate, lo, hi, p = wins / decided, float(ci.low), float(ci.high), float(test.pvalue)
+        lo, hi = wilson_ci(wins, decided)
+        rate, p = wins / decided, sign_test_p(wins, decided)
     else:
         rate = lo = hi = math.nan
         p = 1.0
