@@ -191,9 +191,21 @@ class MonteCarlo:
         return {c: t.statistics() for c, t in self.tables.items()}
 
 
-# One flight's outcome: status, diverged_at [s], reason, metric vector in metric_names() order,
-# and its |e_xyz| series [m] (None beyond the band's first realisations).
-_Flight = tuple[str, float, str, np.ndarray, "np.ndarray | None"]
+@dataclass(frozen=True)
+class _Part:
+    """One controller's flights over consecutive seeds (what a worker sends back).
+
+    ``ok (n,)`` bool, ``diverged_at (n,)`` [s] (NaN where ok), ``reasons`` ("" where ok),
+    ``metrics (n, M)`` in :func:`~dobc_cli.scenario.metric_names` order (as flown: not yet
+    NaN where diverged), ``exyz (k, N+1)`` the |e_xyz| [m] of the first ``k`` seeds (the
+    band's, diverged ones included).
+    """
+
+    ok: np.ndarray
+    diverged_at: np.ndarray
+    reasons: tuple[str, ...]
+    metrics: np.ndarray
+    exyz: np.ndarray
 
 
 def error_norm(res) -> np.ndarray:
@@ -202,70 +214,122 @@ def error_norm(res) -> np.ndarray:
 
 
 def _fly(scenario: Scenario, design: object, seeds: Sequence[int],
-         n_series: int = 0) -> list[dict[str, _Flight]]:
+         n_series: int = 0) -> dict[str, _Part]:
     """Simulate every controller on each seed: metrics, and the |e_xyz| series of the first
     ``n_series`` seeds (for the band).
 
     One seed flies alone (:func:`dobc_cli.plugins.fly`: the built-ins by
     :func:`~dobc_cli.core.simulation.simulate`, metrics by :func:`~dobc_cli.metrics.metrics_of`);
-    several fly in batches of the same loop body (:func:`~dobc_cli.core.batch.run_batch`,
+    several fly in batches of the same loop body (:func:`~dobc_cli.core.batch.run_batches`,
     metrics by its compiled :func:`~dobc_cli.core.batch.batch_metrics`): the same flights and
-    metrics, bit for bit. A plug-in controller flies one seed at a time (its harness).
+    metrics, bit for bit. A seed's reference, disturbance, wind and noise are prepared once for
+    every batched controller (:func:`~dobc_cli.core.simulation.prepare_controllers`). A
+    plug-in controller flies one seed at a time (its harness).
     """
     from .metrics import metrics_of
     from .plugins import fly as simulate  # built-ins and plug-ins (docs/plugins.md)
 
     names = metric_names()
-    out: list[dict[str, _Flight]] = [{} for _ in seeds]
+    n, k = len(seeds), min(max(0, n_series), len(seeds))
+    n1 = scenario.design.n_steps + 1
     scs = [realisation(scenario, s) for s in seeds]
-    batched = [c for c in scenario.controllers if c not in scenario.plugins]
-    if len(seeds) == 1:
-        batched = []
+    batched = [c for c in scenario.controllers if c not in scenario.plugins] if n > 1 else []
+    out: dict[str, _Part] = {}
     for c in scenario.controllers:
         if c in batched:
             continue
+        rows = []
+        exyz = np.empty((k, n1))
         for i, sc in enumerate(scs):
             res = simulate(sc, design, c)
             m = metrics_of(res, sc.metrics, sc.duration)
-            out[i][c] = (res.status, float(res.diverged_at), res.diverged_reason,
-                         np.array([m[k] for k in names]),
-                         error_norm(res) if i < n_series else None)
-    if not batched:
-        return out
-    from .core.batch import MAX_BATCH, batch_metrics, run_batch
-    from .core.simulation import prepare
+            rows.append((res.status == "ok", float(res.diverged_at), res.diverged_reason,
+                         [m[key] for key in names]))
+            if i < k:
+                exyz[i] = error_norm(res)
+        out[c] = _Part(ok=np.array([r[0] for r in rows], dtype=bool),
+                       diverged_at=np.array([r[1] for r in rows]),
+                       reasons=tuple(r[2] for r in rows),
+                       metrics=np.array([r[3] for r in rows], dtype=float).reshape(n, -1),
+                       exyz=exyz)
+    if batched:
+        out.update(_fly_batched(scs, design, batched, k))
+    return {c: out[c] for c in scenario.controllers}
+
+
+def _fly_batched(scs: Sequence[Scenario], design: object, controllers: Sequence[str],
+                 k: int) -> dict[str, _Part]:
+    """:func:`_fly` of the built-in controllers, in batches (each seed prepared once)."""
+    from .core.batch import batch_metrics, run_batches
+    from .core.simulation import prepare_controllers
 
     sc0 = scs[0]
     tail = sc0.metrics.tail_start if sc0.metrics.tail_start is not None else 0.5 * sc0.duration
-    for c in batched:
-        for k in range(0, len(scs), MAX_BATCH):
-            res = run_batch([prepare(sc, design, c) for sc in scs[k:k + MAX_BATCH]])
-            mets = batch_metrics(res, tail, sc0.metrics.convergence_band, c)
-            for b in range(res.status.shape[0]):
-                i = k + b
-                ok = res.status[b] == 0
-                band = None
-                if i < n_series:
-                    band = np.sqrt(np.sum((res.y[b, :, :3] - res.r[b, :, :3]) ** 2, axis=1))
-                out[i][c] = ("ok" if ok else "diverged", float(res.diverged_at[b]),
-                             res.reasons[b], mets[b], band)
+    band = sc0.metrics.convergence_band
+    n, n1 = len(scs), sc0.design.n_steps + 1
+    inputs = [prepare_controllers(sc, design, controllers) for sc in scs]
+    out = {}
+    for j, c in enumerate(controllers):
+        ok = np.zeros(n, dtype=bool)
+        dat = np.full(n, math.nan)
+        reasons = [""] * n
+        mets = np.empty((n, len(metric_names())))
+        exyz = np.empty((k, n1))
+        for idx, res in run_batches([inp[j] for inp in inputs]):
+            pos = np.asarray(idx)
+            ok[pos] = res.status == 0
+            dat[pos] = res.diverged_at
+            for b, i in enumerate(idx):
+                reasons[i] = res.reasons[b]
+            mets[pos] = batch_metrics(res, tail, band, c)
+            keep = pos < k
+            if keep.any():
+                # (y - r)^2 summed over x, y, z in order per sample: error_norm's bits.
+                exyz[pos[keep]] = np.sqrt(np.sum(
+                    (res.y[keep, :, :3] - res.r[keep, :, :3]) ** 2, axis=2))
+        out[c] = _Part(ok=ok, diverged_at=dat, reasons=tuple(reasons), metrics=mets,
+                       exyz=exyz)
     return out
+
+
+def _joined(parts: Sequence[dict[str, _Part]], controllers: Sequence[str]
+            ) -> dict[str, _Part]:
+    """The parts of consecutive seed ranges, in order, as one per controller."""
+    if len(parts) == 1:
+        return dict(parts[0])
+    return {c: _Part(ok=np.concatenate([p[c].ok for p in parts]),
+                     diverged_at=np.concatenate([p[c].diverged_at for p in parts]),
+                     reasons=tuple(r for p in parts for r in p[c].reasons),
+                     metrics=np.vstack([p[c].metrics for p in parts]),
+                     exyz=np.vstack([p[c].exyz for p in parts]))
+            for c in controllers}
 
 
 def exyz_band(series: Sequence[np.ndarray], n_samples: int) -> np.ndarray:
     """Per sample, the :data:`BAND_PERCENTILES` of |e_xyz| over ``series`` (each (n_samples,),
     of a realisation that did not diverge) [m], (n_samples, 3); NaN when there is none."""
-    if not series:
+    if not len(series):
         return np.full((n_samples, len(BAND_PERCENTILES)), np.nan)
     arr = np.vstack(series)
     return np.column_stack([nanpercentile(arr, q) for q in BAND_PERCENTILES])
 
 
-def _pool_fly(args: tuple) -> list[dict[str, _Flight]]:
+#: The (scenario, design) a pool worker flies, set once per worker (:func:`_pool_setup`): a
+#: task carries only its seed range.
+_JOB: list = []
+
+
+def _pool_setup(scenario: Scenario, design: object) -> None:
     from .sweep.executors import limit_blas_once
 
     limit_blas_once()
-    return _fly(*args)
+    _JOB[:] = [scenario, design]
+
+
+def _pool_fly(args: tuple[int, int, int]) -> dict[str, _Part]:
+    lo, hi, n_series = args
+    scenario, design = _JOB
+    return _fly(scenario, design, scenario.seed_list()[lo:hi], n_series)
 
 
 def ranked(primary: np.ndarray, diverged_at: np.ndarray) -> np.ndarray:
@@ -310,16 +374,19 @@ def representative_seed(rule: str, seeds: np.ndarray, primary: np.ndarray,
 
 
 def _diverged_exyz(scenario: Scenario, design: object, c: str, seeds: np.ndarray,
-                   status: Sequence[str]) -> tuple | None:
-    """|e_xyz| of the first :data:`DIVERGED_MAX_DRAWN` diverged realisations of ``c``, flown
-    again (deterministic) rather than held for every seed; None when none diverged."""
+                   part: _Part) -> tuple | None:
+    """|e_xyz| of the first :data:`DIVERGED_MAX_DRAWN` diverged realisations of ``c``: kept
+    from the flights where the band's series were (the first :data:`BAND_MAX_REALISATIONS`),
+    the others flown again (deterministic); None when none diverged."""
     from .plugins import fly as simulate  # built-ins and plug-ins (docs/plugins.md)
 
-    idx = [k for k, st in enumerate(status) if st != "ok"][:DIVERGED_MAX_DRAWN]
-    if not idx or len(seeds) < 2:
+    idx = np.flatnonzero(~part.ok)[:DIVERGED_MAX_DRAWN]
+    if not idx.size or len(seeds) < 2:
         return None
-    series = [error_norm(simulate(realisation(scenario, int(seeds[k])), design, c))
-              for k in idx]
+    k = part.exyz.shape[0]
+    series = [part.exyz[i] if i < k else
+              error_norm(simulate(realisation(scenario, int(seeds[i])), design, c))
+              for i in idx]
     return seeds[idx].copy(), np.vstack(series)
 
 
@@ -354,48 +421,56 @@ def run_seeds(scenario: Scenario, *, workers: int | None = None,
     design = design_for(scenario)
     samples = n * len(scenario.controllers) * scenario.design.n_steps
     workers = workers if workers is not None else (os.cpu_count() or 1)
-    rows: list[dict[str, _Flight]] = []
     n_band = min(n, BAND_MAX_REALISATIONS)
+    parts: list[dict[str, _Part]] = []
     if n == 1 or workers <= 1 or samples < POOL_MIN_SAMPLES:
         step = max(1, math.ceil(n / 50))
         for i in range(0, n, step):
-            rows += _fly(scenario, design, seeds[i:i + step], max(0, n_band - i))
+            parts.append(_fly(scenario, design, seeds[i:i + step], n_band - i))
             if progress is not None:
-                progress(len(rows), n)
+                progress(min(n, i + step), n)
     else:
+        from .core.batch import MAX_BATCH
         from .sweep.executors import local_pool
 
-        _fly(scenario, design, seeds[:2])  # compile/load the kernels before the pool forks
-        size = max(1, math.ceil(n / (8 * workers)))
-        starts = range(0, n, size)
-        with local_pool(workers) as ex:
-            for part in ex.map(_pool_fly, [(scenario, design, seeds[i:i + size],
-                                            max(0, n_band - i)) for i in starts]):
-                rows += part
+        # The first seeds here load the compiled kernels before the pool forks (the workers
+        # inherit them); then full batches, sent as seed ranges (the job is the workers').
+        head = 2
+        parts.append(_fly(scenario, design, seeds[:head], n_band))
+        if progress is not None:
+            progress(head, n)
+        tasks = [(i, min(n, i + MAX_BATCH), max(0, n_band - i))
+                 for i in range(head, n, MAX_BATCH)]
+        with local_pool(workers, _pool_setup, (scenario, design)) as ex:
+            for (_, hi, _), part in zip(tasks, ex.map(_pool_fly, tasks), strict=True):
+                parts.append(part)
                 if progress is not None:
-                    progress(len(rows), n)
+                    progress(hi, n)
+    flown = _joined(parts, scenario.controllers)
     names = metric_names()
     seed_arr = np.asarray(seeds, dtype=np.int64)
     tables, runs, metrics = {}, {}, {}
-    parts = {}
+    stat = {}
     for c in scenario.controllers:
-        status = tuple(r[c][0] for r in rows)
-        vals = np.vstack([r[c][3] for r in rows])
-        vals[np.array([s != "ok" for s in status])] = np.nan
-        dat = np.array([r[c][1] if r[c][0] != "ok" else math.nan for r in rows])
-        parts[c] = (status, dat, {k: vals[:, j].copy() for j, k in enumerate(names)})
+        p = flown[c]
+        status = tuple("ok" if o else "diverged" for o in p.ok.tolist())
+        vals = p.metrics.copy()
+        vals[~p.ok] = np.nan
+        dat = np.where(p.ok, math.nan, p.diverged_at)
+        stat[c] = (status, dat, {k: vals[:, j].copy() for j, k in enumerate(names)})
     first = scenario.controllers[0]
     keep, rule = representative_seed(scenario.output.representative, seed_arr,
-                                     parts[first][2][PRIMARY_METRIC], parts[first][1], first)
+                                     stat[first][2][PRIMARY_METRIC], stat[first][1], first)
     sc = realisation(scenario, keep)
     for c in scenario.controllers:
-        status, dat, m = parts[c]
-        kept = [r[c][4] for r in rows[:n_band] if r[c][0] == "ok"]
+        status, dat, m = stat[c]
+        p = flown[c]
+        kept = p.exyz[p.ok[:n_band]]
         tables[c] = SeedTable(seeds=seed_arr, status=status, diverged_at=dat,
-                              reasons=tuple(r[c][2] for r in rows), metrics=m, series_seed=keep,
+                              reasons=p.reasons, metrics=m, series_seed=keep,
                               exyz_band=exyz_band(kept, scenario.design.n_steps + 1),
                               band_realisations=len(kept),
-                              diverged_exyz=_diverged_exyz(scenario, design, c, seed_arr, status),
+                              diverged_exyz=_diverged_exyz(scenario, design, c, seed_arr, p),
                               series_rule=rule)
         # The kept series is flown again (deterministic, ~1 ms) rather than held for every seed.
         runs[c] = simulate(sc, design, c)

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import inspect
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -368,6 +369,27 @@ def prepare(scenario: Scenario, design: Design, controller: str = "dobc") -> Loo
     pickle round trip, which drops them: the kernel is compiled per array type, and a writable
     variant would cost a second compilation.)
     """
+    return prepare_controllers(scenario, design, (controller,))[0]
+
+
+def prepare_controllers(scenario: Scenario, design: Design, controllers: Sequence[str]
+                        ) -> list[LoopInputs]:
+    """:func:`prepare` of one flight for several controllers, ``[prepare(scenario, design, c)
+    for c in controllers]`` equal value for value, the flight's own arrays (reference, input
+    disturbance, wind, measurement noise, the true plant) computed once.
+
+    With several controllers those arrays are SHARED between the returned inputs (the batched
+    kernel stacks them, reading only): a caller that writes into one input's ``r``, ``v``,
+    ``wind`` ... writes into all of them. A single controller's are its own, as
+    :func:`prepare`'s.
+    """
+    flight = _flight_inputs(scenario)
+    return [LoopInputs(**flight, **_controller_inputs(scenario, design, c, flight["r"]))
+            for c in controllers]
+
+
+def _flight_inputs(scenario: Scenario) -> dict:
+    """The :class:`LoopInputs` fields that do not depend on the controller (fresh arrays)."""
     dsg = scenario.design
     n, Ts = dsg.n_steps, float(dsg.Ts)
     true = scenario.true_vehicle()
@@ -387,16 +409,31 @@ def prepare(scenario: Scenario, design: Design, controller: str = "dobc") -> Loo
     else:
         v = _disturbance(dist, spec, omega, n, Ts)
         r = _reference(scenario.trajectory, start, n, Ts)
-    wind = wind_samples(scenario, n + 1, Ts)
     lim = scenario.plant.limits
     rot = scenario.plant.rotors
-    rotor = np.array([1.0 if rot.enabled else 0.0, rot.b_t, rot.k_d, rot.d_mm,
-                      rot.omega_min**2, rot.omega_max**2])
     sen = scenario.sensors
-    extra: dict = {"rotor": rotor, "motor": motor_vector(scenario),
-                   "meas_noise": measurement_noise(scenario, n + 1),
-                   "rate_divider": sen.rate_divider, "delay": sen.delay,
-                   "frame": HEADING if scenario.controller.frame == "heading" else WORLD}
+    return dict(
+        plant_kind=LINEAR if scenario.plant.model == "linear" else NONLINEAR,
+        Ad=Ad.copy(), Bd=Bd.copy(), Ed=Ed.copy(),
+        du0=np.array([(nominal.mass * nominal.g - true.mass * true.g), 0.0, 0.0, 0.0]),
+        params=pack_params(true.mass, true.g, true.inertia, true.drag),
+        hover_thrust=nominal.mass * nominal.g,
+        substeps=scenario.plant.substeps, Ts=Ts,
+        r=r, v=v, wind=wind_samples(scenario, n + 1, Ts),
+        x0=np.array(scenario.plant.initial_state.vector(), dtype=float),
+        limits=np.array([scenario.tilt_limit(), lim.max_position_error]),
+        rotor=np.array([1.0 if rot.enabled else 0.0, rot.b_t, rot.k_d, rot.d_mm,
+                        rot.omega_min**2, rot.omega_max**2]),
+        motor=motor_vector(scenario), meas_noise=measurement_noise(scenario, n + 1),
+        rate_divider=sen.rate_divider, delay=sen.delay,
+        frame=HEADING if scenario.controller.frame == "heading" else WORLD)
+
+
+def _controller_inputs(scenario: Scenario, design: Design, controller: str, r: np.ndarray
+                       ) -> dict:
+    """The :class:`LoopInputs` fields of ``controller`` (gains, observer, its initial state;
+    ``r`` the flight's reference, for the PID's ``rdot``)."""
+    extra: dict = {}
     K, A, B, Kob = (_readonly_view(design.K), _readonly_view(design.kernel_A),
                     _readonly_view(design.B), _readonly_view(design.Kob))
     xhat0 = np.zeros(design.nx)
@@ -426,27 +463,16 @@ def prepare(scenario: Scenario, design: Design, controller: str = "dobc") -> Loo
     elif controller == "pid":
         from ..baselines import pid_vector
 
+        nominal = scenario.design.model
         extra.update(ctrl_kind=PID, nv=0, pid=pid_vector(scenario.pid),
                      nominal=pack_params(nominal.mass, nominal.g, nominal.inertia,
                                          nominal.drag),
-                     rdot=np.ascontiguousarray(np.gradient(r, Ts, axis=0)))
+                     rdot=np.ascontiguousarray(np.gradient(r, float(scenario.design.Ts),
+                                                           axis=0)))
         xhat0 = np.zeros(3)
     elif controller != "dobc":
         raise ValueError(f"unknown controller {controller!r}; one of dobc, pid, lqr, lqi")
-    return LoopInputs(
-        plant_kind=LINEAR if scenario.plant.model == "linear" else NONLINEAR,
-        Ad=Ad.copy(), Bd=Bd.copy(), Ed=Ed.copy(),
-        du0=np.array([(nominal.mass * nominal.g - true.mass * true.g), 0.0, 0.0, 0.0]),
-        params=pack_params(true.mass, true.g, true.inertia, true.drag),
-        hover_thrust=nominal.mass * nominal.g,
-        substeps=scenario.plant.substeps, Ts=Ts,
-        K=K, A=A, B=B, Kob=Kob,
-        r=r, v=v, wind=wind,
-        x0=np.array(scenario.plant.initial_state.vector(), dtype=float),
-        xhat0=xhat0,
-        limits=np.array([scenario.tilt_limit(), lim.max_position_error]),
-        **extra,
-    )
+    return dict(K=K, A=A, B=B, Kob=Kob, xhat0=xhat0, **extra)
 
 
 #: The kernel's inputs, by name, in its argument order: read from its signature, so that the

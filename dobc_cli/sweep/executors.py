@@ -82,9 +82,12 @@ def limit_blas_once() -> None:
         _BLAS_LIMITED = True
 
 
-def worker_init(parent: int) -> None:
+def worker_init(parent: int, setup: Callable[..., object] | None = None,
+                setup_args: tuple = ()) -> None:
     """Pool initializer: leave Ctrl-C to the parent; exit if the parent dies (a SIGKILLed sweep
-    leaves no workers behind).
+    leaves no workers behind); then ``setup(*setup_args)`` if given (once per worker: e.g. the
+    job every task of the pool shares, inherited by a forked worker rather than pickled with
+    each task).
 
     ``parent`` is the sweep's pid, passed in rather than read here: a worker started after
     the parent died would otherwise take its new parent (init) for the sweep and never exit.
@@ -106,6 +109,8 @@ def worker_init(parent: int) -> None:
                 os._exit(1)
 
     threading.Thread(target=watch, name="dobc-orphan-watch", daemon=True).start()
+    if setup is not None:
+        setup(*setup_args)
 
 
 def start_method() -> str:
@@ -121,12 +126,16 @@ def start_method() -> str:
     return "fork" if ok else "spawn"
 
 
-def local_pool(workers: int) -> Executor:
+def local_pool(workers: int, setup: Callable[..., object] | None = None,
+               setup_args: tuple = ()) -> Executor:
+    """A local process pool of ``workers`` (:func:`start_method`, :func:`worker_init`;
+    ``setup(*setup_args)`` runs once in each worker)."""
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
 
     return ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context(start_method()),
-                               initializer=worker_init, initargs=(os.getpid(),))
+                               initializer=worker_init,
+                               initargs=(os.getpid(), setup, setup_args))
 
 
 #: Bound on connecting to a Dask scheduler [s]: the TCP connect and the scheduler's greeting
