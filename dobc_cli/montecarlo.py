@@ -133,9 +133,9 @@ def seed_statistics(metrics: dict[str, np.ndarray], n_diverged: int, n: int) -> 
     arr = np.column_stack([metrics[m] for m in names]) if names else np.zeros((n, 0))
     with warnings.catch_warnings(), np.errstate(invalid="ignore"):
         warnings.simplefilter("ignore", RuntimeWarning)  # no survivor: NaN statistics
+        p50, p95 = nanpercentiles(arr, (50.0, 95.0))
         stat = {"mean": np.nanmean(arr, axis=0), "std": np.nanstd(arr, axis=0),
-                "p50": nanpercentile(arr, 50.0), "p95": nanpercentile(arr, 95.0),
-                "max": np.nanmax(arr, axis=0)}
+                "p50": p50, "p95": p95, "max": np.nanmax(arr, axis=0)}
     out: dict[str, float] = {}
     for s in STATISTICS:
         for j, m in enumerate(names):
@@ -154,16 +154,25 @@ def nanpercentile(arr: np.ndarray, q: float) -> np.ndarray:
     ``numpy.nanpercentile`` but with ``inf`` kept (between two equal values, inf included, the
     value itself; numpy gives NaN from ``inf - inf``) and NaN for an all-NaN column, silently.
     """
+    return nanpercentiles(arr, (q,))[0]
+
+
+def nanpercentiles(arr: np.ndarray, qs: Sequence[float]) -> list[np.ndarray]:
+    """:func:`nanpercentile` for each of ``qs``, the columns sorted once."""
     srt = np.sort(arr, axis=0)  # NaN sort last
     k = np.sum(~np.isnan(arr), axis=0)
-    pos = np.maximum(k - 1, 0) * (q / 100.0)
-    lo = np.floor(pos).astype(np.int64)
-    hi = np.minimum(lo + 1, np.maximum(k - 1, 0))
-    vlo = np.take_along_axis(srt, lo[None], axis=0)[0]
-    vhi = np.take_along_axis(srt, hi[None], axis=0)[0]
-    with np.errstate(invalid="ignore"):
-        out = np.where(vlo == vhi, vlo, vlo + (vhi - vlo) * (pos - lo))
-    return np.where(k > 0, out, np.nan)
+    last = np.maximum(k - 1, 0)
+    out = []
+    for q in qs:
+        pos = last * (q / 100.0)
+        lo = np.floor(pos).astype(np.int64)
+        hi = np.minimum(lo + 1, last)
+        vlo = np.take_along_axis(srt, lo[None], axis=0)[0]
+        vhi = np.take_along_axis(srt, hi[None], axis=0)[0]
+        with np.errstate(invalid="ignore"):
+            val = np.where(vlo == vhi, vlo, vlo + (vhi - vlo) * (pos - lo))
+        out.append(np.where(k > 0, val, np.nan))
+    return out
 
 
 @dataclass(frozen=True)
@@ -310,8 +319,8 @@ def exyz_band(series: Sequence[np.ndarray], n_samples: int) -> np.ndarray:
     of a realisation that did not diverge) [m], (n_samples, 3); NaN when there is none."""
     if not len(series):
         return np.full((n_samples, len(BAND_PERCENTILES)), np.nan)
-    arr = np.vstack(series)
-    return np.column_stack([nanpercentile(arr, q) for q in BAND_PERCENTILES])
+    arr = series if isinstance(series, np.ndarray) else np.vstack(series)
+    return np.column_stack(nanpercentiles(arr, BAND_PERCENTILES))
 
 
 #: The (scenario, design) a pool worker flies, set once per worker (:func:`_pool_setup`): a
@@ -320,7 +329,7 @@ _JOB: list = []
 
 
 def _pool_setup(scenario: Scenario, design: object) -> None:
-    from .sweep.executors import limit_blas_once
+    from .core.blas import limit_blas_once
 
     limit_blas_once()
     _JOB[:] = [scenario, design]
@@ -407,6 +416,14 @@ def run_seeds(scenario: Scenario, *, workers: int | None = None,
     -------
     MonteCarlo
     """
+    from .core.blas import single_threaded_blas
+
+    with single_threaded_blas():  # tiny matrices here: one thread each (core.blas)
+        return _run_seeds(scenario, workers, progress)
+
+
+def _run_seeds(scenario: Scenario, workers: int | None,
+               progress: Callable[[int, int], None] | None) -> MonteCarlo:
     import os
 
     from .design import design_for

@@ -145,13 +145,32 @@ def with_measured(findings: tuple[Finding, ...], max_tilt: float) -> tuple[Findi
 
 
 def advise(scenario: Scenario, design: Design) -> tuple[Finding, ...]:
-    """Every finding for a scenario and its design, warnings first (order otherwise fixed)."""
-    sys = scenario_loop(design, scenario)
-    found = [plausibility(scenario), stability(scenario, design, sys),
-             steady_error(scenario, design, sys), omega_detuned(scenario, design),
-             d_roots(design), observer_gain(design, sys), yaw_unstable(scenario, design),
-             tilt_unstable(scenario, design), linear_validity(scenario, sys),
-             margins(scenario, design, sys)]
+    """Every finding for a scenario and its design, warnings first (order otherwise fixed).
+
+    Kept on disk for the next run of the same scenario and design (:mod:`.cache`); computed
+    with one BLAS thread (:func:`dobc_cli.core.blas.single_threaded_blas`: some hundred
+    factorisations of matrices of a few dozen rows, three times faster so)."""
+    from . import cache
+
+    path = cache.advice_file(scenario, design)
+    found = cache.load(path) if path is not None else None
+    if found is None:
+        found = _advise(scenario, design)
+        if path is not None:
+            cache.store(path, found)
+    return found
+
+
+def _advise(scenario: Scenario, design: Design) -> tuple[Finding, ...]:
+    from ..core.blas import single_threaded_blas
+
+    with single_threaded_blas():
+        sys = scenario_loop(design, scenario)
+        found = [plausibility(scenario), stability(scenario, design, sys),
+                 steady_error(scenario, design, sys), omega_detuned(scenario, design),
+                 d_roots(design), observer_gain(design, sys), yaw_unstable(scenario, design),
+                 tilt_unstable(scenario, design), linear_validity(scenario, sys),
+                 margins(scenario, design, sys)]
     found = [f for f in found if f is not None]
     return tuple(sorted(found, key=lambda f: f.severity != WARNING))
 

@@ -1,5 +1,5 @@
-"""Where chunks run: the local process pool (BLAS threads, start method, orphan guard) or
-a Dask cluster."""
+"""Where chunks run: the local process pool (BLAS threads: :mod:`dobc_cli.core.blas`; start
+method, orphan guard) or a Dask cluster."""
 
 from __future__ import annotations
 
@@ -9,77 +9,14 @@ from collections.abc import Callable
 from concurrent.futures import Executor
 from typing import Any
 
+from ..core.blas import limit_blas_once, set_blas_threads
 from ..errors import ConfigError
 
 #: Local worker processes per core at most (``--workers`` above it is reduced, with a note).
 MAX_WORKERS_PER_CORE = 4
 
-
-_BLAS_NAMES = ("openblas", "scipy_openblas")
-
-
-_BLAS_SUFFIXES = ("", "64_")
-
-
-_BLAS_LIMITED = False
-
-
-def set_blas_threads(n: int) -> list[tuple[Callable[[int], Any], int]]:
-    """Set the thread count of every OpenBLAS loaded in this process (numpy's and scipy's).
-
-    A flight does thousands of tiny matrix operations; a threaded BLAS in each of several worker
-    processes only spins on the cores the other workers need (measured: 4-8 ms per point instead
-    of 0.8 ms with 2 workers on 2 cores). Linux only (libraries found in ``/proc/self/maps``);
-    elsewhere nothing is done.
-
-    Parameters
-    ----------
-    n : int
-        Threads per OpenBLAS [-].
-
-    Returns
-    -------
-    list of (setter, previous count)
-        To restore the previous counts.
-    """
-    import ctypes
-
-    try:
-        with open("/proc/self/maps", encoding="utf-8", errors="replace") as f:
-            libs = sorted({ln.split()[-1] for ln in f if "openblas" in ln.lower() and ".so" in ln})
-    except OSError:
-        return []
-    out = []
-    for path in libs:
-        try:
-            lib = ctypes.CDLL(path)
-        except OSError:
-            continue
-        for name in _BLAS_NAMES:
-            for suffix in _BLAS_SUFFIXES:
-                setter = getattr(lib, f"{name}_set_num_threads{suffix}", None)
-                getter = getattr(lib, f"{name}_get_num_threads{suffix}", None)
-                if setter is None or getter is None:
-                    continue
-                getter.restype = ctypes.c_int
-                setter.argtypes = [ctypes.c_int]
-                out.append((setter, int(getter())))
-                setter(n)
-                break
-            else:
-                continue
-            break
-    return out
-
-
-def limit_blas_once() -> None:
-    """Single-threaded BLAS in this (worker) process, once."""
-    global _BLAS_LIMITED
-    if not _BLAS_LIMITED:
-        import scipy.linalg  # noqa: F401 - load scipy's OpenBLAS before limiting it
-
-        set_blas_threads(1)
-        _BLAS_LIMITED = True
+__all__ = ["MAX_WORKERS_PER_CORE", "dask_executor", "limit_blas_once", "local_pool",
+           "probe_scheduler", "set_blas_threads", "shutdown", "start_method", "worker_init"]
 
 
 def worker_init(parent: int, setup: Callable[..., object] | None = None,

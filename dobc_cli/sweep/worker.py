@@ -113,7 +113,7 @@ def run_chunk(plan: SweepPlan, indices: Sequence[int], save_series: bool) -> Chu
         Also return the packed time series.
     """
     from ..core.batch import batch_metrics, flight_metrics, run_batches
-    from ..core.simulation import prepare
+    from ..core.simulation import prepare_controllers
     from ..design import compute_design, design_for
     from ..plugins import fly as simulate  # built-ins and plug-ins (docs/plugins.md)
 
@@ -142,25 +142,48 @@ def run_chunk(plan: SweepPlan, indices: Sequence[int], save_series: bool) -> Chu
             packed[(j, c)] = pack_series(int(indices[j]) * nc + c, res)
 
     # Every listed controller flies each point (the same scenario and realisation): the
-    # built-ins prepared here and flown below in batches of flights that share a design and
-    # models (core.batch.batch_key), a plug-in at once by its harness.
+    # built-ins prepared here (the point's reference, disturbance, wind and noise once for all
+    # of them) and flown below in batches of flights that share a design and models
+    # (core.batch.batch_key), a plug-in at once by its harness.
     slots: list[tuple[int, int, object]] = []
     inputs = []
     for j, p in enumerate(indices):
         p = int(p)
         if hook is not None:
             hook(p)
+        try:
+            sc = point_scenario(plan, p)
+            design = design_for(sc)
+        except Exception as e:
+            for c in range(nc):
+                failed(j, c, e)
+            continue
+        built_in = []
         for c, controller in enumerate(plan.controllers):
+            if controller not in sc.plugins:
+                built_in.append(c)
+                continue
             try:
-                sc = point_scenario(plan, p)
-                if controller in sc.plugins:
-                    res = simulate(sc, design_for(sc), controller)
-                    record(j, c, res, flight_metrics(res, sc.metrics, sc.duration))
-                    continue
-                inputs.append(prepare(sc, design_for(sc), controller))
+                res = simulate(sc, design, controller)
+                record(j, c, res, flight_metrics(res, sc.metrics, sc.duration))
             except Exception as e:
                 failed(j, c, e)
-                continue
+        if not built_in:
+            continue
+        try:
+            prepared = prepare_controllers(sc, design, [plan.controllers[c] for c in built_in])
+        except Exception:  # one controller's inputs fail (e.g. a failed LQI design): each alone
+            prepared = None
+        for k, c in enumerate(built_in):
+            if prepared is None:
+                try:
+                    inp = prepare_controllers(sc, design, [plan.controllers[c]])[0]
+                except Exception as e:
+                    failed(j, c, e)
+                    continue
+            else:
+                inp = prepared[k]
+            inputs.append(inp)
             slots.append((j, c, sc))
     for pos, res in run_batches(inputs):
         groups: dict[tuple, list[int]] = {}
@@ -174,7 +197,15 @@ def run_chunk(plan: SweepPlan, indices: Sequence[int], save_series: bool) -> Chu
             vals[ks] = batch_metrics(res, tail, band, ctrl)[ks]
         for k, q in enumerate(pos):
             j, c, _ = slots[q]
-            record(j, c, res.flight(k, plan.controllers[c]), vals[k])
+            if save_series:
+                record(j, c, res.flight(k, plan.controllers[c]), vals[k])
+                continue
+            # As record() of res.flight(k): the same values, without building the flight.
+            mets[j, c] = vals[k]
+            status[j, c] = DIVERGED if res.status[k] else OK
+            dat[j, c] = res.diverged_at[k]
+            if res.reasons[k]:
+                reasons[(j, c)] = res.reasons[k]
     series: list[bytes] | None = None
     if save_series:
         series = [packed.get((j, c), b"") for j in range(n) for c in range(nc)]
