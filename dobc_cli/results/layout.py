@@ -202,6 +202,28 @@ def _ds(group, name: str, data: np.ndarray, units: str, columns=None) -> None:
         d.attrs["columns"] = ", ".join(columns)
 
 
+def _float_attrs(obj, values: Mapping[str, float]) -> None:
+    """``obj.attrs[k] = v`` for each item, a float through h5py's low-level calls: the same
+    attribute (a float64 scalar, what ``attrs[k] = v`` makes), at half the cost (a multi-seed
+    result has some 600 of them: the statistics and the metrics); other values as usual."""
+    from h5py import h5a, h5s, h5t
+
+    f64 = np.dtype("float64")
+    htype, mtype = h5t.py_create(f64, logical=True), h5t.py_create(f64)
+    for k, v in values.items():
+        if not isinstance(v, float):
+            obj.attrs[k] = v
+            continue
+        name = k.encode("utf-8")
+        if h5a.exists(obj.id, name):
+            h5a.delete(obj.id, name)
+        attr = h5a.create(obj.id, name, htype, h5s.create_simple(()))
+        try:
+            attr.write(np.asarray(v, dtype=f64), mtype=mtype)
+        finally:
+            attr.close()
+
+
 def _write_seeds(rg, table) -> None:
     """``/runs/<c>/seeds`` and ``/runs/<c>/statistics`` of a multi-seed run."""
     import h5py
@@ -233,8 +255,7 @@ def _write_seeds(rg, table) -> None:
             "|e_xyz| of the first diverged realisations (rows: attribute seeds), NaN after "
             "the divergence")
     st = rg.create_group("statistics")
-    for k, v in table.statistics().items():  # over the realisations that did not diverge
-        st.attrs[k] = v
+    _float_attrs(st, table.statistics())  # over the realisations that did not diverge
 
 
 def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
@@ -328,8 +349,7 @@ def write_result(path: Path, *, config_yaml: str, seed: int, name: str, design,
                 rg.attrs["diverged_at"] = res.diverged_at
                 rg.attrs["diverged_reason"] = res.diverged_reason
                 mg = rg.create_group("metrics")
-                for k, val in metrics[ctrl].items():
-                    mg.attrs[k] = float(val)
+                _float_attrs(mg, {k: float(val) for k, val in metrics[ctrl].items()})
                 mg.attrs["units"] = json.dumps({k: metric_unit(k) for k in metrics[ctrl]})
                 if seed_tables is not None:
                     _write_seeds(rg, seed_tables[ctrl])
