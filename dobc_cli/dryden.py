@@ -428,6 +428,15 @@ def _discretise(params: DrydenParams, dt: float) -> DiscreteDryden:
     return DiscreteDryden(Phi=phi_full, Lq=lq_full, C=c_full, P0=p0_full, dt=dt)
 
 
+@lru_cache(maxsize=64)
+def _stationary_factor(params: DrydenParams, dt: float) -> np.ndarray:
+    """``_lower_factor(P0)`` of :func:`discretise` (memoised with it, read-only): the first
+    sample's covariance factor, the same for every seed."""
+    low = _lower_factor(_discretise(params, dt).P0)
+    low.setflags(write=False)
+    return low
+
+
 @numba.njit(cache=True)
 def _propagate(phi: np.ndarray, drive: np.ndarray, x: np.ndarray) -> None:  # pragma: no cover
     """``x[k + 1] = Phi x[k] + drive[k]`` for ``k = 0 .. len(x) - 2``, in place (``x[0]`` set).
@@ -489,7 +498,7 @@ def generate(
     gusts = np.zeros((n_samples, 3))
     if n_samples == 0:
         return gusts
-    x0 = _lower_factor(disc.P0) @ z[0]
+    x0 = _stationary_factor(params, dt) @ z[0]
     drive = z[1:] @ disc.Lq.T  # drive[k] = Lq e[k], the noise entering x[k+1]
     x = np.empty((n_samples, n))
     x[0] = x0

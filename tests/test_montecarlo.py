@@ -264,7 +264,7 @@ def test_zero_and_x_mean_wind_keep_the_world_axes():
 
 
 def test_airspeed_auto():
-    from dobc_cli.core.simulation import auto_airspeed
+    from dobc_cli.core.inputs import auto_airspeed
 
     hover = make({"trajectory": {"type": "hover"},
                   "wind": {"enabled": True, "airspeed": "auto", "intensities": [0, 0, 0]}})

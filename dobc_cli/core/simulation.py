@@ -23,13 +23,9 @@ and runs the loop in one numba-compiled kernel (:func:`dobc_cli.core.loop.closed
 allocates nothing per step). It knows nothing of YAML, HDF5, plots or the CLI beyond the frozen
 :class:`Scenario` it is given.
 
-The parts of :func:`prepare` that are pure functions of frozen (hashable) scenario sections are
-memoised: the ZOH of the true plant per (vehicle, Ts), the wind per (wind section, seed, N, Ts),
-the input disturbance per (disturbance section, D, N, Ts) and the reference per (trajectory,
-start, N, Ts). A sweep over the plant parameters therefore pays for the gusts once. The cached
-arrays are read-only and :func:`prepare` hands out copies, so results are exactly those of the
-uncached computation and a caller cannot corrupt the cache. Flights longer than
-:data:`CACHE_MAX_STEPS` are not cached (memory).
+The input arrays are memoised where they are pure functions of frozen scenario sections
+(:mod:`.inputs`); :func:`prepare` hands out copies, so results are exactly those of the
+uncached computation and a caller cannot corrupt the cache.
 """
 
 from __future__ import annotations
@@ -38,24 +34,29 @@ import inspect
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from functools import lru_cache
 
 import numpy as np
 
-from ..conventions import (
-    N_STATES,
-    OUTPUT_IDX,
-    PSI,
-    X,
-    Y,
-    Z,
-)
+from ..conventions import OUTPUT_IDX
 from ..design import Design
-from ..disturbance import d_coefficients, input_disturbance
-from ..scenario import Disturbance, Scenario, Vehicle, Wind
-from ..trajectory import reference
+from ..scenario import Scenario
 from .compiled import announce
-from .dynamics import linearise_hover, pack_params, zoh
+from .dynamics import pack_params
+from .inputs import (
+    _NO_ZOH,
+    _disturbance,
+    _disturbance_cached,
+    _plant_zoh,
+    _readonly_view,
+    _reference,
+    _reference_cached,
+    _reference_key,
+    _reference_rate,
+    _start,
+    measurement_noise,
+    motor_vector,
+    wind_samples,
+)
 from .kernel import (
     HEADING,
     LINEAR,
@@ -180,175 +181,6 @@ class LoopInputs:
     use_dfb: int = 0
 
 
-#: Longest flight [samples] whose prepared arrays are memoised. An entry holds about 32 kB per
-#: 1000 samples; with :data:`_CACHE_SIZE` entries per cache the caches stay below ~60 MB.
-CACHE_MAX_STEPS = 20_000
-_CACHE_SIZE = 32
-
-
-def _readonly(a: np.ndarray) -> np.ndarray:
-    a = np.ascontiguousarray(a)
-    a.setflags(write=False)
-    return a
-
-
-def _readonly_view(a: np.ndarray) -> np.ndarray:
-    v = np.ascontiguousarray(a).view()
-    v.setflags(write=False)
-    return v
-
-
-def wind_samples(scenario: Scenario, n_samples: int, Ts: float) -> np.ndarray:
-    """Wind velocity at each sample [m/s], (n_samples, 3): mean plus Dryden gusts.
-
-    The gusts are held over each sample (like the inputs); their exact discretisation makes the
-    sampled statistics independent of Ts and of the RK4 substeps. Returns a new writable array
-    (memoised underneath, see the module docstring).
-    """
-    w = scenario.wind
-    gust = scenario.gust_seed() if w.enabled else None
-    n_samples, Ts = int(n_samples), float(Ts)
-    if w.enabled and w.airspeed == "auto":
-        w = w.model_copy(update={"airspeed": auto_airspeed(scenario)})
-    if n_samples > CACHE_MAX_STEPS:
-        return _wind(w, gust, n_samples, Ts)
-    return _wind_cached(w, gust, n_samples, Ts).copy()
-
-
-def auto_airspeed(scenario: Scenario) -> float:
-    """The Dryden airspeed of ``wind.airspeed: auto`` [m/s].
-
-    Frozen turbulence is swept past the vehicle at its speed relative to the air, so V is the
-    time average of ``|dr/dt - mean wind|`` over the reference, floored at
-    :data:`~dobc_cli.scenario.AIRSPEED_FLOOR` (1 m/s): a hovering vehicle in still air has no
-    meaningful Dryden airspeed, and the filters' time constants ``L/V`` grow without bound as
-    V -> 0.
-    """
-    from ..scenario import AIRSPEED_FLOOR
-
-    dsg = scenario.design
-    n, Ts = dsg.n_steps, float(dsg.Ts)
-    r = (_reference_cached(scenario.trajectory, _start(scenario), n, Ts) if n <= CACHE_MAX_STEPS
-         else _reference(scenario.trajectory, _start(scenario), n, Ts))
-    rel = np.gradient(r[:, :3], Ts, axis=0) - np.asarray(scenario.wind.mean, dtype=float)
-    return max(AIRSPEED_FLOOR, float(np.mean(np.linalg.norm(rel, axis=1))))
-
-
-def mean_wind_axes(mean: tuple[float, float, float]) -> np.ndarray:
-    """Rotation (3, 3) from the turbulence axes (u, v, w) to world (x, y, z).
-
-    u lies along the mean wind's horizontal direction, v is horizontal to its left, w is world
-    z (the MIL and JSBSim convention); without a horizontal mean wind, the world axes.
-    """
-    mx, my = float(mean[0]), float(mean[1])
-    h = math.hypot(mx, my)
-    if h == 0.0:
-        return np.eye(3)
-    c, s = mx / h, my / h
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _wind(w: Wind, gust: int | tuple | None, n_samples: int, Ts: float) -> np.ndarray:
-    if not w.enabled:
-        return np.zeros((n_samples, 3))
-    out = np.tile(np.asarray(w.mean, dtype=float), (n_samples, 1))
-    from ..dryden import DrydenParams, generate
-
-    L, sig = w.resolved()
-    seed = gust if isinstance(gust, int) else np.random.SeedSequence(list(gust))
-    gusts = generate(DrydenParams(form=w.form, airspeed=w.airspeed, scale_lengths=L,
-                                  intensities=sig), Ts, n_samples, np.random.default_rng(seed))
-    rot = mean_wind_axes(w.mean)
-    # The identity case adds the gusts unrotated, so a wind along x is bit-identical to before.
-    out += gusts if np.array_equal(rot, np.eye(3)) else gusts @ rot.T
-    return np.ascontiguousarray(out)
-
-
-@lru_cache(maxsize=_CACHE_SIZE)
-def _wind_cached(w: Wind, gust: int | tuple | None, n_samples: int, Ts: float) -> np.ndarray:
-    return _readonly(_wind(w, gust, n_samples, Ts))
-
-
-#: Placeholder (Ad, Bd, Ed) of the nonlinear plant (zeros: read by nothing).
-_NO_ZOH = (_readonly(np.zeros((12, 12))), _readonly(np.zeros((12, 4))),
-           _readonly(np.zeros((12, 3))))
-
-
-@lru_cache(maxsize=256)
-def _plant_zoh(true: Vehicle, Ts: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(Ad, Bd, Ed): ZOH at Ts of the hover linearisation of the true plant (read-only)."""
-    Ac, Bc, _, Ec = linearise_hover(true.mass, true.g, true.inertia, true.drag)
-    Ad, BdE = zoh(Ac, np.hstack([Bc, Ec]), Ts)
-    return _readonly(Ad), _readonly(BdE[:, :4]), _readonly(BdE[:, 4:])
-
-
-def _disturbance(dist: Disturbance, spec: object, omega_d: float, n: int, Ts: float
-                 ) -> np.ndarray:
-    dgen = d_coefficients(spec, omega_d)
-    rng = np.random.default_rng(dist.seed)
-    return input_disturbance(dgen, np.array(dist.intensity), np.array(dist.constant), n, Ts, rng,
-                             dist.step.time if dist.step else None,
-                             np.array(dist.step.value) if dist.step else None)
-
-
-@lru_cache(maxsize=_CACHE_SIZE)
-def _disturbance_cached(dist: Disturbance, spec: object, omega_d: float, n: int, Ts: float
-                        ) -> np.ndarray:
-    return _readonly(_disturbance(dist, spec, omega_d, n, Ts))
-
-
-def _reference(traj: object, start: tuple, n: int, Ts: float) -> np.ndarray:
-    t = np.arange(n + 1) * Ts
-    return np.ascontiguousarray(reference(traj, t, start=np.array(start)))
-
-
-@lru_cache(maxsize=_CACHE_SIZE)
-def _reference_cached(traj: object, start: tuple, n: int, Ts: float) -> np.ndarray:
-    return _readonly(_reference(traj, start, n, Ts))
-
-
-def measurement_noise(scenario: Scenario, n_samples: int) -> np.ndarray:
-    """Measurement noise plus bias per sample in state order, ``(n_samples, 12)``.
-
-    One standard-normal block ``(n_samples, 12)`` from ``numpy.random.default_rng(
-    SeedSequence(scenario.sensor_seed()))`` scaled per state by
-    :meth:`~dobc_cli.scenario.SensorNoise.state_sigmas`: every controller gets the identical
-    noise on x, y, z, psi, and the PID's further noise (velocity, angles, rates) does not
-    change it. Zeros when the sensors are perfect.
-    """
-    sen = scenario.sensors
-    out = np.zeros((n_samples, N_STATES))
-    sig = np.array(sen.noise.state_sigmas())
-    if sig.any():
-        seed = scenario.sensor_seed()
-        seed = seed if isinstance(seed, int) else np.random.SeedSequence(list(seed))
-        out += np.random.default_rng(seed).standard_normal((n_samples, N_STATES)) * sig
-    if any(sen.bias.position) or sen.bias.yaw:
-        out[:, [X, Y, Z]] += np.array(sen.bias.position)
-        out[:, PSI] += sen.bias.yaw
-    return out
-
-
-def motor_vector(scenario: Scenario) -> np.ndarray:
-    """The kernel's motor parameters (:attr:`LoopInputs.motor`); zeros when off."""
-    mot, rot = scenario.plant.motors, scenario.plant.rotors
-    if not mot.enabled:
-        return np.zeros(MOTOR_LEN)
-    h = scenario.design.Ts / scenario.plant.substeps
-    tau = mot.time_constant
-    rate = mot.rate_limit if mot.rate_limit is not None else math.inf
-    nominal = scenario.design.model
-    # The rotors start at the design model's hover (what u = 0 commands).
-    omega0 = math.sqrt(nominal.mass * nominal.g / (4.0 * rot.b_t))
-    return np.array([1.0, math.exp(-0.5 * h / tau), math.exp(-h / tau), 0.5 * h * rate,
-                     h * rate, omega0])
-
-
-def _start(scenario: Scenario) -> tuple[float, float, float, float]:
-    ini = scenario.plant.initial_state
-    return (*ini.position, ini.attitude[2])
-
-
 def prepare(scenario: Scenario, design: Design, controller: str = "dobc") -> LoopInputs:
     """Resolve a scenario and its design into kernel inputs (reference, disturbance, matrices).
 
@@ -402,13 +234,13 @@ def _flight_inputs(scenario: Scenario) -> dict:
         Ad, Bd, Ed = _NO_ZOH
     dist = scenario.disturbance
     spec, omega = scenario.disturbance_generator()
-    start = _start(scenario)
-    if n <= CACHE_MAX_STEPS:
+    key = _reference_key(scenario)
+    if key is not None:
         v = _disturbance_cached(dist, spec, omega, n, Ts).copy()
-        r = _reference_cached(scenario.trajectory, start, n, Ts).copy()
+        r = _reference_cached(*key).copy()
     else:
         v = _disturbance(dist, spec, omega, n, Ts)
-        r = _reference(scenario.trajectory, start, n, Ts)
+        r = _reference(scenario.trajectory, _start(scenario), n, Ts)
     lim = scenario.plant.limits
     rot = scenario.plant.rotors
     sen = scenario.sensors
@@ -467,8 +299,7 @@ def _controller_inputs(scenario: Scenario, design: Design, controller: str, r: n
         extra.update(ctrl_kind=PID, nv=0, pid=pid_vector(scenario.pid),
                      nominal=pack_params(nominal.mass, nominal.g, nominal.inertia,
                                          nominal.drag),
-                     rdot=np.ascontiguousarray(np.gradient(r, float(scenario.design.Ts),
-                                                           axis=0)))
+                     rdot=_reference_rate(r, float(scenario.design.Ts), _reference_key(scenario)))
         xhat0 = np.zeros(3)
     elif controller != "dobc":
         raise ValueError(f"unknown controller {controller!r}; one of dobc, pid, lqr, lqi")
