@@ -27,8 +27,9 @@ import numpy as np
 
 from ..scenario import Scenario
 from .compiled import announce, njit
+from .dynamics import LANES
 from .kernel import LINEAR, OK
-from .loop import flights, plant_rows
+from .loop import LANE_MIN, flight_lanes, flights, plant_rows
 from .simulation import LoopInputs, SimResult, _divergence_detail, prepare
 
 #: Flights per compiled call at most (the outputs of 64 flights of 900 samples take ~25 MB; the
@@ -174,8 +175,11 @@ def run_batch(inputs: Sequence[LoopInputs], timings: dict[str, float] | None = N
     step = np.zeros(nb, dtype=np.int64)
     f = first
     t1 = time.perf_counter()
-    with announce("batch", (flights,)):
-        flights(f.ctrl_kind, f.plant_kind, pcol, pval, du0, params, f.hover_thrust, f.substeps,
+    # From LANE_MIN flights on, a stage at a time over the flights in lanes; below, one flight
+    # after the other (the single flight's body): the same bits (core.loop).
+    body = flight_lanes if LANE_MIN <= nb <= LANES else flights
+    with announce("batch", (body,)):
+        body(f.ctrl_kind, f.plant_kind, pcol, pval, du0, params, f.hover_thrust, f.substeps,
                 f.Ts, f.K, f.A, f.B, f.Kob, f.nv, f.pid, f.nominal, rdot, r, v, wind, f.limits,
                 f.rotor, f.motor, noise, f.rate_divider, f.delay, f.frame, f.Dfb, f.use_dfb, x,
                 xh, y, u, vh, sat, ym, wr, code, step)

@@ -53,7 +53,8 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
             Kob, nv, pid, nominal, rdot, r, v, wind, limits, rotor, motor, meas_noise,
             rate_divider, delay, frame, Dfb, use_dfb, x, xh, y, u, vh, sat, ym, wr, code, step
             ):  # pragma: no cover - jitted
-    """The closed loop of ``nb`` flights in place (``x[:, 0]``, ``xh[:, 0]`` set by the caller).
+    """The closed loop of ``nb`` flights in place, one flight after the other (``x[:, 0]``,
+    ``xh[:, 0]`` set by the caller): the single flight's body, and the scalar path of a batch.
 
     Shared by the flights: the scalars, ``K, A, B, Kob, pid, nominal, limits, rotor, motor,
     Dfb`` (as in :class:`~dobc_cli.core.simulation.LoopInputs`). Per flight ``b``:
@@ -66,22 +67,19 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
     every entry written (NaN, and 0 in ``sat``, from a flight's divergence on), so they may be
     allocated uninitialised; ``code[b]`` (0 ok, else the divergence reason) and ``step[b]``
     (the sample at which the state left the limits, -1 if none).
+
+    Each sample of a flight runs in one pass (measurement, law, plant, update, checks), the
+    state in registers between them; :func:`flight_lanes` runs the same arithmetic a stage at
+    a time over many flights.
     """
     n, nb = u.shape[0], u.shape[1]
     nx = A.shape[0]
     nk = K.shape[1]
     pw = pval.shape[2]
-    zo = np.empty((nb, nx + 8))
+    zo = np.empty(nx + 8)
     ocol, oval = sparse_rows(A, B, Kob)
     ow = oval.shape[1]
     zp = np.empty(19)
-    # Carried from the law to the update, per flight: the measured (x, y, z, psi), the error
-    # (ex, ey) in the observer's frame and the heading rotation (cos, sin).
-    mm = np.empty((nb, 4))
-    ee = np.empty((nb, 4))
-    # Motors: rotor speeds [rad/s] and their commands.
-    om = np.empty((nb, 4))
-    oc = np.empty((nb, 4))
     h = Ts / substeps
     max_tilt, max_pos = limits[0], limits[1]
     rot = (rotor[0], rotor[1], rotor[2], rotor[3], rotor[4], rotor[5])
@@ -92,23 +90,16 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
            nominal[6], nominal[7])
     heading = frame == HEADING
     motors = mot[0] != 0.0
-    live = np.ones(nb, dtype=np.bool_)
-    nlive = nb
-    ngroups = (nb + LANES - 1) // LANES
-    lanes = np.zeros((ngroups, LANE_ROWS * LANES))
     for b in range(nb):
         code[b] = 0
         step[b] = -1
-        for c in range(4):
-            om[b, c] = mot[5]
-        for a in range(8):
-            lanes[b // LANES, (31 + a) * LANES + b % LANES] = params[b, a]
-    for i in range(n):
-        in_lanes = plant_kind != LINEAR and nlive >= LANE_MIN
-        # The measurement, the law and the wrench of each flight (and its plant, one at a time).
-        for b in range(nb):
-            if not live[b]:
-                continue
+        om = (mot[5], mot[5], mot[5], mot[5])
+        prm = (params[b, 0], params[b, 1], params[b, 2], params[b, 3], params[b, 4],
+               params[b, 5], params[b, 6], params[b, 7])
+        du = (du0[b, 0], du0[b, 1], du0[b, 2], du0[b, 3])
+        cp, sp = 1.0, 0.0
+        ex = ey = 0.0
+        for i in range(n):
             y[i, b, 0], y[i, b, 1] = x[i, b, X], x[i, b, Y]
             y[i, b, 2], y[i, b, 3] = x[i, b, Z], x[i, b, PSI]
             # What the controller measured (sensors: the sample j it holds, plus noise).
@@ -116,30 +107,25 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
             m0, m1 = x[j, b, X] + meas_noise[j, b, X], x[j, b, Y] + meas_noise[j, b, Y]
             m2, m3 = x[j, b, Z] + meas_noise[j, b, Z], x[j, b, PSI] + meas_noise[j, b, PSI]
             ym[i, b, 0], ym[i, b, 1], ym[i, b, 2], ym[i, b, 3] = m0, m1, m2, m3
-            mm[b, 0], mm[b, 1], mm[b, 2], mm[b, 3] = m0, m1, m2, m3
             if ctrl_kind == OBSERVER:
                 for a in range(nx):
-                    zo[b, a] = xh[i, b, a]
+                    zo[a] = xh[i, b, a]
                 ex, ey = m0 - r[i, b, 0], m1 - r[i, b, 1]
-                cp, sp = 1.0, 0.0
                 if heading:
                     # World -> heading frame, Rz(-psi_m): estimates and the horizontal error.
                     cp, sp = math.cos(m3), math.sin(m3)
-                    zo[b, X] = cp * xh[i, b, X] + sp * xh[i, b, Y]
-                    zo[b, Y] = cp * xh[i, b, Y] - sp * xh[i, b, X]
-                    zo[b, VX] = cp * xh[i, b, VX] + sp * xh[i, b, VY]
-                    zo[b, VY] = cp * xh[i, b, VY] - sp * xh[i, b, VX]
+                    zo[X] = cp * xh[i, b, X] + sp * xh[i, b, Y]
+                    zo[Y] = cp * xh[i, b, Y] - sp * xh[i, b, X]
+                    zo[VX] = cp * xh[i, b, VX] + sp * xh[i, b, VY]
+                    zo[VY] = cp * xh[i, b, VY] - sp * xh[i, b, VX]
                     ex, ey = cp * ex + sp * ey, cp * ey - sp * ex
-                ee[b, 0], ee[b, 1], ee[b, 2], ee[b, 3] = ex, ey, cp, sp
                 # The law, eqs. 25-26: u = -v_hat - K x_hat (closed_loop's docstring).
                 for c in range(4):
                     vhat = xh[i, b, V_HAT + c] if nv > 0 else 0.0
                     vh[i, b, c] = vhat
                     acc = -vhat
-                    for k in range(12):
-                        acc -= K[c, k] * zo[b, k]
-                    for k in range(12, nk):
-                        acc -= K[c, k] * zo[b, k]
+                    for k in range(nk):
+                        acc -= K[c, k] * zo[k]
                     if use_dfb != 0:
                         acc -= Dfb[c, 0] * ex
                         acc -= Dfb[c, 1] * ey
@@ -164,28 +150,12 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
             xs = (x[i, b, 0], x[i, b, 1], x[i, b, 2], x[i, b, 3], x[i, b, 4], x[i, b, 5],
                   x[i, b, 6], x[i, b, 7], x[i, b, 8], x[i, b, 9], x[i, b, 10], x[i, b, 11])
             wi = (wind[i, b, 0], wind[i, b, 1], wind[i, b, 2])
-            du = (du0[b, 0], du0[b, 1], du0[b, 2], du0[b, 3])
             if motors:
-                Wc = (hover_thrust + u[i, b, 0] + v[i, b, 0], u[i, b, 1] + v[i, b, 1],
-                      u[i, b, 2] + v[i, b, 2], u[i, b, 3] + v[i, b, 3])
-                if in_lanes:
-                    # The speed commands now, the lagged speeds in the lanes below (as
-                    # kernel.motor_sample, whose first lines these are).
-                    if rot[0] != 0.0:
-                        lo, hi = rot[4], rot[5]
-                    else:
-                        lo, hi = 0.0, math.inf
-                    c1, c2, c3, c4, sat[i, b] = mix_speeds(Wc[0], Wc[1], Wc[2], Wc[3], rot[1],
-                                                           rot[2], rot[3], lo, hi)
-                    oc[b, 0], oc[b, 1] = math.sqrt(c1), math.sqrt(c2)
-                    oc[b, 2], oc[b, 3] = math.sqrt(c3), math.sqrt(c4)
-                    continue
-                prm = (params[b, 0], params[b, 1], params[b, 2], params[b, 3], params[b, 4],
-                       params[b, 5], params[b, 6], params[b, 7])
-                xs, omb, Wm, sat[i, b] = motor_sample(
-                    plant_kind, xs, (om[b, 0], om[b, 1], om[b, 2], om[b, 3]), Wc, wi, prm, h,
-                    substeps, mot, rot)
-                om[b, 0], om[b, 1], om[b, 2], om[b, 3] = omb
+                xs, om, Wm, sat[i, b] = motor_sample(
+                    plant_kind, xs, om, (hover_thrust + u[i, b, 0] + v[i, b, 0],
+                                         u[i, b, 1] + v[i, b, 1], u[i, b, 2] + v[i, b, 2],
+                                         u[i, b, 3] + v[i, b, 3]),
+                    wi, prm, h, substeps, mot, rot)
                 wr[i, b, 0], wr[i, b, 1], wr[i, b, 2], wr[i, b, 3] = Wm
                 W0, W1, W2, W3 = Wm[0] - hover_thrust + du[0], Wm[1], Wm[2], Wm[3]
             else:
@@ -197,15 +167,7 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
                     wr[i, b, 2], wr[i, b, 3] = W2 - du[2], W3 - du[3]
                 else:
                     wr[i, b, 0], wr[i, b, 1], wr[i, b, 2], wr[i, b, 3] = W0, W1, W2, W3
-                    if in_lanes:
-                        g, k = b // LANES, b % LANES
-                        S = lanes[g]
-                        S[24 * LANES + k], S[25 * LANES + k] = W0, W1
-                        S[26 * LANES + k], S[27 * LANES + k] = W2, W3
-                        continue
                     # Eqs. 8-11 integrated by RK4, ``substeps`` steps of h = Ts / substeps.
-                    prm = (params[b, 0], params[b, 1], params[b, 2], params[b, 3],
-                           params[b, 4], params[b, 5], params[b, 6], params[b, 7])
                     xs = rk4_substeps(xs, (W0, W1, W2, W3), wi, prm, h, substeps)
             if plant_kind == LINEAR:
                 # x(i+1) = Ad x(i) + Bd W + Ed wind: the ZOH of the true plant's hover
@@ -222,39 +184,31 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
             else:
                 for a in range(12):
                     x[i + 1, b, a] = xs[a]
-        if in_lanes:
-            _plant_in_lanes(lanes, live, x, wind, i, h, substeps, motors, mot, rot, om, oc,
-                            wr, hover_thrust)
-        # The controller's update and the checks of each flight.
-        for b in range(nb):
-            if not live[b]:
-                continue
             if ctrl_kind == OBSERVER:
                 # Observer, eq. 19 with the reference: x_hat(i+1) = [A | B | K_ob] [x_hat; u;
                 # y_m - r - C x_hat], nonzeros in column order.
                 for c in range(4):
-                    zo[b, nx + c] = u[i, b, c]
-                zo[b, nx + 4] = ee[b, 0] - zo[b, X]
-                zo[b, nx + 5] = ee[b, 1] - zo[b, Y]
-                zo[b, nx + 6] = mm[b, 2] - r[i, b, 2] - zo[b, Z]
-                zo[b, nx + 7] = mm[b, 3] - r[i, b, 3] - zo[b, PSI]
+                    zo[nx + c] = u[i, b, c]
+                zo[nx + 4] = ex - zo[X]
+                zo[nx + 5] = ey - zo[Y]
+                zo[nx + 6] = m2 - r[i, b, 2] - zo[Z]
+                zo[nx + 7] = m3 - r[i, b, 3] - zo[PSI]
                 for a in range(nx):
                     acc = 0.0
                     for k in range(ow):
-                        acc += oval[a, k] * zo[b, ocol[a, k]]
+                        acc += oval[a, k] * zo[ocol[a, k]]
                     xh[i + 1, b, a] = acc
                 if heading:
                     # Back to world axes, Rz(psi_m).
-                    cp, sp = ee[b, 2], ee[b, 3]
                     px, py = xh[i + 1, b, X], xh[i + 1, b, Y]
                     xh[i + 1, b, X], xh[i + 1, b, Y] = cp * px - sp * py, sp * px + cp * py
                     px, py = xh[i + 1, b, VX], xh[i + 1, b, VY]
                     xh[i + 1, b, VX], xh[i + 1, b, VY] = cp * px - sp * py, sp * px + cp * py
             else:
                 # The PID's integrators of the measured position errors (forward Euler).
-                xh[i + 1, b, 0] = xh[i, b, 0] + Ts * (r[i, b, 0] - mm[b, 0])
-                xh[i + 1, b, 1] = xh[i, b, 1] + Ts * (r[i, b, 1] - mm[b, 1])
-                xh[i + 1, b, 2] = xh[i, b, 2] + Ts * (r[i, b, 2] - mm[b, 2])
+                xh[i + 1, b, 0] = xh[i, b, 0] + Ts * (r[i, b, 0] - m0)
+                xh[i + 1, b, 1] = xh[i, b, 1] + Ts * (r[i, b, 1] - m1)
+                xh[i + 1, b, 2] = xh[i, b, 2] + Ts * (r[i, b, 2] - m2)
             cd = check_state(
                 (x[i + 1, b, 0], x[i + 1, b, 1], x[i + 1, b, 2], x[i + 1, b, 3],
                  x[i + 1, b, 4], x[i + 1, b, 5], x[i + 1, b, 6], x[i + 1, b, 7],
@@ -266,13 +220,9 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
                         cd = 1
             if cd != 0:
                 code[b], step[b] = cd, i + 1
-                live[b] = False
-                nlive -= 1
                 _blank(b, i + 1, x, xh, y, u, vh, sat, ym, wr)
-        if nlive == 0:
-            return
-    for b in range(nb):
-        if not live[b]:
+                break
+        if code[b] != 0:
             continue
         y[n, b, 0], y[n, b, 1], y[n, b, 2], y[n, b, 3] = (x[n, b, X], x[n, b, Y], x[n, b, Z],
                                                           x[n, b, PSI])
@@ -283,61 +233,312 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
         ym[n, b, 3] = x[j, b, PSI] + meas_noise[j, b, PSI]
 
 
-@njit
-def _plant_in_lanes(lanes, live, x, wind, i, h, substeps, motors, mot, rot, om, oc, wr,
-                    hover_thrust):  # pragma: no cover - jitted
-    """The nonlinear plant of sample ``i`` for the live flights, LANES at a time.
+@njit(error_model="numpy")
+def flight_lanes(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, substeps, Ts, K,
+                 A, B, Kob, nv, pid, nominal, rdot, r, v, wind, limits, rotor, motor,
+                 meas_noise, rate_divider, delay, frame, Dfb, use_dfb, x, xh, y, u, vh, sat, ym,
+                 wr, code, step):  # pragma: no cover - jitted
+    """:func:`flights` for ``nb <= LANES`` flights a stage at a time, the flights in lanes.
 
-    Without motors the wrench rows (24-27) are filled by the caller; with motors the lanes
-    run one RK4 substep at a time between the lags of :func:`~dobc_cli.core.kernel.
-    motor_sample` (the speed commands ``oc`` from the caller), as that function does for one
-    flight. Writes ``x[i + 1, b]`` (and, with motors, ``om`` and the mean wrench ``wr[i, b]``).
+    The arguments and outputs are :func:`flights`'. Between samples each live flight's state,
+    observer state (or PID integrators) and rotor speeds live in lane buffers (row ``a`` of
+    lane ``k`` at ``[a * LANES + k]``: one constant row stride, so LLVM proves the rows apart
+    and vectorises every loop over the lanes). Per sample: the measurements (one lane at a
+    time, gathered from the outputs), the observer law over all lanes at once, the plant
+    (the RK4 of :func:`~dobc_cli.core.dynamics.rk4_lanes`; the linear plant one lane at a
+    time: its rows differ per flight), the observer update over all lanes, then the checks.
+    A flight that diverges is blanked in the outputs and its lane taken by the last live
+    one (``fl[k]`` is the flight in lane ``k``), so only live flights cost work. Each flight
+    does :func:`flights`' operations in the same order (no ``fastmath``; the numpy error
+    model only removes the division-by-zero checks that would stop LLVM vectorising: it
+    changes no result), so the two agree bit for bit (tests/test_batch.py, tests/golden).
     """
-    nb = x.shape[1]
+    n, nb = u.shape[0], u.shape[1]
     L = LANES
-    for b0 in range(0, nb, L):
-        S = lanes[b0 // L]
-        nl = min(L, nb - b0)
+    nx = A.shape[0]
+    nxh = xh.shape[2]
+    nk = K.shape[1]
+    pw = pval.shape[2]
+    ocol, oval = sparse_rows(A, B, Kob)
+    ow = oval.shape[1]
+    nz = nx + 8
+    S = np.zeros(LANE_ROWS * L)  # the RK4 lanes: state 0-11, wrench 24-27, wind 28-30, params
+    XH = np.zeros(nxh * L)  # the observer state (the PID: its integrators) at sample i
+    XN = np.zeros(nxh * L)  # ... at sample i + 1
+    ZO = np.zeros(nz * L)  # [x_hat in the observer's frame; u; y_m - r - C x_hat]
+    M = np.zeros(4 * L)  # measured x, y, z, psi
+    E = np.zeros(6 * L)  # errors ex, ey (observer's frame), ez, epsi; cos, sin of psi_m
+    U = np.zeros(4 * L)
+    OM = np.zeros(4 * L)  # rotor speeds [rad/s]
+    OC = np.zeros(4 * L)  # their commands
+    MW = np.zeros(4 * L)  # the sample's mean wrench (motors)
+    zp = np.empty(19)
+    fl = np.empty(L, dtype=np.int64)
+    h = Ts / substeps
+    max_tilt, max_pos = limits[0], limits[1]
+    rot = (rotor[0], rotor[1], rotor[2], rotor[3], rotor[4], rotor[5])
+    mot = (motor[0], motor[1], motor[2], motor[3], motor[4], motor[5])
+    gains = (pid[0], pid[1], pid[2], pid[3], pid[4], pid[5], pid[6], pid[7], pid[8], pid[9],
+             pid[10])
+    nom = (nominal[0], nominal[1], nominal[2], nominal[3], nominal[4], nominal[5],
+           nominal[6], nominal[7])
+    heading = frame == HEADING
+    motors = mot[0] != 0.0
+    observer = ctrl_kind == OBSERVER
+    nonlinear = plant_kind != LINEAR
+    if rot[0] != 0.0:
+        lo, hi = rot[4], rot[5]
+    else:
+        lo, hi = 0.0, math.inf
+    for k in range(nb):
+        code[k] = 0
+        step[k] = -1
+        fl[k] = k
+        for a in range(12):
+            S[a * L + k] = x[0, k, a]
+        for a in range(8):
+            S[(31 + a) * L + k] = params[k, a]
+        for a in range(nxh):
+            XH[a * L + k] = xh[0, k, a]
+        for c in range(4):
+            OM[c * L + k] = mot[5]
+    nl = nb
+    for i in range(n):
+        j = measured_index(i, delay, rate_divider)
+        # The measurements (gathered: the held sample j of each flight's history).
         for k in range(nl):
-            b = b0 + k
-            if not live[b]:
-                continue
-            for a in range(12):
-                S[a * L + k] = x[i, b, a]
+            b = fl[k]
+            y[i, b, 0], y[i, b, 1] = S[X * L + k], S[Y * L + k]
+            y[i, b, 2], y[i, b, 3] = S[Z * L + k], S[PSI * L + k]
+            m0, m1 = x[j, b, X] + meas_noise[j, b, X], x[j, b, Y] + meas_noise[j, b, Y]
+            m2, m3 = x[j, b, Z] + meas_noise[j, b, Z], x[j, b, PSI] + meas_noise[j, b, PSI]
+            ym[i, b, 0], ym[i, b, 1], ym[i, b, 2], ym[i, b, 3] = m0, m1, m2, m3
+            M[k], M[L + k], M[2 * L + k], M[3 * L + k] = m0, m1, m2, m3
+            E[k], E[L + k] = m0 - r[i, b, 0], m1 - r[i, b, 1]
+            E[2 * L + k], E[3 * L + k] = m2 - r[i, b, 2], m3 - r[i, b, 3]
+        if observer:
+            for a in range(nx):
+                for k in range(nl):
+                    ZO[a * L + k] = XH[a * L + k]
+            if heading:
+                for k in range(nl):
+                    # World -> heading frame, Rz(-psi_m): estimates and the horizontal error.
+                    cp, sp = math.cos(M[3 * L + k]), math.sin(M[3 * L + k])
+                    E[4 * L + k], E[5 * L + k] = cp, sp
+                    hx, hy = XH[X * L + k], XH[Y * L + k]
+                    ZO[X * L + k], ZO[Y * L + k] = cp * hx + sp * hy, cp * hy - sp * hx
+                    hx, hy = XH[VX * L + k], XH[VY * L + k]
+                    ZO[VX * L + k], ZO[VY * L + k] = cp * hx + sp * hy, cp * hy - sp * hx
+                    ex, ey = E[k], E[L + k]
+                    E[k], E[L + k] = cp * ex + sp * ey, cp * ey - sp * ex
+            # The law, eqs. 25-26, over the lanes: u = -v_hat - K x_hat [- Dfb e].
+            for c in range(4):
+                uc = c * L
+                if nv > 0:
+                    vc = (V_HAT + c) * L
+                    for k in range(nl):
+                        U[uc + k] = -XH[vc + k]
+                else:
+                    for k in range(nl):
+                        U[uc + k] = -0.0
+                for kk in range(nk):
+                    g = K[c, kk]
+                    zc = kk * L
+                    for k in range(nl):
+                        U[uc + k] = U[uc + k] - g * ZO[zc + k]
+                if use_dfb != 0:
+                    for e in range(4):
+                        g = Dfb[c, e]
+                        for k in range(nl):
+                            U[uc + k] = U[uc + k] - g * E[e * L + k]
+            for k in range(nl):
+                b = fl[k]
+                for c in range(4):
+                    u[i, b, c] = U[c * L + k]
+                    vh[i, b, c] = XH[(V_HAT + c) * L + k] if nv > 0 else 0.0
+        else:
+            for k in range(nl):
+                b = fl[k]
+                ms = (M[k], M[L + k], M[2 * L + k], S[3 * L + k] + meas_noise[i, b, 3],
+                      S[4 * L + k] + meas_noise[i, b, 4], S[5 * L + k] + meas_noise[i, b, 5],
+                      S[6 * L + k] + meas_noise[i, b, 6], S[7 * L + k] + meas_noise[i, b, 7],
+                      M[3 * L + k], S[9 * L + k] + meas_noise[i, b, 9],
+                      S[10 * L + k] + meas_noise[i, b, 10], S[11 * L + k] + meas_noise[i, b, 11])
+                U[k], U[L + k], U[2 * L + k], U[3 * L + k] = pid_law(
+                    ms, (r[i, b, 0], r[i, b, 1], r[i, b, 2], r[i, b, 3]),
+                    (rdot[i, b, 0], rdot[i, b, 1], rdot[i, b, 2], rdot[i, b, 3]),
+                    (XH[k], XH[L + k], XH[2 * L + k]), gains, nom)
+                for c in range(4):
+                    u[i, b, c] = U[c * L + k]
+                    vh[i, b, c] = 0.0
+        # The plant over [i Ts, (i+1) Ts], input held: hover thrust + u(i) + v(i).
+        for k in range(nl):
+            b = fl[k]
+            if motors:
+                W0 = hover_thrust + U[k] + v[i, b, 0]
+                W1, W2 = U[L + k] + v[i, b, 1], U[2 * L + k] + v[i, b, 2]
+                W3 = U[3 * L + k] + v[i, b, 3]
+                c1, c2, c3, c4, sat[i, b] = mix_speeds(W0, W1, W2, W3, rot[1], rot[2], rot[3],
+                                                       lo, hi)
+                OC[k], OC[L + k] = math.sqrt(c1), math.sqrt(c2)
+                OC[2 * L + k], OC[3 * L + k] = math.sqrt(c3), math.sqrt(c4)
+                for c in range(4):
+                    MW[c * L + k] = 0.0
+            else:
+                du = (du0[b, 0], du0[b, 1], du0[b, 2], du0[b, 3])
+                W0, W1, W2, W3, sat[i, b] = applied_wrench(
+                    plant_kind, (U[k], U[L + k], U[2 * L + k], U[3 * L + k]),
+                    (v[i, b, 0], v[i, b, 1], v[i, b, 2], v[i, b, 3]), du, hover_thrust, rot)
+                if nonlinear:
+                    wr[i, b, 0], wr[i, b, 1], wr[i, b, 2], wr[i, b, 3] = W0, W1, W2, W3
+                    S[24 * L + k], S[25 * L + k] = W0, W1
+                    S[26 * L + k], S[27 * L + k] = W2, W3
+                else:
+                    wr[i, b, 0], wr[i, b, 1] = W0 - du[0] + hover_thrust, W1 - du[1]
+                    wr[i, b, 2], wr[i, b, 3] = W2 - du[2], W3 - du[3]
+                    S[24 * L + k], S[25 * L + k] = W0, W1
+                    S[26 * L + k], S[27 * L + k] = W2, W3
             for a in range(3):
                 S[(28 + a) * L + k] = wind[i, b, a]
-        if not motors:
-            rk4_lanes(S, h, substeps, nl)
-        else:
+        if motors:
+            # As kernel.motor_sample, a substep at a time for every lane: the lagged speeds,
+            # their wrench at the substep's midpoint, one RK4 step (the nonlinear plant).
             ah, af, dh, df = mot[1], mot[2], mot[3], mot[4]
-            mw = np.zeros((nl, 4))
             one = 1 if substeps > 0 else 0  # run-time, as in kernel.motor_sample
             for _ in range(substeps):
                 for k in range(nl):
-                    b = b0 + k
-                    if not live[b]:
-                        continue
-                    q1, q2 = lag(om[b, 0], oc[b, 0], ah, dh), lag(om[b, 1], oc[b, 1], ah, dh)
-                    q3, q4 = lag(om[b, 2], oc[b, 2], ah, dh), lag(om[b, 3], oc[b, 3], ah, dh)
+                    q1 = lag(OM[k], OC[k], ah, dh)
+                    q2 = lag(OM[L + k], OC[L + k], ah, dh)
+                    q3 = lag(OM[2 * L + k], OC[2 * L + k], ah, dh)
+                    q4 = lag(OM[3 * L + k], OC[3 * L + k], ah, dh)
                     T, t1, t2, t3 = speeds_wrench(q1 * q1, q2 * q2, q3 * q3, q4 * q4, rot[1],
                                                   rot[2], rot[3])
                     S[24 * L + k], S[25 * L + k], S[26 * L + k], S[27 * L + k] = T, t1, t2, t3
-                    mw[k, 0], mw[k, 1] = mw[k, 0] + T, mw[k, 1] + t1
-                    mw[k, 2], mw[k, 3] = mw[k, 2] + t2, mw[k, 3] + t3
+                    MW[k], MW[L + k] = MW[k] + T, MW[L + k] + t1
+                    MW[2 * L + k], MW[3 * L + k] = MW[2 * L + k] + t2, MW[3 * L + k] + t3
                     for c in range(4):
-                        om[b, c] = lag(om[b, c], oc[b, c], af, df)
-                rk4_lanes(S, h, one, nl)
+                        OM[c * L + k] = lag(OM[c * L + k], OC[c * L + k], af, df)
+                if nonlinear:
+                    rk4_lanes(S, h, one, nl)
             kk = 1.0 / substeps
             for k in range(nl):
-                b = b0 + k
-                if live[b]:
-                    for c in range(4):
-                        wr[i, b, c] = mw[k, c] * kk
-        for k in range(nl):
-            b = b0 + k
-            if live[b]:
+                b = fl[k]
+                for c in range(4):
+                    wr[i, b, c] = MW[c * L + k] * kk
+                if not nonlinear:
+                    # The linear plant gets the sample's mean wrench (kernel.motor_sample).
+                    S[24 * L + k] = wr[i, b, 0] - hover_thrust + du0[b, 0]
+                    S[25 * L + k], S[26 * L + k] = wr[i, b, 1], wr[i, b, 2]
+                    S[27 * L + k] = wr[i, b, 3]
+        elif nonlinear:
+            # Eqs. 8-11 integrated by RK4, ``substeps`` steps of h = Ts / substeps.
+            rk4_lanes(S, h, substeps, nl)
+        if not nonlinear:
+            for k in range(nl):
+                b = fl[k]
+                # x(i+1) = Ad x(i) + Bd W + Ed wind, this flight's rows (nonzeros only).
                 for a in range(12):
-                    x[i + 1, b, a] = S[a * L + k]
+                    zp[a] = S[a * L + k]
+                for a in range(7):
+                    zp[12 + a] = S[(24 + a) * L + k]
+                for a in range(12):
+                    acc = 0.0
+                    for q in range(pw):
+                        acc += pval[b, a, q] * zp[pcol[b, a, q]]
+                    S[a * L + k] = acc
+        for k in range(nl):
+            b = fl[k]
+            for a in range(12):
+                x[i + 1, b, a] = S[a * L + k]
+        if observer:
+            # Observer, eq. 19 with the reference, over the lanes: x_hat(i+1) = [A | B | K_ob]
+            # [x_hat; u; y_m - r - C x_hat], nonzeros in column order.
+            for c in range(4):
+                for k in range(nl):
+                    ZO[(nx + c) * L + k] = U[c * L + k]
+            for k in range(nl):
+                ZO[(nx + 4) * L + k] = E[k] - ZO[X * L + k]
+                ZO[(nx + 5) * L + k] = E[L + k] - ZO[Y * L + k]
+                ZO[(nx + 6) * L + k] = E[2 * L + k] - ZO[Z * L + k]
+                ZO[(nx + 7) * L + k] = E[3 * L + k] - ZO[PSI * L + k]
+            for a in range(nx):
+                xa = a * L
+                for k in range(nl):
+                    XN[xa + k] = 0.0
+                for q in range(ow):
+                    g = oval[a, q]
+                    # Known >= 0 (the columns are), so that ZO[zc + k] needs no negative-index
+                    # wraparound: the loop vectorises.
+                    zc = max(ocol[a, q], 0) * L
+                    for k in range(nl):
+                        XN[xa + k] = XN[xa + k] + g * ZO[zc + k]
+            if heading:
+                # Back to world axes, Rz(psi_m).
+                for k in range(nl):
+                    cp, sp = E[4 * L + k], E[5 * L + k]
+                    px, py = XN[X * L + k], XN[Y * L + k]
+                    XN[X * L + k], XN[Y * L + k] = cp * px - sp * py, sp * px + cp * py
+                    px, py = XN[VX * L + k], XN[VY * L + k]
+                    XN[VX * L + k], XN[VY * L + k] = cp * px - sp * py, sp * px + cp * py
+        else:
+            # The PID's integrators of the measured position errors (forward Euler).
+            for k in range(nl):
+                b = fl[k]
+                for c in range(3):
+                    XN[c * L + k] = XH[c * L + k] + Ts * (r[i, b, c] - M[c * L + k])
+        XH, XN = XN, XH
+        for k in range(nl):
+            b = fl[k]
+            for a in range(nxh):
+                xh[i + 1, b, a] = XH[a * L + k]
+        # The checks; a diverged flight's lane goes to the last live flight.
+        k = 0
+        while k < nl:
+            b = fl[k]
+            cd = check_state(
+                (S[k], S[L + k], S[2 * L + k], S[3 * L + k], S[4 * L + k], S[5 * L + k],
+                 S[6 * L + k], S[7 * L + k], S[8 * L + k], S[9 * L + k], S[10 * L + k],
+                 S[11 * L + k]), r[i + 1, b, 0], r[i + 1, b, 1], r[i + 1, b, 2], max_tilt,
+                max_pos)
+            if cd == 0 and observer:
+                for a in range(nx):
+                    if not math.isfinite(XH[a * L + k]):
+                        cd = 1
+            if cd == 0:
+                k += 1
+                continue
+            code[b], step[b] = cd, i + 1
+            _blank(b, i + 1, x, xh, y, u, vh, sat, ym, wr)
+            nl -= 1
+            if k < nl:
+                _move_lane(nl, k, S, XH, OM)
+                fl[k] = fl[nl]
+        if nl == 0:
+            return
+    for k in range(nl):
+        b = fl[k]
+        y[n, b, 0], y[n, b, 1], y[n, b, 2], y[n, b, 3] = (x[n, b, X], x[n, b, Y], x[n, b, Z],
+                                                          x[n, b, PSI])
+        j = measured_index(n, delay, rate_divider)
+        ym[n, b, 0] = x[j, b, X] + meas_noise[j, b, X]
+        ym[n, b, 1] = x[j, b, Y] + meas_noise[j, b, Y]
+        ym[n, b, 2] = x[j, b, Z] + meas_noise[j, b, Z]
+        ym[n, b, 3] = x[j, b, PSI] + meas_noise[j, b, PSI]
+
+
+@njit
+def _move_lane(src, dst, S, XH, OM):  # pragma: no cover - jitted
+    """Lane ``src``'s persistent rows (state, parameters, observer state, rotor speeds) into
+    lane ``dst``."""
+    L = LANES
+    for a in range(12):
+        S[a * L + dst] = S[a * L + src]
+    for a in range(31, 39):
+        S[a * L + dst] = S[a * L + src]
+    for a in range(XH.shape[0] // L):
+        XH[a * L + dst] = XH[a * L + src]
+    for c in range(4):
+        OM[c * L + dst] = OM[c * L + src]
 
 
 @njit
