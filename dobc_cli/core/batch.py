@@ -30,6 +30,7 @@ from .compiled import announce, njit
 from .dynamics import LANES
 from .kernel import LINEAR, OK
 from .loop import LANE_MIN, flight_lanes, flights, plant_rows
+from .memory import retain_freed_memory
 from .simulation import LoopInputs, SimResult, _divergence_detail, prepare
 
 #: Flights per compiled call at most (the outputs of 64 flights of 900 samples take ~25 MB; the
@@ -154,6 +155,7 @@ def run_batch(inputs: Sequence[LoopInputs], timings: dict[str, float] | None = N
         raise ValueError("run_batch: the flights do not share design, controller, plant "
                          "model, Ts, N, limits, rotor, motor and sensor models")
     nb, n, nx = len(inputs), first.v.shape[0], first.xhat0.shape[0]
+    retain_freed_memory()  # batch after batch in the same pages (core.memory)
     t0 = time.perf_counter()
 
     def stack(name: str, axis: int = 1) -> np.ndarray:
