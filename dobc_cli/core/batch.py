@@ -159,6 +159,9 @@ def run_batch(inputs: Sequence[LoopInputs], timings: dict[str, float] | None = N
     t0 = time.perf_counter()
 
     def stack(name: str, axis: int = 1) -> np.ndarray:
+        if nb == 1:  # views of the flight's own arrays (as closed_loop passes them): no copy
+            a = getattr(first, name)
+            return a[None] if axis == 0 else a.reshape(a.shape[0], 1, *a.shape[1:])
         return np.stack([getattr(i, name) for i in inputs], axis=axis)
 
     # Sample first (the body's layout, core.loop): a sample's rows of every flight together.

@@ -1,22 +1,30 @@
-"""The one compiled loop body of every flight: ``nb`` flights in lanes, batch 1 is one flight.
+"""The compiled closed loop of every flight: one flight at a time, or many in lanes.
 
-:func:`flights` runs the closed loop of :func:`closed_loop` (the per-sample equations are in its
-docstring) for ``nb`` flights that share the design, the controller and the plant model, with
-every plant, controller (observer-based and PID), sensor, motor, frame and yaw option. Per
-sample it runs, for each live flight, the measurement, the control law and the applied wrench;
-then the plant (one flight at a time by :func:`~dobc_cli.core.dynamics.rk4_substeps`, or, from
-:data:`LANE_MIN` live flights of the nonlinear plant on, all of them at once in the lanes of
-:func:`~dobc_cli.core.dynamics.rk4_lanes`, which vectorise over the flights: the same bits);
-then, for each flight, the controller's update and the divergence checks. Each flight does the
-arithmetic of the single-flight kernel before it in the same order (the same helpers, no
-``fastmath``), so a flight's results do not depend on the batch it flies in: equal bit for bit
-to the single flight (tests/test_batch.py, and tests/golden for every shipped config).
+Two forms of one loop, for ``nb`` flights that share the design, the controller and the plant
+model (every plant, controller (observer-based and PID), sensor, motor, frame and yaw option;
+the per-sample equations are in :func:`closed_loop`'s docstring):
 
-Layout: flight first, ``x[i, b, a]`` (flight, sample, state), so each flight's rows are
-contiguous and the single flight is the view ``x[None]`` of its own arrays. A flight that
-diverges stops there: its later rows are NaN (``sat`` 0), as the single flight's, and the
-others go on. The per-sample helpers are the kernel's (:mod:`dobc_cli.core.kernel`); this
-module holds the only compiled caller of them, so each is compiled into one function.
+* :func:`flights` runs each flight through all its samples, a sample in one pass (measurement,
+  law, plant by :func:`~dobc_cli.core.dynamics.rk4_substeps`, update, checks) with the state in
+  registers: the single flight (a batch of one, ``x[:, None]`` views of its own arrays) and
+  batches below :data:`LANE_MIN` flights. A single ``dobc run`` compiles only this one.
+* :func:`flight_lanes` runs a sample a stage at a time over all live flights, their states in
+  lane buffers: the observer's law and update vectorise over the flights (one design, so one
+  coefficient per term for every lane), the nonlinear plant runs in the lanes of
+  :func:`~dobc_cli.core.dynamics.rk4_lanes`; a diverged flight's lane is given to a live one.
+  From :data:`LANE_MIN` flights on (``core.batch.run_batch``).
+
+Both do the same operations in the same order for each flight (the same per-sample helpers of
+:mod:`dobc_cli.core.kernel`, no ``fastmath``), so a flight's results do not depend on the batch
+it flies in: equal bit for bit (tests/test_batch.py, and tests/golden for every shipped config,
+alone and in batches of four). Why two forms rather than one: a lane buffer costs a store and a
+load per term where one flight keeps it in a register, which made the one shared body 12-15 %
+slower for a single flight; a stage-at-a-time body over lanes is what vectorises
+(docs/performance.md).
+
+Layout of the arrays: sample first, ``x[i, b, a]`` (sample, flight, state): a sample's rows of
+every flight together. A flight that diverges stops there: its later rows are NaN (``sat`` 0),
+and the others go on.
 """
 
 from __future__ import annotations
@@ -43,8 +51,8 @@ from .kernel import (
     speeds_wrench,
 )
 
-#: Live flights of the nonlinear plant from which the RK4 runs in lanes (below: one flight at a
-#: time, the scalar path, which keeps the state in registers; both give the same bits).
+#: Flights of a batch from which it flies in lanes (:func:`flight_lanes`; below, one at a time
+#: by :func:`flights`, which keeps the state in registers; both give the same bits).
 LANE_MIN = 4
 
 
@@ -124,7 +132,9 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
                     vhat = xh[i, b, V_HAT + c] if nv > 0 else 0.0
                     vh[i, b, c] = vhat
                     acc = -vhat
-                    for k in range(nk):
+                    for k in range(12):  # a constant trip count: unrolled
+                        acc -= K[c, k] * zo[k]
+                    for k in range(12, nk):
                         acc -= K[c, k] * zo[k]
                     if use_dfb != 0:
                         acc -= Dfb[c, 0] * ex
