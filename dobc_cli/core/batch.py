@@ -27,8 +27,10 @@ import numpy as np
 
 from ..scenario import Scenario
 from .compiled import announce, njit
+from .dynamics import LANES
 from .kernel import LINEAR, OK
-from .loop import flights, plant_rows
+from .loop import LANE_MIN, flight_lanes, flights, plant_rows
+from .memory import retain_freed_memory
 from .simulation import LoopInputs, SimResult, _divergence_detail, prepare
 
 #: Flights per compiled call at most (the outputs of 64 flights of 900 samples take ~25 MB; the
@@ -153,9 +155,13 @@ def run_batch(inputs: Sequence[LoopInputs], timings: dict[str, float] | None = N
         raise ValueError("run_batch: the flights do not share design, controller, plant "
                          "model, Ts, N, limits, rotor, motor and sensor models")
     nb, n, nx = len(inputs), first.v.shape[0], first.xhat0.shape[0]
+    retain_freed_memory()  # batch after batch in the same pages (core.memory)
     t0 = time.perf_counter()
 
     def stack(name: str, axis: int = 1) -> np.ndarray:
+        if nb == 1:  # views of the flight's own arrays (as closed_loop passes them): no copy
+            a = getattr(first, name)
+            return a[None] if axis == 0 else a.reshape(a.shape[0], 1, *a.shape[1:])
         return np.stack([getattr(i, name) for i in inputs], axis=axis)
 
     # Sample first (the body's layout, core.loop): a sample's rows of every flight together.
@@ -174,8 +180,11 @@ def run_batch(inputs: Sequence[LoopInputs], timings: dict[str, float] | None = N
     step = np.zeros(nb, dtype=np.int64)
     f = first
     t1 = time.perf_counter()
-    with announce("batch", (flights,)):
-        flights(f.ctrl_kind, f.plant_kind, pcol, pval, du0, params, f.hover_thrust, f.substeps,
+    # From LANE_MIN flights on, a stage at a time over the flights in lanes; below, one flight
+    # after the other (the single flight's body): the same bits (core.loop).
+    body = flight_lanes if LANE_MIN <= nb <= LANES else flights
+    with announce("batch", (body,)):
+        body(f.ctrl_kind, f.plant_kind, pcol, pval, du0, params, f.hover_thrust, f.substeps,
                 f.Ts, f.K, f.A, f.B, f.Kob, f.nv, f.pid, f.nominal, rdot, r, v, wind, f.limits,
                 f.rotor, f.motor, noise, f.rate_divider, f.delay, f.frame, f.Dfb, f.use_dfb, x,
                 xh, y, u, vh, sat, ym, wr, code, step)
