@@ -448,11 +448,13 @@ def _run_seeds(scenario: Scenario, workers: int | None,
                 progress(min(n, i + step), n)
     else:
         from .core.batch import MAX_BATCH
+        from .core.loop import LANE_MIN
         from .sweep.executors import local_pool
 
         # The first seeds here load the compiled kernels before the pool forks (the workers
-        # inherit them); then full batches, sent as seed ranges (the job is the workers').
-        head = 2
+        # inherit them: a batch of LANE_MIN flies the lane body the workers' batches fly); then
+        # full batches, sent as seed ranges (the job is the workers').
+        head = min(n, max(2, LANE_MIN))
         parts.append(_fly(scenario, design, seeds[:head], n_band))
         if progress is not None:
             progress(head, n)

@@ -6,7 +6,7 @@ import math
 import os
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, Executor, Future, wait
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -131,13 +131,15 @@ class SweepOutcome:
         return self.n_computed / self.compute_seconds if self.compute_seconds > 0 else math.nan
 
 
-def warm_up(plan: SweepPlan, p: int) -> None:
-    """Load (or compile) the simulation kernel once in the parent, before the pool forks."""
-    from ..runner import simulate_scenario
+def warm_up(plan: SweepPlan, points: Sequence[int]) -> None:
+    """Load (or compile) the simulation kernels once in the parent, before the pool forks: a
+    chunk of the first pending ``points`` (at least :data:`~dobc_cli.core.loop.LANE_MIN`, so
+    that the lane body the workers' batches fly is among them), its results discarded."""
+    from ..core.loop import LANE_MIN
 
     try:
-        simulate_scenario(point_scenario(plan, p))
-    except Exception:  # the worker will record the point's error
+        run_chunk(plan, [int(p) for p in points[:LANE_MIN]], False, crash_hook=False)
+    except Exception:  # the workers will record the points' errors
         pass
 
 
@@ -344,7 +346,7 @@ def _run(scenario: Scenario, plan: SweepPlan, n_steps_max: int, t_start: float, 
         if not scheduler and pending.size:
             make = lambda: local_pool(n_workers)  # noqa: E731
             if start_method() == "fork":
-                warm_up(plan, int(pending[0]))
+                warm_up(plan, pending)
             executor = make()
         outcome.workers = n_workers
         cs = scenario.sweep.chunk_size or auto_chunk_size(

@@ -101,7 +101,8 @@ def _crash_hook() -> Callable[[int], None] | None:
     return hook
 
 
-def run_chunk(plan: SweepPlan, indices: Sequence[int], save_series: bool) -> ChunkResult:
+def run_chunk(plan: SweepPlan, indices: Sequence[int], save_series: bool, *,
+              crash_hook: bool = True) -> ChunkResult:
     """Evaluate a chunk of points (runs in a worker process).
 
     Parameters
@@ -111,6 +112,8 @@ def run_chunk(plan: SweepPlan, indices: Sequence[int], save_series: bool) -> Chu
         Point indices.
     save_series : bool
         Also return the packed time series.
+    crash_hook : bool
+        Honour the worker-death test hook (False: the parent's warm-up, which must not die).
     """
     from ..core.batch import batch_metrics, flight_metrics, run_batches
     from ..core.simulation import prepare_controllers
@@ -118,7 +121,7 @@ def run_chunk(plan: SweepPlan, indices: Sequence[int], save_series: bool) -> Chu
     from ..plugins import fly as simulate  # built-ins and plug-ins (docs/plugins.md)
 
     limit_blas_once()
-    hook = _crash_hook()
+    hook = _crash_hook() if crash_hook else None
     names = metric_names()
     misses = compute_design.cache_info().misses
     n, nc = len(indices), plan.n_controllers
