@@ -117,8 +117,14 @@ class SeedTable:
     def statistics(self) -> dict[str, float]:
         """``mean_/std_/p50_/p95_/max_<metric>`` over the realisations that did not diverge
         (NaN when none survived), ``divergence_rate`` with its Wilson 95 % interval
-        (``divergence_rate_low``, ``divergence_rate_high``) and ``n_seeds``."""
-        return seed_statistics(self.metrics, self.n_diverged, len(self.status))
+        (``divergence_rate_low``, ``divergence_rate_high``) and ``n_seeds``. (Computed once
+        per table -- the writers, the checks and the CLI each ask -- and handed out as a new
+        dict each time.)"""
+        stats = self.__dict__.get("_statistics")
+        if stats is None:
+            stats = seed_statistics(self.metrics, self.n_diverged, len(self.status))
+            object.__setattr__(self, "_statistics", stats)
+        return dict(stats)
 
 
 def seed_statistics(metrics: dict[str, np.ndarray], n_diverged: int, n: int) -> dict[str, float]:

@@ -54,3 +54,17 @@ def test_seeds_with_drawn_sensor_delays_fly_in_groups():
         single = run_scenario(sc.with_values({"seeds": None, "disturbance.seed": s}),
                               write=False)
         assert mc.tables["dobc"].metrics["rmse_xyz"][k] == single.metrics["dobc"]["rmse_xyz"]
+
+
+def test_a_damaged_index_of_the_compiled_core_is_healed(tmp_path, monkeypatch):
+    from dobc_cli.core import cache_heal
+    from dobc_cli.core.compiled import KEY
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    core = tmp_path / f"dobc-core-{KEY}"  # core.compiled.cache_dir() under NUMBA_CACHE_DIR
+    core.mkdir()
+    (core / "loop.flights-60.py311.nbi").write_bytes(b"")
+    (core / "loop.flights-60.py311.1.nbc").write_bytes(b"x")
+    monkeypatch.setattr(cache_heal, "_DONE", [])
+    removed = {p.name for p in cache_heal.heal()}
+    assert removed == {"loop.flights-60.py311.nbi", "loop.flights-60.py311.1.nbc"}

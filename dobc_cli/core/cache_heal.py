@@ -7,8 +7,10 @@ and deletes it. :func:`heal` reads every index of dobc's modules as numba would 
 the pickled overloads) and removes an unreadable index and its data files, and empty data
 files, before numba sees them; numba then compiles those functions once more and rewrites the
 cache (a one-line note on stderr). Called once per process when :mod:`dobc_cli.core` is
-imported, before any kernel is dispatched (it scans every module's cache: core's, dryden's,
-disturbance's); a few milliseconds.
+imported, before any kernel is dispatched (it scans every module's cache: the compiled core's
+``dobc-core-<key>`` directory of :mod:`.compiled`, dryden's, disturbance's); a few milliseconds
+(the ~0.5 s a profile charges to it is numba's import, which the first index read triggers and
+every kernel needs anyway).
 """
 
 from __future__ import annotations
@@ -27,6 +29,15 @@ def _cache_dirs() -> list[Path]:
     dirs = [p for p in root.rglob("__pycache__") if p.is_dir()]
     if custom:
         dirs += [p for p in Path(custom).rglob("*") if p.is_dir() and "dobc_cli" in str(p)]
+    # The compiled core's own directory (core.compiled: dobc-core-<key>, outside both).
+    try:
+        from .compiled import cache_dir
+
+        core = cache_dir()
+    except Exception:  # noqa: BLE001 - no core cache to heal
+        return dirs
+    if core.is_dir() and core not in dirs:
+        dirs.append(core)
     return dirs
 
 

@@ -132,11 +132,9 @@ class SweepOutcome:
 
 
 def warm_up(plan: SweepPlan, points: Sequence[int]) -> None:
-    """Load (or compile) the simulation kernels once in the parent, before the pool forks: a
-    chunk of the first pending ``points`` (at least :data:`~dobc_cli.core.loop.LANE_MIN`, so
-    that the lane body the workers' batches fly is among them), its results discarded."""
+    """Load (or compile) the kernels once in the parent, before the pool forks: a chunk of
+    LANE_MIN pending ``points`` (so the lane body the workers fly is loaded), results dropped."""
     from ..core.loop import LANE_MIN
-
     try:
         run_chunk(plan, [int(p) for p in points[:LANE_MIN]], False, crash_hook=False)
     except Exception:  # the workers will record the points' errors
