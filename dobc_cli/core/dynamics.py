@@ -105,10 +105,26 @@ def rhs(vx, vy, vz, phi, theta, psi, pr, qr, rr, thrust, tphi, ttheta, tpsi, wx,
         m, g, kx, ky, kz, ix, iy, iz, lanes=False):  # pragma: no cover - jitted
     """Eqs. 8-11 on scalars: returns the derivatives of (vx, vy, vz, phi, theta, psi, p, q, r).
 
-    The derivative of the position is the velocity. This is the one place the equations are
-    written; :func:`rk4_substeps` calls it (inlined into the caller by numba,
-    so the state, parameters and stage values stay in registers).
+    The derivative of the position is the velocity. The equations are written once, in
+    :func:`rhs_of`; this forms its coefficients (the quotients by the mass and the inertias,
+    loop-invariant: the compiler hoists them out of :func:`rk4_substeps`' loop) and calls it.
+    :func:`rk4_substeps` calls it (inlined into the caller by numba, so the state, parameters
+    and stage values stay in registers).
     """
+    return rhs_of(vx, vy, vz, phi, theta, psi, pr, qr, rr, thrust / m, tphi / ix, ttheta / iy,
+                  tpsi / iz, wx, wy, wz, g, -kx / m, -ky / m, -kz / m, (iy - iz) / ix,
+                  (iz - ix) / iy, (ix - iy) / iz, lanes)
+
+
+@njit(inline="always")
+def rhs_of(vx, vy, vz, phi, theta, psi, pr, qr, rr, tm, ap, aq, ar, wx, wy, wz, g, nkx, nky,
+           nkz, cx, cy, cz, lanes=False):  # pragma: no cover - jitted
+    """Eqs. 8-11 with their quotients formed: ``tm = T / m``, ``(ap, aq, ar) = (tau_phi / Ix,
+    tau_theta / Iy, tau_psi / Iz)``, ``nk* = -k* / m``, ``cx = (Iy - Iz) / Ix``, ``cy = (Iz -
+    Ix) / Iy``, ``cz = (Ix - Iy) / Iz``; returns what :func:`rhs` returns, bit for bit (the
+    same operations). :func:`rk4_lanes` forms the quotients once per call and flight (they
+    differ between flights, so no compiler hoists them out of a loop over the flights: ten
+    divisions a stage otherwise)."""
     # trig rather than math.sin/cos: its branch-free form vectorises over flights (``lanes``,
     # a constant where inlined, so the compiler keeps one branch); both give the same bits.
     if lanes:
@@ -119,20 +135,18 @@ def rhs(vx, vy, vz, phi, theta, psi, pr, qr, rr, thrust, tphi, ttheta, tpsi, wx,
         sphi, cphi = sincos(phi)
         sth, cth = sincos(theta)
         sps, cps = sincos(psi)
-    tm = thrust / m
-    ax = -kx / m * (vx - wx) + tm * (sth * cps * cphi + sphi * sps)
-    ay = -ky / m * (vy - wy) + tm * (sth * sps * cphi - sphi * cps)
-    az = -kz / m * (vz - wz) + tm * cphi * cth - g
-    # One division per call: 1/cos(theta) and the inertia ratios (loop-invariant, hoisted
-    # by the compiler) multiply instead of dividing (a division costs several multiplies).
+    ax = nkx * (vx - wx) + tm * (sth * cps * cphi + sphi * sps)
+    ay = nky * (vy - wy) + tm * (sth * sps * cphi - sphi * cps)
+    az = nkz * (vz - wz) + tm * cphi * cth - g
+    # One division per call: 1/cos(theta) multiplies instead of dividing twice.
     sec = 1.0 / cth
     tth = sth * sec
     dphi = pr + qr * tth * sphi + rr * tth * cphi
     dtheta = qr * cphi - rr * sphi
     dpsi = (qr * sphi + rr * cphi) * sec
-    dp = tphi / ix + rr * qr * ((iy - iz) / ix)
-    dq = ttheta / iy + rr * pr * ((iz - ix) / iy)
-    dr = tpsi / iz + qr * pr * ((ix - iy) / iz)
+    dp = ap + rr * qr * cx
+    dq = aq + rr * pr * cy
+    dr = ar + qr * pr * cz
     return ax, ay, az, dphi, dtheta, dpsi, dp, dq, dr
 
 
@@ -226,8 +240,9 @@ def rk4_substeps(s, wrench, wind, p, h, n):  # pragma: no cover - jitted
 LANES = 64
 #: Rows of that buffer: the state (0-11), the stage's k rows 3-11 (12-20), the weighted sums of
 #: the position rows (21-23), the wrench (24-27), the wind (28-30), the packed parameters
-#: (31-38) and the weighted sums of k rows 3-11 (39-47).
-LANE_ROWS = 48
+#: (31-38), the weighted sums of k rows 3-11 (39-47), and the quotients of :func:`rhs_of`
+#: (48-57: tm, ap, aq, ar, nkx, nky, nkz, cx, cy, cz), formed by :func:`rk4_lanes`.
+LANE_ROWS = 58
 
 
 @njit(error_model="numpy")
@@ -244,12 +259,12 @@ def _rk4_lane_step(S, h, nb):  # pragma: no cover - jitted
     for b in range(nb):
         # Unpacked by name: a tuple indexed in a loop compiles to a switch (no vectorising).
         x3, x4, x5 = S[3 * L + b], S[4 * L + b], S[5 * L + b]
-        k3, k4, k5, k6, k7, k8, k9, k10, k11 = rhs(
+        k3, k4, k5, k6, k7, k8, k9, k10, k11 = rhs_of(
             x3, x4, x5, S[6 * L + b], S[7 * L + b], S[8 * L + b], S[9 * L + b],
-            S[10 * L + b], S[11 * L + b], S[24 * L + b], S[25 * L + b], S[26 * L + b],
-            S[27 * L + b], S[28 * L + b], S[29 * L + b], S[30 * L + b], S[31 * L + b],
-            S[32 * L + b], S[33 * L + b], S[34 * L + b], S[35 * L + b], S[36 * L + b],
-            S[37 * L + b], S[38 * L + b], True)
+            S[10 * L + b], S[11 * L + b], S[48 * L + b], S[49 * L + b], S[50 * L + b],
+            S[51 * L + b], S[28 * L + b], S[29 * L + b], S[30 * L + b], S[32 * L + b],
+            S[52 * L + b], S[53 * L + b], S[54 * L + b], S[55 * L + b], S[56 * L + b],
+            S[57 * L + b], True)
         S[12 * L + b], S[13 * L + b], S[14 * L + b] = k3, k4, k5
         S[15 * L + b], S[16 * L + b], S[17 * L + b] = k6, k7, k8
         S[18 * L + b], S[19 * L + b], S[20 * L + b] = k9, k10, k11
@@ -264,14 +279,13 @@ def _rk4_lane_step(S, h, nb):  # pragma: no cover - jitted
             s3 = S[3 * L + b] + c * S[12 * L + b]
             s4 = S[4 * L + b] + c * S[13 * L + b]
             s5 = S[5 * L + b] + c * S[14 * L + b]
-            k3, k4, k5, k6, k7, k8, k9, k10, k11 = rhs(
+            k3, k4, k5, k6, k7, k8, k9, k10, k11 = rhs_of(
                 s3, s4, s5, S[6 * L + b] + c * S[15 * L + b], S[7 * L + b] + c * S[16 * L + b],
                 S[8 * L + b] + c * S[17 * L + b], S[9 * L + b] + c * S[18 * L + b],
                 S[10 * L + b] + c * S[19 * L + b], S[11 * L + b] + c * S[20 * L + b],
-                S[24 * L + b], S[25 * L + b], S[26 * L + b], S[27 * L + b], S[28 * L + b],
-                S[29 * L + b], S[30 * L + b], S[31 * L + b], S[32 * L + b], S[33 * L + b],
-                S[34 * L + b], S[35 * L + b], S[36 * L + b], S[37 * L + b], S[38 * L + b],
-                True)
+                S[48 * L + b], S[49 * L + b], S[50 * L + b], S[51 * L + b], S[28 * L + b],
+                S[29 * L + b], S[30 * L + b], S[32 * L + b], S[52 * L + b], S[53 * L + b],
+                S[54 * L + b], S[55 * L + b], S[56 * L + b], S[57 * L + b], True)
             S[12 * L + b], S[13 * L + b], S[14 * L + b] = k3, k4, k5
             S[15 * L + b], S[16 * L + b], S[17 * L + b] = k6, k7, k8
             S[18 * L + b], S[19 * L + b], S[20 * L + b] = k9, k10, k11
@@ -294,7 +308,7 @@ def _rk4_lane_step(S, h, nb):  # pragma: no cover - jitted
             S[a * L + b] = S[a * L + b] + h6 * S[(36 + a) * L + b]
 
 
-@njit
+@njit(error_model="numpy")
 def rk4_lanes(S, h, n, nb):  # pragma: no cover - jitted
     """:func:`rk4_substeps` for ``nb <= LANES`` flights at once, bit for bit.
 
@@ -302,5 +316,18 @@ def rk4_lanes(S, h, n, nb):  # pragma: no cover - jitted
     ``S[k * LANES + b]`` (rows: :data:`LANE_ROWS`); the caller fills the state, wrench, wind and
     parameters; on return rows 0-11 hold the state after ``n h`` seconds [s].
     """
+    L = LANES
+    for b in range(nb):
+        # rhs' quotients, as rhs forms them (params 31-38: m, g, kx, ky, kz, ix, iy, iz).
+        m, kx, ky, kz = S[31 * L + b], S[33 * L + b], S[34 * L + b], S[35 * L + b]
+        ix, iy, iz = S[36 * L + b], S[37 * L + b], S[38 * L + b]
+        S[48 * L + b] = S[24 * L + b] / m
+        S[49 * L + b] = S[25 * L + b] / ix
+        S[50 * L + b] = S[26 * L + b] / iy
+        S[51 * L + b] = S[27 * L + b] / iz
+        S[52 * L + b], S[53 * L + b], S[54 * L + b] = -kx / m, -ky / m, -kz / m
+        S[55 * L + b] = (iy - iz) / ix
+        S[56 * L + b] = (iz - ix) / iy
+        S[57 * L + b] = (ix - iy) / iz
     for _ in range(n):
         _rk4_lane_step(S, h, nb)
