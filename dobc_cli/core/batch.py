@@ -158,21 +158,20 @@ def run_batch(inputs: Sequence[LoopInputs], timings: dict[str, float] | None = N
     retain_freed_memory()  # batch after batch in the same pages (core.memory)
     t0 = time.perf_counter()
 
-    def stack(name: str, axis: int = 1) -> np.ndarray:
-        if nb == 1:  # views of the flight's own arrays (as closed_loop passes them): no copy
-            a = getattr(first, name)
-            return a[None] if axis == 0 else a.reshape(a.shape[0], 1, *a.shape[1:])
-        return np.stack([getattr(i, name) for i in inputs], axis=axis)
+    def stack(name: str) -> np.ndarray:
+        if nb == 1:  # a view of the flight's own array (as closed_loop passes it): no copy
+            return getattr(first, name)[None]
+        return np.stack([getattr(i, name) for i in inputs])
 
-    # Sample first (the body's layout, core.loop): a sample's rows of every flight together.
+    # Inputs flight first (contiguous copies; core.loop gathers them per flight).
     r, v, wind, rdot = stack("r"), stack("v"), stack("wind"), stack("rdot")
-    du0, params, noise = stack("du0", 0), stack("params", 0), stack("meas_noise")
+    du0, params, noise = stack("du0"), stack("params"), stack("meas_noise")
     pcol, pval = _stack_plant(inputs)
     # Uninitialised: the kernel writes every entry.
     x = np.empty((n + 1, nb, 12))
     xh = np.empty((n + 1, nb, nx))
-    x[0] = stack("x0", 0)
-    xh[0] = stack("xhat0", 0)
+    x[0] = stack("x0")
+    xh[0] = stack("xhat0")
     y, ym = np.empty((n + 1, nb, 4)), np.empty((n + 1, nb, 4))
     u, vh, wr = np.empty((n, nb, 4)), np.empty((n, nb, 4)), np.empty((n, nb, 4))
     sat = np.empty((n, nb), dtype=np.int64)
@@ -207,8 +206,8 @@ def run_batch(inputs: Sequence[LoopInputs], timings: dict[str, float] | None = N
                                               f.limits))
         else:
             reasons.append("")
-    out = BatchResult(t=np.arange(n + 1) * f.Ts, r=r.transpose(tr), y=yb, x=xb, x_hat=xhb,
-                      u=ub, v=v.transpose(tr), v_hat=vhb, wind=wind.transpose(tr),
+    out = BatchResult(t=np.arange(n + 1) * f.Ts, r=r, y=yb, x=xb, x_hat=xhb,
+                      u=ub, v=v, v_hat=vhb, wind=wind,
                       saturated=sat.T, status=status, diverged_at=dat,
                       reasons=tuple(reasons), y_meas=ymb, wrench=wrb)
     if timings is not None:

@@ -22,9 +22,9 @@ load per term where one flight keeps it in a register, which made the one shared
 slower for a single flight; a stage-at-a-time body over lanes is what vectorises
 (docs/performance.md).
 
-Layout of the arrays: sample first, ``x[i, b, a]`` (sample, flight, state): a sample's rows of
-every flight together. A flight that diverges stops there: its later rows are NaN (``sat`` 0),
-and the others go on.
+Layout of the arrays: the outputs sample first, ``x[i, b, a]`` (sample, flight, state): a
+sample's rows of every flight together; the inputs flight first, ``r[b, i, c]``. A flight that
+diverges stops there: its later rows are NaN (``sat`` 0), and the others go on.
 """
 
 from __future__ import annotations
@@ -68,10 +68,11 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
     Dfb`` (as in :class:`~dobc_cli.core.simulation.LoopInputs`). Per flight ``b``:
     ``pcol, pval (nb, 12, w)`` (:func:`~dobc_cli.core.kernel.sparse_rows` of its true
     plant's ``[Ad | Bd | Ed]``, padded with zero entries to a common width), ``du0 (nb, 4)``,
-    ``params (nb, 8)``, and sample first: ``rdot, r (N+1, nb, 4)`` (``rdot`` read by the PID
-    only; one row when it is not), ``v (N, nb, 4)``, ``wind (N+1, nb, 3)``, ``meas_noise
-    (N+1, nb, 12)``; outputs ``x (N+1, nb, 12)``, ``xh (N+1, nb, nx)``, ``y, ym (N+1, nb,
-    4)``, ``u, vh, wr (N, nb, 4)``, ``sat (N, nb)``,
+    ``params (nb, 8)``, and flight first (each flight's own array, stacked by plain copies):
+    ``rdot, r (nb, N+1, 4)`` (``rdot`` read by the PID only; one row when it is not), ``v (nb,
+    N, 4)``, ``wind (nb, N+1, 3)``, ``meas_noise (nb, N+1, 12)``; outputs, sample first (a
+    sample's rows of every flight together): ``x (N+1, nb, 12)``, ``xh (N+1, nb, nx)``, ``y, ym
+    (N+1, nb, 4)``, ``u, vh, wr (N, nb, 4)``, ``sat (N, nb)``,
     every entry written (NaN, and 0 in ``sat``, from a flight's divergence on), so they may be
     allocated uninitialised; ``code[b]`` (0 ok, else the divergence reason) and ``step[b]``
     (the sample at which the state left the limits, -1 if none).
@@ -112,13 +113,13 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
             y[i, b, 2], y[i, b, 3] = x[i, b, Z], x[i, b, PSI]
             # What the controller measured (sensors: the sample j it holds, plus noise).
             j = measured_index(i, delay, rate_divider)
-            m0, m1 = x[j, b, X] + meas_noise[j, b, X], x[j, b, Y] + meas_noise[j, b, Y]
-            m2, m3 = x[j, b, Z] + meas_noise[j, b, Z], x[j, b, PSI] + meas_noise[j, b, PSI]
+            m0, m1 = x[j, b, X] + meas_noise[b, j, X], x[j, b, Y] + meas_noise[b, j, Y]
+            m2, m3 = x[j, b, Z] + meas_noise[b, j, Z], x[j, b, PSI] + meas_noise[b, j, PSI]
             ym[i, b, 0], ym[i, b, 1], ym[i, b, 2], ym[i, b, 3] = m0, m1, m2, m3
             if ctrl_kind == OBSERVER:
                 for a in range(nx):
                     zo[a] = xh[i, b, a]
-                ex, ey = m0 - r[i, b, 0], m1 - r[i, b, 1]
+                ex, ey = m0 - r[b, i, 0], m1 - r[b, i, 1]
                 if heading:
                     # World -> heading frame, Rz(-psi_m): estimates and the horizontal error.
                     cp, sp = math.cos(m3), math.sin(m3)
@@ -139,39 +140,39 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
                     if use_dfb != 0:
                         acc -= Dfb[c, 0] * ex
                         acc -= Dfb[c, 1] * ey
-                        acc -= Dfb[c, 2] * (m2 - r[i, b, 2])
-                        acc -= Dfb[c, 3] * (m3 - r[i, b, 3])
+                        acc -= Dfb[c, 2] * (m2 - r[b, i, 2])
+                        acc -= Dfb[c, 3] * (m3 - r[b, i, 3])
                     u[i, b, c] = acc
             else:
                 # The PID's further states: the onboard (IMU) estimate of this sample, noisy,
                 # neither delayed nor held.
-                ms = (m0, m1, m2, x[i, b, 3] + meas_noise[i, b, 3],
-                      x[i, b, 4] + meas_noise[i, b, 4], x[i, b, 5] + meas_noise[i, b, 5],
-                      x[i, b, 6] + meas_noise[i, b, 6], x[i, b, 7] + meas_noise[i, b, 7], m3,
-                      x[i, b, 9] + meas_noise[i, b, 9], x[i, b, 10] + meas_noise[i, b, 10],
-                      x[i, b, 11] + meas_noise[i, b, 11])
+                ms = (m0, m1, m2, x[i, b, 3] + meas_noise[b, i, 3],
+                      x[i, b, 4] + meas_noise[b, i, 4], x[i, b, 5] + meas_noise[b, i, 5],
+                      x[i, b, 6] + meas_noise[b, i, 6], x[i, b, 7] + meas_noise[b, i, 7], m3,
+                      x[i, b, 9] + meas_noise[b, i, 9], x[i, b, 10] + meas_noise[b, i, 10],
+                      x[i, b, 11] + meas_noise[b, i, 11])
                 u[i, b, 0], u[i, b, 1], u[i, b, 2], u[i, b, 3] = pid_law(
-                    ms, (r[i, b, 0], r[i, b, 1], r[i, b, 2], r[i, b, 3]),
-                    (rdot[i, b, 0], rdot[i, b, 1], rdot[i, b, 2], rdot[i, b, 3]),
+                    ms, (r[b, i, 0], r[b, i, 1], r[b, i, 2], r[b, i, 3]),
+                    (rdot[b, i, 0], rdot[b, i, 1], rdot[b, i, 2], rdot[b, i, 3]),
                     (xh[i, b, 0], xh[i, b, 1], xh[i, b, 2]), gains, nom)
                 for c in range(4):
                     vh[i, b, c] = 0.0
             # The plant over [i Ts, (i+1) Ts], input held: hover thrust + u(i) + v(i).
             xs = (x[i, b, 0], x[i, b, 1], x[i, b, 2], x[i, b, 3], x[i, b, 4], x[i, b, 5],
                   x[i, b, 6], x[i, b, 7], x[i, b, 8], x[i, b, 9], x[i, b, 10], x[i, b, 11])
-            wi = (wind[i, b, 0], wind[i, b, 1], wind[i, b, 2])
+            wi = (wind[b, i, 0], wind[b, i, 1], wind[b, i, 2])
             if motors:
                 xs, om, Wm, sat[i, b] = motor_sample(
-                    plant_kind, xs, om, (hover_thrust + u[i, b, 0] + v[i, b, 0],
-                                         u[i, b, 1] + v[i, b, 1], u[i, b, 2] + v[i, b, 2],
-                                         u[i, b, 3] + v[i, b, 3]),
+                    plant_kind, xs, om, (hover_thrust + u[i, b, 0] + v[b, i, 0],
+                                         u[i, b, 1] + v[b, i, 1], u[i, b, 2] + v[b, i, 2],
+                                         u[i, b, 3] + v[b, i, 3]),
                     wi, prm, h, substeps, mot, rot)
                 wr[i, b, 0], wr[i, b, 1], wr[i, b, 2], wr[i, b, 3] = Wm
                 W0, W1, W2, W3 = Wm[0] - hover_thrust + du[0], Wm[1], Wm[2], Wm[3]
             else:
                 W0, W1, W2, W3, sat[i, b] = applied_wrench(
                     plant_kind, (u[i, b, 0], u[i, b, 1], u[i, b, 2], u[i, b, 3]),
-                    (v[i, b, 0], v[i, b, 1], v[i, b, 2], v[i, b, 3]), du, hover_thrust, rot)
+                    (v[b, i, 0], v[b, i, 1], v[b, i, 2], v[b, i, 3]), du, hover_thrust, rot)
                 if plant_kind == LINEAR:
                     wr[i, b, 0], wr[i, b, 1] = W0 - du[0] + hover_thrust, W1 - du[1]
                     wr[i, b, 2], wr[i, b, 3] = W2 - du[2], W3 - du[3]
@@ -201,8 +202,8 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
                     zo[nx + c] = u[i, b, c]
                 zo[nx + 4] = ex - zo[X]
                 zo[nx + 5] = ey - zo[Y]
-                zo[nx + 6] = m2 - r[i, b, 2] - zo[Z]
-                zo[nx + 7] = m3 - r[i, b, 3] - zo[PSI]
+                zo[nx + 6] = m2 - r[b, i, 2] - zo[Z]
+                zo[nx + 7] = m3 - r[b, i, 3] - zo[PSI]
                 for a in range(nx):
                     acc = 0.0
                     for k in range(ow):
@@ -216,14 +217,14 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
                     xh[i + 1, b, VX], xh[i + 1, b, VY] = cp * px - sp * py, sp * px + cp * py
             else:
                 # The PID's integrators of the measured position errors (forward Euler).
-                xh[i + 1, b, 0] = xh[i, b, 0] + Ts * (r[i, b, 0] - m0)
-                xh[i + 1, b, 1] = xh[i, b, 1] + Ts * (r[i, b, 1] - m1)
-                xh[i + 1, b, 2] = xh[i, b, 2] + Ts * (r[i, b, 2] - m2)
+                xh[i + 1, b, 0] = xh[i, b, 0] + Ts * (r[b, i, 0] - m0)
+                xh[i + 1, b, 1] = xh[i, b, 1] + Ts * (r[b, i, 1] - m1)
+                xh[i + 1, b, 2] = xh[i, b, 2] + Ts * (r[b, i, 2] - m2)
             cd = check_state(
                 (x[i + 1, b, 0], x[i + 1, b, 1], x[i + 1, b, 2], x[i + 1, b, 3],
                  x[i + 1, b, 4], x[i + 1, b, 5], x[i + 1, b, 6], x[i + 1, b, 7],
                  x[i + 1, b, 8], x[i + 1, b, 9], x[i + 1, b, 10], x[i + 1, b, 11]),
-                r[i + 1, b, 0], r[i + 1, b, 1], r[i + 1, b, 2], max_tilt, max_pos)
+                r[b, i + 1, 0], r[b, i + 1, 1], r[b, i + 1, 2], max_tilt, max_pos)
             if cd == 0 and ctrl_kind == OBSERVER:
                 for a in range(nx):
                     if not math.isfinite(xh[i + 1, b, a]):
@@ -237,10 +238,10 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
         y[n, b, 0], y[n, b, 1], y[n, b, 2], y[n, b, 3] = (x[n, b, X], x[n, b, Y], x[n, b, Z],
                                                           x[n, b, PSI])
         j = measured_index(n, delay, rate_divider)
-        ym[n, b, 0] = x[j, b, X] + meas_noise[j, b, X]
-        ym[n, b, 1] = x[j, b, Y] + meas_noise[j, b, Y]
-        ym[n, b, 2] = x[j, b, Z] + meas_noise[j, b, Z]
-        ym[n, b, 3] = x[j, b, PSI] + meas_noise[j, b, PSI]
+        ym[n, b, 0] = x[j, b, X] + meas_noise[b, j, X]
+        ym[n, b, 1] = x[j, b, Y] + meas_noise[b, j, Y]
+        ym[n, b, 2] = x[j, b, Z] + meas_noise[b, j, Z]
+        ym[n, b, 3] = x[j, b, PSI] + meas_noise[b, j, PSI]
 
 
 @njit(error_model="numpy")
@@ -320,12 +321,12 @@ def flight_lanes(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, s
             b = fl[k]
             y[i, b, 0], y[i, b, 1] = S[X * L + k], S[Y * L + k]
             y[i, b, 2], y[i, b, 3] = S[Z * L + k], S[PSI * L + k]
-            m0, m1 = x[j, b, X] + meas_noise[j, b, X], x[j, b, Y] + meas_noise[j, b, Y]
-            m2, m3 = x[j, b, Z] + meas_noise[j, b, Z], x[j, b, PSI] + meas_noise[j, b, PSI]
+            m0, m1 = x[j, b, X] + meas_noise[b, j, X], x[j, b, Y] + meas_noise[b, j, Y]
+            m2, m3 = x[j, b, Z] + meas_noise[b, j, Z], x[j, b, PSI] + meas_noise[b, j, PSI]
             ym[i, b, 0], ym[i, b, 1], ym[i, b, 2], ym[i, b, 3] = m0, m1, m2, m3
             M[k], M[L + k], M[2 * L + k], M[3 * L + k] = m0, m1, m2, m3
-            E[k], E[L + k] = m0 - r[i, b, 0], m1 - r[i, b, 1]
-            E[2 * L + k], E[3 * L + k] = m2 - r[i, b, 2], m3 - r[i, b, 3]
+            E[k], E[L + k] = m0 - r[b, i, 0], m1 - r[b, i, 1]
+            E[2 * L + k], E[3 * L + k] = m2 - r[b, i, 2], m3 - r[b, i, 3]
         if observer:
             for a in range(nx):
                 for k in range(nl):
@@ -369,14 +370,14 @@ def flight_lanes(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, s
         else:
             for k in range(nl):
                 b = fl[k]
-                ms = (M[k], M[L + k], M[2 * L + k], S[3 * L + k] + meas_noise[i, b, 3],
-                      S[4 * L + k] + meas_noise[i, b, 4], S[5 * L + k] + meas_noise[i, b, 5],
-                      S[6 * L + k] + meas_noise[i, b, 6], S[7 * L + k] + meas_noise[i, b, 7],
-                      M[3 * L + k], S[9 * L + k] + meas_noise[i, b, 9],
-                      S[10 * L + k] + meas_noise[i, b, 10], S[11 * L + k] + meas_noise[i, b, 11])
+                ms = (M[k], M[L + k], M[2 * L + k], S[3 * L + k] + meas_noise[b, i, 3],
+                      S[4 * L + k] + meas_noise[b, i, 4], S[5 * L + k] + meas_noise[b, i, 5],
+                      S[6 * L + k] + meas_noise[b, i, 6], S[7 * L + k] + meas_noise[b, i, 7],
+                      M[3 * L + k], S[9 * L + k] + meas_noise[b, i, 9],
+                      S[10 * L + k] + meas_noise[b, i, 10], S[11 * L + k] + meas_noise[b, i, 11])
                 U[k], U[L + k], U[2 * L + k], U[3 * L + k] = pid_law(
-                    ms, (r[i, b, 0], r[i, b, 1], r[i, b, 2], r[i, b, 3]),
-                    (rdot[i, b, 0], rdot[i, b, 1], rdot[i, b, 2], rdot[i, b, 3]),
+                    ms, (r[b, i, 0], r[b, i, 1], r[b, i, 2], r[b, i, 3]),
+                    (rdot[b, i, 0], rdot[b, i, 1], rdot[b, i, 2], rdot[b, i, 3]),
                     (XH[k], XH[L + k], XH[2 * L + k]), gains, nom)
                 for c in range(4):
                     u[i, b, c] = U[c * L + k]
@@ -385,9 +386,9 @@ def flight_lanes(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, s
         for k in range(nl):
             b = fl[k]
             if motors:
-                W0 = hover_thrust + U[k] + v[i, b, 0]
-                W1, W2 = U[L + k] + v[i, b, 1], U[2 * L + k] + v[i, b, 2]
-                W3 = U[3 * L + k] + v[i, b, 3]
+                W0 = hover_thrust + U[k] + v[b, i, 0]
+                W1, W2 = U[L + k] + v[b, i, 1], U[2 * L + k] + v[b, i, 2]
+                W3 = U[3 * L + k] + v[b, i, 3]
                 c1, c2, c3, c4, sat[i, b] = mix_speeds(W0, W1, W2, W3, rot[1], rot[2], rot[3],
                                                        lo, hi)
                 OC[k], OC[L + k] = math.sqrt(c1), math.sqrt(c2)
@@ -398,7 +399,7 @@ def flight_lanes(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, s
                 du = (du0[b, 0], du0[b, 1], du0[b, 2], du0[b, 3])
                 W0, W1, W2, W3, sat[i, b] = applied_wrench(
                     plant_kind, (U[k], U[L + k], U[2 * L + k], U[3 * L + k]),
-                    (v[i, b, 0], v[i, b, 1], v[i, b, 2], v[i, b, 3]), du, hover_thrust, rot)
+                    (v[b, i, 0], v[b, i, 1], v[b, i, 2], v[b, i, 3]), du, hover_thrust, rot)
                 if nonlinear:
                     wr[i, b, 0], wr[i, b, 1], wr[i, b, 2], wr[i, b, 3] = W0, W1, W2, W3
                     S[24 * L + k], S[25 * L + k] = W0, W1
@@ -409,7 +410,7 @@ def flight_lanes(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, s
                     S[24 * L + k], S[25 * L + k] = W0, W1
                     S[26 * L + k], S[27 * L + k] = W2, W3
             for a in range(3):
-                S[(28 + a) * L + k] = wind[i, b, a]
+                S[(28 + a) * L + k] = wind[b, i, a]
         if motors:
             # As kernel.motor_sample, a substep at a time for every lane: the lagged speeds,
             # their wrench at the substep's midpoint, one RK4 step (the nonlinear plant).
@@ -495,7 +496,7 @@ def flight_lanes(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, s
             for k in range(nl):
                 b = fl[k]
                 for c in range(3):
-                    XN[c * L + k] = XH[c * L + k] + Ts * (r[i, b, c] - M[c * L + k])
+                    XN[c * L + k] = XH[c * L + k] + Ts * (r[b, i, c] - M[c * L + k])
         XH, XN = XN, XH
         for k in range(nl):
             b = fl[k]
@@ -508,7 +509,7 @@ def flight_lanes(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, s
             cd = check_state(
                 (S[k], S[L + k], S[2 * L + k], S[3 * L + k], S[4 * L + k], S[5 * L + k],
                  S[6 * L + k], S[7 * L + k], S[8 * L + k], S[9 * L + k], S[10 * L + k],
-                 S[11 * L + k]), r[i + 1, b, 0], r[i + 1, b, 1], r[i + 1, b, 2], max_tilt,
+                 S[11 * L + k]), r[b, i + 1, 0], r[b, i + 1, 1], r[b, i + 1, 2], max_tilt,
                 max_pos)
             if cd == 0 and observer:
                 for a in range(nx):
@@ -530,10 +531,10 @@ def flight_lanes(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, s
         y[n, b, 0], y[n, b, 1], y[n, b, 2], y[n, b, 3] = (x[n, b, X], x[n, b, Y], x[n, b, Z],
                                                           x[n, b, PSI])
         j = measured_index(n, delay, rate_divider)
-        ym[n, b, 0] = x[j, b, X] + meas_noise[j, b, X]
-        ym[n, b, 1] = x[j, b, Y] + meas_noise[j, b, Y]
-        ym[n, b, 2] = x[j, b, Z] + meas_noise[j, b, Z]
-        ym[n, b, 3] = x[j, b, PSI] + meas_noise[j, b, PSI]
+        ym[n, b, 0] = x[j, b, X] + meas_noise[b, j, X]
+        ym[n, b, 1] = x[j, b, Y] + meas_noise[b, j, Y]
+        ym[n, b, 2] = x[j, b, Z] + meas_noise[b, j, Z]
+        ym[n, b, 3] = x[j, b, PSI] + meas_noise[b, j, PSI]
 
 
 @njit
@@ -642,8 +643,8 @@ def closed_loop(ctrl_kind, plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, su
     step = np.zeros(1, dtype=np.int64)
     with announce("flight", (flights,)):
         flights(ctrl_kind, plant_kind, pcol[None], pval[None], du0[None], params[None],
-                hover_thrust, substeps, Ts, K, A, B, Kob, nv, pid, nominal, _one(rdot),
-                _one(r), _one(v), _one(wind), limits, rotor, motor, _one(meas_noise),
+                hover_thrust, substeps, Ts, K, A, B, Kob, nv, pid, nominal, rdot[None],
+                r[None], v[None], wind[None], limits, rotor, motor, meas_noise[None],
                 rate_divider, delay, frame, Dfb, use_dfb, _one(x), _one(xh), _one(y), _one(u),
                 _one(vh), _one(sat), _one(ym), _one(wr), code, step)
     return int(code[0]), int(step[0])
