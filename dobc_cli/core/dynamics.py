@@ -19,7 +19,7 @@ import numpy as np
 
 from ..conventions import OUTPUT_IDX
 from .compiled import njit
-from .trig import sincos, sincos_lanes
+from .trig import sincos, sincos_lanes, sincos_small, unreduced
 
 #: Indices of the packed parameter vector used by the kernels.
 P_M, P_G, P_KX, P_KY, P_KZ, P_IX, P_IY, P_IZ = range(8)
@@ -126,8 +126,13 @@ def rhs_of(vx, vy, vz, phi, theta, psi, pr, qr, rr, tm, ap, aq, ar, wx, wy, wz, 
     differ between flights, so no compiler hoists them out of a loop over the flights: ten
     divisions a stage otherwise)."""
     # trig rather than math.sin/cos: its branch-free form vectorises over flights (``lanes``,
-    # a constant where inlined, so the compiler keeps one branch); both give the same bits.
-    if lanes:
+    # a constant where inlined, so the compiler keeps one branch: 2 for angles known to need
+    # no reduction, trig.unreduced); all give the same bits.
+    if lanes == 2:
+        sphi, cphi = sincos_small(phi)
+        sth, cth = sincos_small(theta)
+        sps, cps = sincos_small(psi)
+    elif lanes:
         sphi, cphi = sincos_lanes(phi)
         sth, cth = sincos_lanes(theta)
         sps, cps = sincos_lanes(psi)
@@ -245,50 +250,43 @@ LANES = 64
 LANE_ROWS = 58
 
 
-@njit(error_model="numpy")
-def _rk4_lane_step(S, h, nb):  # pragma: no cover - jitted
-    """One RK4 step of flights ``0..nb-1`` of the buffer ``S`` (:func:`rk4_lanes`), in place:
-    :func:`rk4_step`'s operations, a stage at a time for every flight. One flat buffer with a
-    constant row stride, so that LLVM proves the rows apart without run-time checks and
-    vectorises each loop over the flights (with the ``numpy`` error model, as a division by
-    zero raising would be an exit from the loop); the first stage has a loop of its own (it
-    takes x and k1 as they are), the others share one with their coefficients."""
+@njit(inline="always")
+def _lane_stage(S, nb, c, w, first, trig):  # pragma: no cover - jitted
+    """One RK4 stage of flights ``0..nb-1`` of ``S`` (:func:`_rk4_lane_step`): its input
+    ``x + c k`` (``x`` itself for the ``first``), its ``k`` and the weighted sums (started by the
+    first stage, ``w`` after). ``trig``: :func:`rhs_of`'s trigonometry (1 any angle, 2 all of
+    this stage's angles unreduced); a constant where inlined."""
     L = LANES
-    hh = 0.5 * h
-    h6 = h / 6.0
     for b in range(nb):
         # Unpacked by name: a tuple indexed in a loop compiles to a switch (no vectorising).
-        x3, x4, x5 = S[3 * L + b], S[4 * L + b], S[5 * L + b]
-        k3, k4, k5, k6, k7, k8, k9, k10, k11 = rhs_of(
-            x3, x4, x5, S[6 * L + b], S[7 * L + b], S[8 * L + b], S[9 * L + b],
-            S[10 * L + b], S[11 * L + b], S[48 * L + b], S[49 * L + b], S[50 * L + b],
-            S[51 * L + b], S[28 * L + b], S[29 * L + b], S[30 * L + b], S[32 * L + b],
-            S[52 * L + b], S[53 * L + b], S[54 * L + b], S[55 * L + b], S[56 * L + b],
-            S[57 * L + b], True)
-        S[12 * L + b], S[13 * L + b], S[14 * L + b] = k3, k4, k5
-        S[15 * L + b], S[16 * L + b], S[17 * L + b] = k6, k7, k8
-        S[18 * L + b], S[19 * L + b], S[20 * L + b] = k9, k10, k11
-        S[21 * L + b], S[22 * L + b], S[23 * L + b] = x3, x4, x5
-        S[39 * L + b], S[40 * L + b], S[41 * L + b] = k3, k4, k5
-        S[42 * L + b], S[43 * L + b], S[44 * L + b] = k6, k7, k8
-        S[45 * L + b], S[46 * L + b], S[47 * L + b] = k9, k10, k11
-    for st in range(1, 4):
-        c = hh if st < 3 else h
-        w = 2.0 if st < 3 else 1.0
-        for b in range(nb):
+        if first:
+            s3, s4, s5 = S[3 * L + b], S[4 * L + b], S[5 * L + b]
+            s6, s7, s8 = S[6 * L + b], S[7 * L + b], S[8 * L + b]
+            s9, s10, s11 = S[9 * L + b], S[10 * L + b], S[11 * L + b]
+        else:
             s3 = S[3 * L + b] + c * S[12 * L + b]
             s4 = S[4 * L + b] + c * S[13 * L + b]
             s5 = S[5 * L + b] + c * S[14 * L + b]
-            k3, k4, k5, k6, k7, k8, k9, k10, k11 = rhs_of(
-                s3, s4, s5, S[6 * L + b] + c * S[15 * L + b], S[7 * L + b] + c * S[16 * L + b],
-                S[8 * L + b] + c * S[17 * L + b], S[9 * L + b] + c * S[18 * L + b],
-                S[10 * L + b] + c * S[19 * L + b], S[11 * L + b] + c * S[20 * L + b],
-                S[48 * L + b], S[49 * L + b], S[50 * L + b], S[51 * L + b], S[28 * L + b],
-                S[29 * L + b], S[30 * L + b], S[32 * L + b], S[52 * L + b], S[53 * L + b],
-                S[54 * L + b], S[55 * L + b], S[56 * L + b], S[57 * L + b], True)
-            S[12 * L + b], S[13 * L + b], S[14 * L + b] = k3, k4, k5
-            S[15 * L + b], S[16 * L + b], S[17 * L + b] = k6, k7, k8
-            S[18 * L + b], S[19 * L + b], S[20 * L + b] = k9, k10, k11
+            s6 = S[6 * L + b] + c * S[15 * L + b]
+            s7 = S[7 * L + b] + c * S[16 * L + b]
+            s8 = S[8 * L + b] + c * S[17 * L + b]
+            s9 = S[9 * L + b] + c * S[18 * L + b]
+            s10 = S[10 * L + b] + c * S[19 * L + b]
+            s11 = S[11 * L + b] + c * S[20 * L + b]
+        k3, k4, k5, k6, k7, k8, k9, k10, k11 = rhs_of(
+            s3, s4, s5, s6, s7, s8, s9, s10, s11, S[48 * L + b], S[49 * L + b], S[50 * L + b],
+            S[51 * L + b], S[28 * L + b], S[29 * L + b], S[30 * L + b], S[32 * L + b],
+            S[52 * L + b], S[53 * L + b], S[54 * L + b], S[55 * L + b], S[56 * L + b],
+            S[57 * L + b], trig)
+        S[12 * L + b], S[13 * L + b], S[14 * L + b] = k3, k4, k5
+        S[15 * L + b], S[16 * L + b], S[17 * L + b] = k6, k7, k8
+        S[18 * L + b], S[19 * L + b], S[20 * L + b] = k9, k10, k11
+        if first:
+            S[21 * L + b], S[22 * L + b], S[23 * L + b] = s3, s4, s5
+            S[39 * L + b], S[40 * L + b], S[41 * L + b] = k3, k4, k5
+            S[42 * L + b], S[43 * L + b], S[44 * L + b] = k6, k7, k8
+            S[45 * L + b], S[46 * L + b], S[47 * L + b] = k9, k10, k11
+        else:
             S[21 * L + b] = S[21 * L + b] + w * s3
             S[22 * L + b] = S[22 * L + b] + w * s4
             S[23 * L + b] = S[23 * L + b] + w * s5
@@ -301,6 +299,46 @@ def _rk4_lane_step(S, h, nb):  # pragma: no cover - jitted
             S[45 * L + b] = S[45 * L + b] + w * k9
             S[46 * L + b] = S[46 * L + b] + w * k10
             S[47 * L + b] = S[47 * L + b] + w * k11
+
+
+@njit(inline="always")
+def _stage_unreduced(S, nb, c, first):  # pragma: no cover - jitted
+    """Whether every angle of the stage's input (:func:`_lane_stage`) of flights ``0..nb-1``
+    is unreduced (:func:`~dobc_cli.core.trig.unreduced`): counted without an early exit, so
+    that the loop vectorises."""
+    L = LANES
+    out = 0
+    for b in range(nb):
+        for a in range(6, 9):
+            ang = S[a * L + b] if first else S[a * L + b] + c * S[(9 + a) * L + b]
+            if not unreduced(ang):
+                out += 1
+    return out == 0
+
+
+@njit(error_model="numpy")
+def _rk4_lane_step(S, h, nb):  # pragma: no cover - jitted
+    """One RK4 step of flights ``0..nb-1`` of the buffer ``S`` (:func:`rk4_lanes`), in place:
+    :func:`rk4_step`'s operations, a stage at a time for every flight. One flat buffer with a
+    constant row stride, so that LLVM proves the rows apart without run-time checks and
+    vectorises each loop over the flights (with the ``numpy`` error model, as a division by
+    zero raising would be an exit from the loop). A stage whose angles are all below pi/4 (a
+    flight near hover) runs the trigonometry without its reduction: the same bits, about a
+    quarter fewer operations."""
+    L = LANES
+    hh = 0.5 * h
+    h6 = h / 6.0
+    if _stage_unreduced(S, nb, 0.0, True):
+        _lane_stage(S, nb, 0.0, 1.0, True, 2)
+    else:
+        _lane_stage(S, nb, 0.0, 1.0, True, 1)
+    for st in range(1, 4):
+        c = hh if st < 3 else h
+        w = 2.0 if st < 3 else 1.0
+        if _stage_unreduced(S, nb, c, False):
+            _lane_stage(S, nb, c, w, False, 2)
+        else:
+            _lane_stage(S, nb, c, w, False, 1)
     for b in range(nb):
         for a in range(3):
             S[a * L + b] = S[a * L + b] + h6 * S[(21 + a) * L + b]

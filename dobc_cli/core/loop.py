@@ -285,6 +285,9 @@ def flight_lanes(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, s
     MW = np.zeros(4 * L)  # the sample's mean wrench (motors)
     zp = np.empty(19)
     fl = np.empty(L, dtype=np.int64)
+    FS = np.zeros(L)  # per lane: 0 if its state is finite, else NaN
+    FX = np.zeros(L)  # ... its observer state
+    CD = np.zeros(L, dtype=np.int64)  # ... its divergence code this sample
     h = Ts / substeps
     max_tilt, max_pos = limits[0], limits[1]
     rot = (rotor[0], rotor[1], rotor[2], rotor[3], rotor[4], rotor[5])
@@ -502,19 +505,36 @@ def flight_lanes(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, s
             b = fl[k]
             for a in range(nxh):
                 xh[i + 1, b, a] = XH[a * L + k]
-        # The checks; a diverged flight's lane goes to the last live flight.
-        k = 0
-        while k < nl:
+        # The checks, kernel.check_state's and the estimates', over the lanes at once: a sum
+        # of v * 0 is NaN exactly where some v is not finite; then the tilt and the position.
+        for k in range(nl):
+            FS[k] = 0.0
+            FX[k] = 0.0
+        for a in range(12):
+            for k in range(nl):
+                FS[k] = FS[k] + S[a * L + k] * 0.0
+        if observer:
+            for a in range(nx):
+                for k in range(nl):
+                    FX[k] = FX[k] + XH[a * L + k] * 0.0
+        alive = 0
+        for k in range(nl):
             b = fl[k]
-            cd = check_state(
-                (S[k], S[L + k], S[2 * L + k], S[3 * L + k], S[4 * L + k], S[5 * L + k],
-                 S[6 * L + k], S[7 * L + k], S[8 * L + k], S[9 * L + k], S[10 * L + k],
-                 S[11 * L + k]), r[b, i + 1, 0], r[b, i + 1, 1], r[b, i + 1, 2], max_tilt,
-                max_pos)
-            if cd == 0 and observer:
-                for a in range(nx):
-                    if not math.isfinite(XH[a * L + k]):
-                        cd = 1
+            dx = S[X * L + k] - r[b, i + 1, 0]
+            dy = S[Y * L + k] - r[b, i + 1, 1]
+            dz = S[Z * L + k] - r[b, i + 1, 2]
+            tilt = abs(S[6 * L + k]) > max_tilt or abs(S[7 * L + k]) > max_tilt
+            far = dx * dx + dy * dy + dz * dz > max_pos * max_pos
+            cd = 1 if not math.isfinite(FS[k]) else (2 if tilt else (3 if far else 0))
+            if cd == 0 and not math.isfinite(FX[k]):
+                cd = 1
+            CD[k] = cd
+            alive += cd == 0
+        # A diverged flight's lane goes to the last live flight.
+        k = 0
+        while alive < nl and k < nl:
+            b = fl[k]
+            cd = CD[k]
             if cd == 0:
                 k += 1
                 continue
@@ -524,6 +544,7 @@ def flight_lanes(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, s
             if k < nl:
                 _move_lane(nl, k, S, XH, OM)
                 fl[k] = fl[nl]
+                CD[k] = CD[nl]
         if nl == 0:
             return
     for k in range(nl):

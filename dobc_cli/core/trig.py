@@ -103,3 +103,18 @@ def sincos(x):  # pragma: no cover - jitted
         # same bits by a shorter chain, for the common small angle of the scalar kernel.
         return _kernels(x)
     return sincos_lanes(x)
+
+
+@njit(inline="always")
+def unreduced(x):  # pragma: no cover - jitted
+    """Whether :func:`sincos` of ``x`` [rad] takes no reduction (quadrant 0, ``|x| < pi/4``
+    as rounded): there :func:`sincos_lanes` and :func:`sincos_small` give its bits too."""
+    t = x * _INVPIO2 + 0.5
+    return 0.0 <= t < 1.0
+
+
+@njit(inline="always")
+def sincos_small(x):  # pragma: no cover - jitted
+    """:func:`sincos` of an ``x`` for which :func:`unreduced` holds: the polynomials alone,
+    branch-free (a loop over flights whose angles are all unreduced vectorises it)."""
+    return _kernels(x)
