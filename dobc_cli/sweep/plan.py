@@ -344,6 +344,26 @@ _GRID_MEMO: dict[str, tuple[int, Scenario]] = {}
 _BASE_MEMO: dict[str, tuple[Scenario, dict]] = {}
 
 
+def _copy_along(data: dict, raw: dict, parts: list[str]) -> None:
+    """Make ``data[parts[0]]`` a copy of ``raw``'s section in which every mapping along
+    ``parts`` is its own (shallow copies), so that setting the path changes no part of
+    ``raw``; a non-mapping met on the way is copied whole (:func:`_plain_copy`). Cheaper than
+    copying the whole section for every grid point, and the same mapping once set."""
+    head = parts[0]
+    if head not in data:
+        sec = raw.get(head)
+        data[head] = dict(sec) if isinstance(sec, dict) else _plain_copy(sec)
+    node = data[head]
+    for key in parts[1:-1]:
+        if not isinstance(node, dict) or key not in node:
+            return
+        child = node[key]
+        node[key] = dict(child) if isinstance(child, dict) else _plain_copy(child)
+        node = node[key]
+    if isinstance(node, dict) and parts[-1] in node and not isinstance(node[parts[-1]], dict):
+        node[parts[-1]] = _plain_copy(node[parts[-1]])
+
+
 def _plain_copy(v: object) -> object:
     """A deep copy of JSON data (dicts, lists, scalars): ``copy.deepcopy``'s result at a
     fifth of its cost (no memo; JSON has no shared or cyclic parts)."""
@@ -371,10 +391,10 @@ def _grid_scenario(plan: SweepPlan, g: int) -> Scenario:
         raw = json.loads(plan.base_json)
         memo = _BASE_MEMO[plan.key] = (Scenario.model_validate(raw), raw)
     base, raw = memo
-    # Only the touched sections are copied and set (not the whole base mapping).
-    data = {head: _plain_copy(raw[head]) for head in dict.fromkeys(
-        p.split(".")[0] for p in plan.paths)}
+    # Only the touched sections are set, copied along each path (not the whole base mapping).
+    data: dict = {}
     for path, v in zip(plan.paths, plan.grid_values(g), strict=True):
+        _copy_along(data, raw, path.split("."))
         _set_path(data, path, v)
     update = {}
     for head, sec in data.items():
