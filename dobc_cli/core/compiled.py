@@ -117,7 +117,7 @@ def njit(*args: object, **kwargs: object) -> object:
 
 def is_cached(dispatcher: object) -> bool:
     """Whether ``dispatcher`` is compiled in this process or has an entry in its cache."""
-    if dispatcher.signatures:
+    if dispatcher.overloads:  # not .signatures, which costs 35 us a call (once per flight)
         return True
     try:
         return os.path.exists(dispatcher._cache._cache_file._index_path)

@@ -606,7 +606,7 @@ _NO_ROWS = (np.zeros((12, 1), dtype=np.int64), np.zeros((12, 1)))
 def _one(a: np.ndarray) -> np.ndarray:
     """A flight's ``(samples, ...)`` array as the batch of one ``(samples, 1, ...)`` (a view:
     the body writes into the flight's own array)."""
-    return a.reshape(a.shape[0], 1, *a.shape[1:])
+    return a[:, None]  # C-contiguous still (a length-1 axis); 4x cheaper than a reshape
 
 
 def closed_loop(ctrl_kind, plant_kind, Ad, Bd, Ed, du0, params, hover_thrust, substeps, Ts, K, A,

@@ -492,8 +492,15 @@ def allocate_extra(inp: LoopInputs) -> tuple[np.ndarray, np.ndarray, np.ndarray]
 def run_loop_full(inp: LoopInputs) -> tuple[np.ndarray, ...]:
     """As :func:`run_loop`, plus the per-sample count of saturated rotors ``(N,)``, the
     measurement ``y_meas (N+1, 4)`` and the applied wrench ``(N, 4)``."""
-    x, xh, y, u, vh = allocate_outputs(inp)
-    sat, ym, wr = allocate_extra(inp)
+    # Uninitialised (the kernel writes every entry, NaN from a divergence on): filling 0.7 MB
+    # first cost 50 us, 7 % of a flight.
+    n = inp.v.shape[0]
+    nx = inp.A.shape[0] if inp.ctrl_kind == OBSERVER else 3
+    x, xh = np.empty((n + 1, 12)), np.empty((n + 1, nx))
+    x[0], xh[0] = inp.x0, inp.xhat0
+    y, ym = np.empty((n + 1, 4)), np.empty((n + 1, 4))
+    u, vh, wr = np.empty((n, 4)), np.empty((n, 4)), np.empty((n, 4))
+    sat = np.empty(n, dtype=np.int64)
     status, step = closed_loop(*kernel_args(inp, x, xh, y, u, vh, sat, ym, wr))
     return x, xh, y, u, vh, int(status), int(step), sat, ym, wr
 
