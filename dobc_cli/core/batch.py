@@ -29,7 +29,8 @@ from ..scenario import Scenario
 from .compiled import announce, njit
 from .dynamics import LANES
 from .kernel import LINEAR, OK
-from .loop import LANE_MIN, flight_lanes, flights, plant_rows
+from .lanes import flight_lanes
+from .loop import LANE_MIN, flights, plant_rows
 from .memory import retain_freed_memory
 from .simulation import LoopInputs, SimResult, _divergence_detail, prepare
 
