@@ -3,6 +3,11 @@
 Exit codes: 0 ok; 2 invalid input (scenario file, override, path, design); 3 a simulation
 diverged (results are still written and say so). Heavy modules (scipy, control, numba,
 matplotlib, h5py) are imported inside the commands, so ``dobc --help`` starts fast.
+
+Every command runs OpenBLAS (numpy's and scipy's LAPACK) on one thread unless
+``OPENBLAS_NUM_THREADS`` says otherwise: dobc's matrices are at most a few dozen rows, and on a
+busy 2-core machine OpenBLAS's threads waiting for each other made each ``scipy.linalg.expm``
+of the advisor take 15 ms instead of 0.05 ms (a second of a warm ``dobc run``).
 """
 
 from __future__ import annotations
@@ -89,6 +94,10 @@ def _main(
                                           help="Print the version and exit.")] = False,
 ) -> None:
     """dobc: an experiment runner for DOBC of quadrotors."""
+    import os
+
+    # Before numpy is imported (the commands import it): see the module docstring.
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
 class _Errors:
