@@ -21,6 +21,7 @@ if TYPE_CHECKING:  # the numerics import scipy/numba: not at CLI start-up
     from .core.simulation import SimResult
     from .design import Design
     from .montecarlo import MonteCarlo
+    from .plots.worker import FigureProcess
 
 __all__ = ["RunOutcome", "check_output_dir", "override_directory", "run_scenario",
            "simulate_scenario"]
@@ -125,7 +126,7 @@ def override_directory(config: Path, overrides: Sequence[str], scenario: Scenari
 
 def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool = True,
                  plots: bool = True, progress=None, advice: Sequence | None = None,
-                 overrides: Sequence[str] = ()
+                 overrides: Sequence[str] = (), figures: FigureProcess | None = None
                  ) -> RunOutcome:
     """Design, fly every controller and (by default) write the results.
 
@@ -151,6 +152,10 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
         (``/advice``, metrics.json ``advice``); computed here when not given (and writing).
     overrides : sequence of str
         The ``--set`` items the scenario was loaded with, listed at the top of config.yaml.
+    figures : FigureProcess, optional
+        A started :class:`dobc_cli.plots.worker.FigureProcess` (``dobc run`` starts one
+        before it designs): the figures are drawn there while the other files are written;
+        None: drawn in this process. The files are the same either way.
 
     Returns
     -------
@@ -176,6 +181,14 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
     need_bool("run_scenario", "write", write)
     need_bool("run_scenario", "plots", plots)
     need_strings("run_scenario", "overrides", overrides)
+    if figures is not None:
+        from .plots.worker import FigureProcess
+
+        if not isinstance(figures, FigureProcess):
+            from .errors import ConfigError
+
+            raise ConfigError("run_scenario: figures must be a FigureProcess or None, got "
+                              f"{type(figures).__name__}")
     if progress is not None and not callable(progress):
         from .errors import ConfigError
 
@@ -184,20 +197,21 @@ def run_scenario(scenario: Scenario, out_dir: Path | None = None, *, write: bool
     out = Path(out_dir) if out_dir is not None else scenario.output_dir()
     if not write:
         return _run(scenario, out, write=False, plots=plots, progress=progress, advice=advice,
-                    overrides=overrides)
+                    overrides=overrides, figures=None)
     out = check_run_dir(out)
     lock = run_lock(out)
     if not holds_lock(lock.path):  # the CLI takes it before the advisor
         lock.acquire()  # a second run into the same directory is refused here, at once
     try:
         return _run(scenario, out, write=True, plots=plots, progress=progress, advice=advice,
-                    overrides=overrides)
+                    overrides=overrides, figures=figures)
     finally:
         lock.release(remove=True)
 
 
 def _run(scenario: Scenario, out: Path, *, write: bool, plots: bool, progress,
-         advice: Sequence | None, overrides: Sequence[str]) -> RunOutcome:
+         advice: Sequence | None, overrides: Sequence[str],
+         figures: FigureProcess | None) -> RunOutcome:
     from .metrics import metric_window
     from .outpaths import RunDirectory
     from .results.layout import atomic_write_text, metrics_json, write_result
@@ -234,24 +248,32 @@ def _run(scenario: Scenario, out: Path, *, write: bool, plots: bool, progress,
     try:
         staging = RunDirectory(out)
         with staging as stage:
-            write_result(stage / names[0], config_yaml=cfg, seed=scenario.disturbance.seed,
-                         name=scenario.name, design=design, runs=runs, metrics=metrics,
-                         attrs=prov, seed_tables=tables, advice=found)
-            atomic_write_text(stage / names[1],
-                              metrics_json(scenario.name, runs, metrics, prov, stats, found,
-                                           seed_tables=tables))
-            if tables is not None and len(tables) > 1:  # paired per-seed comparisons
-                from .results.paired import of_seed_tables, paired_csv
+            if plots:  # first: the figures are drawn while the other files are written
+                from .plots.flight import figure_jobs
+                from .plots.worker import FigureProcess
 
-                atomic_write_text(stage / "paired.csv", paired_csv(of_seed_tables(tables)))
-                names.append("paired.csv")
-            atomic_write_text(stage / names[2], header + cfg)
-            if plots:
-                from .plots.flight import plot_all
+                drawer = figures if figures is not None else FigureProcess()
+                drawer.submit(stage, figure_jobs(runs, scenario.name, scenario=scenario,
+                                                 design=design, seed_tables=tables))
+            try:
+                write_result(stage / names[0], config_yaml=cfg, seed=scenario.disturbance.seed,
+                             name=scenario.name, design=design, runs=runs, metrics=metrics,
+                             attrs=prov, seed_tables=tables, advice=found)
+                atomic_write_text(stage / names[1],
+                                  metrics_json(scenario.name, runs, metrics, prov, stats,
+                                               found, seed_tables=tables))
+                if tables is not None and len(tables) > 1:  # paired per-seed comparisons
+                    from .results.paired import of_seed_tables, paired_csv
 
-                names += [p.name for p in plot_all(runs, stage, scenario.name,
-                                                   scenario=scenario, design=design,
-                                                   seed_tables=tables)]
+                    atomic_write_text(stage / "paired.csv",
+                                      paired_csv(of_seed_tables(tables)))
+                    names.append("paired.csv")
+                atomic_write_text(stage / names[2], header + cfg)
+                if plots:
+                    names += drawer.wait()
+            finally:
+                if plots:  # before the staging directory goes (an error, Ctrl-C)
+                    drawer.close()
             staging.commit(names)
     except OSError as e:  # e.g. the disk filled up
         from .errors import ResultError

@@ -34,12 +34,13 @@ def _run(tmp: Path, cache: Path, tag: str) -> tuple[subprocess.CompletedProcess,
 def test_a_cold_run_says_so_compiles_one_flight_and_a_warm_run_compiles_nothing(tmp_path):
     cache = tmp_path / "numba"
     proc, prof = _run(tmp_path, cache, "cold")
-    # The advisor's findings on the scenario come first (no flight, nothing compiled); then,
-    # before anything is compiled, the notice.
-    lines = [ln for ln in proc.stderr.splitlines()
-             if not ln.startswith(("warning: ", "note: "))]
+    # The notice is the first line on stderr, before the advisor's findings on the scenario
+    # (decided before the design: the flight's kernel is not cached), and said once.
+    lines = proc.stderr.splitlines()
     assert lines[0].startswith(NOTICE), proc.stderr
     assert lines[0].endswith("later runs load them from the cache)")
+    assert any(ln.startswith("warning: ") for ln in lines[1:]), proc.stderr
+    assert proc.stderr.count(NOTICE) == 1
     compiled = {r["function"] for r in prof["rows"]}
     assert "dobc_cli.core.loop.flights" in compiled
     assert not compiled & BATCH_ONLY

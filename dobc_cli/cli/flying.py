@@ -133,6 +133,18 @@ def _seed_progress(scenario):
     return update
 
 
+def _compile_notice(scenario) -> None:
+    """The compile notice now, when the kernels this run flies are not cached
+    (:func:`~dobc_cli.core.compiled.notice_ahead`): a batch and its metrics with seeds, else
+    one flight; nothing when only plug-ins fly."""
+    from ..core.compiled import notice_ahead
+
+    if all(c in scenario.plugins for c in scenario.controllers):
+        return
+    many = scenario.seeds is not None and len(scenario.seed_list()) > 1
+    notice_ahead(("batch", "metrics") if many else ("flight",))
+
+
 @app.command()
 def run(
     config: Annotated[Path, typer.Argument(help="Scenario YAML file.")],
@@ -166,9 +178,6 @@ def run(
         overrides = [*(set_ or ()), *([f"seeds={seeds}"] if seeds is not None else [])]
         sc = err.load(overrides)
         refuse_unless_allowed(sc, allow_plugins, config, load=True)
-        if sc.sweep is not None:  # decided in docs/sweeps.md: fly the base, say so
-            typer.echo(f"{config}: 'dobc run' flies the base scenario; its sweep section is "
-                       f"flown by 'dobc sweep {config}'", err=True)
         if out is None and overrides:
             from ..runner import override_directory
 
@@ -177,11 +186,21 @@ def run(
         lock = run_lock(target)
         lock.acquire()  # a second run into the same directory: exit 2 here, at once
         stack.callback(lock.release, remove=True)
+        _compile_notice(sc)  # on a cold cache the first line, before the advisor's
+        if sc.sweep is not None:  # decided in docs/sweeps.md: fly the base, say so
+            typer.echo(f"{config}: 'dobc run' flies the base scenario; its sweep section is "
+                       f"flown by 'dobc sweep {config}'", err=True)
+        figures = None
+        if not no_plots:  # matplotlib loads and warms up while this process designs and flies
+            from ..plots.worker import FigureProcess
+
+            figures = stack.enter_context(FigureProcess()).start(
+                ("dobc_cli.montecarlo",) if sc.seeds is not None else ())
         on_interrupt(f"nothing was written; the previous results in {target} are unchanged"
                      if target.exists() else f"nothing was written ({target} not created)")
         findings = _advise(config, sc, design_for(sc), strict=strict)
         outcome = run_scenario(sc, out, plots=not no_plots, progress=_seed_progress(sc),
-                               advice=findings, overrides=overrides)
+                               advice=findings, overrides=overrides, figures=figures)
     mc = outcome.montecarlo
     status = {c: (r.status, r.diverged_at, r.diverged_reason) for c, r in outcome.runs.items()}
     paired = None

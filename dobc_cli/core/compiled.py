@@ -17,7 +17,9 @@ so a fresh clone or a reinstall of the same source finds it. Clearing: delete th
 
 :func:`announce` prints the one-line notice before the kernels of a command compile in a
 process that finds no cache for them, with the compile time measured on this machine the last
-time (stored beside the caches), and a spinner on a terminal.
+time (stored beside the caches), and a spinner on a terminal. A command that prints before it
+flies (``dobc run``: the advisor's findings) calls :func:`notice_ahead` first, so that on a
+cold cache the notice is its first line.
 """
 
 from __future__ import annotations
@@ -150,23 +152,63 @@ def expected_seconds(what: str) -> float:
     return float(_measured().get(what, DEFAULT_SECONDS[what]))
 
 
-_said = False
+_said = False  # the notice was printed in this process
+_timed: set[str] = set()  # the kinds whose compile was timed in this process
+
+#: The kernel each kind of compile is timed on (module of ``dobc_cli.core``, name): a single
+#: flight and a batch fly the same loop body; the metrics of batches are their own kernel.
+KERNELS = {"flight": ("loop", "flights"), "batch": ("loop", "flights"),
+           "metrics": ("batch", "metrics_kernel")}
+
+
+def _notice(seconds: float) -> str:
+    return (f"compiling the simulation kernels once (about {seconds:.0f} s on this machine; "
+            "later runs load them from the cache)")
+
+
+def kernel(what: str) -> object:
+    """The dispatcher :data:`KERNELS` names for ``what`` (its module imported, nothing
+    compiled)."""
+    import importlib
+
+    module, name = KERNELS[what]
+    return getattr(importlib.import_module(f"{__package__}.{module}"), name)
+
+
+def notice_ahead(kinds: tuple[str, ...], stream: object = None) -> bool:
+    """Print the notice now, before anything else a command prints, when a kernel of
+    ``kinds`` (:data:`KERNELS`) is neither compiled nor cached: a command calls this first,
+    so the notice is its first line on a cold cache (the advisor's findings follow) and
+    nothing on a warm one. The time said is the sum over the kinds that will compile; the
+    spinner and the timing stay with :func:`announce`. Returns whether it printed."""
+    global _said
+    if _said:
+        return False
+    cold = [k for k in dict.fromkeys(kinds) if not is_cached(kernel(k))]
+    if not cold:
+        return False
+    # "flight" and "batch" are one body: counted once.
+    secs = sum(expected_seconds(k) for k in cold if not (k == "batch" and "flight" in cold))
+    _said = True
+    print(_notice(secs), file=stream or sys.stderr, flush=True)
+    return True
 
 
 @contextmanager
 def announce(what: str, dispatchers: tuple, stream: object = None):
     """Around the first call of ``dispatchers`` (the kernels of ``what``): when one of them is
-    neither compiled nor cached, print the notice on stderr (and a spinner on a terminal)
-    before the body compiles them, and record how long it took. Once per process."""
+    neither compiled nor cached, print the notice on stderr (unless :func:`notice_ahead`
+    did) and a spinner on a terminal before the body compiles them, and record how long it
+    took. Once per ``what`` and process (an inner ``announce`` of the same kind is silent)."""
     global _said
-    if _said or all(is_cached(d) for d in dispatchers):
+    if what in _timed or all(is_cached(d) for d in dispatchers):
         yield
         return
-    _said = True
+    _timed.add(what)
     out = stream or sys.stderr
-    secs = expected_seconds(what)
-    print(f"compiling the simulation kernels once (about {secs:.0f} s on this machine; later "
-          f"runs load them from the cache)", file=out, flush=True)
+    if not _said:
+        _said = True
+        print(_notice(expected_seconds(what)), file=out, flush=True)
     stop = threading.Event()
     spin = None
     if getattr(out, "isatty", lambda: False)() and os.environ.get("TERM") != "dumb":

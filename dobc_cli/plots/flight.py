@@ -159,6 +159,8 @@ class Drawn:
         self.colour = colour
 
     def __getattr__(self, name: str):
+        if name.startswith("__") or name == "_res":  # pickle's probes before _res is set
+            raise AttributeError(name)
         return getattr(self._res, name)
 
 
@@ -434,6 +436,95 @@ def wind_figure(t: np.ndarray, wind: np.ndarray, mean: Sequence[float], path: Pa
     return _finish(fig, axes, f"{title}: wind velocity (world frame)", path)
 
 
+#: What the figures read of a flight (:func:`_light`).
+_DRAWN_FIELDS = ("t", "r", "y", "u", "v", "v_hat", "wind", "status", "diverged_at",
+                 "diverged_reason", "saturated", "controller")
+
+
+def _light(res) -> Drawn:
+    """``res`` as drawn, holding only what the figures read (:data:`_DRAWN_FIELDS`, the same
+    arrays, no copy), so a job pickles without the flight's class (whose module imports the
+    numerical core)."""
+    from types import SimpleNamespace
+
+    inner = res._res if isinstance(res, Drawn) else res
+    data = SimpleNamespace(**{f: getattr(inner, f, None) for f in _DRAWN_FIELDS})
+    data.status = data.status or "ok"
+    return Drawn(data, getattr(res, "legend", None), getattr(res, "colour", None))
+
+
+class FigureJob:
+    """One figure of a result to draw: ``func(*args, path=out_dir / name, **kwargs)``.
+
+    Self-contained (the function of this package and the data it draws, no scenario or
+    design), so another process can draw it (:mod:`dobc_cli.plots.worker`); ``weight`` is its
+    relative drawing time, to share the jobs between processes."""
+
+    def __init__(self, name: str, func, args: tuple, kwargs: dict, weight: float) -> None:
+        self.name, self.func, self.args, self.kwargs, self.weight = (name, func, args, kwargs,
+                                                                     weight)
+
+    def draw(self, out_dir: Path) -> Path:
+        """Write the figure into ``out_dir``; returns its path."""
+        return self.func(*self.args, path=Path(out_dir) / self.name, **self.kwargs)
+
+
+def figure_jobs(runs: Mapping[str, object], title: str, *, scenario=None, design=None,
+                seed_tables: Mapping[str, object] | None = None) -> list[FigureJob]:
+    """The figures of a result as :class:`FigureJob` s, in the order :func:`plot_all` writes
+    them (same arguments as :func:`plot_all`). What a figure draws beyond the flights (the
+    lumped disturbance, the tail window, the rotors' limits) is computed here."""
+    tables = dict(seed_tables or {})
+    many = bool(tables) and len(next(iter(tables.values())).status) > 1
+    bands = {c: (t.exyz_band, t.band_realisations) for c, t in tables.items()
+             if getattr(t, "exyz_band", None) is not None}
+    diverged = {c: t.diverged_exyz for c, t in tables.items()
+                if getattr(t, "diverged_exyz", None) is not None}
+    if many:
+        t0 = next(iter(tables.values()))
+        rule = getattr(t0, "series_rule", "") or f"of {len(t0.status)} seeds"
+        title = f"{title}, seed {t0.series_seed} ({rule})"
+        runs = {c: Drawn(r, diverged_label(c, tables[c].status)) if c in tables else r
+                for c, r in runs.items()}
+    tail = limits = None
+    if scenario is not None:
+        from ..metrics import metric_window
+
+        tail = metric_window(scenario.metrics, scenario.duration)[0]
+        limits = rotor_limits(scenario)
+    flown, runs = runs, {c: _light(r) for c, r in runs.items()}
+    jobs = [FigureJob("tracking.png", tracking_figure, (runs,), {"title": title}, 1.0),
+            FigureJob("path3d.png", path3d_figure, (runs,), {"title": title}, 0.7),
+            FigureJob("error.png", error_figure, (runs,),
+                      {"title": title, "bands": bands, "diverged": diverged,
+                       "tail_start": tail}, 0.9),
+            FigureJob("control.png", control_figure, (runs,),
+                      {"title": title, "limits": limits, "tail_start": tail}, 1.3)]
+    name = "dobc" if "dobc" in runs else next(iter(runs))
+    est = runs[name]
+    lumped = None
+    if scenario is not None and design is not None:
+        from ..advise.lumped import lumped_of
+
+        lumped = lumped_of(flown[name], design, scenario.design.model)[0]
+    jobs.append(FigureJob("disturbance.png", disturbance_figure, (est,),
+                          {"title": title, "lumped": lumped, "name": name}, 0.7))
+    wind_on = scenario.wind.enabled if scenario is not None else bool(np.any(est.wind != 0))
+    if wind_on:
+        mean = scenario.wind.mean if scenario is not None else np.nanmean(est.wind, axis=0)
+        jobs.append(FigureJob("wind.png", wind_figure, (est.t, est.wind, tuple(mean)),
+                              {"title": title}, 0.7))
+    if many:
+        from .seeds import paired_figure, seeds_figure
+
+        name = scenario.name if scenario is not None else title
+        jobs.append(FigureJob("seeds.png", seeds_figure, (tables,), {"title": name}, 1.5))
+        if len(tables) > 1:
+            jobs.append(FigureJob("paired.png", paired_figure, (tables,), {"title": name},
+                                  1.0))
+    return jobs
+
+
 def plot_all(runs: Mapping[str, object], out_dir: Path, title: str, *, scenario=None,
              design=None, seed_tables: Mapping[str, object] | None = None) -> list[Path]:
     """Write every figure of a result; returns the paths written.
@@ -459,49 +550,8 @@ def plot_all(runs: Mapping[str, object], out_dir: Path, title: str, *, scenario=
 
     Files: ``tracking.png``, ``path3d.png``, ``error.png``, ``control.png``,
     ``disturbance.png`` (of DOBC, or the first controller), ``wind.png`` (wind on),
-    ``seeds.png`` and ``paired.png`` (multi-seed).
+    ``seeds.png`` and ``paired.png`` (multi-seed). :func:`figure_jobs` gives the same figures
+    as jobs another process can draw (``dobc run``: :mod:`dobc_cli.plots.worker`).
     """
-    out_dir = Path(out_dir)
-    tables = dict(seed_tables or {})
-    many = bool(tables) and len(next(iter(tables.values())).status) > 1
-    bands = {c: (t.exyz_band, t.band_realisations) for c, t in tables.items()
-             if getattr(t, "exyz_band", None) is not None}
-    diverged = {c: t.diverged_exyz for c, t in tables.items()
-                if getattr(t, "diverged_exyz", None) is not None}
-    if many:
-        t0 = next(iter(tables.values()))
-        rule = getattr(t0, "series_rule", "") or f"of {len(t0.status)} seeds"
-        title = f"{title}, seed {t0.series_seed} ({rule})"
-        runs = {c: Drawn(r, diverged_label(c, tables[c].status)) if c in tables else r
-                for c, r in runs.items()}
-    tail = limits = None
-    if scenario is not None:
-        from ..metrics import metric_window
-
-        tail = metric_window(scenario.metrics, scenario.duration)[0]
-        limits = rotor_limits(scenario)
-    paths = [tracking_figure(runs, out_dir / "tracking.png", title),
-             path3d_figure(runs, out_dir / "path3d.png", title),
-             error_figure(runs, out_dir / "error.png", title, bands, diverged, tail),
-             control_figure(runs, out_dir / "control.png", title, limits, tail)]
-    name = "dobc" if "dobc" in runs else next(iter(runs))
-    est = runs[name]
-    lumped = None
-    if scenario is not None and design is not None:
-        from ..advise.lumped import lumped_of
-
-        lumped = lumped_of(est, design, scenario.design.model)[0]
-    paths.append(disturbance_figure(est, out_dir / "disturbance.png", title, lumped, name))
-    wind_on = scenario.wind.enabled if scenario is not None else bool(np.any(est.wind != 0))
-    if wind_on:
-        mean = scenario.wind.mean if scenario is not None else np.nanmean(est.wind, axis=0)
-        paths.append(wind_figure(est.t, est.wind, tuple(mean), out_dir / "wind.png", title))
-    if many:
-        from .seeds import paired_figure, seeds_figure
-
-        paths.append(seeds_figure(tables, out_dir / "seeds.png", scenario.name
-                                  if scenario is not None else title))
-        if len(tables) > 1:
-            paths.append(paired_figure(tables, out_dir / "paired.png", scenario.name
-                                       if scenario is not None else title))
-    return paths
+    return [job.draw(out_dir) for job in figure_jobs(runs, title, scenario=scenario,
+                                                     design=design, seed_tables=seed_tables)]
