@@ -45,6 +45,13 @@ class FigureProcess:
         self._proc: subprocess.Popen | None = None
         self._jobs: list = []
         self._dir: Path | None = None
+        #: The figures :meth:`wait` drew in this process (none when the process drew all).
+        self.drawn_here: list[str] = []
+
+    @property
+    def pid(self) -> int | None:
+        """The process id of the figure process, None when none runs."""
+        return self._proc.pid if self._proc is not None else None
 
     def start(self, preload: Sequence[str] = ()) -> FigureProcess:
         """Start the process (it imports matplotlib and warms up); a failure to start is not
@@ -95,6 +102,7 @@ class FigureProcess:
         for job in self._jobs:
             if job.name not in done:
                 job.draw(self._dir)
+                self.drawn_here.append(job.name)
         return names
 
     def close(self) -> None:
