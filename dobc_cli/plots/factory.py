@@ -37,10 +37,32 @@ def colormap(name: str) -> Any:
     return matplotlib.colormaps[name]
 
 
+#: zlib level of the PNG files: 3 encodes in about half the time of PIL's default 6; with
+#: the alpha channel of an opaque figure left out the files are still smaller than before.
+PNG_LEVEL = 3
+
+
 def save_figure(fig: Any, path: Path, *, dpi: int = SCREEN_DPI) -> Path:
-    """Write ``fig`` as a PNG at ``path`` atomically (temp + rename) at ``dpi`` [1/in]."""
+    """Write ``fig`` as a PNG at ``path`` atomically (temp + rename) at ``dpi`` [1/in]:
+    RGB when the figure is opaque (it always is here: its alpha channel is all 255), else
+    matplotlib's RGBA."""
     from ..results.layout import atomic_write
 
     path = Path(path)
-    atomic_write(path, lambda p: fig.savefig(p, dpi=dpi, format="png"))
+    opaque = fig.get_facecolor()[3] == 1.0
+
+    def write(p: Path) -> None:
+        if not opaque:
+            fig.savefig(p, dpi=dpi, format="png")
+            return
+        import numpy as np
+        from PIL import Image
+
+        fig.set_dpi(dpi)
+        fig.canvas.draw()
+        rgb = np.asarray(fig.canvas.buffer_rgba())[..., :3]
+        Image.fromarray(rgb).save(p, format="png", compress_level=PNG_LEVEL,
+                                  dpi=(dpi, dpi))
+
+    atomic_write(path, write)
     return path

@@ -6,8 +6,8 @@ Conventions shared by every figure (and by ``dobc compare`` and the paper figure
   reference always black and dashed (:data:`REF_STYLE`);
 * one legend per figure, above the axes (outside the data);
 * an axis whose data span is below :data:`FLAT_FLOOR` (in the axis unit) is rounding noise: it
-  is drawn flat and labelled ``≡ 0 (|max| = ...)`` instead of being autoscaled to fill the
-  panel; a log axis is cut at the floor;
+  is drawn flat, with one tick at its value, and labelled ``≡ 0 (|max| = ...)`` instead of
+  being autoscaled to fill the panel; a log axis is cut at the floor;
 * a diverged flight ends at a vertical dotted line in its colour, labelled with the time.
 
 Each function takes arrays / SimResult-like objects (attributes ``t, r, y, u, v, v_hat, wind,
@@ -66,8 +66,9 @@ def flatten_if_noise(ax, *arrays: np.ndarray, axis: str = "y") -> bool:
         centre = 0.0
     text = flat_label(biggest, centre)
     getattr(ax, f"set_{axis}lim")(centre - 1.0, centre + 1.0)
+    # One tick, at the value: the span of the axis is no scale of the data.
+    getattr(ax, f"set_{axis}ticks")([centre])
     if axis == "z":
-        ax.set_zticks([centre])
         ax.set_zlabel(f"{ax.get_zlabel()} {text}")
     else:
         ax.text(0.5, 0.8, text, transform=ax.transAxes, ha="center", va="center", fontsize=8,

@@ -157,6 +157,8 @@ def _warm_up() -> None:
         ax.grid(alpha=0.3)
         ax.text(0.5, 0.8, "≡ 0 (|max| = 1e-14)", transform=ax.transAxes, fontsize=8,
                 bbox={"fc": "white", "ec": "#bbbbbb"})
+    for size in (7, 9):  # the sizes of annotations, tick labels of the 3-D axes, panel titles
+        axes[1].annotate("±0.784 N m", (0.5, 0.5), fontsize=size)
     axes[1].set_xlabel("t [s]")
     ax3 = new_figure((2, 2)).add_subplot(1, 1, 1, projection="3d")
     ax3.plot([0, 1], [0, 1], [0, 1])
@@ -164,6 +166,10 @@ def _warm_up() -> None:
     fig.suptitle("warm-up", fontsize=10)
     fig.savefig(io.BytesIO(), format="png", dpi=20)
     ax3.figure.savefig(io.BytesIO(), format="png", dpi=20)
+    import numpy as np
+    from PIL import Image
+
+    Image.fromarray(np.zeros((2, 2, 3), dtype=np.uint8)).save(io.BytesIO(), format="png")
 
 
 def _share(jobs: list, parts: int) -> list[list]:
