@@ -18,9 +18,10 @@ the process before the staging directory is removed. Should the process fail to 
 report an error, the run draws the missing figures itself (a real error in a figure then
 shows its own traceback, as without this module).
 
-Protocol (private): the parent writes one pickle ``(directory, jobs)`` on the child's stdin
-and closes it (EOF without a pickle: nothing to draw, the child exits); the child answers one
-pickle ``(names written, error text or "")`` on its stdout.
+Protocol (private): the parent writes on the child's stdin the length (8 bytes, little-endian)
+of one pickle ``(directory, jobs)``, then the pickle (EOF before it: nothing to draw, the
+child exits); the child answers one pickle ``(names written, error text or "")`` on its
+stdout.
 """
 
 from __future__ import annotations
@@ -81,8 +82,8 @@ class FigureProcess:
         if self._proc is None:
             return
         try:
-            self._proc.stdin.write(pickle.dumps((str(directory), self._jobs),
-                                                protocol=pickle.HIGHEST_PROTOCOL))
+            data = pickle.dumps((str(directory), self._jobs), protocol=pickle.HIGHEST_PROTOCOL)
+            self._proc.stdin.write(len(data).to_bytes(8, "little") + data)
             self._proc.stdin.close()
             self._proc.stdin = None  # closed: communicate() must not flush it
         except (OSError, pickle.PicklingError, AttributeError, TypeError):
@@ -217,8 +218,14 @@ def main() -> None:
             importlib.import_module(module)
     except Exception:  # noqa: BLE001 - the jobs still draw, only slower (or fail: redrawn)
         pass
-    data = sys.stdin.buffer.read()
-    if not data:
+    # Length first: a process forked from the parent (a pool) may hold the pipe open, so the
+    # end of the message is not the end of the pipe.
+    head = sys.stdin.buffer.read(8)
+    if len(head) < 8:
+        return
+    size = int.from_bytes(head, "little")
+    data = sys.stdin.buffer.read(size)
+    if len(data) < size:
         return
     directory, jobs = pickle.loads(data)
     directory = Path(directory)
