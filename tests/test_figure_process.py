@@ -85,3 +85,25 @@ def test_a_run_that_fails_after_sending_the_figures_ends_the_process_and_writes_
         assert fig.pid is None and not _alive(pid)
     assert not out.exists()
     assert list(tmp_path.iterdir()) == []  # no staging directory, no stray figure
+
+
+def test_dobc_run_in_a_fresh_process_writes_the_figures_of_its_figure_process(tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "o"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run(
+        [sys.executable, "-c", "import sys; from dobc_cli.cli import main; "
+         "sys.argv[0] = 'dobc'; main()", "run", str(ROOT / "configs" / "conic.yaml"),
+         "--set", "design.steps=150", "--out", str(out)],
+        env=env, capture_output=True, text=True, cwd=tmp_path, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    pngs = sorted(p.name for p in out.glob("*.png"))
+    assert pngs == ["control.png", "disturbance.png", "error.png", "path3d.png",
+                    "tracking.png"]
+    assert "wrote 8 files" in proc.stdout
+    from dobc_cli.outpaths import MANIFEST
+
+    assert set(pngs) <= set((out / MANIFEST).read_text().split())
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["o"]  # no staging left

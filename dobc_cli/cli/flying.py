@@ -191,7 +191,9 @@ def run(
             typer.echo(f"{config}: 'dobc run' flies the base scenario; its sweep section is "
                        f"flown by 'dobc sweep {config}'", err=True)
         figures = None
-        if not no_plots:  # matplotlib loads and warms up while this process designs and flies
+        # matplotlib loads and warms up in a second process while this one designs and flies,
+        # and draws there; a process that has drawn already (a notebook, the tests) draws here.
+        if not no_plots and "matplotlib" not in sys.modules:
             from ..plots.worker import FigureProcess
 
             figures = stack.enter_context(FigureProcess()).start(
