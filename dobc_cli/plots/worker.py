@@ -37,6 +37,19 @@ from pathlib import Path
 WAIT_S = 600.0
 
 
+#: The child's first lines: the dobc_cli of the parent (``argv[1]``, the directory holding it)
+#: is imported, also when the parent found it through a path of its own (a script's
+#: ``sys.path``, the working directory); an installed one is not put before the standard library.
+_BOOT = """import os, sys, importlib.util
+root = sys.argv[1]
+spec = importlib.util.find_spec("dobc_cli")
+if spec is None or os.path.realpath(os.path.dirname(os.path.dirname(spec.origin))) != root:
+    sys.path.insert(0, root)
+from dobc_cli.plots.worker import main
+main(sys.argv[2:])
+"""
+
+
 class FigureProcess:
     """A warm figure-drawing process (module docstring): ``with FigureProcess() as f:
     f.start()``, or call :meth:`close` in a ``finally``. Not started, it draws in this
@@ -60,14 +73,12 @@ class FigureProcess:
         data will need (a multi-seed run's tables: ``dobc_cli.montecarlo``), imported during
         the warm-up."""
         root = str(Path(__file__).resolve().parents[2])  # the dobc_cli this process runs
-        path = os.environ.get("PYTHONPATH")
-        env = {**os.environ, "PYTHONPATH": root + (os.pathsep + path if path else ""),
-               "OPENBLAS_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
+        env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
         try:
             # -P: the working directory is not put on sys.path (a local matplotlib.py).
             flags = ["-P"] if sys.version_info >= (3, 11) else []
             self._proc = subprocess.Popen(
-                [sys.executable, *flags, "-m", "dobc_cli.plots.worker", *preload], env=env,
+                [sys.executable, *flags, "-c", _BOOT, root, *preload], env=env,
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
                 # Its own process group: close() ends the half it forks too, and the
                 # terminal's Ctrl-C goes to this process only (which then closes it).
@@ -204,8 +215,9 @@ def _cores() -> int:
         return os.cpu_count() or 1
 
 
-def main() -> None:
-    """The child's side of the protocol (module docstring)."""
+def main(preload: Sequence[str] = ()) -> None:
+    """The child's side of the protocol (module docstring); ``preload``: modules to import
+    after the warm-up."""
     import signal
 
     # Ctrl-C reaches the whole process group: the parent ends this process (close()).
@@ -214,7 +226,7 @@ def main() -> None:
         _warm_up()
         import importlib
 
-        for module in sys.argv[1:]:
+        for module in preload:
             importlib.import_module(module)
     except Exception:  # noqa: BLE001 - the jobs still draw, only slower (or fail: redrawn)
         pass
@@ -258,4 +270,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1:])
