@@ -135,14 +135,16 @@ def _seed_progress(scenario):
 
 def _compile_notice(scenario) -> None:
     """The compile notice now, when the kernels this run flies are not cached
-    (:func:`~dobc_cli.core.compiled.notice_ahead`): a batch and its metrics with seeds, else
-    one flight; nothing when only plug-ins fly."""
+    (:func:`~dobc_cli.core.compiled.notice_ahead`): both loop bodies and the batch metrics
+    with seeds, else one flight; nothing when only plug-ins fly."""
     from ..core.compiled import notice_ahead
 
     if all(c in scenario.plugins for c in scenario.controllers):
         return
     many = scenario.seeds is not None and len(scenario.seed_list()) > 1
-    notice_ahead(("batch", "metrics") if many else ("flight",))
+    # Seeds: the lanes (four or more), the one-at-a-time body (fewer, and the representative
+    # seed's flight) and the batch metrics.
+    notice_ahead(("flight", "batch", "metrics") if many else ("flight",))
 
 
 @app.command()

@@ -157,7 +157,7 @@ _timed: set[str] = set()  # the kinds whose compile was timed in this process
 
 #: The kernel each kind of compile is timed on (module of ``dobc_cli.core``, name): a single
 #: flight and a batch fly the same loop body; the metrics of batches are their own kernel.
-KERNELS = {"flight": ("loop", "flights"), "batch": ("loop", "flights"),
+KERNELS = {"flight": ("loop", "flights"), "batch": ("lanes", "flight_lanes"),
            "metrics": ("batch", "metrics_kernel")}
 
 
@@ -187,8 +187,7 @@ def notice_ahead(kinds: tuple[str, ...], stream: object = None) -> bool:
     cold = [k for k in dict.fromkeys(kinds) if not is_cached(kernel(k))]
     if not cold:
         return False
-    # "flight" and "batch" are one body: counted once.
-    secs = sum(expected_seconds(k) for k in cold if not (k == "batch" and "flight" in cold))
+    secs = sum(expected_seconds(k) for k in cold)
     _said = True
     print(_notice(secs), file=stream or sys.stderr, flush=True)
     return True

@@ -2,10 +2,10 @@
 
 A numba function is compiled per argument types (array dtype, layout, read-only flag), so the
 kernels are warmed by flying the same kinds of arrays the commands pass: a short flight of each
-controller through :func:`~dobc_cli.core.simulation.simulate` (the loop body), a batch of two
-seeds with the compiled metrics (:func:`~dobc_cli.core.batch.batch_metrics`), which is what
-``dobc run --seeds``, ``dobc check`` and the sweep worker fly; the wind and disturbance
-generators compile on the way.
+controller through :func:`~dobc_cli.core.simulation.simulate` (the loop body), batches of two
+and of four seeds (the two loop bodies) with the compiled metrics
+(:func:`~dobc_cli.core.batch.batch_metrics`), which is what ``dobc run --seeds``, ``dobc
+check`` and the sweep worker fly; the wind and disturbance generators compile on the way.
 """
 
 from __future__ import annotations
@@ -34,6 +34,9 @@ def compile_all() -> list[str]:
     d = design_for(sc)
     for c in sc.controllers:
         simulate(sc, d, c)
-    res = fly_batch(sc, [1, 2])
-    batch_metrics(res, 0.5 * sc.duration, sc.metrics.convergence_band)
+    # Two seeds fly one at a time (core.loop.flights on stacked arrays), four in lanes
+    # (core.lanes.flight_lanes, from core.loop.LANE_MIN on).
+    for seeds in ([1, 2], [1, 2, 3, 4]):
+        res = fly_batch(sc, seeds)
+        batch_metrics(res, 0.5 * sc.duration, sc.metrics.convergence_band)
     return ["flight", "batch", "metrics"]
