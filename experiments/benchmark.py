@@ -2,7 +2,7 @@
 
 Usage::
 
-    python experiments/benchmark.py [--json FILE] [--quick]
+    python experiments/benchmark.py [--json FILE] [--quick] [--skip monte-carlo tune plugins]
 
 Everything is measured in one run and printed; ``--json`` also writes the figures to FILE.
 ``--quick`` uses fewer repetitions and a smaller sweep (for a smoke test, not for the record).
@@ -90,9 +90,12 @@ SWEEP_INERTIA = (0.9, 1.1)
 
 BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
+#: Sections ``--skip`` may leave out (the long ones: minutes each in a full run).
+SKIPPABLE = ("monte-carlo", "tune", "plugins")
+
 TARGETS = {"flight_ms": 1.8, "sweep_vehicle_s_per_s_2w": 20_000.0, "help_s": 0.3, "run_s": 5.0,
            "sweep_plan_points_per_s": 50_000.0, "batch_flight_ms": 0.25,
-           "dobc_over_lean_1w": 0.85, "dobc_over_lean_2w": 0.85, "cold_run_s": 45.0,
+           "dobc_over_lean_1w": 0.85, "dobc_over_lean_2w": 1.5, "cold_run_s": 45.0,
            "seeds1000_run_s": 3.0, "batch_over_single": 0.5, "batch1_over_single": 1.1,
            "batch_full_over_single": 0.65}
 
@@ -575,6 +578,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", type=Path, help="also write the figures to this file")
     ap.add_argument("--quick", action="store_true", help="fewer repetitions, smaller sweep")
+    ap.add_argument("--skip", nargs="+", default=[], choices=SKIPPABLE,
+                    help="leave out these sections (their keys are null in the JSON)")
     a = ap.parse_args(argv)
     if "numpy" not in sys.modules:
         for var in BLAS_THREAD_VARS:
@@ -651,8 +656,9 @@ def main(argv: list[str] | None = None) -> dict:
     print(f"  dobc sweep / lean pool: {out['dobc_over_lean_1w']:.2f} (1 worker), "
           f"{out['dobc_over_lean_2w']:.2f} (2 workers)")
     n_mc = 2_000 if q else 100_000
-    out["monte_carlo_local_2w"] = monte_carlo(n_mc, 2, dask=False)
     try:
+        if "monte-carlo" in a.skip:
+            raise ImportError
         import distributed  # noqa: F401
     except ImportError:
         out["monte_carlo_dask_2w"] = None
@@ -660,7 +666,10 @@ def main(argv: list[str] | None = None) -> dict:
     else:
         out["monte_carlo_dask_2w"] = monte_carlo(n_mc, 2, dask=True)
         out["dask_vehicle_s_per_s_2w"] = out["monte_carlo_dask_2w"]["vehicle_s_per_s"]
-    out["local_mc_vehicle_s_per_s_2w"] = out["monte_carlo_local_2w"]["vehicle_s_per_s"]
+    out["monte_carlo_local_2w"] = (None if "monte-carlo" in a.skip
+                                   else monte_carlo(n_mc, 2, dask=False))
+    out["local_mc_vehicle_s_per_s_2w"] = (out["monte_carlo_local_2w"] or {}).get(
+        "vehicle_s_per_s")
     for k in ("monte_carlo_local_2w", "monte_carlo_dask_2w"):
         r = out[k]
         if r:
@@ -671,7 +680,8 @@ def main(argv: list[str] | None = None) -> dict:
     print(f"  dobc --help {out['help_s']:.3f} s   dobc run {out['run_s']:.2f} s "
           f"({out['run_config']}; cold cache {out['cold_run_s']:.1f} s)   dobc run "
           f"configs/wind.yaml --seeds 1000 --no-plots {out['seeds1000_run_s']:.2f} s")
-    out.update(bench_tune(trials=5 if q else 40))
+    if "tune" not in a.skip:
+        out.update(bench_tune(trials=5 if q else 40))
     out["machine"] = machine()
     out["machine"]["loadavg_before"] = load0
     out["machine"]["loadavg_after"] = os.getloadavg()
@@ -688,7 +698,9 @@ def main(argv: list[str] | None = None) -> dict:
         ours = (t.user + t.system + t.children_user + t.children_system - cpu0) * tick
         busy = total - d[3] - d[4] - d[7]
         out["machine"]["other_processes_cpu_fraction"] = max(0.0, busy - ours) / total
-    out.update(bench_plugins(repeat=3 if q else 15))
+    if "plugins" not in a.skip:
+        out.update(bench_plugins(repeat=3 if q else 15))
+    out["skipped"] = list(a.skip)
     at_least = ("sweep", "dobc_over")  # rates and their ratios; the rest at most
     out["targets"] = {k: {"target": v, "value": out[k],
                           "met": out[k] >= v if k.startswith(at_least) else out[k] <= v}

@@ -15,6 +15,7 @@ May import: everything below it (the library); nothing in the library imports it
 
 from __future__ import annotations
 
+import gc
 import sys
 
 import typer
@@ -52,4 +53,7 @@ def main() -> None:
     except (typer.Abort, KeyboardInterrupt):  # pragma: no cover - interactive
         typer.echo("interrupted: nothing was written", err=True)
         sys.exit(130)
+    # The interpreter's last collections walk every object the run made (hundreds of
+    # thousands after a multi-seed run: up to a second): nothing is left to free by then.
+    gc.freeze()
     sys.exit(code if isinstance(code, int) else 0)
