@@ -135,13 +135,14 @@ def _stack_plant(inputs: Sequence[LoopInputs]) -> tuple[np.ndarray, np.ndarray]:
     return col, val
 
 
-def run_batch(inputs: Sequence[LoopInputs], timings: dict[str, float] | None = None
-              ) -> BatchResult:
+def run_batch(inputs: Sequence[LoopInputs], timings: dict[str, float] | None = None,
+              *, grouped: bool = False) -> BatchResult:
     """Fly prepared flights (equal :func:`batch_key`) in one compiled call.
 
     ``timings``, if given, receives the wall time [s] of each stage: ``stack`` (the inputs
     stacked, the outputs allocated), ``kernel`` (the compiled loop), ``finish`` (divergences
-    masked, the result assembled).
+    masked, the result assembled). ``grouped``: the caller has grouped the flights by
+    :func:`batch_key` (:func:`run_batches`), so the keys are not compared again.
 
     Raises
     ------
@@ -151,8 +152,8 @@ def run_batch(inputs: Sequence[LoopInputs], timings: dict[str, float] | None = N
     if not inputs:
         raise ValueError("run_batch: no flights")
     first = inputs[0]
-    key = batch_key(first)
-    if any(batch_key(i) != key for i in inputs[1:]):
+    key = None if grouped else batch_key(first)
+    if not grouped and any(batch_key(i) != key for i in inputs[1:]):
         raise ValueError("run_batch: the flights do not share design, controller, plant "
                          "model, Ts, N, limits, rotor, motor and sensor models")
     nb, n, nx = len(inputs), first.v.shape[0], first.xhat0.shape[0]
@@ -226,7 +227,7 @@ def run_batches(inputs: Sequence[LoopInputs]) -> list[tuple[list[int], BatchResu
     for idx in groups.values():
         for k in range(0, len(idx), MAX_BATCH):
             part = idx[k:k + MAX_BATCH]
-            out.append((part, run_batch([inputs[j] for j in part])))
+            out.append((part, run_batch([inputs[j] for j in part], grouped=True)))
     return out
 
 
@@ -399,10 +400,11 @@ def batch_metrics(res: BatchResult, tail_start: float, convergence_band: float,
     controller : str
         The controller flown (``rmse_vhat_<c>`` is NaN for one without a disturbance estimate).
     """
-    c = np.ascontiguousarray  # the kernel reads each flight's rows in order
-    return _not_applicable(_metrics(res.t, c(res.r), c(res.y), c(res.u), c(res.v),
-                                    c(res.v_hat), c(res.x[:, :, 6:8]), tail_start,
-                                    convergence_band), controller)
+    # The batch's flight-first views as they are (the kernel reads each flight's rows in
+    # order, through the strides): copying them contiguous cost 0.1 ms a flight.
+    return _not_applicable(_metrics(res.t, res.r, res.y, res.u, res.v, res.v_hat,
+                                    res.x[:, :, 6:8], tail_start, convergence_band),
+                           controller)
 
 
 def _not_applicable(out: np.ndarray, controller: str) -> np.ndarray:
