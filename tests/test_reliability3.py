@@ -548,12 +548,17 @@ def test_a_damaged_numba_cache_index_is_removed_not_fatal(tmp_path, monkeypatch,
     with open(cache / "kernel.h-3.py311.nbi", "wb") as f:  # a readable index stays
         pickle.dump("0.68", f)
         f.write(pickle.dumps(("stamp", {})))
+    # A whole index of another environment (its pickle names a module this one lacks) stays.
+    with open(cache / "kernel.k-4.py311.nbi", "wb") as f:
+        pickle.dump("0.68", f)
+        f.write(b"\x80\x02cno_such_module_here\nThing\nq\x00.")  # ModuleNotFoundError
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "numba"))
     monkeypatch.setattr(numba_cache, "_DONE", [])
     removed = numba_cache.heal()
     assert {p.name for p in removed} == {"kernel.f-1.py311.nbi", "kernel.f-1.py311.1.nbc",
                                          "kernel.g-2.py311.nbi"}
     assert (cache / "kernel.h-3.py311.nbi").exists()
+    assert (cache / "kernel.k-4.py311.nbi").exists()
     assert "compiled-kernel cache" in capfd.readouterr().err
 
 

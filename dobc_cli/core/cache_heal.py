@@ -48,6 +48,10 @@ def _readable(index: Path) -> bool:
             pickle.loads(f.read())  # (source stamp, overloads)
     except FileNotFoundError:
         return True
+    except (ImportError, AttributeError):
+        # Whole, but naming what this environment lacks (another numba, a Python without
+        # it): numba itself misses such an entry and writes its own; nothing to remove.
+        return True
     except Exception:  # noqa: BLE001 - any damage: EOFError, UnpicklingError, ValueError ...
         return False
     return True
