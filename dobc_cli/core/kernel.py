@@ -253,3 +253,15 @@ def pid_law(x, r, rdot, integ, gains, nominal):  # pragma: no cover - jitted
             nominal[P_IX] * (kpa * (phi_d - x[6]) - kda * x[9]),
             nominal[P_IY] * (kpa * (theta_d - x[7]) - kda * x[10]),
             nominal[P_IZ] * (kpy * (r[3] - x[8]) - kdy * x[11]))
+
+
+@njit
+def loop_models(rotor, motor, pid, nominal):  # pragma: no cover - jitted
+    """The models a loop body shares between its flights as tuples (what the per-sample helpers
+    take: no reference counting): ``(rotor (6), motor (6), PID gains (11), nominal (8))``."""
+    return ((rotor[0], rotor[1], rotor[2], rotor[3], rotor[4], rotor[5]),
+            (motor[0], motor[1], motor[2], motor[3], motor[4], motor[5]),
+            (pid[0], pid[1], pid[2], pid[3], pid[4], pid[5], pid[6], pid[7], pid[8], pid[9],
+             pid[10]),
+            (nominal[0], nominal[1], nominal[2], nominal[3], nominal[4], nominal[5],
+             nominal[6], nominal[7]))

@@ -20,13 +20,14 @@ from .kernel import (
     OBSERVER,
     applied_wrench,
     lag,
+    loop_models,
     measured_index,
     mix_speeds,
     pid_law,
     sparse_rows,
     speeds_wrench,
 )
-from .loop import _blank
+from .loop import _blank, _last_sample
 
 
 @njit(error_model="numpy")
@@ -75,12 +76,7 @@ def flight_lanes(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, s
     CD = np.zeros(L, dtype=np.int64)  # ... its divergence code this sample
     h = Ts / substeps
     max_tilt, max_pos = limits[0], limits[1]
-    rot = (rotor[0], rotor[1], rotor[2], rotor[3], rotor[4], rotor[5])
-    mot = (motor[0], motor[1], motor[2], motor[3], motor[4], motor[5])
-    gains = (pid[0], pid[1], pid[2], pid[3], pid[4], pid[5], pid[6], pid[7], pid[8], pid[9],
-             pid[10])
-    nom = (nominal[0], nominal[1], nominal[2], nominal[3], nominal[4], nominal[5],
-           nominal[6], nominal[7])
+    rot, mot, gains, nom = loop_models(rotor, motor, pid, nominal)
     heading = frame == HEADING
     motors = mot[0] != 0.0
     observer = ctrl_kind == OBSERVER
@@ -334,13 +330,7 @@ def flight_lanes(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, s
             return
     for k in range(nl):
         b = fl[k]
-        y[n, b, 0], y[n, b, 1], y[n, b, 2], y[n, b, 3] = (x[n, b, X], x[n, b, Y], x[n, b, Z],
-                                                          x[n, b, PSI])
-        j = measured_index(n, delay, rate_divider)
-        ym[n, b, 0] = x[j, b, X] + meas_noise[b, j, X]
-        ym[n, b, 1] = x[j, b, Y] + meas_noise[b, j, Y]
-        ym[n, b, 2] = x[j, b, Z] + meas_noise[b, j, Z]
-        ym[n, b, 3] = x[j, b, PSI] + meas_noise[b, j, PSI]
+        _last_sample(b, x, y, ym, meas_noise, delay, rate_divider)
 
 
 @njit

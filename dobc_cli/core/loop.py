@@ -42,6 +42,7 @@ from .kernel import (
     OBSERVER,
     applied_wrench,
     check_state,
+    loop_models,
     measured_index,
     motor_sample,
     pid_law,
@@ -88,12 +89,7 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
     zp = np.empty(19)
     h = Ts / substeps
     max_tilt, max_pos = limits[0], limits[1]
-    rot = (rotor[0], rotor[1], rotor[2], rotor[3], rotor[4], rotor[5])
-    mot = (motor[0], motor[1], motor[2], motor[3], motor[4], motor[5])
-    gains = (pid[0], pid[1], pid[2], pid[3], pid[4], pid[5], pid[6], pid[7], pid[8], pid[9],
-             pid[10])
-    nom = (nominal[0], nominal[1], nominal[2], nominal[3], nominal[4], nominal[5],
-           nominal[6], nominal[7])
+    rot, mot, gains, nom = loop_models(rotor, motor, pid, nominal)
     heading = frame == HEADING
     motors = mot[0] != 0.0
     for b in range(nb):
@@ -232,13 +228,21 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
                 break
         if code[b] != 0:
             continue
-        y[n, b, 0], y[n, b, 1], y[n, b, 2], y[n, b, 3] = (x[n, b, X], x[n, b, Y], x[n, b, Z],
-                                                          x[n, b, PSI])
-        j = measured_index(n, delay, rate_divider)
-        ym[n, b, 0] = x[j, b, X] + meas_noise[b, j, X]
-        ym[n, b, 1] = x[j, b, Y] + meas_noise[b, j, Y]
-        ym[n, b, 2] = x[j, b, Z] + meas_noise[b, j, Z]
-        ym[n, b, 3] = x[j, b, PSI] + meas_noise[b, j, PSI]
+        _last_sample(b, x, y, ym, meas_noise, delay, rate_divider)
+
+
+@njit
+def _last_sample(b, x, y, ym, meas_noise, delay, rate_divider):  # pragma: no cover - jitted
+    """The outputs and the measurement of flight ``b`` at the last sample ``N`` (it flew to
+    the end)."""
+    n = y.shape[0] - 1
+    y[n, b, 0], y[n, b, 1], y[n, b, 2], y[n, b, 3] = (x[n, b, X], x[n, b, Y], x[n, b, Z],
+                                                      x[n, b, PSI])
+    j = measured_index(n, delay, rate_divider)
+    ym[n, b, 0] = x[j, b, X] + meas_noise[b, j, X]
+    ym[n, b, 1] = x[j, b, Y] + meas_noise[b, j, Y]
+    ym[n, b, 2] = x[j, b, Z] + meas_noise[b, j, Z]
+    ym[n, b, 3] = x[j, b, PSI] + meas_noise[b, j, PSI]
 
 
 @njit
