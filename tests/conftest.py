@@ -1,8 +1,16 @@
-"""Shared fixtures: scenarios built from plain dicts (no files unless a test needs one)."""
+"""Shared fixtures: scenarios built from plain dicts (no files unless a test needs one).
+
+The suite runs on every core (``-n auto`` in pyproject.toml, pytest-xdist): before the workers
+start, the controller compiles the simulation kernels into the numba cache once (what ``dobc
+warmup`` does), so that on a fresh clone the workers load them instead of compiling the same
+kernels twice at the same time. ``pytest -n 0`` runs in one process (for a few tests, or
+``--pdb``).
+"""
 
 from __future__ import annotations
 
 import os
+import time
 
 import matplotlib
 import pytest
@@ -14,6 +22,14 @@ os.environ["DOBC_DESIGN_CACHE"] = "0"
 
 from dobc_cli.scenario import Scenario  # noqa: E402
 
+#: At most this many workers for ``-n auto``: each worker holds the compiled kernels and
+#: some tests start processes of their own (Dask clusters, sweeps), so more cost memory for
+#: little gain.
+MAX_WORKERS = 8
+#: Files whose tests start processes that compile, fly long flights or start clusters: their
+#: tests are handed out first, so that no worker is left with one of them at the end.
+SLOW_FIRST = ("test_compile.py", "test_faults.py", "test_tune.py", "test_sweep.py")
+
 
 def make(data: dict | None = None) -> Scenario:
     """Validate a scenario dict (the paper preset when empty)."""
@@ -23,3 +39,63 @@ def make(data: dict | None = None) -> Scenario:
 @pytest.fixture
 def paper() -> Scenario:
     return make()
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
+    """``-n auto``: the cores this process may run on (its CPU affinity, i.e. what a CI
+    container grants), not xdist's default of physical cores (one on a 2-vCPU machine whose
+    vCPUs are the two threads of one core, which would run the suite in one worker)."""
+    try:
+        n = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        n = os.cpu_count() or 1
+    return max(1, min(n, MAX_WORKERS))
+
+
+def _distributed(config: pytest.Config) -> bool:
+    """Whether this is the controller of an xdist run (workers are about to start)."""
+    if hasattr(config, "workerinput") or config.getoption("collectonly"):
+        return False
+    try:
+        return config.getoption("dist") != "no" and bool(config.getoption("tx"))
+    except ValueError:  # pytest-xdist not installed (or -p no:xdist)
+        return False
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """In the controller of an xdist run: compile (or load) every kernel into the numba cache
+    before the workers start (the compile notice stays on the terminal)."""
+    if not _distributed(config):
+        return
+    from dobc_cli.core.warm import compile_all
+
+    capman = config.pluginmanager.getplugin("capturemanager")
+    t0 = time.perf_counter()
+    if capman is None:  # pragma: no cover - run with -p no:capture... -s keeps it
+        compile_all()
+    else:
+        with capman.global_and_fixture_disabled():
+            compile_all()
+    config._dobc_warm_seconds = time.perf_counter() - t0  # noqa: SLF001 - read in the header
+
+
+def pytest_report_header(config: pytest.Config) -> str | None:
+    secs = getattr(config, "_dobc_warm_seconds", None)
+    if secs is None:
+        return None
+    return f"dobc kernels warmed in the controller before the workers started ({secs:.1f} s)"
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """For xdist: a test that uses a module-scoped fixture (computed once per file) is put in
+    its file's ``xdist_group``, so that ``--dist loadgroup`` runs the whole file on one worker
+    and the fixture is not computed on both; the slow files' tests first (:data:`SLOW_FIRST`).
+    Every process collects the same order."""
+    grouped = config.pluginmanager.hasplugin("xdist")
+    for item in items if grouped else ():
+        info = getattr(item, "_fixtureinfo", None)
+        defs = getattr(info, "name2fixturedefs", {})
+        if any(d and d[-1].scope in ("module", "package", "class") for d in defs.values()):
+            item.add_marker(pytest.mark.xdist_group(item.path.name))
+    items.sort(key=lambda it: it.path.name not in SLOW_FIRST)
