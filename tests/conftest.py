@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import time
+from pathlib import Path
 
 import matplotlib
 import pytest
@@ -39,6 +40,36 @@ def make(data: dict | None = None) -> Scenario:
 @pytest.fixture
 def paper() -> Scenario:
     return make()
+
+
+@pytest.fixture(scope="session")
+def _session_cache_home(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """An XDG cache home kept for the session (one per worker): its ``dobc/numba`` and
+    ``matplotlib`` link to the caches in use, so that a process pointed at it loads the
+    compiled kernels and the font list instead of building them again."""
+    import matplotlib
+
+    from dobc_cli.core.compiled import cache_root
+
+    home = tmp_path_factory.mktemp("cache-home")
+    root = cache_root()
+    root.mkdir(parents=True, exist_ok=True)
+    (home / "dobc").mkdir()
+    (home / "dobc" / "numba").symlink_to(root, target_is_directory=True)
+    (home / "matplotlib").symlink_to(matplotlib.get_cachedir(), target_is_directory=True)
+    return home
+
+
+@pytest.fixture
+def design_cache(_session_cache_home: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """The on-disk design cache on (the default outside the tests), in a directory kept for the
+    session: for tests of something else that start many ``dobc`` processes on the same few
+    scenarios; each design is computed once per session instead of once per process, and a
+    process that loads its design does not import python-control (about 3 s of each short
+    ``dobc run``). The processes inherit it; returns the cache home."""
+    monkeypatch.setenv("DOBC_DESIGN_CACHE", "1")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(_session_cache_home))
+    return _session_cache_home
 
 
 @pytest.hookimpl(optionalhook=True)

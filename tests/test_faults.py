@@ -23,6 +23,9 @@ from dobc_cli.results.layout import read_summary
 
 DOBC = [sys.executable, "-c", "from dobc_cli.cli import main; main()"]
 RUN = [*DOBC, "run"]
+# The runs' designs are not what these tests are about: computed once per session, loaded by
+# every later process (conftest.design_cache).
+pytestmark = pytest.mark.usefixtures("design_cache")
 
 
 def _snapshot(d: Path) -> dict[str, str]:
@@ -76,7 +79,7 @@ def _kill_when(tmp_path: Path, out: Path, sig: int, pattern: str, cfg_text: str,
     return proc
 
 
-BIG = ("name: big\ntrajectory: {type: line}\ndesign: {steps: 250000}\n"
+BIG = ("name: big\ntrajectory: {type: line}\ndesign: {steps: 60000}\n"
        "disturbance: {intensity: [1.0e-3, 1.0e-5, 1.0e-5, 1.0e-5]}\n")
 
 
