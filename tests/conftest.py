@@ -121,7 +121,7 @@ def pytest_report_header(config: pytest.Config) -> str | None:
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """For xdist: a test that uses a module-scoped fixture (computed once per file) is put in
     its file's ``xdist_group``, so that ``--dist loadgroup`` runs the whole file on one worker
-    and the fixture is not computed on both; the slow files' tests first (:data:`SLOW_FIRST`).
+    and the fixture is not computed on both; the order: see :func:`_order`.
     Every process collects the same order."""
     grouped = config.pluginmanager.hasplugin("xdist")
     for item in items if grouped else ():
@@ -129,4 +129,14 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
         defs = getattr(info, "name2fixturedefs", {})
         if any(d and d[-1].scope in ("module", "package", "class") for d in defs.values()):
             item.add_marker(pytest.mark.xdist_group(item.path.name))
-    items.sort(key=lambda it: it.path.name not in SLOW_FIRST)
+    items.sort(key=_order)
+
+
+def _order(item: pytest.Item) -> int:
+    """Slow files first, then the rest, then the tests that leave threads in their process
+    (``leaves_threads``: a Dask client's), after which the local sweep pool of a later test in
+    the same process would start its workers with spawn instead of fork (sweep.executors):
+    slower, and not what a test of the pool checks."""
+    if item.get_closest_marker("leaves_threads"):
+        return 2
+    return 0 if item.path.name in SLOW_FIRST else 1

@@ -306,6 +306,7 @@ def test_show_keeps_the_scenario_order(two_runs):
     assert "│ rmse_x " in r.output and " m " in r.output
 
 
+@pytest.mark.usefixtures("design_cache")  # its dobc processes load the design (conftest)
 def test_show_reads_robustness_and_sweep(tmp_path):
     cfg = tmp_path / "s.yaml"
     cfg.write_text("name: s\ndesign: {steps: 60}\ncontrollers: [dobc]\n"

@@ -160,6 +160,7 @@ def test_a_second_run_into_a_locked_directory_exits_2_at_once(tmp_path):
     assert [p.name for p in tmp_path.iterdir() if "lock" in p.name] == []
 
 
+@pytest.mark.usefixtures("design_cache")  # its dobc processes load the design (conftest)
 def test_ctrl_c_on_run_says_what_was_kept(tmp_path):
     cfg = tmp_path / "s.yaml"
     cfg.write_text(SHORT.replace("steps: 60", "steps: 1000000"))
@@ -511,6 +512,7 @@ def test_a_refused_sweep_leaves_no_lock_and_runs_nothing(tmp_path):
     assert _tree(out) == before
 
 
+@pytest.mark.usefixtures("design_cache")  # its dobc processes load the design (conftest)
 def test_a_sweep_on_a_nearly_full_disk_is_one_line_with_the_journal_whole(tmp_path):
     if os.geteuid() != 0:  # pragma: no cover - CI runs as root
         pytest.skip("mounting a tmpfs needs root")

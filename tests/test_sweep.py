@@ -1,8 +1,9 @@
 """``dobc sweep``: expansion, validation, determinism, divergence, resumption, worker deaths, Dask.
 
 The sweeps here are small and short (a few hundred samples per flight); the local pool forks,
-so each run costs little more than its flights. The Dask test is last: it leaves threads in the
-test process, after which the pool falls back to spawn.
+so each run costs little more than its flights. The Dask tests are last: they leave threads in
+the test process, after which the pool falls back to spawn (marked leaves_threads: under xdist
+they run after the other tests of their worker, tests/conftest.py).
 """
 
 from __future__ import annotations
@@ -468,6 +469,7 @@ def test_submit_to_an_already_broken_pool_requeues_without_charging(tmp_path, mo
     assert sorted(x["i"] for x in journal_records(tmp_path / "o")) == [0, 1, 2]
 
 
+@pytest.mark.usefixtures("design_cache")  # its dobc processes load the design (conftest)
 def test_resume_after_sigkill(tmp_path):
     n = 800
     c = cfg(tmp_path, {"parameters": [{"path": "plant.mass", "range": {"start": 0.4, "stop": 0.6,
@@ -597,6 +599,7 @@ def test_a_held_lock_refuses_a_second_sweep_at_once_touching_nothing(tmp_path):
     assert r.exit_code == 0 and "resumed 2 of 2" in r.output
 
 
+@pytest.mark.usefixtures("design_cache")  # its dobc processes load the design (conftest)
 def test_two_concurrent_sweeps_the_second_exits_2_at_once(tmp_path):
     n = 3000
     c = cfg(tmp_path, {"parameters": [{"path": "plant.mass", "range": {"start": 0.4, "stop": 0.6,
@@ -661,6 +664,7 @@ def test_a_write_error_is_one_line_and_the_journal_survives(tmp_path, monkeypatc
     assert sorted(x["i"] for x in journal_records(out)) == list(range(6))
 
 
+@pytest.mark.usefixtures("design_cache")  # its dobc processes load the design (conftest)
 @pytest.mark.skipif(os.geteuid() != 0 or not sys.platform.startswith("linux"),
                     reason="mounting a small tmpfs needs root on Linux")
 def test_full_disk_on_a_small_tmpfs(tmp_path):
@@ -687,6 +691,7 @@ def test_full_disk_on_a_small_tmpfs(tmp_path):
         subprocess.run(["umount", str(mnt)], check=False)
 
 
+@pytest.mark.leaves_threads
 def test_bad_scheduler_address_exit_2_nothing_written(tmp_path):
     pytest.importorskip("distributed")
     c = cfg(tmp_path, {"parameters": [{"path": "plant.mass", "values": [0.5]}]})
@@ -695,6 +700,7 @@ def test_bad_scheduler_address_exit_2_nothing_written(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.leaves_threads
 def test_dask_local_cluster_same_table(tmp_path):
     distributed = pytest.importorskip("distributed")
     c = cfg(tmp_path, GRID)
@@ -859,6 +865,7 @@ class _FakeScheduler:
         self.loop.close()
 
 
+@pytest.mark.leaves_threads
 @pytest.mark.parametrize("kind,why", [("silent", "no answer within 1 s"),
                                       ("garbage", "not a Dask scheduler"),
                                       ("stall", "cannot connect")])

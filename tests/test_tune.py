@@ -352,6 +352,7 @@ def test_api_names():
     assert {"run_tune", "open_tune"} <= set(dobc_cli.__all__)
 
 
+@pytest.mark.leaves_threads
 def test_bad_scheduler_address_exit_2_nothing_written(tmp_path):
     pytest.importorskip("distributed")
     cfg = write(tmp_path, tune_data(trials=2))
@@ -361,6 +362,7 @@ def test_bad_scheduler_address_exit_2_nothing_written(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.leaves_threads
 def test_dask_local_cluster_gives_the_in_process_trials(tmp_path):
     distributed = pytest.importorskip("distributed")
     # The random sampler's trials do not depend on the order results come back in.
