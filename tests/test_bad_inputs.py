@@ -383,7 +383,10 @@ def test_other_output_files_refused_before_compute(tmp_path, monkeypatch, kind):
             "is 256 bytes long"
     else:
         (tmp_path / "rob" / "robustness.h5").mkdir(parents=True)
-        args, needle = ["robustness", str(cfg), "--out", str(tmp_path / "rob")], \
+        # A relative --out: the message shortens a path beyond 80 characters (keeping its
+        # start), which a long temporary directory (an xdist worker's) reaches.
+        monkeypatch.chdir(tmp_path)
+        args, needle = ["robustness", str(cfg), "--out", "rob"], \
             "robustness.h5: exists and is not a regular file"
     r = runner.invoke(app, args)
     text = r.output.strip()
