@@ -97,7 +97,7 @@ def _distributed(config: pytest.Config) -> bool:
 def pytest_configure(config: pytest.Config) -> None:
     """In the controller of an xdist run: compile (or load) every kernel into the numba cache
     before the workers start (the compile notice stays on the terminal)."""
-    if not _distributed(config):
+    if not _distributed(config) or _warm():
         return
     from dobc_cli.core.warm import compile_all
 
@@ -109,6 +109,29 @@ def pytest_configure(config: pytest.Config) -> None:
         with capman.global_and_fixture_disabled():
             compile_all()
     config._dobc_warm_seconds = time.perf_counter() - t0  # noqa: SLF001 - read in the header
+
+
+#: The kernels ``dobc warmup`` compiles, as ``module:function`` (when all are in the cache the
+#: controller does not fly the warm-up flights: a few seconds of each ``pytest``).
+KERNELS = ("dobc_cli.core.loop:flights", "dobc_cli.core.batch:metrics_kernel",
+           "dobc_cli.dryden:_propagate", "dobc_cli.disturbance:_recursion")
+
+
+def _warm() -> bool:
+    """Whether every kernel of :data:`KERNELS` has an entry in the cache (a name not found:
+    not warm, the warm-up decides)."""
+    import importlib
+
+    from dobc_cli.core.compiled import is_cached
+
+    try:
+        for spec in KERNELS:
+            mod, name = spec.split(":")
+            if not is_cached(getattr(importlib.import_module(mod), name)):
+                return False
+    except (ImportError, AttributeError):
+        return False
+    return True
 
 
 def pytest_report_header(config: pytest.Config) -> str | None:
