@@ -113,7 +113,8 @@ def pytest_configure(config: pytest.Config) -> None:
 
 #: The kernels ``dobc warmup`` compiles, as ``module:function`` (when all are in the cache the
 #: controller does not fly the warm-up flights: a few seconds of each ``pytest``).
-KERNELS = ("dobc_cli.core.loop:flights", "dobc_cli.core.batch:metrics_kernel",
+KERNELS = ("dobc_cli.core.loop:flights", "dobc_cli.core.loop:flight_lanes",
+           "dobc_cli.core.batch:metrics_kernel",
            "dobc_cli.dryden:_propagate", "dobc_cli.disturbance:_recursion")
 
 

@@ -707,7 +707,7 @@ def test_dask_local_cluster_same_table(tmp_path):
     ref, out = tmp_path / "ref", tmp_path / "dask"
     assert sweep(c, "--out", ref, "--workers", "1", "--no-plots").exit_code == 0
     with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
-                                  dashboard_address=None, host="127.0.0.1",
+                                  dashboard_address="127.0.0.1:0", host="127.0.0.1",
                                   local_directory=str(tmp_path / "dask-scratch")) as cluster:
         r = sweep(c, "--out", out, "--scheduler", cluster.scheduler_address, "--no-plots")
     assert r.exit_code == 0, r.output

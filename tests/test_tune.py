@@ -369,7 +369,7 @@ def test_dask_local_cluster_gives_the_in_process_trials(tmp_path):
     sc, src = load(tmp_path, tune_data(trials=4, sampler="random", validation_seeds=None))
     ref = run_tune(sc, src, out_dir=tmp_path / "ref", plots=False)
     with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
-                                  dashboard_address=None, host="127.0.0.1",
+                                  dashboard_address="127.0.0.1:0", host="127.0.0.1",
                                   local_directory=str(tmp_path / "dask-scratch")) as cluster:
         res = run_tune(sc, src, out_dir=tmp_path / "dask", plots=False,
                        scheduler=cluster.scheduler_address)

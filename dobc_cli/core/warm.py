@@ -2,10 +2,10 @@
 
 A numba function is compiled per argument types (array dtype, layout, read-only flag), so the
 kernels are warmed by flying the same kinds of arrays the commands pass: a short flight of each
-controller through :func:`~dobc_cli.core.simulation.simulate` (the loop body), a batch of two
-seeds with the compiled metrics (:func:`~dobc_cli.core.batch.batch_metrics`), which is what
-``dobc run --seeds``, ``dobc check`` and the sweep worker fly; the wind and disturbance
-generators compile on the way.
+controller through :func:`~dobc_cli.core.simulation.simulate` (the loop body), a batch of
+``loop.LANE_MIN`` seeds (the body in lanes) with the compiled metrics
+(:func:`~dobc_cli.core.batch.batch_metrics`), which is what ``dobc run --seeds``, ``dobc check``
+and the sweep worker fly; the wind and disturbance generators compile on the way.
 """
 
 from __future__ import annotations
@@ -28,12 +28,15 @@ def compile_all() -> list[str]:
     returns what was warmed."""
     from ..design import design_for
     from .batch import batch_metrics, fly_batch
+    from .loop import LANE_MIN
     from .simulation import simulate
 
     sc = _scenario()
     d = design_for(sc)
     for c in sc.controllers:
         simulate(sc, d, c)
-    res = fly_batch(sc, [1, 2])
+    # LANE_MIN flights: the batch body that flies them in lanes (loop.flight_lanes), which
+    # fewer flights do not compile (they fly one after the other in the single flight's body).
+    res = fly_batch(sc, list(range(1, LANE_MIN + 1)))
     batch_metrics(res, 0.5 * sc.duration, sc.metrics.convergence_band)
     return ["flight", "batch", "metrics"]
