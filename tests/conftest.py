@@ -99,16 +99,35 @@ def pytest_configure(config: pytest.Config) -> None:
     before the workers start (the compile notice stays on the terminal)."""
     if not _distributed(config) or _warm():
         return
-    from dobc_cli.core.warm import compile_all
-
     capman = config.pluginmanager.getplugin("capturemanager")
     t0 = time.perf_counter()
     if capman is None:  # pragma: no cover - run with -p no:capture... -s keeps it
-        compile_all()
+        _warm_up()
     else:
         with capman.global_and_fixture_disabled():
-            compile_all()
+            _warm_up()
     config._dobc_warm_seconds = time.perf_counter() - t0  # noqa: SLF001 - read in the header
+
+
+def _warm_up() -> None:
+    """``dobc warmup`` on two cores: the batch's kernels in a child process while this one
+    compiles the single flight's (core.warm), then every kernel once more here, which loads
+    them from the cache (and compiles what the child did not, with its notice)."""
+    import subprocess
+    import sys
+
+    from dobc_cli.core.warm import compile_all, compile_flight
+
+    child = subprocess.Popen(
+        [sys.executable, "-c", "from dobc_cli.core.warm import compile_batch; compile_batch()"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        compile_flight()
+    finally:
+        _, err = child.communicate()
+    if child.returncode:
+        sys.stderr.write(err)
+    compile_all()
 
 
 #: The kernels ``dobc warmup`` compiles, as ``module:function`` (when all are in the cache the

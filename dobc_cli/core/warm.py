@@ -26,17 +26,30 @@ def _scenario():
 def compile_all() -> list[str]:
     """Compile (or load) the kernels of a single flight, of a batch and of the metrics;
     returns what was warmed."""
+    return compile_flight() + compile_batch()
+
+
+def compile_flight() -> list[str]:
+    """The single flight's kernels (the loop body and its helpers)."""
     from ..design import design_for
-    from .batch import batch_metrics, fly_batch
-    from .loop import LANE_MIN
     from .simulation import simulate
 
     sc = _scenario()
     d = design_for(sc)
     for c in sc.controllers:
         simulate(sc, d, c)
+    return ["flight"]
+
+
+def compile_batch() -> list[str]:
+    """The batch's kernels and the compiled metrics (independent of :func:`compile_flight`:
+    the two may compile at the same time in two processes)."""
+    from .batch import batch_metrics, fly_batch
+    from .loop import LANE_MIN
+
+    sc = _scenario()
     # LANE_MIN flights: the batch body that flies them in lanes (loop.flight_lanes), which
     # fewer flights do not compile (they fly one after the other in the single flight's body).
     res = fly_batch(sc, list(range(1, LANE_MIN + 1)))
     batch_metrics(res, 0.5 * sc.duration, sc.metrics.convergence_band)
-    return ["flight", "batch", "metrics"]
+    return ["batch", "metrics"]
