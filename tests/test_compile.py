@@ -15,8 +15,8 @@ NOTICE = "compiling the simulation kernels once (about "
 #: Compiled only by batched flights, sweeps and seeds (core.batch; the lanes of core.loop).
 BATCH_ONLY = {"dobc_cli.core.batch.metrics_kernel", "dobc_cli.core.batch.pairwise_sum",
               "dobc_cli.core.batch._block_sum", "dobc_cli.core.batch._rms_max_of",
-              "dobc_cli.core.batch._convergence", "dobc_cli.core.loop.flight_lanes",
-              "dobc_cli.core.loop._move_lane", "dobc_cli.core.dynamics.rk4_lanes",
+              "dobc_cli.core.batch._convergence", "dobc_cli.core.lanes.flight_lanes",
+              "dobc_cli.core.lanes._move_lane", "dobc_cli.core.dynamics.rk4_lanes",
               "dobc_cli.core.dynamics._rk4_lane_step"}
 
 
@@ -36,12 +36,13 @@ def _run(tmp: Path, cache: Path, tag: str) -> tuple[subprocess.CompletedProcess,
 def test_a_cold_run_says_so_compiles_one_flight_and_a_warm_run_compiles_nothing(tmp_path):
     cache = tmp_path / "numba"
     proc, prof = _run(tmp_path, cache, "cold")
-    # The advisor's findings on the scenario come first (no flight, nothing compiled); then,
-    # before anything is compiled, the notice.
-    lines = [ln for ln in proc.stderr.splitlines()
-             if not ln.startswith(("warning: ", "note: "))]
+    # The notice is the first line on stderr, before the advisor's findings on the scenario
+    # (decided before the design: the flight's kernel is not cached), and said once.
+    lines = proc.stderr.splitlines()
     assert lines[0].startswith(NOTICE), proc.stderr
     assert lines[0].endswith("later runs load them from the cache)")
+    assert any(ln.startswith("warning: ") for ln in lines[1:]), proc.stderr
+    assert proc.stderr.count(NOTICE) == 1
     compiled = {r["function"] for r in prof["rows"]}
     assert "dobc_cli.core.loop.flights" in compiled
     assert not compiled & BATCH_ONLY

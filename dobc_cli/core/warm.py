@@ -2,10 +2,10 @@
 
 A numba function is compiled per argument types (array dtype, layout, read-only flag), so the
 kernels are warmed by flying the same kinds of arrays the commands pass: a short flight of each
-controller through :func:`~dobc_cli.core.simulation.simulate` (the loop body), a batch of
-``loop.LANE_MIN`` seeds (the body in lanes) with the compiled metrics
-(:func:`~dobc_cli.core.batch.batch_metrics`), which is what ``dobc run --seeds``, ``dobc check``
-and the sweep worker fly; the wind and disturbance generators compile on the way.
+controller through :func:`~dobc_cli.core.simulation.simulate` (the loop body), batches of two
+and of four seeds (the two loop bodies) with the compiled metrics
+(:func:`~dobc_cli.core.batch.batch_metrics`), which is what ``dobc run --seeds``, ``dobc
+check`` and the sweep worker fly; the wind and disturbance generators compile on the way.
 """
 
 from __future__ import annotations
@@ -42,14 +42,14 @@ def compile_flight() -> list[str]:
 
 
 def compile_batch() -> list[str]:
-    """The batch's kernels and the compiled metrics (independent of :func:`compile_flight`:
-    the two may compile at the same time in two processes)."""
+    """The batches' kernels and the compiled metrics (independent of :func:`compile_flight`:
+    the two may compile at the same time in two processes, as tests/conftest.py does)."""
     from .batch import batch_metrics, fly_batch
-    from .loop import LANE_MIN
 
     sc = _scenario()
-    # LANE_MIN flights: the batch body that flies them in lanes (loop.flight_lanes), which
-    # fewer flights do not compile (they fly one after the other in the single flight's body).
-    res = fly_batch(sc, list(range(1, LANE_MIN + 1)))
-    batch_metrics(res, 0.5 * sc.duration, sc.metrics.convergence_band)
+    # Two seeds fly one at a time (core.loop.flights on stacked arrays), four in lanes
+    # (core.lanes.flight_lanes, from core.loop.LANE_MIN on).
+    for seeds in ([1, 2], [1, 2, 3, 4]):
+        res = fly_batch(sc, seeds)
+        batch_metrics(res, 0.5 * sc.duration, sc.metrics.convergence_band)
     return ["batch", "metrics"]
