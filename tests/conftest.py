@@ -1,8 +1,17 @@
-"""Shared fixtures: scenarios built from plain dicts (no files unless a test needs one)."""
+"""Shared fixtures: scenarios built from plain dicts (no files unless a test needs one).
+
+The suite runs on every core (``-n auto`` in pyproject.toml, pytest-xdist): before the workers
+start, the controller compiles the simulation kernels into the numba cache once (what ``dobc
+warmup`` does), so that on a fresh clone the workers load them instead of compiling the same
+kernels twice at the same time. ``pytest -n 0`` runs in one process (for a few tests, or
+``--pdb``).
+"""
 
 from __future__ import annotations
 
 import os
+import time
+from pathlib import Path
 
 import matplotlib
 import pytest
@@ -14,6 +23,14 @@ os.environ["DOBC_DESIGN_CACHE"] = "0"
 
 from dobc_cli.scenario import Scenario  # noqa: E402
 
+#: At most this many workers for ``-n auto``: each worker holds the compiled kernels and
+#: some tests start processes of their own (Dask clusters, sweeps), so more cost memory for
+#: little gain.
+MAX_WORKERS = 8
+#: Files whose tests start processes that compile, fly long flights or start clusters: their
+#: tests are handed out first, so that no worker is left with one of them at the end.
+SLOW_FIRST = ("test_compile.py", "test_faults.py", "test_tune.py", "test_sweep.py")
+
 
 def make(data: dict | None = None) -> Scenario:
     """Validate a scenario dict (the paper preset when empty)."""
@@ -23,3 +40,146 @@ def make(data: dict | None = None) -> Scenario:
 @pytest.fixture
 def paper() -> Scenario:
     return make()
+
+
+@pytest.fixture(scope="session")
+def _session_cache_home(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """An XDG cache home kept for the session (one per worker): its ``dobc/numba`` and
+    ``matplotlib`` link to the caches in use, so that a process pointed at it loads the
+    compiled kernels and the font list instead of building them again."""
+    import matplotlib
+
+    from dobc_cli.core.compiled import cache_root
+
+    home = tmp_path_factory.mktemp("cache-home")
+    root = cache_root()
+    root.mkdir(parents=True, exist_ok=True)
+    (home / "dobc").mkdir()
+    (home / "dobc" / "numba").symlink_to(root, target_is_directory=True)
+    (home / "matplotlib").symlink_to(matplotlib.get_cachedir(), target_is_directory=True)
+    return home
+
+
+@pytest.fixture
+def design_cache(_session_cache_home: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """The on-disk design cache on (the default outside the tests), in a directory kept for the
+    session: for tests of something else that start many ``dobc`` processes on the same few
+    scenarios; each design is computed once per session instead of once per process, and a
+    process that loads its design does not import python-control (about 3 s of each short
+    ``dobc run``). The processes inherit it; returns the cache home."""
+    monkeypatch.setenv("DOBC_DESIGN_CACHE", "1")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(_session_cache_home))
+    return _session_cache_home
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
+    """``-n auto``: the cores this process may run on (its CPU affinity, i.e. what a CI
+    container grants), not xdist's default of physical cores (one on a 2-vCPU machine whose
+    vCPUs are the two threads of one core, which would run the suite in one worker)."""
+    try:
+        n = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        n = os.cpu_count() or 1
+    return max(1, min(n, MAX_WORKERS))
+
+
+def _distributed(config: pytest.Config) -> bool:
+    """Whether this is the controller of an xdist run (workers are about to start)."""
+    if hasattr(config, "workerinput") or config.getoption("collectonly"):
+        return False
+    try:
+        return config.getoption("dist") != "no" and bool(config.getoption("tx"))
+    except ValueError:  # pytest-xdist not installed (or -p no:xdist)
+        return False
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """In the controller of an xdist run: compile (or load) every kernel into the numba cache
+    before the workers start (the compile notice stays on the terminal)."""
+    if not _distributed(config) or _warm():
+        return
+    capman = config.pluginmanager.getplugin("capturemanager")
+    t0 = time.perf_counter()
+    if capman is None:  # pragma: no cover - run with -p no:capture... -s keeps it
+        _warm_up()
+    else:
+        with capman.global_and_fixture_disabled():
+            _warm_up()
+    config._dobc_warm_seconds = time.perf_counter() - t0  # noqa: SLF001 - read in the header
+
+
+def _warm_up() -> None:
+    """``dobc warmup`` on two cores: the batch's kernels in a child process while this one
+    compiles the single flight's (core.warm), then every kernel once more here, which loads
+    them from the cache (and compiles what the child did not, with its notice)."""
+    import subprocess
+    import sys
+
+    from dobc_cli.core.warm import compile_all, compile_flight
+
+    child = subprocess.Popen(
+        [sys.executable, "-c", "from dobc_cli.core.warm import compile_batch; compile_batch()"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        compile_flight()
+    finally:
+        _, err = child.communicate()
+    if child.returncode:
+        sys.stderr.write(err)
+    compile_all()
+
+
+#: The kernels ``dobc warmup`` compiles, as ``module:function`` (when all are in the cache the
+#: controller does not fly the warm-up flights: a few seconds of each ``pytest``).
+KERNELS = ("dobc_cli.core.loop:flights", "dobc_cli.core.lanes:flight_lanes",
+           "dobc_cli.core.batch:metrics_kernel",
+           "dobc_cli.dryden:_propagate", "dobc_cli.disturbance:_recursion")
+
+
+def _warm() -> bool:
+    """Whether every kernel of :data:`KERNELS` has an entry in the cache (a name not found:
+    not warm, the warm-up decides)."""
+    import importlib
+
+    from dobc_cli.core.compiled import is_cached
+
+    try:
+        for spec in KERNELS:
+            mod, name = spec.split(":")
+            if not is_cached(getattr(importlib.import_module(mod), name)):
+                return False
+    except (ImportError, AttributeError):
+        return False
+    return True
+
+
+def pytest_report_header(config: pytest.Config) -> str | None:
+    secs = getattr(config, "_dobc_warm_seconds", None)
+    if secs is None:
+        return None
+    return f"dobc kernels warmed in the controller before the workers started ({secs:.1f} s)"
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """For xdist: a test that uses a module-scoped fixture (computed once per file) is put in
+    its file's ``xdist_group``, so that ``--dist loadgroup`` runs the whole file on one worker
+    and the fixture is not computed on both; the order: see :func:`_order`.
+    Every process collects the same order."""
+    grouped = config.pluginmanager.hasplugin("xdist")
+    for item in items if grouped else ():
+        info = getattr(item, "_fixtureinfo", None)
+        defs = getattr(info, "name2fixturedefs", {})
+        if any(d and d[-1].scope in ("module", "package", "class") for d in defs.values()):
+            item.add_marker(pytest.mark.xdist_group(item.path.name))
+    items.sort(key=_order)
+
+
+def _order(item: pytest.Item) -> int:
+    """Slow files first, then the rest, then the tests that leave threads in their process
+    (``leaves_threads``: a Dask client's), after which the local sweep pool of a later test in
+    the same process would start its workers with spawn instead of fork (sweep.executors):
+    slower, and not what a test of the pool checks."""
+    if item.get_closest_marker("leaves_threads"):
+        return 2
+    return 0 if item.path.name in SLOW_FIRST else 1

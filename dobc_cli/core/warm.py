@@ -26,17 +26,30 @@ def _scenario():
 def compile_all() -> list[str]:
     """Compile (or load) the kernels of a single flight, of a batch and of the metrics;
     returns what was warmed."""
+    return compile_flight() + compile_batch()
+
+
+def compile_flight() -> list[str]:
+    """The single flight's kernels (the loop body and its helpers)."""
     from ..design import design_for
-    from .batch import batch_metrics, fly_batch
     from .simulation import simulate
 
     sc = _scenario()
     d = design_for(sc)
     for c in sc.controllers:
         simulate(sc, d, c)
+    return ["flight"]
+
+
+def compile_batch() -> list[str]:
+    """The batches' kernels and the compiled metrics (independent of :func:`compile_flight`:
+    the two may compile at the same time in two processes, as tests/conftest.py does)."""
+    from .batch import batch_metrics, fly_batch
+
+    sc = _scenario()
     # Two seeds fly one at a time (core.loop.flights on stacked arrays), four in lanes
     # (core.lanes.flight_lanes, from core.loop.LANE_MIN on).
     for seeds in ([1, 2], [1, 2, 3, 4]):
         res = fly_batch(sc, seeds)
         batch_metrics(res, 0.5 * sc.duration, sc.metrics.convergence_band)
-    return ["flight", "batch", "metrics"]
+    return ["batch", "metrics"]
