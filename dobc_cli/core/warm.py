@@ -2,8 +2,8 @@
 
 A numba function is compiled per argument types (array dtype, layout, read-only flag), so the
 kernels are warmed by flying the same kinds of arrays the commands pass: a short flight of each
-controller through :func:`~dobc_cli.core.simulation.simulate` (the loop body), batches of two
-and of four seeds (the two loop bodies) with the compiled metrics
+controller through :func:`~dobc_cli.core.simulation.simulate` (the one-at-a-time loop body),
+a batch of four seeds (the lane body) with the compiled metrics
 (:func:`~dobc_cli.core.batch.batch_metrics`), which is what ``dobc run --seeds``, ``dobc
 check`` and the sweep worker fly; the wind and disturbance generators compile on the way.
 """
@@ -47,9 +47,9 @@ def compile_batch() -> list[str]:
     from .batch import batch_metrics, fly_batch
 
     sc = _scenario()
-    # Two seeds fly one at a time (core.loop.flights on stacked arrays), four in lanes
-    # (core.lanes.flight_lanes, from core.loop.LANE_MIN on).
-    for seeds in ([1, 2], [1, 2, 3, 4]):
-        res = fly_batch(sc, seeds)
-        batch_metrics(res, 0.5 * sc.duration, sc.metrics.convergence_band)
+    # Four seeds fly in lanes (core.lanes.flight_lanes, from core.loop.LANE_MIN on); fewer fly
+    # one at a time by core.loop.flights with the single flight's argument types (one
+    # signature, tests/test_compile.py), which compile_flight compiles.
+    res = fly_batch(sc, [1, 2, 3, 4])
+    batch_metrics(res, 0.5 * sc.duration, sc.metrics.convergence_band)
     return ["batch", "metrics"]
