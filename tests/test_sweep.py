@@ -798,6 +798,7 @@ def test_output_build_memory_is_flat_in_the_number_of_points(tmp_path, monkeypat
     # Issue 5: "memory stays flat in the number of points". The build streams the journal in
     # blocks (256 points here, 2,048 in use); its Python-level peak must not grow from 2 to 8
     # blocks' worth of points.
+    import gc
     import tracemalloc
 
     from dobc_cli.sweep import build_outputs
@@ -807,11 +808,16 @@ def test_output_build_memory_is_flat_in_the_number_of_points(tmp_path, monkeypat
     peaks = {}
     for n in (512, 2_048):
         sc, plan, j, out = _synthetic_sweep(tmp_path, n)
-        tracemalloc.start()
-        build_outputs(out, plan=plan, scenario=sc, journal=j, series=None, final=True,
-                      n_steps_max=200, plots=False)
-        peaks[n] = tracemalloc.get_traced_memory()[1]
-        tracemalloc.stop()
+        # tracemalloc counts every thread's allocations: a thread an earlier test of the same
+        # (xdist) worker left running can raise one peak; the least of two builds is the build's.
+        for _ in range(2):
+            gc.collect()
+            tracemalloc.start()
+            build_outputs(out, plan=plan, scenario=sc, journal=j, series=None, final=True,
+                          n_steps_max=200, plots=False)
+            peak = tracemalloc.get_traced_memory()[1]
+            tracemalloc.stop()
+            peaks[n] = min(peaks.get(n, peak), peak)
         with h5py.File(out / "sweep.h5", "r") as f:
             assert f["points/rmse_xyz"].shape == (n,) and f.attrs["complete"]
     # 4x the points; the per-point index arrays (a few bytes a point) may grow, nothing else.
