@@ -325,39 +325,42 @@ def run_loop(inp: LoopInputs) -> tuple[np.ndarray, ...]:
     return run_loop_full(inp)[:7]
 
 
-def allocate_outputs(inp: LoopInputs) -> tuple[np.ndarray, ...]:
-    """NaN-filled ``(x, x_hat, y, u, v_hat)`` for a flight, with ``x[0]`` and ``x_hat[0]`` set.
+def allocate_outputs(inp: LoopInputs, filled: bool = True) -> tuple[np.ndarray, ...]:
+    """``(x, x_hat, y, u, v_hat)`` for a flight, NaN-filled (``filled=False``: uninitialised,
+    for the compiled loop, which writes every entry), with ``x[0]`` and ``x_hat[0]`` set.
 
     ``x_hat`` has the observer's nx columns (the PID: its three error integrals).
     """
+    new = _new(filled)
     n = inp.v.shape[0]
     nx = inp.A.shape[0] if inp.ctrl_kind == OBSERVER else 3
-    x = np.full((n + 1, 12), np.nan)
-    xh = np.full((n + 1, nx), np.nan)
+    x, xh = new((n + 1, 12)), new((n + 1, nx))
     x[0] = inp.x0
     xh[0] = inp.xhat0
-    return x, xh, np.full((n + 1, 4), np.nan), np.full((n, 4), np.nan), np.full((n, 4), np.nan)
+    return x, xh, new((n + 1, 4)), new((n, 4)), new((n, 4))
 
 
-def allocate_extra(inp: LoopInputs) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The further outputs ``(sat (N,) zeros, y_meas (N+1, 4), wrench (N, 4))``, NaN-filled."""
+def allocate_extra(inp: LoopInputs, filled: bool = True
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The further outputs ``(sat (N,) zeros, y_meas (N+1, 4), wrench (N, 4))``, NaN-filled
+    (``filled=False``: uninitialised, as :func:`allocate_outputs`)."""
     n = inp.v.shape[0]
-    return (np.zeros(n, dtype=np.int64), np.full((n + 1, 4), np.nan),
-            np.full((n, 4), np.nan))
+    sat = np.zeros(n, dtype=np.int64) if filled else np.empty(n, dtype=np.int64)
+    new = _new(filled)
+    return sat, new((n + 1, 4)), new((n, 4))
+
+
+def _new(filled: bool):
+    """NaN-filled or uninitialised float arrays (filling a flight's 0.7 MB costs 50 us, 7 % of
+    the flight, where the compiled loop writes every entry anyway)."""
+    return (lambda shape: np.full(shape, np.nan)) if filled else np.empty
 
 
 def run_loop_full(inp: LoopInputs) -> tuple[np.ndarray, ...]:
     """As :func:`run_loop`, plus the per-sample count of saturated rotors ``(N,)``, the
     measurement ``y_meas (N+1, 4)`` and the applied wrench ``(N, 4)``."""
-    # Uninitialised (the kernel writes every entry, NaN from a divergence on): filling 0.7 MB
-    # first cost 50 us, 7 % of a flight.
-    n = inp.v.shape[0]
-    nx = inp.A.shape[0] if inp.ctrl_kind == OBSERVER else 3
-    x, xh = np.empty((n + 1, 12)), np.empty((n + 1, nx))
-    x[0], xh[0] = inp.x0, inp.xhat0
-    y, ym = np.empty((n + 1, 4)), np.empty((n + 1, 4))
-    u, vh, wr = np.empty((n, 4)), np.empty((n, 4)), np.empty((n, 4))
-    sat = np.empty(n, dtype=np.int64)
+    x, xh, y, u, vh = allocate_outputs(inp, filled=False)
+    sat, ym, wr = allocate_extra(inp, filled=False)
     status, step = closed_loop(*kernel_args(inp, x, xh, y, u, vh, sat, ym, wr))
     return x, xh, y, u, vh, int(status), int(step), sat, ym, wr
 

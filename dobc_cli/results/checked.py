@@ -91,14 +91,19 @@ def read(d: Any, path: Path | str, item: str, *, text: bool = False, ndim: tuple
     return a
 
 
+def _absent(path: Path | str, item: str, default: Any) -> Any:
+    """An absent attribute: its ``default``, or (None) the one-line refusal."""
+    if default is not None:
+        return default
+    raise fail(path, item, "missing")
+
+
 def attr_text(attrs: Any, key: str, path: Path | str, *, where: str = "",
               default: str | None = None) -> str:
     """A text attribute (bytes decoded); ``default`` when absent (None: required)."""
     item = f"{where}attribute {key}"
     if key not in attrs:
-        if default is not None:
-            return default
-        raise fail(path, item, "missing")
+        return _absent(path, item, default)
     v = attrs[key]
     if isinstance(v, np.ndarray) and v.shape == ():
         v = v[()]
@@ -123,9 +128,7 @@ def attr_number(attrs: Any, key: str, path: Path | str, *, where: str = "",
     unless ``finite`` is false (``nan_ok``: NaN allowed, not inf)."""
     item = f"{where}attribute {key}"
     if key not in attrs:
-        if default is not None:
-            return default
-        raise fail(path, item, "missing")
+        return _absent(path, item, default)
     v = attrs[key]
     if isinstance(v, np.ndarray):
         if v.size != 1:
