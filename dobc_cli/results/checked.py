@@ -134,8 +134,9 @@ def attr_number(attrs: Any, key: str, path: Path | str, *, where: str = "",
         if v.size != 1:
             raise fail(path, item, f"has shape {v.shape}; one number is needed")
         v = v.reshape(())[()]
-    if isinstance(v, (bytes, str)) or isinstance(v, (bool, np.bool_)):
-        raise fail(path, item, f"is {type(v).__name__}, not a number")
+    if isinstance(v, (bytes, str, bool, np.bool_, complex, np.complexfloating)):
+        # complex: float() would drop the imaginary part (with a ComplexWarning)
+        raise fail(path, item, f"is {type(v).__name__}, not a real number")
     try:
         x = float(v)
     except (TypeError, ValueError, OverflowError):
