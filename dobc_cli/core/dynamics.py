@@ -102,44 +102,41 @@ def zoh(Ac: np.ndarray, Bc: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarr
 
 @njit(inline="always")
 def rhs(vx, vy, vz, phi, theta, psi, pr, qr, rr, thrust, tphi, ttheta, tpsi, wx, wy, wz,
-        m, g, kx, ky, kz, ix, iy, iz, lanes=False):  # pragma: no cover - jitted
+        m, g, kx, ky, kz, ix, iy, iz):  # pragma: no cover - jitted
     """Eqs. 8-11 on scalars: returns the derivatives of (vx, vy, vz, phi, theta, psi, p, q, r).
 
     The derivative of the position is the velocity. The equations are written once, in
-    :func:`rhs_of`; this forms its coefficients (the quotients by the mass and the inertias,
-    loop-invariant: the compiler hoists them out of :func:`rk4_substeps`' loop) and calls it.
+    :func:`rhs_of`; this takes the sines and cosines of the angles (:func:`~dobc_cli.core.
+    trig.sincos`) and forms the coefficients (the quotients by the mass and the inertias,
+    loop-invariant: the compiler hoists them out of :func:`rk4_substeps`' loop).
     :func:`rk4_substeps` calls it (inlined into the caller by numba, so the state, parameters
     and stage values stay in registers).
     """
-    return rhs_of(vx, vy, vz, phi, theta, psi, pr, qr, rr, thrust / m, tphi / ix, ttheta / iy,
-                  tpsi / iz, wx, wy, wz, g, -kx / m, -ky / m, -kz / m, (iy - iz) / ix,
-                  (iz - ix) / iy, (ix - iy) / iz, lanes)
+    sphi, cphi = sincos(phi)
+    sth, cth = sincos(theta)
+    sps, cps = sincos(psi)
+    return rhs_of(vx, vy, vz, sphi, cphi, sth, cth, sps, cps, pr, qr, rr, thrust / m,
+                  tphi / ix, ttheta / iy, tpsi / iz, wx, wy, wz, g, -kx / m, -ky / m, -kz / m,
+                  (iy - iz) / ix, (iz - ix) / iy, (ix - iy) / iz)
 
 
 @njit(inline="always")
-def rhs_of(vx, vy, vz, phi, theta, psi, pr, qr, rr, tm, ap, aq, ar, wx, wy, wz, g, nkx, nky,
-           nkz, cx, cy, cz, lanes=False):  # pragma: no cover - jitted
-    """Eqs. 8-11 with their quotients formed: ``tm = T / m``, ``(ap, aq, ar) = (tau_phi / Ix,
+def rhs_of(vx, vy, vz, sphi, cphi, sth, cth, sps, cps, pr, qr, rr, tm, ap, aq, ar, wx, wy, wz,
+           g, nkx, nky, nkz, cx, cy, cz):  # pragma: no cover - jitted
+    """Eqs. 8-11 with the trigonometry and the quotients formed: ``sphi, cphi`` ... the sine
+    and cosine of phi, theta, psi, ``tm = T / m``, ``(ap, aq, ar) = (tau_phi / Ix,
     tau_theta / Iy, tau_psi / Iz)``, ``nk* = -k* / m``, ``cx = (Iy - Iz) / Ix``, ``cy = (Iz -
     Ix) / Iy``, ``cz = (Ix - Iy) / Iz``; returns what :func:`rhs` returns, bit for bit (the
     same operations). :func:`rk4_lanes` forms the quotients once per call and flight (they
     differ between flights, so no compiler hoists them out of a loop over the flights: ten
-    divisions a stage otherwise)."""
-    # trig rather than math.sin/cos: its branch-free form vectorises over flights (``lanes``,
-    # a constant where inlined, so the compiler keeps one branch: 2 for angles known to need
-    # no reduction, trig.unreduced); all give the same bits.
-    if lanes == 2:
-        sphi, cphi = sincos_small(phi)
-        sth, cth = sincos_small(theta)
-        sps, cps = sincos_small(psi)
-    elif lanes:
-        sphi, cphi = sincos_lanes(phi)
-        sth, cth = sincos_lanes(theta)
-        sps, cps = sincos_lanes(psi)
-    else:
-        sphi, cphi = sincos(phi)
-        sth, cth = sincos(theta)
-        sps, cps = sincos(psi)
+    divisions a stage otherwise) and takes the trigonometry that vectorises
+    (:func:`~dobc_cli.core.trig.sincos_lanes`, or :func:`~dobc_cli.core.trig.sincos_small`
+    where no angle needs a reduction): all three give the same bits.
+
+    No trigonometry in here, and no switch between its forms: numba inlines a function's
+    callees before it prunes the branches a constant argument rules out, so a switch here
+    inlined every form at every call (three quarters of the lane body's compile time).
+    """
     ax = nkx * (vx - wx) + tm * (sth * cps * cphi + sphi * sps)
     ay = nky * (vy - wy) + tm * (sth * sps * cphi - sphi * cps)
     az = nkz * (vz - wz) + tm * cphi * cth - g
@@ -250,12 +247,17 @@ LANES = 64
 LANE_ROWS = 58
 
 
-@njit(inline="always")
+@njit(error_model="numpy")
 def _lane_stage(S, nb, c, w, first, trig):  # pragma: no cover - jitted
     """One RK4 stage of flights ``0..nb-1`` of ``S`` (:func:`_rk4_lane_step`): its input
     ``x + c k`` (``x`` itself for the ``first``), its ``k`` and the weighted sums (started by the
-    first stage, ``w`` after). ``trig``: :func:`rhs_of`'s trigonometry (1 any angle, 2 all of
-    this stage's angles unreduced); a constant where inlined."""
+    first stage, ``w`` after). ``trig``: the trigonometry (1 any angle, 2 all of this stage's
+    angles unreduced).
+
+    Called with constant ``first`` and ``trig``, which numba types as literals: one compiled
+    specialisation per combination, the other branches pruned before anything is inlined
+    (as one function inlined four times into its caller, the inlining took 47 of the lane
+    body's 65 s of compiling, docs/compile.md)."""
     L = LANES
     for b in range(nb):
         # Unpacked by name: a tuple indexed in a loop compiles to a switch (no vectorising).
@@ -273,11 +275,19 @@ def _lane_stage(S, nb, c, w, first, trig):  # pragma: no cover - jitted
             s9 = S[9 * L + b] + c * S[18 * L + b]
             s10 = S[10 * L + b] + c * S[19 * L + b]
             s11 = S[11 * L + b] + c * S[20 * L + b]
+        if trig == 2:
+            sphi, cphi = sincos_small(s6)
+            sth, cth = sincos_small(s7)
+            sps, cps = sincos_small(s8)
+        else:
+            sphi, cphi = sincos_lanes(s6)
+            sth, cth = sincos_lanes(s7)
+            sps, cps = sincos_lanes(s8)
         k3, k4, k5, k6, k7, k8, k9, k10, k11 = rhs_of(
-            s3, s4, s5, s6, s7, s8, s9, s10, s11, S[48 * L + b], S[49 * L + b], S[50 * L + b],
-            S[51 * L + b], S[28 * L + b], S[29 * L + b], S[30 * L + b], S[32 * L + b],
-            S[52 * L + b], S[53 * L + b], S[54 * L + b], S[55 * L + b], S[56 * L + b],
-            S[57 * L + b], trig)
+            s3, s4, s5, sphi, cphi, sth, cth, sps, cps, s9, s10, s11, S[48 * L + b],
+            S[49 * L + b], S[50 * L + b], S[51 * L + b], S[28 * L + b], S[29 * L + b],
+            S[30 * L + b], S[32 * L + b], S[52 * L + b], S[53 * L + b], S[54 * L + b],
+            S[55 * L + b], S[56 * L + b], S[57 * L + b])
         S[12 * L + b], S[13 * L + b], S[14 * L + b] = k3, k4, k5
         S[15 * L + b], S[16 * L + b], S[17 * L + b] = k6, k7, k8
         S[18 * L + b], S[19 * L + b], S[20 * L + b] = k9, k10, k11
