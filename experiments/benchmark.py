@@ -28,9 +28,11 @@ Figures (wall-clock, ``time.perf_counter``):
   starts; its start-up is reported separately. Diverged flights count only the seconds flown.
   Median of 3 runs, alternating 1 and 2 workers (``best`` in ``sweep_{1,2}w``).
 * ``batch_flight_ms`` (batch of 64), ``batch1_flight_ms`` (batch of 1) per flight beside
-  ``single_kernel_ms`` (``run_loop``), and ``batch_full_flight_ms`` / ``full_single_kernel_ms``
-  with sensors + motors + heading (:data:`FULL`); their ratios ``batch_over_single``,
-  ``batch1_over_single``, ``batch_full_over_single`` are measured in the same run.
+  ``single_kernel_ms`` (``run_loop`` of the same 64 flights one at a time, the mean), and
+  ``batch_full_flight_ms`` / ``full_single_kernel_ms`` with sensors + motors + heading
+  (:data:`FULL`); their ratios ``batch_over_single``, ``batch1_over_single``,
+  ``batch_full_over_single`` are measured in the same run; ``batch_diverged`` and
+  ``batch_full_diverged`` count the diverged flights of the two sets (0: every flight flown).
 * ``help_s``: ``dobc --help`` (median of 5); ``run_s``: ``dobc run configs/conic.yaml --out DIR``
   end to end with plots (median of 3); ``cold_run_s``: the same with an empty
   ``NUMBA_CACHE_DIR`` and design cache (one run); ``seeds1000_run_s``: ``dobc run
@@ -75,12 +77,15 @@ FLIGHT = {
                    "angular_rate": 1.0, "ramp_time": 3.0},
     "wind": {"enabled": True, "altitude": 10, "w20": 3},
 }
-#: What the full-model batch figure (batch_full_flight_ms) switches on: sensors (noise, one
-#: sample of delay), motors and the heading frame, with a yaw rate.
+#: What the full-model batch figure (batch_full_flight_ms) switches on: sensors (noise on
+#: position and yaw), motors and the heading frame, with a yaw rate. No sensor delay: one
+#: sample of it diverges 63 of these 64 flights (the paper's design; the heading frame cannot
+#: model it, design.model.delay), and a figure over flights that stop at 6-15 s of 18 measures
+#: when they diverge, not what a flight costs (bench_batch counts the diverged: 0 here).
 FULL = {
     "plant": {"model": "nonlinear", "motors": {"time_constant": 0.02}},
     "controller": {"disturbance_model": "integrator", "frame": "heading"},
-    "sensors": {"noise": {"position": 0.0005, "yaw": 0.002}, "delay": 1},
+    "sensors": {"noise": {"position": 0.0005, "yaw": 0.002}},
     "trajectory": {**FLIGHT["trajectory"], "yaw": {"mode": "rate", "value": 0.1}},
 }
 #: The sweep grid (true plant / design model); every point of it flies the conic without
@@ -387,10 +392,11 @@ def bench_batch(sizes: tuple[int, ...], repeat: int) -> dict:
             run_batch(inputs[:b], timings=st)
             if b not in best or sum(st.values()) < sum(best[b].values()):
                 best[b] = st
+        # The same flights one at a time (a mean over the batch's own flights).
         t = time.perf_counter()
-        for inp in inputs[:8]:
+        for inp in inputs:
             run_loop(inp)
-        single.append((time.perf_counter() - t) / 8)
+        single.append((time.perf_counter() - t) / n)
     for b in sizes:
         out["batch_ms_per_flight"][str(b)] = 1e3 * sum(best[b].values()) / b
         out["batch_stages_ms_per_flight"][str(b)] = {k: 1e3 * v / b for k, v in best[b].items()}
@@ -414,7 +420,8 @@ def bench_batch(sizes: tuple[int, ...], repeat: int) -> dict:
     fdesign = design_for(full)
     finputs = [prepare(full.model_copy(update={"disturbance": full.disturbance.model_copy(
         update={"seed": 6000 + k})}), fdesign) for k in range(n)]
-    run_batch(finputs)
+    out["batch_full_diverged"] = int(run_batch(finputs).status.sum())
+    out["batch_diverged"] = int(res.status.sum())
     run_loop(finputs[0])
     fb, fs = [], []
     for _ in range(repeat):
@@ -422,9 +429,9 @@ def bench_batch(sizes: tuple[int, ...], repeat: int) -> dict:
         run_batch(finputs)
         fb.append((time.perf_counter() - t) / n)
         t = time.perf_counter()
-        for inp in finputs[:8]:
+        for inp in finputs:
             run_loop(inp)
-        fs.append((time.perf_counter() - t) / 8)
+        fs.append((time.perf_counter() - t) / n)
     out["batch_full_flight_ms"] = 1e3 * min(fb)
     out["full_single_kernel_ms"] = 1e3 * min(fs)
     # The ratios of issue 25, measured in this run (the single flight: the kernel alone).

@@ -32,7 +32,7 @@ from .kernel import LINEAR, OK
 from .lanes import flight_lanes
 from .loop import LANE_MIN, flights, plant_rows
 from .memory import retain_freed_memory
-from .simulation import LoopInputs, SimResult, _divergence_detail, prepare
+from .simulation import LoopInputs, SimResult, _divergence_detail, prepare, run_loop_full
 
 #: Flights per compiled call at most (the outputs of 64 flights of 900 samples take ~25 MB; the
 #: RK4 runs them in lanes of dynamics.LANES = 64).
@@ -111,13 +111,29 @@ SHARED = ("ctrl_kind", "plant_kind", "hover_thrust", "substeps", "Ts", "K", "A",
           "Dfb", "use_dfb")
 
 
-def batch_key(inp: LoopInputs) -> tuple:
+def batch_key(inp: LoopInputs, memo: dict | None = None) -> tuple:
     """What flights of one batch must share (the :data:`SHARED` fields and N): flights with
-    equal keys may fly together."""
+    equal keys may fly together.
+
+    ``memo`` (a dict the caller keeps over the flights it groups) holds each array's bytes by
+    the memory it reads (address, shape, strides, dtype): the flights of one design share its
+    K, A, B, K_ob, so their bytes are copied once, not once per flight (they were 0.03 ms of
+    each flight's 0.35 in a batch of 64). The key stays the content: arrays equal in value
+    at different addresses give equal keys."""
     key: list = [inp.v.shape[0]]
     for name in SHARED:
         val = getattr(inp, name)
-        key.append((val.shape, val.tobytes()) if isinstance(val, np.ndarray) else val)
+        if not isinstance(val, np.ndarray):
+            key.append(val)
+            continue
+        if memo is None:
+            key.append((val.shape, val.tobytes()))
+            continue
+        where = (val.__array_interface__["data"][0], val.shape, val.strides, val.dtype.str)
+        part = memo.get(where)
+        if part is None:
+            part = memo[where] = (val.shape, val.tobytes())
+        key.append(part)
     return tuple(key)
 
 
@@ -152,17 +168,19 @@ def run_batch(inputs: Sequence[LoopInputs], timings: dict[str, float] | None = N
     if not inputs:
         raise ValueError("run_batch: no flights")
     first = inputs[0]
-    key = None if grouped else batch_key(first)
-    if not grouped and any(batch_key(i) != key for i in inputs[1:]):
-        raise ValueError("run_batch: the flights do not share design, controller, plant "
-                         "model, Ts, N, limits, rotor, motor and sensor models")
-    nb, n, nx = len(inputs), first.v.shape[0], first.xhat0.shape[0]
     retain_freed_memory()  # batch after batch in the same pages (core.memory)
+    if len(inputs) == 1:  # nothing to compare or stack
+        return _run_one(first, timings)
+    if not grouped:
+        memo: dict = {}
+        key = batch_key(first, memo)
+        if any(batch_key(i, memo) != key for i in inputs[1:]):
+            raise ValueError("run_batch: the flights do not share design, controller, plant "
+                             "model, Ts, N, limits, rotor, motor and sensor models")
+    nb, n, nx = len(inputs), first.v.shape[0], first.xhat0.shape[0]
     t0 = time.perf_counter()
 
     def stack(name: str) -> np.ndarray:
-        if nb == 1:  # a view of the flight's own array (as closed_loop passes it): no copy
-            return getattr(first, name)[None]
         return np.stack([getattr(i, name) for i in inputs])
 
     # Inputs flight first (contiguous copies; core.loop gathers them per flight).
@@ -217,12 +235,35 @@ def run_batch(inputs: Sequence[LoopInputs], timings: dict[str, float] | None = N
     return out
 
 
+def _run_one(inp: LoopInputs, timings: dict[str, float] | None) -> BatchResult:
+    """A batch of one: the single flight's own call (:func:`~dobc_cli.core.simulation.
+    run_loop_full`, the same body and arguments as :func:`run_batch` would pass) and its
+    arrays as the batch's, ``[None]`` views: no stacking, no transposes."""
+    t0 = time.perf_counter()
+    x, xh, y, u, vh, code, s, sat, ym, wr = run_loop_full(inp)
+    t1 = time.perf_counter()
+    reason = ""
+    if code != OK:
+        y[s, :] = x[s, [0, 1, 2, 8]]  # as simulate(): the divergent sample's true output
+        reason = _divergence_detail(code, s, x, inp.r, inp.Ts, inp.limits)
+    out = BatchResult(t=np.arange(x.shape[0]) * inp.Ts, r=inp.r[None], y=y[None],
+                      x=x[None], x_hat=xh[None], u=u[None], v=inp.v[None], v_hat=vh[None],
+                      wind=inp.wind[None], saturated=sat[None],
+                      status=np.array([code != OK], dtype=np.int8),
+                      diverged_at=np.array([s * inp.Ts if code != OK else math.nan]),
+                      reasons=(reason,), y_meas=ym[None], wrench=wr[None])
+    if timings is not None:
+        timings.update(stack=0.0, kernel=t1 - t0, finish=time.perf_counter() - t1)
+    return out
+
+
 def run_batches(inputs: Sequence[LoopInputs]) -> list[tuple[list[int], BatchResult]]:
     """Fly any prepared flights: grouped by :func:`batch_key` (in order of first appearance),
     :data:`MAX_BATCH` at a time. Returns ``(positions in inputs, result)`` per batch."""
     groups: dict[tuple, list[int]] = {}
+    memo: dict = {}
     for k, inp in enumerate(inputs):
-        groups.setdefault(batch_key(inp), []).append(k)
+        groups.setdefault(batch_key(inp, memo), []).append(k)
     out = []
     for idx in groups.values():
         for k in range(0, len(idx), MAX_BATCH):
@@ -486,8 +527,9 @@ def fly_batch(scenarios: Scenario | Sequence[Scenario], seeds: Sequence[int] | N
         scs = list(scenarios)
     ctrl = controller or scs[0].controllers[0]
     inputs = [prepare(s, design_for(s), ctrl) for s in scs]
-    key = batch_key(inputs[0])
-    if any(batch_key(i) != key for i in inputs[1:]):
+    memo: dict = {}
+    key = batch_key(inputs[0], memo)
+    if any(batch_key(i, memo) != key for i in inputs[1:]):
         raise ValueError("fly_batch: the flights do not share design, controller, plant "
                          "model, Ts, N, limits, rotor, motor and sensor models")
     parts = [run_batch(inputs[k:k + MAX_BATCH]) for k in range(0, len(inputs), MAX_BATCH)]
