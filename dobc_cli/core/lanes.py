@@ -260,13 +260,20 @@ def flight_lanes(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, s
                 xa = a * L
                 for k in range(nl):
                     XN[xa + k] = 0.0
-                for q in range(ow):
-                    g = oval[a, q]
-                    # Known >= 0 (the columns are), so that ZO[zc + k] needs no negative-index
-                    # wraparound: the loop vectorises.
-                    zc = max(ocol[a, q], 0) * L
+                # Two terms a pass (one load and store of the row per two terms), summed in
+                # column order as one at a time. The columns are known >= 0, so that
+                # ZO[zc + k] needs no negative-index wraparound: the loops vectorise.
+                q = 0
+                while q + 1 < ow:
+                    g0, g1 = oval[a, q], oval[a, q + 1]
+                    z0, z1 = max(ocol[a, q], 0) * L, max(ocol[a, q + 1], 0) * L
                     for k in range(nl):
-                        XN[xa + k] = XN[xa + k] + g * ZO[zc + k]
+                        XN[xa + k] = (XN[xa + k] + g0 * ZO[z0 + k]) + g1 * ZO[z1 + k]
+                    q += 2
+                if q < ow:
+                    g0, z0 = oval[a, q], max(ocol[a, q], 0) * L
+                    for k in range(nl):
+                        XN[xa + k] = XN[xa + k] + g0 * ZO[z0 + k]
             if heading:
                 # Back to world axes, Rz(psi_m).
                 for k in range(nl):
