@@ -110,19 +110,21 @@ def pytest_configure(config: pytest.Config) -> None:
 
 
 def _warm_up() -> None:
-    """``dobc warmup`` on two cores: the batch's kernels in a child process while this one
-    compiles the single flight's (core.warm), then every kernel once more here, which loads
-    them from the cache (and compiles what the child did not, with its notice)."""
+    """``dobc warmup`` on two cores: the batch's loop body in a child process while this one
+    compiles the single flight's kernels and the batch metrics (core.warm), then every kernel
+    once more here, which loads them from the cache (and compiles what the child did not,
+    with its notice)."""
     import subprocess
     import sys
 
-    from dobc_cli.core.warm import compile_all, compile_flight
+    from dobc_cli.core.warm import compile_all, compile_flight, compile_metrics
 
     child = subprocess.Popen(
         [sys.executable, "-c", "from dobc_cli.core.warm import compile_batch; compile_batch()"],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         compile_flight()
+        compile_metrics()
     finally:
         _, err = child.communicate()
     if child.returncode:
