@@ -95,41 +95,67 @@ def _distributed(config: pytest.Config) -> bool:
 
 
 def pytest_configure(config: pytest.Config) -> None:
-    """In the controller of an xdist run: compile (or load) every kernel into the numba cache
-    before the workers start (the compile notice stays on the terminal)."""
+    """In the controller of an xdist run on a cold cache: start compiling every kernel into
+    the numba cache in two child processes (:func:`_start_warm_up`); the workers start and
+    collect meanwhile, and no test is handed out before the kernels are in the cache
+    (:func:`pytest_xdist_node_collection_finished`), so that the workers load them instead of
+    compiling the same kernels at the same time."""
     if not _distributed(config) or _warm():
         return
-    capman = config.pluginmanager.getplugin("capturemanager")
-    t0 = time.perf_counter()
-    if capman is None:  # pragma: no cover - run with -p no:capture... -s keeps it
-        _warm_up()
-    else:
-        with capman.global_and_fixture_disabled():
-            _warm_up()
-    config._dobc_warm_seconds = time.perf_counter() - t0  # noqa: SLF001 - read in the header
+    config._dobc_warming = (time.perf_counter(), _start_warm_up(config))  # noqa: SLF001
 
 
-def _warm_up() -> None:
-    """``dobc warmup`` on two cores: the batch's loop body in a child process while this one
-    compiles the single flight's kernels and the batch metrics (core.warm), then every kernel
-    once more here, which loads them from the cache (and compiles what the child did not,
-    with its notice)."""
+def _start_warm_up(config: pytest.Config) -> list:
+    """``dobc warmup`` on two cores: the single flight's kernels and the batch metrics in
+    one child process, the batches' loop body in another (core.warm); the notice now."""
     import subprocess
     import sys
 
-    from dobc_cli.core.warm import compile_all, compile_flight, compile_metrics
+    from dobc_cli.core.compiled import expected_seconds
 
-    child = subprocess.Popen(
-        [sys.executable, "-c", "from dobc_cli.core.warm import compile_batch; compile_batch()"],
-        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    try:
-        compile_flight()
-        compile_metrics()
-    finally:
+    secs = max(expected_seconds("flight") + expected_seconds("metrics"),
+               expected_seconds("batch"))
+    _say(config, f"compiling the simulation kernels once in two processes while the test workers "
+         f"start (about {secs:.0f} s on this machine; later runs load them from the cache)")
+    return [subprocess.Popen([sys.executable, "-c", f"from dobc_cli.core.warm import {c}; {c}"],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+            for c in ("compile_flight, compile_metrics; compile_flight(); compile_metrics()",
+                      "compile_batch; compile_batch()")]
+
+
+def _say(config: pytest.Config, line: str) -> None:
+    """A line on the controller's terminal (stderr), past pytest's capture."""
+    import sys
+
+    capman = config.pluginmanager.getplugin("capturemanager")
+    if capman is None:  # pragma: no cover - run with -p no:capture
+        sys.stderr.write(line + "\n")
+        return
+    with capman.global_and_fixture_disabled():
+        sys.stderr.write(line + "\n")
+        sys.stderr.flush()
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_node_collection_finished(node: object, ids: list) -> None:
+    """The controller, when a worker has collected: wait for the warm-up's children (once),
+    then compile here what they left (a child that failed: its error is shown)."""
+    config = node.config
+    started = getattr(config, "_dobc_warming", None)
+    if started is None:
+        return
+    config._dobc_warming = None  # noqa: SLF001
+    t0, children = started
+    for child in children:
         _, err = child.communicate()
-    if child.returncode:
-        sys.stderr.write(err)
-    compile_all()
+        if child.returncode:
+            _say(config, err)
+    if not _warm():
+        from dobc_cli.core.warm import compile_all
+
+        compile_all()
+    _say(config, f"dobc kernels compiled in {time.perf_counter() - t0:.1f} s, while the "
+         "workers started and collected")
 
 
 #: The kernels ``dobc warmup`` compiles, as ``module:function`` (when all are in the cache the
@@ -154,13 +180,6 @@ def _warm() -> bool:
     except (ImportError, AttributeError):
         return False
     return True
-
-
-def pytest_report_header(config: pytest.Config) -> str | None:
-    secs = getattr(config, "_dobc_warm_seconds", None)
-    if secs is None:
-        return None
-    return f"dobc kernels warmed in the controller before the workers started ({secs:.1f} s)"
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
