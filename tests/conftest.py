@@ -107,7 +107,8 @@ def pytest_configure(config: pytest.Config) -> None:
 
 def _start_warm_up(config: pytest.Config) -> list:
     """``dobc warmup`` on two cores: the single flight's kernels and the batch metrics in
-    one child process, the batches' loop body in another (core.warm); the notice now."""
+    one child process, the batches' loop body in another (core.warm); the package
+    byte-compiled here; the notice now."""
     import subprocess
     import sys
 
@@ -117,6 +118,9 @@ def _start_warm_up(config: pytest.Config) -> list:
                expected_seconds("batch"))
     _say(config, f"compiling the simulation kernels once in two processes while the test workers "
          f"start (about {secs:.0f} s on this machine; later runs load them from the cache)")
+    from dobc_cli.cli.warmup import byte_compile
+
+    byte_compile()  # as dobc warmup: each dobc process of the tests imports the package
     return [subprocess.Popen([sys.executable, "-c", f"from dobc_cli.core.warm import {c}; {c}"],
                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
             for c in ("compile_flight, compile_metrics; compile_flight(); compile_metrics()",
