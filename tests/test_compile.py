@@ -17,11 +17,14 @@ BATCH_ONLY = {"dobc_cli.core.batch.metrics_kernel", "dobc_cli.core.batch.pairwis
               "dobc_cli.core.batch._block_sum", "dobc_cli.core.batch._rms_max_of",
               "dobc_cli.core.batch._convergence", "dobc_cli.core.lanes.flight_lanes",
               "dobc_cli.core.lanes._move_lane", "dobc_cli.core.dynamics.rk4_lanes",
-              "dobc_cli.core.dynamics._rk4_lane_step"}
+              "dobc_cli.core.dynamics._rk4_lane_step", "dobc_cli.core.dynamics._lane_stage"}
 
 
-def _run(tmp: Path, cache: Path, tag: str) -> tuple[subprocess.CompletedProcess, dict]:
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache), "XDG_CACHE_HOME": str(tmp / "xdg"),
+def _run(tmp: Path, cache: Path, tag: str, home: Path) -> tuple[subprocess.CompletedProcess,
+                                                                  dict]:
+    # An empty numba cache; the session's design cache (conftest.design_cache): what is
+    # measured is the kernels' compile, not the design's (python-control's import, 3 s).
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache), "XDG_CACHE_HOME": str(home),
            "PYTHONPATH": str(ROOT)}
     env.pop("NUMBA_DISABLE_JIT", None)
     prof = tmp / f"{tag}.json"
@@ -33,9 +36,10 @@ def _run(tmp: Path, cache: Path, tag: str) -> tuple[subprocess.CompletedProcess,
     return proc, json.loads(prof.read_text())
 
 
-def test_a_cold_run_says_so_compiles_one_flight_and_a_warm_run_compiles_nothing(tmp_path):
+def test_a_cold_run_says_so_compiles_one_flight_and_a_warm_run_compiles_nothing(
+        tmp_path, design_cache):
     cache = tmp_path / "numba"
-    proc, prof = _run(tmp_path, cache, "cold")
+    proc, prof = _run(tmp_path, cache, "cold", design_cache)
     # The notice is the first line on stderr, before the advisor's findings on the scenario
     # (decided before the design: the flight's kernel is not cached), and said once.
     lines = proc.stderr.splitlines()
@@ -53,7 +57,7 @@ def test_a_cold_run_says_so_compiles_one_flight_and_a_warm_run_compiles_nothing(
     # The core's kernels live in the directory of this source version.
     assert len(list(cache.glob("dobc-core-*"))) == 1
     # A new process loads every one of them: nothing compiled, no notice.
-    proc, prof = _run(tmp_path, cache, "warm")
+    proc, prof = _run(tmp_path, cache, "warm", design_cache)
     assert NOTICE not in proc.stderr
     assert not [r for r in prof["rows"] if r["function"].startswith("dobc_cli.")]
     hits = {c["function"]: c for c in prof["cache"] if c["function"].startswith("dobc_cli.")}
