@@ -143,3 +143,30 @@ def test_extra_gain_columns_and_feedthrough_fly_batched_as_single():
         assert res.status[b] == (status != 0)
         for name, one in (("x", x), ("x_hat", xh), ("u", u), ("v_hat", vh)):
             np.testing.assert_array_equal(getattr(res, name)[b], one, err_msg=name)
+
+
+def test_one_row_of_noise_serves_every_sample_alone_and_batched():
+    # LoopInputs' default meas_noise is one row (1, 12): the loop bodies read that row at every
+    # sample (they read past it before); a constant row acts as a bias on every sample.
+    import dataclasses
+
+    from dobc_cli.core.simulation import run_loop_full
+
+    sc = Scenario.model_validate({"design": {"steps": 120},
+                                  "disturbance": {"intensity": [1e-3, 1e-5, 1e-5, 1e-6]}})
+    d = design_for(sc)
+    full = [prepare(sc.model_copy(update={"disturbance": sc.disturbance.model_copy(
+        update={"seed": s})}), d) for s in (1, 2, 3, 4)]
+    row = np.array([[2e-3, -1e-3, 5e-4, 0, 0, 0, 0, 0, 1e-3, 0, 0, 0]])
+    one = [dataclasses.replace(i, meas_noise=row.copy()) for i in full]
+    spread = [dataclasses.replace(i, meas_noise=np.repeat(row, i.meas_noise.shape[0], 0))
+              for i in full]
+    for a, b in zip(one, spread, strict=True):
+        for p, q in zip(run_loop_full(a), run_loop_full(b), strict=True):
+            assert np.array_equal(p, q, equal_nan=True)
+    ra, rb = run_batch(one), run_batch(spread)
+    for name in ("x", "x_hat", "y", "u", "v_hat", "y_meas", "wrench"):
+        assert np.array_equal(getattr(ra, name), getattr(rb, name), equal_nan=True), name
+    # The bias is seen at every sample: the measurement is the true output plus the row.
+    assert not ra.status.any()
+    assert np.allclose(ra.y_meas[:, 5:] - ra.y[:, 5:], row[0, [0, 1, 2, 8]], atol=1e-12)

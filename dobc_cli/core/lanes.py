@@ -98,15 +98,20 @@ def flight_lanes(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, s
         for c in range(4):
             OM[c * L + k] = mot[5]
     nl = nb
+    # One flight's or one sample's noise for all (core.loop.flights).
+    nsb = 1 if meas_noise.shape[0] > 1 else 0
+    nsj = 1 if meas_noise.shape[1] > 1 else 0
     for i in range(n):
         j = measured_index(i, delay, rate_divider)
+        jn, ni = j * nsj, i * nsj
         # The measurements (gathered: the held sample j of each flight's history).
         for k in range(nl):
             b = fl[k]
+            bn = b * nsb
             y[i, b, 0], y[i, b, 1] = S[X * L + k], S[Y * L + k]
             y[i, b, 2], y[i, b, 3] = S[Z * L + k], S[PSI * L + k]
-            m0, m1 = x[j, b, X] + meas_noise[b, j, X], x[j, b, Y] + meas_noise[b, j, Y]
-            m2, m3 = x[j, b, Z] + meas_noise[b, j, Z], x[j, b, PSI] + meas_noise[b, j, PSI]
+            m0, m1 = x[j, b, X] + meas_noise[bn, jn, X], x[j, b, Y] + meas_noise[bn, jn, Y]
+            m2, m3 = x[j, b, Z] + meas_noise[bn, jn, Z], x[j, b, PSI] + meas_noise[bn, jn, PSI]
             ym[i, b, 0], ym[i, b, 1], ym[i, b, 2], ym[i, b, 3] = m0, m1, m2, m3
             M[k], M[L + k], M[2 * L + k], M[3 * L + k] = m0, m1, m2, m3
             E[k], E[L + k] = m0 - r[b, i, 0], m1 - r[b, i, 1]
@@ -154,11 +159,13 @@ def flight_lanes(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, s
         else:
             for k in range(nl):
                 b = fl[k]
-                ms = (M[k], M[L + k], M[2 * L + k], S[3 * L + k] + meas_noise[b, i, 3],
-                      S[4 * L + k] + meas_noise[b, i, 4], S[5 * L + k] + meas_noise[b, i, 5],
-                      S[6 * L + k] + meas_noise[b, i, 6], S[7 * L + k] + meas_noise[b, i, 7],
-                      M[3 * L + k], S[9 * L + k] + meas_noise[b, i, 9],
-                      S[10 * L + k] + meas_noise[b, i, 10], S[11 * L + k] + meas_noise[b, i, 11])
+                bn = b * nsb
+                ms = (M[k], M[L + k], M[2 * L + k], S[3 * L + k] + meas_noise[bn, ni, 3],
+                      S[4 * L + k] + meas_noise[bn, ni, 4], S[5 * L + k] + meas_noise[bn, ni, 5],
+                      S[6 * L + k] + meas_noise[bn, ni, 6], S[7 * L + k] + meas_noise[bn, ni, 7],
+                      M[3 * L + k], S[9 * L + k] + meas_noise[bn, ni, 9],
+                      S[10 * L + k] + meas_noise[bn, ni, 10],
+                      S[11 * L + k] + meas_noise[bn, ni, 11])
                 U[k], U[L + k], U[2 * L + k], U[3 * L + k] = pid_law(
                     ms, (r[b, i, 0], r[b, i, 1], r[b, i, 2], r[b, i, 3]),
                     (rdot[b, i, 0], rdot[b, i, 1], rdot[b, i, 2], rdot[b, i, 3]),

@@ -68,7 +68,8 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
     plant's ``[Ad | Bd | Ed]``, padded with zero entries to a common width), ``du0 (nb, 4)``,
     ``params (nb, 8)``, and flight first (each flight's own array, stacked by plain copies):
     ``rdot, r (nb, N+1, 4)`` (``rdot`` read by the PID only; one row when it is not), ``v (nb,
-    N, 4)``, ``wind (nb, N+1, 3)``, ``meas_noise (nb, N+1, 12)``; outputs, sample first (a
+    N, 4)``, ``wind (nb, N+1, 3)``, ``meas_noise (nb, N+1, 12)`` (or one flight's ``(1, N+1,
+    12)`` or one row ``(1, 1, 12)`` for every flight and sample); outputs, sample first (a
     sample's rows of every flight together): ``x (N+1, nb, 12)``, ``xh (N+1, nb, nx)``, ``y, ym
     (N+1, nb, 4)``, ``u, vh, wr (N, nb, 4)``, ``sat (N, nb)``,
     every entry written (NaN, and 0 in ``sat``, from a flight's divergence on), so they may be
@@ -92,9 +93,14 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
     rot, mot, gains, nom = loop_models(rotor, motor, pid, nominal)
     heading = frame == HEADING
     motors = mot[0] != 0.0
+    # A noise array of one flight or of one sample serves every flight or sample
+    # (LoopInputs' default meas_noise is one row of zeros: read past it before).
+    nsb = 1 if meas_noise.shape[0] > 1 else 0
+    nsj = 1 if meas_noise.shape[1] > 1 else 0
     for b in range(nb):
         code[b] = 0
         step[b] = -1
+        bn = b * nsb
         om = (mot[5], mot[5], mot[5], mot[5])
         prm = (params[b, 0], params[b, 1], params[b, 2], params[b, 3], params[b, 4],
                params[b, 5], params[b, 6], params[b, 7])
@@ -106,8 +112,9 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
             y[i, b, 2], y[i, b, 3] = x[i, b, Z], x[i, b, PSI]
             # What the controller measured (sensors: the sample j it holds, plus noise).
             j = measured_index(i, delay, rate_divider)
-            m0, m1 = x[j, b, X] + meas_noise[b, j, X], x[j, b, Y] + meas_noise[b, j, Y]
-            m2, m3 = x[j, b, Z] + meas_noise[b, j, Z], x[j, b, PSI] + meas_noise[b, j, PSI]
+            jn = j * nsj
+            m0, m1 = x[j, b, X] + meas_noise[bn, jn, X], x[j, b, Y] + meas_noise[bn, jn, Y]
+            m2, m3 = x[j, b, Z] + meas_noise[bn, jn, Z], x[j, b, PSI] + meas_noise[bn, jn, PSI]
             ym[i, b, 0], ym[i, b, 1], ym[i, b, 2], ym[i, b, 3] = m0, m1, m2, m3
             if ctrl_kind == OBSERVER:
                 for a in range(nx):
@@ -139,11 +146,12 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
             else:
                 # The PID's further states: the onboard (IMU) estimate of this sample, noisy,
                 # neither delayed nor held.
-                ms = (m0, m1, m2, x[i, b, 3] + meas_noise[b, i, 3],
-                      x[i, b, 4] + meas_noise[b, i, 4], x[i, b, 5] + meas_noise[b, i, 5],
-                      x[i, b, 6] + meas_noise[b, i, 6], x[i, b, 7] + meas_noise[b, i, 7], m3,
-                      x[i, b, 9] + meas_noise[b, i, 9], x[i, b, 10] + meas_noise[b, i, 10],
-                      x[i, b, 11] + meas_noise[b, i, 11])
+                ni = i * nsj
+                ms = (m0, m1, m2, x[i, b, 3] + meas_noise[bn, ni, 3],
+                      x[i, b, 4] + meas_noise[bn, ni, 4], x[i, b, 5] + meas_noise[bn, ni, 5],
+                      x[i, b, 6] + meas_noise[bn, ni, 6], x[i, b, 7] + meas_noise[bn, ni, 7],
+                      m3, x[i, b, 9] + meas_noise[bn, ni, 9],
+                      x[i, b, 10] + meas_noise[bn, ni, 10], x[i, b, 11] + meas_noise[bn, ni, 11])
                 u[i, b, 0], u[i, b, 1], u[i, b, 2], u[i, b, 3] = pid_law(
                     ms, (r[b, i, 0], r[b, i, 1], r[b, i, 2], r[b, i, 3]),
                     (rdot[b, i, 0], rdot[b, i, 1], rdot[b, i, 2], rdot[b, i, 3]),
@@ -239,10 +247,13 @@ def _last_sample(b, x, y, ym, meas_noise, delay, rate_divider):  # pragma: no co
     y[n, b, 0], y[n, b, 1], y[n, b, 2], y[n, b, 3] = (x[n, b, X], x[n, b, Y], x[n, b, Z],
                                                       x[n, b, PSI])
     j = measured_index(n, delay, rate_divider)
-    ym[n, b, 0] = x[j, b, X] + meas_noise[b, j, X]
-    ym[n, b, 1] = x[j, b, Y] + meas_noise[b, j, Y]
-    ym[n, b, 2] = x[j, b, Z] + meas_noise[b, j, Z]
-    ym[n, b, 3] = x[j, b, PSI] + meas_noise[b, j, PSI]
+    # One flight's or one sample's noise for all (flights()).
+    bn = b if meas_noise.shape[0] > 1 else 0
+    jn = j if meas_noise.shape[1] > 1 else 0
+    ym[n, b, 0] = x[j, b, X] + meas_noise[bn, jn, X]
+    ym[n, b, 1] = x[j, b, Y] + meas_noise[bn, jn, Y]
+    ym[n, b, 2] = x[j, b, Z] + meas_noise[bn, jn, Z]
+    ym[n, b, 3] = x[j, b, PSI] + meas_noise[bn, jn, PSI]
 
 
 @njit
