@@ -111,29 +111,14 @@ SHARED = ("ctrl_kind", "plant_kind", "hover_thrust", "substeps", "Ts", "K", "A",
           "Dfb", "use_dfb")
 
 
-def batch_key(inp: LoopInputs, memo: dict | None = None) -> tuple:
+def batch_key(inp: LoopInputs) -> tuple:
     """What flights of one batch must share (the :data:`SHARED` fields and N): flights with
-    equal keys may fly together.
-
-    ``memo`` (a dict the caller keeps over the flights it groups) holds each array's bytes by
-    the memory it reads (address, shape, strides, dtype): the flights of one design share its
-    K, A, B, K_ob, so their bytes are copied once, not once per flight (they were 0.03 ms of
-    each flight's 0.35 in a batch of 64). The key stays the content: arrays equal in value
-    at different addresses give equal keys."""
+    equal keys may fly together (15 us a flight: the Python around some twenty fields; a
+    memo of the design's arrays' bytes made it slower, not faster)."""
     key: list = [inp.v.shape[0]]
     for name in SHARED:
         val = getattr(inp, name)
-        if not isinstance(val, np.ndarray):
-            key.append(val)
-            continue
-        if memo is None:
-            key.append((val.shape, val.tobytes()))
-            continue
-        where = (val.__array_interface__["data"][0], val.shape, val.strides, val.dtype.str)
-        part = memo.get(where)
-        if part is None:
-            part = memo[where] = (val.shape, val.tobytes())
-        key.append(part)
+        key.append((val.shape, val.tobytes()) if isinstance(val, np.ndarray) else val)
     return tuple(key)
 
 
@@ -172,9 +157,8 @@ def run_batch(inputs: Sequence[LoopInputs], timings: dict[str, float] | None = N
     if len(inputs) == 1:  # nothing to compare or stack
         return _run_one(first, timings)
     if not grouped:
-        memo: dict = {}
-        key = batch_key(first, memo)
-        if any(batch_key(i, memo) != key for i in inputs[1:]):
+        key = batch_key(first)
+        if any(batch_key(i) != key for i in inputs[1:]):
             raise ValueError("run_batch: the flights do not share design, controller, plant "
                              "model, Ts, N, limits, rotor, motor and sensor models")
     nb, n, nx = len(inputs), first.v.shape[0], first.xhat0.shape[0]
@@ -261,9 +245,8 @@ def run_batches(inputs: Sequence[LoopInputs]) -> list[tuple[list[int], BatchResu
     """Fly any prepared flights: grouped by :func:`batch_key` (in order of first appearance),
     :data:`MAX_BATCH` at a time. Returns ``(positions in inputs, result)`` per batch."""
     groups: dict[tuple, list[int]] = {}
-    memo: dict = {}
     for k, inp in enumerate(inputs):
-        groups.setdefault(batch_key(inp, memo), []).append(k)
+        groups.setdefault(batch_key(inp), []).append(k)
     out = []
     for idx in groups.values():
         for k in range(0, len(idx), MAX_BATCH):
@@ -527,9 +510,8 @@ def fly_batch(scenarios: Scenario | Sequence[Scenario], seeds: Sequence[int] | N
         scs = list(scenarios)
     ctrl = controller or scs[0].controllers[0]
     inputs = [prepare(s, design_for(s), ctrl) for s in scs]
-    memo: dict = {}
-    key = batch_key(inputs[0], memo)
-    if any(batch_key(i, memo) != key for i in inputs[1:]):
+    key = batch_key(inputs[0])
+    if any(batch_key(i) != key for i in inputs[1:]):
         raise ValueError("fly_batch: the flights do not share design, controller, plant "
                          "model, Ts, N, limits, rotor, motor and sensor models")
     parts = [run_batch(inputs[k:k + MAX_BATCH]) for k in range(0, len(inputs), MAX_BATCH)]
