@@ -523,6 +523,30 @@ def design_for(scenario: Scenario) -> Design:
     from .scenario.door import need_scenario
 
     need_scenario("design_for", scenario)
+    # The last design again when the scenario has the same design, controller and lqi
+    # sections (the same objects: a sweep point or a seed's realisation shares them with its
+    # base) and the same delay and motor lag -- what design_key reads -- and compute_design's
+    # cache has not changed since (a cleared cache designs again). design_key costs 0.1 ms; a
+    # sweep chunk asks once per point.
+    same = (scenario.design, scenario.controller, scenario.lqi, scenario.sensors.delay,
+            scenario.plant.motors.time_constant)
+    info = compute_design.cache_info()
+    state = (info.misses, info.currsize)
+    last = _LAST_DESIGN
+    if last and last[1] == state and last[0][3:] == same[3:] and \
+            all(a is b for a, b in zip(last[0][:3], same[:3], strict=False)):
+        return last[2]
+    design = _design_for(scenario)
+    info = compute_design.cache_info()
+    _LAST_DESIGN[:] = [same, (info.misses, info.currsize), design]
+    return design
+
+
+#: ``[sections, compute_design's (misses, size), design]`` of the last :func:`design_for`.
+_LAST_DESIGN: list = []
+
+
+def _design_for(scenario: Scenario) -> Design:
     if scenario.controller.frame == "heading" and design_options(scenario).delay > 0:
         raise DesignError("the heading frame rotates the plant estimates only, not the design "
                           "model's delay states: use controller.frame: world with "

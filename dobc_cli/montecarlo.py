@@ -406,7 +406,8 @@ def _diverged_exyz(scenario: Scenario, design: object, c: str, seeds: np.ndarray
 
 
 def run_seeds(scenario: Scenario, *, workers: int | None = None,
-              progress: Callable[[int, int], None] | None = None) -> MonteCarlo:
+              progress: Callable[[int, int], None] | None = None,
+              while_flying: Callable[[], object] | None = None) -> MonteCarlo:
     """Fly every controller of ``scenario`` over its seeds (``Scenario.seed_list``).
 
     Parameters
@@ -417,6 +418,10 @@ def run_seeds(scenario: Scenario, *, workers: int | None = None,
         Local worker processes for a large study (default: all cores); 1 runs in-process.
     progress : callable, optional
         ``progress(done, total)`` after each batch of realisations.
+    while_flying : callable, optional
+        Called once with no argument: while the pool's workers fly (a large study), else
+        after flying; what the caller does next anyway (``run_scenario`` prepares writing)
+        then costs a core the parent would leave idle.
 
     Returns
     -------
@@ -425,11 +430,12 @@ def run_seeds(scenario: Scenario, *, workers: int | None = None,
     from .core.blas import single_threaded_blas
 
     with single_threaded_blas():  # tiny matrices here: one thread each (core.blas)
-        return _run_seeds(scenario, workers, progress)
+        return _run_seeds(scenario, workers, progress, while_flying)
 
 
 def _run_seeds(scenario: Scenario, workers: int | None,
-               progress: Callable[[int, int], None] | None) -> MonteCarlo:
+               progress: Callable[[int, int], None] | None,
+               while_flying: Callable[[], object] | None) -> MonteCarlo:
     import os
 
     from .design import design_for
@@ -452,7 +458,11 @@ def _run_seeds(scenario: Scenario, workers: int | None,
             parts.append(_fly(scenario, design, seeds[i:i + step], n_band - i))
             if progress is not None:
                 progress(min(n, i + step), n)
+        if while_flying is not None:
+            while_flying()
     else:
+        import gc
+
         from .core.batch import MAX_BATCH
         from .core.loop import LANE_MIN
         from .sweep.executors import local_pool
@@ -467,7 +477,23 @@ def _run_seeds(scenario: Scenario, workers: int | None,
         tasks = [(i, min(n, i + MAX_BATCH), max(0, n_band - i))
                  for i in range(head, n, MAX_BATCH)]
         with local_pool(workers, _pool_setup, (scenario, design)) as ex:
-            for (_, hi, _), part in zip(tasks, ex.map(_pool_fly, tasks), strict=True):
+            # The workers fork at the first task with the parent's objects frozen: their
+            # collections then skip the inherited objects (instead of touching, and so
+            # copying, the pages that hold them).
+            gc.freeze()
+            try:
+                flying = ex.map(_pool_fly, tasks)
+            finally:
+                gc.unfreeze()
+            # While they fly: the caller's next work, and the one-at-a-time body the kept
+            # series fly by below loaded now (a flight of the first seed each, discarded).
+            if while_flying is not None:
+                while_flying()
+            sc0 = realisation(scenario, seeds[0])
+            for c in scenario.controllers:
+                if c not in scenario.plugins:
+                    simulate(sc0, design, c)
+            for (_, hi, _), part in zip(tasks, flying, strict=True):
                 parts.append(part)
                 if progress is not None:
                     progress(hi, n)

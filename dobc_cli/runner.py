@@ -218,12 +218,29 @@ def _run(scenario: Scenario, out: Path, *, write: bool, plots: bool, progress,
     from .results.provenance import provenance
 
     mc = tables = stats = None
+    prepared: dict = {}
+
+    def prepare() -> None:
+        """What writing needs besides the flights (run while a large study's workers fly)."""
+        import importlib
+
+        tail, band = metric_window(scenario.metrics, scenario.duration)
+        prepared["prov"] = provenance(tail_start=tail, convergence_band=band)
+        prepared["cfg"] = scenario.to_yaml()
+        # The writers' own imports (h5py; the paired tables' binomial kernels, the tables'
+        # rich): loaded now rather than after the flights.
+        for name in ("h5py", "scipy.special._ufuncs", ".results.paired", ".results.tables"):
+            try:
+                importlib.import_module(name, __package__)
+            except ImportError:  # pragma: no cover - imported (and reported) where used
+                pass
+
     if scenario.seeds is None:
         design, runs, metrics = simulate_scenario(scenario)
     else:
         from .montecarlo import run_seeds
 
-        mc = run_seeds(scenario, progress=progress)
+        mc = run_seeds(scenario, progress=progress, while_flying=prepare if write else None)
         design, runs, metrics, tables = mc.design, mc.runs, mc.metrics, mc.tables
         stats = mc.statistics()
     if not write:
@@ -237,9 +254,9 @@ def _run(scenario: Scenario, out: Path, *, write: bool, plots: bool, progress,
     # After the flight the linear-validity finding also carries the measured tilt.
     primary = metrics[scenario.controllers[0]]
     found = [a.as_dict() for a in with_measured(tuple(advice), primary["max_tilt"])]
-    cfg = scenario.to_yaml()
-    tail, band = metric_window(scenario.metrics, scenario.duration)
-    prov = provenance(tail_start=tail, convergence_band=band)
+    if not prepared:
+        prepare()
+    cfg, prov = prepared["cfg"], prepared["prov"]
     header = "".join(f"#   --set {o}\n" for o in overrides)
     if header:
         header = "# dobc run with overrides (already applied below):\n" + header

@@ -141,41 +141,78 @@ Test hook
 
 from __future__ import annotations
 
-from .driver import (
-    MAX_AUTO_CHUNK,
-    REBUILD_INTERVAL,
-    NoteFn,
-    ProgressFn,
-    SweepOutcome,
-    auto_chunk_size,
-    default_out_dir,
-    estimate_seconds,
-    format_duration,
-    run_sweep,
-)
-from .executors import MAX_WORKERS_PER_CORE, set_blas_threads, worker_init
-from .journal import CSV_NAME, H5_NAME, JOURNAL_NAME, SERIES_NAME, Journal, SeriesStore
-from .plan import (
-    JOURNAL_FORMAT,
-    SweepPlan,
-    config_hash,
-    coupled_groups,
-    expand,
-    point_scenario,
-)
-from .stats import STATS, seed_stats
-from .tables import build_outputs
-from .worker import (
-    CRASH_ENV,
-    DIVERGED,
-    FAILED,
-    OK,
-    SERIES,
-    STATUS_NAMES,
-    ChunkResult,
-    pack_series,
-    run_chunk,
-)
+import importlib
+from typing import TYPE_CHECKING, Any
+
+#: Where each re-exported name lives: imported on first use (PEP 562), so a module that needs
+#: one part (``montecarlo`` the local pool of :mod:`~dobc_cli.sweep.executors`) does not load
+#: the driver, the plan, the journal and the tables (70 ms at a ``dobc run --seeds`` start).
+_WHERE = {
+    **dict.fromkeys(("MAX_AUTO_CHUNK", "REBUILD_INTERVAL", "NoteFn", "ProgressFn",
+                     "SweepOutcome", "auto_chunk_size", "default_out_dir", "estimate_seconds",
+                     "format_duration", "run_sweep"), "driver"),
+    **dict.fromkeys(("MAX_WORKERS_PER_CORE", "set_blas_threads", "worker_init"), "executors"),
+    **dict.fromkeys(("CSV_NAME", "H5_NAME", "JOURNAL_NAME", "SERIES_NAME", "Journal",
+                     "SeriesStore"), "journal"),
+    **dict.fromkeys(("JOURNAL_FORMAT", "SweepPlan", "config_hash", "coupled_groups", "expand",
+                     "point_scenario"), "plan"),
+    **dict.fromkeys(("STATS", "seed_stats"), "stats"),
+    "build_outputs": "tables",
+    **dict.fromkeys(("CRASH_ENV", "DIVERGED", "FAILED", "OK", "SERIES", "STATUS_NAMES",
+                     "ChunkResult", "pack_series", "run_chunk"), "worker"),
+}
+
+
+def __getattr__(name: str) -> Any:
+    where = _WHERE.get(name)
+    if where is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{where}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_WHERE})
+
+
+if TYPE_CHECKING:  # the names for type checkers and readers
+    from .driver import (
+        MAX_AUTO_CHUNK,
+        REBUILD_INTERVAL,
+        NoteFn,
+        ProgressFn,
+        SweepOutcome,
+        auto_chunk_size,
+        default_out_dir,
+        estimate_seconds,
+        format_duration,
+        run_sweep,
+    )
+    from .executors import MAX_WORKERS_PER_CORE, set_blas_threads, worker_init
+    from .journal import CSV_NAME, H5_NAME, JOURNAL_NAME, SERIES_NAME, Journal, SeriesStore
+    from .plan import (
+        JOURNAL_FORMAT,
+        SweepPlan,
+        config_hash,
+        coupled_groups,
+        expand,
+        point_scenario,
+    )
+    from .stats import STATS, seed_stats
+    from .tables import build_outputs
+    from .worker import (
+        CRASH_ENV,
+        DIVERGED,
+        FAILED,
+        OK,
+        SERIES,
+        STATUS_NAMES,
+        ChunkResult,
+        pack_series,
+        run_chunk,
+    )
+
 
 __all__ = [
     "auto_chunk_size", "build_outputs", "ChunkResult", "config_hash", "coupled_groups",
