@@ -24,8 +24,10 @@ Figures (wall-clock, ``time.perf_counter``):
 * ``sweep_vehicle_s_per_s_{1,2}w``: simulated vehicle-seconds per wall-second over a
   mass x inertia grid of the flight scenario, run by a ``ProcessPoolExecutor`` of 1 and 2
   workers, flights shipped in chunks, the design computed once per distinct design model (in
-  the parent, shipped to each worker once). The pool is started and warmed up before the clock
-  starts; its start-up is reported separately. Diverged flights count only the seconds flown.
+  the parent, shipped to each worker once). Timed as ``dobc sweep``'s parallel phase
+  (``dobc_sweep_vehicle_s_per_s_{1,2}w``, run_sweep's ``compute_seconds``): the kernels loaded
+  in the parent before the pool forks, the clock from the pool's creation to its shut-down.
+  Diverged flights count only the seconds flown.
   Median of 3 runs, alternating 1 and 2 workers (``best`` in ``sweep_{1,2}w``).
 * ``batch_flight_ms`` (batch of 64), ``batch1_flight_ms`` (batch of 1) per flight beside
   ``single_kernel_ms`` (``run_loop``), and ``batch_full_flight_ms`` / ``full_single_kernel_ms``
@@ -289,14 +291,21 @@ def sweep(workers: int, n_flights: int, chunk: int) -> dict:
         designs.setdefault(design_key(sc), design_for(sc))
     key = next(iter(designs))
     chunks = [(key, grid[k:k + chunk]) for k in range(0, len(grid), chunk)]
+    # Timed as dobc_sweep's compute_seconds is: the kernels loaded in the parent before the
+    # pool forks (dobc's sweep.driver.warm_up does the same; the forked workers inherit them),
+    # then the clock runs from the pool's creation through every chunk to its shut-down.
+    # (It used to start after two warm-up chunks per worker and stop before the shut-down:
+    # the lean pool's start-up, its first chunks' cold caches and its shut-down were not
+    # counted, dobc's were.)
+    import multiprocessing as mp
+
+    _init_worker(base, designs)
+    _run_chunk((key, grid[:1]))
     t0 = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=workers, initializer=_init_worker,
-                             initargs=(base, designs)) as pool:
-        # Start and warm every worker (imports, kernel load) before the clock starts.
-        list(pool.map(_run_chunk, [(key, grid[:3])] * (2 * workers)))
-        t1 = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("fork"),
+                             initializer=_init_worker, initargs=(base, designs)) as pool:
         results = [r for part in pool.map(_run_chunk, chunks) for r in part]
-        t2 = time.perf_counter()
+    t2 = time.perf_counter()
     flown = sum(r[1] for r in results)
     return {
         "workers": workers,
@@ -304,10 +313,9 @@ def sweep(workers: int, n_flights: int, chunk: int) -> dict:
         "chunk": chunk,
         "diverged": sum(r[0] != "ok" for r in results),
         "vehicle_s": flown,
-        "wall_s": t2 - t1,
-        "pool_startup_s": t1 - t0,
-        "vehicle_s_per_s": flown / (t2 - t1),
-        "ms_per_flight_per_worker": 1e3 * (t2 - t1) * workers / len(results),
+        "wall_s": t2 - t0,
+        "vehicle_s_per_s": flown / (t2 - t0),
+        "ms_per_flight_per_worker": 1e3 * (t2 - t0) * workers / len(results),
         "designs": len(designs),
     }
 
@@ -637,7 +645,7 @@ def main(argv: list[str] | None = None) -> dict:
         print(f"  sweep {w} worker(s): {s['flights']} flights ({s['diverged']} diverged), "
               f"{out[f'sweep_vehicle_s_per_s_{w}w']:,.0f} vehicle-s/s median of {len(rs)} "
               f"(best {max(rates):,.0f}; {s['ms_per_flight_per_worker']:.2f} ms/flight/worker;"
-              f" pool start-up {s['pool_startup_s']:.2f} s not counted)")
+              " pool start-up and shut-down counted, as dobc sweep's)")
     for w, rs in real.items():
         rates = [r["vehicle_s_per_s"] for r in rs]
         s = rs[rates.index(statistics.median_low(rates))]
