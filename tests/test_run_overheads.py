@@ -57,9 +57,9 @@ def test_design_for_reuses_the_last_design_only_when_its_inputs_are_the_same():
 
 
 def test_numeric_datasets_are_the_bytes_h5py_writes():
-    """results.layout._ds writes numeric arrays through h5py's low-level calls: the file is
+    """results.h5low.dataset writes numeric arrays through h5py's low-level calls: the file is
     byte for byte the one create_dataset(gzip 4, shuffle) + attrs gives."""
-    from dobc_cli.results import layout
+    from dobc_cli.results import h5low
 
     def high_level(group, name, data, units, columns=None):
         d = group.create_dataset(name, data=np.asarray(data), compression="gzip",
@@ -85,8 +85,8 @@ def test_numeric_datasets_are_the_bytes_h5py_writes():
                 ds(g, name, data, units, columns)
         return buf.getvalue()
 
-    assert build(layout._ds) == build(high_level)
-    assert build(layout._ds) == build(layout._ds)  # the cached property lists
+    assert build(h5low.dataset) == build(high_level)
+    assert build(h5low.dataset) == build(h5low.dataset)  # the cached property lists
 
 
 def test_while_flying_runs_once_and_leaves_the_tables_unchanged(monkeypatch):

@@ -1,6 +1,7 @@
 """Result files: what dobc writes and reads back, and the tables printed from them.
 
-``layout`` (the HDF5 layout, a contract; metrics.json; atomic writes), ``stored`` (reading a
+``layout`` (the HDF5 layout, a contract; metrics.json; atomic writes; its datasets written by
+``h5low``), ``stored`` (reading a
 ``result.h5`` into typed, read-only objects: :func:`open_result`), ``tables`` and ``show``
 (printed summaries), ``compare`` (several result files side by side), ``export`` (CSV, MAT,
 NetCDF), ``provenance`` (versions, commit, host) and ``units`` (units read from the schema).
