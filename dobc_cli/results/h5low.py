@@ -1,7 +1,8 @@
-"""HDF5 datasets and attributes of the result files (:mod:`dobc_cli.results.layout`), the
-numeric ones through h5py's low-level calls: the same file bytes as ``create_dataset`` and
-``attrs[k] = v`` (tests/test_run_overheads.py), at a fraction of their Python cost (a
-1000-seed ``result.h5`` has some 150 datasets and 600 float attributes).
+"""The result files' datasets and float attributes, written through h5py's low-level calls.
+
+The same file bytes as ``create_dataset`` and ``attrs[k] = v`` (tests/test_run_overheads.py)
+at a fraction of their Python cost: a 1000-seed ``result.h5`` (:mod:`dobc_cli.results.layout`)
+has some 150 datasets and 600 float attributes.
 
 May import: NumPy and h5py (imported on first use).
 """
