@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import operator
 import os
 from dataclasses import dataclass
 from functools import lru_cache
@@ -530,20 +531,20 @@ def design_for(scenario: Scenario) -> Design:
     # sweep chunk asks once per point.
     same = (scenario.design, scenario.controller, scenario.lqi, scenario.sensors.delay,
             scenario.plant.motors.time_constant)
+    global _LAST_DESIGN
     info = compute_design.cache_info()
-    state = (info.misses, info.currsize)
-    last = _LAST_DESIGN
-    if last and last[1] == state and last[0][3:] == same[3:] and \
-            all(a is b for a, b in zip(last[0][:3], same[:3], strict=False)):
+    last = _LAST_DESIGN  # one read: another thread may replace it (a Dask worker's threads)
+    if last is not None and last[1] == (info.misses, info.currsize) and \
+            last[0][3:] == same[3:] and all(map(operator.is_, last[0][:3], same[:3])):
         return last[2]
     design = _design_for(scenario)
     info = compute_design.cache_info()
-    _LAST_DESIGN[:] = [same, (info.misses, info.currsize), design]
+    _LAST_DESIGN = (same, (info.misses, info.currsize), design)
     return design
 
 
-#: ``[sections, compute_design's (misses, size), design]`` of the last :func:`design_for`.
-_LAST_DESIGN: list = []
+#: ``(sections, compute_design's (misses, size), design)`` of the last :func:`design_for`.
+_LAST_DESIGN: tuple | None = None
 
 
 def _design_for(scenario: Scenario) -> Design:
