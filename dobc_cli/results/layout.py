@@ -52,6 +52,8 @@ import numpy as np
 from .. import __version__
 from ..conventions import IN_UNITS, INPUT_NAMES, OUT_UNITS, OUTPUT_NAMES, STATE_NAMES, STATE_UNITS
 from ..errors import ResultError
+from .h5low import dataset as _ds
+from .h5low import float_attrs as _float_attrs
 
 if TYPE_CHECKING:
     from ..robustness import RobustnessMap
@@ -189,39 +191,6 @@ class StagingDirectory:
 
             shutil.rmtree(self.path, ignore_errors=True)
             self.path = None
-
-
-def _ds(group, name: str, data: np.ndarray, units: str, columns=None) -> None:
-    # Every array is gzip'd (the contract); a scalar cannot be chunked, so it is stored plain.
-    data = np.asarray(data)
-    kw = {"compression": "gzip", "compression_opts": 4, "shuffle": True} \
-        if data.ndim >= 1 and data.size > 0 else {}
-    d = group.create_dataset(name, data=data, **kw)
-    d.attrs["units"] = units
-    if columns is not None:
-        d.attrs["columns"] = ", ".join(columns)
-
-
-def _float_attrs(obj, values: Mapping[str, float]) -> None:
-    """``obj.attrs[k] = v`` for each item, a float through h5py's low-level calls: the same
-    attribute (a float64 scalar, what ``attrs[k] = v`` makes), at half the cost (a multi-seed
-    result has some 600 of them: the statistics and the metrics); other values as usual."""
-    from h5py import h5a, h5s, h5t
-
-    f64 = np.dtype("float64")
-    htype, mtype = h5t.py_create(f64, logical=True), h5t.py_create(f64)
-    for k, v in values.items():
-        if not isinstance(v, float):
-            obj.attrs[k] = v
-            continue
-        name = k.encode("utf-8")
-        if h5a.exists(obj.id, name):
-            h5a.delete(obj.id, name)
-        attr = h5a.create(obj.id, name, htype, h5s.create_simple(()))
-        try:
-            attr.write(np.asarray(v, dtype=f64), mtype=mtype)
-        finally:
-            attr.close()
 
 
 def _write_seeds(rg, table) -> None:
