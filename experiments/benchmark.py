@@ -621,7 +621,7 @@ def main(argv: list[str] | None = None) -> dict:
     out.update(bench_plan(side=100 if q else 1000))
     print(f"  plan of a {out['plan_points']:,}-point grid: {out['plan_s']:.2f} s = "
           f"{out['sweep_plan_points_per_s']:,.0f} points/s")
-    out.update(bench_batch(sizes=(1, 8, 64) if not q else (1, 8), repeat=2 if q else 5))
+    out.update(bench_batch(sizes=(1, 8, 64) if not q else (1, 8), repeat=2 if q else 9))
     bm = out["batch_ms_per_flight"]
     print("  batched kernel, ms per flight by batch size: "
           + ", ".join(f"{k}: {v:.3f}" for k, v in bm.items())
