@@ -69,7 +69,19 @@ def design_cache(_session_cache_home: Path, monkeypatch: pytest.MonkeyPatch) -> 
     ``dobc run``). The processes inherit it; returns the cache home."""
     monkeypatch.setenv("DOBC_DESIGN_CACHE", "1")
     monkeypatch.setenv("XDG_CACHE_HOME", str(_session_cache_home))
+    seed_design(make())
     return _session_cache_home
+
+
+def seed_design(scenario: Scenario) -> None:
+    """Put a scenario's design in the on-disk design cache that :func:`design_cache` turned on,
+    computed in this process (where it is most often in memory already), so that not even the
+    first ``dobc`` process of the session imports python-control to design it."""
+    from dobc_cli.design import _cache_file, _store, design_for, design_key
+
+    path = _cache_file(*design_key(scenario))
+    if path is not None and not path.exists():
+        _store(path, design_for(scenario))
 
 
 @pytest.hookimpl(optionalhook=True)

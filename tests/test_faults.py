@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -18,7 +19,9 @@ import time
 from pathlib import Path
 
 import pytest
+from typer.testing import CliRunner
 
+from dobc_cli.cli import app
 from dobc_cli.results.layout import read_summary
 
 DOBC = [sys.executable, "-c", "from dobc_cli.cli import main; main()"]
@@ -34,14 +37,39 @@ def _snapshot(d: Path) -> dict[str, str]:
             for p in sorted(d.iterdir())}
 
 
-def _previous(tmp_path: Path, plots: bool = False) -> Path:
-    out = tmp_path / "out"
-    cfg = tmp_path / "small.yaml"
-    cfg.write_text("name: previous\ntrajectory: {type: hover}\n")
-    subprocess.run([*RUN, str(cfg), "--out", str(out), *([] if plots else ["--no-plots"])],
-                   check=True, capture_output=True)
-    assert read_summary(out / "result.h5")["name"] == "previous"
-    return out
+PREVIOUS = "name: previous\ntrajectory: {type: hover}\n"
+
+
+def _run_here(cfg: Path, out: Path, plots: bool = False) -> None:
+    """``dobc run`` in this process (CliRunner): for the run directories that these tests
+    fault the next run into; what a fault leaves is a matter of the killed process only."""
+    r = CliRunner().invoke(app, ["run", str(cfg), "--out", str(out),
+                                 *([] if plots else ["--no-plots"])])
+    assert r.exit_code == 0, r.output
+
+
+@pytest.fixture(scope="session")
+def _previous_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[bool, Path]:
+    """The previous run directories (without and with figures), each run once per session
+    when a test first needs it: every test starts from a copy, byte for byte the same files."""
+    return {"home": tmp_path_factory.mktemp("previous")}
+
+
+@pytest.fixture
+def previous(_previous_runs, tmp_path):
+    """``previous(plots=False)``: a copy of the previous run directory as ``tmp_path/out``."""
+    def copy(plots: bool = False, out: Path | None = None) -> Path:
+        if plots not in _previous_runs:
+            home = _previous_runs["home"]
+            cfg = home / "small.yaml"
+            cfg.write_text(PREVIOUS)
+            _run_here(cfg, home / f"out-{plots}", plots)
+            _previous_runs[plots] = home / f"out-{plots}"
+        out = out or tmp_path / "out"
+        shutil.copytree(_previous_runs[plots], out)
+        assert read_summary(out / "result.h5")["name"] == "previous"
+        return out
+    return copy
 
 
 def _staged(tmp_path: Path, pattern: str) -> list[Path]:
@@ -83,8 +111,8 @@ BIG = ("name: big\ntrajectory: {type: line}\ndesign: {steps: 60000}\n"
        "disturbance: {intensity: [1.0e-3, 1.0e-5, 1.0e-5, 1.0e-5]}\n")
 
 
-def test_sigkill_while_writing_keeps_previous_result(tmp_path):
-    out = _previous(tmp_path)
+def test_sigkill_while_writing_keeps_previous_result(tmp_path, previous):
+    out = previous()
     before = _snapshot(out)
     proc = _kill_when(tmp_path, out, signal.SIGKILL, ".result.h5.*.tmp", BIG)
     assert proc.returncode == -signal.SIGKILL
@@ -92,12 +120,15 @@ def test_sigkill_while_writing_keeps_previous_result(tmp_path):
     assert read_summary(out / "result.h5")["name"] == "previous"
     # The killed run's staging directory is removed by the next run into the same parent.
     assert list(tmp_path.glob(".dobc-run-*"))
-    _previous(tmp_path)
+    cfg = tmp_path / "small.yaml"
+    cfg.write_text(PREVIOUS)
+    _run_here(cfg, out)
+    assert read_summary(out / "result.h5")["name"] == "previous"
     assert not list(tmp_path.glob(".dobc-run-*"))
 
 
-def test_sigint_while_writing_keeps_previous_and_cleans_up(tmp_path):
-    out = _previous(tmp_path)
+def test_sigint_while_writing_keeps_previous_and_cleans_up(tmp_path, previous):
+    out = previous()
     before = _snapshot(out)
     proc = _kill_when(tmp_path, out, signal.SIGINT, ".result.h5.*.tmp", BIG)
     assert proc.returncode != 0
@@ -109,8 +140,8 @@ def test_sigint_while_writing_keeps_previous_and_cleans_up(tmp_path):
 PLOTTED = "name: plotted\ntrajectory: {type: spiral}\ncontrollers: [dobc, pid]\n"
 
 
-def test_sigkill_while_plotting_leaves_the_previous_directory_whole(tmp_path):
-    out = _previous(tmp_path, plots=True)
+def test_sigkill_while_plotting_leaves_the_previous_directory_whole(tmp_path, previous):
+    out = previous(plots=True)
     before = _snapshot(out)
     assert any(n.endswith(".png") for n in before)
     proc = _kill_when(tmp_path, out, signal.SIGKILL, "*.png", PLOTTED, plots=True)
@@ -118,9 +149,9 @@ def test_sigkill_while_plotting_leaves_the_previous_directory_whole(tmp_path):
     assert _snapshot(out) == before  # no new result.h5 beside the old PNGs
 
 
-def test_sigkill_at_spread_moments_leaves_one_whole_run(tmp_path):
+def test_sigkill_at_spread_moments_leaves_one_whole_run(tmp_path, previous):
     """Killed at moments spread over a plotted run: the directory is wholly old or new."""
-    out = _previous(tmp_path, plots=True)
+    out = previous(plots=True)
     before = _snapshot(out)
     cfg = tmp_path / "new.yaml"
     cfg.write_text(PLOTTED)
@@ -198,12 +229,11 @@ def _one_error_line(r: subprocess.CompletedProcess, needle: str) -> None:
 
 
 @pytest.mark.parametrize("stage", ["hdf5", "plots"])
-def test_full_disk_in_run_is_one_line_and_keeps_previous(small_disk, tmp_path, stage):
+def test_full_disk_in_run_is_one_line_and_keeps_previous(small_disk, tmp_path, stage,
+                                                        previous):
     cfg = tmp_path / "s.yaml"
-    cfg.write_text("name: s\ntrajectory: {type: hover}\n")
-    out = small_disk / "out"
-    subprocess.run([*RUN, str(cfg), "--out", str(out), "--no-plots"], check=True,
-                   capture_output=True)
+    cfg.write_text(PREVIOUS)
+    out = previous(out=small_disk / "out")  # the same scenario's run, without figures
     before = _snapshot(out)
     # hdf5: no room for a result file; plots: room for the same result file, not its figures.
     h5 = (out / "result.h5").stat().st_size
