@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import csv
 import json
-import subprocess
-import sys
 
 import h5py
 import numpy as np
@@ -306,7 +304,6 @@ def test_show_keeps_the_scenario_order(two_runs):
     assert "│ rmse_x " in r.output and " m " in r.output
 
 
-@pytest.mark.usefixtures("design_cache")  # its dobc processes load the design (conftest)
 def test_show_reads_robustness_and_sweep(tmp_path):
     cfg = tmp_path / "s.yaml"
     cfg.write_text("name: s\ndesign: {steps: 60}\ncontrollers: [dobc]\n"
@@ -318,11 +315,9 @@ def test_show_reads_robustness_and_sweep(tmp_path):
     r = runner.invoke(app, ["show", str(tmp_path / "rob" / "robustness.h5")])
     assert r.exit_code == 0, r.output
     assert "plant.mass [kg]" in r.output and "stable" in r.output
-    r = subprocess.run([sys.executable, "-c", "from dobc_cli.cli import main; main()",
-                        "sweep", str(cfg), "--out",
-                        str(tmp_path / "sw"), "--workers", "1", "--no-plots"],
-                       capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
+    r = runner.invoke(app, ["sweep", str(cfg), "--out", str(tmp_path / "sw"), "--workers", "1",
+                            "--no-plots"])
+    assert r.exit_code == 0, r.output
     header = (tmp_path / "sw" / "summary.csv").read_text().splitlines()[0]
     assert "plant.mass [kg]" in header and "rmse_xyz [m]" in header
     with h5py.File(tmp_path / "sw" / "sweep.h5", "r") as f:
@@ -658,9 +653,14 @@ def test_rates_print_their_precision():
 
 
 def test_export_keeps_the_monte_carlo(seeds_run, tmp_path):
+    import shutil
+
     from scipy.io import loadmat
 
-    out, _ = seeds_run
+    # A copy of the module's run: the later run below replaces it, the module's stays.
+    original = seeds_run[0] / "result.h5"
+    out = tmp_path / "wind_strong"
+    shutil.copytree(seeds_run[0], out)
     tabs = _tables(out / "result.h5")
     r = runner.invoke(app, ["export", str(out / "result.h5")])
     assert r.exit_code == 0, r.output
@@ -688,10 +688,7 @@ def test_export_keeps_the_monte_carlo(seeds_run, tmp_path):
     r = runner.invoke(app, ["run", str(STRONG), "--seeds", "2", "-o", str(out), "--set",
                             "expect={}", "--set", "controllers=[dobc]", "--no-plots"])
     assert r.exit_code in (0, 3) and (exp / "seeds_dobc.csv").read_bytes() == before
-    runner.invoke(app, ["run", str(STRONG), "--seeds", "6", "-o", str(out), "--set",
-                        "expect={}"])  # restore the module's run for the other tests
-    r = runner.invoke(app, ["export", str(out / "result.h5"), "-f", "mat", "-o",
-                            str(tmp_path / "m")])
+    r = runner.invoke(app, ["export", str(original), "-f", "mat", "-o", str(tmp_path / "m")])
     assert r.exit_code == 0, r.output
     m = loadmat(tmp_path / "m" / "result.mat")
     for c in ("dobc", "pid"):
@@ -701,8 +698,7 @@ def test_export_keeps_the_monte_carlo(seeds_run, tmp_path):
         assert int(m[c]["seed"][0, 0][0, 0]) == rep
     xr = pytest.importorskip("xarray")
     pytest.importorskip("netCDF4")
-    r = runner.invoke(app, ["export", str(out / "result.h5"), "-f", "netcdf", "-o",
-                            str(tmp_path / "n")])
+    r = runner.invoke(app, ["export", str(original), "-f", "netcdf", "-o", str(tmp_path / "n")])
     assert r.exit_code == 0, r.output
     with xr.open_dataset(tmp_path / "n" / "result.nc", group="lqr") as ds:
         assert ds.sizes["seed"] == 6 and ds.attrs["representative_seed"] == rep
