@@ -84,6 +84,20 @@ def seed_design(scenario: Scenario) -> None:
         _store(path, design_for(scenario))
 
 
+@pytest.fixture(scope="session")
+def dask_cluster(tmp_path_factory: pytest.TempPathFactory):
+    """One local Dask cluster (two worker processes, one thread each) for the session: the
+    tests that send work to a scheduler share it instead of starting two processes each (a few
+    seconds of imports per process). Tests that use it are marked ``xdist_group("dask")`` and
+    ``leaves_threads`` (the client's threads), so that they run in one worker, last."""
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
+                                  dashboard_address="127.0.0.1:0", host="127.0.0.1",
+                                  local_directory=str(tmp_path_factory.mktemp("dask-scratch"))
+                                  ) as cluster:
+        yield cluster
+
+
 @pytest.hookimpl(optionalhook=True)
 def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
     """``-n auto``: the cores this process may run on (its CPU affinity, i.e. what a CI

@@ -701,15 +701,12 @@ def test_bad_scheduler_address_exit_2_nothing_written(tmp_path):
 
 
 @pytest.mark.leaves_threads
-def test_dask_local_cluster_same_table(tmp_path):
-    distributed = pytest.importorskip("distributed")
+@pytest.mark.xdist_group("dask")
+def test_dask_local_cluster_same_table(tmp_path, dask_cluster):
     c = cfg(tmp_path, GRID)
     ref, out = tmp_path / "ref", tmp_path / "dask"
     assert sweep(c, "--out", ref, "--workers", "1", "--no-plots").exit_code == 0
-    with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
-                                  dashboard_address="127.0.0.1:0", host="127.0.0.1",
-                                  local_directory=str(tmp_path / "dask-scratch")) as cluster:
-        r = sweep(c, "--out", out, "--scheduler", cluster.scheduler_address, "--no-plots")
+    r = sweep(c, "--out", out, "--scheduler", dask_cluster.scheduler_address, "--no-plots")
     assert r.exit_code == 0, r.output
     assert "dask" in r.output
     assert (out / "summary.csv").read_bytes() == (ref / "summary.csv").read_bytes()

@@ -363,16 +363,13 @@ def test_bad_scheduler_address_exit_2_nothing_written(tmp_path):
 
 
 @pytest.mark.leaves_threads
-def test_dask_local_cluster_gives_the_in_process_trials(tmp_path):
-    distributed = pytest.importorskip("distributed")
+@pytest.mark.xdist_group("dask")
+def test_dask_local_cluster_gives_the_in_process_trials(tmp_path, dask_cluster):
     # The random sampler's trials do not depend on the order results come back in.
     sc, src = load(tmp_path, tune_data(trials=4, sampler="random", validation_seeds=None))
     ref = run_tune(sc, src, out_dir=tmp_path / "ref", plots=False)
-    with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
-                                  dashboard_address="127.0.0.1:0", host="127.0.0.1",
-                                  local_directory=str(tmp_path / "dask-scratch")) as cluster:
-        res = run_tune(sc, src, out_dir=tmp_path / "dask", plots=False,
-                       scheduler=cluster.scheduler_address)
+    res = run_tune(sc, src, out_dir=tmp_path / "dask", plots=False,
+                   scheduler=dask_cluster.scheduler_address)
     assert res.executor.startswith("dask") and res.n_trials == 4
     a = open_tune(tmp_path / "ref" / "tune.h5").trials
     b = open_tune(tmp_path / "dask" / "tune.h5").trials
