@@ -601,7 +601,7 @@ def test_a_held_lock_refuses_a_second_sweep_at_once_touching_nothing(tmp_path):
 
 @pytest.mark.usefixtures("design_cache")  # its dobc processes load the design (conftest)
 def test_two_concurrent_sweeps_the_second_exits_2_at_once(tmp_path):
-    n = 3000
+    n = 600
     c = cfg(tmp_path, {"parameters": [{"path": "plant.mass", "range": {"start": 0.4, "stop": 0.6,
                                                                        "num": n}}],
                        "chunk_size": 5})
@@ -617,9 +617,16 @@ def test_two_concurrent_sweeps_the_second_exits_2_at_once(tmp_path):
             if journal.exists() and journal.read_bytes().count(b"\n") > 2:
                 break
             time.sleep(0.01)
+        # The first sweep (and its worker) stopped, not finished, while the second starts:
+        # however slow the machine, the second meets a running sweep that holds the lock
+        # (instead of thousands of points to outlast the second's start-up).
+        os.killpg(first.pid, signal.SIGSTOP)
         assert first.poll() is None, "the first sweep finished before the second started"
         t = time.perf_counter()
-        second = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+        try:
+            second = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+        finally:
+            os.killpg(first.pid, signal.SIGCONT)
         took = time.perf_counter() - t
         assert second.returncode == 2, second.stderr
         assert f"another dobc sweep (pid {first.pid}) is running" in second.stderr

@@ -333,8 +333,9 @@ def test_sigkill_then_the_same_command_resumes_without_repeating(tmp_path):
         JournalFileBackend(str(journal)))).get_trials()
     finished = {t.number: t.params for t in before if t.state.is_finished()}
     assert 3 <= len(finished) < 30
-    done = subprocess.run(cmd, env=env, capture_output=True, timeout=600)
-    assert done.returncode == 0, done.stderr.decode()
+    # The same command again (in this process: what it resumes from is the killed one's files).
+    done = runner.invoke(app, cmd[3:])
+    assert done.exit_code == 0, done.output
     t = open_tune(out / "tune.h5").trials
     counted = [s for s in t["state"] if s != "interrupted"]
     assert len(counted) == 30
