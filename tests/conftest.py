@@ -13,8 +13,14 @@ import os
 import time
 from pathlib import Path
 
-import matplotlib
-import pytest
+# One OpenBLAS thread in the test processes (and the processes they start), as in every dobc
+# command (dobc_cli/cli/common.py): set before NumPy loads OpenBLAS. The tests do thousands of
+# factorisations of matrices of a few dozen rows (designs, the advisor, the oracles), where a
+# second thread only spins, on the core the other xdist worker needs.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import matplotlib  # noqa: E402
+import pytest  # noqa: E402
 
 matplotlib.use("Agg")
 # Tests write nothing outside tmp_path: the on-disk design cache is off (subprocesses inherit
