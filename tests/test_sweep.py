@@ -803,6 +803,7 @@ def test_output_build_memory_is_flat_in_the_number_of_points(tmp_path, monkeypat
     # blocks (256 points here, 2,048 in use); its Python-level peak must not grow from 2 to 8
     # blocks' worth of points.
     import gc
+    import threading
     import tracemalloc
 
     from dobc_cli.sweep import build_outputs
@@ -812,9 +813,13 @@ def test_output_build_memory_is_flat_in_the_number_of_points(tmp_path, monkeypat
     peaks = {}
     for n in (512, 2_048):
         sc, plan, j, out = _synthetic_sweep(tmp_path, n)
+        if n == 512:  # untraced: the first build's one-time allocations (caches) not counted
+            build_outputs(out, plan=plan, scenario=sc, journal=j, series=None, final=True,
+                          n_steps_max=200, plots=False)
         # tracemalloc counts every thread's allocations: a thread an earlier test of the same
-        # (xdist) worker left running can raise one peak; the least of two builds is the build's.
-        for _ in range(2):
+        # (xdist) worker left running can raise one peak; then the least of two builds is the
+        # build's (alone in its process, a build's peak is the same every time: one build).
+        for _ in range(2 if threading.active_count() > 1 else 1):
             gc.collect()
             tracemalloc.start()
             build_outputs(out, plan=plan, scenario=sc, journal=j, series=None, final=True,
