@@ -87,10 +87,14 @@ def test_a_run_that_fails_after_sending_the_figures_ends_the_process_and_writes_
     assert list(tmp_path.iterdir()) == []  # no staging directory, no stray figure
 
 
-def test_dobc_run_in_a_fresh_process_writes_the_figures_of_its_figure_process(tmp_path):
+def test_dobc_run_in_a_fresh_process_writes_the_figures_of_its_figure_process(tmp_path, flown,
+                                                                            design_cache):
     import subprocess
     import sys
 
+    from conftest import seed_design
+
+    seed_design(flown[0])  # the run's design is not what this is about: it loads it
     out = tmp_path / "o"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.run(
