@@ -13,8 +13,14 @@ import os
 import time
 from pathlib import Path
 
-import matplotlib
-import pytest
+# One OpenBLAS thread in the test processes (and the processes they start), as in every dobc
+# command (dobc_cli/cli/common.py): set before NumPy loads OpenBLAS. The tests do thousands of
+# factorisations of matrices of a few dozen rows (designs, the advisor, the oracles), where a
+# second thread only spins, on the core the other xdist worker needs.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import matplotlib  # noqa: E402
+import pytest  # noqa: E402
 
 matplotlib.use("Agg")
 # Tests write nothing outside tmp_path: the on-disk design cache is off (subprocesses inherit
@@ -69,7 +75,33 @@ def design_cache(_session_cache_home: Path, monkeypatch: pytest.MonkeyPatch) -> 
     ``dobc run``). The processes inherit it; returns the cache home."""
     monkeypatch.setenv("DOBC_DESIGN_CACHE", "1")
     monkeypatch.setenv("XDG_CACHE_HOME", str(_session_cache_home))
+    seed_design(make())
     return _session_cache_home
+
+
+def seed_design(scenario: Scenario) -> None:
+    """Put a scenario's design in the on-disk design cache that :func:`design_cache` turned on,
+    computed in this process (where it is most often in memory already), so that not even the
+    first ``dobc`` process of the session imports python-control to design it."""
+    from dobc_cli.design import _cache_file, _store, design_for, design_key
+
+    path = _cache_file(*design_key(scenario))
+    if path is not None and not path.exists():
+        _store(path, design_for(scenario))
+
+
+@pytest.fixture(scope="session")
+def dask_cluster(tmp_path_factory: pytest.TempPathFactory):
+    """One local Dask cluster (two worker processes, one thread each) for the session: the
+    tests that send work to a scheduler share it instead of starting two processes each (a few
+    seconds of imports per process). Tests that use it are marked ``xdist_group("dask")`` and
+    ``leaves_threads`` (the client's threads), so that they run in one worker, last."""
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
+                                  dashboard_address="127.0.0.1:0", host="127.0.0.1",
+                                  local_directory=str(tmp_path_factory.mktemp("dask-scratch"))
+                                  ) as cluster:
+        yield cluster
 
 
 @pytest.hookimpl(optionalhook=True)

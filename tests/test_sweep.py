@@ -601,7 +601,7 @@ def test_a_held_lock_refuses_a_second_sweep_at_once_touching_nothing(tmp_path):
 
 @pytest.mark.usefixtures("design_cache")  # its dobc processes load the design (conftest)
 def test_two_concurrent_sweeps_the_second_exits_2_at_once(tmp_path):
-    n = 3000
+    n = 600
     c = cfg(tmp_path, {"parameters": [{"path": "plant.mass", "range": {"start": 0.4, "stop": 0.6,
                                                                        "num": n}}],
                        "chunk_size": 5})
@@ -617,9 +617,16 @@ def test_two_concurrent_sweeps_the_second_exits_2_at_once(tmp_path):
             if journal.exists() and journal.read_bytes().count(b"\n") > 2:
                 break
             time.sleep(0.01)
+        # The first sweep (and its worker) stopped, not finished, while the second starts:
+        # however slow the machine, the second meets a running sweep that holds the lock
+        # (instead of thousands of points to outlast the second's start-up).
+        os.killpg(first.pid, signal.SIGSTOP)
         assert first.poll() is None, "the first sweep finished before the second started"
         t = time.perf_counter()
-        second = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+        try:
+            second = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+        finally:
+            os.killpg(first.pid, signal.SIGCONT)
         took = time.perf_counter() - t
         assert second.returncode == 2, second.stderr
         assert f"another dobc sweep (pid {first.pid}) is running" in second.stderr
@@ -701,15 +708,12 @@ def test_bad_scheduler_address_exit_2_nothing_written(tmp_path):
 
 
 @pytest.mark.leaves_threads
-def test_dask_local_cluster_same_table(tmp_path):
-    distributed = pytest.importorskip("distributed")
+@pytest.mark.xdist_group("dask")
+def test_dask_local_cluster_same_table(tmp_path, dask_cluster):
     c = cfg(tmp_path, GRID)
     ref, out = tmp_path / "ref", tmp_path / "dask"
     assert sweep(c, "--out", ref, "--workers", "1", "--no-plots").exit_code == 0
-    with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
-                                  dashboard_address="127.0.0.1:0", host="127.0.0.1",
-                                  local_directory=str(tmp_path / "dask-scratch")) as cluster:
-        r = sweep(c, "--out", out, "--scheduler", cluster.scheduler_address, "--no-plots")
+    r = sweep(c, "--out", out, "--scheduler", dask_cluster.scheduler_address, "--no-plots")
     assert r.exit_code == 0, r.output
     assert "dask" in r.output
     assert (out / "summary.csv").read_bytes() == (ref / "summary.csv").read_bytes()
@@ -799,6 +803,7 @@ def test_output_build_memory_is_flat_in_the_number_of_points(tmp_path, monkeypat
     # blocks (256 points here, 2,048 in use); its Python-level peak must not grow from 2 to 8
     # blocks' worth of points.
     import gc
+    import threading
     import tracemalloc
 
     from dobc_cli.sweep import build_outputs
@@ -808,9 +813,13 @@ def test_output_build_memory_is_flat_in_the_number_of_points(tmp_path, monkeypat
     peaks = {}
     for n in (512, 2_048):
         sc, plan, j, out = _synthetic_sweep(tmp_path, n)
+        if n == 512:  # untraced: the first build's one-time allocations (caches) not counted
+            build_outputs(out, plan=plan, scenario=sc, journal=j, series=None, final=True,
+                          n_steps_max=200, plots=False)
         # tracemalloc counts every thread's allocations: a thread an earlier test of the same
-        # (xdist) worker left running can raise one peak; the least of two builds is the build's.
-        for _ in range(2):
+        # (xdist) worker left running can raise one peak; then the least of two builds is the
+        # build's (alone in its process, a build's peak is the same every time: one build).
+        for _ in range(2 if threading.active_count() > 1 else 1):
             gc.collect()
             tracemalloc.start()
             build_outputs(out, plan=plan, scenario=sc, journal=j, series=None, final=True,
