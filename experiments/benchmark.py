@@ -29,8 +29,9 @@ Figures (wall-clock, ``time.perf_counter``):
   in the parent before the pool forks, the clock from the pool's creation to its shut-down.
   Diverged flights count only the seconds flown.
   Median of 3 runs, alternating 1 and 2 workers (``best`` in ``sweep_{1,2}w``).
-* ``batch_flight_ms`` (batch of 64), ``batch1_flight_ms`` (batch of 1) per flight beside
-  ``single_kernel_ms`` (``run_loop`` of the same 64 flights one at a time, the mean), and
+* ``batch_flight_ms`` (batch of 64), ``batch1_flight_ms`` (batches of one, the 64 flights one
+  after the other, the mean) per flight beside ``single_kernel_ms`` (``run_loop`` of the same
+  64 flights one at a time, the mean), and
   ``batch_full_flight_ms`` / ``full_single_kernel_ms`` with sensors + motors + heading
   (:data:`FULL`); their ratios ``batch_over_single``, ``batch1_over_single``,
   ``batch_full_over_single`` are measured in the same run; ``batch_diverged`` and
@@ -397,7 +398,17 @@ def bench_batch(sizes: tuple[int, ...], repeat: int) -> dict:
     for _ in range(repeat):
         for b in sizes:
             st: dict[str, float] = {}
-            run_batch(inputs[:b], timings=st)
+            if b == 1:
+                # Batches of one are measured as the single flight is: the same flights one
+                # after the other, the mean (one call right after a batch of 64 meets caches
+                # that batch's 25 MB has flushed, which the single flight's loop does not).
+                for inp in inputs:
+                    s1: dict[str, float] = {}
+                    run_batch([inp], timings=s1)
+                    for k, v in s1.items():
+                        st[k] = st.get(k, 0.0) + v / n
+            else:
+                run_batch(inputs[:b], timings=st)
             if b not in best or sum(st.values()) < sum(best[b].values()):
                 best[b] = st
         # The same flights one at a time (a mean over the batch's own flights).
