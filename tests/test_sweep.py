@@ -140,6 +140,30 @@ def test_point_scenario_equals_full_validation(sweep_):
             assert hash(getattr(sc, name)) == hash(getattr(full, name))
 
 
+def test_point_scenario_with_nested_sections_equals_full_validation():
+    # The swept plant section keeps its untouched nested sections as the base's validated
+    # models (plan._grid_scenario); a swept nested value is validated with its section. Equal,
+    # hash-equal and with the same fields set as validating the point's mapping.
+    data = {**BASE, "plant": {"model": "nonlinear", "motors": {"time_constant": 0.02},
+                              "rotors": {"enabled": True}, "limits": {"max_tilt": 1.0}},
+            "sweep": {"parameters": [
+                {"path": "plant.mass_scale", "values": [0.9, 1.1]},
+                {"path": "plant.motors.time_constant", "values": [0.01, 0.03]}]}}
+    plan, _ = expand(Scenario.model_validate(data))
+    for p in range(plan.n_points):
+        sc = point_scenario(plan, p)
+        full = Scenario.model_validate(plan.point_data(p))
+        assert sc == full
+        assert hash(sc.plant) == hash(full.plant)
+        assert sc.plant.model_fields_set == full.plant.model_fields_set
+        for name in ("motors", "rotors", "limits", "initial_state"):
+            assert getattr(sc.plant, name) == getattr(full.plant, name)
+            assert (getattr(sc.plant, name).model_fields_set
+                    == getattr(full.plant, name).model_fields_set)
+    assert {point_scenario(plan, p).plant.motors.time_constant
+            for p in range(plan.n_points)} == {0.01, 0.03}
+
+
 def test_design_cache_hits_for_scenarios_sent_through_pickle():
     from dobc_cli.design import compute_design, design_for
 

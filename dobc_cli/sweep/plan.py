@@ -403,6 +403,15 @@ def _grid_scenario(plan: SweepPlan, g: int) -> Scenario:
             head != "trajectory" or sec.get("type") == section.type)
         if not same_kind:
             return Scenario.model_validate({**raw, **data})
+        rawsec = raw.get(head)
+        if isinstance(rawsec, dict):
+            # A nested mapping no path touches (still the raw mapping's own object) goes in
+            # as the base's validated model: pydantic takes an instance of the field's model
+            # as it is, so only the swept values and the section's own checks run (the plant
+            # section: 25 -> 9 us a point). The keys given stay the same.
+            sec = {k: (getattr(section, k) if v is rawsec.get(k) and isinstance(v, dict)
+                       and isinstance(getattr(section, k, None), BaseModel) else v)
+                   for k, v in sec.items()}
         update[head] = type(section).model_validate(sec)
     return base.model_copy(update=update)
 
