@@ -175,6 +175,17 @@ def test_design_cache_hits_for_scenarios_sent_through_pickle():
     assert compute_design.cache_info().hits == hits + 1
 
 
+def test_auto_chunk_size_is_a_multiple_of_eight_from_32():
+    # The lanes of a batch run eight flights an iteration (core.lanes): 1600 points on 2
+    # workers give chunks of 56, not 50; small chunks and the cap stay as they were.
+    assert auto_chunk_size(1600, 2) == 56
+    assert auto_chunk_size(32 * 32, 1) == 64
+    for n in range(1, 20000, 37):
+        c = auto_chunk_size(n, 2)
+        raw = min(500, max(1, -(-n // 32)))
+        assert c == (raw if raw < 32 else min(500, -(-raw // 8) * 8)), n
+
+
 def test_auto_chunk_size():
     assert auto_chunk_size(336, 2) == 11
     assert auto_chunk_size(5, 8) == 1
