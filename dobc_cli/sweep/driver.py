@@ -38,8 +38,6 @@ from .tables import build_outputs
 from .worker import DIVERGED, FAILED, OK, STATUS_NAMES, ChunkResult, run_chunk, series_payload_len
 
 MAX_AUTO_CHUNK = 500
-#: From this automatic chunk size on, chunks are a multiple of 8 flights (auto_chunk_size).
-LANE_CHUNK_FROM = 32
 
 
 SERIES_CHUNK_BYTES = 8_000_000
@@ -145,18 +143,12 @@ def warm_up(plan: SweepPlan, points: Sequence[int]) -> None:
 
 def auto_chunk_size(n_pending: int, workers: int, *, n_steps: int = 0, series: bool = False
                     ) -> int:
-    """``n_pending / (16 workers)`` clamped to [1, 500], from 32 on rounded up to a multiple
-    of 8; with series at most ~8 MB per chunk.
-
-    Sixteen chunks per worker keep the tail short (the last chunks leave workers idle for
-    about half a chunk each); a chunk costs the parent a journal write and an fsync. A chunk's
-    flights fly in batches of up to 64 (core.batch), whose lane loops run eight flights an
-    iteration: a batch of 50 cost 0.343 ms a flight where 48, 56 and 64 cost 0.318, 0.309,
-    0.307 (the benchmark flight, quiet).
-    """
+    """``n_pending / (16 workers)`` clamped to [1, 500], from 32 on a multiple of 8 (a
+    batch's lane loops run 8 flights an iteration: 50 flights cost 0.343 ms a flight, 56 0.309);
+    with series at most ~8 MB per chunk. Sixteen chunks per worker keep the tail short; a chunk
+    costs the parent a journal write and an fsync."""
     c = min(MAX_AUTO_CHUNK, max(1, math.ceil(n_pending / (16 * max(1, workers)))))
-    if LANE_CHUNK_FROM <= c < MAX_AUTO_CHUNK:
-        c = min(MAX_AUTO_CHUNK, -(-c // 8) * 8)
+    c = min(MAX_AUTO_CHUNK, -(-c // 8) * 8) if 32 <= c < MAX_AUTO_CHUNK else c
     if series:
         c = min(c, max(1, SERIES_CHUNK_BYTES // (series_payload_len(max(1, n_steps)) + 64)))
     return c
