@@ -32,7 +32,7 @@ from .kernel import LINEAR, OK
 from .lanes import flight_lanes
 from .loop import LANE_MIN, flights, plant_rows
 from .memory import retain_freed_memory
-from .simulation import LoopInputs, SimResult, _divergence_detail, prepare, run_loop_full
+from .simulation import LoopInputs, SimResult, mark_divergence, prepare, run_loop_full
 
 #: Flights per compiled call at most (the outputs of 64 flights of 900 samples take ~25 MB; the
 #: RK4 runs them in lanes of dynamics.LANES = 64).
@@ -202,12 +202,9 @@ def run_batch(inputs: Sequence[LoopInputs], timings: dict[str, float] | None = N
     for b in range(nb):
         if code[b] != OK:
             s = int(step[b])
-            # As simulate(): the divergent sample keeps its true output.
-            yb[b, s, :] = xb[b, s, [0, 1, 2, 8]]
             status[b] = 1
             dat[b] = s * f.Ts
-            reasons.append(_divergence_detail(int(code[b]), s, xb[b], inputs[b].r, f.Ts,
-                                              f.limits))
+            reasons.append(mark_divergence(int(code[b]), s, xb[b], yb[b], inputs[b]))
         else:
             reasons.append("")
     out = BatchResult(t=np.arange(n + 1) * f.Ts, r=r, y=yb, x=xb, x_hat=xhb,
@@ -226,10 +223,7 @@ def _run_one(inp: LoopInputs, timings: dict[str, float] | None) -> BatchResult:
     t0 = time.perf_counter()
     x, xh, y, u, vh, code, s, sat, ym, wr = run_loop_full(inp)
     t1 = time.perf_counter()
-    reason = ""
-    if code != OK:
-        y[s, :] = x[s, [0, 1, 2, 8]]  # as simulate(): the divergent sample's true output
-        reason = _divergence_detail(code, s, x, inp.r, inp.Ts, inp.limits)
+    reason = mark_divergence(code, s, x, y, inp) if code != OK else ""
     out = BatchResult(t=np.arange(x.shape[0]) * inp.Ts, r=inp.r[None], y=y[None],
                       x=x[None], x_hat=xh[None], u=u[None], v=inp.v[None], v_hat=vh[None],
                       wind=inp.wind[None], saturated=sat[None],

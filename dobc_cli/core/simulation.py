@@ -365,6 +365,16 @@ def run_loop_full(inp: LoopInputs) -> tuple[np.ndarray, ...]:
     return x, xh, y, u, vh, int(status), int(step), sat, ym, wr
 
 
+def mark_divergence(status: int, step: int, x: np.ndarray, y: np.ndarray, inp: LoopInputs
+                    ) -> str:
+    """A flight that diverged at sample ``step`` (the loop bodies have blanked its outputs
+    from there on): the divergent sample keeps its true output ``y[step]`` (set in place);
+    returns the reason, as :attr:`SimResult.diverged_reason`. ``x, y``: the flight's own
+    ``(N+1, 12)`` and ``(N+1, 4)`` arrays (views into a batch's are fine)."""
+    y[step, :] = x[step, list(OUTPUT_IDX)]
+    return _divergence_detail(status, step, x, inp.r, inp.Ts, inp.limits)
+
+
 def _divergence_detail(status: int, step: int, x: np.ndarray, r: np.ndarray, Ts: float,
                        limits: np.ndarray) -> str:
     xs = x[step]
@@ -424,11 +434,6 @@ def simulate(scenario: Scenario, design: Design, controller: str = "dobc") -> Si
                   controller=controller, y_meas=ym, wrench=wr,
                   saturated=sat if scenario.plant.rotors.enabled else None)
     if status != OK:
-        # Invalidate everything from the divergent sample on (it is outside the limits).
-        x[step + 1:] = np.nan
-        y[step:] = np.nan
-        y[step, :] = x[step, list(OUTPUT_IDX)]
         return SimResult(**common, status="diverged", diverged_at=float(step * inp.Ts),
-                         diverged_reason=_divergence_detail(status, step, x, inp.r, inp.Ts,
-                                                            inp.limits))
+                         diverged_reason=mark_divergence(status, step, x, y, inp))
     return SimResult(**common)
