@@ -83,6 +83,14 @@ def sincos_lanes(x):  # pragma: no cover - jitted
 
 
 @njit(inline="always")
+def unreduced(x):  # pragma: no cover - jitted
+    """Whether :func:`sincos` of ``x`` [rad] takes no reduction (quadrant 0, ``|x| < pi/4``
+    as rounded): there :func:`sincos_lanes` and :func:`sincos_small` give its bits too."""
+    t = x * _INVPIO2 + 0.5
+    return 0.0 <= t < 1.0
+
+
+@njit(inline="always")
 def sincos(x):  # pragma: no cover - jitted
     """``(sin(x), cos(x))`` of an angle ``x`` [rad], within 1 ulp of the C library's for
     ``|x| <= 100`` (module docstring).
@@ -97,20 +105,11 @@ def sincos(x):  # pragma: no cover - jitted
     tuple of 2 float
         sin(x), cos(x).
     """
-    t = x * _INVPIO2 + 0.5
-    if 0.0 <= t < 1.0:
+    if unreduced(x):
         # n = 0, where :func:`sincos_lanes` reduces exactly (x - 0 = x, quadrant 0): the
         # same bits by a shorter chain, for the common small angle of the scalar kernel.
         return _kernels(x)
     return sincos_lanes(x)
-
-
-@njit(inline="always")
-def unreduced(x):  # pragma: no cover - jitted
-    """Whether :func:`sincos` of ``x`` [rad] takes no reduction (quadrant 0, ``|x| < pi/4``
-    as rounded): there :func:`sincos_lanes` and :func:`sincos_small` give its bits too."""
-    t = x * _INVPIO2 + 0.5
-    return 0.0 <= t < 1.0
 
 
 @njit(inline="always")
