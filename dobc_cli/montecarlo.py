@@ -210,17 +210,23 @@ class MonteCarlo:
 class _Part:
     """One controller's flights over consecutive seeds (what a worker sends back).
 
-    ``ok (n,)`` bool, ``diverged_at (n,)`` [s] (NaN where ok), ``reasons`` ("" where ok),
-    ``metrics (n, M)`` in :func:`~dobc_cli.scenario.metric_names` order (as flown: not yet
-    NaN where diverged), ``exyz (k, N+1)`` the |e_xyz| [m] of the first ``k`` seeds (the
-    band's, diverged ones included).
+    ``status`` per seed ("ok", "diverged", or a plug-in's "failed"), ``diverged_at (n,)`` [s]
+    (NaN where ok), ``reasons`` ("" where ok), ``metrics (n, M)`` in
+    :func:`~dobc_cli.scenario.metric_names` order (as flown: not yet NaN where diverged),
+    ``exyz (k, N+1)`` the |e_xyz| [m] of the first ``k`` seeds (the band's, diverged ones
+    included).
     """
 
-    ok: np.ndarray
+    status: tuple[str, ...]
     diverged_at: np.ndarray
     reasons: tuple[str, ...]
     metrics: np.ndarray
     exyz: np.ndarray
+
+    @property
+    def ok(self) -> np.ndarray:
+        """``(n,)`` bool: the seed flew to the end."""
+        return np.array([s == "ok" for s in self.status], dtype=bool)
 
 
 def error_norm(res) -> np.ndarray:
@@ -258,11 +264,11 @@ def _fly(scenario: Scenario, design: object, seeds: Sequence[int],
         for i, sc in enumerate(scs):
             res = simulate(sc, design, c)
             m = metrics_of(res, sc.metrics, sc.duration)
-            rows.append((res.status == "ok", float(res.diverged_at), res.diverged_reason,
+            rows.append((res.status, float(res.diverged_at), res.diverged_reason,
                          [m[key] for key in names]))
             if i < k:
                 exyz[i] = error_norm(res)
-        out[c] = _Part(ok=np.array([r[0] for r in rows], dtype=bool),
+        out[c] = _Part(status=tuple(r[0] for r in rows),
                        diverged_at=np.array([r[1] for r in rows]),
                        reasons=tuple(r[2] for r in rows),
                        metrics=np.array([r[3] for r in rows], dtype=float).reshape(n, -1),
@@ -302,8 +308,8 @@ def _fly_batched(scs: Sequence[Scenario], design: object, controllers: Sequence[
                 # (y - r)^2 summed over x, y, z in order per sample: error_norm's bits.
                 exyz[pos[keep]] = np.sqrt(np.sum(
                     (res.y[keep, :, :3] - res.r[keep, :, :3]) ** 2, axis=2))
-        out[c] = _Part(ok=ok, diverged_at=dat, reasons=tuple(reasons), metrics=mets,
-                       exyz=exyz)
+        out[c] = _Part(status=tuple("ok" if o else "diverged" for o in ok.tolist()),
+                       diverged_at=dat, reasons=tuple(reasons), metrics=mets, exyz=exyz)
     return out
 
 
@@ -312,7 +318,7 @@ def _joined(parts: Sequence[dict[str, _Part]], controllers: Sequence[str]
     """The parts of consecutive seed ranges, in order, as one per controller."""
     if len(parts) == 1:
         return dict(parts[0])
-    return {c: _Part(ok=np.concatenate([p[c].ok for p in parts]),
+    return {c: _Part(status=tuple(st for p in parts for st in p[c].status),
                      diverged_at=np.concatenate([p[c].diverged_at for p in parts]),
                      reasons=tuple(r for p in parts for r in p[c].reasons),
                      metrics=np.vstack([p[c].metrics for p in parts]),
@@ -504,10 +510,10 @@ def _run_seeds(scenario: Scenario, workers: int | None,
     stat = {}
     for c in scenario.controllers:
         p = flown[c]
-        status = tuple("ok" if o else "diverged" for o in p.ok.tolist())
+        status, ok = p.status, p.ok
         vals = p.metrics.copy()
-        vals[~p.ok] = np.nan
-        dat = np.where(p.ok, math.nan, p.diverged_at)
+        vals[~ok] = np.nan
+        dat = np.where(ok, math.nan, p.diverged_at)
         stat[c] = (status, dat, {k: vals[:, j].copy() for j, k in enumerate(names)})
     first = scenario.controllers[0]
     keep, rule = representative_seed(scenario.output.representative, seed_arr,

@@ -614,3 +614,18 @@ def test_a_broken_plugin_is_an_input_error_before_anything_is_written(tmp_path, 
     assert r.output.strip().splitlines()[-1] == (
         f"error: {cfg}: plugins.b.plugin: plug-in '{laws.resolve()}/boom.py:Nope': "
         f"{laws.resolve()}/boom.py has no class 'Nope'")
+
+
+def test_a_failing_plugin_over_seeds_is_failed_not_diverged(laws):
+    # Over several seeds a plug-in's failure stays "failed" in the seed table (the one-line
+    # reason is what `dobc run` prints), and the built-in beside it flies batched.
+    sc = _scenario({"plant": {"model": "nonlinear"}, "trajectory": {"type": "hover"},
+                    "design": {"steps": 150}, "seeds": 3,
+                    "controllers": ["dobc", {"plugin": f"{laws}/boom.py:Boom", "name": "boom",
+                                             "params": {"mode": "raise"}}]})
+    from dobc_cli.montecarlo import run_seeds
+
+    mc = run_seeds(sc, workers=1)
+    assert mc.tables["boom"].status == ("failed",) * 3
+    assert all(r.endswith("raised RuntimeError: boom") for r in mc.tables["boom"].reasons)
+    assert mc.tables["dobc"].status == ("ok",) * 3
