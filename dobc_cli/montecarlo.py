@@ -411,6 +411,31 @@ def _diverged_exyz(scenario: Scenario, design: object, c: str, seeds: np.ndarray
     return seeds[idx].copy(), np.vstack(series)
 
 
+def _plan(scenario: Scenario, workers: int | None) -> tuple[bool, int]:
+    """How :func:`run_seeds` flies: ``(on a pool of workers, seeds per call otherwise)``."""
+    import os
+
+    n = len(scenario.seed_list())
+    samples = n * len(scenario.controllers) * scenario.design.n_steps
+    workers = workers if workers is not None else (os.cpu_count() or 1)
+    pooled = n > 1 and workers > 1 and samples >= POOL_MIN_SAMPLES
+    return pooled, max(1, math.ceil(n / 50))
+
+
+def kernel_kinds(scenario: Scenario, workers: int | None = None) -> tuple[str, ...]:
+    """The compiled kernels :func:`run_seeds` flies (:data:`dobc_cli.core.compiled.KERNELS`
+    kinds), for the compile notice: one flight always; the batch metrics when seeds fly
+    together; the lane body when four or more do (:data:`dobc_cli.core.loop.LANE_MIN`: the
+    pool's first batch, or the calls of ``step`` seeds without a pool)."""
+    from .core.loop import LANE_MIN
+
+    n = len(scenario.seed_list())
+    pooled, step = _plan(scenario, workers)
+    together = min(n, LANE_MIN) if pooled else (step if n > 1 else 1)
+    return ("flight",) + (("metrics",) if together > 1 else ()) + (
+        ("batch",) if together >= LANE_MIN else ())
+
+
 def run_seeds(scenario: Scenario, *, workers: int | None = None,
               progress: Callable[[int, int], None] | None = None,
               while_flying: Callable[[], object] | None = None) -> MonteCarlo:
@@ -442,8 +467,6 @@ def run_seeds(scenario: Scenario, *, workers: int | None = None,
 def _run_seeds(scenario: Scenario, workers: int | None,
                progress: Callable[[int, int], None] | None,
                while_flying: Callable[[], object] | None) -> MonteCarlo:
-    import os
-
     from .design import design_for
     from .metrics import metrics_of
     from .plugins import fly as simulate  # built-ins and plug-ins (docs/plugins.md)
@@ -454,12 +477,10 @@ def _run_seeds(scenario: Scenario, workers: int | None,
         representative_seed(scenario.output.representative, np.asarray(seeds, dtype=np.int64),
                             np.zeros(n), np.full(n, math.nan))
     design = design_for(scenario)
-    samples = n * len(scenario.controllers) * scenario.design.n_steps
-    workers = workers if workers is not None else (os.cpu_count() or 1)
+    pooled, step = _plan(scenario, workers)
     n_band = min(n, BAND_MAX_REALISATIONS)
     parts: list[dict[str, _Part]] = []
-    if n == 1 or workers <= 1 or samples < POOL_MIN_SAMPLES:
-        step = max(1, math.ceil(n / 50))
+    if not pooled:
         for i in range(0, n, step):
             parts.append(_fly(scenario, design, seeds[i:i + step], n_band - i))
             if progress is not None:

@@ -352,3 +352,19 @@ def test_exyz_band_is_the_percentile_over_single_runs(tmp_path, monkeypatch):
     assert capped.band_realisations == 3
     np.testing.assert_allclose(capped.exyz_band[:, 2], np.percentile(first, 95, axis=0),
                                rtol=1e-12, atol=1e-15)
+
+
+def test_the_compile_notice_names_what_the_seeds_fly():
+    # kernel_kinds follows run_seeds' own plan: few seeds fly one at a time (one flight's
+    # kernel), more in calls of several (the batch metrics; the lanes from LANE_MIN on), and a
+    # pool's first batch flies the lanes.
+    from dobc_cli.montecarlo import kernel_kinds
+
+    def kinds(seeds: int, workers: int) -> tuple[str, ...]:
+        return kernel_kinds(make(
+            {"plant": {"model": "nonlinear"}, "design": {"steps": 900},
+             "controllers": ["dobc", "pid", "lqr"], "seeds": seeds}), workers)
+
+    assert kinds(3, 2) == kinds(50, 2) == ("flight",)
+    assert kinds(100, 1) == ("flight", "metrics")
+    assert kinds(151, 1) == kinds(1000, 2) == ("flight", "metrics", "batch")

@@ -135,16 +135,19 @@ def _seed_progress(scenario):
 
 def _compile_notice(scenario) -> None:
     """The compile notice now, when the kernels this run flies are not cached
-    (:func:`~dobc_cli.core.compiled.notice_ahead`): both loop bodies and the batch metrics
-    with seeds, else one flight; nothing when only plug-ins fly."""
+    (:func:`~dobc_cli.core.compiled.notice_ahead`): with seeds those
+    :func:`~dobc_cli.montecarlo.kernel_kinds` names, else one flight; nothing when only
+    plug-ins fly."""
     from ..core.compiled import notice_ahead
 
     if all(c in scenario.plugins for c in scenario.controllers):
         return
-    many = scenario.seeds is not None and len(scenario.seed_list()) > 1
-    # Seeds: the lanes (four or more), the one-at-a-time body (fewer, and the representative
-    # seed's flight) and the batch metrics.
-    notice_ahead(("flight", "batch", "metrics") if many else ("flight",))
+    if scenario.seeds is None or len(scenario.seed_list()) < 2:
+        notice_ahead(("flight",))
+        return
+    from ..montecarlo import kernel_kinds
+
+    notice_ahead(kernel_kinds(scenario))  # what run_seeds will fly, as it decides it
 
 
 @app.command()
