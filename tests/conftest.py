@@ -153,10 +153,9 @@ def _start_warm_up(config: pytest.Config) -> list:
     from dobc_cli.cli.warmup import byte_compile
 
     byte_compile()  # as dobc warmup: each dobc process of the tests imports the package
-    return [subprocess.Popen([sys.executable, "-c", f"from dobc_cli.core.warm import {c}; {c}"],
+    return [subprocess.Popen([sys.executable, "-c", f"import dobc_cli.core.warm as w; {c}"],
                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-            for c in ("compile_flight, compile_metrics; compile_flight(); compile_metrics()",
-                      "compile_batch; compile_batch()")]
+            for c in ("w.compile_flight(); w.compile_metrics()", "w.compile_batch()")]
 
 
 def _say(config: pytest.Config, line: str) -> None:
