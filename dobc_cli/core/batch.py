@@ -186,7 +186,7 @@ def run_batch(inputs: Sequence[LoopInputs], timings: dict[str, float] | None = N
     # From LANE_MIN flights on, a stage at a time over the flights in lanes; below, one flight
     # after the other (the single flight's body): the same bits (core.loop).
     body = flight_lanes if LANE_MIN <= nb <= LANES else flights
-    with announce("batch", (body,)):
+    with announce("batch" if body is flight_lanes else "flight", (body,)):
         body(f.ctrl_kind, f.plant_kind, pcol, pval, du0, params, f.hover_thrust, f.substeps,
                 f.Ts, f.K, f.A, f.B, f.Kob, f.nv, f.pid, f.nominal, rdot, r, v, wind, f.limits,
                 f.rotor, f.motor, noise, f.rate_divider, f.delay, f.frame, f.Dfb, f.use_dfb, x,
