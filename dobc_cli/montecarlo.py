@@ -344,13 +344,14 @@ def _pool_setup(scenario: Scenario, design: object) -> None:
     from .core.blas import limit_blas_once
 
     limit_blas_once()
-    _JOB[:] = [scenario, design]
+    # The seeds once per worker (a task slices them: the list is n long, a task 64).
+    _JOB[:] = [scenario, design, scenario.seed_list()]
 
 
 def _pool_fly(args: tuple[int, int, int]) -> dict[str, _Part]:
     lo, hi, n_series = args
-    scenario, design = _JOB
-    return _fly(scenario, design, scenario.seed_list()[lo:hi], n_series)
+    scenario, design, seeds = _JOB
+    return _fly(scenario, design, seeds[lo:hi], n_series)
 
 
 def ranked(primary: np.ndarray, diverged_at: np.ndarray) -> np.ndarray:
