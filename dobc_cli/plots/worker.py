@@ -15,13 +15,12 @@ the same data, so the PNG files are the same bytes. All-or-nothing output holds:
 are written into the run's staging directory (atomically, as in-process), the run commits it
 only after :meth:`wait`, and :meth:`close` (always called, also on an error or Ctrl-C) ends
 the process before the staging directory is removed. Should the process fail to start, die, or
-report an error, the run draws the missing figures itself (a real error in a figure then
+fail a figure, the run draws the missing figures itself (a real error in a figure then
 shows its own traceback, as without this module).
 
 Protocol (private): the parent writes on the child's stdin the length (8 bytes, little-endian)
 of one pickle ``(directory, jobs)``, then the pickle (EOF before it: nothing to draw, the
-child exits); the child answers one pickle ``(names written, error text or "")`` on its
-stdout.
+child exits); the child answers one pickle, the list of the names written, on its stdout.
 """
 
 from __future__ import annotations
@@ -107,7 +106,7 @@ class FigureProcess:
         if self._proc is not None:
             try:
                 out, _ = self._proc.communicate(timeout=WAIT_S)
-                written, _error = pickle.loads(out)
+                written = pickle.loads(out)
                 done = {n for n in written if n in names and (self._dir / n).is_file()}
             except Exception:  # noqa: BLE001 - a dead or hung process: draw here instead
                 self._kill()
@@ -195,17 +194,17 @@ def _share(jobs: list, parts: int) -> list[list]:
     return groups
 
 
-def _draw(jobs: list, directory: Path) -> tuple[list[str], str]:
-    import traceback
-
+def _draw(jobs: list, directory: Path) -> list[str]:
+    """Draw ``jobs`` into ``directory`` up to the first that fails; the names written (the
+    parent draws the others itself, where a failure raises as it would in one process)."""
     written = []
     for job in jobs:
         try:
             job.draw(directory)
-        except Exception:  # noqa: BLE001 - reported; the parent draws it again
-            return written, traceback.format_exc()
+        except Exception:  # noqa: BLE001 - the parent draws it again
+            break
         written.append(job.name)
-    return written, ""
+    return written
 
 
 def _cores() -> int:
@@ -241,7 +240,6 @@ def main(preload: Sequence[str] = ()) -> None:
         return
     directory, jobs = pickle.loads(data)
     directory = Path(directory)
-    written, error = [], ""
     if len(jobs) > 1 and hasattr(os, "fork") and _cores() > 1:
         mine, theirs = _share(jobs, 2)
         r, w = os.pipe()
@@ -255,19 +253,13 @@ def main(preload: Sequence[str] = ()) -> None:
             finally:
                 os._exit(0)
         os.close(w)
-        written, error = _draw(mine, directory)
+        written = _draw(mine, directory)
         with os.fdopen(r, "rb") as f:
             back = f.read()
         os.waitpid(pid, 0)
         if back:
-            more, err = pickle.loads(back)
-            written += more
-            error = error or err
+            written += pickle.loads(back)
     else:
-        written, error = _draw(jobs, directory)
-    sys.stdout.buffer.write(pickle.dumps((written, error)))
+        written = _draw(jobs, directory)
+    sys.stdout.buffer.write(pickle.dumps(written))
     sys.stdout.buffer.flush()
-
-
-if __name__ == "__main__":
-    main(sys.argv[1:])
