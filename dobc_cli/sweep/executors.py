@@ -9,13 +9,13 @@ from collections.abc import Callable
 from concurrent.futures import Executor
 from typing import Any
 
-from ..core.blas import limit_blas_once, set_blas_threads
+from ..core.blas import set_blas_threads
 from ..errors import ConfigError
 
 #: Local worker processes per core at most (``--workers`` above it is reduced, with a note).
 MAX_WORKERS_PER_CORE = 4
 
-__all__ = ["MAX_WORKERS_PER_CORE", "dask_executor", "limit_blas_once", "local_pool",
+__all__ = ["MAX_WORKERS_PER_CORE", "dask_executor", "local_pool",
            "probe_scheduler", "set_blas_threads", "shutdown", "start_method", "worker_init"]
 
 

@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from ..core.blas import limit_blas_once
 from ..scenario import metric_names
-from .executors import limit_blas_once
 from .plan import SweepPlan, point_scenario
 
 OK, DIVERGED, FAILED = 0, 1, 2
