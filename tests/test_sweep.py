@@ -848,9 +848,11 @@ def test_output_build_memory_is_flat_in_the_number_of_points(tmp_path, monkeypat
     peaks = {}
     for n in (512, 2_048):
         sc, plan, j, out = _synthetic_sweep(tmp_path, n)
-        if n == 512:  # untraced: the first build's one-time allocations (caches) not counted
-            build_outputs(out, plan=plan, scenario=sc, journal=j, series=None, final=True,
-                          n_steps_max=200, plots=False)
+        # Untraced first, at each size alike: a build's one-time allocations (caches, at this
+        # size) are not counted for either (only the 512-point one skipped them before, and a
+        # 2,048-point peak of an xdist worker in CI once carried them: 65 kB over 61).
+        build_outputs(out, plan=plan, scenario=sc, journal=j, series=None, final=True,
+                      n_steps_max=200, plots=False)
         # tracemalloc counts every thread's allocations: a thread an earlier test of the same
         # (xdist) worker left running can raise one peak; then the least of two builds is the
         # build's (alone in its process, a build's peak is the same every time: one build).
