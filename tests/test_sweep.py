@@ -833,41 +833,47 @@ def _synthetic_sweep(tmp_path: Path, n: int):
     return sc, plan, j, out
 
 
-def test_output_build_memory_is_flat_in_the_number_of_points(tmp_path, monkeypatch):
-    # Issue 5: "memory stays flat in the number of points". The build streams the journal in
-    # blocks (256 points here, 2,048 in use); its Python-level peak must not grow from 2 to 8
-    # blocks' worth of points.
+def _build_peaks(tmp_path: Path) -> dict[int, int]:
+    """tracemalloc's peak [bytes] of the sweep's output build for 512 and 2,048 points (the
+    journal streamed in blocks of 256): each size built once untraced (its one-time
+    allocations), then traced."""
     import gc
-    import threading
     import tracemalloc
 
     from dobc_cli.sweep import build_outputs
     from dobc_cli.sweep import tables as sweep_mod
 
-    monkeypatch.setattr(sweep_mod, "BLOCK_POINTS", 256)
+    sweep_mod.BLOCK_POINTS = 256
     peaks = {}
     for n in (512, 2_048):
         sc, plan, j, out = _synthetic_sweep(tmp_path, n)
-        # Untraced first, at each size alike: a build's one-time allocations (caches, at this
-        # size) are not counted for either (only the 512-point one skipped them before, and a
-        # 2,048-point peak of an xdist worker in CI once carried them: 65 kB over 61).
-        build_outputs(out, plan=plan, scenario=sc, journal=j, series=None, final=True,
-                      n_steps_max=200, plots=False)
-        # tracemalloc counts every thread's allocations: a thread an earlier test of the same
-        # (xdist) worker left running can raise one peak; then the least of two builds is the
-        # build's (alone in its process, a build's peak is the same every time: one build).
-        for _ in range(2 if threading.active_count() > 1 else 1):
+        for traced in (False, True):
             gc.collect()
-            tracemalloc.start()
+            if traced:
+                tracemalloc.start()
             build_outputs(out, plan=plan, scenario=sc, journal=j, series=None, final=True,
                           n_steps_max=200, plots=False)
-            peak = tracemalloc.get_traced_memory()[1]
-            tracemalloc.stop()
-            peaks[n] = min(peaks.get(n, peak), peak)
+            if traced:
+                peaks[n] = tracemalloc.get_traced_memory()[1]
+                tracemalloc.stop()
         with h5py.File(out / "sweep.h5", "r") as f:
             assert f["points/rmse_xyz"].shape == (n,) and f.attrs["complete"]
-    # 4x the points; the per-point index arrays (a few bytes a point) may grow, nothing else.
+    return peaks
 
+
+def test_output_build_memory_is_flat_in_the_number_of_points(tmp_path):
+    # Issue 5: "memory stays flat in the number of points". The build streams the journal in
+    # blocks (256 points here, 2,048 in use); its Python-level peak must not grow from 2 to 8
+    # blocks' worth of points. Measured in a process of its own: tracemalloc counts every
+    # thread's allocations, and an xdist worker may hold other tests' threads (the session's
+    # Dask cluster: its allocations raised the 2,048-point peak in CI, 65 kB over the 61).
+    code = ("import json, sys; from pathlib import Path; sys.path.insert(0, sys.argv[1]); "
+            "import test_sweep as t; print(json.dumps(t._build_peaks(Path(sys.argv[2]))))")
+    proc = subprocess.run([sys.executable, "-c", code, str(Path(__file__).parent),
+                           str(tmp_path)], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    peaks = {int(k): v for k, v in json.loads(proc.stdout.splitlines()[-1]).items()}
+    # 4x the points; the per-point index arrays (a few bytes a point) may grow, nothing else.
     assert peaks[2_048] < peaks[512] + 40 * 1_536, peaks
 
 
