@@ -302,12 +302,11 @@ def _fly_batched(scs: Sequence[Scenario], design: object, controllers: Sequence[
             dat[pos] = res.diverged_at
             for b, i in enumerate(idx):
                 reasons[i] = res.reasons[b]
-            mets[pos] = batch_metrics(res, tail, band, c)
+            e = np.empty((pos.size, n1))  # |e_xyz| per sample: error_norm's bits
+            mets[pos] = batch_metrics(res, tail, band, c, exyz=e)
             keep = pos < k
             if keep.any():
-                # (y - r)^2 summed over x, y, z in order per sample: error_norm's bits.
-                exyz[pos[keep]] = np.sqrt(np.sum(
-                    (res.y[keep, :, :3] - res.r[keep, :, :3]) ** 2, axis=2))
+                exyz[pos[keep]] = e[keep]
         out[c] = _Part(status=tuple("ok" if o else "diverged" for o in ok.tolist()),
                        diverged_at=dat, reasons=tuple(reasons), metrics=mets, exyz=exyz)
     return out

@@ -76,6 +76,26 @@ def test_batch_metrics_equal_metrics_of_bit_for_bit():
         np.testing.assert_array_equal(m[b], [ref[k] for k in metric_names()])
 
 
+def test_batch_metrics_give_each_flights_error_norm_bit_for_bit():
+    # |e_xyz| per sample comes out of the metrics pass (the Monte Carlo band reads it): equal
+    # to montecarlo.error_norm of each single flight, the diverged one's NaN rows included.
+    from dobc_cli.montecarlo import error_norm
+
+    sc = _scenario(plant={"model": "nonlinear"},
+                   trajectory={"type": "spiral", "radius": 0.1, "ramp_time": 1.0})
+    tip = sc.model_copy(update={"trajectory": sc.trajectory.model_copy(update={"radius": 3.0})})
+    scs = [sc, _with_seed(sc, 9), tip]
+    res = fly_batch(scs)
+    assert res.status.tolist() == [0, 0, 1]
+    e = np.full(res.y.shape[:2], -1.0)
+    batch_metrics(res, 0.5 * sc.duration, sc.metrics.convergence_band, exyz=e)
+    for b, one in enumerate(scs):
+        np.testing.assert_array_equal(e[b], error_norm(simulate(one, design_for(one))))
+    assert np.isnan(e[2, -1])
+    with pytest.raises(ValueError, match="C-contiguous float64"):
+        batch_metrics(res, 0.5 * sc.duration, 0.1, exyz=np.empty((3, 5)))
+
+
 @pytest.mark.parametrize("n", [1, 7, 8, 9, 127, 128, 129, 255, 256, 257, 901, 1000, 4099])
 def test_pairwise_sum_is_numpys(n):
     rng = np.random.default_rng(n)

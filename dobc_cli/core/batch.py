@@ -355,54 +355,56 @@ def _convergence(t, err, band):  # pragma: no cover - jitted
 
 
 @njit
-def metrics_kernel(t, r, y, u, v, vh, x, tail0, band, out):  # pragma: no cover - jitted
-    """Every metric of each flight into ``out (nb, 33)`` (metric_names order) from flight-first
-    arrays ``r, y (nb, N+1, 4)``, ``u, v, vh (nb, N, 4)``, ``x (nb, N+1, 2)`` (phi, theta);
-    ``tail0`` is
-    the first sample of the tail window. The operations of metrics.compute_metrics with its
-    sums replayed by :func:`pairwise_sum`: equal to it bit for bit."""
+def metrics_kernel(t, r, y, u, v, vh, x, tail0, band, out, exyz_out):  # pragma: no cover - jitted
+    """Every metric of each flight into ``out (nb, 33)`` (metric_names order) and ``|e_xyz|``
+    per sample into ``exyz_out (nb, N+1)``, from flight-first arrays ``r, y (nb, N+1, 4)``,
+    ``u, v, vh (nb, N, 4)``, ``x (nb, N+1, 2)`` (phi, theta); ``tail0`` is the first sample of
+    the tail window. The operations of metrics.compute_metrics with its sums replayed by
+    :func:`pairwise_sum`: equal to it bit for bit (and ``exyz_out`` to
+    ``montecarlo.error_norm``'s)."""
     nb, n1 = y.shape[0], y.shape[1]
     n = u.shape[1]
-    col = np.empty(n1)
-    sq = np.empty(n1)
-    exyz = np.empty(n1)
+    # A flight's rows gathered once, channel by channel, contiguous: the batch's views step
+    # over the other flights between samples, and each channel is read several times below.
+    err = np.empty((5, n1))  # y - r per channel, then |e_xyz|
+    ctl = np.empty((8, n))  # u per channel, then v - v_hat
     tilt = np.empty(2 * n1)
+    col = np.empty(n1)
+    sq = np.empty(2 * n1)
     for b in range(nb):
         for i in range(n1):
             e0 = y[b, i, 0] - r[b, i, 0]
             e1 = y[b, i, 1] - r[b, i, 1]
             e2 = y[b, i, 2] - r[b, i, 2]
-            exyz[i] = math.sqrt(((0.0 + e0 * e0) + e1 * e1) + e2 * e2)
-        for c in range(5):
-            if c < 4:
-                for i in range(n1):
-                    col[i] = y[b, i, c] - r[b, i, c]
-            else:
-                for i in range(n1):
-                    col[i] = exyz[i]
-            out[b, c], out[b, 5 + c] = _rms_max_of(col, 0, sq)
-            out[b, 10 + c], out[b, 15 + c] = _rms_max_of(col, tail0, sq)
-            if c < 3:
-                for i in range(n1):
-                    col[i] = abs(col[i])
-                out[b, 21 + c] = _convergence(t, col, band)
-        out[b, 20] = _convergence(t, exyz, band)
-        ucol = col[:n]
-        for c in range(4):
-            for i in range(n):
-                ucol[i] = u[b, i, c]
-            out[b, 24 + c] = _rms_max_of(ucol, 0, sq)[0]
-            for i in range(n):
-                ucol[i] = v[b, i, c] - vh[b, i, c]
-            out[b, 28 + c] = _rms_max_of(ucol, 0, sq)[0]
-        for i in range(n1):
+            err[0, i] = e0
+            err[1, i] = e1
+            err[2, i] = e2
+            err[3, i] = y[b, i, 3] - r[b, i, 3]
+            e = math.sqrt(((0.0 + e0 * e0) + e1 * e1) + e2 * e2)
+            err[4, i] = e
+            exyz_out[b, i] = e
             tilt[2 * i] = x[b, i, 0]
             tilt[2 * i + 1] = x[b, i, 1]
-        out[b, 32] = _rms_max_of(tilt, 0, np.empty(2 * n1))[1]
+        for i in range(n):
+            for c in range(4):
+                ctl[c, i] = u[b, i, c]
+                ctl[4 + c, i] = v[b, i, c] - vh[b, i, c]
+        for c in range(5):
+            out[b, c], out[b, 5 + c] = _rms_max_of(err[c], 0, sq)
+            out[b, 10 + c], out[b, 15 + c] = _rms_max_of(err[c], tail0, sq)
+            if c < 3:
+                for i in range(n1):
+                    col[i] = abs(err[c, i])
+                out[b, 21 + c] = _convergence(t, col, band)
+        out[b, 20] = _convergence(t, err[4], band)
+        for c in range(4):
+            out[b, 24 + c] = _rms_max_of(ctl[c], 0, sq)[0]
+            out[b, 28 + c] = _rms_max_of(ctl[4 + c], 0, sq)[0]
+        out[b, 32] = _rms_max_of(tilt, 0, sq)[1]
 
 
 def batch_metrics(res: BatchResult, tail_start: float, convergence_band: float,
-                  controller: str = "dobc") -> np.ndarray:
+                  controller: str = "dobc", exyz: np.ndarray | None = None) -> np.ndarray:
     """Every metric of each flight, ``(B, len(metric_names()))`` in
     :func:`dobc_cli.scenario.metric_names` order, equal bit for bit to
     :func:`dobc_cli.metrics.compute_metrics` flight by flight (tested) at a fraction of its cost
@@ -417,11 +419,14 @@ def batch_metrics(res: BatchResult, tail_start: float, convergence_band: float,
         Band on ``|e_xyz|`` [m].
     controller : str
         The controller flown (``rmse_vhat_<c>`` is NaN for one without a disturbance estimate).
+    exyz : (B, N+1) ndarray, optional
+        Receives ``|e_xyz|`` per sample [m] of each flight (C-contiguous float64; the bits of
+        :func:`dobc_cli.montecarlo.error_norm`), which the metrics compute anyway.
     """
-    # The batch's flight-first views as they are (the kernel reads each flight's rows in
-    # order, through the strides): copying them contiguous cost 0.1 ms a flight.
+    # The batch's flight-first views as they are (the kernel gathers each flight's rows once,
+    # through the strides): copying them contiguous cost 0.1 ms a flight.
     return _not_applicable(_metrics(res.t, res.r, res.y, res.u, res.v, res.v_hat,
-                                    res.x[:, :, 6:8], tail_start, convergence_band),
+                                    res.x[:, :, 6:8], tail_start, convergence_band, exyz),
                            controller)
 
 
@@ -438,7 +443,8 @@ def _not_applicable(out: np.ndarray, controller: str) -> np.ndarray:
 
 
 def _metrics(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, v: np.ndarray,
-             vh: np.ndarray, x: np.ndarray, tail_start: float, band: float) -> np.ndarray:
+             vh: np.ndarray, x: np.ndarray, tail_start: float, band: float,
+             exyz: np.ndarray | None = None) -> np.ndarray:
     from ..scenario import metric_names
 
     tail = np.flatnonzero(t >= tail_start - 1e-12)
@@ -447,8 +453,12 @@ def _metrics(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, v: np.n
         raise RuntimeError("metrics_kernel computes 33 metrics; metric_names() has "
                            f"{len(metric_names())}")
     out = np.empty((y.shape[0], 33))
+    if exyz is None:
+        exyz = np.empty(y.shape[:2])
+    elif exyz.shape != y.shape[:2] or exyz.dtype != np.float64 or not exyz.flags.c_contiguous:
+        raise ValueError(f"exyz must be a C-contiguous float64 array of shape {y.shape[:2]}")
     with announce("metrics", (metrics_kernel,)):
-        metrics_kernel(t, r, y, u, v, vh, x, tail0, float(band), out)
+        metrics_kernel(t, r, y, u, v, vh, x, tail0, float(band), out, exyz)
     return out
 
 
