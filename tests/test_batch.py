@@ -190,3 +190,22 @@ def test_one_row_of_noise_serves_every_sample_alone_and_batched():
     # The bias is seen at every sample: the measurement is the true output plus the row.
     assert not ra.status.any()
     assert np.allclose(ra.y_meas[:, 5:] - ra.y[:, 5:], row[0, [0, 1, 2, 8]], atol=1e-12)
+
+
+def test_perfect_sensors_fly_one_row_of_zeros_beside_noisy_ones_in_a_batch():
+    # prepare gives perfect sensors one row of zeros (LoopInputs.meas_noise); a batch that
+    # mixes them with noisy flights (a sweep over the noise) gives each its own rows.
+    from dobc_cli.core.simulation import measurement_noise
+
+    quiet = _scenario(plant={"model": "nonlinear"})
+    noisy = quiet.with_values({"sensors.noise.position": 1e-5})
+    d = design_for(quiet)
+    a, b = prepare(quiet, d), prepare(noisy, d)
+    assert a.meas_noise.shape == (1, 12) and not a.meas_noise.any()
+    assert a.meas_noise.flags.writeable  # a read-only array is another compiled type
+    np.testing.assert_array_equal(b.meas_noise, measurement_noise(noisy, 251))
+    np.testing.assert_array_equal(measurement_noise(quiet, 251), np.zeros((251, 12)))
+    res = run_batch([a, b, a, b])
+    for k, sc in enumerate([quiet, noisy, quiet, noisy]):
+        _assert_same(res, k, simulate(sc, d))
+    assert not np.array_equal(res.y_meas[0], res.y_meas[1], equal_nan=True)

@@ -46,7 +46,7 @@ def test_flight_equals_the_golden_kernel_alone_and_batched(key):
     sc = SCENARIOS[name]
     want = GOLDEN[key]
     inp = prepare(sc, design_for(sc), ctrl)
-    got_in = {k: make_golden.digest(getattr(inp, k)) for k in make_golden.INPUTS}
+    got_in = make_golden.input_values(inp)
     assert got_in == want["inputs"], "the prepared inputs differ (not the loop)"
     outs = run_loop_full(inp)
     got = {k: make_golden.digest(np.asarray(v))

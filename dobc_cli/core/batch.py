@@ -169,7 +169,11 @@ def run_batch(inputs: Sequence[LoopInputs], timings: dict[str, float] | None = N
 
     # Inputs flight first (contiguous copies; core.loop gathers them per flight).
     r, v, wind, rdot = stack("r"), stack("v"), stack("wind"), stack("rdot")
-    du0, params, noise = stack("du0"), stack("params"), stack("meas_noise")
+    du0, params = stack("du0"), stack("params")
+    if len({i.meas_noise.shape[0] for i in inputs}) == 1:
+        noise = stack("meas_noise")  # (nb, 1, 12) for perfect sensors: one row serves all
+    else:  # perfect sensors beside noisy ones (a sweep over the noise): every row given
+        noise = np.stack([np.broadcast_to(i.meas_noise, (n + 1, 12)) for i in inputs])
     pcol, pval = _stack_plant(inputs)
     # Uninitialised: the kernel writes every entry.
     x = np.empty((n + 1, nb, 12))

@@ -204,6 +204,20 @@ def measurement_noise(scenario: Scenario, n_samples: int) -> np.ndarray:
     return out
 
 
+def noise_rows(scenario: Scenario, n_samples: int) -> np.ndarray:
+    """The loop's measurement-noise input: :func:`measurement_noise`, or one row of zeros
+    ``(1, 12)`` when the sensors are perfect (no noise, no bias).
+
+    One row serves every sample in the loop bodies (:mod:`.loop`), so a batch of perfect
+    sensors stacks 12 numbers a flight instead of ``12 (N+1)``, and the loop reads them from
+    one cache line. (A fresh writable array: a read-only one is another compiled type.)
+    """
+    sen = scenario.sensors
+    if any(sen.noise.state_sigmas()) or any(sen.bias.position) or sen.bias.yaw:
+        return measurement_noise(scenario, n_samples)
+    return np.zeros((1, N_STATES))
+
+
 def motor_vector(scenario: Scenario) -> np.ndarray:
     """The kernel's motor parameters (:attr:`LoopInputs.motor`); zeros when off."""
     mot, rot = scenario.plant.motors, scenario.plant.rotors

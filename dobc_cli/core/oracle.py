@@ -290,14 +290,17 @@ def _held(i: int, inp: LoopInputs) -> int:
 
 def _loop(inp, n, C, h, hover, max_tilt, max_pos, x, xh, y, u, vh, ym, wr) -> tuple[int, int]:
     """The steps of :func:`run_loop_reference`, filling the outputs in place; (status, step)."""
+    # One row of noise serves every sample (LoopInputs.meas_noise), as in the kernel.
+    noise = (np.broadcast_to(inp.meas_noise, (n + 1, 12)) if inp.meas_noise.shape[0] == 1
+             else inp.meas_noise)
     speeds = np.full(4, inp.motor[5])
     hv = np.array([0, 1])
     for i in range(n):
         y[i] = x[i, MEASURED]
         j = _held(i, inp)
         # Outputs from sample j; the PID's other states from this sample (onboard sensors).
-        meas = x[i] + inp.meas_noise[i]
-        meas[MEASURED] = (x[j] + inp.meas_noise[j])[MEASURED]
+        meas = x[i] + noise[i]
+        meas[MEASURED] = (x[j] + noise[j])[MEASURED]
         ym[i] = meas[MEASURED]
         if inp.ctrl_kind == OBSERVER:
             xr = xh[i].copy()
@@ -341,7 +344,7 @@ def _loop(inp, n, C, h, hover, max_tilt, max_pos, x, xh, y, u, vh, ym, wr) -> tu
             return POSITION, i + 1
     y[n] = x[n, MEASURED]
     j = _held(n, inp)
-    ym[n] = (x[j] + inp.meas_noise[j])[MEASURED]
+    ym[n] = (x[j] + noise[j])[MEASURED]
     return OK, -1
 
 

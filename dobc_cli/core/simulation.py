@@ -53,8 +53,9 @@ from .inputs import (
     _reference_key,
     _reference_rate,
     _start,
-    measurement_noise,
+    measurement_noise,  # noqa: F401 - re-exported (the one-noise-array API of this module)
     motor_vector,
+    noise_rows,
     wind_samples,
 )
 from .kernel import (
@@ -136,7 +137,8 @@ class LoopInputs:
     ``Ad, Bd, Ed`` (the ZOH of the true plant's hover linearisation) are zeros for the
     nonlinear plant, which does not use them. ``meas_noise`` (N+1, 12) is the measurement
     noise plus bias of each sample in state order (the observer-based controllers read the
-    x, y, z, psi columns, the PID all); ``motor`` is ``(enabled, exp(-h/(2 tau)),
+    x, y, z, psi columns, the PID all), or one row that serves every sample (perfect
+    sensors: :func:`prepare` gives one row of zeros); ``motor`` is ``(enabled, exp(-h/(2 tau)),
     exp(-h/tau), rate_limit h/2, rate_limit h, initial rotor speed)`` with h the RK4 substep.
 
     ``K`` is ``(4, nk)``, ``12 <= nk <= nx`` (columns past 12 multiply x_hat[12:nk]); ``Dfb``
@@ -256,7 +258,7 @@ def _flight_inputs(scenario: Scenario) -> dict:
         limits=np.array([scenario.tilt_limit(), lim.max_position_error]),
         rotor=np.array([1.0 if rot.enabled else 0.0, rot.b_t, rot.k_d, rot.d_mm,
                         rot.omega_min**2, rot.omega_max**2]),
-        motor=motor_vector(scenario), meas_noise=measurement_noise(scenario, n + 1),
+        motor=motor_vector(scenario), meas_noise=noise_rows(scenario, n + 1),
         rate_divider=sen.rate_divider, delay=sen.delay,
         frame=HEADING if scenario.controller.frame == "heading" else WORLD)
 

@@ -54,6 +54,18 @@ def digest(a: np.ndarray) -> str:
                           ).hexdigest()[:32]
 
 
+def input_values(inp: object) -> dict[str, str]:
+    """Digests of the prepared inputs as the loop reads them: a one-row ``meas_noise`` (perfect
+    sensors; one row serves every sample, LoopInputs) is digested as its N+1 rows."""
+    out = {}
+    for k in INPUTS:
+        a = np.asarray(getattr(inp, k))
+        if k == "meas_noise" and a.shape[0] == 1:
+            a = np.broadcast_to(a, (inp.r.shape[0], a.shape[1]))
+        out[k] = digest(a)
+    return out
+
+
 def flights() -> list[tuple[str, object]]:
     from dobc_cli.scenario import load_scenario
 
@@ -77,7 +89,7 @@ def record(scenario: object, controller: str) -> dict:
 
     inp = prepare(scenario, design_for(scenario), controller)
     outs = run_loop_full(inp)
-    rec = {"inputs": {k: digest(getattr(inp, k)) for k in INPUTS},
+    rec = {"inputs": input_values(inp),
            "outputs": {k: digest(np.asarray(v)) for k, v in zip(OUTPUTS, outs, strict=True)},
            "status": int(outs[5]), "step": int(outs[6])}
     return rec
