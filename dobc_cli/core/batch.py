@@ -344,6 +344,19 @@ def _rms_max_of(vals, lo, sq):  # pragma: no cover - jitted
 
 
 @njit
+def _max_abs(vals):  # pragma: no cover - jitted
+    """max |.| of ``vals`` over its finite entries, NaN if none (:func:`_rms_max_of`'s)."""
+    mx = 0.0
+    seen = False
+    for z in vals:
+        if math.isfinite(z):
+            seen = True
+            if abs(z) > mx:
+                mx = abs(z)
+    return mx if seen else math.nan
+
+
+@njit
 def _convergence(t, err, band):  # pragma: no cover - jitted
     """metrics.convergence_time: first time after which ``err <= band`` to the end."""
     n = err.shape[0]
@@ -404,7 +417,7 @@ def metrics_kernel(t, r, y, u, v, vh, x, tail0, band, out, exyz_out):  # pragma:
         for c in range(4):
             out[b, 24 + c] = _rms_max_of(ctl[c], 0, sq)[0]
             out[b, 28 + c] = _rms_max_of(ctl[4 + c], 0, sq)[0]
-        out[b, 32] = _rms_max_of(tilt, 0, sq)[1]
+        out[b, 32] = _max_abs(tilt)
 
 
 def batch_metrics(res: BatchResult, tail_start: float, convergence_band: float,
