@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .cachefiles import cache_home, write_entry
 from .core.dynamics import linearise_hover, zoh
 from .design_model import (
     augment_design_model,
@@ -194,8 +195,7 @@ def _cache_file(model: Vehicle, Ts: float, d: tuple, Q: object, R: object, Qo: o
     opts = opts or DesignOptions()
     h.update(json.dumps([__version__, versions, model.model_dump(mode="json"), Ts, list(d),
                          Q, R, Qo, Ro, repr(opts)], sort_keys=True).encode())
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    return base / "dobc" / "designs" / f"{h.hexdigest()[:32]}.npz"
+    return cache_home() / "dobc" / "designs" / f"{h.hexdigest()[:32]}.npz"
 
 
 def _load_cached(path: Path, Ts: float, opts: DesignOptions) -> Design | None:
@@ -240,18 +240,15 @@ def _store(path: Path, design: Design) -> None:
     def arr(a):
         return np.zeros(0) if a is None else a
 
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.npz")
-        lqi = {"lqi_" + k: (getattr(design.lqi, k) if design.lqi is not None else np.zeros(0))
-               for k in _LQI}
-        np.savez(tmp, **{k: getattr(design, k) for k in _ARRAYS},
-                 **{k: arr(getattr(design, k)) for k in _OPTIONAL}, **lqi,
-                 ranks=np.array([design.ctrb_rank, design.obsv_rank]),
-                 L0_error=np.array(design.L0_error), lqi_error=np.array(design.lqi_error))
-        os.replace(tmp, path)
-    except OSError:  # a read-only home is no reason to fail a run
-        pass
+    lqi = {"lqi_" + k: (getattr(design.lqi, k) if design.lqi is not None else np.zeros(0))
+           for k in _LQI}
+    # A read-only home is no reason to fail a run (write_entry ignores an OSError).
+    write_entry(path, lambda tmp: np.savez(
+        tmp, **{k: getattr(design, k) for k in _ARRAYS},
+        **{k: arr(getattr(design, k)) for k in _OPTIONAL}, **lqi,
+        ranks=np.array([design.ctrb_rank, design.obsv_rank]),
+        L0_error=np.array(design.L0_error), lqi_error=np.array(design.lqi_error)),
+        suffix=".tmp.npz")  # np.savez appends .npz to a name without it
 
 
 @lru_cache(maxsize=64)

@@ -15,7 +15,7 @@ PKG = Path(__file__).resolve().parents[1] / "dobc_cli"
 
 LAYERS = [
     ("foundations", {"errors", "conventions", "safe_yaml", "outpaths", "dryden",
-                     "reference_file", "dirlock", "argcheck"}),
+                     "reference_file", "dirlock", "argcheck", "cachefiles"}),
     ("scenario", {"scenario"}),
     ("numerics", {"disturbance", "trajectory", "design", "design_model", "baselines", "core",
                   "metrics",

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..cachefiles import cache_home, write_entry
 from .finding import Finding
 
 #: Bump when the entry layout changes.
@@ -74,8 +75,7 @@ def advice_file(scenario: object, design: object) -> Path | None:
         return None
     h.update(scenario.model_dump_json().encode())
     _feed(h, design)
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    return base / "dobc" / "advice" / f"{h.hexdigest()[:32]}.pkl"
+    return cache_home() / "dobc" / "advice" / f"{h.hexdigest()[:32]}.pkl"
 
 
 def load(path: Path) -> tuple[Finding, ...] | None:
@@ -100,14 +100,9 @@ def load(path: Path) -> tuple[Finding, ...] | None:
 def store(path: Path, findings: tuple[Finding, ...]) -> None:
     """Keep ``findings`` at ``path`` (atomically; nothing when the directory is read-only)."""
     rows = [(f.code, f.severity, f.message, dict(f.predicted)) for f in findings]
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
+
+    def write(tmp: Path) -> None:
         with open(tmp, "wb") as f:
             pickle.dump((_FORMAT, rows), f, protocol=pickle.HIGHEST_PROTOCOL)
-        os.replace(tmp, path)
-    except (OSError, pickle.PicklingError, TypeError):
-        try:
-            tmp.unlink()
-        except OSError:
-            pass
+
+    write_entry(path, write, errors=(OSError, pickle.PicklingError, TypeError))

@@ -36,6 +36,8 @@ from pathlib import Path
 import numba
 from numba.core.caching import CompileResultCacheImpl, FunctionCache, _CacheLocator
 
+from ..cachefiles import cache_home
+
 _CORE = Path(__file__).resolve().parent
 #: The source files whose text is compiled into the kernels (the key of the cache directory).
 SOURCES = (*sorted(p.name for p in _CORE.glob("*.py")), "../conventions.py")
@@ -62,8 +64,7 @@ def cache_root() -> Path:
     env = os.environ.get("NUMBA_CACHE_DIR")
     if env:
         return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "dobc" / "numba"
+    return cache_home() / "dobc" / "numba"
 
 
 def cache_dir() -> Path:
