@@ -135,14 +135,17 @@ def run_chunk(plan: SweepPlan, indices: Sequence[int], save_series: bool, *,
         status[j, c] = FAILED
         reasons[(j, c)] = f"{type(e).__name__}: {e}"
 
-    def record(j: int, c: int, res: object, m: np.ndarray) -> None:
+    def record(j: int, c: int, m: np.ndarray, code: int, at: float, reason: str,
+               flight: object) -> None:
+        """Point j, controller c: its metrics, status code, divergence time and reason; with
+        --save-series also the series of ``flight`` (its SimResult)."""
         mets[j, c] = m
-        status[j, c] = {"ok": OK, "failed": FAILED}.get(res.status, DIVERGED)
-        dat[j, c] = res.diverged_at
-        if res.diverged_reason:
-            reasons[(j, c)] = res.diverged_reason
+        status[j, c] = code
+        dat[j, c] = at
+        if reason:
+            reasons[(j, c)] = reason
         if save_series:
-            packed[(j, c)] = pack_series(int(indices[j]) * nc + c, res)
+            packed[(j, c)] = pack_series(int(indices[j]) * nc + c, flight)
 
     # Every listed controller flies each point (the same scenario and realisation): the
     # built-ins prepared here (the point's reference, disturbance, wind and noise once for all
@@ -168,7 +171,9 @@ def run_chunk(plan: SweepPlan, indices: Sequence[int], save_series: bool, *,
                 continue
             try:
                 res = simulate(sc, design, controller)
-                record(j, c, res, flight_metrics(res, sc.metrics, sc.duration))
+                record(j, c, flight_metrics(res, sc.metrics, sc.duration),
+                       {"ok": OK, "failed": FAILED}.get(res.status, DIVERGED),
+                       res.diverged_at, res.diverged_reason, res)
             except Exception as e:
                 failed(j, c, e)
         if not built_in:
@@ -200,15 +205,9 @@ def run_chunk(plan: SweepPlan, indices: Sequence[int], save_series: bool, *,
             vals[ks] = batch_metrics(res, tail, band, ctrl)[ks]
         for k, q in enumerate(pos):
             j, c, _ = slots[q]
-            if save_series:
-                record(j, c, res.flight(k, plan.controllers[c]), vals[k])
-                continue
-            # As record() of res.flight(k): the same values, without building the flight.
-            mets[j, c] = vals[k]
-            status[j, c] = DIVERGED if res.status[k] else OK
-            dat[j, c] = res.diverged_at[k]
-            if res.reasons[k]:
-                reasons[(j, c)] = res.reasons[k]
+            # The values res.flight(k) carries, read without building it but to save it.
+            record(j, c, vals[k], DIVERGED if res.status[k] else OK, res.diverged_at[k],
+                   res.reasons[k], res.flight(k, plan.controllers[c]) if save_series else None)
     series: list[bytes] | None = None
     if save_series:
         series = [packed.get((j, c), b"") for j in range(n) for c in range(nc)]
