@@ -347,31 +347,23 @@ _BASE_MEMO: dict[str, tuple[Scenario, dict]] = {}
 def _copy_along(data: dict, raw: dict, parts: list[str]) -> None:
     """Make ``data[parts[0]]`` a copy of ``raw``'s section in which every mapping along
     ``parts`` is its own (shallow copies), so that setting the path changes no part of
-    ``raw``; a non-mapping met on the way is copied whole (:func:`_plain_copy`). Cheaper than
-    copying the whole section for every grid point, and the same mapping once set."""
+    ``raw``. Cheaper than copying the whole section for every grid point, and the same mapping
+    once set. Nothing else is copied: the value at the path's end (and a one-part path's
+    section) is replaced by :func:`_set_path` at once, and a non-mapping met on the way is
+    replaced (None: a new section) or refused by it, never changed."""
+    if len(parts) < 2:
+        return
     head = parts[0]
     if head not in data:
         sec = raw.get(head)
-        data[head] = dict(sec) if isinstance(sec, dict) else _plain_copy(sec)
+        data[head] = dict(sec) if isinstance(sec, dict) else sec
     node = data[head]
     for key in parts[1:-1]:
-        if not isinstance(node, dict) or key not in node:
+        child = node.get(key) if isinstance(node, dict) else None
+        if not isinstance(child, dict):
             return
-        child = node[key]
-        node[key] = dict(child) if isinstance(child, dict) else _plain_copy(child)
+        node[key] = dict(child)
         node = node[key]
-    if isinstance(node, dict) and parts[-1] in node and not isinstance(node[parts[-1]], dict):
-        node[parts[-1]] = _plain_copy(node[parts[-1]])
-
-
-def _plain_copy(v: object) -> object:
-    """A deep copy of JSON data (dicts, lists, scalars): ``copy.deepcopy``'s result at a
-    fifth of its cost (no memo; JSON has no shared or cyclic parts)."""
-    if isinstance(v, dict):
-        return {k: _plain_copy(x) for k, x in v.items()}
-    if isinstance(v, list):
-        return [_plain_copy(x) for x in v]
-    return v
 
 
 def _grid_scenario(plan: SweepPlan, g: int) -> Scenario:
