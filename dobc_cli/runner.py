@@ -227,13 +227,17 @@ def _run(scenario: Scenario, out: Path, *, write: bool, plots: bool, progress,
         tail, band = metric_window(scenario.metrics, scenario.duration)
         prepared["prov"] = provenance(tail_start=tail, convergence_band=band)
         prepared["cfg"] = scenario.to_yaml()
-        # The writers' own imports (h5py; the paired tables' binomial kernels, the tables'
-        # rich): loaded now rather than after the flights.
-        for name in ("h5py", "scipy.special._ufuncs", ".results.paired", ".results.tables"):
+        # The writers' own imports (h5py; the tables' rich; the paired tables' and what they
+        # compute with, for more than one controller): loaded now rather than after the flights.
+        for name in ("h5py", ".results.tables"):
             try:
                 importlib.import_module(name, __package__)
             except ImportError:  # pragma: no cover - imported (and reported) where used
                 pass
+        if len(scenario.controllers) > 1:
+            from .results.paired import preload
+
+            preload()
 
     if scenario.seeds is None:
         design, runs, metrics = simulate_scenario(scenario)

@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -32,17 +33,34 @@ CONFIDENCE = 0.95
 Z_CONFIDENCE = 1.959963984540054
 
 
+@lru_cache(maxsize=1)
+def _kernels() -> tuple | None:
+    """scipy.special's Boost binomial kernels ``(_binom_pmf, _binom_cdf, _binom_sf)`` (private
+    names), or None for a SciPy without them; imported on first use (~0.15 s beyond numpy)."""
+    try:
+        from scipy.special._ufuncs import _binom_cdf, _binom_pmf, _binom_sf
+    except ImportError:
+        return None
+    return _binom_pmf, _binom_cdf, _binom_sf
+
+
+def preload() -> None:
+    """Import what the comparisons compute with now (``dobc run`` calls it while the seeds
+    fly, so that writing the paired tables does not wait for scipy.special)."""
+    _kernels()
+
+
 def _binomial(n: int) -> tuple:
     """``(pmf, cdf, sf)`` of Binomial(n, 1/2) at one point, as ``scipy.stats.binom``'s
     (the same Boost kernels, the same support and clipping), without importing scipy.stats
     (~1.7 s: a third of a 1000-seed ``dobc run``)."""
-    try:
-        from scipy.special._ufuncs import _binom_cdf, _binom_pmf, _binom_sf
-    except ImportError:  # a SciPy without these private kernels: scipy.stats itself (slow)
+    kernels = _kernels()
+    if kernels is None:  # a SciPy without these private kernels: scipy.stats itself (slow)
         from scipy.stats import binom
 
         return (lambda x: float(binom.pmf(x, n, 0.5)), lambda x: float(binom.cdf(x, n, 0.5)),
                 lambda x: float(binom.sf(x, n, 0.5)))
+    _binom_pmf, _binom_cdf, _binom_sf = kernels
 
     def pmf(x: float) -> float:
         if not 0 <= x <= n or math.floor(x) != x:
