@@ -380,13 +380,16 @@ def discretise(params: DrydenParams, dt: float) -> DiscreteDryden:
     """
     params = _check_params(params)
     dt = _real("dt", dt, minimum=0.0, inclusive=False)
-    return _discretise(params, dt)
+    return _discretise(params, dt)[0]
 
 
 @lru_cache(maxsize=64)
-def _discretise(params: DrydenParams, dt: float) -> DiscreteDryden:
-    # Memoised: a Monte Carlo sweep draws new gusts per seed from the same filters; the arrays
-    # are read-only, so sharing them is safe.
+def _discretise(params: DrydenParams, dt: float) -> tuple[DiscreteDryden, np.ndarray]:
+    """:func:`discretise` of checked arguments, and ``_lower_factor(P0)``: the first sample's
+    covariance factor, the same for every seed.
+
+    Memoised: a Monte Carlo sweep draws new gusts per seed from the same filters; the arrays
+    are read-only, so sharing them is safe."""
     q = WHITE_NOISE_INTENSITY
     phis, lqs, p0s, cs = [], [], [], []
     for a, b, c in shaping_filters(params):
@@ -423,18 +426,10 @@ def _discretise(params: DrydenParams, dt: float) -> DiscreteDryden:
         col += c.shape[1]
     arrays = [scipy.linalg.block_diag(*blocks) for blocks in (phis, lqs, p0s)]
     phi_full, lq_full, p0_full = arrays
-    for arr in (phi_full, lq_full, c_full, p0_full):
+    p0_low = _lower_factor(p0_full)
+    for arr in (phi_full, lq_full, c_full, p0_full, p0_low):
         arr.setflags(write=False)
-    return DiscreteDryden(Phi=phi_full, Lq=lq_full, C=c_full, P0=p0_full, dt=dt)
-
-
-@lru_cache(maxsize=64)
-def _stationary_factor(params: DrydenParams, dt: float) -> np.ndarray:
-    """``_lower_factor(P0)`` of :func:`discretise` (memoised with it, read-only): the first
-    sample's covariance factor, the same for every seed."""
-    low = _lower_factor(_discretise(params, dt).P0)
-    low.setflags(write=False)
-    return low
+    return DiscreteDryden(Phi=phi_full, Lq=lq_full, C=c_full, P0=p0_full, dt=dt), p0_low
 
 
 @numba.njit(cache=True)
@@ -492,13 +487,13 @@ def generate(
     if not isinstance(rng, np.random.Generator):
         raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
     n_samples = int(n_samples)
-    disc = discretise(params, dt)
+    disc, p0_low = _discretise(params, dt)  # the arguments checked above
     n = disc.Phi.shape[0]
     z = rng.standard_normal((n_samples, n))
     gusts = np.zeros((n_samples, 3))
     if n_samples == 0:
         return gusts
-    x0 = _stationary_factor(params, dt) @ z[0]
+    x0 = p0_low @ z[0]
     drive = z[1:] @ disc.Lq.T  # drive[k] = Lq e[k], the noise entering x[k+1]
     x = np.empty((n_samples, n))
     x[0] = x0
