@@ -7,11 +7,14 @@ matrix to its threads, so ``scipy.linalg.expm`` of the advisor's tilted plant to
 with two threads on the 2-core machine and 0.10 ms with one -- 15 ms with two on a loaded
 machine, where the second thread waits for a core. :func:`single_threaded_blas` runs a block
 with one thread per OpenBLAS and restores the counts; :func:`limit_blas_once` sets it for good
-(a pool worker).
+(a pool worker). Both leave OpenBLAS alone where the user asked for more threads
+(``OPENBLAS_NUM_THREADS``, else ``GOTO_NUM_THREADS``, else ``OMP_NUM_THREADS``: OpenBLAS's own
+order), as the command line's default does (:mod:`dobc_cli.cli.common`).
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
@@ -23,6 +26,25 @@ _BLAS_SUFFIXES = ("", "64_")
 
 
 _BLAS_LIMITED = False
+
+#: The environment variables OpenBLAS reads its thread count from, first set (> 0) first.
+THREAD_VARS = ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS")
+
+
+def user_blas_threads() -> int | None:
+    """The OpenBLAS thread count the user set in the environment (:data:`THREAD_VARS`, the
+    first positive one, as OpenBLAS reads it: ``OMP_NUM_THREADS=4,2`` is 4), or None."""
+    for var in THREAD_VARS:
+        head = os.environ.get(var, "").split(",")[0].strip()
+        if head.isdigit() and int(head) > 0:
+            return int(head)
+    return None
+
+
+def _leave_alone() -> bool:
+    """The user asked for more than one thread: dobc does not override it."""
+    n = user_blas_threads()
+    return n is not None and n > 1
 
 
 def set_blas_threads(n: int) -> list[tuple[Callable[[int], Any], int]]:
@@ -74,9 +96,9 @@ def set_blas_threads(n: int) -> list[tuple[Callable[[int], Any], int]]:
 
 
 def limit_blas_once() -> None:
-    """Single-threaded BLAS in this (worker) process, once."""
+    """Single-threaded BLAS in this (worker) process, once (unless the user asked for more)."""
     global _BLAS_LIMITED
-    if not _BLAS_LIMITED:
+    if not _BLAS_LIMITED and not _leave_alone():
         import scipy.linalg  # noqa: F401 - load scipy's OpenBLAS before limiting it
 
         set_blas_threads(1)
@@ -86,7 +108,11 @@ def limit_blas_once() -> None:
 @contextmanager
 def single_threaded_blas() -> Iterator[None]:
     """Run the block with one thread per OpenBLAS (numpy's and scipy's, loaded first), then
-    restore the previous counts (nothing changes where none is found)."""
+    restore the previous counts (nothing changes where none is found, or where the user asked
+    for more threads: :func:`user_blas_threads`)."""
+    if _leave_alone():
+        yield
+        return
     import scipy.linalg  # noqa: F401 - load scipy's OpenBLAS too, so that both are limited
 
     prev = set_blas_threads(1)
