@@ -76,6 +76,26 @@ def test_batch_metrics_equal_metrics_of_bit_for_bit():
         np.testing.assert_array_equal(m[b], [ref[k] for k in metric_names()])
 
 
+def test_batch_metrics_give_each_flights_error_norm_bit_for_bit():
+    # |e_xyz| per sample comes out of the metrics pass (the Monte Carlo band reads it): equal
+    # to montecarlo.error_norm of each single flight, the diverged one's NaN rows included.
+    from dobc_cli.montecarlo import error_norm
+
+    sc = _scenario(plant={"model": "nonlinear"},
+                   trajectory={"type": "spiral", "radius": 0.1, "ramp_time": 1.0})
+    tip = sc.model_copy(update={"trajectory": sc.trajectory.model_copy(update={"radius": 3.0})})
+    scs = [sc, _with_seed(sc, 9), tip]
+    res = fly_batch(scs)
+    assert res.status.tolist() == [0, 0, 1]
+    e = np.full(res.y.shape[:2], -1.0)
+    batch_metrics(res, 0.5 * sc.duration, sc.metrics.convergence_band, exyz=e)
+    for b, one in enumerate(scs):
+        np.testing.assert_array_equal(e[b], error_norm(simulate(one, design_for(one))))
+    assert np.isnan(e[2, -1])
+    with pytest.raises(ValueError, match="C-contiguous float64"):
+        batch_metrics(res, 0.5 * sc.duration, 0.1, exyz=np.empty((3, 5)))
+
+
 @pytest.mark.parametrize("n", [1, 7, 8, 9, 127, 128, 129, 255, 256, 257, 901, 1000, 4099])
 def test_pairwise_sum_is_numpys(n):
     rng = np.random.default_rng(n)
@@ -170,3 +190,22 @@ def test_one_row_of_noise_serves_every_sample_alone_and_batched():
     # The bias is seen at every sample: the measurement is the true output plus the row.
     assert not ra.status.any()
     assert np.allclose(ra.y_meas[:, 5:] - ra.y[:, 5:], row[0, [0, 1, 2, 8]], atol=1e-12)
+
+
+def test_perfect_sensors_fly_one_row_of_zeros_beside_noisy_ones_in_a_batch():
+    # prepare gives perfect sensors one row of zeros (LoopInputs.meas_noise); a batch that
+    # mixes them with noisy flights (a sweep over the noise) gives each its own rows.
+    from dobc_cli.core.simulation import measurement_noise
+
+    quiet = _scenario(plant={"model": "nonlinear"})
+    noisy = quiet.with_values({"sensors.noise.position": 1e-5})
+    d = design_for(quiet)
+    a, b = prepare(quiet, d), prepare(noisy, d)
+    assert a.meas_noise.shape == (1, 12) and not a.meas_noise.any()
+    assert a.meas_noise.flags.writeable  # a read-only array is another compiled type
+    np.testing.assert_array_equal(b.meas_noise, measurement_noise(noisy, 251))
+    np.testing.assert_array_equal(measurement_noise(quiet, 251), np.zeros((251, 12)))
+    res = run_batch([a, b, a, b])
+    for k, sc in enumerate([quiet, noisy, quiet, noisy]):
+        _assert_same(res, k, simulate(sc, d))
+    assert not np.array_equal(res.y_meas[0], res.y_meas[1], equal_nan=True)
