@@ -240,15 +240,17 @@ def _store(path: Path, design: Design) -> None:
     def arr(a):
         return np.zeros(0) if a is None else a
 
-    lqi = {"lqi_" + k: (getattr(design.lqi, k) if design.lqi is not None else np.zeros(0))
-           for k in _LQI}
-    # A read-only home is no reason to fail a run (write_entry ignores an OSError).
-    write_entry(path, lambda tmp: np.savez(
-        tmp, **{k: getattr(design, k) for k in _ARRAYS},
-        **{k: arr(getattr(design, k)) for k in _OPTIONAL}, **lqi,
-        ranks=np.array([design.ctrb_rank, design.obsv_rank]),
-        L0_error=np.array(design.L0_error), lqi_error=np.array(design.lqi_error)),
-        suffix=".tmp.npz")  # np.savez appends .npz to a name without it
+    def write(tmp: Path) -> None:
+        lqi = {"lqi_" + k: (getattr(design.lqi, k) if design.lqi is not None else np.zeros(0))
+               for k in _LQI}
+        np.savez(tmp, **{k: getattr(design, k) for k in _ARRAYS},
+                 **{k: arr(getattr(design, k)) for k in _OPTIONAL}, **lqi,
+                 ranks=np.array([design.ctrb_rank, design.obsv_rank]),
+                 L0_error=np.array(design.L0_error), lqi_error=np.array(design.lqi_error))
+
+    # A read-only home is no reason to fail a run (write_entry ignores an OSError); the
+    # temporary name ends in .npz, which np.savez would append to any other.
+    write_entry(path, write, suffix=".tmp.npz")
 
 
 @lru_cache(maxsize=64)
