@@ -440,12 +440,56 @@ def _propagate(phi: np.ndarray, drive: np.ndarray, x: np.ndarray) -> None:  # pr
     thousand samples; a new seed in a Monte-Carlo sweep pays this, not a NumPy call per sample.
     """
     n = x.shape[1]
+    if n == 5:  # the full model (u, v, w): the state in registers, the same sums in order
+        _propagate5(phi, drive, x)
+        return
     for k in range(x.shape[0] - 1):
         for i in range(n):
             acc = drive[k, i]
             for j in range(n):
                 acc += phi[i, j] * x[k, j]
             x[k + 1, i] = acc
+
+
+@numba.njit(cache=True)
+def _propagate5(phi: np.ndarray, drive: np.ndarray, x: np.ndarray) -> None:  # pragma: no cover
+    """:func:`_propagate` of a 5-state filter, term for term (``acc = drive; acc += Phi[i, j]
+    x[j]`` for j in order): the state kept in locals, so the five rows' sums run side by side
+    instead of one after the other through memory (3-4x faster, the same bits)."""
+    p00, p01, p02, p03, p04 = phi[0, 0], phi[0, 1], phi[0, 2], phi[0, 3], phi[0, 4]
+    p10, p11, p12, p13, p14 = phi[1, 0], phi[1, 1], phi[1, 2], phi[1, 3], phi[1, 4]
+    p20, p21, p22, p23, p24 = phi[2, 0], phi[2, 1], phi[2, 2], phi[2, 3], phi[2, 4]
+    p30, p31, p32, p33, p34 = phi[3, 0], phi[3, 1], phi[3, 2], phi[3, 3], phi[3, 4]
+    p40, p41, p42, p43, p44 = phi[4, 0], phi[4, 1], phi[4, 2], phi[4, 3], phi[4, 4]
+    s0, s1, s2, s3, s4 = x[0, 0], x[0, 1], x[0, 2], x[0, 3], x[0, 4]
+    for k in range(x.shape[0] - 1):
+        a0 = drive[k, 0] + p00 * s0
+        a1 = drive[k, 1] + p10 * s0
+        a2 = drive[k, 2] + p20 * s0
+        a3 = drive[k, 3] + p30 * s0
+        a4 = drive[k, 4] + p40 * s0
+        a0 += p01 * s1
+        a1 += p11 * s1
+        a2 += p21 * s1
+        a3 += p31 * s1
+        a4 += p41 * s1
+        a0 += p02 * s2
+        a1 += p12 * s2
+        a2 += p22 * s2
+        a3 += p32 * s2
+        a4 += p42 * s2
+        a0 += p03 * s3
+        a1 += p13 * s3
+        a2 += p23 * s3
+        a3 += p33 * s3
+        a4 += p43 * s3
+        a0 += p04 * s4
+        a1 += p14 * s4
+        a2 += p24 * s4
+        a3 += p34 * s4
+        a4 += p44 * s4
+        x[k + 1, 0], x[k + 1, 1], x[k + 1, 2], x[k + 1, 3], x[k + 1, 4] = a0, a1, a2, a3, a4
+        s0, s1, s2, s3, s4 = a0, a1, a2, a3, a4
 
 
 def generate(

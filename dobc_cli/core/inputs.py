@@ -111,15 +111,16 @@ def _gust_model(w: Wind) -> tuple[object, np.ndarray | None]:
 def _wind(w: Wind, gust: int | tuple | None, n_samples: int, Ts: float) -> np.ndarray:
     if not w.enabled:
         return np.zeros((n_samples, 3))
-    out = np.tile(np.asarray(w.mean, dtype=float), (n_samples, 1))
     from ..dryden import generate
 
     params, rot = _gust_model(w)
     seed = gust if isinstance(gust, int) else np.random.SeedSequence(list(gust))
     gusts = generate(params, Ts, n_samples, np.random.default_rng(seed))
-    # The identity case adds the gusts unrotated, so a wind along x is bit-identical to before.
-    out += gusts if rot is None else gusts @ rot.T
-    return np.ascontiguousarray(out)
+    # The gusts plus the mean, entry by entry (the bits of the mean tiled plus the gusts:
+    # addition commutes). The identity case adds the gusts unrotated, so a wind along x is
+    # bit-identical to before.
+    return np.ascontiguousarray((gusts if rot is None else gusts @ rot.T)
+                                + np.asarray(w.mean, dtype=float))
 
 
 @lru_cache(maxsize=_CACHE_SIZE)
