@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -120,11 +121,11 @@ class SeedTable:
         (``divergence_rate_low``, ``divergence_rate_high``) and ``n_seeds``. (Computed once
         per table -- the writers, the checks and the CLI each ask -- and handed out as a new
         dict each time.)"""
-        stats = self.__dict__.get("_statistics")
-        if stats is None:
-            stats = seed_statistics(self.metrics, self.n_diverged, len(self.status))
-            object.__setattr__(self, "_statistics", stats)
-        return dict(stats)
+        return dict(self._statistics)
+
+    @cached_property
+    def _statistics(self) -> dict[str, float]:
+        return seed_statistics(self.metrics, self.n_diverged, len(self.status))
 
 
 def seed_statistics(metrics: dict[str, np.ndarray], n_diverged: int, n: int) -> dict[str, float]:
