@@ -182,15 +182,19 @@ def notice_ahead(kinds: tuple[str, ...], stream: object = None) -> bool:
     so the notice is its first line on a cold cache (the advisor's findings follow) and
     nothing on a warm one. The time said is the sum over the kinds that will compile; the
     spinner and the timing stay with :func:`announce`. Returns whether it printed."""
-    global _said
     if _said:
         return False
     cold = [k for k in dict.fromkeys(kinds) if not is_cached(kernel(k))]
-    if not cold:
+    return bool(cold) and _say(sum(expected_seconds(k) for k in cold), stream or sys.stderr)
+
+
+def _say(seconds: float, stream: object) -> bool:
+    """Print the notice unless this process did (:func:`notice_ahead`, :func:`announce`)."""
+    global _said
+    if _said:
         return False
-    secs = sum(expected_seconds(k) for k in cold)
     _said = True
-    print(_notice(secs), file=stream or sys.stderr, flush=True)
+    print(_notice(seconds), file=stream, flush=True)
     return True
 
 
@@ -200,15 +204,12 @@ def announce(what: str, dispatchers: tuple, stream: object = None):
     neither compiled nor cached, print the notice on stderr (unless :func:`notice_ahead`
     did) and a spinner on a terminal before the body compiles them, and record how long it
     took. Once per ``what`` and process (an inner ``announce`` of the same kind is silent)."""
-    global _said
     if what in _timed or all(is_cached(d) for d in dispatchers):
         yield
         return
     _timed.add(what)
     out = stream or sys.stderr
-    if not _said:
-        _said = True
-        print(_notice(expected_seconds(what)), file=out, flush=True)
+    _say(expected_seconds(what), out)
     stop = threading.Event()
     spin = None
     if getattr(out, "isatty", lambda: False)() and os.environ.get("TERM") != "dumb":
