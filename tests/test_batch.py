@@ -92,8 +92,12 @@ def test_batch_metrics_give_each_flights_error_norm_bit_for_bit():
     for b, one in enumerate(scs):
         np.testing.assert_array_equal(e[b], error_norm(simulate(one, design_for(one))))
     assert np.isnan(e[2, -1])
-    with pytest.raises(ValueError, match="C-contiguous float64"):
+    with pytest.raises(ValueError, match="writable C-contiguous float64"):
         batch_metrics(res, 0.5 * sc.duration, 0.1, exyz=np.empty((3, 5)))
+    frozen = np.empty(res.y.shape[:2])
+    frozen.setflags(write=False)
+    with pytest.raises(ValueError, match="writable"):
+        batch_metrics(res, 0.5 * sc.duration, 0.1, exyz=frozen)
 
 
 @pytest.mark.parametrize("n", [1, 7, 8, 9, 127, 128, 129, 255, 256, 257, 901, 1000, 4099])

@@ -15,7 +15,8 @@ NOTICE = "compiling the simulation kernels once (about "
 #: Compiled only by batched flights, sweeps and seeds (core.batch; the lanes of core.loop).
 BATCH_ONLY = {"dobc_cli.core.batch.metrics_kernel", "dobc_cli.core.batch.pairwise_sum",
               "dobc_cli.core.batch._block_sum", "dobc_cli.core.batch._rms_max_of",
-              "dobc_cli.core.batch._convergence", "dobc_cli.core.lanes.flight_lanes",
+              "dobc_cli.core.batch._convergence", "dobc_cli.core.batch._max_abs",
+              "dobc_cli.core.lanes.flight_lanes",
               "dobc_cli.core.lanes._move_lane", "dobc_cli.core.dynamics.rk4_lanes",
               "dobc_cli.core.dynamics._rk4_lane_step", "dobc_cli.core.dynamics._lane_stage"}
 

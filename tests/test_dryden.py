@@ -457,3 +457,25 @@ def test_bad_rng_and_params_types_raise() -> None:
 def test_bad_omega_raises(omega: np.ndarray, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         psd(make_params("mil-f-8785c"), omega)
+
+
+@pytest.mark.parametrize("n", [1, 3, 5, 6])
+def test_propagate_is_the_recursion_term_for_term(n: int) -> None:
+    # x[k+1, i] = drive[k, i] + Phi[i, 0] x[k, 0] + ... in that order, in Python floats: the
+    # compiled recursion (and its 5-state form, which keeps the state in registers) gives
+    # these bits exactly.
+    rng = np.random.default_rng(n)
+    phi = rng.uniform(-0.6, 0.6, (n, n))
+    drive = rng.standard_normal((300, n)) * 10.0 ** rng.uniform(-6, 2, (300, n))
+    x = np.empty((301, n))
+    x[0] = rng.standard_normal(n)
+    want = [list(x[0])]
+    for k in range(300):
+        want.append([])
+        for i in range(n):
+            acc = float(drive[k, i])
+            for j in range(n):
+                acc += float(phi[i, j]) * want[k][j]
+            want[k + 1].append(acc)
+    dryden._propagate(phi, drive, x)
+    assert np.array_equal(x, np.array(want))

@@ -387,7 +387,7 @@ def metrics_kernel(t, r, y, u, v, vh, x, tail0, band, out, exyz_out):  # pragma:
     ctl = np.empty((8, n))  # u per channel, then v - v_hat
     tilt = np.empty(2 * n1)
     col = np.empty(n1)
-    sq = np.empty(2 * n1)
+    sq = np.empty(n1)
     for b in range(nb):
         for i in range(n1):
             e0 = y[b, i, 0] - r[b, i, 0]
@@ -472,8 +472,10 @@ def _metrics(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, v: np.n
     out = np.empty((y.shape[0], 33))
     if exyz is None:
         exyz = np.empty(y.shape[:2])
-    elif exyz.shape != y.shape[:2] or exyz.dtype != np.float64 or not exyz.flags.c_contiguous:
-        raise ValueError(f"exyz must be a C-contiguous float64 array of shape {y.shape[:2]}")
+    elif (exyz.shape != y.shape[:2] or exyz.dtype != np.float64
+          or not (exyz.flags.c_contiguous and exyz.flags.writeable)):
+        raise ValueError("exyz must be a writable C-contiguous float64 array of shape "
+                         f"{y.shape[:2]}")
     with announce("metrics", (metrics_kernel,)):
         metrics_kernel(t, r, y, u, v, vh, x, tail0, float(band), out, exyz)
     return out

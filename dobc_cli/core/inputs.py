@@ -194,6 +194,8 @@ def measurement_noise(scenario: Scenario, n_samples: int) -> np.ndarray:
     """
     sen = scenario.sensors
     out = np.zeros((n_samples, N_STATES))
+    if perfect_sensors(sen):
+        return out
     sig = np.array(sen.noise.state_sigmas())
     if sig.any():
         seed = scenario.sensor_seed()
@@ -213,10 +215,16 @@ def noise_rows(scenario: Scenario, n_samples: int) -> np.ndarray:
     sensors stacks 12 numbers a flight instead of ``12 (N+1)``, and the loop reads them from
     one cache line. (A fresh writable array: a read-only one is another compiled type.)
     """
-    sen = scenario.sensors
-    if any(sen.noise.state_sigmas()) or any(sen.bias.position) or sen.bias.yaw:
-        return measurement_noise(scenario, n_samples)
-    return np.zeros((1, N_STATES))
+    if perfect_sensors(scenario.sensors):
+        return np.zeros((1, N_STATES))
+    return measurement_noise(scenario, n_samples)
+
+
+def perfect_sensors(sensors: object) -> bool:
+    """No measurement noise and no bias (the one test of :func:`measurement_noise` and
+    :func:`noise_rows`)."""
+    return not (any(sensors.noise.state_sigmas()) or any(sensors.bias.position)
+                or sensors.bias.yaw)
 
 
 def motor_vector(scenario: Scenario) -> np.ndarray:

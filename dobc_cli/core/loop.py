@@ -68,8 +68,9 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
     plant's ``[Ad | Bd | Ed]``, padded with zero entries to a common width), ``du0 (nb, 4)``,
     ``params (nb, 8)``, and flight first (each flight's own array, stacked by plain copies):
     ``rdot, r (nb, N+1, 4)`` (``rdot`` read by the PID only; one row when it is not), ``v (nb,
-    N, 4)``, ``wind (nb, N+1, 3)``, ``meas_noise (nb, N+1, 12)`` (or one flight's ``(1, N+1,
-    12)`` or one row ``(1, 1, 12)`` for every flight and sample); outputs, sample first (a
+    N, 4)``, ``wind (nb, N+1, 3)``, ``meas_noise (nb, N+1, 12)`` (or one row per flight ``(nb, 1,
+    12)``, one flight's ``(1, N+1, 12)`` or one row ``(1, 1, 12)`` for every flight and
+    sample); outputs, sample first (a
     sample's rows of every flight together): ``x (N+1, nb, 12)``, ``xh (N+1, nb, nx)``, ``y, ym
     (N+1, nb, 4)``, ``u, vh, wr (N, nb, 4)``, ``sat (N, nb)``,
     every entry written (NaN, and 0 in ``sat``, from a flight's divergence on), so they may be
