@@ -64,12 +64,17 @@ def test_flights_of_different_plants_and_a_divergence_in_one_batch():
         _assert_same(res, b, simulate(sc, design_for(sc)))
 
 
-def test_batch_metrics_equal_metrics_of_bit_for_bit():
+def _spiral_batch() -> tuple[Scenario, list[Scenario], object]:
+    """Two seeds of a gentle spiral and a wide one that diverges, flown as one batch."""
     sc = _scenario(plant={"model": "nonlinear"},
                    trajectory={"type": "spiral", "radius": 0.1, "ramp_time": 1.0})
     tip = sc.model_copy(update={"trajectory": sc.trajectory.model_copy(update={"radius": 3.0})})
     scs = [sc, _with_seed(sc, 9), tip]
-    res = fly_batch(scs)
+    return sc, scs, fly_batch(scs)
+
+
+def test_batch_metrics_equal_metrics_of_bit_for_bit():
+    sc, scs, res = _spiral_batch()
     m = batch_metrics(res, 0.5 * sc.duration, sc.metrics.convergence_band)
     for b, one in enumerate(scs):
         ref = metrics_of(simulate(one, design_for(one)), one.metrics, one.duration)
@@ -81,11 +86,7 @@ def test_batch_metrics_give_each_flights_error_norm_bit_for_bit():
     # to montecarlo.error_norm of each single flight, the diverged one's NaN rows included.
     from dobc_cli.montecarlo import error_norm
 
-    sc = _scenario(plant={"model": "nonlinear"},
-                   trajectory={"type": "spiral", "radius": 0.1, "ramp_time": 1.0})
-    tip = sc.model_copy(update={"trajectory": sc.trajectory.model_copy(update={"radius": 3.0})})
-    scs = [sc, _with_seed(sc, 9), tip]
-    res = fly_batch(scs)
+    sc, scs, res = _spiral_batch()
     assert res.status.tolist() == [0, 0, 1]
     e = np.full(res.y.shape[:2], -1.0)
     batch_metrics(res, 0.5 * sc.duration, sc.metrics.convergence_band, exyz=e)
