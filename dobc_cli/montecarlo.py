@@ -507,12 +507,15 @@ def _run_seeds(scenario: Scenario, workers: int | None,
         with local_pool(workers, _pool_setup, (scenario, design)) as ex:
             # The workers fork at the first task with the parent's objects frozen: their
             # collections then skip the inherited objects (instead of touching, and so
-            # copying, the pages that hold them).
+            # copying, the pages that hold them). A caller that froze objects itself (the
+            # command line, after its start-up) keeps them frozen, with these.
+            kept = gc.get_freeze_count()
             gc.freeze()
             try:
                 flying = ex.map(_pool_fly, tasks)
             finally:
-                gc.unfreeze()
+                if not kept:
+                    gc.unfreeze()
             # While they fly: the caller's next work, and the one-at-a-time body the kept
             # series fly by below loaded now (a flight of the first seed each, discarded).
             if while_flying is not None:

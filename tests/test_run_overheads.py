@@ -104,3 +104,35 @@ def test_while_flying_runs_once_and_leaves_the_tables_unchanged(monkeypatch):
         for m in metric_names():
             assert np.array_equal(a.metrics[m], b.metrics[m], equal_nan=True), m
         assert np.array_equal(here.runs[c].y, pooled.runs[c].y, equal_nan=True)
+
+
+def test_run_collects_no_garbage_during_its_start_up_and_again_once_it_flies(tmp_path):
+    """``dobc run``: no cyclic collection while it imports, validates and advises (those
+    objects live as long as the command), then what start-up made is frozen and the collector
+    is back on before the flights. In a process of its own: the state is process-wide."""
+    code = f"""
+import gc, sys
+import dobc_cli.cli.flying as F
+import dobc_cli.runner as R
+seen = {{}}
+advise, run = F._advise, R.run_scenario
+def _advise(*a, **k):
+    seen["advice"] = gc.isenabled()
+    return advise(*a, **k)
+def run_scenario(*a, **k):
+    seen["flying"] = (gc.isenabled(), gc.get_freeze_count() > 0)
+    return run(*a, **k)
+F._advise, R.run_scenario = _advise, run_scenario
+sys.argv = ["dobc", "run", {str(ROOT / "configs" / "conic.yaml")!r}, "--no-plots",
+            "--set", "design.steps=50", "--out", {str(tmp_path / "r")!r}]
+from dobc_cli.cli import main
+try:
+    main()
+except SystemExit as e:
+    seen["exit"] = e.code
+print(seen)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=ROOT).stdout
+    assert out.strip().splitlines()[-1] == "{'advice': False, 'flying': (True, True), 'exit': 0}"
+    assert (tmp_path / "r" / "result.h5").is_file()

@@ -12,6 +12,7 @@ of the advisor take 15 ms instead of 0.05 ms (a second of a warm ``dobc run``).
 
 from __future__ import annotations
 
+import gc
 from pathlib import Path
 from typing import Annotated
 
@@ -39,6 +40,25 @@ SetOpt = Annotated[
                  help="Override a scenario value before validation, e.g. plant.mass_scale=0.7 "
                  "(repeatable; the value is read as YAML)."),
 ]
+
+
+def start_up() -> None:
+    """A long command's start-up begins: no cyclic collection until :func:`start_up_done`.
+
+    The imports, the scenario's validation and the advice make objects that live as long as
+    the command (modules, the schema's validators, numba's registries), and the collector
+    would walk them again and again as they pile up: some 330 collections, 0.15-0.25 s of
+    the parent's time in a 1000-seed ``dobc run`` of ~3 s (measured with ``gc.callbacks``).
+    """
+    gc.disable()
+
+
+def start_up_done() -> None:
+    """Start-up is over: what it made is frozen (later collections skip it; it lives until the
+    command exits anyway) and the collector runs again for the command's own work."""
+    if not gc.isenabled():
+        gc.freeze()
+        gc.enable()
 
 
 EXIT_INTERRUPTED = 130

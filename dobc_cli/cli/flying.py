@@ -18,6 +18,8 @@ from .common import (
     _Errors,
     app,
     on_interrupt,
+    start_up,
+    start_up_done,
 )
 from .plugin_option import AllowPluginsOpt, refuse_unless_allowed
 
@@ -172,6 +174,7 @@ def run(
     findings (see `dobc advise`) are printed on stderr before the flight and stored with the
     results.
     """
+    start_up()  # until the flying starts (common.start_up_done)
     from contextlib import ExitStack
 
     from ..design import design_for
@@ -206,6 +209,7 @@ def run(
         on_interrupt(f"nothing was written; the previous results in {target} are unchanged"
                      if target.exists() else f"nothing was written ({target} not created)")
         findings = _advise(config, sc, design_for(sc), strict=strict)
+        start_up_done()
         outcome = run_scenario(sc, out, plots=not no_plots, progress=_seed_progress(sc),
                                advice=findings, overrides=overrides, figures=figures)
     mc = outcome.montecarlo

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from ..sweep import SweepOutcome, run_sweep
+from .common import start_up, start_up_done
 
 
 def progress_bar(console: Any) -> Any:
@@ -102,12 +103,14 @@ def sweep_command(config: Path, *, overrides: Sequence[str] = (), out: Path | No
     points failed (re-run to retry them); 130 interrupted (re-run to resume). Invalid input
     raises :class:`~dobc_cli.errors.DobcError` (exit 2) before anything is written.
     """
+    start_up()  # until the sweep starts (common.start_up_done)
     from rich.console import Console
 
     from ..scenario import load_scenario
 
     sc = load_scenario(config, overrides)
     err = Console(stderr=True)
+    start_up_done()
     with sweep_progress(err) as progress:
         outcome = run_sweep(sc, source=str(config), out_dir=out, workers=workers,
                             scheduler=scheduler, save_series=save_series, plots=plots,
