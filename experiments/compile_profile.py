@@ -46,7 +46,15 @@ def dispatchers() -> list:
 
     from numba.core.registry import CPUDispatcher
 
-    return [o for o in gc.get_objects() if isinstance(o, CPUDispatcher)]
+    # gc.get_objects() skips frozen objects, and the command line freezes what its start-up
+    # made (dobc_cli.cli.common.start_up_done): list them too, then freeze them again.
+    frozen = gc.get_freeze_count()
+    gc.unfreeze()
+    try:
+        return [o for o in gc.get_objects() if isinstance(o, CPUDispatcher)]
+    finally:
+        if frozen:
+            gc.freeze()
 
 
 def main(argv: list[str]) -> None:
