@@ -55,7 +55,9 @@ def start_up() -> None:
 
 def start_up_done() -> None:
     """Start-up is over: what it made is frozen (later collections skip it; it lives until the
-    command exits anyway) and the collector runs again for the command's own work."""
+    command exits anyway) and the collector runs again for the command's own work. (Cyclic
+    garbage start-up dropped is frozen with it, so kept until exit: the pattern
+    ``gc.freeze``'s documentation gives, at the cost of a little memory.)"""
     if not gc.isenabled():
         gc.freeze()
         gc.enable()
