@@ -27,7 +27,7 @@ from .kernel import (
     sparse_rows,
     speeds_wrench,
 )
-from .loop import _blank, _last_sample
+from .loop import _blank, _last_sample, noise_steps
 
 
 @njit(error_model="numpy")
@@ -98,9 +98,7 @@ def flight_lanes(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, s
         for c in range(4):
             OM[c * L + k] = mot[5]
     nl = nb
-    # One flight's or one sample's noise for all (core.loop.flights).
-    nsb = 1 if meas_noise.shape[0] > 1 else 0
-    nsj = 1 if meas_noise.shape[1] > 1 else 0
+    nsb, nsj = noise_steps(meas_noise)
     for i in range(n):
         j = measured_index(i, delay, rate_divider)
         jn, ni = j * nsj, i * nsj

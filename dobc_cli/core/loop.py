@@ -94,10 +94,7 @@ def flights(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, subste
     rot, mot, gains, nom = loop_models(rotor, motor, pid, nominal)
     heading = frame == HEADING
     motors = mot[0] != 0.0
-    # A noise array of one flight or of one sample serves every flight or sample
-    # (LoopInputs' default meas_noise is one row of zeros: read past it before).
-    nsb = 1 if meas_noise.shape[0] > 1 else 0
-    nsj = 1 if meas_noise.shape[1] > 1 else 0
+    nsb, nsj = noise_steps(meas_noise)
     for b in range(nb):
         code[b] = 0
         step[b] = -1
@@ -248,13 +245,20 @@ def _last_sample(b, x, y, ym, meas_noise, delay, rate_divider):  # pragma: no co
     y[n, b, 0], y[n, b, 1], y[n, b, 2], y[n, b, 3] = (x[n, b, X], x[n, b, Y], x[n, b, Z],
                                                       x[n, b, PSI])
     j = measured_index(n, delay, rate_divider)
-    # One flight's or one sample's noise for all (flights()).
-    bn = b if meas_noise.shape[0] > 1 else 0
-    jn = j if meas_noise.shape[1] > 1 else 0
+    nsb, nsj = noise_steps(meas_noise)
+    bn, jn = b * nsb, j * nsj
     ym[n, b, 0] = x[j, b, X] + meas_noise[bn, jn, X]
     ym[n, b, 1] = x[j, b, Y] + meas_noise[bn, jn, Y]
     ym[n, b, 2] = x[j, b, Z] + meas_noise[bn, jn, Z]
     ym[n, b, 3] = x[j, b, PSI] + meas_noise[bn, jn, PSI]
+
+
+@njit(inline="always")
+def noise_steps(meas_noise):  # pragma: no cover - jitted
+    """Index steps ``(flight, sample)`` into ``meas_noise``: 0 along an axis of length one,
+    whose single flight or sample then serves every flight or sample (perfect sensors give
+    one row; LoopInputs' default is one row of zeros), else 1."""
+    return (1 if meas_noise.shape[0] > 1 else 0), (1 if meas_noise.shape[1] > 1 else 0)
 
 
 @njit
