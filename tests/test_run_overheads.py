@@ -136,3 +136,23 @@ print(seen)
                          check=True, cwd=ROOT).stdout
     assert out.strip().splitlines()[-1] == "{'advice': False, 'flying': (True, True), 'exit': 0}"
     assert (tmp_path / "r" / "result.h5").is_file()
+
+
+def test_a_command_called_in_this_process_leaves_its_collector_alone(tmp_path):
+    """Only the command line's own process (cli.main) switches the collector off and freezes
+    objects: ``dobc run`` called in a test's (or a notebook's) process leaves both as they
+    were, also when it fails before flying."""
+    import gc
+
+    from typer.testing import CliRunner
+
+    from dobc_cli.cli import app
+
+    frozen = gc.get_freeze_count()
+    cfg = str(ROOT / "configs" / "conic.yaml")
+    ok = CliRunner().invoke(app, ["run", cfg, "--no-plots", "--set", "design.steps=50",
+                                  "--out", str(tmp_path / "r")])
+    assert ok.exit_code == 0, ok.output
+    bad = CliRunner().invoke(app, ["run", cfg, "--set", "design.steps=-1"])
+    assert bad.exit_code == 2
+    assert gc.isenabled() and gc.get_freeze_count() == frozen

@@ -22,7 +22,7 @@ import typer
 
 from ..errors import one_line
 from . import files, flying, studies, tune, warmup  # noqa: F401  (registers the commands)
-from .common import EXIT_INVALID, app, interruptible
+from .common import EXIT_INVALID, app, interruptible, own_process
 from .studies import parse_axis
 
 for _info in app.registered_commands:  # Ctrl-C in any command: one line, exit 130
@@ -40,6 +40,7 @@ def main() -> None:
     """
     # typer vendors click; its UsageError is reachable through the public BadParameter.
     usage_error = next(c for c in typer.BadParameter.__mro__ if c.__name__ == "UsageError")
+    own_process()  # this process runs one command: it may tune the collector (common)
     try:
         code = app(standalone_mode=False)
     except usage_error as e:

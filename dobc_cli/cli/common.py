@@ -42,15 +42,28 @@ SetOpt = Annotated[
 ]
 
 
+#: Whether this process is the command line's own (set by :func:`dobc_cli.cli.main`): only
+#: then may a command switch the cyclic collector off and freeze objects (a test or a
+#: notebook that calls a command in its own process keeps its collector as it was).
+_OWN_PROCESS = [False]
+
+
+def own_process() -> None:
+    """The process runs one command and exits (:func:`dobc_cli.cli.main`)."""
+    _OWN_PROCESS[0] = True
+
+
 def start_up() -> None:
-    """A long command's start-up begins: no cyclic collection until :func:`start_up_done`.
+    """A long command's start-up begins: in the command line's own process
+    (:func:`own_process`), no cyclic collection until :func:`start_up_done`.
 
     The imports, the scenario's validation and the advice make objects that live as long as
     the command (modules, the schema's validators, numba's registries), and the collector
     would walk them again and again as they pile up: some 330 collections, 0.15-0.25 s of
     the parent's time in a 1000-seed ``dobc run`` of ~3 s (measured with ``gc.callbacks``).
     """
-    gc.disable()
+    if _OWN_PROCESS[0]:
+        gc.disable()
 
 
 def start_up_done() -> None:
@@ -58,7 +71,7 @@ def start_up_done() -> None:
     command exits anyway) and the collector runs again for the command's own work. (Cyclic
     garbage start-up dropped is frozen with it, so kept until exit: the pattern
     ``gc.freeze``'s documentation gives, at the cost of a little memory.)"""
-    if not gc.isenabled():
+    if _OWN_PROCESS[0] and not gc.isenabled():
         gc.freeze()
         gc.enable()
 
