@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import operator
 import os
 from dataclasses import dataclass
 from functools import lru_cache
@@ -20,6 +19,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+from pydantic import BaseModel
 
 from .cachefiles import cache_home, write_entry
 from .core.dynamics import linearise_hover, zoh
@@ -497,6 +497,24 @@ def design_options(scenario: Scenario) -> DesignOptions:
                          motor_lag=float(lag), lqi=(lq.Q, lq.Qi, lq.R))
 
 
+#: The scenario's parts a design depends on: what :func:`design_key` and
+#: :func:`design_options` read (a field they come to read is added here). :func:`design_for`'s
+#: memo compares them, and a sweep over one of them checks each point's design before flying
+#: (:func:`dobc_cli.sweep.plan.affects_design`).
+DESIGN_INPUTS = ("design", "controller", "lqi", "sensors.delay", "plant.motors.time_constant")
+
+
+def design_inputs(scenario: Scenario) -> tuple:
+    """The values of :data:`DESIGN_INPUTS` in ``scenario`` (sections as the objects)."""
+    out = []
+    for path in DESIGN_INPUTS:
+        v = scenario
+        for name in path.split("."):
+            v = getattr(v, name)
+        out.append(v)
+    return tuple(out)
+
+
 def design_key(scenario: Scenario) -> tuple:
     """Everything a scenario's design depends on: the arguments of :func:`compute_design`
     (nominal model, Ts, D coefficients, Q, R, Qo, Ro, the options). Scenarios with equal keys
@@ -523,18 +541,17 @@ def design_for(scenario: Scenario) -> Design:
     from .scenario.door import need_scenario
 
     need_scenario("design_for", scenario)
-    # The last design again when the scenario has the same design, controller and lqi
-    # sections (the same objects: a sweep point or a seed's realisation shares them with its
-    # base) and the same delay and motor lag -- what design_key reads -- and compute_design's
-    # cache has not changed since (a cleared cache designs again). design_key costs 0.1 ms; a
-    # sweep chunk asks once per point.
-    same = (scenario.design, scenario.controller, scenario.lqi, scenario.sensors.delay,
-            scenario.plant.motors.time_constant)
+    # The last design again when the scenario has the same DESIGN_INPUTS (its sections the
+    # same objects: a sweep point or a seed's realisation shares them with its base; its
+    # values equal) and compute_design's cache has not changed since (a cleared cache designs
+    # again). design_key costs 0.1 ms; a sweep chunk asks once per point.
+    same = design_inputs(scenario)
     global _LAST_DESIGN
     info = compute_design.cache_info()
     last = _LAST_DESIGN  # one read: another thread may replace it (a Dask worker's threads)
-    if last is not None and last[1] == (info.misses, info.currsize) and \
-            last[0][3:] == same[3:] and all(map(operator.is_, last[0][:3], same[:3])):
+    if last is not None and last[1] == (info.misses, info.currsize) and all(
+            a is b or (not isinstance(a, BaseModel) and a == b)
+            for a, b in zip(last[0], same, strict=True)):
         return last[2]
     design = _design_for(scenario)
     info = compute_design.cache_info()

@@ -110,6 +110,27 @@ def test_zip_expansion_explicit_seeds_and_plant_override():
             d["plant"]["model"]) == (0.6, 3.0, 11, "nonlinear")
 
 
+def test_a_sweep_over_any_design_input_checks_each_points_design():
+    # dobc_cli.design.DESIGN_INPUTS: the sensors' delay is the design model's when it is auto
+    # the heading frame cannot carry a delay state, so the delayed point's design fails, and
+    # is refused before anything flies (it used to fail at run time, point by point).
+    from dobc_cli.design import DESIGN_INPUTS
+    from dobc_cli.sweep.plan import affects_design
+
+    assert all(affects_design(p) for p in DESIGN_INPUTS)
+    assert affects_design("sensors") and affects_design("lqi.Q") and affects_design("design.Ts")
+    assert not any(affects_design(p) for p in ("design.steps", "plant.mass_scale",
+                                                 "sensors.noise.position", "wind.w20"))
+    sw = {"parameters": [{"path": "sensors.delay", "values": [0, 1]}]}
+    data = json.loads(json.dumps(BASE))
+    data.setdefault("plant", {})["model"] = "nonlinear"
+    data.setdefault("design", {}).setdefault("model", {})["delay"] = "auto"
+    data.setdefault("controller", {})["frame"] = "heading"
+    sc = Scenario.model_validate({**data, "sweep": sw})
+    with pytest.raises(ConfigError, match=r"sweep point sensors.delay=1: design failed"):
+        expand(sc)
+
+
 def test_shipped_mass_inertia_sweep_expands():
     sc = load_scenario(ROOT / "configs" / "mass_inertia_sweep.yaml")
     plan, n_max = expand(sc)

@@ -137,9 +137,7 @@ class SweepPlan:
         return data
 
 
-#: What a design depends on (:func:`dobc_cli.design.design_key`): these sections, except the
-#: horizon.
-_DESIGN_HEADS = ("design", "controller")
+#: The design section's horizon, which no design reads.
 _NOT_DESIGN = ("design.steps", "design.duration")
 
 
@@ -213,9 +211,14 @@ def coupled_groups(scenario: Scenario, paths: Sequence[str]) -> list[list[int]]:
 
 
 def affects_design(path: str) -> bool:
-    """Whether a swept path can change the design (:func:`dobc_cli.design.design_key`)."""
-    return path.split(".")[0] in _DESIGN_HEADS and not any(
-        path == n or path.startswith(n + ".") for n in _NOT_DESIGN)
+    """Whether a swept path can change the design: it is, holds or lies in one of
+    :data:`dobc_cli.design.DESIGN_INPUTS` (the horizon excepted)."""
+    from ..design import DESIGN_INPUTS
+
+    if any(path == n or path.startswith(n + ".") for n in _NOT_DESIGN):
+        return False
+    return any(path == d or path.startswith(d + ".") or d.startswith(path + ".")
+               for d in DESIGN_INPUTS)
 
 
 def _distinct(values: Sequence[Any]) -> list[int]:
