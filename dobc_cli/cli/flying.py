@@ -144,7 +144,7 @@ def _compile_notice(scenario) -> None:
 
     if all(c in scenario.plugins for c in scenario.controllers):
         return
-    if scenario.seeds is None or len(scenario.seed_list()) < 2:
+    if scenario.seeds is None:  # one flight (without importing montecarlo)
         notice_ahead(("flight",))
         return
     from ..montecarlo import kernel_kinds
