@@ -9,6 +9,7 @@ May import: NumPy and h5py (imported on first use).
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 
 import numpy as np
@@ -73,29 +74,34 @@ def _numeric_ds(group, name: str, data: np.ndarray, units: str, columns) -> None
         dset.close()
 
 
-#: ``(numpy dtype, file type, memory type)`` of a ``str`` attribute as h5py makes it
-#: (``attrs[k] = "text"``: variable-length UTF-8, a scalar), made once.
-_TEXT: list = []
-
-
+@functools.cache
 def _text_types() -> tuple:
-    if not _TEXT:
-        import h5py
-        from h5py import h5t
+    """``(numpy dtype, file type, memory type)`` of a ``str`` attribute as h5py makes it
+    (``attrs[k] = "text"``: variable-length UTF-8, a scalar), made once."""
+    import h5py
+    from h5py import h5t
 
-        dt = h5py.string_dtype()
-        _TEXT[:] = [dt, h5t.py_create(dt, logical=True), h5t.py_create(dt)]
-    return tuple(_TEXT)
+    dt = h5py.string_dtype()
+    return dt, h5t.py_create(dt, logical=True), h5t.py_create(dt)
+
+
+@functools.cache
+def _float_types() -> tuple:
+    """``(file type, memory type)`` of a float64 scalar attribute, made once."""
+    from h5py import h5t
+
+    f64 = np.dtype("float64")
+    return h5t.py_create(f64, logical=True), h5t.py_create(f64)
 
 
 def float_attrs(obj, values: Mapping[str, float]) -> None:
     """``obj.attrs[k] = v`` for each item, a float through h5py's low-level calls: the same
     attribute (a float64 scalar, what ``attrs[k] = v`` makes), at half the cost (a multi-seed
     result has some 600 of them: the statistics and the metrics); other values as usual."""
-    from h5py import h5a, h5s, h5t
+    from h5py import h5a, h5s
 
     f64 = np.dtype("float64")
-    htype, mtype = h5t.py_create(f64, logical=True), h5t.py_create(f64)
+    htype, mtype = _float_types()
     for k, v in values.items():
         if not isinstance(v, float):
             obj.attrs[k] = v
