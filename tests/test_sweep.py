@@ -962,6 +962,17 @@ def test_a_listener_that_is_not_a_scheduler_is_refused_in_bounded_time(tmp_path,
         took = time.perf_counter() - t
     finally:
         fake.close()
+        # A stalled handshake leaves a half-made Client behind; what of it is garbage once
+        # its connecting thread is done is collected here, not by a collection inside a later
+        # test's Client start, where Client.__del__ waits for a lock that start holds (a hang
+        # seen once in the session cluster's teardown; docs in the stop-30 closing note).
+        import gc
+        import threading
+
+        for th in threading.enumerate():
+            if th.name == "dobc-dask-connect":
+                th.join(15)
+        gc.collect()
     assert r.exit_code == 2, r.output
     assert r.output.count("\n") == 1 and why in r.output and "Traceback" not in r.output
     assert took < 15, took  # probe 1 s, client backstop 2 s, plus the plan

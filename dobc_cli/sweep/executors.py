@@ -174,8 +174,11 @@ def dask_executor(address: str, timeout: float | None = None) -> tuple[Any, Exec
             client = Client(address, timeout=f"{timeout}s")
             box["n"] = max(1, sum(client.nthreads().values()))
             box["client"] = client
-        except BaseException as e:  # reported by the caller's thread
-            box["error"] = e
+        except BaseException as e:  # reported by the caller's thread, as text
+            # Not the exception itself: its traceback holds this frame, which holds ``box``:
+            # a cycle that keeps the half-made Client alive until some later collection runs
+            # its __del__ (Client.close, which takes a lock another Client's start may hold).
+            box["error"] = f"{type(e).__name__}: {e}"
 
     th = threading.Thread(target=connect, name="dobc-dask-connect", daemon=True)
     th.start()
@@ -183,8 +186,7 @@ def dask_executor(address: str, timeout: float | None = None) -> tuple[Any, Exec
     if "client" in box:
         client = box["client"]
         return client, client.get_executor(pure=False), box["n"]
-    e = box.get("error")
-    why = f"{type(e).__name__}: {e}" if e is not None else f"no handshake within {2 * timeout:g} s"
+    why = box.get("error") or f"no handshake within {2 * timeout:g} s"
     raise ConfigError(f"--scheduler {address}: cannot connect ({why})")
 
 
