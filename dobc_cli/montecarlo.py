@@ -297,7 +297,8 @@ def _fly_batched(scs: Sequence[Scenario], design: object, controllers: Sequence[
         reasons = [""] * n
         mets = np.empty((n, len(metric_names())))
         exyz = np.empty((k, n1))
-        for idx, res in run_batches([inp[j] for inp in inputs]):
+        # Lean: the metrics and |e_xyz| read no x_hat, y_meas or wrench (core.batch).
+        for idx, res in run_batches([inp[j] for inp in inputs], lean=True):
             pos = np.asarray(idx)
             ok[pos] = res.status == 0
             dat[pos] = res.diverged_at

@@ -214,3 +214,53 @@ def test_perfect_sensors_fly_one_row_of_zeros_beside_noisy_ones_in_a_batch():
     for k, sc in enumerate([quiet, noisy, quiet, noisy]):
         _assert_same(res, k, simulate(sc, d))
     assert not np.array_equal(res.y_meas[0], res.y_meas[1], equal_nan=True)
+
+
+LEAN_KEPT = ("x", "y", "u", "v", "v_hat", "r", "wind", "saturated", "status", "diverged_at")
+
+
+@pytest.mark.parametrize("extra", [
+    {"plant": {"model": "nonlinear"}},
+    {"sensors": {"noise": {"position": [0.001, 0.001, 0.001]}, "delay": 1, "rate_divider": 2}},
+    {"plant": {"model": "nonlinear", "motors": {"time_constant": 0.03}}},
+    {"plant": {"model": "linear", "motors": {"time_constant": 0.03}}},
+    {"plant": {"model": "nonlinear"}, "controller": {"frame": "heading",
+                                                     "disturbance_model": "integrator"},
+     "trajectory": {"type": "conic", "yaw": {"mode": "rate", "value": 0.2}}},
+    {"plant": {"model": "nonlinear", "rotors": {"enabled": True}}, "controllers": ["pid"]},
+    {"plant": {"model": "linear"}, "controllers": ["lqr"]},
+    # Every other flight tips over at 0.16 s (the others fly on): see below.
+    {"plant": {"model": "nonlinear"}, "trajectory": {"type": "spiral", "radius": 0.1,
+                                                     "ramp_time": 1.0}},
+])
+@pytest.mark.parametrize("n", [3, 6], ids=["scalar", "lanes"])
+def test_a_lean_batch_keeps_the_same_histories_and_metrics(extra, n):
+    # run_batch(lean=True) keeps no x_hat, y_meas or wrench (one row each, core.loop.kept_step):
+    # what it keeps, the divergences and the metrics are the full batch's, bit for bit. Below
+    # LANE_MIN flights the single flight's body reads x_hat back: the batch keeps everything.
+    sc = _scenario(**extra)
+    c = sc.controllers[0]
+    scs = [sc] * n
+    if sc.trajectory.type == "spiral":  # a batch of survivors and flights that diverge
+        tip = sc.model_copy(update={"trajectory": sc.trajectory.model_copy(
+            update={"radius": 3.0})})
+        scs = [sc if s % 2 == 0 else tip for s in range(n)]
+    inputs = []
+    for s, one in enumerate(scs):
+        one = _with_seed(one, s)
+        inputs.append(prepare(one, design_for(one), c))
+    full, lean = run_batch(inputs), run_batch(inputs, lean=True)
+    if sc.trajectory.type == "spiral":
+        assert full.status.tolist() == [s % 2 for s in range(n)]
+    for f in LEAN_KEPT:
+        np.testing.assert_array_equal(getattr(lean, f), getattr(full, f), err_msg=f)
+    assert lean.reasons == full.reasons
+    tail, band = 0.5 * sc.duration, sc.metrics.convergence_band
+    np.testing.assert_array_equal(batch_metrics(lean, tail, band, c),
+                                  batch_metrics(full, tail, band, c))
+    if n >= 4:
+        assert lean.x_hat is None and lean.y_meas is None and lean.wrench is None
+        with pytest.raises(ValueError, match="lean"):
+            lean.flight(0, c)
+    else:
+        np.testing.assert_array_equal(lean.x_hat, full.x_hat)

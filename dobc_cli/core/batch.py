@@ -52,8 +52,9 @@ class BatchResult:
         Reference and output (x, y, z [m], psi [rad]); rows after a divergence NaN.
     x : (B, N+1, 12) ndarray
         True state.
-    x_hat : (B, N+1, nx) ndarray
-        Observer state (the PID: its three error integrals).
+    x_hat : (B, N+1, nx) ndarray or None
+        Observer state (the PID: its three error integrals); None when not kept
+        (:func:`run_batch`'s ``lean``).
     u, v, v_hat : (B, N, 4) ndarray
         Control, true and estimated input disturbance.
     wind : (B, N+1, 3) ndarray
@@ -67,16 +68,16 @@ class BatchResult:
     reasons : tuple of str
         Divergence detail per flight (empty when ok).
     y_meas : (B, N+1, 4) ndarray or None
-        What the controller measured.
+        What the controller measured (None when not kept).
     wrench : (B, N, 4) ndarray or None
-        The wrench the plant received.
+        The wrench the plant received (None when not kept).
     """
 
     t: np.ndarray
     r: np.ndarray
     y: np.ndarray
     x: np.ndarray
-    x_hat: np.ndarray
+    x_hat: np.ndarray | None
     u: np.ndarray
     v: np.ndarray
     v_hat: np.ndarray
@@ -91,7 +92,16 @@ class BatchResult:
     def flight(self, b: int, controller: str = "dobc", rotors: bool = False) -> SimResult:
         """Flight ``b`` as the :class:`SimResult` :func:`~dobc_cli.core.simulation.simulate`
         gives for it (``rotors``: the scenario's rotor limits are on, so ``saturated`` is
-        kept)."""
+        kept).
+
+        Raises
+        ------
+        ValueError
+            A lean batch (:func:`run_batch`): it kept no ``x_hat`` to give.
+        """
+        if self.x_hat is None:
+            raise ValueError("a lean batch keeps no x_hat: fly it with lean=False for its "
+                             "flights")
         common = dict(t=self.t, r=self.r[b], y=self.y[b], x=self.x[b], x_hat=self.x_hat[b],
                       u=self.u[b], v=self.v[b], v_hat=self.v_hat[b], wind=self.wind[b],
                       controller=controller,
@@ -137,13 +147,16 @@ def _stack_plant(inputs: Sequence[LoopInputs]) -> tuple[np.ndarray, np.ndarray]:
 
 
 def run_batch(inputs: Sequence[LoopInputs], timings: dict[str, float] | None = None,
-              *, grouped: bool = False) -> BatchResult:
+              *, grouped: bool = False, lean: bool = False) -> BatchResult:
     """Fly prepared flights (equal :func:`batch_key`) in one compiled call.
 
     ``timings``, if given, receives the wall time [s] of each stage: ``stack`` (the inputs
     stacked, the outputs allocated), ``kernel`` (the compiled loop), ``finish`` (divergences
     masked, the result assembled). ``grouped``: the caller has grouped the flights by
-    :func:`batch_key` (:func:`run_batches`), so the keys are not compared again.
+    :func:`batch_key` (:func:`run_batches`), so the keys are not compared again. ``lean``:
+    a batch flown in lanes keeps no ``x_hat``, ``y_meas`` and ``wrench`` (None in the
+    result; the metrics and the divergence checks do not read them): 60 % of a batch's
+    output memory, written sample after sample (the other histories are the same bits).
 
     Raises
     ------
@@ -175,21 +188,23 @@ def run_batch(inputs: Sequence[LoopInputs], timings: dict[str, float] | None = N
     else:  # perfect sensors beside noisy ones (a sweep over the noise): every row given
         noise = np.stack([np.broadcast_to(i.meas_noise, (n + 1, 12)) for i in inputs])
     pcol, pval = _stack_plant(inputs)
-    # Uninitialised: the kernel writes every entry.
+    # From LANE_MIN flights on, a stage at a time over the flights in lanes; below, one flight
+    # after the other (the single flight's body, which reads its observer states back from
+    # x_hat): the same bits (core.loop).
+    body = flight_lanes if LANE_MIN <= nb <= LANES else flights
+    keep = not lean or body is not flight_lanes
+    # Uninitialised: the kernel writes every entry (one row: not kept, core.loop.kept_step).
     x = np.empty((n + 1, nb, 12))
-    xh = np.empty((n + 1, nb, nx))
+    xh = np.empty((n + 1 if keep else 1, nb, nx))
     x[0] = stack("x0")
     xh[0] = stack("xhat0")
-    y, ym = np.empty((n + 1, nb, 4)), np.empty((n + 1, nb, 4))
-    u, vh, wr = np.empty((n, nb, 4)), np.empty((n, nb, 4)), np.empty((n, nb, 4))
+    y, ym = np.empty((n + 1, nb, 4)), np.empty((n + 1 if keep else 1, nb, 4))
+    u, vh, wr = np.empty((n, nb, 4)), np.empty((n, nb, 4)), np.empty((n if keep else 1, nb, 4))
     sat = np.empty((n, nb), dtype=np.int64)
     code = np.zeros(nb, dtype=np.int64)
     step = np.zeros(nb, dtype=np.int64)
     f = first
     t1 = time.perf_counter()
-    # From LANE_MIN flights on, a stage at a time over the flights in lanes; below, one flight
-    # after the other (the single flight's body): the same bits (core.loop).
-    body = flight_lanes if LANE_MIN <= nb <= LANES else flights
     with announce("batch" if body is flight_lanes else "flight", (body,)):
         body(f.ctrl_kind, f.plant_kind, pcol, pval, du0, params, f.hover_thrust, f.substeps,
                 f.Ts, f.K, f.A, f.B, f.Kob, f.nv, f.pid, f.nominal, rdot, r, v, wind, f.limits,
@@ -211,10 +226,11 @@ def run_batch(inputs: Sequence[LoopInputs], timings: dict[str, float] | None = N
             reasons.append(mark_divergence(int(code[b]), s, xb[b], yb[b], inputs[b]))
         else:
             reasons.append("")
-    out = BatchResult(t=np.arange(n + 1) * f.Ts, r=r, y=yb, x=xb, x_hat=xhb,
-                      u=ub, v=v, v_hat=vhb, wind=wind,
+    out = BatchResult(t=np.arange(n + 1) * f.Ts, r=r, y=yb, x=xb,
+                      x_hat=xhb if keep else None, u=ub, v=v, v_hat=vhb, wind=wind,
                       saturated=sat.T, status=status, diverged_at=dat,
-                      reasons=tuple(reasons), y_meas=ymb, wrench=wrb)
+                      reasons=tuple(reasons), y_meas=ymb if keep else None,
+                      wrench=wrb if keep else None)
     if timings is not None:
         timings.update(stack=t1 - t0, kernel=t2 - t1, finish=time.perf_counter() - t2)
     return out
@@ -239,9 +255,11 @@ def _run_one(inp: LoopInputs, timings: dict[str, float] | None) -> BatchResult:
     return out
 
 
-def run_batches(inputs: Sequence[LoopInputs]) -> list[tuple[list[int], BatchResult]]:
+def run_batches(inputs: Sequence[LoopInputs], *, lean: bool = False
+                ) -> list[tuple[list[int], BatchResult]]:
     """Fly any prepared flights: grouped by :func:`batch_key` (in order of first appearance),
-    :data:`MAX_BATCH` at a time. Returns ``(positions in inputs, result)`` per batch."""
+    :data:`MAX_BATCH` at a time (``lean``: :func:`run_batch`'s). Returns ``(positions in
+    inputs, result)`` per batch."""
     groups: dict[tuple, list[int]] = {}
     for k, inp in enumerate(inputs):
         groups.setdefault(batch_key(inp), []).append(k)
@@ -249,7 +267,7 @@ def run_batches(inputs: Sequence[LoopInputs]) -> list[tuple[list[int], BatchResu
     for idx in groups.values():
         for k in range(0, len(idx), MAX_BATCH):
             part = idx[k:k + MAX_BATCH]
-            out.append((part, run_batch([inputs[j] for j in part], grouped=True)))
+            out.append((part, run_batch([inputs[j] for j in part], grouped=True, lean=lean)))
     return out
 
 

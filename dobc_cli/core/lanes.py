@@ -27,7 +27,7 @@ from .kernel import (
     sparse_rows,
     speeds_wrench,
 )
-from .loop import _blank, _last_sample, noise_steps
+from .loop import _blank, _last_sample, kept_step, noise_steps
 
 
 @njit(error_model="numpy")
@@ -99,6 +99,8 @@ def flight_lanes(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, s
             OM[c * L + k] = mot[5]
     nl = nb
     nsb, nsj = noise_steps(meas_noise)
+    # Histories of one row are not kept (run_batch(lean=True)): every sample writes row 0.
+    xs, ys, wrs = kept_step(xh), kept_step(ym), kept_step(wr)
     for i in range(n):
         j = measured_index(i, delay, rate_divider)
         jn, ni = j * nsj, i * nsj
@@ -110,7 +112,8 @@ def flight_lanes(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, s
             y[i, b, 2], y[i, b, 3] = S[Z * L + k], S[PSI * L + k]
             m0, m1 = x[j, b, X] + meas_noise[bn, jn, X], x[j, b, Y] + meas_noise[bn, jn, Y]
             m2, m3 = x[j, b, Z] + meas_noise[bn, jn, Z], x[j, b, PSI] + meas_noise[bn, jn, PSI]
-            ym[i, b, 0], ym[i, b, 1], ym[i, b, 2], ym[i, b, 3] = m0, m1, m2, m3
+            ym[i * ys, b, 0], ym[i * ys, b, 1] = m0, m1
+            ym[i * ys, b, 2], ym[i * ys, b, 3] = m2, m3
             M[k], M[L + k], M[2 * L + k], M[3 * L + k] = m0, m1, m2, m3
             E[k], E[L + k] = m0 - r[b, i, 0], m1 - r[b, i, 1]
             E[2 * L + k], E[3 * L + k] = m2 - r[b, i, 2], m3 - r[b, i, 3]
@@ -190,12 +193,13 @@ def flight_lanes(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, s
                     plant_kind, (U[k], U[L + k], U[2 * L + k], U[3 * L + k]),
                     (v[b, i, 0], v[b, i, 1], v[b, i, 2], v[b, i, 3]), du, hover_thrust, rot)
                 if nonlinear:
-                    wr[i, b, 0], wr[i, b, 1], wr[i, b, 2], wr[i, b, 3] = W0, W1, W2, W3
+                    wr[i * wrs, b, 0], wr[i * wrs, b, 1] = W0, W1
+                    wr[i * wrs, b, 2], wr[i * wrs, b, 3] = W2, W3
                     S[24 * L + k], S[25 * L + k] = W0, W1
                     S[26 * L + k], S[27 * L + k] = W2, W3
                 else:
-                    wr[i, b, 0], wr[i, b, 1] = W0 - du[0] + hover_thrust, W1 - du[1]
-                    wr[i, b, 2], wr[i, b, 3] = W2 - du[2], W3 - du[3]
+                    wr[i * wrs, b, 0], wr[i * wrs, b, 1] = W0 - du[0] + hover_thrust, W1 - du[1]
+                    wr[i * wrs, b, 2], wr[i * wrs, b, 3] = W2 - du[2], W3 - du[3]
                     S[24 * L + k], S[25 * L + k] = W0, W1
                     S[26 * L + k], S[27 * L + k] = W2, W3
             for a in range(3):
@@ -224,12 +228,12 @@ def flight_lanes(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, s
             for k in range(nl):
                 b = fl[k]
                 for c in range(4):
-                    wr[i, b, c] = MW[c * L + k] * kk
+                    wr[i * wrs, b, c] = MW[c * L + k] * kk
                 if not nonlinear:
                     # The linear plant gets the sample's mean wrench (kernel.motor_sample).
-                    S[24 * L + k] = wr[i, b, 0] - hover_thrust + du0[b, 0]
-                    S[25 * L + k], S[26 * L + k] = wr[i, b, 1], wr[i, b, 2]
-                    S[27 * L + k] = wr[i, b, 3]
+                    S[24 * L + k] = wr[i * wrs, b, 0] - hover_thrust + du0[b, 0]
+                    S[25 * L + k], S[26 * L + k] = wr[i * wrs, b, 1], wr[i * wrs, b, 2]
+                    S[27 * L + k] = wr[i * wrs, b, 3]
         elif nonlinear:
             # Eqs. 8-11 integrated by RK4, ``substeps`` steps of h = Ts / substeps.
             rk4_lanes(S, h, substeps, nl)
@@ -297,7 +301,7 @@ def flight_lanes(ctrl_kind, plant_kind, pcol, pval, du0, params, hover_thrust, s
         for k in range(nl):
             b = fl[k]
             for a in range(nxh):
-                xh[i + 1, b, a] = XH[a * L + k]
+                xh[(i + 1) * xs, b, a] = XH[a * L + k]
         # The checks, kernel.check_state's and the estimates', over the lanes at once: a sum
         # of v * 0 is NaN exactly where some v is not finite; then the tilt and the position.
         for k in range(nl):

@@ -246,11 +246,11 @@ def _last_sample(b, x, y, ym, meas_noise, delay, rate_divider):  # pragma: no co
                                                       x[n, b, PSI])
     j = measured_index(n, delay, rate_divider)
     nsb, nsj = noise_steps(meas_noise)
-    bn, jn = b * nsb, j * nsj
-    ym[n, b, 0] = x[j, b, X] + meas_noise[bn, jn, X]
-    ym[n, b, 1] = x[j, b, Y] + meas_noise[bn, jn, Y]
-    ym[n, b, 2] = x[j, b, Z] + meas_noise[bn, jn, Z]
-    ym[n, b, 3] = x[j, b, PSI] + meas_noise[bn, jn, PSI]
+    bn, jn, m = b * nsb, j * nsj, n * kept_step(ym)
+    ym[m, b, 0] = x[j, b, X] + meas_noise[bn, jn, X]
+    ym[m, b, 1] = x[j, b, Y] + meas_noise[bn, jn, Y]
+    ym[m, b, 2] = x[j, b, Z] + meas_noise[bn, jn, Z]
+    ym[m, b, 3] = x[j, b, PSI] + meas_noise[bn, jn, PSI]
 
 
 @njit(inline="always")
@@ -259,6 +259,14 @@ def noise_steps(meas_noise):  # pragma: no cover - jitted
     whose single flight or sample then serves every flight or sample (perfect sensors give
     one row; LoopInputs' default is one row of zeros), else 1."""
     return (1 if meas_noise.shape[0] > 1 else 0), (1 if meas_noise.shape[1] > 1 else 0)
+
+
+@njit(inline="always")
+def kept_step(out):  # pragma: no cover - jitted
+    """Row step into a history output: 0 for one of one row, which is not kept (every sample
+    writes row 0: :func:`~dobc_cli.core.batch.run_batch`'s ``lean``, for the histories the
+    metrics do not read), else 1."""
+    return 1 if out.shape[0] > 1 else 0
 
 
 @njit

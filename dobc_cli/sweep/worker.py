@@ -193,7 +193,8 @@ def run_chunk(plan: SweepPlan, indices: Sequence[int], save_series: bool, *,
                 inp = prepared[k]
             inputs.append(inp)
             slots.append((j, c, sc))
-    for pos, res in run_batches(inputs):
+    # Lean unless the series are saved: the metrics read no x_hat, y_meas or wrench.
+    for pos, res in run_batches(inputs, lean=not save_series):
         groups: dict[tuple, list[int]] = {}
         for k, q in enumerate(pos):  # metrics per tail window, band and controller
             j, c, sc = slots[q]
