@@ -20,9 +20,33 @@ scipy, python-control, matplotlib, numba, h5py or dask.
 from __future__ import annotations
 
 import importlib
+from collections.abc import Callable, Mapping
 from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
+
+
+def lazy_exports(package: str, where: Mapping[str, str], namespace: dict[str, Any]
+                 ) -> tuple[Callable[[str], Any], Callable[[], list[str]]]:
+    """The ``__getattr__`` and ``__dir__`` (PEP 562) of a package whose re-exported names are
+    imported on first use: ``where`` maps each name to the module that defines it (absolute,
+    or relative to ``package`` with a leading dot); a loaded name is kept in ``namespace``
+    (the package's globals), so later look-ups skip the function. Used by this package and
+    :mod:`dobc_cli.sweep`."""
+
+    def __getattr__(name: str) -> Any:
+        module = where.get(name)
+        if module is None:
+            raise AttributeError(f"module {package!r} has no attribute {name!r}")
+        value = getattr(importlib.import_module(module, package), name)
+        namespace[name] = value
+        return value
+
+    def __dir__() -> list[str]:
+        return sorted({*namespace, *where})
+
+    return __getattr__, __dir__
+
 
 #: Public name -> module that defines it.
 _API = {
@@ -72,17 +96,7 @@ __all__ = [  # the same names as _API (a test checks)
 ]
 
 
-def __getattr__(name: str) -> Any:
-    module = _API.get(name)
-    if module is None:
-        raise AttributeError(f"module 'dobc_cli' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value  # later look-ups skip this function
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(__all__)
+__getattr__, __dir__ = lazy_exports(__name__, _API, globals())
 
 
 if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazily

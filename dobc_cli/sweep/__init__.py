@@ -141,8 +141,9 @@ Test hook
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from .. import lazy_exports
 
 #: Where each re-exported name lives: imported on first use (PEP 562), so a module that needs
 #: one part (``montecarlo`` the local pool of :mod:`~dobc_cli.sweep.executors`) does not load
@@ -150,30 +151,20 @@ from typing import TYPE_CHECKING, Any
 _WHERE = {
     **dict.fromkeys(("MAX_AUTO_CHUNK", "REBUILD_INTERVAL", "NoteFn", "ProgressFn",
                      "SweepOutcome", "auto_chunk_size", "default_out_dir", "estimate_seconds",
-                     "format_duration", "run_sweep"), "driver"),
-    **dict.fromkeys(("MAX_WORKERS_PER_CORE", "set_blas_threads", "worker_init"), "executors"),
+                     "format_duration", "run_sweep"), ".driver"),
+    **dict.fromkeys(("MAX_WORKERS_PER_CORE", "set_blas_threads", "worker_init"), ".executors"),
     **dict.fromkeys(("CSV_NAME", "H5_NAME", "JOURNAL_NAME", "SERIES_NAME", "Journal",
-                     "SeriesStore"), "journal"),
+                     "SeriesStore"), ".journal"),
     **dict.fromkeys(("JOURNAL_FORMAT", "SweepPlan", "config_hash", "coupled_groups", "expand",
-                     "point_scenario"), "plan"),
-    **dict.fromkeys(("STATS", "seed_stats"), "stats"),
-    "build_outputs": "tables",
+                     "point_scenario"), ".plan"),
+    **dict.fromkeys(("STATS", "seed_stats"), ".stats"),
+    "build_outputs": ".tables",
     **dict.fromkeys(("CRASH_ENV", "DIVERGED", "FAILED", "OK", "SERIES", "STATUS_NAMES",
-                     "ChunkResult", "pack_series", "run_chunk"), "worker"),
+                     "ChunkResult", "pack_series", "run_chunk"), ".worker"),
 }
 
 
-def __getattr__(name: str) -> Any:
-    where = _WHERE.get(name)
-    if where is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{where}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_WHERE})
+__getattr__, __dir__ = lazy_exports(__name__, _WHERE, globals())
 
 
 if TYPE_CHECKING:  # the names for type checkers and readers
