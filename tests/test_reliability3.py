@@ -529,7 +529,10 @@ def test_a_sweep_on_a_nearly_full_disk_is_one_line_with_the_journal_whole(tmp_pa
                             "sweep", str(cfg), "--out", str(mnt / "o"), "--workers", "1",
                             "--no-plots"], capture_output=True, text=True, timeout=600)
         assert p.returncode == 2, (p.returncode, p.stderr[-2000:])
-        err = p.stderr.strip().splitlines()
+        # One error line; on an empty kernel cache the compile notice comes first (a notice,
+        # not an error: the wait it announces is the only one).
+        err = [ln for ln in p.stderr.strip().splitlines()
+               if not ln.startswith("compiling the simulation kernels once")]
         assert len(err) == 1 and "No space left" in err[0] and "journal" in err[0], err
         lines = (mnt / "o" / "journal.jsonl").read_text().splitlines()
         assert all(json.loads(ln) for ln in lines)  # every line whole
