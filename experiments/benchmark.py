@@ -28,7 +28,10 @@ Figures (wall-clock, ``time.perf_counter``):
   (``dobc_sweep_vehicle_s_per_s_{1,2}w``, run_sweep's ``compute_seconds``): the kernels loaded
   in the parent before the pool forks, the clock from the pool's creation to its shut-down.
   Diverged flights count only the seconds flown.
-  Median of 3 runs, alternating 1 and 2 workers (``best`` in ``sweep_{1,2}w``).
+  Median of 3 runs, alternating 1 and 2 workers (``best`` in ``sweep_{1,2}w``), on a 60 x 60
+  grid (3,600 flights, a parallel phase of 1.5-3 s; until 2026-12-17 a 40 x 40 one, whose
+  0.6-0.9 s phase spread by half within one run: 31,800-50,500 vehicle-s/s for the same
+  2-worker sweep).
 * ``batch_flight_ms`` (batch of 64), ``batch1_flight_ms`` (batches of one, the 64 flights one
   after the other, the mean) per flight beside ``single_kernel_ms`` (``run_loop`` of the same
   64 flights one at a time, the mean), and
@@ -40,7 +43,13 @@ Figures (wall-clock, ``time.perf_counter``):
   end to end with plots (median of 3); ``cold_run_s``: the same with an empty
   ``NUMBA_CACHE_DIR`` and design cache (one run); ``seeds1000_run_s``: ``dobc run
   configs/wind.yaml --seeds 1000 --no-plots`` (median of 3); a temporary ``name: conic`` file
-  stands in when ``configs/conic.yaml`` does not exist (reported in ``run_config``).
+  stands in when ``configs/conic.yaml`` does not exist (reported in ``run_config``). The
+  cold run comes first; then the package's bytecode is compiled (``compileall``) before the
+  others: the state of an installed dobc after its first command. Where
+  ``PYTHONDONTWRITEBYTECODE`` is set (the development VM) the interpreter would otherwise
+  compile every module whose ``.pyc`` is stale or missing again on each run (measured on
+  2026-12-17: about 0.1 s of the 1000 seeds with no ``.pyc`` of the package at all; the
+  parent imports some 40 % of its 25,000 lines). ``seeds1000_runs_s``: the three runs.
 * ``machine`` (CPU, cores, versions, load average before and after, the shares of CPU time
   stolen by the hypervisor and used by other processes during the run) and ``date``.
 
@@ -501,49 +510,45 @@ def _dobc() -> str:
 
 
 def bench_cli(help_repeat: int, run_repeat: int) -> dict:
+    import compileall
+
     dobc = _dobc()
-    help_times = []
-    for _ in range(help_repeat):
-        t = time.perf_counter()
-        subprocess.run([dobc, "--help"], check=True, capture_output=True, cwd=ROOT)
-        help_times.append(time.perf_counter() - t)
     config = ROOT / "configs" / "conic.yaml"
-    run_times = []
     with tempfile.TemporaryDirectory() as tmp:
         note = str(config.relative_to(ROOT))
         if not config.exists():
             config = Path(tmp) / "conic.yaml"
             config.write_text("name: conic\n")
             note = "temporary file 'name: conic' (configs/conic.yaml does not exist)"
-        for k in range(run_repeat):
+
+        def run(args: list[str], out: str, env: dict | None = None) -> float:
             t = time.perf_counter()
-            proc = subprocess.run([dobc, "run", str(config), "--out", str(Path(tmp) / f"o{k}")],
-                                  capture_output=True, text=True, cwd=ROOT)
-            run_times.append(time.perf_counter() - t)
+            proc = subprocess.run([dobc, "run", *args, "--out", str(Path(tmp) / out)],
+                                  capture_output=True, text=True, cwd=ROOT, env=env)
+            dt = time.perf_counter() - t
             if proc.returncode not in (0, 3):
-                raise SystemExit(f"dobc run failed ({proc.returncode}): {proc.stderr}")
-        # The first run after an install: an empty numba cache and design cache.
-        env = {**os.environ, "NUMBA_CACHE_DIR": str(Path(tmp) / "nb"),
-               "XDG_CACHE_HOME": str(Path(tmp) / "xdg")}
-        t = time.perf_counter()
-        proc = subprocess.run([dobc, "run", str(config), "--out", str(Path(tmp) / "cold")],
-                              capture_output=True, text=True, cwd=ROOT, env=env)
-        cold = time.perf_counter() - t
-        if proc.returncode not in (0, 3):
-            raise SystemExit(f"dobc run failed ({proc.returncode}): {proc.stderr}")
-        seeds = []
-        wind = ROOT / "configs" / "wind.yaml"
-        for k in range(run_repeat):
+                raise SystemExit(f"dobc run {' '.join(args)} failed ({proc.returncode}): "
+                                 f"{proc.stderr}")
+            return dt
+
+        # The first run after an install, first: an empty numba cache and design cache, and
+        # the package's bytecode as the checkout has it (none in a fresh clone).
+        cold = run([str(config)], "cold", {**os.environ, "NUMBA_CACHE_DIR": str(Path(tmp) / "nb"),
+                                           "XDG_CACHE_HOME": str(Path(tmp) / "xdg")})
+        compileall.compile_dir(str(ROOT / "dobc_cli"), quiet=1)  # see the module docstring
+        help_times = []
+        for _ in range(help_repeat):
             t = time.perf_counter()
-            proc = subprocess.run([dobc, "run", str(wind), "--seeds", "1000", "--no-plots",
-                                   "--out", str(Path(tmp) / f"s{k}")], capture_output=True,
-                                  text=True, cwd=ROOT)
-            seeds.append(time.perf_counter() - t)
-            if proc.returncode not in (0, 3):
-                raise SystemExit(f"dobc run --seeds failed ({proc.returncode}): {proc.stderr}")
+            subprocess.run([dobc, "--help"], check=True, capture_output=True, cwd=ROOT)
+            help_times.append(time.perf_counter() - t)
+        run_times = [run([str(config)], f"o{k}") for k in range(run_repeat)]
+        wind = str(ROOT / "configs" / "wind.yaml")
+        seeds = [run([wind, "--seeds", "1000", "--no-plots"], f"s{k}")
+                 for k in range(run_repeat)]
     return {"help_s": statistics.median(help_times), "run_s": statistics.median(run_times),
             "cold_run_s": cold, "seeds1000_run_s": statistics.median(seeds),
-            "run_config": note, "help_repeats": help_repeat, "run_repeats": run_repeat}
+            "seeds1000_runs_s": seeds, "run_config": note, "help_repeats": help_repeat,
+            "run_repeats": run_repeat}
 
 
 def _cpu_jiffies() -> list[int] | None:
@@ -645,7 +650,7 @@ def main(argv: list[str] | None = None) -> dict:
           f"{out['batch1_over_single']:.2f}, sensors + motors + heading batch "
           f"{out['batch_full_over_single']:.2f} ({out['batch_full_flight_ms']:.3f} / "
           f"{out['full_single_kernel_ms']:.3f} ms)")
-    side = 12 if q else 40
+    side = 12 if q else 60
     n_flights = side * side
     runs: dict[int, list[dict]] = {1: [], 2: []}
     real: dict[int, list[dict]] = {1: [], 2: []}
