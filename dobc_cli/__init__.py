@@ -20,19 +20,21 @@ scipy, python-control, matplotlib, numba, h5py or dask.
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
 
 
-def lazy_exports(package: str, where: Mapping[str, str], namespace: dict[str, Any]
-                 ) -> tuple[Callable[[str], Any], Callable[[], list[str]]]:
+def _lazy_exports(package: str, where: Mapping[str, str], namespace: dict[str, Any],
+                  listed: Sequence[str] | None = None
+                  ) -> tuple[Callable[[str], Any], Callable[[], list[str]]]:
     """The ``__getattr__`` and ``__dir__`` (PEP 562) of a package whose re-exported names are
     imported on first use: ``where`` maps each name to the module that defines it (absolute,
     or relative to ``package`` with a leading dot); a loaded name is kept in ``namespace``
-    (the package's globals), so later look-ups skip the function. Used by this package and
-    :mod:`dobc_cli.sweep`."""
+    (the package's globals), so later look-ups skip the function. ``dir()`` lists ``listed``
+    (this package: its ``__all__``), else the package's globals and ``where``'s names. Used by
+    this package and :mod:`dobc_cli.sweep`."""
 
     def __getattr__(name: str) -> Any:
         module = where.get(name)
@@ -43,7 +45,7 @@ def lazy_exports(package: str, where: Mapping[str, str], namespace: dict[str, An
         return value
 
     def __dir__() -> list[str]:
-        return sorted({*namespace, *where})
+        return sorted(listed) if listed is not None else sorted({*namespace, *where})
 
     return __getattr__, __dir__
 
@@ -96,7 +98,7 @@ __all__ = [  # the same names as _API (a test checks)
 ]
 
 
-__getattr__, __dir__ = lazy_exports(__name__, _API, globals())
+__getattr__, __dir__ = _lazy_exports(__name__, _API, globals(), __all__)
 
 
 if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazily

@@ -24,6 +24,7 @@ def test_every_declared_name_resolves():
         assert getattr(dobc, name) is not None, name
     with pytest.raises(AttributeError):
         dobc.no_such_name  # noqa: B018
+    assert dir(dobc) == sorted(dobc.__all__)  # the public names, not the package's helpers
 
 
 def test_import_is_light():

@@ -143,7 +143,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from .. import lazy_exports
+from .. import _lazy_exports
 
 #: Where each re-exported name lives: imported on first use (PEP 562), so a module that needs
 #: one part (``montecarlo`` the local pool of :mod:`~dobc_cli.sweep.executors`) does not load
@@ -164,7 +164,7 @@ _WHERE = {
 }
 
 
-__getattr__, __dir__ = lazy_exports(__name__, _WHERE, globals())
+__getattr__, __dir__ = _lazy_exports(__name__, _WHERE, globals())
 
 
 if TYPE_CHECKING:  # the names for type checkers and readers
