@@ -194,8 +194,6 @@ def measurement_noise(scenario: Scenario, n_samples: int) -> np.ndarray:
     """
     sen = scenario.sensors
     out = np.zeros((n_samples, N_STATES))
-    if perfect_sensors(sen):
-        return out
     sig = np.array(sen.noise.state_sigmas())
     if sig.any():
         seed = scenario.sensor_seed()
@@ -221,8 +219,8 @@ def noise_rows(scenario: Scenario, n_samples: int) -> np.ndarray:
 
 
 def perfect_sensors(sensors: object) -> bool:
-    """No measurement noise and no bias (the one test of :func:`measurement_noise` and
-    :func:`noise_rows`)."""
+    """No measurement noise and no bias: where :func:`measurement_noise` gives zeros (so
+    :func:`noise_rows` gives its one row instead)."""
     return not (any(sensors.noise.state_sigmas()) or any(sensors.bias.position)
                 or sensors.bias.yaw)
 
