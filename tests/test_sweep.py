@@ -111,7 +111,7 @@ def test_zip_expansion_explicit_seeds_and_plant_override():
 
 
 def test_a_sweep_over_any_design_input_checks_each_points_design():
-    # dobc_cli.design.DESIGN_INPUTS: the sensors' delay is the design model's when it is auto
+    # dobc_cli.design.DESIGN_INPUTS: the sensors' delay is the design model's when it is auto;
     # the heading frame cannot carry a delay state, so the delayed point's design fails, and
     # is refused before anything flies (it used to fail at run time, point by point).
     from dobc_cli.design import DESIGN_INPUTS

@@ -215,10 +215,12 @@ def affects_design(path: str) -> bool:
     :data:`dobc_cli.design.DESIGN_INPUTS` (the horizon excepted)."""
     from ..design import DESIGN_INPUTS
 
-    if any(path == n or path.startswith(n + ".") for n in _NOT_DESIGN):
+    def within(a: str, b: str) -> bool:  # path a is b or lies in it
+        return a == b or a.startswith(b + ".")
+
+    if any(within(path, n) for n in _NOT_DESIGN):
         return False
-    return any(path == d or path.startswith(d + ".") or d.startswith(path + ".")
-               for d in DESIGN_INPUTS)
+    return any(within(path, d) or within(d, path) for d in DESIGN_INPUTS)
 
 
 def _distinct(values: Sequence[Any]) -> list[int]:
