@@ -28,7 +28,7 @@ Figures (wall-clock, ``time.perf_counter``):
   (``dobc_sweep_vehicle_s_per_s_{1,2}w``, run_sweep's ``compute_seconds``): the kernels loaded
   in the parent before the pool forks, the clock from the pool's creation to its shut-down.
   Diverged flights count only the seconds flown.
-  Median of 3 runs, alternating 1 and 2 workers (``best`` in ``sweep_{1,2}w``), on a 60 x 60
+  Median of 5 runs, alternating 1 and 2 workers (``best`` in ``sweep_{1,2}w``), on a 60 x 60
   grid (3,600 flights, a parallel phase of 1.5-3 s; until 2026-12-17 a 40 x 40 one, whose
   0.6-0.9 s phase spread by half within one run: 31,800-50,500 vehicle-s/s for the same
   2-worker sweep).
@@ -40,16 +40,16 @@ Figures (wall-clock, ``time.perf_counter``):
   ``batch_full_over_single`` are measured in the same run; ``batch_diverged`` and
   ``batch_full_diverged`` count the diverged flights of the two sets (0: every flight flown).
 * ``help_s``: ``dobc --help`` (median of 5); ``run_s``: ``dobc run configs/conic.yaml --out DIR``
-  end to end with plots (median of 3); ``cold_run_s``: the same with an empty
+  end to end with plots (median of 5); ``cold_run_s``: the same with an empty
   ``NUMBA_CACHE_DIR`` and design cache (one run); ``seeds1000_run_s``: ``dobc run
-  configs/wind.yaml --seeds 1000 --no-plots`` (median of 3); a temporary ``name: conic`` file
+  configs/wind.yaml --seeds 1000 --no-plots`` (median of 5); a temporary ``name: conic`` file
   stands in when ``configs/conic.yaml`` does not exist (reported in ``run_config``). The
   cold run comes first; then the package's bytecode is compiled (``compileall``) before the
   others: the state of an installed dobc after its first command. Where
   ``PYTHONDONTWRITEBYTECODE`` is set (the development VM) the interpreter would otherwise
   compile every module whose ``.pyc`` is stale or missing again on each run (measured on
   2026-12-17: about 0.1 s of the 1000 seeds with no ``.pyc`` of the package at all; the
-  parent imports some 40 % of its 25,000 lines). ``seeds1000_runs_s``: the three runs.
+  parent imports some 40 % of its 25,000 lines). ``seeds1000_runs_s``: the five runs.
 * ``machine`` (CPU, cores, versions, load average before and after, the shares of CPU time
   stolen by the hypervisor and used by other processes during the run) and ``date``.
 
@@ -106,6 +106,11 @@ SWEEP_MASS = (0.9, 1.3)
 SWEEP_INERTIA = (0.9, 1.1)
 
 BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+#: Runs of each noisy wall-clock figure (the sweep pools, the CLI runs); their median is the
+#: figure. Five since 2026-12-18: with three, one slow burst of the VM moved a median of the
+#: 2-worker sweep ratio by 0.3 (1.42-1.88 over eleven runs of the same code, docs/performance.md).
+REPEATS = 5
 
 #: Sections ``--skip`` may leave out (the long ones: minutes each in a full run).
 SKIPPABLE = ("monte-carlo", "tune", "plugins")
@@ -656,7 +661,7 @@ def main(argv: list[str] | None = None) -> dict:
     real: dict[int, list[dict]] = {1: [], 2: []}
     # Alternate lean pool and dobc sweep, 1 and 2 workers, within each repetition: load bursts
     # from the other processes hit all four alike (their ratio is the figure).
-    for _ in range(1 if q else 3):
+    for _ in range(1 if q else REPEATS):
         for w in runs:
             runs[w].append(sweep(w, n_flights, chunk=10 if q else 20))
             real[w].append(dobc_sweep(w, side=side))
@@ -707,7 +712,7 @@ def main(argv: list[str] | None = None) -> dict:
             print(f"  Monte Carlo {r['points']:,} seeds, {r['executor']}, {r['workers']} "
                   f"worker(s): {r['vehicle_s_per_s']:,.0f} vehicle-s/s ({r['points_per_s']:,.0f}"
                   f" points/s; {r['compute_s']:.1f} s; {r['failed']} failed)")
-    out.update(bench_cli(help_repeat=3 if q else 5, run_repeat=1 if q else 3))
+    out.update(bench_cli(help_repeat=3 if q else 5, run_repeat=1 if q else REPEATS))
     print(f"  dobc --help {out['help_s']:.3f} s   dobc run {out['run_s']:.2f} s "
           f"({out['run_config']}; cold cache {out['cold_run_s']:.1f} s)   dobc run "
           f"configs/wind.yaml --seeds 1000 --no-plots {out['seeds1000_run_s']:.2f} s")

@@ -343,22 +343,31 @@ def pairwise_sum(a, lo, n):  # pragma: no cover - jitted
 
 @njit
 def _rms_max_of(vals, lo, sq):  # pragma: no cover - jitted
-    """RMS and max |.| of ``vals[lo:]`` over its finite entries, as metrics._rms_max."""
-    n = vals.shape[0] - lo
+    """RMS and max |.| over the finite entries of ``vals`` and of ``vals[lo:]`` (the tail), as
+    metrics._rms_max: ``(rms, max, tail rms, tail max)``. The tail's sum is the pairwise sum
+    of the same squares from ``lo`` on (the same terms in the same order as its own pass)."""
+    n = vals.shape[0]
     cnt = 0
     mx = 0.0
+    cnt_t = 0
+    mx_t = 0.0
     for i in range(n):
-        z = vals[lo + i]
+        z = vals[i]
         if math.isfinite(z):
-            cnt += 1
             sq[i] = z * z
-            if abs(z) > mx:
-                mx = abs(z)
+            a = abs(z)
+            cnt += 1
+            if a > mx:
+                mx = a
+            if i >= lo:
+                cnt_t += 1
+                if a > mx_t:
+                    mx_t = a
         else:
             sq[i] = 0.0
-    if cnt == 0:
-        return math.nan, math.nan
-    return math.sqrt(pairwise_sum(sq, 0, n) / cnt), mx
+    rms = math.nan if cnt == 0 else math.sqrt(pairwise_sum(sq, 0, n) / cnt)
+    rms_t = math.nan if cnt_t == 0 else math.sqrt(pairwise_sum(sq, lo, n - lo) / cnt_t)
+    return rms, (mx if cnt else math.nan), rms_t, (mx_t if cnt_t else math.nan)
 
 
 @njit
@@ -392,15 +401,17 @@ def _convergence(t, err, band):  # pragma: no cover - jitted
 @njit
 def metrics_kernel(t, r, y, u, v, vh, x, tail0, band, out, exyz_out):  # pragma: no cover - jitted
     """Every metric of each flight into ``out (nb, 33)`` (metric_names order) and ``|e_xyz|``
-    per sample into ``exyz_out (nb, N+1)``, from flight-first arrays ``r, y (nb, N+1, 4)``,
-    ``u, v, vh (nb, N, 4)``, ``x (nb, N+1, 2)`` (phi, theta); ``tail0`` is the first sample of
-    the tail window. The operations of metrics.compute_metrics with its sums replayed by
+    per sample into ``exyz_out (nb, N+1)``, from the batch's arrays as the kernel wrote them:
+    ``r (nb, N+1, 4)`` and ``v (nb, N, 4)`` flight first (stacked inputs), ``y (N+1, nb, 4)``,
+    ``u, vh (N, nb, 4)`` and ``x (N+1, nb, 12)`` sample first; ``tail0`` is the first sample
+    of the tail window. The operations of metrics.compute_metrics with its sums replayed by
     :func:`pairwise_sum`: equal to it bit for bit (and ``exyz_out`` to
     ``montecarlo.error_norm``'s)."""
-    nb, n1 = y.shape[0], y.shape[1]
-    n = u.shape[1]
-    # A flight's rows gathered once, channel by channel, contiguous: the batch's views step
-    # over the other flights between samples, and each channel is read several times below.
+    nb, n1 = r.shape[0], r.shape[1]
+    n = v.shape[1]
+    # A flight's rows gathered once, channel by channel, contiguous: each channel is read
+    # several times below. (Every argument is C-contiguous: indexing through arbitrary strides
+    # cost a quarter of the kernel.)
     err = np.empty((5, n1))  # y - r per channel, then |e_xyz|
     ctl = np.empty((8, n))  # u per channel, then v - v_hat
     tilt = np.empty(2 * n1)
@@ -408,33 +419,33 @@ def metrics_kernel(t, r, y, u, v, vh, x, tail0, band, out, exyz_out):  # pragma:
     sq = np.empty(n1)
     for b in range(nb):
         for i in range(n1):
-            e0 = y[b, i, 0] - r[b, i, 0]
-            e1 = y[b, i, 1] - r[b, i, 1]
-            e2 = y[b, i, 2] - r[b, i, 2]
+            e0 = y[i, b, 0] - r[b, i, 0]
+            e1 = y[i, b, 1] - r[b, i, 1]
+            e2 = y[i, b, 2] - r[b, i, 2]
             err[0, i] = e0
             err[1, i] = e1
             err[2, i] = e2
-            err[3, i] = y[b, i, 3] - r[b, i, 3]
+            err[3, i] = y[i, b, 3] - r[b, i, 3]
             e = math.sqrt(((0.0 + e0 * e0) + e1 * e1) + e2 * e2)
             err[4, i] = e
             exyz_out[b, i] = e
-            tilt[2 * i] = x[b, i, 0]
-            tilt[2 * i + 1] = x[b, i, 1]
+            tilt[2 * i] = x[i, b, 6]
+            tilt[2 * i + 1] = x[i, b, 7]
         for i in range(n):
             for c in range(4):
-                ctl[c, i] = u[b, i, c]
-                ctl[4 + c, i] = v[b, i, c] - vh[b, i, c]
+                ctl[c, i] = u[i, b, c]
+                ctl[4 + c, i] = v[b, i, c] - vh[i, b, c]
         for c in range(5):
-            out[b, c], out[b, 5 + c] = _rms_max_of(err[c], 0, sq)
-            out[b, 10 + c], out[b, 15 + c] = _rms_max_of(err[c], tail0, sq)
+            out[b, c], out[b, 5 + c], out[b, 10 + c], out[b, 15 + c] = _rms_max_of(
+                err[c], tail0, sq)
             if c < 3:
                 for i in range(n1):
                     col[i] = abs(err[c, i])
                 out[b, 21 + c] = _convergence(t, col, band)
         out[b, 20] = _convergence(t, err[4], band)
         for c in range(4):
-            out[b, 24 + c] = _rms_max_of(ctl[c], 0, sq)[0]
-            out[b, 28 + c] = _rms_max_of(ctl[4 + c], 0, sq)[0]
+            out[b, 24 + c] = _rms_max_of(ctl[c], n, sq)[0]
+            out[b, 28 + c] = _rms_max_of(ctl[4 + c], n, sq)[0]
         out[b, 32] = _max_abs(tilt)
 
 
@@ -458,11 +469,8 @@ def batch_metrics(res: BatchResult, tail_start: float, convergence_band: float,
         Receives ``|e_xyz|`` per sample [m] of each flight (C-contiguous float64; the bits of
         :func:`dobc_cli.montecarlo.error_norm`), which the metrics compute anyway.
     """
-    # The batch's flight-first views as they are (the kernel gathers each flight's rows once,
-    # through the strides): copying them contiguous cost 0.1 ms a flight.
-    return _not_applicable(_metrics(res.t, res.r, res.y, res.u, res.v, res.v_hat,
-                                    res.x[:, :, 6:8], tail_start, convergence_band, exyz),
-                           controller)
+    return _not_applicable(_metrics(res.t, res.r, res.y, res.u, res.v, res.v_hat, res.x,
+                                    tail_start, convergence_band, exyz), controller)
 
 
 def _not_applicable(out: np.ndarray, controller: str) -> np.ndarray:
@@ -480,6 +488,9 @@ def _not_applicable(out: np.ndarray, controller: str) -> np.ndarray:
 def _metrics(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, v: np.ndarray,
              vh: np.ndarray, x: np.ndarray, tail_start: float, band: float,
              exyz: np.ndarray | None = None) -> np.ndarray:
+    """:func:`metrics_kernel` of flight-first arrays (``[b]`` is flight ``b``), each handed
+    over in the layout the kernel reads: a batch's own arrays as they are (its stacked inputs
+    flight first, the kernel's outputs sample first: no copy), anything else copied once."""
     from ..scenario import metric_names
 
     tail = np.flatnonzero(t >= tail_start - 1e-12)
@@ -494,8 +505,14 @@ def _metrics(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, v: np.n
           or not (exyz.flags.c_contiguous and exyz.flags.writeable)):
         raise ValueError("exyz must be a writable C-contiguous float64 array of shape "
                          f"{y.shape[:2]}")
+    c = np.ascontiguousarray
+
+    def sample_first(a: np.ndarray) -> np.ndarray:
+        return c(a.transpose(1, 0, 2))
+
     with announce("metrics", (metrics_kernel,)):
-        metrics_kernel(t, r, y, u, v, vh, x, tail0, float(band), out, exyz)
+        metrics_kernel(t, c(r), sample_first(y), sample_first(u), c(v), sample_first(vh),
+                       sample_first(x), tail0, float(band), out, exyz)
     return out
 
 
@@ -512,10 +529,8 @@ def flight_metrics(res: object, spec: object, duration: float) -> np.ndarray:
         Flight duration [s] (the default tail starts at half of it).
     """
     tail = spec.tail_start if spec.tail_start is not None else 0.5 * duration
-    c = np.ascontiguousarray  # one array type for every caller: one compiled metrics_kernel
-    return _not_applicable(_metrics(res.t, c(res.r[None]), c(res.y[None]), c(res.u[None]),
-                                    c(res.v[None]), c(res.v_hat[None]),
-                                    c(res.x[None, :, 6:8]), tail, spec.convergence_band)[0],
+    return _not_applicable(_metrics(res.t, res.r[None], res.y[None], res.u[None], res.v[None],
+                                    res.v_hat[None], res.x[None], tail, spec.convergence_band)[0],
                            res.controller)
 
 
