@@ -73,14 +73,27 @@ def auto_airspeed(scenario: Scenario) -> float:
     meaningful Dryden airspeed, and the filters' time constants ``L/V`` grow without bound as
     V -> 0.
     """
-    from ..scenario import AIRSPEED_FLOOR
-
     dsg = scenario.design
     n, Ts = dsg.n_steps, float(dsg.Ts)
-    r = (_reference_cached(scenario.trajectory, _start(scenario), n, Ts) if n <= CACHE_MAX_STEPS
-         else _reference(scenario.trajectory, _start(scenario), n, Ts))
-    rel = np.gradient(r[:, :3], Ts, axis=0) - np.asarray(scenario.wind.mean, dtype=float)
+    args = (scenario.trajectory, _start(scenario), n, Ts, tuple(scenario.wind.mean))
+    # The same for every seed of a scenario: memoised with the reference (0.1 ms a seed).
+    return _auto_airspeed_cached(*args) if n <= CACHE_MAX_STEPS else _auto_airspeed(*args)
+
+
+def _auto_airspeed(traj: object, start: tuple, n: int, Ts: float,
+                   mean: tuple[float, float, float]) -> float:
+    from ..scenario import AIRSPEED_FLOOR
+
+    r = (_reference_cached(traj, start, n, Ts) if n <= CACHE_MAX_STEPS
+         else _reference(traj, start, n, Ts))
+    rel = np.gradient(r[:, :3], Ts, axis=0) - np.asarray(mean, dtype=float)
     return max(AIRSPEED_FLOOR, float(np.mean(np.linalg.norm(rel, axis=1))))
+
+
+@lru_cache(maxsize=_CACHE_SIZE)
+def _auto_airspeed_cached(traj: object, start: tuple, n: int, Ts: float,
+                          mean: tuple[float, float, float]) -> float:
+    return _auto_airspeed(traj, start, n, Ts, mean)
 
 
 def mean_wind_axes(mean: tuple[float, float, float]) -> np.ndarray:
