@@ -81,6 +81,24 @@ def test_batch_metrics_equal_metrics_of_bit_for_bit():
         np.testing.assert_array_equal(m[b], [ref[k] for k in metric_names()])
 
 
+def test_batch_metrics_take_each_flights_tail_window_and_band():
+    # A sweep over metrics.tail_start or convergence_band batches flights whose windows and
+    # bands differ: each flight's metrics are its own spec's, bit for bit (a tail past the end
+    # gives NaN tail metrics, as metrics_of).
+    from dobc_cli.scenario import MetricsSpec
+
+    sc, scs, res = _spiral_batch()
+    tails = [0.5 * sc.duration, 0.0, 2.0 * sc.duration]
+    bands = [sc.metrics.convergence_band, 0.01, 1.0]
+    m = batch_metrics(res, tails, bands)
+    for b, one in enumerate(scs):
+        spec = MetricsSpec(tail_start=tails[b], convergence_band=bands[b])
+        ref = metrics_of(simulate(one, design_for(one)), spec, one.duration)
+        np.testing.assert_array_equal(m[b], [ref[k] for k in metric_names()])
+        np.testing.assert_array_equal(m[b], batch_metrics(res, tails[b], bands[b])[b])
+    assert np.isnan(m[2, metric_names().index("tail_rmse_x")])
+
+
 def test_batch_metrics_give_each_flights_error_norm_bit_for_bit():
     # |e_xyz| per sample comes out of the metrics pass (the Monte Carlo band reads it): equal
     # to montecarlo.error_norm of each single flight, the diverged one's NaN rows included.

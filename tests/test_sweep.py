@@ -161,6 +161,27 @@ def test_point_scenario_equals_full_validation(sweep_):
             assert hash(getattr(sc, name)) == hash(getattr(full, name))
 
 
+def test_a_sweep_over_the_metrics_window_scores_each_point_by_its_own():
+    # The points of one batch differ in their tail window and band: each point's metrics are
+    # those of its own flight under its own metrics section, bit for bit, for each controller.
+    from dobc_cli.core.simulation import simulate
+    from dobc_cli.design import design_for
+    from dobc_cli.metrics import metrics_of
+    from dobc_cli.sweep.worker import run_chunk
+
+    data = {**BASE, "controllers": ["dobc", "pid"], "sweep": {"parameters": [
+        {"path": "metrics.tail_start", "values": [0.5, 2.0, 3.5]},
+        {"path": "metrics.convergence_band", "values": [0.01, 0.2]}]}}
+    plan, _ = expand(Scenario.model_validate(data))
+    res = run_chunk(plan, range(plan.n_points), False, crash_hook=False)
+    assert (res.status == OK).all()
+    for p in range(plan.n_points):
+        sc = point_scenario(plan, p)
+        for c, controller in enumerate(plan.controllers):
+            m = metrics_of(simulate(sc, design_for(sc), controller), sc.metrics, sc.duration)
+            np.testing.assert_array_equal(res.metrics[p, c], [m[k] for k in metric_names()])
+
+
 def test_point_scenario_with_nested_sections_equals_full_validation():
     # The swept plant section keeps its untouched nested sections as the base's validated
     # models (plan._grid_scenario); a swept nested value is validated with its section. Equal,

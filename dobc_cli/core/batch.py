@@ -403,10 +403,10 @@ def metrics_kernel(t, r, y, u, v, vh, x, tail0, band, out, exyz_out):  # pragma:
     """Every metric of each flight into ``out (nb, 33)`` (metric_names order) and ``|e_xyz|``
     per sample into ``exyz_out (nb, N+1)``, from the batch's arrays as the kernel wrote them:
     ``r (nb, N+1, 4)`` and ``v (nb, N, 4)`` flight first (stacked inputs), ``y (N+1, nb, 4)``,
-    ``u, vh (N, nb, 4)`` and ``x (N+1, nb, 12)`` sample first; ``tail0`` is the first sample
-    of the tail window. The operations of metrics.compute_metrics with its sums replayed by
-    :func:`pairwise_sum`: equal to it bit for bit (and ``exyz_out`` to
-    ``montecarlo.error_norm``'s)."""
+    ``u, vh (N, nb, 4)`` and ``x (N+1, nb, 12)`` sample first; ``tail0 (nb,)`` is each
+    flight's first sample of the tail window, ``band (nb,)`` its convergence band [m]. The
+    operations of metrics.compute_metrics with its sums replayed by :func:`pairwise_sum`: equal
+    to it bit for bit (and ``exyz_out`` to ``montecarlo.error_norm``'s)."""
     nb, n1 = r.shape[0], r.shape[1]
     n = v.shape[1]
     # A flight's rows gathered once, channel by channel, contiguous: each channel is read
@@ -437,20 +437,21 @@ def metrics_kernel(t, r, y, u, v, vh, x, tail0, band, out, exyz_out):  # pragma:
                 ctl[4 + c, i] = v[b, i, c] - vh[i, b, c]
         for c in range(5):
             out[b, c], out[b, 5 + c], out[b, 10 + c], out[b, 15 + c] = _rms_max_of(
-                err[c], tail0, sq)
+                err[c], tail0[b], sq)
             if c < 3:
                 for i in range(n1):
                     col[i] = abs(err[c, i])
-                out[b, 21 + c] = _convergence(t, col, band)
-        out[b, 20] = _convergence(t, err[4], band)
+                out[b, 21 + c] = _convergence(t, col, band[b])
+        out[b, 20] = _convergence(t, err[4], band[b])
         for c in range(4):
             out[b, 24 + c] = _rms_max_of(ctl[c], n, sq)[0]
             out[b, 28 + c] = _rms_max_of(ctl[4 + c], n, sq)[0]
         out[b, 32] = _max_abs(tilt)
 
 
-def batch_metrics(res: BatchResult, tail_start: float, convergence_band: float,
-                  controller: str = "dobc", exyz: np.ndarray | None = None) -> np.ndarray:
+def batch_metrics(res: BatchResult, tail_start: float | Sequence[float],
+                  convergence_band: float | Sequence[float], controller: str = "dobc",
+                  exyz: np.ndarray | None = None) -> np.ndarray:
     """Every metric of each flight, ``(B, len(metric_names()))`` in
     :func:`dobc_cli.scenario.metric_names` order, equal bit for bit to
     :func:`dobc_cli.metrics.compute_metrics` flight by flight (tested) at a fraction of its cost
@@ -459,10 +460,10 @@ def batch_metrics(res: BatchResult, tail_start: float, convergence_band: float,
     Parameters
     ----------
     res : BatchResult
-    tail_start : float
-        Start of the tail window [s].
-    convergence_band : float
-        Band on ``|e_xyz|`` [m].
+    tail_start : float or (B,) sequence of float
+        Start of the tail window [s]: one for every flight, or each flight's.
+    convergence_band : float or (B,) sequence of float
+        Band on ``|e_xyz|`` [m]: one for every flight, or each flight's.
     controller : str
         The controller flown (``rmse_vhat_<c>`` is NaN for one without a disturbance estimate).
     exyz : (B, N+1) ndarray, optional
@@ -486,15 +487,18 @@ def _not_applicable(out: np.ndarray, controller: str) -> np.ndarray:
 
 
 def _metrics(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, v: np.ndarray,
-             vh: np.ndarray, x: np.ndarray, tail_start: float, band: float,
-             exyz: np.ndarray | None = None) -> np.ndarray:
+             vh: np.ndarray, x: np.ndarray, tail_start: float | Sequence[float],
+             band: float | Sequence[float], exyz: np.ndarray | None = None) -> np.ndarray:
     """:func:`metrics_kernel` of flight-first arrays (``[b]`` is flight ``b``), each handed
     over in the layout the kernel reads: a batch's own arrays as they are (its stacked inputs
     flight first, the kernel's outputs sample first: no copy), anything else copied once."""
     from ..scenario import metric_names
 
-    tail = np.flatnonzero(t >= tail_start - 1e-12)
-    tail0 = int(tail[0]) if tail.size else t.size
+    nb = y.shape[0]
+    # Each flight's first tail sample: the first t >= tail_start (to 1e-12 s), N+1 if none.
+    starts = np.broadcast_to(np.asarray(tail_start, dtype=float), (nb,))
+    tail0 = np.searchsorted(t, starts - 1e-12, side="left").astype(np.int64)
+    bands = np.ascontiguousarray(np.broadcast_to(np.asarray(band, dtype=float), (nb,)))
     if len(metric_names()) != 33:  # the kernel's columns; a new metric must be added to it
         raise RuntimeError("metrics_kernel computes 33 metrics; metric_names() has "
                            f"{len(metric_names())}")
@@ -512,7 +516,7 @@ def _metrics(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, v: np.n
 
     with announce("metrics", (metrics_kernel,)):
         metrics_kernel(t, c(r), sample_first(y), sample_first(u), c(v), sample_first(vh),
-                       sample_first(x), tail0, float(band), out, exyz)
+                       sample_first(x), tail0, bands, out, exyz)
     return out
 
 

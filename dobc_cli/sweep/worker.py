@@ -195,15 +195,21 @@ def run_chunk(plan: SweepPlan, indices: Sequence[int], save_series: bool, *,
             slots.append((j, c, sc))
     # Lean unless the series are saved: the metrics read no x_hat, y_meas or wrench.
     for pos, res in run_batches(inputs, lean=not save_series):
-        groups: dict[tuple, list[int]] = {}
-        for k, q in enumerate(pos):  # metrics per tail window, band and controller
+        # Each flight's own tail window and band; the controller's NaN columns per controller.
+        tails, bands = np.empty(len(pos)), np.empty(len(pos))
+        groups: dict[str, list[int]] = {}
+        for k, q in enumerate(pos):
             j, c, sc = slots[q]
             m = sc.metrics
-            tail = m.tail_start if m.tail_start is not None else 0.5 * sc.duration
-            groups.setdefault((tail, m.convergence_band, plan.controllers[c]), []).append(k)
-        vals = np.empty((len(pos), len(names)))
-        for (tail, band, ctrl), ks in groups.items():
-            vals[ks] = batch_metrics(res, tail, band, ctrl)[ks]
+            tails[k] = m.tail_start if m.tail_start is not None else 0.5 * sc.duration
+            bands[k] = m.convergence_band
+            groups.setdefault(plan.controllers[c], []).append(k)
+        if len(groups) == 1:
+            vals = batch_metrics(res, tails, bands, next(iter(groups)))
+        else:
+            vals = np.empty((len(pos), len(names)))
+            for ctrl, ks in groups.items():
+                vals[ks] = batch_metrics(res, tails, bands, ctrl)[ks]
         for k, q in enumerate(pos):
             j, c, _ = slots[q]
             # The values res.flight(k) carries, read without building it but to save it.
