@@ -156,3 +156,26 @@ def test_a_command_called_in_this_process_leaves_its_collector_alone(tmp_path):
     bad = CliRunner().invoke(app, ["run", cfg, "--set", "design.steps=-1"])
     assert bad.exit_code == 2
     assert gc.isenabled() and gc.get_freeze_count() == frozen
+
+
+def test_the_command_lines_state_ends_with_its_call(tmp_path):
+    """What a command sets for its Ctrl-C line, and main()'s own-process flag, are context
+    variables: back to their defaults once the call returns (nothing leaks into the next
+    command of the same process)."""
+    from typer.testing import CliRunner
+
+    from dobc_cli.cli import app, common
+
+    cfg = str(ROOT / "configs" / "conic.yaml")
+    r = CliRunner().invoke(app, ["run", cfg, "--no-plots", "--set", "design.steps=50",
+                                 "--out", str(tmp_path / "r")])
+    assert r.exit_code == 0, r.output
+    assert common._KEPT.get() == "nothing was written"  # run set it to name its target
+    # main() in a process of its own (it freezes the collector's objects as it ends).
+    code = ("import sys\nfrom dobc_cli.cli import common, main\n"
+            f"sys.argv = ['dobc', 'validate', {cfg!r}]\n"
+            "try:\n    main()\nexcept SystemExit as e:\n"
+            "    print(e.code, common._OWN_PROCESS.get())")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=ROOT).stdout
+    assert out.splitlines()[-1] == "0 False"

@@ -40,7 +40,7 @@ def main() -> None:
     """
     # typer vendors click; its UsageError is reachable through the public BadParameter.
     usage_error = next(c for c in typer.BadParameter.__mro__ if c.__name__ == "UsageError")
-    own_process()  # this process runs one command: it may tune the collector (common)
+    own = own_process()  # this call runs one command: it may tune the collector (common)
     try:
         code = app(standalone_mode=False)
     except usage_error as e:
@@ -54,6 +54,8 @@ def main() -> None:
     except (typer.Abort, KeyboardInterrupt):  # pragma: no cover - interactive
         typer.echo("interrupted: nothing was written", err=True)
         sys.exit(130)
+    finally:
+        own.var.reset(own)  # a caller of main() in its own process gets its state back
     # The interpreter's last collections walk every object the run made (hundreds of
     # thousands after a multi-seed run: up to a second): nothing is left to free by then.
     gc.freeze()

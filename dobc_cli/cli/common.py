@@ -13,6 +13,7 @@ of the advisor take 15 ms instead of 0.05 ms (a second of a warm ``dobc run``).
 from __future__ import annotations
 
 import gc
+from contextvars import ContextVar, Token
 from pathlib import Path
 from typing import Annotated
 
@@ -42,15 +43,18 @@ SetOpt = Annotated[
 ]
 
 
-#: Whether this process is the command line's own (set by :func:`dobc_cli.cli.main`): only
-#: then may a command switch the cyclic collector off and freeze objects (a test or a
-#: notebook that calls a command in its own process keeps its collector as it was).
-_OWN_PROCESS = [False]
+#: Whether this process is the command line's own (set by :func:`own_process`, from
+#: :func:`dobc_cli.cli.main`): only then may a command switch the cyclic collector off and
+#: freeze objects (a test or a notebook that calls a command in its own process keeps its
+#: collector as it was). A context variable, not a module flag: set where the command line
+#: starts and seen only inside that call.
+_OWN_PROCESS: ContextVar[bool] = ContextVar("dobc_own_process", default=False)
 
 
-def own_process() -> None:
-    """The process runs one command and exits (:func:`dobc_cli.cli.main`)."""
-    _OWN_PROCESS[0] = True
+def own_process() -> Token:
+    """The process runs one command and exits (:func:`dobc_cli.cli.main`); returns the token
+    that resets it."""
+    return _OWN_PROCESS.set(True)
 
 
 def start_up() -> None:
@@ -62,7 +66,7 @@ def start_up() -> None:
     would walk them again and again as they pile up: some 330 collections, 0.15-0.25 s of
     the parent's time in a 1000-seed ``dobc run`` of ~3 s (measured with ``gc.callbacks``).
     """
-    if _OWN_PROCESS[0]:
+    if _OWN_PROCESS.get():
         gc.disable()
 
 
@@ -71,20 +75,21 @@ def start_up_done() -> None:
     command exits anyway) and the collector runs again for the command's own work. (Cyclic
     garbage start-up dropped is frozen with it, so kept until exit: the pattern
     ``gc.freeze``'s documentation gives, at the cost of a little memory.)"""
-    if _OWN_PROCESS[0] and not gc.isenabled():
+    if _OWN_PROCESS.get() and not gc.isenabled():
         gc.freeze()
         gc.enable()
 
 
 EXIT_INTERRUPTED = 130
 #: What an interrupted command leaves behind, said in its one line; a command that writes sets
-#: it (:func:`on_interrupt`) as soon as it knows its target.
-_KEPT = ["nothing was written"]
+#: it (:func:`on_interrupt`) as soon as it knows its target. Reset for each command
+#: (:func:`interruptible`).
+_KEPT: ContextVar[str] = ContextVar("dobc_kept", default="nothing was written")
 
 
 def on_interrupt(kept: str) -> None:
     """Set what Ctrl-C leaves, e.g. ``"nothing was written; results/conic is unchanged"``."""
-    _KEPT[0] = kept
+    _KEPT.set(kept)
 
 
 def interruptible(command):
@@ -96,7 +101,7 @@ def interruptible(command):
     def wrapper(*args, **kwargs):
         import warnings
 
-        _KEPT[0] = "nothing was written"
+        kept = _KEPT.set("nothing was written")
         try:
             with warnings.catch_warnings():
                 # numpy's overflow/invalid-value warnings on a flight that diverges as it
@@ -104,10 +109,12 @@ def interruptible(command):
                 warnings.simplefilter("ignore", RuntimeWarning)
                 return command(*args, **kwargs)
         except KeyboardInterrupt:
-            typer.echo(f"interrupted: {_KEPT[0]}", err=True)
+            typer.echo(f"interrupted: {_KEPT.get()}", err=True)
             raise typer.Exit(EXIT_INTERRUPTED) from None
         except EOFError as e:  # click would report it as an abort (exit 130, a blank line)
             raise RuntimeError(f"unexpected end of input inside dobc: {e}") from e
+        finally:
+            _KEPT.reset(kept)
 
     return wrapper
 
