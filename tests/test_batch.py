@@ -81,6 +81,16 @@ def test_batch_metrics_equal_metrics_of_bit_for_bit():
         np.testing.assert_array_equal(m[b], [ref[k] for k in metric_names()])
 
 
+def test_batch_metrics_of_a_batch_of_one_equal_metrics_of():
+    # A batch of one is the single flight's own arrays as [None] views (run_batch's
+    # _run_one): the metrics read them through the same sample-first layout.
+    sc = _scenario()
+    res = run_batch([prepare(sc, design_for(sc))])
+    ref = metrics_of(simulate(sc, design_for(sc)), sc.metrics, sc.duration)
+    m = batch_metrics(res, 0.5 * sc.duration, sc.metrics.convergence_band)
+    np.testing.assert_array_equal(m[0], [ref[k] for k in metric_names()])
+
+
 def test_batch_metrics_take_each_flights_tail_window_and_band():
     # A sweep over metrics.tail_start or convergence_band batches flights whose windows and
     # bands differ: each flight's metrics are its own spec's, bit for bit (a tail past the end
