@@ -32,8 +32,12 @@ from .scenario import DIVERGENCE_RATE, STATISTICS, Scenario, metric_names
 
 __all__ = ["PRIMARY_METRIC", "best_controller", "run_seeds", "wilson_interval"]
 
-#: Above this many simulated samples (flights x steps) a local process pool is used.
-POOL_MIN_SAMPLES = 1_000_000
+#: From this many simulated samples (flights x steps) on, a local process pool is used. On 2
+#: cores the pool and the one process take the same time at about 270,000 samples (100 seeds
+#: of configs/wind.yaml: 1.41-1.47 s either way); the pool is 0.06-0.14 s faster at 200 seeds
+#: and 0.25-0.3 s at 370, 0.05-0.1 s slower at 60 (2026-12-18; it was 1e6 before the flights
+#: flew in batches).
+POOL_MIN_SAMPLES = 300_000
 #: Above this many samples a progress bar is shown (on a terminal).
 PROGRESS_MIN_SAMPLES = 500_000
 #: The |e_xyz| band (:data:`BAND_PERCENTILES` per sample) is taken over at most this many
