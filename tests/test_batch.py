@@ -107,6 +107,8 @@ def test_batch_metrics_take_each_flights_tail_window_and_band():
         np.testing.assert_array_equal(m[b], [ref[k] for k in metric_names()])
         np.testing.assert_array_equal(m[b], batch_metrics(res, tails[b], bands[b])[b])
     assert np.isnan(m[2, metric_names().index("tail_rmse_x")])
+    with pytest.raises(ValueError, match="one value or one per flight"):
+        batch_metrics(res, tails[:2], bands)
 
 
 def test_batch_metrics_give_each_flights_error_norm_bit_for_bit():

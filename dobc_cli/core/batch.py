@@ -495,10 +495,17 @@ def _metrics(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, v: np.n
     from ..scenario import metric_names
 
     nb = y.shape[0]
+
+    def per_flight(name: str, value: float | Sequence[float]) -> np.ndarray:
+        a = np.asarray(value, dtype=float)
+        if a.shape not in ((), (nb,)):
+            raise ValueError(f"{name}: one value or one per flight ({nb}), got shape {a.shape}")
+        return np.ascontiguousarray(np.broadcast_to(a, (nb,)))
+
     # Each flight's first tail sample: the first t >= tail_start (to 1e-12 s), N+1 if none.
-    starts = np.broadcast_to(np.asarray(tail_start, dtype=float), (nb,))
+    starts = per_flight("tail_start", tail_start)
     tail0 = np.searchsorted(t, starts - 1e-12, side="left").astype(np.int64)
-    bands = np.ascontiguousarray(np.broadcast_to(np.asarray(band, dtype=float), (nb,)))
+    bands = per_flight("convergence_band", band)
     if len(metric_names()) != 33:  # the kernel's columns; a new metric must be added to it
         raise RuntimeError("metrics_kernel computes 33 metrics; metric_names() has "
                            f"{len(metric_names())}")
