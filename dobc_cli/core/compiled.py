@@ -41,9 +41,11 @@ from ..cachefiles import cache_home
 _CORE = Path(__file__).resolve().parent
 #: The source files whose text is compiled into the kernels (the key of the cache directory).
 SOURCES = (*sorted(p.name for p in _CORE.glob("*.py")), "../conventions.py")
-#: Compile time [s] assumed when none has been measured here yet (cold `dobc run` of a
-#: single flight on the 2-core development machine, docs/compile.md).
-DEFAULT_SECONDS = {"flight": 20.0, "batch": 25.0, "metrics": 10.0, "all": 40.0}
+#: Compile time [s] assumed when none has been measured here yet: as measured on the 2-core
+#: AMD EPYC development machine on 2026-12-18 (11.4, 16.6 and 3.3 s; docs/compile.md),
+#: rounded up. (They were 20, 25 and 10 s, two kernels ago: a first run said "about 20 s" and
+#: took 13 s in all.)
+DEFAULT_SECONDS = {"flight": 12.0, "batch": 17.0, "metrics": 4.0}
 
 
 def _key() -> str:
