@@ -109,6 +109,8 @@ def test_batch_metrics_take_each_flights_tail_window_and_band():
     assert np.isnan(m[2, metric_names().index("tail_rmse_x")])
     with pytest.raises(ValueError, match="one value or one per flight"):
         batch_metrics(res, tails[:2], bands)
+    with pytest.raises(ValueError, match="got None"):
+        batch_metrics(res, None, bands)
 
 
 def test_batch_metrics_give_each_flights_error_norm_bit_for_bit():

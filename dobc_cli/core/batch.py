@@ -497,6 +497,8 @@ def _metrics(t: np.ndarray, r: np.ndarray, y: np.ndarray, u: np.ndarray, v: np.n
     nb = y.shape[0]
 
     def per_flight(name: str, value: float | Sequence[float]) -> np.ndarray:
+        if value is None:  # np.asarray would make it NaN, and every tail metric with it
+            raise ValueError(f"{name}: a number or one per flight, got None")
         a = np.asarray(value, dtype=float)
         if a.shape not in ((), (nb,)):
             raise ValueError(f"{name}: one value or one per flight ({nb}), got shape {a.shape}")

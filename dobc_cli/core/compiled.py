@@ -41,10 +41,10 @@ from ..cachefiles import cache_home
 _CORE = Path(__file__).resolve().parent
 #: The source files whose text is compiled into the kernels (the key of the cache directory).
 SOURCES = (*sorted(p.name for p in _CORE.glob("*.py")), "../conventions.py")
-#: Compile time [s] assumed when none has been measured here yet: as measured on the 2-core
-#: AMD EPYC development machine on 2026-12-18 (11.4, 16.6 and 3.3 s; docs/compile.md),
-#: rounded up. (They were 20, 25 and 10 s, two kernels ago: a first run said "about 20 s" and
-#: took 13 s in all.)
+#: Compile time [s] assumed when none has been measured here yet: the 2-core AMD EPYC
+#: development machine's own measurements of 2026-12-18 (its compile-seconds.json: 11.4, 16.6
+#: and 3.3 s), rounded up. (They were 20, 25 and 10 s: a first run said "about 20 s" and took
+#: 13 s in all.)
 DEFAULT_SECONDS = {"flight": 12.0, "batch": 17.0, "metrics": 4.0}
 
 

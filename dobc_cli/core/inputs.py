@@ -5,7 +5,8 @@ The parts of :func:`dobc_cli.core.simulation.prepare` that are pure functions of
 (hashable) scenario sections are memoised: the ZOH of the true plant per (vehicle, Ts), the
 Dryden model per wind section and the wind per (wind section, seed, N, Ts), the input
 disturbance per (disturbance section, D, N, Ts) and the reference (and its rate, for the PID)
-per (trajectory, start, N, Ts). A sweep over the plant parameters therefore pays for the gusts
+per (trajectory, start, N, Ts), with the Dryden airspeed of ``airspeed: auto`` per the same and
+the mean wind. A sweep over the plant parameters therefore pays for the gusts
 once, and a Monte Carlo realisation pays for its own seed's draws only. The cached arrays are
 read-only and the callers get copies, so results are exactly those of the uncached computation
 and a caller cannot corrupt the cache. Flights longer than :data:`CACHE_MAX_STEPS` are not
