@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import operator
 import os
 from dataclasses import dataclass
 from functools import lru_cache
@@ -504,15 +505,8 @@ def design_options(scenario: Scenario) -> DesignOptions:
 DESIGN_INPUTS = ("design", "controller", "lqi", "sensors.delay", "plant.motors.time_constant")
 
 
-def design_inputs(scenario: Scenario) -> tuple:
-    """The values of :data:`DESIGN_INPUTS` in ``scenario`` (sections as the objects)."""
-    out = []
-    for path in DESIGN_INPUTS:
-        v = scenario
-        for name in path.split("."):
-            v = getattr(v, name)
-        out.append(v)
-    return tuple(out)
+#: The values of :data:`DESIGN_INPUTS` in a scenario, a tuple (sections as the objects).
+design_inputs = operator.attrgetter(*DESIGN_INPUTS)
 
 
 def design_key(scenario: Scenario) -> tuple:
