@@ -27,7 +27,7 @@ from functools import cached_property
 
 import numpy as np
 
-from .metrics import PRIMARY_METRIC, best_controller
+from .metrics import PRIMARY_METRIC, best_controller, metric_window
 from .scenario import DIVERGENCE_RATE, STATISTICS, Scenario, metric_names
 
 __all__ = ["PRIMARY_METRIC", "best_controller", "run_seeds", "wilson_interval"]
@@ -290,8 +290,7 @@ def _fly_batched(scs: Sequence[Scenario], design: object, controllers: Sequence[
     from .core.simulation import prepare_controllers
 
     sc0 = scs[0]
-    tail = sc0.metrics.tail_start if sc0.metrics.tail_start is not None else 0.5 * sc0.duration
-    band = sc0.metrics.convergence_band
+    tail, band = metric_window(sc0.metrics, sc0.duration)
     n, n1 = len(scs), sc0.design.n_steps + 1
     inputs = [prepare_controllers(sc, design, controllers) for sc in scs]
     out = {}

@@ -111,6 +111,15 @@ def test_batch_metrics_take_each_flights_tail_window_and_band():
         batch_metrics(res, tails[:2], bands)
     with pytest.raises(ValueError, match="got None"):
         batch_metrics(res, None, bands)
+    # A controller per flight: NaN in the rmse_vhat columns of the one without an estimate
+    # only, the rest as a call for each.
+    per = batch_metrics(res, tails, bands, ["dobc", "pid", "dobc"])
+    np.testing.assert_array_equal(per[[0, 2]], m[[0, 2]])
+    np.testing.assert_array_equal(per[1], batch_metrics(res, tails, bands, "pid")[1])
+    assert np.isnan(per[1, metric_names().index("rmse_vhat_T")])
+    assert not np.isnan(per[0, metric_names().index("rmse_vhat_T")])
+    with pytest.raises(ValueError, match="one name or one per flight"):
+        batch_metrics(res, tails, bands, ["dobc", "pid"])
 
 
 def test_batch_metrics_give_each_flights_error_norm_bit_for_bit():

@@ -444,13 +444,14 @@ def metrics_kernel(t, r, y, u, v, vh, x, tail0, band, out, exyz_out):  # pragma:
                 out[b, 21 + c] = _convergence(t, col, band[b])
         out[b, 20] = _convergence(t, err[4], band[b])
         for c in range(4):
-            out[b, 24 + c] = _rms_max_of(ctl[c], n, sq)[0]
+            out[b, 24 + c] = _rms_max_of(ctl[c], n, sq)[0]  # (lo = n: no tail)
             out[b, 28 + c] = _rms_max_of(ctl[4 + c], n, sq)[0]
         out[b, 32] = _max_abs(tilt)
 
 
 def batch_metrics(res: BatchResult, tail_start: float | Sequence[float],
-                  convergence_band: float | Sequence[float], controller: str = "dobc",
+                  convergence_band: float | Sequence[float],
+                  controller: str | Sequence[str] = "dobc",
                   exyz: np.ndarray | None = None) -> np.ndarray:
     """Every metric of each flight, ``(B, len(metric_names()))`` in
     :func:`dobc_cli.scenario.metric_names` order, equal bit for bit to
@@ -464,8 +465,9 @@ def batch_metrics(res: BatchResult, tail_start: float | Sequence[float],
         Start of the tail window [s]: one for every flight, or each flight's.
     convergence_band : float or (B,) sequence of float
         Band on ``|e_xyz|`` [m]: one for every flight, or each flight's.
-    controller : str
-        The controller flown (``rmse_vhat_<c>`` is NaN for one without a disturbance estimate).
+    controller : str or (B,) sequence of str
+        The controller flown, by every flight or by each (``rmse_vhat_<c>`` is NaN for one
+        without a disturbance estimate).
     exyz : (B, N+1) ndarray, optional
         Receives ``|e_xyz|`` per sample [m] of each flight (C-contiguous float64; the bits of
         :func:`dobc_cli.montecarlo.error_norm`), which the metrics compute anyway.
@@ -474,15 +476,24 @@ def batch_metrics(res: BatchResult, tail_start: float | Sequence[float],
                                     tail_start, convergence_band, exyz), controller)
 
 
-def _not_applicable(out: np.ndarray, controller: str) -> np.ndarray:
-    """NaN in the ``rmse_vhat_<c>`` columns of a controller without a disturbance estimate
-    (as :func:`dobc_cli.metrics.compute_metrics`)."""
+def _not_applicable(out: np.ndarray, controller: str | Sequence[str]) -> np.ndarray:
+    """NaN in the ``rmse_vhat_<c>`` columns of the flights of a controller without a
+    disturbance estimate (as :func:`dobc_cli.metrics.compute_metrics`): ``controller`` is
+    every flight's, or each row's of ``out (B, M)``."""
     from ..metrics import VHAT_METRICS, estimates_disturbance
     from ..scenario import metric_names
 
-    if not estimates_disturbance(controller):
-        names = metric_names()
-        out[..., [names.index(k) for k in VHAT_METRICS]] = np.nan
+    names = metric_names()
+    cols = [names.index(k) for k in VHAT_METRICS]
+    if isinstance(controller, str):
+        if not estimates_disturbance(controller):
+            out[..., cols] = np.nan
+        return out
+    if len(controller) != out.shape[0]:
+        raise ValueError(f"controller: one name or one per flight ({out.shape[0]}), got "
+                         f"{len(controller)}")
+    rows = [b for b, c in enumerate(controller) if not estimates_disturbance(c)]
+    out[np.ix_(rows, cols)] = np.nan
     return out
 
 
@@ -541,9 +552,11 @@ def flight_metrics(res: object, spec: object, duration: float) -> np.ndarray:
     duration : float
         Flight duration [s] (the default tail starts at half of it).
     """
-    tail = spec.tail_start if spec.tail_start is not None else 0.5 * duration
+    from ..metrics import metric_window
+
+    tail, band = metric_window(spec, duration)
     return _not_applicable(_metrics(res.t, res.r[None], res.y[None], res.u[None], res.v[None],
-                                    res.v_hat[None], res.x[None], tail, spec.convergence_band)[0],
+                                    res.v_hat[None], res.x[None], tail, band)[0],
                            res.controller)
 
 

@@ -118,6 +118,7 @@ def run_chunk(plan: SweepPlan, indices: Sequence[int], save_series: bool, *,
     from ..core.batch import batch_metrics, flight_metrics, run_batches
     from ..core.simulation import prepare_controllers
     from ..design import compute_design, design_for
+    from ..metrics import metric_window
     from ..plugins import fly as simulate  # built-ins and plug-ins (docs/plugins.md)
 
     limit_blas_once()
@@ -195,21 +196,11 @@ def run_chunk(plan: SweepPlan, indices: Sequence[int], save_series: bool, *,
             slots.append((j, c, sc))
     # Lean unless the series are saved: the metrics read no x_hat, y_meas or wrench.
     for pos, res in run_batches(inputs, lean=not save_series):
-        # Each flight's own tail window and band; the controller's NaN columns per controller.
-        tails, bands = np.empty(len(pos)), np.empty(len(pos))
-        groups: dict[str, list[int]] = {}
-        for k, q in enumerate(pos):
-            j, c, sc = slots[q]
-            m = sc.metrics
-            tails[k] = m.tail_start if m.tail_start is not None else 0.5 * sc.duration
-            bands[k] = m.convergence_band
-            groups.setdefault(plan.controllers[c], []).append(k)
-        if len(groups) == 1:
-            vals = batch_metrics(res, tails, bands, next(iter(groups)))
-        else:
-            vals = np.empty((len(pos), len(names)))
-            for ctrl, ks in groups.items():
-                vals[ks] = batch_metrics(res, tails, bands, ctrl)[ks]
+        # Each flight's own tail window, band and controller, in one pass.
+        flown = [slots[q] for q in pos]
+        tails, bands = zip(*(metric_window(sc.metrics, sc.duration) for _, _, sc in flown),
+                           strict=True)
+        vals = batch_metrics(res, tails, bands, [plan.controllers[c] for _, c, _ in flown])
         for k, q in enumerate(pos):
             j, c, _ = slots[q]
             # The values res.flight(k) carries, read without building it but to save it.
